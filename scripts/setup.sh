@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# Idempotent setup of everything the stack needs on a fresh Debian 12 machine:
+#   - system packages (apt-get): OpenCV, clang/libclang (bindgen for iceoryx2 and opencv)
+#   - the ONNX Runtime shared library, taken out of the pinned PyPI `onnxruntime` wheel into .deps/
+# Nothing is downloaded from anywhere but the package registries.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+ORT_VERSION="1.31.1"
+DEPS="$ROOT/.deps"
+ORT_DIR="$DEPS/onnxruntime"
+
+log() { echo "[setup] $*"; }
+
+as_root() {
+  if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi
+}
+
+install_apt_packages() {
+  local wanted=(libopencv-dev clang libclang-dev pkg-config)
+  local missing=()
+  for p in "${wanted[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -eq 0 ]; then
+    log "apt packages present: ${wanted[*]}"
+    return
+  fi
+  log "installing apt packages: ${missing[*]}"
+  as_root apt-get update -q
+  DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -q --no-install-recommends "${missing[@]}"
+}
+
+install_onnxruntime() {
+  local lib="$ORT_DIR/libonnxruntime.so.$ORT_VERSION"
+  if [ -f "$lib" ]; then
+    log "ONNX Runtime $ORT_VERSION present: $lib"
+  else
+    log "fetching onnxruntime==$ORT_VERSION wheel from PyPI"
+    local tmp
+    tmp="$(mktemp -d)"
+    python3 -m pip download --quiet --no-deps --only-binary=:all: \
+      "onnxruntime==$ORT_VERSION" -d "$tmp"
+    local wheel
+    wheel="$(ls "$tmp"/onnxruntime-"$ORT_VERSION"-*.whl | head -n1)"
+    mkdir -p "$ORT_DIR"
+    python3 - "$wheel" "$ORT_DIR" "$ORT_VERSION" <<'PY'
+import sys, zipfile, os
+wheel, out, ver = sys.argv[1:4]
+name = f"onnxruntime/capi/libonnxruntime.so.{ver}"
+with zipfile.ZipFile(wheel) as z:
+    data = z.read(name)
+path = os.path.join(out, f"libonnxruntime.so.{ver}")
+with open(path + ".part", "wb") as f:
+    f.write(data)
+os.replace(path + ".part", path)
+PY
+    rm -rf "$tmp"
+  fi
+  ln -sfn "libonnxruntime.so.$ORT_VERSION" "$ORT_DIR/libonnxruntime.so"
+  ln -sfn "libonnxruntime.so.$ORT_VERSION" "$ORT_DIR/libonnxruntime.so.1"
+}
+
+install_apt_packages
+install_onnxruntime
+log "done (ORT_DYLIB_PATH=$ORT_DIR/libonnxruntime.so)"

@@ -1,0 +1,326 @@
+//! Planner -> arm commands (the paper's Eq. 2, in table coordinates) and the arm's state.
+
+use iceoryx2::prelude::*;
+
+use super::wire_enum;
+use crate::fixed::FixedStr;
+
+wire_enum! {
+    /// The primitives of the paper (Sec. IV-B, V-B) plus the two housekeeping moves.
+    PrimitiveKind, "primitive" {
+        /// Both arms to their home poses outside the camera's view.
+        Home = 0,
+        /// Stay where the arms are.
+        Hold = 1,
+        Reidemeister = 2,
+        NodeDeletion = 3,
+        RePoseRotation = 4,
+        RePoseTranslation = 5,
+        /// The wedged arm brings the stuck cable to w_c and releases it.
+        WedgedRecoveryRelease = 6,
+        /// The other arm holds the far point while the wedged arm returns home.
+        WedgedRecoveryRetreat = 7,
+    }
+}
+
+wire_enum! {
+    /// Which PSM.
+    ArmSide, "arm side" {
+        Left = 0,
+        Right = 1,
+    }
+}
+
+/// One arm's action, Eq. 2: grasp at (x, y) with the jaw closing at angle theta about the table
+/// normal, lift, move by (dx, dy), rotate by dtheta, lower, release. Table frame, metres and
+/// radians. `grasp` = 0 moves between the points without grasping.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ArmAction {
+    /// 1 when this arm takes part in the primitive; 0 leaves it at its home pose.
+    pub active: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_rad: f64,
+    pub dx_m: f64,
+    pub dy_m: f64,
+    pub dtheta_rad: f64,
+    pub grasp: u32,
+}
+
+impl ArmAction {
+    pub fn is_finite(&self) -> bool {
+        [
+            self.x_m,
+            self.y_m,
+            self.theta_rad,
+            self.dx_m,
+            self.dy_m,
+            self.dtheta_rad,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+    }
+
+    /// Holding, as Eq. 2 defines it: no displacement.
+    pub fn is_hold(&self) -> bool {
+        self.dx_m == 0.0 && self.dy_m == 0.0
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ArmCommand {
+    /// Unique per planner episode, increasing; the arm executes each id at most once.
+    pub command_id: u64,
+    pub episode_id: u64,
+    pub issued_ns: u64,
+    /// A [`PrimitiveKind`] code.
+    pub primitive: u32,
+    /// Sequence number of the frame the perception behind this command was computed on.
+    pub based_on_frame_seq: u64,
+    /// Indexed by [`ArmSide`] code.
+    pub actions: [ArmAction; 2],
+}
+
+/// The reachable table area, metres, in the table frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableBounds {
+    pub x_min: f64,
+    pub x_max: f64,
+    pub y_min: f64,
+    pub y_max: f64,
+}
+
+impl TableBounds {
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        (self.x_min..=self.x_max).contains(&x) && (self.y_min..=self.y_max).contains(&y)
+    }
+}
+
+/// Why a command is refused; the arm reports it in [`ArmState`] and does not move.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CommandRejection {
+    #[error("command {command_id}: unknown primitive code {code}")]
+    UnknownPrimitive { command_id: u64, code: u32 },
+    #[error("command {command_id}: {side:?} action holds a NaN or infinite value")]
+    NotFinite { command_id: u64, side: ArmSide },
+    #[error("command {command_id}: {side:?} {flag} flag {value}, expected 0 or 1")]
+    BadFlag {
+        command_id: u64,
+        side: ArmSide,
+        flag: &'static str,
+        value: u32,
+    },
+    #[error(
+        "command {command_id}: {side:?} {what} ({x:.4}, {y:.4}) m is outside the table workspace"
+    )]
+    OutsideWorkspace {
+        command_id: u64,
+        side: ArmSide,
+        what: &'static str,
+        x: f64,
+        y: f64,
+    },
+}
+
+impl ArmCommand {
+    pub fn kind(&self) -> Result<PrimitiveKind, CommandRejection> {
+        PrimitiveKind::try_from(self.primitive).map_err(|e| CommandRejection::UnknownPrimitive {
+            command_id: self.command_id,
+            code: e.code,
+        })
+    }
+
+    /// Everything a command can be refused for without kinematics: codes, finiteness, flags,
+    /// grasp and release points inside the table workspace.
+    pub fn validate(&self, bounds: &TableBounds) -> Result<PrimitiveKind, CommandRejection> {
+        let kind = self.kind()?;
+        for side in ArmSide::ALL {
+            let a = &self.actions[side.code() as usize];
+            let command_id = self.command_id;
+            for (flag, value) in [("active", a.active), ("grasp", a.grasp)] {
+                if value > 1 {
+                    return Err(CommandRejection::BadFlag {
+                        command_id,
+                        side: *side,
+                        flag,
+                        value,
+                    });
+                }
+            }
+            if a.active == 0 {
+                continue;
+            }
+            if !a.is_finite() {
+                return Err(CommandRejection::NotFinite {
+                    command_id,
+                    side: *side,
+                });
+            }
+            let points = [
+                ("grasp point", a.x_m, a.y_m),
+                ("release point", a.x_m + a.dx_m, a.y_m + a.dy_m),
+            ];
+            for (what, x, y) in points {
+                if !bounds.contains(x, y) {
+                    return Err(CommandRejection::OutsideWorkspace {
+                        command_id,
+                        side: *side,
+                        what,
+                        x,
+                        y,
+                    });
+                }
+            }
+        }
+        Ok(kind)
+    }
+}
+
+wire_enum! {
+    /// What the arm is doing.
+    ArmStatus, "arm status" {
+        Idle = 0,
+        Busy = 1,
+        /// `command_id` finished.
+        Done = 2,
+        /// Holding position until an explicit reset; `fault_reason` says why.
+        Fault = 3,
+    }
+}
+
+/// One PSM's measured and commanded state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct PsmState {
+    /// 1 when a fresh measurement is behind these values.
+    pub valid: u32,
+    pub measured_ns: u64,
+    /// Joints 1..6: radians, insertion (3) in metres.
+    pub joints: [f64; 6],
+    pub jaw_rad: f64,
+    pub setpoint: [f64; 6],
+    pub jaw_setpoint_rad: f64,
+    /// Tool tip in the table frame: position (m) and rotation matrix, row major.
+    pub tip_position_m: [f64; 3],
+    pub tip_rotation: [f64; 9],
+}
+
+/// Lateness of the fixed-rate loop (wake-up time minus deadline).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct LoopTiming {
+    pub ticks: u64,
+    /// Ticks that woke a full period or more after their deadline.
+    pub missed_deadlines: u64,
+    pub max_lateness_ns: u64,
+    /// Bucket i counts ticks late by [2^i, 2^(i+1)) microseconds; bucket 0 also holds < 1 us.
+    pub lateness_histogram_us: [u64; 16],
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ArmState {
+    pub seq: u64,
+    pub time_ns: u64,
+    /// Indexed by [`ArmSide`] code.
+    pub arms: [PsmState; 2],
+    /// The command executing or last finished; 0 for none.
+    pub command_id: u64,
+    /// A [`PrimitiveKind`] code of that command.
+    pub primitive: u32,
+    /// Index of the waypoint being approached within the primitive.
+    pub phase: u32,
+    /// An [`ArmStatus`] code.
+    pub status: u32,
+    pub fault_reason: FixedStr<128>,
+    /// The last command refused by validation, with the reason (the arm did not move for it).
+    pub rejected_command_id: u64,
+    pub rejection_reason: FixedStr<128>,
+    pub timing: LoopTiming,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BOUNDS: TableBounds = TableBounds {
+        x_min: -0.1,
+        x_max: 0.1,
+        y_min: -0.075,
+        y_max: 0.075,
+    };
+
+    fn node_deletion() -> ArmCommand {
+        let pull = ArmAction {
+            active: 1,
+            x_m: 0.01,
+            y_m: 0.0,
+            theta_rad: 0.3,
+            dx_m: -0.03,
+            dy_m: 0.0,
+            dtheta_rad: 0.0,
+            grasp: 1,
+        };
+        let hold = ArmAction {
+            x_m: 0.02,
+            dx_m: 0.0,
+            ..pull
+        };
+        ArmCommand {
+            command_id: 4,
+            primitive: PrimitiveKind::NodeDeletion.code(),
+            actions: [pull, hold],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_sound_command_validates() {
+        assert_eq!(
+            node_deletion().validate(&BOUNDS),
+            Ok(PrimitiveKind::NodeDeletion)
+        );
+        assert!(node_deletion().actions[1].is_hold());
+    }
+
+    #[test]
+    fn nan_unknown_codes_flags_and_out_of_workspace_are_refused() {
+        let mut c = node_deletion();
+        c.actions[1].theta_rad = f64::NAN;
+        assert!(matches!(
+            c.validate(&BOUNDS),
+            Err(CommandRejection::NotFinite {
+                side: ArmSide::Right,
+                ..
+            })
+        ));
+        let mut c = node_deletion();
+        c.primitive = 77;
+        assert!(matches!(
+            c.validate(&BOUNDS),
+            Err(CommandRejection::UnknownPrimitive { code: 77, .. })
+        ));
+        let mut c = node_deletion();
+        c.actions[0].grasp = 2;
+        assert!(matches!(
+            c.validate(&BOUNDS),
+            Err(CommandRejection::BadFlag { value: 2, .. })
+        ));
+        let mut c = node_deletion();
+        c.actions[0].dx_m = -0.2;
+        let e = c.validate(&BOUNDS).unwrap_err();
+        assert!(e.to_string().contains("release point"), "{e}");
+    }
+
+    #[test]
+    fn an_inactive_arm_is_not_checked_for_targets() {
+        let mut c = node_deletion();
+        c.actions[0] = ArmAction {
+            x_m: 5.0,
+            ..ArmAction::default()
+        };
+        assert!(c.validate(&BOUNDS).is_ok());
+    }
+}
