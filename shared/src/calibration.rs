@@ -55,9 +55,9 @@ impl Calibration {
         if pixel.len() < 4 {
             return Err(CalibrationError::TooFewPoints(pixel.len()));
         }
-        if let Some(i) = (0..pixel.len()).find(|&i| {
-            !(pixel[i].iter().chain(table[i].iter())).all(|v| v.is_finite())
-        }) {
+        if let Some(i) = (0..pixel.len())
+            .find(|&i| !(pixel[i].iter().chain(table[i].iter())).all(|v| v.is_finite()))
+        {
             return Err(CalibrationError::NotFinite(i));
         }
         let (tp, pixel_n) = normalise(pixel).ok_or(CalibrationError::Degenerate)?;
@@ -87,7 +87,8 @@ impl Calibration {
 
     /// The table point under pixel (u, v); an error for the horizon line of the homography.
     pub fn pixel_to_table(&self, u: f64, v: f64) -> Result<TablePoint, CalibrationError> {
-        let [x, y] = apply(&self.pixel_to_table, u, v).ok_or(CalibrationError::AtInfinity([u, v]))?;
+        let [x, y] =
+            apply(&self.pixel_to_table, u, v).ok_or(CalibrationError::AtInfinity([u, v]))?;
         Ok(TablePoint {
             x,
             y,
@@ -243,7 +244,11 @@ mod tests {
             .map(|p| [p[0] + 0.5 * noise.next(), p[1] + 0.5 * noise.next()])
             .collect();
         let cal = Calibration::fit(&noisy, &table, 0.0).unwrap();
-        assert!(cal.rms_error_px > 0.1 && cal.rms_error_px < 1.0, "rms {}", cal.rms_error_px);
+        assert!(
+            cal.rms_error_px > 0.1 && cal.rms_error_px < 1.0,
+            "rms {}",
+            cal.rms_error_px
+        );
         let mut worst: f64 = 0.0;
         for p in &clean {
             let t = cal.pixel_to_table(p[0], p[1]).unwrap();
@@ -257,7 +262,9 @@ mod tests {
     #[test]
     fn degenerate_point_sets_are_refused() {
         let line: Vec<[f64; 2]> = (0..6).map(|i| [10.0 * i as f64, 5.0 * i as f64]).collect();
-        let table: Vec<[f64; 2]> = (0..6).map(|i| [0.01 * i as f64, 0.02 * (i % 3) as f64]).collect();
+        let table: Vec<[f64; 2]> = (0..6)
+            .map(|i| [0.01 * i as f64, 0.02 * (i % 3) as f64])
+            .collect();
         assert_eq!(
             Calibration::fit(&line, &table, 0.0),
             Err(CalibrationError::Degenerate)
@@ -278,6 +285,9 @@ mod tests {
         let mut bad = grid();
         bad[2][1] = f64::NAN;
         let t: Vec<_> = grid().iter().map(|p| project(&truth(), *p)).collect();
-        assert_eq!(Calibration::fit(&bad, &t, 0.0), Err(CalibrationError::NotFinite(2)));
+        assert_eq!(
+            Calibration::fit(&bad, &t, 0.0),
+            Err(CalibrationError::NotFinite(2))
+        );
     }
 }

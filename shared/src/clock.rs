@@ -21,6 +21,26 @@ pub fn age_of(stamp_ns: u64) -> Duration {
     Duration::from_nanos(monotonic_ns().saturating_sub(stamp_ns))
 }
 
+/// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (an absolute deadline, so periodic loops
+/// do not drift). Returns false when a signal interrupted the sleep, so the caller can check for
+/// a termination request.
+pub fn sleep_until(deadline_ns: u64) -> bool {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+    let rc = unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        )
+    };
+    rc == 0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -33,6 +53,15 @@ mod tests {
             assert!(now >= last);
             last = now;
         }
+    }
+
+    #[test]
+    fn sleep_until_reaches_the_deadline() {
+        let deadline = monotonic_ns() + 3_000_000;
+        assert!(sleep_until(deadline));
+        assert!(monotonic_ns() >= deadline);
+        // A deadline in the past returns at once.
+        assert!(sleep_until(deadline - 1_000_000));
     }
 
     #[test]

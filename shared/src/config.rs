@@ -98,6 +98,8 @@ impl Policy {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct IpcConfig {
+    /// Prefix of every iceoryx2 resource: separate stacks (or test runs) on one machine.
+    pub namespace: String,
     pub subscriber_buffer: usize,
     pub max_subscribers: usize,
     pub frame_deadline_ms: f64,
@@ -191,9 +193,8 @@ impl StackConfig {
     }
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            ConfigError::new(ConfigErrorKind::Io, "(file)", path.display(), e)
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new(ConfigErrorKind::Io, "(file)", path.display(), e))?;
         Self::from_toml_str(&text)
     }
 
@@ -219,12 +220,7 @@ impl StackConfig {
 
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            ConfigError::new(
-                ConfigErrorKind::Syntax,
-                "(file)",
-                "(not TOML)",
-                e.message(),
-            )
+            ConfigError::new(ConfigErrorKind::Syntax, "(file)", "(not TOML)", e.message())
         })?;
         let doc = Section::root(&root);
 
@@ -237,6 +233,7 @@ impl StackConfig {
 
         let s = doc.section("ipc")?;
         let ipc = IpcConfig {
+            namespace: s.identifier("namespace")?,
             subscriber_buffer: s.int("subscriber_buffer", 1, 64)? as usize,
             max_subscribers: s.int("max_subscribers", 1, 64)? as usize,
             frame_deadline_ms: s.float("frame_deadline_ms", 1.0, 60_000.0)?,
@@ -387,7 +384,11 @@ impl StackConfig {
         let c = &calibration_points;
         let calibration = Calibration::fit(&c.pixel_points, &c.table_points, c.table_height_m)
             .map_err(|e| {
-                s.inconsistent("pixel_points", format!("{} points", c.pixel_points.len()), e)
+                s.inconsistent(
+                    "pixel_points",
+                    format!("{} points", c.pixel_points.len()),
+                    e,
+                )
             })?;
         if calibration.rms_error_px > c.max_rms_error_px {
             return Err(s.inconsistent(
@@ -495,7 +496,9 @@ impl<'a> Section<'a> {
 
     fn section(&self, name: &str) -> Result<Section<'a>, ConfigError> {
         let v = self.get(name)?;
-        let table = v.as_table().ok_or_else(|| self.wrong_type(name, v, "a table"))?;
+        let table = v
+            .as_table()
+            .ok_or_else(|| self.wrong_type(name, v, "a table"))?;
         Ok(Section {
             path: self.key(name),
             table,
@@ -562,6 +565,25 @@ impl<'a> Section<'a> {
         v.as_str()
             .map(str::to_string)
             .ok_or_else(|| self.wrong_type(name, v, "a string"))
+    }
+
+    /// A short name of lowercase letters, digits and underscores (safe in file names).
+    fn identifier(&self, name: &str) -> Result<String, ConfigError> {
+        let text = self.string(name)?;
+        let ok = !text.is_empty()
+            && text.len() <= 32
+            && text
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
+        if !ok {
+            return Err(ConfigError::new(
+                ConfigErrorKind::OutOfRange,
+                &self.key(name),
+                format!("{text:?}"),
+                "must be 1 to 32 characters of a-z, 0-9 and _",
+            ));
+        }
+        Ok(text)
     }
 
     fn choice(&self, name: &str, allowed: &[&'static str]) -> Result<&'static str, ConfigError> {
@@ -670,7 +692,7 @@ mod tests {
     fn defaults_validate_and_run_the_simulated_stack() {
         let c = StackConfig::defaults().unwrap();
         assert_eq!(c.mode, Mode::Sim);
-        assert_eq!(c.camera.backend, CameraBackend::Sim);
+        assert_eq!(c.camera.backend, CameraBackend::Pattern);
         assert_eq!(c.arm.backend, ArmBackend::Socket);
         assert_eq!(c.planner.policy, Policy::HLS);
         assert_eq!(c.perception.budget_hulk_ms, 314.0);
@@ -698,9 +720,15 @@ mod tests {
         assert!(e.to_string().contains("\"two\""), "{e}");
         assert!(e.rule.contains("expected an integer"), "{e}");
         let e = error_of(&edit("replay_loop", Some("replay_loop = 1")));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::WrongType, "camera.replay_loop"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::WrongType, "camera.replay_loop")
+        );
         let e = error_of(&edit("w_l_px", Some("w_l_px = [1.0]")));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::WrongType, "workspace.w_l_px"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::WrongType, "workspace.w_l_px")
+        );
     }
 
     #[test]
@@ -711,32 +739,53 @@ mod tests {
         assert!(e.to_string().contains("= 0.0"), "{e}");
         assert!(e.rule.contains("[10, 5000]"), "{e}");
         let e = error_of(&edit("policy", Some("policy = \"H+X\"")));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::OutOfRange, "planner.policy"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "planner.policy")
+        );
         assert!(e.rule.contains("H+L+S"));
         let e = error_of(&edit("w_r_px", Some("w_r_px = [700.0, 240.0]")));
         assert_eq!(e.key, "workspace.w_r_px");
         let e = error_of(&edit("left_listen", Some("left_listen = \"localhost\"")));
         assert_eq!(e.key, "arm.left_listen");
+        let e = error_of(&edit("namespace", Some("namespace = \"../x\"")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "ipc.namespace")
+        );
         let e = error_of(&edit("budget_loki_ms", Some("budget_loki_ms = nan")));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::OutOfRange, "perception.budget_loki_ms"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "perception.budget_loki_ms")
+        );
     }
 
     #[test]
     fn inconsistent_points_are_named() {
         // w_c left of w_l.
         let e = error_of(&edit("w_c_px", Some("w_c_px = [100.0, 240.0]")));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::Inconsistent, "workspace.w_c_px"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "workspace.w_c_px")
+        );
         // Collinear calibration points.
         let e = error_of(&edit(
             "pixel_points",
-            Some("pixel_points = [[0.0, 0.0], [10.0, 10.0], [20.0, 20.0], [30.0, 30.0], [40.0, 40.0], [50.0, 50.0]]"),
+            Some(
+                "pixel_points = [[0.0, 0.0], [10.0, 10.0], [20.0, 20.0], [30.0, 30.0], [40.0, 40.0], [50.0, 50.0]]",
+            ),
         ));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::Inconsistent, "calibration.pixel_points"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "calibration.pixel_points")
+        );
         assert!(e.rule.contains("degenerate"), "{e}");
         // One pair moved far off: the pairs disagree.
         let e = error_of(&edit(
             "table_points",
-            Some("table_points = [[-0.12, 0.09], [0.12, 0.09], [0.12, -0.09], [-0.12, -0.09], [0.0, 0.0], [0.06, 0.045]]"),
+            Some(
+                "table_points = [[-0.12, 0.09], [0.12, 0.09], [0.12, -0.09], [-0.12, -0.09], [0.0, 0.0], [0.06, 0.045]]",
+            ),
         ));
         assert_eq!(e.key, "calibration.pixel_points");
         assert!(e.rule.contains("reprojection error"), "{e}");
@@ -745,16 +794,25 @@ mod tests {
         assert!(e.rule.contains("must pair up"), "{e}");
         // A recovery point that maps outside the reachable table area.
         let e = error_of(&edit("table_x_max_m", Some("table_x_max_m = 0.05")));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::Inconsistent, "workspace.w_r_px"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "workspace.w_r_px")
+        );
         // Same port for both arms.
-        let e = error_of(&edit("right_listen", Some("right_listen = \"127.0.0.1:48051\"")));
+        let e = error_of(&edit(
+            "right_listen",
+            Some("right_listen = \"127.0.0.1:48051\""),
+        ));
         assert_eq!(e.key, "arm.right_listen");
     }
 
     #[test]
     fn unknown_keys_and_bad_syntax_are_refused() {
         let e = error_of(&edit("cpu = 1", Some("cpu = 1\ncpus = 2")));
-        assert_eq!((e.kind, e.key.as_str()), (ConfigErrorKind::Unknown, "arm.cpus"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Unknown, "arm.cpus")
+        );
         let e = error_of("[stack\nmode = ");
         assert_eq!(e.kind, ConfigErrorKind::Syntax);
         let e = StackConfig::load(Path::new("/nonexistent/stack.toml")).unwrap_err();

@@ -195,7 +195,10 @@ mod tests {
         h.push(7).unwrap();
         let wire = FixedVec::from_heapless(&h);
         assert_eq!(wire.to_heapless(), h);
-        assert_eq!(FixedVec::<i16, 1>::from_slice(&[1, 2]).err(), Some(CapacityExceeded));
+        assert_eq!(
+            FixedVec::<i16, 1>::from_slice(&[1, 2]).err(),
+            Some(CapacityExceeded)
+        );
     }
 
     #[test]

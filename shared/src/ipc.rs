@@ -65,8 +65,10 @@ fn err(what: &'static str, service: &str, detail: impl Debug) -> IpcError {
 pub unsafe trait PlainData: ZeroCopySend + Debug + 'static {}
 
 /// Settings every side of a stream opens it with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct StreamSettings {
+    /// iceoryx2 resource prefix (see `ipc.namespace`).
+    pub namespace: String,
     pub max_subscribers: usize,
     pub max_publishers: usize,
     pub subscriber_buffer: usize,
@@ -77,6 +79,7 @@ pub struct StreamSettings {
 impl StreamSettings {
     pub fn from_config(ipc: &IpcConfig) -> Self {
         Self {
+            namespace: ipc.namespace.clone(),
             max_subscribers: ipc.max_subscribers,
             // One live publisher per stream, plus room for a restarted one whose predecessor
             // is not yet cleaned up.
@@ -101,7 +104,11 @@ impl IpcNode {
         // output for what matters, unless IOX2_LOG_LEVEL says otherwise.
         set_log_level_from_env_or(LogLevel::Error);
         let node_name: NodeName = name.try_into().map_err(|e| err("node name", name, e))?;
+        let mut config = Config::global_config().clone();
+        config.global.prefix = FileName::new(format!("{}_", settings.namespace).as_bytes())
+            .map_err(|e| err("namespace", &settings.namespace, e))?;
         let node = NodeBuilder::new()
+            .config(&config)
             .name(&node_name)
             .create::<Svc>()
             .map_err(|e| err("create node", name, e))?;
@@ -121,6 +128,11 @@ impl IpcNode {
     /// The underlying iceoryx2 node, for services this layer does not wrap.
     pub fn raw(&self) -> &Node<Svc> {
         &self.node
+    }
+
+    /// True once SIGINT or SIGTERM arrived (iceoryx2 handles both for the node).
+    pub fn termination_requested(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
     }
 
     /// Removes the resources of dead nodes now; returns how many were cleaned. Their notifiers
@@ -152,7 +164,10 @@ impl IpcNode {
         let mut alive = false;
         Node::<Svc>::list(self.node.config(), |state| {
             if let NodeState::Alive(view) = state
-                && view.details().as_ref().is_some_and(|d| d.name().as_str() == name)
+                && view
+                    .details()
+                    .as_ref()
+                    .is_some_and(|d| d.name().as_str() == name)
             {
                 alive = true;
                 return CallbackProgression::Stop;
@@ -163,7 +178,10 @@ impl IpcNode {
         Ok(alive)
     }
 
-    fn open_event(&self, stream: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+    fn open_event(
+        &self,
+        stream: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
         let name = services::event_name(stream);
         let service_name = ServiceName::new(&name).map_err(|e| err("service name", &name, e))?;
         self.node
@@ -184,8 +202,7 @@ impl IpcNode {
         stream: &str,
     ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError>
     {
-        let service_name =
-            ServiceName::new(stream).map_err(|e| err("service name", stream, e))?;
+        let service_name = ServiceName::new(stream).map_err(|e| err("service name", stream, e))?;
         self.node
             .service_builder(&service_name)
             .publish_subscribe::<T>()
@@ -312,7 +329,9 @@ impl IpcNode {
     }
 }
 
-fn drain_events(listener: &Listener<Svc>) -> Result<StreamEvents, iceoryx2::port::listener::ListenerWaitError> {
+fn drain_events(
+    listener: &Listener<Svc>,
+) -> Result<StreamEvents, iceoryx2::port::listener::ListenerWaitError> {
     let mut events = StreamEvents::default();
     listener.try_wait(|activation| match activation.id.as_value() {
         event_ids::DATA => events.data = true,
@@ -394,6 +413,29 @@ impl<T: PlainData> Publisher<T> {
         sample.send().map_err(|e| err("send", &self.stream, e))?;
         self.sent += 1;
         Ok(())
+    }
+
+    /// As [`Self::publish_in_place`] for a producer that can fail: the sample is sent (and the
+    /// subscribers woken) only when `write` returns Ok; on Err the loan goes back unsent.
+    pub fn try_publish_in_place<R, E>(
+        &mut self,
+        write: impl FnOnce(&mut T) -> Result<R, E>,
+    ) -> Result<Result<R, E>, IpcError> {
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err("loan", &self.stream, e))?;
+        // SAFETY: see send_in_place.
+        let slot = unsafe { &mut *sample.payload_mut().as_mut_ptr() };
+        let outcome = write(slot);
+        if outcome.is_ok() {
+            // SAFETY: see send_in_place.
+            let sample = unsafe { sample.assume_init() };
+            sample.send().map_err(|e| err("send", &self.stream, e))?;
+            self.sent += 1;
+            self.wake()?;
+        }
+        Ok(outcome)
     }
 
     /// Sends a copy of a small value and wakes the subscribers.

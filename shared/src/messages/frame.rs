@@ -66,7 +66,11 @@ pub enum FrameError {
     #[error("frame {seq}: data length {data_len}, expected {FRAME_BYTES}")]
     WrongLength { seq: u64, data_len: u32 },
     #[error("frame {seq}: captured {age_ms:.1} ms ago, older than the {max_age_ms:.1} ms allowed")]
-    Stale { seq: u64, age_ms: f64, max_age_ms: f64 },
+    Stale {
+        seq: u64,
+        age_ms: f64,
+        max_age_ms: f64,
+    },
 }
 
 impl Frame {
@@ -156,14 +160,20 @@ mod tests {
         let mut f = boxed_frame();
         f.set_header(3, 0, FrameOrigin::Camera);
         f.width = 1920;
-        assert!(matches!(f.validate_layout(), Err(FrameError::WrongSize { width: 1920, .. })));
+        assert!(matches!(
+            f.validate_layout(),
+            Err(FrameError::WrongSize { width: 1920, .. })
+        ));
         f.set_header(3, 0, FrameOrigin::Camera);
         f.format = 42;
         let e = f.validate_layout().unwrap_err();
         assert!(e.to_string().contains("pixel format code 42"), "{e}");
         f.set_header(3, 0, FrameOrigin::Camera);
         f.data_len = 10;
-        assert!(matches!(f.validate_layout(), Err(FrameError::WrongLength { .. })));
+        assert!(matches!(
+            f.validate_layout(),
+            Err(FrameError::WrongLength { .. })
+        ));
         f.set_header(3, 0, FrameOrigin::Camera);
         let e = f.validate(2_000_000_000, 1_000_000_000).unwrap_err();
         assert!(matches!(e, FrameError::Stale { seq: 3, .. }), "{e}");

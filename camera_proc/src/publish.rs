@@ -1,0 +1,75 @@
+//! The camera loop: on absolute deadlines at `camera.rate_hz`, loan a sample, let the source
+//! write the frame into it, stamp it, send it and wake the subscribers.
+
+use shared::clock::{monotonic_ns, sleep_until};
+use shared::config::StackConfig;
+use shared::ipc::{IpcError, IpcNode, StreamSettings};
+use shared::messages::Frame;
+use shared::services;
+
+use crate::source::{FrameSource, SourceError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CameraStats {
+    pub published: u64,
+    pub skipped: u64,
+    /// Periods in which the loop woke a whole period late (frames not produced on time).
+    pub overruns: u64,
+}
+
+/// Publishes frames from `source` until SIGINT/SIGTERM, the source ends, or `max_frames`.
+pub fn run_camera(
+    config: &StackConfig,
+    source: &mut dyn FrameSource,
+    max_frames: Option<u64>,
+) -> Result<CameraStats, CameraError> {
+    let node = IpcNode::new("camera_proc", StreamSettings::from_config(&config.ipc))?;
+    if node.cleaned_at_start > 0 {
+        eprintln!(
+            "camera_proc: removed the resources of {} dead node(s)",
+            node.cleaned_at_start
+        );
+    }
+    let mut publisher = node.publisher::<Frame>(services::CAMERA_FRAMES)?;
+    let period_ns = (1e9 / config.camera.rate_hz) as u64;
+    let origin = source.origin();
+    let mut stats = CameraStats::default();
+    let mut seq = 0u64;
+    let mut next = monotonic_ns();
+
+    while !node.termination_requested() && max_frames.is_none_or(|m| stats.published < m) {
+        if !sleep_until(next) {
+            continue; // a signal: the loop condition decides
+        }
+        let outcome = publisher.try_publish_in_place(|frame: &mut Frame| {
+            let capture_ns = source.fill(&mut frame.pixels)?;
+            frame.set_header(seq, capture_ns, origin);
+            Ok::<(), SourceError>(())
+        })?;
+        match outcome {
+            Ok(()) => {
+                stats.published += 1;
+                seq += 1;
+            }
+            Err(SourceError::Ended) => break,
+            Err(e) => {
+                stats.skipped += 1;
+                eprintln!("camera_proc: {e}");
+            }
+        }
+        next += period_ns;
+        let now = monotonic_ns();
+        if now > next + period_ns {
+            // Far behind (suspended, overloaded): skip the lost periods instead of bursting.
+            stats.overruns += (now - next) / period_ns;
+            next = now;
+        }
+    }
+    Ok(stats)
+}

@@ -1,0 +1,177 @@
+//! Frame intake: validation of every frame (layout, age), sequence tracking (gaps, camera
+//! restarts) and capture-to-receive latency, plus the process loop that sleeps on the frame
+//! stream's event and notices a silent or dead camera.
+
+use std::time::Duration;
+
+use shared::clock::monotonic_ns;
+use shared::config::StackConfig;
+use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
+use shared::messages::{Frame, FrameError};
+use shared::services;
+
+use crate::latency::LatencyWindow;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct IntakeStats {
+    pub accepted: u64,
+    pub rejected: u64,
+    /// Frames that never arrived (sequence numbers skipped).
+    pub missed: u64,
+    /// Times the sequence started over: a new camera process.
+    pub camera_restarts: u64,
+    /// Deadline misses of the frame stream.
+    pub silent_periods: u64,
+    pub publisher_deaths: u64,
+}
+
+#[derive(Debug)]
+pub struct FrameIntake {
+    max_age_ns: u64,
+    last_seq: Option<u64>,
+    pub stats: IntakeStats,
+    pub latency: LatencyWindow,
+}
+
+impl FrameIntake {
+    pub fn new(max_age_ns: u64) -> Self {
+        Self {
+            max_age_ns,
+            last_seq: None,
+            stats: IntakeStats::default(),
+            latency: LatencyWindow::new(1024),
+        }
+    }
+
+    /// Checks one frame received at `now_ns`; a refused frame is counted and not used.
+    pub fn accept(&mut self, frame: &Frame, now_ns: u64) -> Result<(), FrameError> {
+        if let Err(e) = frame.validate(now_ns, self.max_age_ns) {
+            self.stats.rejected += 1;
+            return Err(e);
+        }
+        match self.last_seq {
+            Some(last) if frame.seq > last => self.stats.missed += frame.seq - last - 1,
+            Some(_) => self.stats.camera_restarts += 1,
+            None => {}
+        }
+        self.last_seq = Some(frame.seq);
+        self.stats.accepted += 1;
+        self.latency
+            .record(now_ns.saturating_sub(frame.capture_time_ns));
+        Ok(())
+    }
+}
+
+/// Receives frames until SIGINT/SIGTERM or `max_frames` accepted, printing a status line every
+/// `report_every`.
+pub fn run_intake(
+    config: &StackConfig,
+    report_every: Duration,
+    max_frames: Option<u64>,
+) -> Result<IntakeStats, IpcError> {
+    let node = IpcNode::new("perception_proc", StreamSettings::from_config(&config.ipc))?;
+    let frames = node.subscriber::<Frame>(services::CAMERA_FRAMES)?;
+    let deadline = Duration::from_secs_f64(config.ipc.frame_deadline_ms / 1e3);
+    let mut intake = FrameIntake::new((config.ipc.max_frame_age_ms * 1e6) as u64);
+    let mut last_error: Option<String> = None;
+
+    let watches = [frames.watch(Some(deadline))];
+    let exit = node.run_reactor(&watches, Some(report_every), |wake| {
+        match wake {
+            Wake::Ready { events, .. } => {
+                if events.publisher_died {
+                    intake.stats.publisher_deaths += 1;
+                    eprintln!("perception_proc: the camera process died; waiting for a new one");
+                }
+                loop {
+                    match frames.receive() {
+                        Ok(Some(sample)) => {
+                            if let Err(e) = intake.accept(&sample, monotonic_ns()) {
+                                last_error = Some(e.to_string());
+                            }
+                        }
+                        Ok(None) => break,
+                        Err(e) => {
+                            last_error = Some(e.to_string());
+                            break;
+                        }
+                    }
+                }
+            }
+            Wake::DeadlineMissed { .. } => {
+                intake.stats.silent_periods += 1;
+                if intake.stats.silent_periods == 1
+                    || intake.stats.silent_periods.is_multiple_of(50)
+                {
+                    eprintln!(
+                        "perception_proc: no frame for {:.0} ms: camera stream stale",
+                        config.ipc.frame_deadline_ms
+                    );
+                }
+            }
+            Wake::Tick => {
+                let s = intake.stats;
+                let p50 = intake.latency.quantile(0.5).unwrap_or(0);
+                let p99 = intake.latency.quantile(0.99).unwrap_or(0);
+                eprintln!(
+                    "perception_proc: frames {} (refused {}, missed {}, camera restarts {}), \
+                     capture->receive p50 {:.1} us, p99 {:.1} us{}",
+                    s.accepted,
+                    s.rejected,
+                    s.missed,
+                    s.camera_restarts,
+                    p50 as f64 / 1e3,
+                    p99 as f64 / 1e3,
+                    last_error
+                        .take()
+                        .map(|e| format!("; last refusal: {e}"))
+                        .unwrap_or_default()
+                );
+            }
+        }
+        if max_frames.is_some_and(|m| intake.stats.accepted >= m) {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    })?;
+    if exit == Exit::Signal {
+        eprintln!("perception_proc: termination requested");
+    }
+    Ok(intake.stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::messages::FrameOrigin;
+
+    fn frame(seq: u64, capture: u64) -> Box<Frame> {
+        // SAFETY: Frame is plain data; zero is a valid value.
+        let mut f: Box<Frame> = unsafe { Box::new_zeroed().assume_init() };
+        f.set_header(seq, capture, FrameOrigin::Pattern);
+        f
+    }
+
+    #[test]
+    fn counts_gaps_restarts_and_refusals() {
+        let mut intake = FrameIntake::new(1_000_000);
+        let now = 10_000_000;
+        intake.accept(&frame(0, now - 100), now).unwrap();
+        intake.accept(&frame(1, now - 100), now).unwrap();
+        intake.accept(&frame(4, now - 100), now).unwrap();
+        assert_eq!(intake.stats.missed, 2);
+        intake.accept(&frame(0, now - 100), now).unwrap();
+        assert_eq!(intake.stats.camera_restarts, 1);
+        let mut bad = frame(1, now - 100);
+        bad.height = 10;
+        assert!(intake.accept(&bad, now).is_err());
+        assert!(matches!(
+            intake.accept(&frame(2, now - 5_000_000), now),
+            Err(FrameError::Stale { .. })
+        ));
+        assert_eq!(intake.stats.rejected, 2);
+        assert_eq!(intake.stats.accepted, 4);
+        assert_eq!(intake.latency.quantile(0.5), Some(100));
+    }
+}

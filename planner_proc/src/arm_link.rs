@@ -1,0 +1,127 @@
+//! The planner's side of the arm: numbered commands out, their outcome read from `ArmState`.
+
+use std::time::{Duration, Instant};
+
+use shared::clock::monotonic_ns;
+use shared::ipc::{IpcError, IpcNode, Publisher, Subscriber};
+use shared::messages::{ArmAction, ArmCommand, ArmState, ArmStatus, PrimitiveKind};
+use shared::services;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Done,
+    /// The arm faulted (and holds); the reason it gave.
+    Fault(String),
+    /// The arm refused the command without moving; the reason it gave.
+    Rejected(String),
+    /// No outcome within the timeout: no arm, or it is stuck.
+    Timeout,
+}
+
+pub struct ArmLink {
+    commands: Publisher<ArmCommand>,
+    states: Subscriber<ArmState>,
+    episode_id: u64,
+    next_id: u64,
+}
+
+impl ArmLink {
+    pub fn open(node: &IpcNode, episode_id: u64) -> Result<Self, IpcError> {
+        Ok(Self {
+            commands: node.publisher(services::ARM_COMMANDS)?,
+            states: node.subscriber(services::ARM_STATE)?,
+            episode_id,
+            next_id: 1,
+        })
+    }
+
+    /// Sends a primitive; returns its command id.
+    pub fn send(
+        &mut self,
+        primitive: PrimitiveKind,
+        actions: [ArmAction; 2],
+        based_on_frame_seq: u64,
+    ) -> Result<u64, IpcError> {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.commands.publish_copy(ArmCommand {
+            command_id: id,
+            episode_id: self.episode_id,
+            issued_ns: monotonic_ns(),
+            primitive: primitive.code(),
+            based_on_frame_seq,
+            actions,
+        })?;
+        Ok(id)
+    }
+
+    /// Sends a raw command as given (ids and all): for checks of the arm's refusals.
+    pub fn send_raw(&mut self, command: ArmCommand) -> Result<(), IpcError> {
+        self.next_id = self.next_id.max(command.command_id + 1);
+        self.commands.publish_copy(command)
+    }
+
+    pub fn episode_id(&self) -> u64 {
+        self.episode_id
+    }
+
+    /// Reads arm states until one settles command `id`, or `timeout` passes.
+    pub fn await_outcome(&self, id: u64, timeout: Duration) -> Result<Outcome, IpcError> {
+        let end = Instant::now() + timeout;
+        loop {
+            while let Some(state) = self.states.receive()? {
+                if let Some(outcome) = outcome_of(&state, id) {
+                    return Ok(outcome);
+                }
+            }
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(Outcome::Timeout);
+            }
+            self.states
+                .wait_events(left.min(Duration::from_millis(50)))?;
+        }
+    }
+}
+
+/// What one arm state says about command `id`, if anything.
+pub fn outcome_of(state: &ArmState, id: u64) -> Option<Outcome> {
+    if state.rejected_command_id == id {
+        return Some(Outcome::Rejected(
+            state.rejection_reason.as_str().to_string(),
+        ));
+    }
+    if state.command_id != id {
+        return None;
+    }
+    match ArmStatus::try_from(state.status) {
+        Ok(ArmStatus::Done) => Some(Outcome::Done),
+        Ok(ArmStatus::Fault) => Some(Outcome::Fault(state.fault_reason.as_str().to_string())),
+        Ok(ArmStatus::Idle | ArmStatus::Busy) => None,
+        Err(e) => Some(Outcome::Fault(format!("arm state unreadable: {e}"))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::fixed::FixedStr;
+
+    #[test]
+    fn outcomes_are_read_for_the_right_command_only() {
+        let mut s = ArmState {
+            command_id: 3,
+            status: ArmStatus::Busy.code(),
+            ..Default::default()
+        };
+        assert_eq!(outcome_of(&s, 3), None);
+        s.status = ArmStatus::Done.code();
+        assert_eq!(outcome_of(&s, 3), Some(Outcome::Done));
+        assert_eq!(outcome_of(&s, 4), None);
+        s.rejected_command_id = 4;
+        s.rejection_reason = FixedStr::truncated("NaN");
+        assert_eq!(outcome_of(&s, 4), Some(Outcome::Rejected("NaN".into())));
+        s.status = 99;
+        assert!(matches!(outcome_of(&s, 3), Some(Outcome::Fault(_))));
+    }
+}

@@ -1,0 +1,7 @@
+//! planner_proc: sends primitives to the arm and waits for each one's outcome (done, fault or
+//! refusal), never assuming a move happened. Algorithm 1, the policies, perception queries and
+//! the episode journal build on this link in step 6.
+
+pub mod arm_link;
+
+pub use arm_link::{ArmLink, Outcome};

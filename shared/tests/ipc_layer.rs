@@ -1,0 +1,95 @@
+//! The IPC layer inside one process: in-place publishing, event wake-ups, deadlines, refusal
+//! of a failed write. (Across processes, with SIGKILL: camera_proc/tests/publisher_restart.rs.)
+
+use std::time::{Duration, Instant};
+
+use shared::config::StackConfig;
+use shared::ipc::{Flow, IpcNode, StreamSettings, Wake};
+use shared::messages::{ArmCommand, Frame, FrameOrigin, PrimitiveKind};
+
+fn settings(test: &str) -> StreamSettings {
+    let mut ipc = StackConfig::defaults().unwrap().ipc;
+    // A fixed namespace per test: a rerun reuses (and cleans) it instead of leaving new files.
+    ipc.namespace = format!("t_{test}");
+    StreamSettings::from_config(&ipc)
+}
+
+#[test]
+fn in_place_frame_arrives_with_its_event() {
+    let node = IpcNode::new("ipc_test_frames", settings("frames")).unwrap();
+    let mut publisher = node.publisher::<Frame>("test/frames").unwrap();
+    let subscriber = node.subscriber::<Frame>("test/frames").unwrap();
+    publisher
+        .publish_in_place(|f| {
+            f.set_header(41, 1234, FrameOrigin::Pattern);
+            f.pixels[..3].copy_from_slice(&[9, 8, 7]);
+        })
+        .unwrap();
+    let events = subscriber.wait_events(Duration::from_secs(1)).unwrap();
+    assert!(events.data);
+    let sample = subscriber.receive().unwrap().expect("a frame");
+    assert_eq!(sample.seq, 41);
+    assert_eq!(sample.rgb(0, 0), Some([9, 8, 7]));
+    assert!(sample.validate_layout().is_ok());
+    assert!(subscriber.receive().unwrap().is_none());
+}
+
+#[test]
+fn a_failed_write_sends_nothing() {
+    let node = IpcNode::new("ipc_test_fail", settings("fail")).unwrap();
+    let mut publisher = node.publisher::<ArmCommand>("test/cmd").unwrap();
+    let subscriber = node.subscriber::<ArmCommand>("test/cmd").unwrap();
+    let outcome = publisher
+        .try_publish_in_place(|c| {
+            c.command_id = 1;
+            Err::<(), _>("source failed")
+        })
+        .unwrap();
+    assert_eq!(outcome, Err("source failed"));
+    assert!(subscriber.receive().unwrap().is_none());
+    assert_eq!(publisher.sent(), 0);
+    publisher
+        .publish_copy(ArmCommand {
+            command_id: 2,
+            primitive: PrimitiveKind::Hold.code(),
+            ..Default::default()
+        })
+        .unwrap();
+    assert_eq!(subscriber.receive().unwrap().unwrap().command_id, 2);
+}
+
+#[test]
+fn reactor_reports_data_deadline_misses_and_ticks() {
+    let node = IpcNode::new("ipc_test_reactor", settings("reactor")).unwrap();
+    let mut publisher = node.publisher::<ArmCommand>("test/reactor").unwrap();
+    let subscriber = node.subscriber::<ArmCommand>("test/reactor").unwrap();
+    let watches = [subscriber.watch(Some(Duration::from_millis(30)))];
+    let (mut ready, mut missed, mut ticks) = (0, 0, 0);
+    let start = Instant::now();
+    publisher.publish_copy(ArmCommand::default()).unwrap();
+    node.run_reactor(&watches, Some(Duration::from_millis(100)), |wake| {
+        match wake {
+            Wake::Ready { events, .. } => {
+                assert!(events.data);
+                while subscriber.receive().unwrap().is_some() {
+                    ready += 1;
+                }
+            }
+            Wake::DeadlineMissed { index } => {
+                assert_eq!(index, 0);
+                missed += 1;
+            }
+            Wake::Tick => ticks += 1,
+        }
+        if ticks >= 3 || start.elapsed() > Duration::from_secs(10) {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    })
+    .unwrap();
+    assert_eq!(ready, 1, "the one command sent");
+    // 300 ms of silence against a 30 ms deadline: several misses, not one per poll.
+    assert!((3..=12).contains(&missed), "missed {missed}");
+    assert_eq!(ticks, 3);
+}
