@@ -180,10 +180,9 @@ impl IpcNode {
 
     fn open_event(
         &self,
-        stream: &str,
+        name: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
-        let name = services::event_name(stream);
-        let service_name = ServiceName::new(&name).map_err(|e| err("service name", &name, e))?;
+        let service_name = ServiceName::new(name).map_err(|e| err("service name", name, e))?;
         self.node
             .service_builder(&service_name)
             .event()
@@ -194,7 +193,7 @@ impl IpcNode {
             .notifier_dropped_event(EventId::new(event_ids::PUBLISHER_LEFT))
             .notifier_dead_event(EventId::new(event_ids::PUBLISHER_DIED))
             .open_or_create()
-            .map_err(|e| err("open event service", &name, e))
+            .map_err(|e| err("open event service", name, e))
     }
 
     fn open_stream<T: PlainData>(
@@ -224,7 +223,7 @@ impl IpcNode {
             .create()
             .map_err(|e| err("create publisher", stream, e))?;
         let notifier = self
-            .open_event(stream)?
+            .open_event(&services::event_name(stream))?
             .notifier_builder()
             .default_event_id(EventId::new(event_ids::DATA))
             .create()
@@ -245,7 +244,7 @@ impl IpcNode {
             .create()
             .map_err(|e| err("create subscriber", stream, e))?;
         let listener = self
-            .open_event(stream)?
+            .open_event(&services::event_name(stream))?
             .listener_builder()
             .create()
             .map_err(|e| err("create listener", stream, e))?;
@@ -253,6 +252,84 @@ impl IpcNode {
             stream: stream.to_string(),
             subscriber,
             listener,
+        })
+    }
+
+    fn open_query_service<Req: PlainData + Default, Resp: PlainData + Default>(
+        &self,
+        name: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::request_response::PortFactory<Svc, Req, (), Resp, ()>,
+        IpcError,
+    > {
+        let service_name = ServiceName::new(name).map_err(|e| err("service name", name, e))?;
+        self.node
+            .service_builder(&service_name)
+            .request_response::<Req, Resp>()
+            .max_clients(self.settings.max_publishers)
+            .max_servers(self.settings.max_publishers)
+            .max_active_requests_per_client(self.settings.subscriber_buffer)
+            .max_response_buffer_size(self.settings.subscriber_buffer)
+            .max_loaned_requests(self.settings.max_loaned)
+            .open_or_create()
+            .map_err(|e| err("open query service", name, e))
+    }
+
+    /// The asking side of a request/response service (the planner's perception queries).
+    pub fn query_client<Req: PlainData + Default, Resp: PlainData + Default>(
+        &self,
+        name: &str,
+    ) -> Result<QueryClient<Req, Resp>, IpcError> {
+        let client = self
+            .open_query_service::<Req, Resp>(name)?
+            .client_builder()
+            .create()
+            .map_err(|e| err("create client", name, e))?;
+        let request_notifier = self
+            .open_event(&query_event_name(name, "request"))?
+            .notifier_builder()
+            .default_event_id(EventId::new(event_ids::DATA))
+            .create()
+            .map_err(|e| err("create notifier", name, e))?;
+        let response_listener = self
+            .open_event(&query_event_name(name, "response"))?
+            .listener_builder()
+            .create()
+            .map_err(|e| err("create listener", name, e))?;
+        Ok(QueryClient {
+            name: name.to_string(),
+            client,
+            request_notifier,
+            response_listener,
+        })
+    }
+
+    /// The answering side of a request/response service.
+    pub fn query_server<Req: PlainData + Default, Resp: PlainData + Default>(
+        &self,
+        name: &str,
+    ) -> Result<QueryServer<Req, Resp>, IpcError> {
+        let server = self
+            .open_query_service::<Req, Resp>(name)?
+            .server_builder()
+            .create()
+            .map_err(|e| err("create server", name, e))?;
+        let request_listener = self
+            .open_event(&query_event_name(name, "request"))?
+            .listener_builder()
+            .create()
+            .map_err(|e| err("create listener", name, e))?;
+        let response_notifier = self
+            .open_event(&query_event_name(name, "response"))?
+            .notifier_builder()
+            .default_event_id(EventId::new(event_ids::DATA))
+            .create()
+            .map_err(|e| err("create notifier", name, e))?;
+        Ok(QueryServer {
+            name: name.to_string(),
+            server,
+            request_listener,
+            response_notifier,
         })
     }
 
@@ -333,13 +410,7 @@ fn drain_events(
     listener: &Listener<Svc>,
 ) -> Result<StreamEvents, iceoryx2::port::listener::ListenerWaitError> {
     let mut events = StreamEvents::default();
-    listener.try_wait(|activation| match activation.id.as_value() {
-        event_ids::DATA => events.data = true,
-        event_ids::PUBLISHER_JOINED => events.publisher_joined = true,
-        event_ids::PUBLISHER_LEFT => events.publisher_left = true,
-        event_ids::PUBLISHER_DIED => events.publisher_died = true,
-        _ => {}
-    })?;
+    listener.try_wait(|activation| events.record(activation.id.as_value()))?;
     Ok(events)
 }
 
@@ -350,6 +421,18 @@ pub struct StreamEvents {
     pub publisher_joined: bool,
     pub publisher_left: bool,
     pub publisher_died: bool,
+}
+
+impl StreamEvents {
+    fn record(&mut self, event_id: usize) {
+        match event_id {
+            event_ids::DATA => self.data = true,
+            event_ids::PUBLISHER_JOINED => self.publisher_joined = true,
+            event_ids::PUBLISHER_LEFT => self.publisher_left = true,
+            event_ids::PUBLISHER_DIED => self.publisher_died = true,
+            _ => {}
+        }
+    }
 }
 
 /// One stream attached to the reactor, with the deadline it is expected to keep.
@@ -497,18 +580,114 @@ impl<T: PlainData> Subscriber<T> {
     pub fn wait_events(&self, timeout: Duration) -> Result<StreamEvents, IpcError> {
         let mut events = StreamEvents::default();
         self.listener
-            .timed_wait(
-                |a| match a.id.as_value() {
-                    event_ids::DATA => events.data = true,
-                    event_ids::PUBLISHER_JOINED => events.publisher_joined = true,
-                    event_ids::PUBLISHER_LEFT => events.publisher_left = true,
-                    event_ids::PUBLISHER_DIED => events.publisher_died = true,
-                    _ => {}
-                },
-                timeout,
-            )
+            .timed_wait(|a| events.record(a.id.as_value()), timeout)
             .map_err(|e| err("wait", &self.stream, e))?;
         Ok(events)
+    }
+}
+
+fn query_event_name(service: &str, side: &str) -> String {
+    format!("{service}/{side}_event")
+}
+
+/// A query sent and not yet answered.
+pub type PendingQuery<Req, Resp> =
+    iceoryx2::pending_response::PendingResponse<Svc, Req, (), Resp, ()>;
+
+pub struct QueryClient<Req: PlainData + Default, Resp: PlainData + Default> {
+    name: String,
+    client: iceoryx2::port::client::Client<Svc, Req, (), Resp, ()>,
+    request_notifier: Notifier<Svc>,
+    response_listener: Listener<Svc>,
+}
+
+impl<Req: PlainData + Default, Resp: PlainData + Default + Copy> QueryClient<Req, Resp> {
+    /// Sends a request and wakes the server.
+    pub fn send(&self, request: Req) -> Result<PendingQuery<Req, Resp>, IpcError> {
+        let pending = self
+            .client
+            .send_copy(request)
+            .map_err(|e| err("send request", &self.name, e))?;
+        self.request_notifier
+            .notify()
+            .map_err(|e| err("notify", &self.name, e))?;
+        Ok(pending)
+    }
+
+    /// The answer to `pending`, sleeping on the response event; None after `timeout` (a dead or
+    /// busy server: the caller decides what to do, nothing is assumed).
+    pub fn await_response(
+        &self,
+        pending: &PendingQuery<Req, Resp>,
+        timeout: Duration,
+    ) -> Result<Option<Resp>, IpcError> {
+        let end = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(response) = pending
+                .receive()
+                .map_err(|e| err("receive response", &self.name, e))?
+            {
+                return Ok(Some(*response));
+            }
+            let left = end.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            self.response_listener
+                .timed_wait(|_| {}, left)
+                .map_err(|e| err("wait", &self.name, e))?;
+        }
+    }
+}
+
+pub struct QueryServer<Req: PlainData + Default, Resp: PlainData + Default> {
+    name: String,
+    server: iceoryx2::port::server::Server<Svc, Req, (), Resp, ()>,
+    request_listener: Listener<Svc>,
+    response_notifier: Notifier<Svc>,
+}
+
+impl<Req: PlainData + Default, Resp: PlainData + Default> QueryServer<Req, Resp> {
+    /// The request stream as a reactor attachment.
+    pub fn watch(&self, deadline: Option<Duration>) -> Watch<'_> {
+        Watch {
+            stream: &self.name,
+            listener: &self.request_listener,
+            deadline,
+        }
+    }
+
+    /// Answers every pending request: `answer` writes the response in place into the loaned
+    /// response sample. Returns how many were answered.
+    pub fn answer_pending(
+        &self,
+        mut answer: impl FnMut(&Req, &mut Resp),
+    ) -> Result<usize, IpcError> {
+        let mut answered = 0;
+        while let Some(active) = self
+            .server
+            .receive()
+            .map_err(|e| err("receive request", &self.name, e))?
+        {
+            let mut response = active
+                .loan_uninit()
+                .map_err(|e| err("loan response", &self.name, e))?;
+            // SAFETY: Resp is PlainData (see Publisher::send_in_place).
+            let slot = unsafe { &mut *response.payload_mut().as_mut_ptr() };
+            answer(&active, slot);
+            // SAFETY: as above.
+            let response = unsafe { response.assume_init() };
+            response
+                .send()
+                .map_err(|e| err("send response", &self.name, e))?;
+            answered += 1;
+        }
+        if answered > 0 {
+            self.response_notifier
+                .notify()
+                .map_err(|e| err("notify", &self.name, e))?;
+        }
+        Ok(answered)
     }
 }
 
@@ -520,5 +699,3 @@ unsafe impl PlainData for crate::messages::ArmState {}
 unsafe impl PlainData for crate::messages::CableState {}
 unsafe impl PlainData for crate::messages::PerceptionRequest {}
 unsafe impl PlainData for crate::messages::PerceptionResponse {}
-unsafe impl PlainData for u64 {}
-unsafe impl<const N: usize> PlainData for [u8; N] {}

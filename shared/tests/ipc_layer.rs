@@ -93,3 +93,73 @@ fn reactor_reports_data_deadline_misses_and_ticks() {
     assert!((3..=12).contains(&missed), "missed {missed}");
     assert_eq!(ticks, 3);
 }
+
+#[test]
+fn queries_are_answered_in_place_and_a_silent_server_times_out() {
+    use shared::messages::{PerceptionRequest, PerceptionResponse, PerceptionStatus};
+
+    let settings = settings("query");
+    let client_node = IpcNode::new("ipc_test_client", settings.clone()).unwrap();
+    let client = client_node
+        .query_client::<PerceptionRequest, PerceptionResponse>("test/query")
+        .unwrap();
+    // Nobody answers yet: the pending query times out, nothing is invented.
+    let pending = client
+        .send(PerceptionRequest {
+            request_id: 1,
+            ..Default::default()
+        })
+        .unwrap();
+    assert_eq!(
+        client
+            .await_response(&pending, Duration::from_millis(50))
+            .unwrap(),
+        None
+    );
+    drop(pending);
+
+    let server_thread = std::thread::spawn(move || {
+        let node = IpcNode::new("ipc_test_server", settings).unwrap();
+        let server = node
+            .query_server::<PerceptionRequest, PerceptionResponse>("test/query")
+            .unwrap();
+        let mut answered = 0;
+        let watches = [server.watch(None)];
+        node.run_reactor(&watches, Some(Duration::from_secs(10)), |wake| {
+            if let Wake::Ready { .. } = wake {
+                answered += server
+                    .answer_pending(|req, resp| {
+                        *resp = PerceptionResponse::default();
+                        resp.request_id = req.request_id;
+                        resp.status = PerceptionStatus::Ok.code();
+                        resp.frame_seq = req.request_id * 10;
+                    })
+                    .unwrap();
+            }
+            if answered >= 3 || wake == Wake::Tick {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        })
+        .unwrap();
+        answered
+    });
+    std::thread::sleep(Duration::from_millis(100));
+    for id in 2..5u64 {
+        let pending = client
+            .send(PerceptionRequest {
+                request_id: id,
+                ..Default::default()
+            })
+            .unwrap();
+        let response = client
+            .await_response(&pending, Duration::from_secs(5))
+            .unwrap()
+            .expect("an answer");
+        assert_eq!(response.request_id, id);
+        assert_eq!(response.frame_seq, id * 10);
+    }
+    // The first (timed-out) request was dropped by the client, so only the three live ones count.
+    assert!(server_thread.join().unwrap() >= 3);
+}
