@@ -3,16 +3,11 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use shared::config::StackConfig;
-
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match StackConfig::for_process(&args) {
+    let config = match shared::cli::config_or_exit("arm_proc", &args) {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("arm_proc: {e}");
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
     eprintln!("arm_proc: serving commands (no motion backend in this build: it never moves)");
     match arm_proc::run_arm(&config, Duration::from_millis(10)) {

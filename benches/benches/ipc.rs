@@ -152,13 +152,33 @@ impl Results {
     }
 }
 
+/// Most samples kept per case for the percentile table.
 const CAP: usize = 2_000_000;
 
-fn record(samples: &RefCell<Vec<u64>>, ns: u64) {
-    let mut s = samples.borrow_mut();
-    if s.len() < CAP {
-        s.push(ns);
-    }
+/// Runs one criterion benchmark whose iteration is `one_way()`: one message handed over,
+/// returning its one-way latency in ns. Keeps every latency for the percentile table.
+fn measure(
+    c: &mut Criterion,
+    results: &mut Results,
+    name: String,
+    mut one_way: impl FnMut() -> u64,
+) {
+    let samples = RefCell::new(Vec::new());
+    c.bench_function(&name, |b| {
+        b.iter_custom(|iters| {
+            let mut total = 0;
+            for _ in 0..iters {
+                let ns = one_way();
+                let mut kept = samples.borrow_mut();
+                if kept.len() < CAP {
+                    kept.push(ns);
+                }
+                total += ns;
+            }
+            Duration::from_nanos(total)
+        })
+    });
+    results.add(name, samples.into_inner());
 }
 
 fn small_message(c: &mut Criterion, results: &mut Results, at: Placement, case: &str, event: bool) {
@@ -186,24 +206,13 @@ fn small_message(c: &mut Criterion, results: &mut Results, at: Placement, case: 
         }
     };
     let mut seq = handshake(&acks, |s| send(&mut pings, s));
-    let samples = RefCell::new(Vec::new());
-    c.bench_function(&name, |b| {
-        b.iter_custom(|iters| {
-            let mut total = 0;
-            for _ in 0..iters {
-                seq += 1;
-                let t0 = monotonic_ns();
-                send(&mut pings, seq);
-                let wait = if event { AckWait::Sleep } else { AckWait::Spin };
-                let ack = await_ack(&acks, seq, wait);
-                let one_way = ack.received_ns.saturating_sub(t0);
-                record(&samples, one_way);
-                total += one_way;
-            }
-            Duration::from_nanos(total)
-        })
+    let wait = if event { AckWait::Sleep } else { AckWait::Spin };
+    measure(c, results, name, || {
+        seq += 1;
+        let t0 = monotonic_ns();
+        send(&mut pings, seq);
+        await_ack(&acks, seq, wait).received_ns.saturating_sub(t0)
     });
-    results.add(name, samples.into_inner());
 }
 
 /// How much of the frame the producer writes before each hand-off.
@@ -269,30 +278,20 @@ fn frame_handoff<F: InPlaceFrame>(
     let mut seq = handshake(&acks, |s| {
         frames.publish_in_place(|f| f.produce(s, produce)).unwrap()
     });
-    let samples = RefCell::new(Vec::new());
-    c.bench_function(&name, |b| {
-        b.iter_custom(|iters| {
-            let mut total = 0;
-            for _ in 0..iters {
-                seq += 1;
-                let mut produce_ns = 0;
-                let t0 = monotonic_ns();
-                frames
-                    .publish_in_place(|f| {
-                        let p0 = monotonic_ns();
-                        f.produce(seq, produce);
-                        produce_ns = monotonic_ns() - p0;
-                    })
-                    .unwrap();
-                let ack = await_ack(&acks, seq, AckWait::Sleep);
-                let one_way = ack.received_ns.saturating_sub(t0 + produce_ns);
-                record(&samples, one_way);
-                total += one_way;
-            }
-            Duration::from_nanos(total)
-        })
+    measure(c, results, name, || {
+        seq += 1;
+        let mut produce_ns = 0;
+        let t0 = monotonic_ns();
+        frames
+            .publish_in_place(|f| {
+                let p0 = monotonic_ns();
+                f.produce(seq, produce);
+                produce_ns = monotonic_ns() - p0;
+            })
+            .unwrap();
+        let ack = await_ack(&acks, seq, AckWait::Sleep);
+        ack.received_ns.saturating_sub(t0 + produce_ns)
     });
-    results.add(name, samples.into_inner());
 }
 
 fn frame_over_socket(c: &mut Criterion, results: &mut Results, at: Placement, case: &str) {
@@ -309,32 +308,21 @@ fn frame_over_socket(c: &mut Criterion, results: &mut Results, at: Placement, ca
     };
     let mut frame = vec![0u8; FRAME_BYTES];
     let mut seq = 0u64;
-    let samples = RefCell::new(Vec::new());
-    c.bench_function(&name, |b| {
-        b.iter_custom(|iters| {
-            let mut total = 0;
-            for _ in 0..iters {
-                seq += 1;
-                frame.fill(seq as u8);
-                let mut header = [0u8; 16];
-                header[..8].copy_from_slice(&seq.to_le_bytes());
-                header[8..].copy_from_slice(&(FRAME_BYTES as u64).to_le_bytes());
-                let t0 = monotonic_ns();
-                stream.write_all(&header).unwrap();
-                stream.write_all(&frame).unwrap();
-                let mut ack = [0u8; 24];
-                stream.read_exact(&mut ack).unwrap();
-                let received_ns = u64::from_le_bytes(ack[8..16].try_into().unwrap());
-                let one_way = received_ns.saturating_sub(t0);
-                record(&samples, one_way);
-                total += one_way;
-            }
-            Duration::from_nanos(total)
-        })
+    measure(c, results, name, || {
+        seq += 1;
+        frame.fill(seq as u8);
+        let mut header = [0u8; 16];
+        header[..8].copy_from_slice(&seq.to_le_bytes());
+        header[8..].copy_from_slice(&(FRAME_BYTES as u64).to_le_bytes());
+        let t0 = monotonic_ns();
+        stream.write_all(&header).unwrap();
+        stream.write_all(&frame).unwrap();
+        let mut ack = [0u8; 24];
+        stream.read_exact(&mut ack).unwrap();
+        let received_ns = u64::from_le_bytes(ack[8..16].try_into().unwrap());
+        received_ns.saturating_sub(t0)
     });
-    drop(stream);
     let _ = std::fs::remove_file(&path);
-    results.add(name, samples.into_inner());
 }
 
 /// The operating system's own cost of waking a sleeping process with a 1-byte datagram, no
@@ -355,25 +343,15 @@ fn os_wakeup(c: &mut Criterion, results: &mut Results, at: Placement, case: &str
         assert!(Instant::now() < give_up, "ipc_peer dgram never bound");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let samples = RefCell::new(Vec::new());
     let mut reply = [0u8; 8];
-    c.bench_function(&name, |b| {
-        b.iter_custom(|iters| {
-            let mut total = 0;
-            for _ in 0..iters {
-                let t0 = monotonic_ns();
-                socket.send(&t0.to_le_bytes()).unwrap();
-                socket.recv(&mut reply).expect("dgram reply");
-                let received_ns = u64::from_le_bytes(reply);
-                let one_way = received_ns.saturating_sub(t0);
-                record(&samples, one_way);
-                total += one_way;
-            }
-            Duration::from_nanos(total)
-        })
+    measure(c, results, name, || {
+        let t0 = monotonic_ns();
+        socket.send(&t0.to_le_bytes()).unwrap();
+        socket.recv(&mut reply).expect("dgram reply");
+        u64::from_le_bytes(reply).saturating_sub(t0)
     });
     let _ = std::fs::remove_file(&here);
-    results.add(name, samples.into_inner());
+    let _ = std::fs::remove_file(&there);
 }
 
 fn print_summary(results: &mut Results) {

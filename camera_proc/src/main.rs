@@ -3,16 +3,13 @@
 use std::process::ExitCode;
 
 use camera_proc::{PatternSource, run_camera};
-use shared::config::{CameraBackend, StackConfig};
+use shared::config::CameraBackend;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match StackConfig::for_process(&args) {
+    let config = match shared::cli::config_or_exit("camera_proc", &args) {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("camera_proc: {e}");
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
     let max_frames = match shared::cli::flag_value::<u64>(&args, "--frames") {
         Ok(v) => v,

@@ -4,16 +4,12 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use perception_proc::run_intake;
-use shared::config::StackConfig;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match StackConfig::for_process(&args) {
+    let config = match shared::cli::config_or_exit("perception_proc", &args) {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("perception_proc: {e}");
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
     let max_frames = match shared::cli::flag_value::<u64>(&args, "--frames") {
         Ok(v) => v,

@@ -12,12 +12,9 @@ use shared::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match StackConfig::for_process(&args) {
+    let config = match shared::cli::config_or_exit("planner_proc", &args) {
         Ok(c) => c,
-        Err(e) => {
-            eprintln!("planner_proc: {e}");
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
     match check_arm(&config) {
         Ok(true) => ExitCode::SUCCESS,

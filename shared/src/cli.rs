@@ -1,6 +1,18 @@
 //! Command-line helpers shared by the process binaries.
 
+use std::process::ExitCode;
 use std::str::FromStr;
+
+use crate::config::StackConfig;
+
+/// The process's configuration ([`StackConfig::for_process`]); on an error, prints it prefixed
+/// with the process name and gives the exit code to stop with (2, a usage error).
+pub fn config_or_exit(process: &str, args: &[String]) -> Result<StackConfig, ExitCode> {
+    StackConfig::for_process(args).map_err(|e| {
+        eprintln!("{process}: {e}");
+        ExitCode::from(2)
+    })
+}
 
 /// The value after `flag` parsed as T: Ok(None) when the flag is absent, an error naming the
 /// flag when its value is missing or malformed.
