@@ -28,13 +28,23 @@ pub struct Ack {
 }
 
 /// A 4 MiB frame, laid out like [`shared::messages::Frame`].
-#[derive(Debug, ZeroCopySend)]
+#[derive(ZeroCopySend)]
 #[repr(C)]
 pub struct BigFrame {
     pub seq: u64,
     pub capture_time_ns: u64,
     pub data_len: u64,
     pub pixels: [u8; BIG_FRAME_BYTES],
+}
+
+impl std::fmt::Debug for BigFrame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "BigFrame {{ seq: {}, data_len: {} }}",
+            self.seq, self.data_len
+        )
+    }
 }
 
 // SAFETY: integers and byte arrays only.

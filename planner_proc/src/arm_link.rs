@@ -61,6 +61,22 @@ impl ArmLink {
         self.commands.publish_copy(command)
     }
 
+    /// Waits until arm_proc is heard from (any `ArmState`): false after `timeout`.
+    pub fn wait_for_arm(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let end = Instant::now() + timeout;
+        loop {
+            if self.states.receive()?.is_some() {
+                return Ok(true);
+            }
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(false);
+            }
+            self.states
+                .wait_events(left.min(Duration::from_millis(50)))?;
+        }
+    }
+
     pub fn episode_id(&self) -> u64 {
         self.episode_id
     }

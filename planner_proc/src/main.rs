@@ -29,8 +29,10 @@ fn main() -> ExitCode {
 fn check_arm(config: &StackConfig) -> Result<bool, shared::ipc::IpcError> {
     let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc))?;
     let mut arm = ArmLink::open(&node, monotonic_ns())?;
-    // Give a running arm_proc a moment to connect to the new command stream.
-    std::thread::sleep(Duration::from_millis(200));
+    if !arm.wait_for_arm(Duration::from_secs(5))? {
+        println!("planner_proc: no arm_proc heard from in 5 s (is it running on this namespace?)");
+        return Ok(false);
+    }
 
     let hold = arm.send(PrimitiveKind::Hold, [ArmAction::default(); 2], 0)?;
     let hold_outcome = arm.await_outcome(hold, Duration::from_secs(2))?;

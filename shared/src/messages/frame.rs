@@ -31,7 +31,7 @@ wire_enum! {
 
 /// One camera frame. 921,6xx bytes: never build it on the stack; write it in place into a loaned
 /// sample (see [`crate::ipc::Publisher::publish_in_place`]) and read it where it lies.
-#[derive(Debug, ZeroCopySend)]
+#[derive(ZeroCopySend)]
 #[repr(C)]
 pub struct Frame {
     /// Increments by one per frame published by one camera process run.
@@ -49,6 +49,22 @@ pub struct Frame {
     /// Bytes of `pixels` in use: `stride * height`.
     pub data_len: u32,
     pub pixels: [u8; FRAME_BYTES],
+}
+
+/// The header only: printing 921,600 pixel bytes helps nobody.
+impl std::fmt::Debug for Frame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Frame")
+            .field("seq", &self.seq)
+            .field("capture_time_ns", &self.capture_time_ns)
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("stride", &self.stride)
+            .field("format", &self.format)
+            .field("origin", &self.origin)
+            .field("data_len", &self.data_len)
+            .finish_non_exhaustive()
+    }
 }
 
 /// Why a frame cannot be used.
