@@ -1,11 +1,19 @@
-//! arm_proc: owns the robot's safety. In this build it takes the planner's commands, refuses
-//! every unsafe one with the reason in `ArmState`, and executes only what needs no motion
-//! (Hold). It has no motion backend yet: PSM kinematics, the fixed-rate loop and the dVRK
-//! backends arrive in step 2, and until then any motion primitive is answered with a fault and
-//! the arm does not move.
+//! arm_proc: owns the robot's safety. Turns each primitive into time-synchronised Cartesian
+//! waypoints for both PSMs, solves them by inverse kinematics, interpolates joint setpoints within
+//! the dVRK's velocity and acceleration limits and streams them at a fixed rate (1 kHz default)
+//! to a backend: the dVRK's sawSocketStreamer over UDP (the real robot or the simulated one), or
+//! an in-process joint model.
+//!
+//! Threads: the real-time loop (`rt::run`, no allocation, no locks, no blocking calls), the
+//! backend's socket threads, and the IPC thread (`service`) that plans commands and publishes
+//! `ArmState`. They share lock-free queues and cells only.
 
+pub mod backend;
+pub mod controller;
 pub mod intake;
+pub mod primitives;
+pub mod rt;
 pub mod service;
+pub mod trajectory;
 
-pub use intake::{CommandIntake, Decision};
 pub use service::run_arm;

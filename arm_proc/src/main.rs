@@ -1,7 +1,6 @@
-//! arm_proc binary: configuration and the command service.
+//! arm_proc binary: configuration, then the arm service until SIGINT/SIGTERM.
 
 use std::process::ExitCode;
-use std::time::Duration;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
@@ -9,10 +8,13 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
-    eprintln!("arm_proc: serving commands (no motion backend in this build: it never moves)");
-    match arm_proc::run_arm(&config, Duration::from_millis(10)) {
+    eprintln!(
+        "arm_proc: {:?} backend, loop at {} Hz",
+        config.arm.backend, config.arm.rate_hz
+    );
+    match arm_proc::run_arm(&config) {
         Ok(exit) => {
-            eprintln!("arm_proc: stopped ({exit:?})");
+            eprintln!("arm_proc: stopped ({exit:?}); the robot holds its last setpoint");
             ExitCode::SUCCESS
         }
         Err(e) => {

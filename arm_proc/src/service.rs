@@ -1,28 +1,71 @@
-//! The arm process loop of this build: commands in, `ArmState` out at a steady rate.
+//! arm_proc's process wiring: the real-time loop on its own thread; this (IPC) thread takes
+//! commands, plans them (the allocating work) and publishes `ArmState`.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::fixed::FixedStr;
+use shared::config::{ArmBackend as BackendChoice, StackConfig};
 use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
 use shared::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
 use shared::services;
 
+use crate::backend::ArmBackend;
+use crate::backend::sim::SimBackend;
+use crate::backend::socket::SocketBackend;
+use crate::controller::{Controller, Input, Reason};
 use crate::intake::{CommandIntake, Decision};
+use crate::primitives::{PlanError, PrimitivePlanner};
+use crate::rt::{self, LoopCore, LoopShared};
 
-/// Serves commands until SIGINT/SIGTERM, publishing `ArmState` every `state_period`.
-pub fn run_arm(config: &StackConfig, state_period: Duration) -> Result<Exit, IpcError> {
+#[derive(Debug, thiserror::Error)]
+pub enum ArmError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("workcell: {0}")]
+    Workcell(#[from] shared::kinematics::KinematicsError),
+    #[error("backend: {0}")]
+    Backend(#[from] std::io::Error),
+}
+
+/// Runs arm_proc until SIGINT/SIGTERM.
+pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
+    let planner = PrimitivePlanner::new(&config.arm, config.workspace.table)?;
+    let tick_s = 1.0 / config.arm.rate_hz;
+    let controller = Controller::new(tick_s, config.arm.measurement_timeout_ms / 1e3);
+    let shared = Arc::new(LoopShared::new(*controller.report()));
     let node = IpcNode::new("arm_proc", StreamSettings::from_config(&config.ipc))?;
     let commands = node.subscriber::<ArmCommand>(services::ARM_COMMANDS)?;
     let mut states = node.publisher::<ArmState>(services::ARM_STATE)?;
-    let mut intake = CommandIntake::new(config.workspace.table);
-    let mut state = ArmState::default();
-    let mut ipc_error = None;
 
+    let loop_thread = match config.arm.backend {
+        BackendChoice::Socket => {
+            let backend = SocketBackend::start(
+                [config.arm.left_listen, config.arm.right_listen],
+                Duration::from_secs_f64(config.arm.stream_period_ms / 1e3),
+            )?;
+            spawn_loop(config, controller, backend, shared.clone())?
+        }
+        BackendChoice::Sim => {
+            let backend = SimBackend::new(&planner.home(), config.sim_robot.lag_ms / 1e3);
+            spawn_loop(config, controller, backend, shared.clone())?
+        }
+    };
+
+    let mut intake = CommandIntake::new(config.workspace.table);
+    let stale_ns = (config.arm.command_timeout_ms * 1e6) as u64;
+    let mut rejection: Option<(u64, Reason)> = None;
+    let mut seq = 0u64;
+    let mut ipc_error = None;
     let watches = [commands.watch(None)];
-    let exit = node.run_reactor(&watches, Some(state_period), |wake| {
-        if let Wake::Ready { .. } = wake {
+    let exit = node.run_reactor(&watches, Some(Duration::from_millis(10)), |wake| {
+        if let Wake::Ready { events, .. } = wake {
+            let report = shared.report.load();
+            if events.publisher_died && report.status == ArmStatus::Busy {
+                let _ = shared.inputs.push(Input::Fault(Reason::truncated(
+                    "the planner died during the primitive: holding",
+                )));
+            }
             loop {
                 let command = match commands.receive() {
                     Ok(Some(sample)) => *sample,
@@ -32,45 +75,150 @@ pub fn run_arm(config: &StackConfig, state_period: Duration) -> Result<Exit, Ipc
                         return Flow::Stop;
                     }
                 };
-                apply(&mut state, &command, intake.review(&command));
+                let outcome = handle(&command, &mut intake, &planner, &shared, stale_ns);
+                if let Err(reason) = outcome {
+                    eprintln!("arm_proc: refused: {reason}");
+                    rejection = Some((command.command_id, Reason::truncated(&reason)));
+                }
             }
         }
-        state.seq += 1;
-        state.time_ns = monotonic_ns();
+        while shared.retired.pop().is_some() {}
+        seq += 1;
+        let state = arm_state(seq, &shared, &planner, rejection);
         if let Err(e) = states.publish_copy(state) {
             ipc_error = Some(e);
             return Flow::Stop;
         }
         Flow::Continue
-    })?;
-    match ipc_error {
-        Some(e) => Err(e),
-        None => Ok(exit),
+    });
+    shared
+        .stop
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = loop_thread.join();
+    match (exit, ipc_error) {
+        (_, Some(e)) => Err(e.into()),
+        (Ok(exit), None) => Ok(exit),
+        (Err(e), None) => Err(e.into()),
     }
 }
 
-/// What the arm reports for one reviewed command. Without a motion backend only Hold can be
-/// carried out; a motion primitive is a fault, so the planner never believes a move happened.
-fn apply(state: &mut ArmState, command: &ArmCommand, decision: Decision) {
-    match decision {
-        Decision::Duplicate => {}
-        Decision::Reject(reason) => {
-            state.rejected_command_id = command.command_id;
-            state.rejection_reason = FixedStr::truncated(&reason.to_string());
-            eprintln!("arm_proc: refused: {reason}");
+fn spawn_loop<B: ArmBackend + 'static>(
+    config: &StackConfig,
+    controller: Controller,
+    backend: B,
+    shared: Arc<LoopShared>,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    let period_ns = (1e9 / config.arm.rate_hz) as u64;
+    let (priority, cpu) = (config.arm.realtime_priority, config.arm.cpu as usize);
+    std::thread::Builder::new()
+        .name("arm-loop".into())
+        .spawn(move || {
+            let report = rt::prepare_realtime(priority, cpu);
+            eprintln!("arm_proc: {}", report.describe());
+            let mut core = LoopCore {
+                controller,
+                backend,
+                lateness: Default::default(),
+            };
+            rt::run(&mut core, &shared, period_ns);
+        })
+}
+
+/// Reviews one command and hands it to the loop; the error is the reason it was refused.
+fn handle(
+    command: &ArmCommand,
+    intake: &mut CommandIntake,
+    planner: &PrimitivePlanner,
+    shared: &LoopShared,
+    stale_ns: u64,
+) -> Result<(), String> {
+    let kind = match intake.review(command) {
+        Decision::Duplicate => return Ok(()),
+        Decision::Reject(reason) => return Err(reason.to_string()),
+        Decision::Accept(kind) => kind,
+    };
+    let age = monotonic_ns().saturating_sub(command.issued_ns);
+    if age > stale_ns {
+        return Err(format!(
+            "command {}: issued {:.0} ms ago, stale (limit {:.0} ms)",
+            command.command_id,
+            age as f64 / 1e6,
+            stale_ns as f64 / 1e6
+        ));
+    }
+    let report = shared.report.load();
+    let input = match kind {
+        PrimitiveKind::ResetFault => Input::Reset(command.command_id),
+        _ if !report.commanding => {
+            return Err(format!(
+                "command {}: no measurement from the robot yet",
+                command.command_id
+            ));
         }
-        Decision::Accept(kind) => {
-            state.command_id = command.command_id;
-            state.primitive = kind.code();
-            if kind == PrimitiveKind::Hold {
-                state.status = ArmStatus::Done.code();
-                state.fault_reason = FixedStr::default();
-            } else {
-                state.status = ArmStatus::Fault.code();
-                state.fault_reason = FixedStr::truncated(&format!(
-                    "{kind:?}: this arm_proc has no motion backend (step 2); holding"
-                ));
-            }
+        _ if report.status == ArmStatus::Fault => {
+            return Err(format!(
+                "command {}: the arm is faulted ({}); send ResetFault first",
+                command.command_id,
+                report.fault.as_str()
+            ));
+        }
+        PrimitiveKind::Hold => Input::Hold(command.command_id),
+        _ if report.status == ArmStatus::Busy => {
+            return Err(format!(
+                "command {}: busy with command {}",
+                command.command_id, report.command_id
+            ));
+        }
+        _ => {
+            let plan = planner
+                .plan(command, &report.setpoint)
+                .map_err(|e: PlanError| e.to_string())?;
+            Input::Execute(Box::new(plan))
+        }
+    };
+    shared
+        .inputs
+        .push(input)
+        .map_err(|_| format!("command {}: loop input queue full", command.command_id))
+}
+
+/// The published state: the loop's report plus tip poses (forward kinematics) and refusals.
+fn arm_state(
+    seq: u64,
+    shared: &LoopShared,
+    planner: &PrimitivePlanner,
+    rejection: Option<(u64, Reason)>,
+) -> ArmState {
+    let report = shared.report.load();
+    let mut state = ArmState {
+        seq,
+        time_ns: monotonic_ns(),
+        command_id: report.command_id,
+        primitive: report.primitive,
+        phase: report.phase,
+        status: report.status.code(),
+        fault_reason: report.fault,
+        timing: shared.timing.load(),
+        ..Default::default()
+    };
+    if let Some((id, reason)) = rejection {
+        state.rejected_command_id = id;
+        state.rejection_reason = reason;
+    }
+    for side in 0..2 {
+        let arm = &mut state.arms[side];
+        arm.valid = report.commanding as u32;
+        arm.joints = report.measured.joints[side];
+        arm.jaw_rad = report.measured.jaws[side];
+        arm.setpoint = report.setpoint.joints[side];
+        arm.jaw_setpoint_rad = report.setpoint.jaws[side];
+        let tip = planner.workcell.mounts[side].forward(&arm.joints);
+        let t = tip.translation.vector;
+        arm.tip_position_m = [t.x, t.y, t.z];
+        let r = tip.rotation.to_rotation_matrix();
+        for (i, v) in r.matrix().transpose().iter().enumerate() {
+            arm.tip_rotation[i] = *v;
         }
     }
+    state
 }

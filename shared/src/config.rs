@@ -150,10 +150,29 @@ pub struct ArmConfig {
     pub command_timeout_ms: f64,
     pub left_listen: std::net::SocketAddr,
     pub right_listen: std::net::SocketAddr,
-    pub lift_height_m: f64,
-    pub approach_tilt_deg: f64,
     pub realtime_priority: u32,
     pub cpu: u32,
+    /// Indexed by arm side (left, right).
+    pub rcm_m: [[f64; 3]; 2],
+    pub base_yaw_deg: [f64; 2],
+    pub home_m: [[f64; 3]; 2],
+    pub approach_tilt_deg: f64,
+    pub approach_distance_m: f64,
+    pub grasp_height_m: f64,
+    pub lift_height_m: f64,
+    pub jaw_open_deg: f64,
+    pub jaw_closed_deg: f64,
+    pub reidemeister_s: f64,
+    pub node_deletion_s: f64,
+    pub repose_s: f64,
+    pub wedged_recovery_s: f64,
+    pub home_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimRobotConfig {
+    pub period_ms: f64,
+    pub lag_ms: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -180,6 +199,7 @@ pub struct StackConfig {
     pub perception: PerceptionConfig,
     pub planner: PlannerConfig,
     pub arm: ArmConfig,
+    pub sim_robot: SimRobotConfig,
     pub workspace: WorkspaceConfig,
     pub calibration_points: CalibrationConfig,
     /// Fitted from `calibration_points` during validation.
@@ -301,11 +321,36 @@ impl StackConfig {
             command_timeout_ms: s.float("command_timeout_ms", 1.0, 600_000.0)?,
             left_listen: s.socket_addr("left_listen")?,
             right_listen: s.socket_addr("right_listen")?,
-            lift_height_m: s.float("lift_height_m", 0.0, 0.1)?,
-            approach_tilt_deg: s.float("approach_tilt_deg", 0.0, 60.0)?,
             realtime_priority: s.int("realtime_priority", 1, 99)? as u32,
             cpu: s.int("cpu", 0, 1023)? as u32,
+            rcm_m: [s.triple("left_rcm_m", 1.0)?, s.triple("right_rcm_m", 1.0)?],
+            base_yaw_deg: [
+                s.float("left_base_yaw_deg", -360.0, 360.0)?,
+                s.float("right_base_yaw_deg", -360.0, 360.0)?,
+            ],
+            home_m: [
+                s.triple("left_home_m", 1.0)?,
+                s.triple("right_home_m", 1.0)?,
+            ],
+            approach_tilt_deg: s.float("approach_tilt_deg", 0.0, 60.0)?,
+            approach_distance_m: s.float("approach_distance_m", 0.0, 0.1)?,
+            grasp_height_m: s.float("grasp_height_m", -0.01, 0.05)?,
+            lift_height_m: s.float("lift_height_m", 0.0, 0.1)?,
+            jaw_open_deg: s.float("jaw_open_deg", -40.0, 80.0)?,
+            jaw_closed_deg: s.float("jaw_closed_deg", -40.0, 80.0)?,
+            reidemeister_s: s.float("reidemeister_s", 0.05, 600.0)?,
+            node_deletion_s: s.float("node_deletion_s", 0.05, 600.0)?,
+            repose_s: s.float("repose_s", 0.05, 600.0)?,
+            wedged_recovery_s: s.float("wedged_recovery_s", 0.05, 600.0)?,
+            home_s: s.float("home_s", 0.05, 600.0)?,
         };
+        if arm.jaw_closed_deg >= arm.jaw_open_deg {
+            return Err(s.inconsistent(
+                "jaw_closed_deg",
+                arm.jaw_closed_deg,
+                format!("must be below arm.jaw_open_deg ({})", arm.jaw_open_deg),
+            ));
+        }
         if arm.stream_period_ms > arm.measurement_timeout_ms {
             return Err(s.inconsistent(
                 "stream_period_ms",
@@ -331,6 +376,23 @@ impl StackConfig {
                 "right_listen",
                 arm.right_listen,
                 "must differ from arm.left_listen",
+            ));
+        }
+        s.finish()?;
+
+        let s = doc.section("sim_robot")?;
+        let sim_robot = SimRobotConfig {
+            period_ms: s.float("period_ms", 0.1, 100.0)?,
+            lag_ms: s.float("lag_ms", 0.1, 1_000.0)?,
+        };
+        if sim_robot.period_ms >= arm.measurement_timeout_ms {
+            return Err(s.inconsistent(
+                "period_ms",
+                sim_robot.period_ms,
+                format!(
+                    "must be below arm.measurement_timeout_ms ({}), or the arm faults between measurements",
+                    arm.measurement_timeout_ms
+                ),
             ));
         }
         s.finish()?;
@@ -434,6 +496,7 @@ impl StackConfig {
             perception,
             planner,
             arm,
+            sim_robot,
             workspace,
             calibration_points,
             calibration,
@@ -638,6 +701,30 @@ impl<'a> Section<'a> {
         Ok(out)
     }
 
+    /// Three finite numbers, each within [-limit, limit].
+    fn triple(&self, name: &str, limit: f64) -> Result<[f64; 3], ConfigError> {
+        let v = self.get(name)?;
+        let bad = || self.wrong_type(name, v, "three numbers [x, y, z]");
+        let arr = v.as_array().filter(|a| a.len() == 3).ok_or_else(bad)?;
+        let mut out = [0.0; 3];
+        for (o, e) in out.iter_mut().zip(arr) {
+            *o = match e {
+                toml::Value::Float(f) => *f,
+                toml::Value::Integer(i) => *i as f64,
+                _ => return Err(bad()),
+            };
+            if !o.is_finite() || o.abs() > limit {
+                return Err(ConfigError::new(
+                    ConfigErrorKind::OutOfRange,
+                    &self.key(name),
+                    v,
+                    format!("coordinates must be finite and within [-{limit}, {limit}]"),
+                ));
+            }
+        }
+        Ok(out)
+    }
+
     /// A point inside the 640x480 image.
     fn image_point(&self, name: &str) -> Result<PixelPoint, ConfigError> {
         let v = self.get(name)?;
@@ -808,6 +895,16 @@ mod tests {
 
     #[test]
     fn unknown_keys_and_bad_syntax_are_refused() {
+        let e = error_of(&edit("jaw_closed_deg", Some("jaw_closed_deg = 70.0")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "arm.jaw_closed_deg")
+        );
+        let e = error_of(&edit("left_rcm_m", Some("left_rcm_m = [0.0, 0.0]")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::WrongType, "arm.left_rcm_m")
+        );
         let e = error_of(&edit("cpu = 1", Some("cpu = 1\ncpus = 2")));
         assert_eq!(
             (e.kind, e.key.as_str()),

@@ -20,6 +20,8 @@ wire_enum! {
         WedgedRecoveryRelease = 6,
         /// The other arm holds the far point while the wedged arm returns home.
         WedgedRecoveryRetreat = 7,
+        /// Clears a latched fault; the arm starts again from its measured joints.
+        ResetFault = 8,
     }
 }
 

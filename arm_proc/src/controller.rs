@@ -1,0 +1,278 @@
+//! The control loop's logic for one tick, free of I/O and allocation: follow the plan, enforce
+//! the safety envelope, latch faults. What it returns is streamed to the backend.
+//!
+//! Safety rules applied every tick:
+//! - nothing is commanded before the first measurement, and the first setpoint is the measured
+//!   pose (a restarted arm_proc never starts from a remembered setpoint);
+//! - measurements older than the timeout (and not renewed over that many loop ticks: a loop
+//!   that was itself stalled, e.g. by the host of a VM, has not seen the robot fall silent), a
+//!   tracking error beyond the dVRK's tolerances, a
+//!   non-finite setpoint or a fault reported from outside latch a fault: the setpoint then stays
+//!   where it is (hold) until an explicit reset, which restarts from the measured pose;
+//! - every setpoint moves at most one tick's worth of each joint's velocity limit.
+
+use core::fmt::Write;
+
+use shared::fixed::FixedStr;
+use shared::kinematics::{JAW_VELOCITY_LIMIT, TRACKING_TOLERANCE, VELOCITY_LIMITS};
+use shared::messages::{ArmStatus, PrimitiveKind};
+
+use crate::backend::Measurement;
+use crate::primitives::Plan;
+use crate::trajectory::DualPose;
+
+pub type Reason = FixedStr<128>;
+
+/// What the rest of arm_proc hands the loop.
+#[derive(Debug)]
+pub enum Input {
+    Execute(Box<Plan>),
+    /// Stop where the arms are; reported as done for this command id.
+    Hold(u64),
+    /// Clear a latched fault (command id of the reset).
+    Reset(u64),
+    /// Fault from outside the loop (e.g. the planner died mid-primitive).
+    Fault(Reason),
+}
+
+enum Mode {
+    /// No measurement yet: nothing is commanded.
+    Starting,
+    Idle,
+    Executing {
+        plan: Box<Plan>,
+        start_ns: u64,
+    },
+    Faulted,
+}
+
+/// What the loop reports each tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Report {
+    pub status: ArmStatus,
+    pub command_id: u64,
+    pub primitive: u32,
+    pub phase: u32,
+    pub fault: Reason,
+    pub setpoint: DualPose,
+    pub measured: DualPose,
+    pub commanding: bool,
+}
+
+pub struct Controller {
+    mode: Mode,
+    setpoint: DualPose,
+    report: Report,
+    measurement_timeout_ns: u64,
+    /// The timeout in loop ticks.
+    timeout_ticks: u64,
+    /// Consecutive ticks that saw no newer measurement, and the stamp they last saw.
+    silent_ticks: u64,
+    last_stamp_ns: u64,
+    /// Largest change per tick of each coordinate (joints of both arms, then jaws).
+    step_limit: DualPose,
+    /// Plans the loop is done with, handed back for dropping outside the loop.
+    retired: Option<Box<Plan>>,
+}
+
+impl Controller {
+    pub fn new(tick_s: f64, measurement_timeout_s: f64) -> Self {
+        let mut step_limit = DualPose::default();
+        for a in 0..2 {
+            for j in 0..6 {
+                step_limit.joints[a][j] = VELOCITY_LIMITS[j] * tick_s;
+            }
+            step_limit.jaws[a] = JAW_VELOCITY_LIMIT * tick_s;
+        }
+        Self {
+            mode: Mode::Starting,
+            setpoint: DualPose::default(),
+            report: Report {
+                status: ArmStatus::Idle,
+                command_id: 0,
+                primitive: PrimitiveKind::Hold.code(),
+                phase: 0,
+                fault: Reason::default(),
+                setpoint: DualPose::default(),
+                measured: DualPose::default(),
+                commanding: false,
+            },
+            measurement_timeout_ns: (measurement_timeout_s * 1e9) as u64,
+            timeout_ticks: (measurement_timeout_s / tick_s).ceil() as u64,
+            silent_ticks: 0,
+            last_stamp_ns: 0,
+            step_limit,
+            retired: None,
+        }
+    }
+
+    pub fn report(&self) -> &Report {
+        &self.report
+    }
+
+    /// A plan the loop no longer needs (to be dropped by the caller, outside the hot path).
+    pub fn take_retired(&mut self) -> Option<Box<Plan>> {
+        self.retired.take()
+    }
+
+    /// Takes a retired plan back when it could not be handed out this tick.
+    pub fn give_back_retired(&mut self, plan: Box<Plan>) {
+        if self.retired.is_none() {
+            self.retired = Some(plan);
+        }
+    }
+
+    pub fn is_idle(&self) -> bool {
+        matches!(self.mode, Mode::Idle)
+    }
+
+    fn fault(&mut self, reason: core::fmt::Arguments<'_>) {
+        if matches!(self.mode, Mode::Faulted) {
+            return;
+        }
+        let mut text = heapless::String::<128>::new();
+        let _ = text.write_fmt(reason);
+        if let Mode::Executing { plan, .. } = core::mem::replace(&mut self.mode, Mode::Faulted) {
+            self.retired = Some(plan);
+        }
+        self.report.status = ArmStatus::Fault;
+        self.report.fault = FixedStr::from_heapless(&text);
+    }
+
+    pub fn apply(&mut self, input: Input, now_ns: u64, measured: &Measurement) {
+        match input {
+            Input::Execute(plan) => {
+                if !matches!(self.mode, Mode::Idle) {
+                    // Refused upstream already; never start a plan mid-motion or while faulted.
+                    self.retired = Some(plan);
+                    return;
+                }
+                self.report.status = ArmStatus::Busy;
+                self.report.command_id = plan.command_id;
+                self.report.primitive = plan.primitive.code();
+                self.report.phase = 0;
+                self.mode = Mode::Executing {
+                    plan,
+                    start_ns: now_ns,
+                };
+            }
+            Input::Hold(id) => {
+                if matches!(self.mode, Mode::Faulted | Mode::Starting) {
+                    return;
+                }
+                if let Mode::Executing { plan, .. } = core::mem::replace(&mut self.mode, Mode::Idle)
+                {
+                    self.retired = Some(plan);
+                }
+                self.report.status = ArmStatus::Done;
+                self.report.command_id = id;
+                self.report.primitive = PrimitiveKind::Hold.code();
+            }
+            Input::Reset(id) => {
+                if matches!(self.mode, Mode::Faulted) && measured.oldest_ns() > 0 {
+                    // Start again from where the arms are, not from the held setpoint.
+                    self.setpoint = measured.pose;
+                    self.mode = Mode::Idle;
+                    self.report.status = ArmStatus::Done;
+                    self.report.command_id = id;
+                    self.report.primitive = PrimitiveKind::ResetFault.code();
+                    self.report.fault = Reason::default();
+                }
+            }
+            Input::Fault(reason) => {
+                self.fault(format_args!("{}", reason.as_str()));
+            }
+        }
+    }
+
+    /// One tick: returns the setpoint to stream, or None before the first measurement.
+    pub fn tick(&mut self, now_ns: u64, measured: &Measurement) -> Option<DualPose> {
+        self.report.measured = measured.pose;
+        let oldest = measured.oldest_ns();
+        if let Mode::Starting = self.mode {
+            if oldest == 0 || now_ns.saturating_sub(oldest) > self.measurement_timeout_ns {
+                return None;
+            }
+            self.setpoint = measured.pose;
+            self.mode = Mode::Idle;
+        }
+        if oldest != self.last_stamp_ns {
+            self.last_stamp_ns = oldest;
+            self.silent_ticks = 0;
+        } else {
+            self.silent_ticks += 1;
+        }
+        let age = now_ns.saturating_sub(oldest);
+        let (silent, limit_ms) = (self.silent_ticks, self.measurement_timeout_ns as f64 / 1e6);
+        if age > self.measurement_timeout_ns && silent >= self.timeout_ticks {
+            self.fault(format_args!(
+                "no measurement for {:.1} ms ({silent} loop ticks; limit {limit_ms:.1} ms): holding",
+                age as f64 / 1e6,
+            ));
+        }
+        for a in 0..2 {
+            for j in 0..6 {
+                let error = self.setpoint.joints[a][j] - measured.pose.joints[a][j];
+                if error.abs() > TRACKING_TOLERANCE[j] {
+                    self.fault(format_args!(
+                        "PSM{} joint {} tracking error {:.4} beyond {:.2}: holding",
+                        a + 1,
+                        j + 1,
+                        error,
+                        TRACKING_TOLERANCE[j]
+                    ));
+                }
+            }
+        }
+
+        let target = match &self.mode {
+            Mode::Executing { plan, start_ns } => {
+                let t = now_ns.saturating_sub(*start_ns) as f64 * 1e-9;
+                match plan.at(t) {
+                    Some((pose, phase)) if phase < plan.segments.len() => {
+                        self.report.phase = phase as u32;
+                        pose
+                    }
+                    Some((pose, phase)) => {
+                        self.report.phase = phase as u32;
+                        self.report.status = ArmStatus::Done;
+                        if let Mode::Executing { plan, .. } =
+                            core::mem::replace(&mut self.mode, Mode::Idle)
+                        {
+                            self.retired = Some(plan);
+                        }
+                        pose
+                    }
+                    None => self.setpoint,
+                }
+            }
+            _ => self.setpoint,
+        };
+        if !target.is_finite() {
+            self.fault(format_args!(
+                "non-finite setpoint from the trajectory: holding"
+            ));
+        }
+        if !matches!(self.mode, Mode::Faulted) {
+            self.setpoint = self.limited_step(&target);
+        }
+        self.report.setpoint = self.setpoint;
+        self.report.commanding = true;
+        Some(self.setpoint)
+    }
+
+    /// Moves from the current setpoint towards `target` by at most the per-tick step limit.
+    fn limited_step(&self, target: &DualPose) -> DualPose {
+        let mut out = self.setpoint;
+        for a in 0..2 {
+            for j in 0..6 {
+                let limit = self.step_limit.joints[a][j];
+                let step = (target.joints[a][j] - out.joints[a][j]).clamp(-limit, limit);
+                out.joints[a][j] += step;
+            }
+            let limit = self.step_limit.jaws[a];
+            out.jaws[a] += (target.jaws[a] - out.jaws[a]).clamp(-limit, limit);
+        }
+        out
+    }
+}

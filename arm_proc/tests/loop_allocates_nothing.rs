@@ -1,0 +1,131 @@
+//! The loop's tick allocates nothing: a counting global allocator watches this thread while the
+//! real tick (backend read, inputs, controller, backend write, shared cells) runs a whole
+//! primitive, a hold, a fault and a reset.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use arm_proc::backend::sim::SimBackend;
+use arm_proc::controller::{Controller, Input, Reason};
+use arm_proc::primitives::PrimitivePlanner;
+use arm_proc::rt::{LoopCore, LoopShared};
+use shared::config::StackConfig;
+use shared::messages::{ArmAction, ArmCommand, ArmStatus, PrimitiveKind};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static WATCHING: Cell<bool> = const { Cell::new(false) };
+}
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if WATCHING.with(|w| w.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        if WATCHING.with(|w| w.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if WATCHING.with(|w| w.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn watched<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    WATCHING.with(|w| w.set(true));
+    let r = f();
+    WATCHING.with(|w| w.set(false));
+    (r, ALLOCATIONS.load(Ordering::Relaxed) - before)
+}
+
+#[test]
+fn ticks_allocate_and_free_nothing() {
+    let config = StackConfig::defaults().unwrap();
+    let planner = PrimitivePlanner::new(&config.arm, config.workspace.table).unwrap();
+    let mut core = LoopCore {
+        controller: Controller::new(1e-3, config.arm.measurement_timeout_ms / 1e3),
+        backend: SimBackend::new(&planner.home(), config.sim_robot.lag_ms / 1e3),
+        lateness: Default::default(),
+    };
+    let shared = LoopShared::new(*core.controller.report());
+    let mut now = 1_000_000_000u64;
+    core.tick(&shared, now);
+
+    let pull = ArmAction {
+        active: 1,
+        x_m: 0.0,
+        y_m: 0.01,
+        theta_rad: 0.4,
+        dx_m: -0.03,
+        dy_m: 0.0,
+        dtheta_rad: 0.0,
+        grasp: 1,
+    };
+    let command = ArmCommand {
+        command_id: 1,
+        primitive: PrimitiveKind::NodeDeletion.code(),
+        actions: [
+            pull,
+            ArmAction {
+                x_m: 0.02,
+                dx_m: 0.0,
+                ..pull
+            },
+        ],
+        ..Default::default()
+    };
+    // Planning allocates (it runs on the IPC thread); the loop's ticks must not.
+    let plan = Box::new(
+        planner
+            .plan(&command, &core.controller.report().setpoint)
+            .unwrap(),
+    );
+    let ticks = (plan.duration_s() * 1000.0) as u64 + 500;
+    shared.inputs.push(Input::Execute(plan)).unwrap();
+
+    let (statuses, allocations) = watched(|| {
+        let mut done = false;
+        for _ in 0..ticks {
+            now += 1_000_000;
+            core.tick(&shared, now);
+            done |= core.controller.report().status == ArmStatus::Done;
+        }
+        // A hold, a fault from outside, ticks while faulted, and a reset.
+        shared.inputs.push(Input::Hold(2)).ok();
+        now += 1_000_000;
+        core.tick(&shared, now);
+        shared.inputs.push(Input::Fault(Reason::default())).ok();
+        for _ in 0..100 {
+            now += 1_000_000;
+            core.tick(&shared, now);
+        }
+        let faulted = core.controller.report().status == ArmStatus::Fault;
+        shared.inputs.push(Input::Reset(3)).ok();
+        now += 1_000_000;
+        core.tick(&shared, now);
+        (done, faulted, core.controller.report().status)
+    });
+    assert_eq!(statuses, (true, true, ArmStatus::Done));
+    assert!(ticks > 1000);
+    assert_eq!(
+        allocations, 0,
+        "the loop allocated or freed {allocations} times"
+    );
+    // The finished plan went back through the retired queue, to be freed outside the loop.
+    assert!(shared.retired.pop().is_some());
+}

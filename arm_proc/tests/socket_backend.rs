@@ -1,0 +1,324 @@
+//! The sawSocketStreamer backend against a UDP peer written here that speaks the streamer's
+//! format (a PSM joint model answering servo_jp with measured_js): commands arrive in the format
+//! at the configured rate; thousands of random and malformed datagrams change nothing; when the
+//! peer falls silent the arm faults after 30 ms of loop-observed silence and holds.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use arm_proc::backend::socket::SocketBackend;
+use arm_proc::controller::{Controller, Input};
+use arm_proc::primitives::PrimitivePlanner;
+use arm_proc::rt::{self, LoopCore, LoopShared};
+use shared::clock::monotonic_ns;
+use shared::config::StackConfig;
+use shared::dvrk_protocol::{self, Command, Datagram};
+use shared::messages::{ArmAction, ArmCommand, ArmStatus, PrimitiveKind};
+use shared::psm_model::PsmModel;
+
+/// One received datagram: arrival time, arm, decoded command.
+type Log = Arc<Mutex<Vec<(u64, usize, Command)>>>;
+
+struct Peer {
+    silent: Arc<AtomicBool>,
+    /// When the last measurement went out.
+    last_sent_ns: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+    log: Log,
+    thread: Option<std::thread::JoinHandle<()>>,
+    pub sockets: [SocketAddr; 2],
+}
+
+impl Peer {
+    /// A streamer for both arms sending measured_js every 2 ms to `arm` addresses.
+    fn start(arm: [SocketAddr; 2], start: [[f64; 6]; 2]) -> Self {
+        let sockets = [
+            UdpSocket::bind("127.0.0.1:0").unwrap(),
+            UdpSocket::bind("127.0.0.1:0").unwrap(),
+        ];
+        let addrs = [
+            sockets[0].local_addr().unwrap(),
+            sockets[1].local_addr().unwrap(),
+        ];
+        for s in &sockets {
+            s.set_nonblocking(true).unwrap();
+        }
+        let (silent, stop, log) = (
+            Arc::new(AtomicBool::new(false)),
+            Arc::new(AtomicBool::new(false)),
+            Log::default(),
+        );
+        let last_sent_ns = Arc::new(AtomicU64::new(0));
+        let thread = {
+            let (silent, stop, log, last_sent) = (
+                silent.clone(),
+                stop.clone(),
+                log.clone(),
+                last_sent_ns.clone(),
+            );
+            std::thread::spawn(move || {
+                let mut models = start.map(|q| PsmModel::new(q, 1.0, 0.005));
+                let mut buf = [0u8; 4096];
+                let mut out = Datagram::new();
+                while !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(2));
+                    for (side, s) in sockets.iter().enumerate() {
+                        while let Ok((n, _)) = s.recv_from(&mut buf) {
+                            let c = dvrk_protocol::decode_command(&buf[..n])
+                                .expect("the arm sends well-formed commands");
+                            if let Command::ServoJp(goal) = c {
+                                models[side].servo(&goal);
+                            }
+                            log.lock().unwrap().push((monotonic_ns(), side, c));
+                        }
+                        models[side].step(0.002);
+                        if !silent.load(Ordering::Relaxed) {
+                            let m = &models[side];
+                            dvrk_protocol::encode_measured_js(
+                                &m.position,
+                                &m.velocity,
+                                0.0,
+                                &mut out,
+                            )
+                            .unwrap();
+                            let _ = s.send_to(out.as_bytes(), arm[side]);
+                            dvrk_protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
+                            let _ = s.send_to(out.as_bytes(), arm[side]);
+                            last_sent.store(monotonic_ns(), Ordering::Relaxed);
+                        }
+                    }
+                }
+            })
+        };
+        Self {
+            silent,
+            last_sent_ns,
+            stop,
+            log,
+            thread: Some(thread),
+            sockets: addrs,
+        }
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn wait_until(limit: Duration, mut f: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + limit;
+    while Instant::now() < end {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    false
+}
+
+#[test]
+fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
+    let config = StackConfig::defaults().unwrap();
+    let planner = PrimitivePlanner::new(&config.arm, config.workspace.table).unwrap();
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48161".parse().unwrap(),
+        "127.0.0.1:48162".parse().unwrap(),
+    ];
+    let stream_period = Duration::from_millis(10);
+    let backend = SocketBackend::start(listen, stream_period).unwrap();
+    let controller = Controller::new(1e-3, 0.030);
+    let shared = Arc::new(LoopShared::new(*controller.report()));
+    let loop_thread = {
+        let shared = shared.clone();
+        std::thread::spawn(move || {
+            let mut core = LoopCore {
+                controller,
+                backend,
+                lateness: Default::default(),
+            };
+            rt::run(&mut core, &shared, 1_000_000);
+        })
+    };
+    let peer = Peer::start(listen, planner.workcell.home_joints);
+
+    // 1. The loop starts from the measured joints and streams goals at the configured rate.
+    assert!(wait_until(Duration::from_secs(5), || shared
+        .report
+        .load()
+        .commanding));
+    peer.log.lock().unwrap().clear();
+    std::thread::sleep(Duration::from_millis(1000));
+    let goals: Vec<_> = peer
+        .log
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(_, side, c)| *side == 0 && matches!(c, Command::ServoJp(_)))
+        .cloned()
+        .collect();
+    let jaw_goals = peer
+        .log
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(_, side, c)| *side == 0 && matches!(c, Command::JawServoJp(_)))
+        .count();
+    // 100 per second at a 10 ms period (the VM's occasional stalls can cost a few).
+    assert!(
+        (85..=102).contains(&goals.len()),
+        "{} servo_jp in 1 s",
+        goals.len()
+    );
+    assert!(
+        (85..=102).contains(&jaw_goals),
+        "{jaw_goals} jaw/servo_jp in 1 s"
+    );
+    let Command::ServoJp(first) = goals[0].2 else {
+        unreachable!()
+    };
+    for j in 0..6 {
+        assert!(
+            (first[j] - planner.workcell.home_joints[0][j]).abs() < 1e-6,
+            "starts from the measured joints"
+        );
+    }
+
+    // 2. Thousands of random, malformed, oversized and unexpected datagrams.
+    let attacker = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut seed = 0x9e3779b97f4a7c15u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let templates: [&[u8]; 6] = [
+        b"{\"measured_js\":{\"Position\":[0,0,0]}}",
+        b"{\"measured_js\":{\"Position\":[1e999,0,0,0,0,0]}}",
+        b"{\"setpoint_cp\":{\"Position\":{}}}",
+        b"{\"measured_js\":{\"Position\":[0.1,0.1,0.1,0.1,0.1,0.1],\"Valid\":false}}",
+        b"{\"measured_js\":",
+        b"null",
+    ];
+    let before = shared.health.load();
+    let sent = 5000;
+    for i in 0..sent {
+        let len = (next() % 1500) as usize;
+        let mut d: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+        if i % 3 == 0 {
+            d = templates[(next() % templates.len() as u64) as usize].to_vec();
+        }
+        if i % 17 == 0 {
+            d = vec![b' '; 1500];
+        }
+        let _ = attacker.send_to(&d, listen[(i % 2) as usize]);
+        if i % 50 == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    let after = shared.health.load();
+    let refused = (after.malformed + after.oversized + after.unexpected)
+        - (before.malformed + before.oversized + before.unexpected);
+    assert!(refused >= sent * 9 / 10, "refused {refused} of {sent}");
+    assert!(after.oversized > before.oversized && after.unexpected > before.unexpected);
+    let report = shared.report.load();
+    assert!(
+        report.commanding && report.status != ArmStatus::Fault,
+        "{}",
+        report.fault.as_str()
+    );
+
+    // 3. Start a slow primitive, then let the robot fall silent mid-motion.
+    let pull = ArmAction {
+        active: 1,
+        x_m: 0.0,
+        y_m: 0.0,
+        theta_rad: 0.0,
+        dx_m: -0.04,
+        dy_m: 0.0,
+        dtheta_rad: 0.0,
+        grasp: 1,
+    };
+    let command = ArmCommand {
+        command_id: 1,
+        primitive: PrimitiveKind::NodeDeletion.code(),
+        actions: [
+            pull,
+            ArmAction {
+                x_m: 0.02,
+                dx_m: 0.0,
+                ..pull
+            },
+        ],
+        ..Default::default()
+    };
+    let plan = planner.plan(&command, &report.setpoint).unwrap();
+    shared.inputs.push(Input::Execute(Box::new(plan))).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(shared.report.load().status, ArmStatus::Busy);
+    peer.silent.store(true, Ordering::Relaxed);
+    assert!(wait_until(Duration::from_secs(2), || shared
+        .report
+        .load()
+        .status
+        == ArmStatus::Fault));
+    let fault_seen = monotonic_ns();
+    let report = shared.report.load();
+    let reason = report.fault.as_str().to_string();
+    assert!(reason.starts_with("no measurement for"), "{reason}");
+    // The watchdog fired after 30 ms of silence seen by the loop: 30 or 31 ticks of 1 ms...
+    assert!(
+        reason.contains("(30 loop ticks") || reason.contains("(31 loop ticks"),
+        "{reason}"
+    );
+    // ... so, in wall time, 30 ms after the last measurement went out, plus at most the loop's
+    // own worst lateness (this VM stalls for tens of ms at times) and a few ms.
+    let worst_late_ms = shared.timing.load().max_lateness_ns as f64 / 1e6;
+    let took_ms = (fault_seen - peer.last_sent_ns.load(Ordering::Relaxed)) as f64 / 1e6;
+    assert!(
+        took_ms >= 30.0 && took_ms <= 30.0 + worst_late_ms + 8.0,
+        "fault {took_ms:.1} ms after the last measurement (loop worst lateness {worst_late_ms:.1} ms)"
+    );
+
+    // 4. Holding: every goal streamed after the fault is the same.
+    std::thread::sleep(Duration::from_millis(50));
+    peer.log.lock().unwrap().clear();
+    std::thread::sleep(Duration::from_millis(200));
+    let held: Vec<_> = peer
+        .log
+        .lock()
+        .unwrap()
+        .iter()
+        .filter_map(|(_, side, c)| match c {
+            Command::ServoJp(g) if *side == 0 => Some(*g),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        held.len() >= 15,
+        "goals keep coming while holding: {}",
+        held.len()
+    );
+    assert!(
+        held.windows(2).all(|w| w[0] == w[1]),
+        "the arm moved after the fault"
+    );
+    assert_eq!(
+        held[0],
+        report.setpoint.joints[0],
+        "{reason}; now {}",
+        shared.report.load().fault.as_str()
+    );
+
+    shared.stop.store(true, Ordering::Relaxed);
+    loop_thread.join().unwrap();
+    drop(peer);
+}
