@@ -8,6 +8,10 @@
 //! backend's socket threads, and the IPC thread (`service`) that plans commands and publishes
 //! `ArmState`. They share lock-free queues and cells only.
 
+// Joint loops index several parallel per-joint tables (limits, tolerances, both arms): the
+// joint number reads clearer than a zip of iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod backend;
 pub mod controller;
 pub mod intake;

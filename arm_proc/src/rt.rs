@@ -69,13 +69,27 @@ pub fn prepare_realtime(priority: u32, cpu: usize) -> RealtimeReport {
 }
 
 /// Lateness statistics of the loop (wake-up minus deadline).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Lateness {
     pub timing: LoopTiming,
+    /// Raw lateness of each tick in ns, while the preallocated capacity lasts (benchmarks);
+    /// empty and never grown in production, so recording allocates nothing.
+    pub samples: Vec<u32>,
 }
 
 impl Lateness {
+    /// Keeps the raw lateness of up to `ticks` ticks.
+    pub fn with_samples(ticks: usize) -> Self {
+        Self {
+            timing: LoopTiming::default(),
+            samples: Vec::with_capacity(ticks),
+        }
+    }
+
     pub fn record(&mut self, lateness_ns: u64, period_ns: u64) {
+        if self.samples.len() < self.samples.capacity() {
+            self.samples.push(lateness_ns.min(u32::MAX as u64) as u32);
+        }
         let t = &mut self.timing;
         t.ticks += 1;
         t.max_lateness_ns = t.max_lateness_ns.max(lateness_ns);
@@ -144,13 +158,23 @@ impl<B: ArmBackend> LoopCore<B> {
     }
 }
 
-/// Runs the loop at `period_ns` until `shared.stop`: sleep to the absolute deadline, measure the
-/// lateness, tick. A tick a whole period late counts as missed and the schedule moves on rather
-/// than bursting to catch up.
-pub fn run<B: ArmBackend>(core: &mut LoopCore<B>, shared: &LoopShared, period_ns: u64) {
+/// Runs the loop at `period_ns` until `shared.stop`: wait for the absolute deadline, measure the
+/// lateness, tick. The wait sleeps until `spin_ns` before the deadline and spins the rest:
+/// waking a halted CPU from a timer costs tens of microseconds on some machines (VMs, deep
+/// C-states), more than the loop can afford. A tick a whole period late counts as missed and
+/// the schedule moves on rather than bursting to catch up.
+pub fn run<B: ArmBackend>(
+    core: &mut LoopCore<B>,
+    shared: &LoopShared,
+    period_ns: u64,
+    spin_ns: u64,
+) {
     let mut deadline = monotonic_ns() + period_ns;
     while !shared.stop.load(Ordering::Relaxed) {
-        sleep_until(deadline);
+        sleep_until(deadline.saturating_sub(spin_ns));
+        while monotonic_ns() < deadline {
+            std::hint::spin_loop();
+        }
         let now = monotonic_ns();
         let lateness = now.saturating_sub(deadline);
         core.lateness.record(lateness, period_ns);

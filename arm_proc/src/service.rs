@@ -55,13 +55,16 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     let mut intake = CommandIntake::new(config.workspace.table);
     let stale_ns = (config.arm.command_timeout_ms * 1e6) as u64;
     let mut rejection: Option<(u64, Reason)> = None;
+    // The motion handed to the loop and not yet seen finished: the loop's report lags by up
+    // to a tick, so "busy" is judged from this as well.
+    let mut in_flight: Option<u64> = None;
     let mut seq = 0u64;
     let mut ipc_error = None;
     let watches = [commands.watch(None)];
     let exit = node.run_reactor(&watches, Some(Duration::from_millis(10)), |wake| {
         if let Wake::Ready { events, .. } = wake {
             let report = shared.report.load();
-            if events.publisher_died && report.status == ArmStatus::Busy {
+            if events.publisher_died && (report.status == ArmStatus::Busy || in_flight.is_some()) {
                 let _ = shared.inputs.push(Input::Fault(Reason::truncated(
                     "the planner died during the primitive: holding",
                 )));
@@ -75,7 +78,21 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
                         return Flow::Stop;
                     }
                 };
-                let outcome = handle(&command, &mut intake, &planner, &shared, stale_ns);
+                let report = shared.report.load();
+                if in_flight
+                    .is_some_and(|id| report.command_id == id && report.status != ArmStatus::Busy)
+                    || report.status == ArmStatus::Fault
+                {
+                    in_flight = None;
+                }
+                let outcome = handle(
+                    &command,
+                    &mut intake,
+                    &planner,
+                    &shared,
+                    stale_ns,
+                    &mut in_flight,
+                );
                 if let Err(reason) = outcome {
                     eprintln!("arm_proc: refused: {reason}");
                     rejection = Some((command.command_id, Reason::truncated(&reason)));
@@ -109,6 +126,7 @@ fn spawn_loop<B: ArmBackend + 'static>(
     shared: Arc<LoopShared>,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     let period_ns = (1e9 / config.arm.rate_hz) as u64;
+    let spin_ns = (config.arm.spin_us * 1e3) as u64;
     let (priority, cpu) = (config.arm.realtime_priority, config.arm.cpu as usize);
     std::thread::Builder::new()
         .name("arm-loop".into())
@@ -120,7 +138,7 @@ fn spawn_loop<B: ArmBackend + 'static>(
                 backend,
                 lateness: Default::default(),
             };
-            rt::run(&mut core, &shared, period_ns);
+            rt::run(&mut core, &shared, period_ns, spin_ns);
         })
 }
 
@@ -131,6 +149,7 @@ fn handle(
     planner: &PrimitivePlanner,
     shared: &LoopShared,
     stale_ns: u64,
+    in_flight: &mut Option<u64>,
 ) -> Result<(), String> {
     let kind = match intake.review(command) {
         Decision::Duplicate => return Ok(()),
@@ -148,7 +167,10 @@ fn handle(
     }
     let report = shared.report.load();
     let input = match kind {
-        PrimitiveKind::ResetFault => Input::Reset(command.command_id),
+        PrimitiveKind::ResetFault => {
+            *in_flight = None;
+            Input::Reset(command.command_id)
+        }
         _ if !report.commanding => {
             return Err(format!(
                 "command {}: no measurement from the robot yet",
@@ -162,17 +184,23 @@ fn handle(
                 report.fault.as_str()
             ));
         }
-        PrimitiveKind::Hold => Input::Hold(command.command_id),
-        _ if report.status == ArmStatus::Busy => {
+        PrimitiveKind::Hold => {
+            // A hold ends whatever motion is under way.
+            *in_flight = None;
+            Input::Hold(command.command_id)
+        }
+        _ if report.status == ArmStatus::Busy || in_flight.is_some() => {
             return Err(format!(
                 "command {}: busy with command {}",
-                command.command_id, report.command_id
+                command.command_id,
+                in_flight.unwrap_or(report.command_id)
             ));
         }
         _ => {
             let plan = planner
                 .plan(command, &report.setpoint)
                 .map_err(|e: PlanError| e.to_string())?;
+            *in_flight = Some(command.command_id);
             Input::Execute(Box::new(plan))
         }
     };

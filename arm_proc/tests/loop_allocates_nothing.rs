@@ -2,6 +2,8 @@
 //! real tick (backend read, inputs, controller, backend write, shared cells) runs a whole
 //! primitive, a hold, a fault and a reset.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -2,6 +2,8 @@
 //! model: the tool tips reach every waypoint within 1 mm, the jaws close and open where they
 //! should, and no streamed per-tick joint step exceeds the velocity limits.
 
+#![allow(clippy::needless_range_loop)]
+
 use arm_proc::backend::sim::SimBackend;
 use arm_proc::controller::{Controller, Input};
 use arm_proc::primitives::PrimitivePlanner;

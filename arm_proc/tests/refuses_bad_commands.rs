@@ -1,31 +1,29 @@
-//! The real arm_proc binary, driven through the planner's arm link: a Hold is done, every unsafe
-//! command is refused with its reason, and (without a motion backend in this build) a valid
-//! motion primitive is answered with a fault instead of being reported done.
+//! The real arm_proc binary (in-process `sim` backend), driven through the planner's arm link: a
+//! Hold is done, every unsafe command is refused with its reason and moves nothing, a command
+//! sent while another runs is refused, and a valid primitive is executed and reported done.
 
-use std::process::{Command, Stdio};
+#![allow(clippy::needless_range_loop)]
+
 use std::time::Duration;
 
+mod common;
+use common::{start_arm, write_config};
 use planner_proc::{ArmLink, Outcome};
-use shared::config::{DEFAULT_TOML, StackConfig};
+use shared::config::StackConfig;
 use shared::ipc::{IpcNode, StreamSettings};
 use shared::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 #[test]
 fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
-    let namespace = "t_arm_refusal";
-    let text = DEFAULT_TOML.replace(
-        "namespace = \"untangle\"",
-        &format!("namespace = \"{namespace}\""),
+    let path = write_config(
+        "t_arm_refusal",
+        &[
+            ("namespace = \"untangle\"", "namespace = \"t_arm_refusal\""),
+            ("backend = \"socket\"", "backend = \"sim\""),
+        ],
     );
-    let path = std::env::temp_dir().join(format!("{namespace}.toml"));
-    std::fs::write(&path, &text).unwrap();
     let config = StackConfig::load(&path).unwrap();
-    let mut arm_proc = Command::new(env!("CARGO_BIN_EXE_arm_proc"))
-        .arg("--config")
-        .arg(&path)
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let _arm_proc = start_arm(&path);
 
     let node = IpcNode::new(
         "arm_refusal_probe",
@@ -94,12 +92,17 @@ fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
     let valid = arm
         .send(PrimitiveKind::NodeDeletion, [grasp, grasp], 0)
         .unwrap();
-    match arm.await_outcome(valid, wait).unwrap() {
-        Outcome::Fault(reason) => assert!(reason.contains("no motion backend"), "{reason}"),
-        other => panic!("a move without a backend must not be reported as {other:?}"),
+    // While it runs, another motion is refused.
+    let second = arm
+        .send(PrimitiveKind::Reidemeister, [grasp, grasp], 0)
+        .unwrap();
+    match arm.await_outcome(second, wait).unwrap() {
+        Outcome::Rejected(reason) => assert!(reason.contains("busy"), "{reason}"),
+        other => panic!("a second motion while busy: {other:?}"),
     }
-
-    let _ = arm_proc.kill();
-    let _ = arm_proc.wait();
+    assert_eq!(
+        arm.await_outcome(valid, Duration::from_secs(30)).unwrap(),
+        Outcome::Done
+    );
     let _ = std::fs::remove_file(&path);
 }

@@ -3,6 +3,8 @@
 //! at the configured rate; thousands of random and malformed datagrams change nothing; when the
 //! peer falls silent the arm faults after 30 ms of loop-observed silence and holds.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -28,7 +30,6 @@ struct Peer {
     stop: Arc<AtomicBool>,
     log: Log,
     thread: Option<std::thread::JoinHandle<()>>,
-    pub sockets: [SocketAddr; 2],
 }
 
 impl Peer {
@@ -37,10 +38,6 @@ impl Peer {
         let sockets = [
             UdpSocket::bind("127.0.0.1:0").unwrap(),
             UdpSocket::bind("127.0.0.1:0").unwrap(),
-        ];
-        let addrs = [
-            sockets[0].local_addr().unwrap(),
-            sockets[1].local_addr().unwrap(),
         ];
         for s in &sockets {
             s.set_nonblocking(true).unwrap();
@@ -98,7 +95,6 @@ impl Peer {
             stop,
             log,
             thread: Some(thread),
-            sockets: addrs,
         }
     }
 }
@@ -143,7 +139,7 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
                 backend,
                 lateness: Default::default(),
             };
-            rt::run(&mut core, &shared, 1_000_000);
+            rt::run(&mut core, &shared, 1_000_000, 0);
         })
     };
     let peer = Peer::start(listen, planner.workcell.home_joints);

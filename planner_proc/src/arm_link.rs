@@ -61,12 +61,15 @@ impl ArmLink {
         self.commands.publish_copy(command)
     }
 
-    /// Waits until arm_proc is heard from (any `ArmState`): false after `timeout`.
+    /// Waits until arm_proc reports both arms measured and commanded (ready for primitives):
+    /// false after `timeout`.
     pub fn wait_for_arm(&self, timeout: Duration) -> Result<bool, IpcError> {
         let end = Instant::now() + timeout;
         loop {
-            if self.states.receive()?.is_some() {
-                return Ok(true);
+            while let Some(s) = self.states.receive()? {
+                if s.arms.iter().all(|a| a.valid == 1) {
+                    return Ok(true);
+                }
             }
             let left = end.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -75,6 +78,11 @@ impl ArmLink {
             self.states
                 .wait_events(left.min(Duration::from_millis(50)))?;
         }
+    }
+
+    /// The newest arm state received since the last call, if any.
+    pub fn latest_state(&self) -> Result<Option<ArmState>, IpcError> {
+        Ok(self.states.receive_latest()?.map(|s| *s))
     }
 
     pub fn episode_id(&self) -> u64 {

@@ -1,8 +1,10 @@
-//! planner_proc binary. In this build it runs the arm check: a Hold (must be done) and a
-//! command holding NaN (must be refused without motion), through the real arm_proc.
+//! planner_proc binary. Until Algorithm 1 arrives (step 6) it runs the arm check through the real
+//! arm_proc: a Hold (must be done), a command holding NaN (must be refused without motion), then
+//! a Node Deletion and a Reidemeister move at the workspace centre and a return home, each
+//! reported with its outcome and duration.
 
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use planner_proc::{ArmLink, Outcome};
 use shared::clock::monotonic_ns;
@@ -26,6 +28,19 @@ fn main() -> ExitCode {
     }
 }
 
+fn grasp(x: f64, y: f64, theta_deg: f64, dx: f64, dy: f64) -> ArmAction {
+    ArmAction {
+        active: 1,
+        x_m: x,
+        y_m: y,
+        theta_rad: theta_deg.to_radians(),
+        dx_m: dx,
+        dy_m: dy,
+        dtheta_rad: 0.0,
+        grasp: 1,
+    }
+}
+
 fn check_arm(config: &StackConfig) -> Result<bool, shared::ipc::IpcError> {
     let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc))?;
     let mut arm = ArmLink::open(&node, monotonic_ns())?;
@@ -33,10 +48,12 @@ fn check_arm(config: &StackConfig) -> Result<bool, shared::ipc::IpcError> {
         println!("planner_proc: no arm_proc heard from in 5 s (is it running on this namespace?)");
         return Ok(false);
     }
+    let mut ok = true;
 
     let hold = arm.send(PrimitiveKind::Hold, [ArmAction::default(); 2], 0)?;
-    let hold_outcome = arm.await_outcome(hold, Duration::from_secs(2))?;
-    println!("planner_proc: Hold -> {hold_outcome:?}");
+    let outcome = arm.await_outcome(hold, Duration::from_secs(2))?;
+    println!("planner_proc: Hold -> {outcome:?}");
+    ok &= outcome == Outcome::Done;
 
     let bad_id = hold + 1;
     let mut bad = ArmCommand {
@@ -53,10 +70,49 @@ fn check_arm(config: &StackConfig) -> Result<bool, shared::ipc::IpcError> {
         ..Default::default()
     };
     arm.send_raw(bad)?;
-    let bad_outcome = arm.await_outcome(bad_id, Duration::from_secs(2))?;
-    println!("planner_proc: Node Deletion with NaN -> {bad_outcome:?}");
+    let outcome = arm.await_outcome(bad_id, Duration::from_secs(2))?;
+    println!("planner_proc: Node Deletion with NaN -> {outcome:?}");
+    ok &= matches!(outcome, Outcome::Rejected(_));
 
-    let ok = hold_outcome == Outcome::Done && matches!(bad_outcome, Outcome::Rejected(_));
+    let moves = [
+        // Left pulls 3 cm away from the point the right arm holds.
+        (
+            PrimitiveKind::NodeDeletion,
+            [
+                grasp(-0.005, 0.005, 60.0, -0.03, 0.0),
+                grasp(0.01, 0.0, 150.0, 0.0, 0.0),
+            ],
+        ),
+        // Both endpoints pulled towards w_l and w_r.
+        (
+            PrimitiveKind::Reidemeister,
+            [
+                grasp(-0.02, 0.0, 90.0, -0.05, 0.0),
+                grasp(0.02, 0.0, 90.0, 0.05, 0.0),
+            ],
+        ),
+        (PrimitiveKind::Home, [ArmAction::default(); 2]),
+    ];
+    for (kind, actions) in moves {
+        let start = Instant::now();
+        let id = arm.send(kind, actions, 0)?;
+        let outcome = arm.await_outcome(id, Duration::from_secs(60))?;
+        let tips = arm
+            .latest_state()?
+            .map(|s| s.arms.map(|a| a.tip_position_m))
+            .unwrap_or_default();
+        println!(
+            "planner_proc: {kind:?} -> {outcome:?} in {:.2} s; tips now at left ({:.3}, {:.3}, {:.3}) m, right ({:.3}, {:.3}, {:.3}) m",
+            start.elapsed().as_secs_f64(),
+            tips[0][0],
+            tips[0][1],
+            tips[0][2],
+            tips[1][0],
+            tips[1][1],
+            tips[1][2]
+        );
+        ok &= outcome == Outcome::Done;
+    }
     println!(
         "planner_proc: arm check {}",
         if ok { "passed" } else { "FAILED" }

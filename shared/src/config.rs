@@ -152,6 +152,7 @@ pub struct ArmConfig {
     pub right_listen: std::net::SocketAddr,
     pub realtime_priority: u32,
     pub cpu: u32,
+    pub spin_us: f64,
     /// Indexed by arm side (left, right).
     pub rcm_m: [[f64; 3]; 2],
     pub base_yaw_deg: [f64; 2],
@@ -323,6 +324,7 @@ impl StackConfig {
             right_listen: s.socket_addr("right_listen")?,
             realtime_priority: s.int("realtime_priority", 1, 99)? as u32,
             cpu: s.int("cpu", 0, 1023)? as u32,
+            spin_us: s.float("spin_us", 0.0, 1_000.0)?,
             rcm_m: [s.triple("left_rcm_m", 1.0)?, s.triple("right_rcm_m", 1.0)?],
             base_yaw_deg: [
                 s.float("left_base_yaw_deg", -360.0, 360.0)?,
@@ -344,6 +346,13 @@ impl StackConfig {
             wedged_recovery_s: s.float("wedged_recovery_s", 0.05, 600.0)?,
             home_s: s.float("home_s", 0.05, 600.0)?,
         };
+        if arm.spin_us * 1e-3 >= 1_000.0 / arm.rate_hz {
+            return Err(s.inconsistent(
+                "spin_us",
+                arm.spin_us,
+                "must be shorter than the loop period (arm.rate_hz)",
+            ));
+        }
         if arm.jaw_closed_deg >= arm.jaw_open_deg {
             return Err(s.inconsistent(
                 "jaw_closed_deg",

@@ -7,6 +7,8 @@
 //! tool points along -z. The table frame has its origin at the workspace centre on the table,
 //! z up. Joint 3 (insertion) is in metres, the others in radians.
 
+use std::f64::consts::FRAC_PI_2;
+
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 pub type Joints = [f64; 6];
@@ -33,10 +35,10 @@ pub const JAW_LIMITS: (f64, f64) = (-0.698, 1.396);
 /// Cartesian control closer: 45 mm, here without the dVRK's 2 mm tolerance).
 pub const MIN_SHAFT_DEPTH: f64 = 0.045;
 
-/// Velocity and acceleration limits (the dVRK's move_jp defaults): yaw, pitch rad/s; insertion
-/// m/s; roll and wrist rad/s. The jaw shares the wrist's.
-pub const VELOCITY_LIMITS: Joints = [1.5708, 1.5708, 0.2, 18.85, 18.85, 18.85];
-pub const ACCELERATION_LIMITS: Joints = [1.5708, 1.5708, 0.2, 12.57, 12.57, 12.57];
+/// Velocity and acceleration limits (the dVRK's move_jp defaults, 1.5708 = pi/2): yaw, pitch
+/// rad/s; insertion m/s; roll and wrist rad/s. The jaw shares the wrist's.
+pub const VELOCITY_LIMITS: Joints = [FRAC_PI_2, FRAC_PI_2, 0.2, 18.85, 18.85, 18.85];
+pub const ACCELERATION_LIMITS: Joints = [FRAC_PI_2, FRAC_PI_2, 0.2, 12.57, 12.57, 12.57];
 pub const JAW_VELOCITY_LIMIT: f64 = 18.85;
 pub const JAW_ACCELERATION_LIMIT: f64 = 12.57;
 
@@ -76,8 +78,6 @@ fn link(alpha: f64, a: f64, theta: f64, d: f64) -> Isometry3<f64> {
     let tz = Isometry3::translation(0.0, 0.0, d);
     rx * tx * rz * tz
 }
-
-use std::f64::consts::FRAC_PI_2;
 
 /// The transform of link i (1-based) at joint value q.
 fn link_transform(i: usize, q: f64) -> Isometry3<f64> {

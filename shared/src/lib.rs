@@ -1,6 +1,10 @@
 //! Common ground of the untangling stack: message types, service names, the configuration,
 //! clocks, calibration and the iceoryx2 IPC layer.
 
+// Joint loops index several parallel per-joint tables (limits, tolerances, both arms): the
+// joint number reads clearer than a zip of iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod calibration;
 pub mod cli;
 pub mod clock;

@@ -77,6 +77,8 @@ impl SocketBackend {
             threads.push(
                 std::thread::Builder::new()
                     .name(format!("psm{}-udp", side + 1))
+                    // Locked memory (mlockall) holds every stack whole: keep them small.
+                    .stack_size(256 * 1024)
                     .spawn(move || serve(socket, &channel, &stop, stream_period))?,
             );
         }

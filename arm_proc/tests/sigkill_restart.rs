@@ -1,0 +1,182 @@
+//! Fault test: SIGKILL the real arm_proc while it streams a primitive to the simulated robot over
+//! UDP. The robot holds its last setpoint; the restarted arm_proc reads the measured state, holds
+//! there, sends no setpoint that jumps, and does not resume the interrupted primitive.
+
+#![allow(clippy::needless_range_loop)]
+
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use planner_proc::ArmLink;
+use shared::config::StackConfig;
+use shared::ipc::{IpcNode, StreamSettings};
+use shared::kinematics::VELOCITY_LIMITS;
+use shared::messages::{ArmAction, ArmStatus, PrimitiveKind};
+use world::SimRobot;
+
+mod common;
+use common::{start_arm, write_config};
+
+fn resident_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+#[test]
+fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
+    let path = write_config(
+        "t_arm_kill",
+        &[
+            ("namespace = \"untangle\"", "namespace = \"t_arm_kill\""),
+            ("127.0.0.1:48051", "127.0.0.1:48171"),
+            ("127.0.0.1:48052", "127.0.0.1:48172"),
+            ("node_deletion_s = 2.0", "node_deletion_s = 6.0"),
+        ],
+    );
+    let config = StackConfig::load(&path).unwrap();
+    let cell = shared::kinematics::Workcell::from_config(&config.arm).unwrap();
+    let clients: [SocketAddr; 2] = [config.arm.left_listen, config.arm.right_listen];
+    let jaw_open = config.arm.jaw_open_deg.to_radians();
+    let period = Duration::from_secs_f64(config.sim_robot.period_ms / 1e3);
+    let robot = SimRobot::start(
+        clients,
+        (cell.home_joints, [jaw_open; 2]),
+        period,
+        Duration::from_millis(5),
+        true,
+    )
+    .unwrap();
+
+    let node = IpcNode::new("arm_kill_probe", StreamSettings::from_config(&config.ipc)).unwrap();
+    let mut arm = ArmLink::open(&node, 7).unwrap();
+    let mut arm_proc = start_arm(&path);
+    assert!(arm.wait_for_arm(Duration::from_secs(10)).unwrap());
+    let wait_state = |arm: &ArmLink, want: &dyn Fn(&shared::messages::ArmState) -> bool| {
+        let end = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < end {
+            if let Some(s) = arm.latest_state().unwrap()
+                && want(&s)
+            {
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        panic!("arm state never matched");
+    };
+    wait_state(&arm, &|s| s.arms[0].valid == 1);
+
+    let pull = ArmAction {
+        active: 1,
+        x_m: 0.0,
+        y_m: 0.01,
+        theta_rad: 0.3,
+        dx_m: -0.04,
+        dy_m: 0.0,
+        dtheta_rad: 0.0,
+        grasp: 1,
+    };
+    let id = arm
+        .send(
+            PrimitiveKind::NodeDeletion,
+            [
+                pull,
+                ArmAction {
+                    x_m: 0.02,
+                    dx_m: 0.0,
+                    ..pull
+                },
+            ],
+            0,
+        )
+        .unwrap();
+    wait_state(&arm, &|s| {
+        s.command_id == id && s.status == ArmStatus::Busy.code() && s.phase >= 1
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let rss_kib = resident_kib(arm_proc.0.id());
+
+    // SIGKILL mid-primitive.
+    arm_proc.0.kill().unwrap();
+    arm_proc.0.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let _ = robot.take_goals();
+    let at_kill = robot.snapshot();
+    std::thread::sleep(Duration::from_millis(400));
+    let later = robot.snapshot();
+    assert!(
+        robot.take_goals().is_empty(),
+        "nobody streams after the kill"
+    );
+    assert_eq!(
+        at_kill.setpoint, later.setpoint,
+        "the robot holds its last setpoint"
+    );
+    for side in 0..2 {
+        for j in 0..6 {
+            assert!(
+                (later.position[side][j] - later.setpoint[side][j]).abs() < 1e-4,
+                "the robot settles on its last setpoint"
+            );
+        }
+    }
+    assert_eq!(later.faulted, [false, false]);
+
+    // Restart: it must begin exactly where the robot is. (States still buffered from the killed
+    // process are dropped first; the new process numbers its states from 1 again.)
+    let _ = arm.latest_state().unwrap();
+    let _arm_proc = start_arm(&path);
+    let restarted = wait_state(&arm, &|s| {
+        s.seq < 100 && s.arms[0].valid == 1 && s.arms[1].valid == 1
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    let goals = robot.take_goals();
+    let held = robot.snapshot();
+    assert!(
+        goals.len() >= 40,
+        "the restarted arm streams: {} goals",
+        goals.len()
+    );
+    for side in 0..2 {
+        let mine: Vec<_> = goals
+            .iter()
+            .filter(|(_, s, _)| *s == side)
+            .map(|(_, _, g)| *g)
+            .collect();
+        for j in 0..6 {
+            assert!(
+                (mine[0][j] - later.position[side][j]).abs() < 1e-6,
+                "arm {side} joint {j}: the first goal jumps"
+            );
+        }
+        // Holding: no motion at all, so certainly no step beyond the velocity limits.
+        for w in mine.windows(2) {
+            for j in 0..6 {
+                assert!((w[1][j] - w[0][j]).abs() <= VELOCITY_LIMITS[j] * 0.010);
+                assert!(
+                    (w[1][j] - w[0][j]).abs() < 1e-9,
+                    "the restarted arm moved on its own"
+                );
+            }
+        }
+    }
+    for side in 0..2 {
+        for j in 0..6 {
+            assert!(
+                (held.setpoint[side][j] - later.setpoint[side][j]).abs() < 1e-6,
+                "the robot was moved"
+            );
+        }
+    }
+    // It does not resume the interrupted primitive: idle, no command of its own.
+    assert_eq!(restarted.status, ArmStatus::Idle.code());
+    assert_eq!(restarted.command_id, 0);
+
+    let _ = std::fs::remove_file(&path);
+    let rss = rss_kib.expect("arm_proc's resident size");
+    println!(
+        "arm_proc resident size while streaming: {:.1} MiB",
+        rss as f64 / 1024.0
+    );
+    assert!(rss < 20 * 1024, "arm_proc resident size {rss} KiB");
+}
