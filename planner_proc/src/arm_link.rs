@@ -21,6 +21,8 @@ pub enum Outcome {
 pub struct ArmLink {
     commands: Publisher<ArmCommand>,
     states: Subscriber<ArmState>,
+    /// The newest state `await_outcome` read.
+    last_state: Option<ArmState>,
     episode_id: u64,
     next_id: u64,
 }
@@ -30,6 +32,7 @@ impl ArmLink {
         Ok(Self {
             commands: node.publisher(services::ARM_COMMANDS)?,
             states: node.subscriber(services::ARM_STATE)?,
+            last_state: None,
             episode_id,
             next_id: 1,
         })
@@ -80,6 +83,11 @@ impl ArmLink {
         }
     }
 
+    /// The arm state that settled the last `await_outcome`.
+    pub fn last_state(&self) -> Option<&ArmState> {
+        self.last_state.as_ref()
+    }
+
     /// The newest arm state received since the last call, if any.
     pub fn latest_state(&self) -> Result<Option<ArmState>, IpcError> {
         Ok(self.states.receive_latest()?.map(|s| *s))
@@ -90,10 +98,11 @@ impl ArmLink {
     }
 
     /// Reads arm states until one settles command `id`, or `timeout` passes.
-    pub fn await_outcome(&self, id: u64, timeout: Duration) -> Result<Outcome, IpcError> {
+    pub fn await_outcome(&mut self, id: u64, timeout: Duration) -> Result<Outcome, IpcError> {
         let end = Instant::now() + timeout;
         loop {
             while let Some(state) = self.states.receive()? {
+                self.last_state = Some(*state);
                 if let Some(outcome) = outcome_of(&state, id) {
                     return Ok(outcome);
                 }

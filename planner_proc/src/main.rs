@@ -98,7 +98,7 @@ fn check_arm(config: &StackConfig) -> Result<bool, shared::ipc::IpcError> {
         let id = arm.send(kind, actions, 0)?;
         let outcome = arm.await_outcome(id, Duration::from_secs(60))?;
         let tips = arm
-            .latest_state()?
+            .last_state()
             .map(|s| s.arms.map(|a| a.tip_position_m))
             .unwrap_or_default();
         println!(
