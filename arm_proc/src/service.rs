@@ -60,7 +60,9 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     let mut in_flight: Option<u64> = None;
     let mut seq = 0u64;
     let mut ipc_error = None;
-    let watches = [commands.watch(None)];
+    // The deadline is not a demand on the planner (it is silent while a primitive runs): each
+    // miss makes the reactor reap dead nodes, which is how a planner that died is noticed.
+    let watches = [commands.watch(Some(Duration::from_millis(100)))];
     let exit = node.run_reactor(&watches, Some(Duration::from_millis(10)), |wake| {
         if let Wake::Ready { events, .. } = wake {
             let report = shared.report.load();

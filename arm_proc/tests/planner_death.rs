@@ -1,0 +1,125 @@
+//! The command-stream watchdog: when the planner process dies (SIGKILL) while its primitive
+//! runs, arm_proc faults and holds instead of finishing a motion nobody is watching.
+//! The planner here is this test binary run again as a child (the ignored helper test below).
+
+mod common;
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{start_arm, write_config};
+use planner_proc::ArmLink;
+use shared::config::StackConfig;
+use shared::ipc::{IpcNode, StreamSettings};
+use shared::messages::{ArmAction, ArmStatus, PrimitiveKind};
+
+const HELPER_ENV: &str = "UNTANGLE_TEST_PLANNER_HELPER";
+
+/// Runs only as the child: sends a long Node Deletion, then waits to be killed.
+#[test]
+#[ignore = "helper process of arm_holds_when_the_planner_dies_mid_primitive"]
+fn helper_planner_process() {
+    if std::env::var(HELPER_ENV).is_err() {
+        return;
+    }
+    let config = StackConfig::for_process(&[]).unwrap();
+    let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc)).unwrap();
+    let mut arm = ArmLink::open(&node, 99).unwrap();
+    assert!(arm.wait_for_arm(Duration::from_secs(10)).unwrap());
+    let pull = ArmAction {
+        active: 1,
+        x_m: 0.0,
+        y_m: 0.01,
+        theta_rad: 0.3,
+        dx_m: -0.04,
+        dy_m: 0.0,
+        dtheta_rad: 0.0,
+        grasp: 1,
+    };
+    arm.send(
+        PrimitiveKind::NodeDeletion,
+        [
+            pull,
+            ArmAction {
+                x_m: 0.02,
+                dx_m: 0.0,
+                ..pull
+            },
+        ],
+        0,
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_secs(60));
+}
+
+#[test]
+fn arm_holds_when_the_planner_dies_mid_primitive() {
+    let path = write_config(
+        "t_arm_planner_death",
+        &[
+            (
+                "namespace = \"untangle\"",
+                "namespace = \"t_arm_planner_death\"",
+            ),
+            ("backend = \"socket\"", "backend = \"sim\""),
+        ],
+    );
+    let config = StackConfig::load(&path).unwrap();
+    let _arm_proc = start_arm(&path);
+    let node = IpcNode::new(
+        "planner_death_probe",
+        StreamSettings::from_config(&config.ipc),
+    )
+    .unwrap();
+    let observer = ArmLink::open(&node, 0).unwrap();
+    assert!(observer.wait_for_arm(Duration::from_secs(10)).unwrap());
+
+    let mut planner = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "helper_planner_process", "--ignored"])
+        .env(HELPER_ENV, "1")
+        .env("UNTANGLE_CONFIG", &path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let wait_for = |want: &dyn Fn(&shared::messages::ArmState) -> bool| {
+        let end = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < end {
+            if let Some(s) = observer.latest_state().unwrap()
+                && want(&s)
+            {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        None
+    };
+    let busy = wait_for(&|s| s.status == ArmStatus::Busy.code());
+    let killed_at = Instant::now();
+    planner.kill().unwrap();
+    planner.wait().unwrap();
+    assert!(
+        busy.is_some(),
+        "the helper planner never started its primitive"
+    );
+    let fault = wait_for(&|s| s.status == ArmStatus::Fault.code()).expect("the arm did not fault");
+    assert!(
+        fault.fault_reason.as_str().contains("planner died"),
+        "{:?}",
+        fault.fault_reason
+    );
+    // Noticed at the next reaping, within a few of the 100 ms command deadlines.
+    assert!(
+        killed_at.elapsed() < Duration::from_secs(2),
+        "{:?}",
+        killed_at.elapsed()
+    );
+    // Holding: the setpoint no longer changes.
+    std::thread::sleep(Duration::from_millis(100));
+    let a = wait_for(&|_| true).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let b = wait_for(&|_| true).unwrap();
+    assert_eq!(a.arms[0].setpoint, b.arms[0].setpoint);
+    assert_eq!(b.status, ArmStatus::Fault.code());
+    let _ = std::fs::remove_file(&path);
+}
