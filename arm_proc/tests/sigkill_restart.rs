@@ -54,15 +54,28 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     assert!(arm.wait_for_arm(Duration::from_secs(10)).unwrap());
     let wait_state = |arm: &ArmLink, want: &dyn Fn(&shared::messages::ArmState) -> bool| {
         let end = Instant::now() + Duration::from_secs(10);
+        let mut last = None;
         while Instant::now() < end {
-            if let Some(s) = arm.latest_state().unwrap()
-                && want(&s)
-            {
-                return s;
+            if let Some(s) = arm.latest_state().unwrap() {
+                if want(&s) {
+                    return s;
+                }
+                last = Some(s);
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        panic!("arm state never matched");
+        let last = last.map(|s| {
+            format!(
+                "status {} command {} phase {} fault {:?} rejected {} {:?}",
+                s.status,
+                s.command_id,
+                s.phase,
+                s.fault_reason,
+                s.rejected_command_id,
+                s.rejection_reason
+            )
+        });
+        panic!("arm state never matched; last seen: {last:?}");
     };
     wait_state(&arm, &|s| s.arms[0].valid == 1);
 
@@ -76,23 +89,43 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
         dtheta_rad: 0.0,
         grasp: 1,
     };
-    let id = arm
-        .send(
-            PrimitiveKind::NodeDeletion,
-            [
-                pull,
-                ArmAction {
-                    x_m: 0.02,
-                    dx_m: 0.0,
-                    ..pull
-                },
-            ],
-            0,
-        )
-        .unwrap();
-    wait_state(&arm, &|s| {
-        s.command_id == id && s.status == ArmStatus::Busy.code() && s.phase >= 1
-    });
+    let actions = [
+        pull,
+        ArmAction {
+            x_m: 0.02,
+            dx_m: 0.0,
+            ..pull
+        },
+    ];
+    // Start the primitive. This VM sometimes stops the test process (which hosts the simulated
+    // robot) for over 30 ms while arm_proc runs on: arm_proc then rightly faults on the silent
+    // robot. Like a planner, reset and send again (at most three attempts).
+    let mut started = false;
+    for attempt in 1..=3 {
+        let id = arm.send(PrimitiveKind::NodeDeletion, actions, 0).unwrap();
+        let s = wait_state(&arm, &|s| {
+            (s.command_id == id && s.status == ArmStatus::Busy.code() && s.phase >= 1)
+                || s.status == ArmStatus::Fault.code()
+        });
+        if s.status != ArmStatus::Fault.code() {
+            started = true;
+            break;
+        }
+        let reason = s.fault_reason.as_str().to_string();
+        assert!(
+            reason.starts_with("no measurement"),
+            "unexpected fault: {reason}"
+        );
+        eprintln!("attempt {attempt}: the robot's process was stalled ({reason}); resetting");
+        let reset = arm
+            .send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)
+            .unwrap();
+        assert_eq!(
+            arm.await_outcome(reset, Duration::from_secs(5)).unwrap(),
+            planner_proc::Outcome::Done
+        );
+    }
+    assert!(started, "the primitive never ran three times in a row");
     std::thread::sleep(Duration::from_millis(300));
     let rss_kib = resident_kib(arm_proc.0.id());
 

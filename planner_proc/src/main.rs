@@ -95,8 +95,22 @@ fn check_arm(config: &StackConfig) -> Result<bool, shared::ipc::IpcError> {
     ];
     for (kind, actions) in moves {
         let start = Instant::now();
-        let id = arm.send(kind, actions, 0)?;
-        let outcome = arm.await_outcome(id, Duration::from_secs(60))?;
+        let mut outcome = Outcome::Timeout;
+        for _attempt in 0..3 {
+            let id = arm.send(kind, actions, 0)?;
+            outcome = arm.await_outcome(id, Duration::from_secs(60))?;
+            // A fault on a silent robot (on a VM, a stalled robot process) is reset and the
+            // move sent again, as Algorithm 1's planner will; other outcomes stand.
+            let Outcome::Fault(reason) = &outcome else {
+                break;
+            };
+            if !reason.starts_with("no measurement") {
+                break;
+            }
+            println!("planner_proc: {kind:?} -> fault ({reason}); resetting and retrying");
+            let reset = arm.send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)?;
+            arm.await_outcome(reset, Duration::from_secs(5))?;
+        }
         let tips = arm
             .last_state()
             .map(|s| s.arms.map(|a| a.tip_position_m))
