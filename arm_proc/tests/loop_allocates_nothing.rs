@@ -8,12 +8,14 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+mod common;
+
 use arm_proc::backend::sim::SimBackend;
 use arm_proc::controller::{Controller, Input, Reason};
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{LoopCore, LoopShared};
 use shared::config::StackConfig;
-use shared::messages::{ArmAction, ArmCommand, ArmStatus, PrimitiveKind};
+use shared::messages::ArmStatus;
 
 struct Counting;
 
@@ -68,29 +70,7 @@ fn ticks_allocate_and_free_nothing() {
     let mut now = 1_000_000_000u64;
     core.tick(&shared, now);
 
-    let pull = ArmAction {
-        active: 1,
-        x_m: 0.0,
-        y_m: 0.01,
-        theta_rad: 0.4,
-        dx_m: -0.03,
-        dy_m: 0.0,
-        dtheta_rad: 0.0,
-        grasp: 1,
-    };
-    let command = ArmCommand {
-        command_id: 1,
-        primitive: PrimitiveKind::NodeDeletion.code(),
-        actions: [
-            pull,
-            ArmAction {
-                x_m: 0.02,
-                dx_m: 0.0,
-                ..pull
-            },
-        ],
-        ..Default::default()
-    };
+    let command = common::node_deletion(1, 0.01, 0.4, -0.03);
     // Planning allocates (it runs on the IPC thread); the loop's ticks must not.
     let plan = Box::new(
         planner

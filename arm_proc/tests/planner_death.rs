@@ -11,7 +11,7 @@ use common::{start_arm, write_config};
 use planner_proc::ArmLink;
 use shared::config::StackConfig;
 use shared::ipc::{IpcNode, StreamSettings};
-use shared::messages::{ArmAction, ArmStatus, PrimitiveKind};
+use shared::messages::{ArmStatus, PrimitiveKind};
 
 const HELPER_ENV: &str = "UNTANGLE_TEST_PLANNER_HELPER";
 
@@ -26,26 +26,9 @@ fn helper_planner_process() {
     let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc)).unwrap();
     let mut arm = ArmLink::open(&node, 99).unwrap();
     assert!(arm.wait_for_arm(Duration::from_secs(10)).unwrap());
-    let pull = ArmAction {
-        active: 1,
-        x_m: 0.0,
-        y_m: 0.01,
-        theta_rad: 0.3,
-        dx_m: -0.04,
-        dy_m: 0.0,
-        dtheta_rad: 0.0,
-        grasp: 1,
-    };
     arm.send(
         PrimitiveKind::NodeDeletion,
-        [
-            pull,
-            ArmAction {
-                x_m: 0.02,
-                dx_m: 0.0,
-                ..pull
-            },
-        ],
+        common::node_deletion_actions(0.01, 0.3, -0.04),
         0,
     )
     .unwrap();

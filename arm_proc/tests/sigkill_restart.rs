@@ -79,24 +79,7 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     };
     wait_state(&arm, &|s| s.arms[0].valid == 1);
 
-    let pull = ArmAction {
-        active: 1,
-        x_m: 0.0,
-        y_m: 0.01,
-        theta_rad: 0.3,
-        dx_m: -0.04,
-        dy_m: 0.0,
-        dtheta_rad: 0.0,
-        grasp: 1,
-    };
-    let actions = [
-        pull,
-        ArmAction {
-            x_m: 0.02,
-            dx_m: 0.0,
-            ..pull
-        },
-    ];
+    let actions = common::node_deletion_actions(0.01, 0.3, -0.04);
     // Start the primitive. This VM sometimes stops the test process (which hosts the simulated
     // robot) for over 30 ms while arm_proc runs on: arm_proc then rightly faults on the silent
     // robot. Like a planner, reset and send again (at most three attempts).

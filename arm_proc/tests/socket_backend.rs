@@ -10,6 +10,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+mod common;
+
 use arm_proc::backend::socket::SocketBackend;
 use arm_proc::controller::{Controller, Input};
 use arm_proc::primitives::PrimitivePlanner;
@@ -17,7 +19,7 @@ use arm_proc::rt::{self, LoopCore, LoopShared};
 use shared::clock::monotonic_ns;
 use shared::config::StackConfig;
 use shared::dvrk_protocol::{self, Command, Datagram};
-use shared::messages::{ArmAction, ArmCommand, ArmStatus, PrimitiveKind};
+use shared::messages::ArmStatus;
 use shared::psm_model::PsmModel;
 
 /// One received datagram: arrival time, arm, decoded command.
@@ -253,29 +255,7 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
     );
 
     // 3. Start a slow primitive, then let the robot fall silent mid-motion.
-    let pull = ArmAction {
-        active: 1,
-        x_m: 0.0,
-        y_m: 0.0,
-        theta_rad: 0.0,
-        dx_m: -0.04,
-        dy_m: 0.0,
-        dtheta_rad: 0.0,
-        grasp: 1,
-    };
-    let command = ArmCommand {
-        command_id: 1,
-        primitive: PrimitiveKind::NodeDeletion.code(),
-        actions: [
-            pull,
-            ArmAction {
-                x_m: 0.02,
-                dx_m: 0.0,
-                ..pull
-            },
-        ],
-        ..Default::default()
-    };
+    let command = common::node_deletion(1, 0.0, 0.0, -0.04);
     let mut running = false;
     for _ in 0..3 {
         let plan = planner
