@@ -688,34 +688,16 @@ impl<'a> Section<'a> {
         })
     }
 
-    fn pair(&self, name: &str, v: &toml::Value) -> Result<[f64; 2], ConfigError> {
-        let bad = || self.wrong_type(name, v, "a pair of numbers [x, y]");
-        let arr = v.as_array().filter(|a| a.len() == 2).ok_or_else(bad)?;
-        let mut out = [0.0; 2];
-        for (o, e) in out.iter_mut().zip(arr) {
-            *o = match e {
-                toml::Value::Float(f) => *f,
-                toml::Value::Integer(i) => *i as f64,
-                _ => return Err(bad()),
-            };
-            if !o.is_finite() {
-                return Err(ConfigError::new(
-                    ConfigErrorKind::OutOfRange,
-                    &self.key(name),
-                    v,
-                    "coordinates must be finite",
-                ));
-            }
-        }
-        Ok(out)
-    }
-
-    /// Three finite numbers, each within [-limit, limit].
-    fn triple(&self, name: &str, limit: f64) -> Result<[f64; 3], ConfigError> {
-        let v = self.get(name)?;
-        let bad = || self.wrong_type(name, v, "three numbers [x, y, z]");
-        let arr = v.as_array().filter(|a| a.len() == 3).ok_or_else(bad)?;
-        let mut out = [0.0; 3];
+    /// An array of exactly N finite numbers, each within [-limit, limit].
+    fn numbers<const N: usize>(
+        &self,
+        name: &str,
+        v: &toml::Value,
+        limit: f64,
+    ) -> Result<[f64; N], ConfigError> {
+        let bad = || self.wrong_type(name, v, &format!("an array of {N} numbers"));
+        let arr = v.as_array().filter(|a| a.len() == N).ok_or_else(bad)?;
+        let mut out = [0.0; N];
         for (o, e) in out.iter_mut().zip(arr) {
             *o = match e {
                 toml::Value::Float(f) => *f,
@@ -732,6 +714,15 @@ impl<'a> Section<'a> {
             }
         }
         Ok(out)
+    }
+
+    fn pair(&self, name: &str, v: &toml::Value) -> Result<[f64; 2], ConfigError> {
+        self.numbers(name, v, f64::MAX)
+    }
+
+    fn triple(&self, name: &str, limit: f64) -> Result<[f64; 3], ConfigError> {
+        let v = self.get(name)?;
+        self.numbers(name, v, limit)
     }
 
     /// A point inside the 640x480 image.

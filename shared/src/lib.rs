@@ -1,5 +1,6 @@
 //! Common ground of the untangling stack: message types, service names, the configuration,
-//! clocks, calibration and the iceoryx2 IPC layer.
+//! clocks, calibration, the iceoryx2 IPC layer, and what both the arm and the simulated world
+//! need: PSM kinematics, the sawSocketStreamer protocol and the PSM joint model.
 
 // Joint loops index several parallel per-joint tables (limits, tolerances, both arms): the
 // joint number reads clearer than a zip of iterators.
