@@ -1,0 +1,13 @@
+//! The simulated reality of the stack (simulation only). Pure computation, no IPC: the world
+//! process, the simulated camera, dataset generation and the lock-step evaluation all use it.
+//!
+//! Frames: the table frame (metres; origin at the workspace centre, x to the right of the image,
+//! y towards the top of the image, z up from the table surface). A cable is an ordered polyline
+//! of sphere centres from the left end (index 0) to the right end.
+#![allow(clippy::needless_range_loop)]
+
+pub mod rng;
+pub mod topology;
+
+/// A point in the table frame, metres.
+pub type Point = [f64; 3];
