@@ -6,8 +6,11 @@
 //! of sphere centres from the left end (index 0) to the right end.
 #![allow(clippy::needless_range_loop)]
 
+pub mod cable;
+pub mod knots;
 pub mod rng;
 pub mod topology;
+pub mod v3;
 
 /// A point in the table frame, metres.
 pub type Point = [f64; 3];

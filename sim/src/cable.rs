@@ -1,0 +1,557 @@
+//! Cable physics: a position-based chain of spheres that keeps knots tied.
+//!
+//! What holds a knot (see ../shared/docs/SIM_NOTES.md, measured on a prototype):
+//! - collision spheres closer than their radius (spacing 0.9 r), so no strand fits between two
+//!   neighbours while segments stay under 2.83 r;
+//! - a *direct* solve of the stretch constraints along the chain each iteration (tridiagonal,
+//!   Thomas algorithm): Gauss-Seidel is far too stretchy under tension;
+//! - small substeps (200 per 60 Hz frame): the direct solve is stable only while the tension
+//!   stays under about rho d^2 / h^2;
+//! - hard sphere-sphere contacts between spheres more than 3 indices apart, found through a
+//!   spatial hash, with Coulomb friction; the table as a plane z >= r with friction;
+//! - no sphere moving more than a fraction of its radius per substep.
+//!
+//! Spheres can be kinematic for a frame (held by a jaw): their inverse mass is zero and their
+//! path is prescribed from the frame's start to its end.
+
+use crate::Point;
+use crate::v3::*;
+
+/// Physical and numerical parameters of the cable.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CableParams {
+    /// Sphere radius r (half the cable thickness), metres.
+    pub radius: f64,
+    /// Sphere centre spacing at rest, in radii.
+    pub spacing_radii: f64,
+    pub nodes: usize,
+    /// kg per metre.
+    pub linear_density: f64,
+    /// Stretch stiffness EA, N.
+    pub stretch_ea: f64,
+    /// Bending stiffness EI, N m^2.
+    pub bending_ei: f64,
+    pub frame_rate_hz: f64,
+    pub substeps: usize,
+    /// Solver iterations per substep (stretch, bending, contacts).
+    pub iterations: usize,
+    pub self_friction: f64,
+    pub table_friction: f64,
+    pub gravity: f64,
+    /// Linear velocity damping, 1/s (air drag and internal losses).
+    pub damping: f64,
+    /// Largest displacement of a sphere in one substep, in radii.
+    pub max_step_radii: f64,
+}
+
+impl Default for CableParams {
+    /// The paper's cable (about 15 cm long, 5 mm thick, elastic) with the settings that kept
+    /// knots in the prototype.
+    fn default() -> Self {
+        Self {
+            radius: 0.0025,
+            spacing_radii: 0.9,
+            nodes: 71,
+            linear_density: 0.0216,
+            stretch_ea: 200.0,
+            bending_ei: 1.5e-5,
+            frame_rate_hz: 60.0,
+            substeps: 200,
+            iterations: 2,
+            self_friction: 0.3,
+            table_friction: 0.5,
+            gravity: 9.81,
+            damping: 1.0,
+            max_step_radii: 0.25,
+        }
+    }
+}
+
+impl CableParams {
+    pub fn spacing(&self) -> f64 {
+        self.radius * self.spacing_radii
+    }
+    pub fn length(&self) -> f64 {
+        self.spacing() * (self.nodes.saturating_sub(1)) as f64
+    }
+    pub fn substep_s(&self) -> f64 {
+        1.0 / (self.frame_rate_hz * self.substeps as f64)
+    }
+    pub fn frame_s(&self) -> f64 {
+        1.0 / self.frame_rate_hz
+    }
+}
+
+/// A kinematic sphere for one frame: it moves on a straight line from `from` to `to`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pin {
+    pub index: usize,
+    pub from: Point,
+    pub to: Point,
+}
+
+/// Worst values seen since the last `reset_stats`; tests use them to tell a knot that slipped
+/// from one that tunnelled (a pass-through needs penetration > 2 r - longest segment).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Stats {
+    /// Deepest sphere-sphere overlap, in radii.
+    pub max_penetration_radii: f64,
+    /// Longest segment, in radii.
+    pub max_segment_radii: f64,
+    pub substeps: u64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum CableError {
+    TooFewNodes(usize),
+    NotFinite(usize),
+    BadParameter(&'static str),
+}
+
+impl std::fmt::Display for CableError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::TooFewNodes(n) => write!(f, "a cable needs at least 4 nodes, got {n}"),
+            Self::NotFinite(i) => write!(f, "node {i} is not a finite point"),
+            Self::BadParameter(p) => write!(f, "cable parameter {p} out of range"),
+        }
+    }
+}
+impl std::error::Error for CableError {}
+
+/// Spheres more than this many indices apart collide (closer ones are held by the chain).
+const MIN_CONTACT_GAP: usize = 4;
+const HASH_BITS: u32 = 10;
+
+pub struct Cable {
+    params: CableParams,
+    x: Vec<Point>,
+    /// Positions at the start of the substep (velocity and friction).
+    x0: Vec<Point>,
+    v: Vec<Point>,
+    /// Inverse mass of a free sphere; `w[i]` is this or 0 while pinned.
+    w_free: f64,
+    w: Vec<f64>,
+    pins: Vec<Option<(Point, Point)>>,
+    /// Rest length of each segment (metres); `set_rest_scale` shrinks it while knots are built.
+    rest: f64,
+    /// Bending compliance factor: 1 = the configured EI; >1 softer.
+    bend_softness: f64,
+    lambda: Vec<f64>,
+    tension: Vec<f64>,
+    // Tridiagonal solve scratch.
+    dir: Vec<Point>,
+    diag: Vec<f64>,
+    off: Vec<f64>,
+    rhs: Vec<f64>,
+    cprime: Vec<f64>,
+    // Spatial hash.
+    cell_of: Vec<u32>,
+    bucket_start: Vec<u32>,
+    bucket_cursor: Vec<u32>,
+    sorted: Vec<u32>,
+    seen: Vec<u32>,
+    pairs: Vec<(u32, u32)>,
+    stats: Stats,
+    time_s: f64,
+}
+
+impl Cable {
+    /// A cable whose sphere centres are `points` (left end first). The rest length is the
+    /// configured spacing; `set_rest_length` changes it (knots are built loose, then shrunk).
+    pub fn new(params: CableParams, points: &[Point]) -> Result<Self, CableError> {
+        let n = points.len();
+        if n < 4 {
+            return Err(CableError::TooFewNodes(n));
+        }
+        if let Some(i) = points.iter().position(|p| !is_finite(*p)) {
+            return Err(CableError::NotFinite(i));
+        }
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !positive(params.radius) {
+            return Err(CableError::BadParameter("radius"));
+        }
+        if !positive(params.spacing_radii) || params.spacing_radii >= 2.0 {
+            return Err(CableError::BadParameter("spacing_radii"));
+        }
+        if !positive(params.linear_density) || !positive(params.stretch_ea) {
+            return Err(CableError::BadParameter("linear_density/stretch_ea"));
+        }
+        if !(params.bending_ei.is_finite() && params.bending_ei >= 0.0) {
+            return Err(CableError::BadParameter("bending_ei"));
+        }
+        if !positive(params.frame_rate_hz) || params.substeps == 0 || params.iterations == 0 {
+            return Err(CableError::BadParameter("frame_rate_hz/substeps/iterations"));
+        }
+        let mass = params.linear_density * params.spacing();
+        let rest = params.spacing();
+        Ok(Self {
+            w_free: 1.0 / mass,
+            w: vec![1.0 / mass; n],
+            x: points.to_vec(),
+            x0: points.to_vec(),
+            v: vec![[0.0; 3]; n],
+            pins: vec![None; n],
+            rest,
+            bend_softness: 1.0,
+            lambda: vec![0.0; n - 1],
+            tension: vec![0.0; n - 1],
+            dir: vec![[0.0; 3]; n - 1],
+            diag: vec![0.0; n - 1],
+            off: vec![0.0; n - 1],
+            rhs: vec![0.0; n - 1],
+            cprime: vec![0.0; n - 1],
+            cell_of: vec![0; n],
+            bucket_start: vec![0; (1 << HASH_BITS) + 1],
+            bucket_cursor: vec![0; (1 << HASH_BITS) + 1],
+            sorted: vec![0; n],
+            seen: vec![u32::MAX; n],
+            pairs: Vec::with_capacity(8 * n),
+            stats: Stats::default(),
+            params,
+            time_s: 0.0,
+        })
+    }
+
+    pub fn params(&self) -> &CableParams {
+        &self.params
+    }
+    pub fn positions(&self) -> &[Point] {
+        &self.x
+    }
+    pub fn velocities(&self) -> &[Point] {
+        &self.v
+    }
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+    pub fn reset_stats(&mut self) {
+        self.stats = Stats::default();
+    }
+    pub fn rest_length(&self) -> f64 {
+        self.rest
+    }
+    /// Segment rest length, metres (the knot builder shrinks it from loose to the spacing).
+    pub fn set_rest_length(&mut self, rest: f64) {
+        if rest.is_finite() && rest > 0.0 {
+            self.rest = rest;
+        }
+    }
+    /// Bending compliance multiplier (1 = the configured EI, larger = softer).
+    pub fn set_bend_softness(&mut self, softness: f64) {
+        if softness.is_finite() && softness >= 1.0 {
+            self.bend_softness = softness;
+        }
+    }
+    /// Multiplies every velocity by `factor` (settling).
+    pub fn damp_velocities(&mut self, factor: f64) {
+        for v in &mut self.v {
+            *v = scale(*v, factor);
+        }
+    }
+
+    /// Tension of segment `j` (between spheres j and j+1) in the last substep, N (>0 pulls).
+    pub fn tension(&self, segment: usize) -> f64 {
+        self.tension.get(segment).copied().unwrap_or(0.0)
+    }
+
+    /// Kinetic energy, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        0.5 / self.w_free * self.v.iter().map(|v| dot(*v, *v)).sum::<f64>()
+    }
+
+    /// Advances one frame (1/frame_rate s) with `pins` kinematic for the frame. Pins with an
+    /// index out of range or a non-finite point are ignored (the caller validated them).
+    pub fn step_frame(&mut self, pins: &[Pin]) {
+        for p in self.pins.iter_mut() {
+            *p = None;
+        }
+        for pin in pins {
+            if pin.index < self.x.len() && is_finite(pin.from) && is_finite(pin.to) {
+                self.pins[pin.index] = Some((pin.from, pin.to));
+            }
+        }
+        for i in 0..self.x.len() {
+            self.w[i] = if self.pins[i].is_some() { 0.0 } else { self.w_free };
+        }
+        let n_sub = self.params.substeps;
+        for k in 0..n_sub {
+            let t = (k + 1) as f64 / n_sub as f64;
+            self.substep(t);
+        }
+        // A pinned sphere's velocity is that of its path, so it carries on naturally when
+        // released.
+        let frame = self.params.frame_s();
+        for i in 0..self.x.len() {
+            if let Some((from, to)) = self.pins[i] {
+                self.v[i] = scale(sub(to, from), 1.0 / frame);
+            }
+        }
+        self.time_s += frame;
+    }
+
+    fn substep(&mut self, t: f64) {
+        let p = &self.params;
+        let h = p.substep_s();
+        let r = p.radius;
+        let max_step = p.max_step_radii * r;
+        let damping = (-p.damping * h).exp();
+        let g = p.gravity;
+        let n = self.x.len();
+        self.x0.copy_from_slice(&self.x);
+        for i in 0..n {
+            if let Some((from, to)) = self.pins[i] {
+                self.x[i] = lerp(from, to, t);
+                continue;
+            }
+            let mut v = scale(self.v[i], damping);
+            v[2] -= g * h;
+            let mut dx = scale(v, h);
+            let len = norm(dx);
+            if len > max_step {
+                dx = scale(dx, max_step / len);
+            }
+            self.x[i] = add(self.x[i], dx);
+        }
+        self.find_contact_pairs();
+        for l in self.lambda.iter_mut() {
+            *l = 0.0;
+        }
+        let iterations = self.params.iterations;
+        for _ in 0..iterations {
+            self.solve_stretch();
+            self.solve_bending();
+            self.solve_contacts();
+            self.solve_table();
+        }
+        // One more direct stretch pass: hard contacts in a jammed knot stretch segments
+        // locally, and long segments are how a strand tunnels.
+        self.solve_stretch();
+        let inv_h = 1.0 / h;
+        let inv_h2 = inv_h * inv_h;
+        for j in 0..n - 1 {
+            self.tension[j] = -self.lambda[j] * inv_h2;
+        }
+        for i in 0..n {
+            if self.pins[i].is_none() {
+                self.v[i] = scale(sub(self.x[i], self.x0[i]), inv_h);
+            }
+        }
+        self.update_stats();
+    }
+
+    /// Direct XPBD solve of all stretch constraints C_j = |x_{j+1} - x_j| - rest at once:
+    /// (J W J^T + alpha~) dlambda = -C - alpha~ lambda is tridiagonal along the chain.
+    fn solve_stretch(&mut self) {
+        let n = self.x.len();
+        let m = n - 1;
+        let h = self.params.substep_s();
+        let alpha = self.rest / self.params.stretch_ea / (h * h);
+        for j in 0..m {
+            let d = sub(self.x[j + 1], self.x[j]);
+            let len = norm(d);
+            self.dir[j] = if len > 1e-12 {
+                scale(d, 1.0 / len)
+            } else {
+                [1.0, 0.0, 0.0]
+            };
+            let c = len - self.rest;
+            self.diag[j] = self.w[j] + self.w[j + 1] + alpha;
+            self.rhs[j] = -c - alpha * self.lambda[j];
+        }
+        for j in 0..m.saturating_sub(1) {
+            self.off[j] = -self.w[j + 1] * dot(self.dir[j], self.dir[j + 1]);
+        }
+        // Thomas algorithm (the matrix is symmetric positive definite: alpha > 0).
+        self.cprime[0] = self.off[0] / self.diag[0];
+        self.rhs[0] /= self.diag[0];
+        for j in 1..m {
+            let denom = self.diag[j] - self.off[j - 1] * self.cprime[j - 1];
+            if j < m - 1 {
+                self.cprime[j] = self.off[j] / denom;
+            }
+            self.rhs[j] = (self.rhs[j] - self.off[j - 1] * self.rhs[j - 1]) / denom;
+        }
+        for j in (0..m - 1).rev() {
+            self.rhs[j] -= self.cprime[j] * self.rhs[j + 1];
+        }
+        for j in 0..m {
+            let dl = self.rhs[j];
+            self.lambda[j] += dl;
+            let corr = scale(self.dir[j], dl);
+            self.x[j] = sub(self.x[j], scale(corr, self.w[j]));
+            self.x[j + 1] = add(self.x[j + 1], scale(corr, self.w[j + 1]));
+        }
+    }
+
+    /// Bending as the vector constraint x_i - (x_{i-1} + x_{i+1}) / 2 = 0 with stiffness
+    /// 4 EI / d^3 (the sag of a node over its neighbours' chord is d^2 kappa / 2), Gauss-Seidel:
+    /// bending is soft, so the iterative solve is accurate enough.
+    fn solve_bending(&mut self) {
+        let ei = self.params.bending_ei;
+        if ei <= 0.0 {
+            return;
+        }
+        let h = self.params.substep_s();
+        let d = self.rest;
+        let alpha = d * d * d / (4.0 * ei) * self.bend_softness / (h * h);
+        for i in 1..self.x.len() - 1 {
+            let (wa, wb, wc) = (self.w[i - 1], self.w[i], self.w[i + 1]);
+            let denom = wb + 0.25 * (wa + wc) + alpha;
+            if wb + wa + wc == 0.0 {
+                continue;
+            }
+            let mid = scale(add(self.x[i - 1], self.x[i + 1]), 0.5);
+            let c = sub(self.x[i], mid);
+            // Lagrange multipliers of bending are not carried between iterations (soft
+            // constraint, one or two iterations): plain PBD with XPBD compliance.
+            let dl = scale(c, -1.0 / denom);
+            self.x[i] = add(self.x[i], scale(dl, wb));
+            self.x[i - 1] = sub(self.x[i - 1], scale(dl, 0.5 * wa));
+            self.x[i + 1] = sub(self.x[i + 1], scale(dl, 0.5 * wc));
+        }
+    }
+
+    fn cell_coords(&self, p: Point) -> [i64; 3] {
+        let cell = 2.0 * self.params.radius * 1.25;
+        [
+            (p[0] / cell).floor() as i64,
+            (p[1] / cell).floor() as i64,
+            (p[2] / cell).floor() as i64,
+        ]
+    }
+
+    fn hash(c: [i64; 3]) -> u32 {
+        let h = (c[0].wrapping_mul(73_856_093))
+            ^ (c[1].wrapping_mul(19_349_663))
+            ^ (c[2].wrapping_mul(83_492_791));
+        (h as u64 & ((1 << HASH_BITS) - 1)) as u32
+    }
+
+    /// Candidate contact pairs for this substep through a spatial hash (cells 2.5 r wide, so
+    /// contacts within the substep's small motion are all found).
+    fn find_contact_pairs(&mut self) {
+        let n = self.x.len();
+        self.bucket_start.fill(0);
+        for i in 0..n {
+            let c = Self::hash(self.cell_coords(self.x[i]));
+            self.cell_of[i] = c;
+            self.bucket_start[c as usize + 1] += 1;
+        }
+        for b in 1..self.bucket_start.len() {
+            self.bucket_start[b] += self.bucket_start[b - 1];
+        }
+        // Counting sort into buckets (stable: deterministic order).
+        self.bucket_cursor.copy_from_slice(&self.bucket_start);
+        for i in 0..n {
+            let b = self.cell_of[i] as usize;
+            let slot = self.bucket_cursor[b];
+            self.bucket_cursor[b] += 1;
+            self.sorted[slot as usize] = i as u32;
+        }
+        self.pairs.clear();
+        self.seen.fill(u32::MAX);
+        let reach = (2.0 * self.params.radius * 1.25).powi(2);
+        for i in 0..n {
+            let c = self.cell_coords(self.x[i]);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let b = Self::hash([c[0] + dx, c[1] + dy, c[2] + dz]) as usize;
+                        let (s, e) = (self.bucket_start[b], self.bucket_start[b + 1]);
+                        for k in s..e {
+                            let j = self.sorted[k as usize] as usize;
+                            if j < i + MIN_CONTACT_GAP || self.seen[j] == i as u32 {
+                                continue;
+                            }
+                            let d = sub(self.x[j], self.x[i]);
+                            if dot(d, d) < reach {
+                                self.seen[j] = i as u32;
+                                self.pairs.push((i as u32, j as u32));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Hard contacts between the candidate pairs: overlapping spheres are pushed apart along
+    /// their centre line, then Coulomb friction removes relative sliding within the cone.
+    fn solve_contacts(&mut self) {
+        let r2 = 2.0 * self.params.radius;
+        let mu = self.params.self_friction;
+        for k in 0..self.pairs.len() {
+            let (i, j) = (self.pairs[k].0 as usize, self.pairs[k].1 as usize);
+            let (wi, wj) = (self.w[i], self.w[j]);
+            let wsum = wi + wj;
+            if wsum == 0.0 {
+                continue;
+            }
+            let d = sub(self.x[j], self.x[i]);
+            let dist = norm(d);
+            if dist >= r2 {
+                continue;
+            }
+            let nrm = if dist > 1e-12 { scale(d, 1.0 / dist) } else { [0.0, 0.0, 1.0] };
+            let pen = r2 - dist;
+            self.x[i] = sub(self.x[i], scale(nrm, pen * wi / wsum));
+            self.x[j] = add(self.x[j], scale(nrm, pen * wj / wsum));
+            // Friction on the relative displacement of this substep.
+            let rel = sub(sub(self.x[j], self.x0[j]), sub(self.x[i], self.x0[i]));
+            let tangential = sub(rel, scale(nrm, dot(rel, nrm)));
+            let tlen = norm(tangential);
+            if tlen > 1e-15 {
+                let remove = if tlen <= mu * pen { 1.0 } else { mu * pen / tlen };
+                let corr = scale(tangential, remove);
+                self.x[i] = add(self.x[i], scale(corr, wi / wsum));
+                self.x[j] = sub(self.x[j], scale(corr, wj / wsum));
+            }
+        }
+    }
+
+    /// The table: z >= r, with Coulomb friction on the horizontal motion of this substep.
+    fn solve_table(&mut self) {
+        let r = self.params.radius;
+        let mu = self.params.table_friction;
+        for i in 0..self.x.len() {
+            if self.w[i] == 0.0 || self.x[i][2] >= r {
+                continue;
+            }
+            let pen = r - self.x[i][2];
+            self.x[i][2] = r;
+            let dx = self.x[i][0] - self.x0[i][0];
+            let dy = self.x[i][1] - self.x0[i][1];
+            let slide = dx.hypot(dy);
+            if slide > 1e-15 {
+                let remove = if slide <= mu * pen { 1.0 } else { mu * pen / slide };
+                self.x[i][0] -= dx * remove;
+                self.x[i][1] -= dy * remove;
+            }
+        }
+    }
+
+    fn update_stats(&mut self) {
+        let r = self.params.radius;
+        let mut seg: f64 = 0.0;
+        for j in 0..self.x.len() - 1 {
+            seg = seg.max(dist(self.x[j], self.x[j + 1]));
+        }
+        let mut pen: f64 = 0.0;
+        for &(i, j) in &self.pairs {
+            pen = pen.max(2.0 * r - dist(self.x[i as usize], self.x[j as usize]));
+        }
+        self.stats.max_segment_radii = self.stats.max_segment_radii.max(seg / r);
+        self.stats.max_penetration_radii = self.stats.max_penetration_radii.max(pen / r);
+        self.stats.substeps += 1;
+    }
+}

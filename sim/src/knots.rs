@@ -1,0 +1,529 @@
+//! Reproducible knot generators for the paper's five tiers (Sec. VI-A), dense and placed at the
+//! workspace centre.
+//!
+//! How a knot is made:
+//! 1. A knot diagram as a 4-plat (a 2-bridge knot): four horizontal strands, a braid word of
+//!    crossings between neighbouring strands, caps joining strands (0,1) and (2,3) at both
+//!    ends; the left cap (2,3) is cut open to give the cable's two tails. Twist knots are
+//!    C(n,1,1) = s2^n s1^-1 s2 (n half-twists and a clasp): n = 1 overhand (3_1), 2 figure-eight
+//!    (4_1), 3 double overhand (5_2), 4 stevedore (6_1). Two diagrams in series along the cable
+//!    give the composite knots: two overhands of the same handedness are the granny
+//!    (3_1 # 3_1), of opposite handedness the square knot (3_1 # 3_1*).
+//! 2. The diagram is drawn loose (sphere spacing 1.4-1.95 r) in 3D: the over strand of each
+//!    crossing is lifted 2.4 r, so no two spheres overlap and the crossing types are the
+//!    diagram's.
+//! 3. Settling: with gravity on, the rest length shrinks to the cable's spacing while the
+//!    bending stiffness ramps up to its value; the knot tightens into a dense, settled knot.
+//!
+//! Knots that are not 2-bridge or whose tying does not map onto one strand are approximated
+//! by a 2-bridge knot of similar crossing number (see [`KnotKind::approximation`]).
+
+use crate::Point;
+use crate::cable::{Cable, CableError, CableParams, Pin};
+use crate::rng::Rng;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Tier {
+    T1,
+    T2,
+    T3,
+    T4,
+    T5,
+}
+
+impl Tier {
+    pub const ALL: [Tier; 5] = [Tier::T1, Tier::T2, Tier::T3, Tier::T4, Tier::T5];
+
+    pub fn number(self) -> u32 {
+        self as u32 + 1
+    }
+
+    pub fn from_number(n: u32) -> Option<Tier> {
+        Tier::ALL.get(n.checked_sub(1)? as usize).copied()
+    }
+
+    /// The knots a configuration of this tier is made of (one choice per seed).
+    pub fn choices(self) -> &'static [&'static [KnotKind]] {
+        use KnotKind::*;
+        match self {
+            Tier::T1 => &[&[Overhand], &[FigureEight]],
+            Tier::T2 | Tier::T3 => &[
+                &[Overhand, Overhand],
+                &[Overhand, FigureEight],
+                &[FigureEight, Overhand],
+                &[FigureEight, FigureEight],
+            ],
+            Tier::T4 => &[&[DoubleOverhand], &[Square]],
+            Tier::T5 => &[
+                &[Stevedore],
+                &[Bowline],
+                &[AshleyStopper],
+                &[Granny],
+                &[HeavingLine],
+            ],
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum KnotKind {
+    Overhand,
+    FigureEight,
+    DoubleOverhand,
+    Square,
+    Granny,
+    Stevedore,
+    Bowline,
+    AshleyStopper,
+    HeavingLine,
+}
+
+/// One crossing of the braid word: strands at positions `pair` and `pair + 1`; `sign` +1 when
+/// the strand entering (from the left) at the lower position passes over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Twist {
+    pub pair: u8,
+    pub sign: i8,
+}
+
+const fn t(pair: u8, sign: i8) -> Twist {
+    Twist { pair, sign }
+}
+
+/// C(n, 1, 1) as a 4-plat word: n half-twists of strands 1-2, then the clasp.
+fn twist_knot(n: usize) -> Vec<Twist> {
+    let mut w = vec![t(1, 1); n];
+    w.push(t(0, -1));
+    w.push(t(1, 1));
+    w
+}
+
+impl KnotKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            KnotKind::Overhand => "overhand",
+            KnotKind::FigureEight => "figure-eight",
+            KnotKind::DoubleOverhand => "double overhand",
+            KnotKind::Square => "square",
+            KnotKind::Granny => "granny",
+            KnotKind::Stevedore => "stevedore",
+            KnotKind::Bowline => "bowline",
+            KnotKind::AshleyStopper => "ashley stopper",
+            KnotKind::HeavingLine => "heaving line",
+        }
+    }
+
+    /// The 4-plat diagrams of this knot, in series along the cable, with whether each is
+    /// mirrored relative to the first (handedness).
+    pub fn diagrams(self) -> Vec<(Vec<Twist>, bool)> {
+        match self {
+            KnotKind::Overhand => vec![(twist_knot(1), false)],
+            KnotKind::FigureEight => vec![(twist_knot(2), false)],
+            KnotKind::DoubleOverhand => vec![(twist_knot(3), false)],
+            KnotKind::Stevedore => vec![(twist_knot(4), false)],
+            KnotKind::Granny => vec![(twist_knot(1), false), (twist_knot(1), false)],
+            KnotKind::Square => vec![(twist_knot(1), false), (twist_knot(1), true)],
+            // 6_2 = C(3,1,2).
+            KnotKind::Bowline => vec![(vec![t(1, 1), t(1, 1), t(1, 1), t(0, -1), t(1, 1), t(1, 1)], false)],
+            // 5_1 = C(5), the (2,5) torus knot.
+            KnotKind::AshleyStopper => vec![(vec![t(1, 1); 5], false)],
+            // 7_2 = C(5,1,1).
+            KnotKind::HeavingLine => vec![(twist_knot(5), false)],
+        }
+    }
+
+    /// The knot determinant of the closed-up cable (|Alexander polynomial at -1|).
+    pub fn determinant(self) -> u64 {
+        match self {
+            KnotKind::Overhand => 3,
+            KnotKind::FigureEight => 5,
+            KnotKind::DoubleOverhand => 7,
+            KnotKind::Square | KnotKind::Granny | KnotKind::Stevedore => 9,
+            KnotKind::Bowline => 11,
+            KnotKind::AshleyStopper => 5,
+            KnotKind::HeavingLine => 11,
+        }
+    }
+
+    /// How this simulator's knot differs from the knot a person ties, if it does.
+    pub fn approximation(self) -> Option<&'static str> {
+        match self {
+            KnotKind::Bowline => Some(
+                "the bowline closes up into a non-2-bridge tangle around its fixed loop; \
+                 approximated by 6_2 = C(3,1,2), a six-crossing knot of the same size",
+            ),
+            KnotKind::AshleyStopper => Some(
+                "the ashley stopper's three-lobed crown is approximated by the (2,5) torus \
+                 knot 5_1, five crossings of two strands wound round each other",
+            ),
+            KnotKind::HeavingLine => Some(
+                "the heaving line knot's wraps round a bight are approximated by the twist \
+                 knot 7_2 = C(5,1,1): five half-twists closed by a clasp",
+            ),
+            KnotKind::Square | KnotKind::Granny => Some(
+                "tied in one cable, as two overhands in series of opposite (square) or equal \
+                 (granny) handedness: the same knot type as the reef or granny bend closed up",
+            ),
+            _ => None,
+        }
+    }
+}
+
+/// The determinant of several knots in series (the determinant is multiplicative).
+pub fn composite_determinant(kinds: &[KnotKind]) -> u64 {
+    kinds.iter().map(|k| k.determinant()).product()
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum KnotError {
+    /// The word's plat closure is a link, not a knot.
+    NotAKnot,
+    /// The diagram needs more cable than there is.
+    DoesNotFit { needed_m: f64, available_m: f64 },
+    Cable(CableError),
+}
+
+impl std::fmt::Display for KnotError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            KnotError::NotAKnot => write!(f, "the braid word closes into a link, not a knot"),
+            KnotError::DoesNotFit { needed_m, available_m } => write!(
+                f,
+                "the knot needs {:.1} cm of loose cable, the cable gives {:.1} cm",
+                needed_m * 100.0,
+                available_m * 100.0
+            ),
+            KnotError::Cable(e) => write!(f, "{e}"),
+        }
+    }
+}
+impl std::error::Error for KnotError {}
+
+/// Layout of a tier's configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnotLayout {
+    pub kinds: Vec<KnotKind>,
+    /// Spacing of the strands of a diagram, radii.
+    pub strand_gap: f64,
+    /// Width of one crossing box, radii.
+    pub box_width: f64,
+    /// Gap between two diagrams in series, radii.
+    pub series_gap: f64,
+    pub mirrored: bool,
+    /// Rotation of the whole configuration about the table normal, radians.
+    pub rotation: f64,
+    /// Centre of the configuration on the table, metres.
+    pub centre: [f64; 2],
+    /// Share of the spare cable that goes to the left tail.
+    pub left_tail_share: f64,
+}
+
+impl KnotLayout {
+    /// The seeded layout for a tier: which knots, handedness, scale, orientation, placement.
+    pub fn for_tier(tier: Tier, seed: u64) -> Self {
+        let mut rng = Rng::new(seed).fork(0x4b4e_4f54);
+        let choices = tier.choices();
+        let kinds = choices[rng.below(choices.len() as u64) as usize].to_vec();
+        let dense = tier == Tier::T3;
+        Self {
+            kinds,
+            strand_gap: rng.uniform(2.3, 2.5),
+            box_width: rng.uniform(2.7, 3.0),
+            series_gap: if dense { rng.uniform(0.5, 1.0) } else { rng.uniform(2.5, 4.0) },
+            mirrored: rng.unit() < 0.5,
+            rotation: rng.uniform(0.0, std::f64::consts::TAU),
+            centre: [rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004)],
+            left_tail_share: rng.uniform(0.4, 0.6),
+        }
+    }
+
+    pub fn determinant(&self) -> u64 {
+        composite_determinant(&self.kinds)
+    }
+
+    pub fn name(&self) -> String {
+        self.kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" + ")
+    }
+}
+
+/// A dense path being drawn, in units of the cable radius (x, y, height above the table).
+struct Path {
+    pts: Vec<Point>,
+}
+
+const SAMPLE: f64 = 0.1;
+const LIFT: f64 = 2.4;
+
+impl Path {
+    fn last(&self) -> Point {
+        *self.pts.last().expect("a path starts with a point")
+    }
+    fn line_to(&mut self, x: f64, y: f64) {
+        let a = self.last();
+        let len = (x - a[0]).hypot(y - a[1]);
+        let n = (len / SAMPLE).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            let u = k as f64 / n as f64;
+            self.pts.push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * u, 1.0]);
+        }
+    }
+    /// A pass through a crossing box from the current point to (x, y) with a smooth S, lifted
+    /// when this strand is the over strand.
+    fn cross_to(&mut self, x: f64, y: f64, over: bool) {
+        let a = self.last();
+        let n = (((x - a[0]).abs() + (y - a[1]).abs()) / SAMPLE).ceil().max(4.0) as usize;
+        for k in 1..=n {
+            let u = k as f64 / n as f64;
+            let s = u * u * (3.0 - 2.0 * u);
+            let z = if over { 1.0 + LIFT * (std::f64::consts::PI * u).sin().powi(2) } else { 1.0 };
+            self.pts.push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * s, z]);
+        }
+    }
+    /// A half circle from the current point to the point `dy` above or below it, bulging
+    /// towards `side` (+1 right, -1 left).
+    fn u_turn(&mut self, dy: f64, side: f64) {
+        let a = self.last();
+        let rad = dy.abs() / 2.0;
+        let cy = a[1] + dy / 2.0;
+        let n = ((std::f64::consts::PI * rad) / SAMPLE).ceil().max(6.0) as usize;
+        for k in 1..=n {
+            let ang = std::f64::consts::PI * k as f64 / n as f64;
+            self.pts.push([a[0] + side * rad * ang.sin(), cy - dy / 2.0 * ang.cos(), 1.0]);
+        }
+    }
+    fn length(&self) -> f64 {
+        self.pts.windows(2).map(|w| crate::v3::dist(w[0], w[1])).sum()
+    }
+}
+
+/// Draws one 4-plat diagram with its lower-left corner at (x0, y0), entering at position 2
+/// from the left and leaving at position 3 to the left. Returns the right edge of the caps.
+fn draw_plat(path: &mut Path, word: &[Twist], mirrored: bool, x0: f64, y0: f64, gap: f64, bw: f64) -> Result<f64, KnotError> {
+    let boxes = word.len();
+    let y_of = |p: usize| y0 + gap * p as f64;
+    let x_right = x0 + bw * boxes as f64;
+    let (mut pos, mut dir) = (2usize, 1i32);
+    let mut passes = 0;
+    loop {
+        // Walk through every box in the current direction.
+        let order: Vec<usize> = if dir > 0 { (0..boxes).collect() } else { (0..boxes).rev().collect() };
+        for b in order {
+            let tw = word[b];
+            let (lo, hi) = (tw.pair as usize, tw.pair as usize + 1);
+            let x_exit = if dir > 0 { x0 + bw * (b + 1) as f64 } else { x0 + bw * b as f64 };
+            if pos == lo || pos == hi {
+                let other = if pos == lo { hi } else { lo };
+                // Which position this strand has on the box's left side.
+                let left_pos = if dir > 0 { pos } else { other };
+                let sign = if mirrored { -tw.sign } else { tw.sign };
+                let over = (left_pos == lo) == (sign > 0);
+                path.cross_to(x_exit, y_of(other), over);
+                pos = other;
+            } else {
+                path.line_to(x_exit, y_of(pos));
+            }
+            passes += 1;
+        }
+        if dir > 0 {
+            // Right caps join (0,1) and (2,3).
+            let partner = pos ^ 1;
+            path.u_turn(y_of(partner) - y_of(pos), 1.0);
+            pos = partner;
+            dir = -1;
+        } else if pos <= 1 {
+            let partner = pos ^ 1;
+            path.u_turn(y_of(partner) - y_of(pos), -1.0);
+            pos = partner;
+            dir = 1;
+        } else {
+            break;
+        }
+        if passes > 8 * boxes + 8 {
+            return Err(KnotError::NotAKnot);
+        }
+    }
+    if pos != 3 || passes != 4 * boxes {
+        return Err(KnotError::NotAKnot);
+    }
+    Ok(x_right + gap / 2.0)
+}
+
+/// The loose 3D configuration of a layout: `nodes` sphere centres (metres) at the returned
+/// loose spacing, before settling.
+pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<(Vec<Point>, f64), KnotError> {
+    let gap = layout.strand_gap;
+    let bw = layout.box_width;
+    // The knot core, in radii: left tail entry at the origin.
+    let mut core = Path { pts: vec![[0.0, 2.0 * gap, 1.0]] };
+    let mut x0 = 0.0;
+    let mut diagrams = Vec::new();
+    for kind in &layout.kinds {
+        for (word, mirror) in kind.diagrams() {
+            diagrams.push((word, mirror ^ layout.mirrored));
+        }
+    }
+    for (k, (word, mirrored)) in diagrams.iter().enumerate() {
+        let right = draw_plat(&mut core, word, *mirrored, x0, 0.0, gap, bw)?;
+        // Leave at position 3 to the left: turn up, run right above the diagram.
+        core.u_turn(gap, -1.0);
+        let lane = 4.0 * gap;
+        core.line_to(right + gap / 2.0, lane);
+        if k + 1 < diagrams.len() {
+            // Down into the next diagram's entry at position 2.
+            x0 = right + gap / 2.0 + layout.series_gap + gap;
+            core.line_to(x0 - gap * 0.5, 2.0 * gap + 0.5 * gap);
+            core.line_to(x0, 2.0 * gap);
+        }
+    }
+    let core_len = core.length();
+    let n = params.nodes;
+    let min_tail = 20.0;
+    let max_spacing = 2.6;
+    let spacing = ((core_len + 2.0 * min_tail) / (n - 1) as f64).max(1.5);
+    if spacing > max_spacing {
+        return Err(KnotError::DoesNotFit {
+            needed_m: (core_len + 2.0 * min_tail) * params.radius,
+            available_m: max_spacing * (n - 1) as f64 * params.radius,
+        });
+    }
+    let spare = spacing * (n - 1) as f64 - core_len;
+    let left_len = spare * layout.left_tail_share;
+    let right_len = spare - left_len;
+    let start = core.pts[0];
+    let mut pts = vec![[start[0] - left_len, start[1], 1.0]];
+    let mut full = Path { pts: std::mem::take(&mut pts) };
+    full.line_to(start[0], start[1]);
+    full.pts.extend_from_slice(&core.pts[1..]);
+    let end = full.last();
+    full.line_to(end[0] + right_len, end[1]);
+    let resampled = resample(&full.pts, spacing, n);
+    // Centre the core's bounding box, rotate, place; convert to metres with heights z >= r.
+    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+    for p in &core.pts {
+        for a in 0..2 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    let (s, co) = layout.rotation.sin_cos();
+    let r = params.radius;
+    let out = resampled
+        .iter()
+        .map(|p| {
+            let (x, y) = (p[0] - c[0], p[1] - c[1]);
+            [
+                layout.centre[0] + r * (co * x - s * y),
+                layout.centre[1] + r * (s * x + co * y),
+                r * p[2] * 1.02,
+            ]
+        })
+        .collect();
+    Ok((out, spacing * r))
+}
+
+/// `n` points at equal arc-length `spacing` along a dense polyline.
+fn resample(dense: &[Point], spacing: f64, n: usize) -> Vec<Point> {
+    let mut out = Vec::with_capacity(n);
+    out.push(dense[0]);
+    let mut target = spacing;
+    let mut acc = 0.0;
+    for w in dense.windows(2) {
+        let seg = crate::v3::dist(w[0], w[1]);
+        while acc + seg >= target && out.len() < n {
+            let u = if seg > 0.0 { (target - acc) / seg } else { 0.0 };
+            out.push(crate::v3::lerp(w[0], w[1], u));
+            target += spacing;
+        }
+        acc += seg;
+    }
+    while out.len() < n {
+        out.push(*dense.last().expect("non-empty"));
+    }
+    out
+}
+
+/// Settling schedule of a freshly drawn knot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SettleSchedule {
+    pub shrink_s: f64,
+    pub rest_s: f64,
+    /// Bending starts this many times softer and ramps to the configured stiffness.
+    pub initial_bend_softness: f64,
+    pub damping: f64,
+    /// Held ends give way above this tension, N.
+    pub end_tension_cap_n: f64,
+}
+
+impl Default for SettleSchedule {
+    fn default() -> Self {
+        Self { shrink_s: 1.0, rest_s: 0.5, initial_bend_softness: 30.0, damping: 15.0, end_tension_cap_n: 1.0 }
+    }
+}
+
+/// A generated configuration: the settled cable and what it is.
+pub struct KnottedCable {
+    pub layout: KnotLayout,
+    pub cable: Cable,
+}
+
+/// Builds and settles the seeded configuration of `tier`.
+pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCable, KnotError> {
+    let layout = KnotLayout::for_tier(tier, seed);
+    let cable = build(&layout, params, &SettleSchedule::default())?;
+    Ok(KnottedCable { layout, cable })
+}
+
+/// Draws `layout` loose and settles it into a dense knot.
+pub fn build(layout: &KnotLayout, params: &CableParams, schedule: &SettleSchedule) -> Result<Cable, KnotError> {
+    build_observed(layout, params, schedule, &mut |_, _| {})
+}
+
+/// [`build`], calling `observe(frame, cable)` after every settling frame.
+pub fn build_observed(
+    layout: &KnotLayout,
+    params: &CableParams,
+    schedule: &SettleSchedule,
+    observe: &mut dyn FnMut(usize, &Cable),
+) -> Result<Cable, KnotError> {
+    let (points, loose) = loose_configuration(layout, params)?;
+    let mut settle_params = params.clone();
+    settle_params.damping = schedule.damping;
+    let mut cable = Cable::new(settle_params, &points).map_err(KnotError::Cable)?;
+    let target = params.spacing();
+    let shrink_frames = (schedule.shrink_s * params.frame_rate_hz).round().max(1.0) as usize;
+    let rest_frames = (schedule.rest_s * params.frame_rate_hz).round() as usize;
+    // The ends are held while the cable shrinks, so a knot cannot slide off a short tail; an
+    // end gives way (follows its neighbour) only while its tension exceeds the cap.
+    let last = points.len() - 1;
+    let mut ends = [points[0], points[last]];
+    for f in 0..shrink_frames + rest_frames {
+        let u = ((f + 1) as f64 / shrink_frames as f64).min(1.0);
+        cable.set_rest_length(loose + (target - loose) * u);
+        cable.set_bend_softness(schedule.initial_bend_softness.powf(1.0 - u));
+        let mut pins = [Pin { index: 0, from: ends[0], to: ends[0] }, Pin { index: last, from: ends[1], to: ends[1] }];
+        for (k, (end, next, seg)) in [(0, 1, 0), (last, last - 1, last - 1)].into_iter().enumerate() {
+            let excess = cable.tension(seg) - schedule.end_tension_cap_n;
+            if excess > 0.0 {
+                // Give the tail the length its stretch asks for (strain x a tail of about 20
+                // segments), at most one radius per frame.
+                let x = cable.positions();
+                let dir = crate::v3::normalize_or(crate::v3::sub(x[next], x[end]), [1.0, 0.0, 0.0]);
+                let step = (excess / params.stretch_ea * 20.0 * cable.rest_length()).min(params.radius);
+                let to = crate::v3::add(ends[k], crate::v3::scale(dir, step));
+                pins[k].to = [to[0], to[1], to[2].max(params.radius)];
+                ends[k] = pins[k].to;
+            }
+        }
+        cable.step_frame(&pins);
+        observe(f, &cable);
+    }
+    cable.set_bend_softness(1.0);
+    for _ in 0..rest_frames / 2 {
+        cable.step_frame(&[]);
+    }
+    cable.damp_velocities(0.0);
+    let mut out = Cable::new(params.clone(), cable.positions()).map_err(KnotError::Cable)?;
+    out.set_rest_length(target);
+    Ok(out)
+}
