@@ -6,6 +6,7 @@
 //! of sphere centres from the left end (index 0) to the right end.
 #![allow(clippy::needless_range_loop)]
 
+pub mod oracle;
 pub mod rng;
 pub mod topology;
 
