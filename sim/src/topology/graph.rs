@@ -557,8 +557,42 @@ pub(crate) mod tests {
             ]
         );
         assert_eq!(g.under_crossings(), vec![(0, 1, -1), (0, 2, -2)]);
+        let dump = g.to_string();
+        assert!(dump.contains("E2 N0(-1)-N0(-2)"), "{dump}");
         // Without merging (radius 0) the same place is three two-strand nodes.
         assert_eq!(CableGraph::from_cable(&p, 0.0).crossing_count(), 3);
+    }
+
+    #[test]
+    fn four_strand_pile_splits_into_at_most_three() {
+        // Four strands (at s = 1, 5, 9, 13 cm) all crossing within 1 mm of the origin: six
+        // pairwise crossings. One consistent triangle becomes a three-strand node, the other
+        // three crossings stay two-strand nodes.
+        let s = [0.01, 0.05, 0.09, 0.13];
+        let mut cs = Vec::new();
+        for a in 0..4 {
+            for b in a + 1..4 {
+                let k = cs.len() as f64;
+                cs.push(Crossing {
+                    seg: [a * 10, b * 10],
+                    t: [0.5, 0.5],
+                    s: [s[a], s[b]],
+                    xy: [1e-4 * k, 0.0],
+                    z: [(4 - a) as f64 * R, (4 - b) as f64 * R],
+                    over: 0,
+                });
+            }
+        }
+        let groups = group(&cs, MERGE_RADII * R);
+        let sizes: Vec<usize> = groups.iter().map(|g| g.1.len()).collect();
+        assert_eq!(sizes, vec![3, 2, 2, 2]);
+        // Smallest perimeter wins: B, C, D (crossings 3, 4, 5).
+        assert_eq!(groups[0].0, vec![3, 4, 5]);
+        assert_eq!(groups.iter().map(|g| g.0.len()).sum::<usize>(), 6);
+        assert_eq!(group(&cs, MERGE_RADII * R), groups, "deterministic");
+        let node = make_node(&cs, &[0.0, 1.0], groups[0].0.clone(), groups[0].1.clone());
+        let xs: Vec<i8> = node.strands.iter().map(|st| st.x).collect();
+        assert_eq!(xs, vec![1, -1, -2]);
     }
 
     #[test]

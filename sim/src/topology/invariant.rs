@@ -419,6 +419,26 @@ mod tests {
     }
 
     #[test]
+    fn mirror_and_connected_sums() {
+        let t = open_trefoil(false, 0.0);
+        let m = open_trefoil(true, 0.0);
+        assert_eq!(knot_determinant(&t), 3);
+        assert_eq!(knot_determinant(&m), 3);
+        assert_eq!(alexander_polynomial(&m), Some(vec![1, -1, 1]));
+        for mirror in [false, true] {
+            let mut p = open_trefoil(false, -0.05);
+            p.extend(open_trefoil(mirror, 0.05));
+            assert_eq!(find_crossings(&p).len(), 6, "mirror {mirror}");
+            assert_eq!(knot_determinant(&p), 9, "mirror {mirror}");
+            assert_eq!(
+                alexander_polynomial(&p),
+                Some(vec![1, -2, 3, -2, 1]),
+                "mirror {mirror}"
+            );
+        }
+    }
+
+    #[test]
     fn scale_invariance() {
         let base = torus(3.0, 0.01);
         let n = find_crossings(&base).len();

@@ -16,8 +16,8 @@ use crate::Point;
 /// The paper's success predicate (Sec. VI-D): the cable ends with at most one crossing and no
 /// knot. Crossings are counted as graph nodes, so a three-strand pile in one place counts as one
 /// crossing place; "no knot" is determinant 1 of the closed-up cable (see [`invariant`] for why
-/// that is unreliable while an end lies under the cable; with at most one node that cannot
-/// happen to a knotted cable). Empty and degenerate cables are untangled.
+/// that is unreliable while an end lies under the cable). Empty and degenerate cables are
+/// untangled.
 pub fn is_untangled(points: &[Point], radius: f64) -> bool {
     CableGraph::from_cable(points, radius).crossing_count() <= 1 && knot_determinant(points) == 1
 }

@@ -215,3 +215,31 @@ pub fn overhand(flip: Option<usize>) -> (Vec<Point>, Vec<[f64; 2]>) {
     }
     (p, pairs)
 }
+
+/// An open trefoil (the T(2, 3) torus knot, 1 cm per unit, optionally mirrored) whose tails
+/// leave downwards and then run 4 cm horizontally, the left end to -x and the right end to +x,
+/// shifted by `dx`: two of them in a row tie a granny (same) or a square knot (mirrored).
+pub fn open_trefoil(mirror: bool, dx: f64) -> Vec<Point> {
+    let mut p = torus(3.0, 0.01);
+    if mirror {
+        let zmax = p.iter().map(|q| q[2]).fold(f64::NEG_INFINITY, f64::max);
+        let zmin = p.iter().map(|q| q[2]).fold(f64::INFINITY, f64::min);
+        p.iter_mut().for_each(|q| q[2] = zmax + zmin - q[2]);
+    }
+    for q in &mut p {
+        let (x, y) = (q[0], q[1]);
+        q[0] = y + dx;
+        q[1] = -x;
+    }
+    if p[0][0] > p[p.len() - 1][0] {
+        p.reverse();
+    }
+    let (first, last) = (p[0], p[p.len() - 1]);
+    let w = 0.04;
+    let n = (w / STEP).ceil() as usize;
+    let run = |e: Point, sign: f64, i: usize| [e[0] + sign * w * i as f64 / n as f64, e[1], e[2]];
+    let mut out: Vec<Point> = (1..=n).rev().map(|i| run(first, -1.0, i)).collect();
+    out.extend(p);
+    out.extend((1..=n).map(|i| run(last, 1.0, i)));
+    out
+}
