@@ -82,7 +82,7 @@ fn snap(t: f64) -> f64 {
 /// * Parallel or collinear overlapping segments are skipped (no transverse crossing there);
 ///   zero-length projected segments (vertical steps, duplicate points) are skipped too.
 /// * Segments with a NaN/inf endpoint are skipped: the point is treated as absent.
-/// * Sorted by (seg[0], t[0], seg[1], t[1]), so the output is deterministic.
+/// * Sorted by `(seg[0], t[0], seg[1], t[1])`, so the output is deterministic.
 ///
 /// O(n^2) pairs with a bounding-box reject; fine for n <= a few hundred.
 pub fn find_crossings(points: &[Point]) -> Vec<Crossing> {

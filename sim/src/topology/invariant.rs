@@ -314,7 +314,7 @@ fn pdiv(a: &Poly, b: &Poly) -> Option<Poly> {
 /// normalised so that the t^0 coefficient is non-zero and the leading one positive (it is
 /// defined up to +-t^k). Unknot: `[1]`; trefoil `[1, -1, 1]`; figure-eight `[1, -3, 1]`.
 /// Computed from the Alexander matrix (rows 1-t at the over arc and t, -1 at the under arcs in
-/// an order set by the crossing's sign) with Bareiss over Z[t]. None only if the coefficients
+/// an order set by the crossing's sign) with Bareiss over `Z[t]`. None only if the coefficients
 /// overflow i128 (not for cables of a few hundred points). Same caveat as
 /// [`knot_determinant`] while an end lies under the cable.
 pub fn alexander_polynomial(points: &[Point]) -> Option<Vec<i64>> {
