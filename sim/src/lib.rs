@@ -8,6 +8,7 @@
 
 pub mod cable;
 pub mod knots;
+pub mod oracle;
 pub mod rng;
 pub mod topology;
 pub mod v3;
