@@ -1,29 +1,33 @@
-//! Developer probe: builds each tier's knot for a seed and prints its settling figures, writing
-//! the sphere centres to /tmp/knot_<tier>_<seed>[_loose].txt (x y z per line, metres).
+//! Developer probe: generates each tier's knot for seeds 1..=n and prints what it got.
 use sim::cable::CableParams;
-use sim::knots::{KnotLayout, SettleSchedule, Tier, build, loose_configuration};
-
-fn write(path: &str, pts: &[[f64; 3]]) {
-    let text: String = pts.iter().map(|p| format!("{} {} {}\n", p[0], p[1], p[2])).collect();
-    std::fs::write(path, text).unwrap();
-}
+use sim::knots::{Tier, generate};
+use sim::topology::{CableGraph, knot_determinant};
 
 fn main() {
-    let seed: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let shrink: f64 = std::env::args().nth(2).and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let n: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(4);
     let params = CableParams::default();
     for tier in Tier::ALL {
-        let layout = KnotLayout::for_tier(tier, seed);
-        match loose_configuration(&layout, &params) {
-            Ok((pts, spacing)) => {
-                write(&format!("/tmp/knot_{}_{}_loose.txt", tier.number(), seed), &pts);
-                let t0 = std::time::Instant::now();
-                let schedule = SettleSchedule { shrink_s: shrink, ..Default::default() };
-                let cable = build(&layout, &params, &schedule).unwrap();
-                write(&format!("/tmp/knot_{}_{}.txt", tier.number(), seed), cable.positions());
-                println!("T{} {:<30} det {:>3} loose spacing {:.2} r, built in {:?}", tier.number(), layout.name(), layout.determinant(), spacing / params.radius, t0.elapsed());
+        for seed in 1..=n {
+            let t0 = std::time::Instant::now();
+            match generate(tier, seed, &params) {
+                Ok(k) => {
+                    let x = k.cable.positions();
+                    let g = CableGraph::from_cable(x, params.radius);
+                    println!(
+                        "T{} seed {seed}: {:<28} det {:>3}/{:<3} nodes {:>3} ({:.1} cm) crossings {:>2} attempts {} in {:?}",
+                        tier.number(),
+                        k.layout.name(),
+                        knot_determinant(x),
+                        k.layout.determinant(),
+                        x.len(),
+                        k.cable.params().length() * 100.0,
+                        g.crossing_count(),
+                        k.attempts,
+                        t0.elapsed()
+                    );
+                }
+                Err(e) => println!("T{} seed {seed}: {e}", tier.number()),
             }
-            Err(e) => println!("T{}: {e}", tier.number()),
         }
     }
 }

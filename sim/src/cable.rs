@@ -42,6 +42,9 @@ pub struct CableParams {
     pub damping: f64,
     /// Largest displacement of a sphere in one substep, in radii.
     pub max_step_radii: f64,
+    /// Speed limit of a free sphere, m/s: a cable on a table moved by the robot never goes
+    /// faster, and the limit keeps a deep contact correction from turning into a whip.
+    pub max_speed: f64,
 }
 
 impl Default for CableParams {
@@ -54,15 +57,16 @@ impl Default for CableParams {
             nodes: 71,
             linear_density: 0.0216,
             stretch_ea: 200.0,
-            bending_ei: 1.5e-5,
+            bending_ei: 5e-6,
             frame_rate_hz: 60.0,
             substeps: 200,
             iterations: 2,
-            self_friction: 0.3,
-            table_friction: 0.5,
+            self_friction: 0.8,
+            table_friction: 0.8,
             gravity: 9.81,
             damping: 1.0,
             max_step_radii: 0.25,
+            max_speed: 1.0,
         }
     }
 }
@@ -133,8 +137,8 @@ pub struct Cable {
     w_free: f64,
     w: Vec<f64>,
     pins: Vec<Option<(Point, Point)>>,
-    /// Rest length of each segment (metres); `set_rest_scale` shrinks it while knots are built.
-    rest: f64,
+    /// Rest length of each segment, metres (the knot builder shrinks them from loose).
+    rest: Vec<f64>,
     /// Bending compliance factor: 1 = the configured EI; >1 softer.
     bend_softness: f64,
     lambda: Vec<f64>,
@@ -158,7 +162,7 @@ pub struct Cable {
 
 impl Cable {
     /// A cable whose sphere centres are `points` (left end first). The rest length is the
-    /// configured spacing; `set_rest_length` changes it (knots are built loose, then shrunk).
+    /// configured spacing; `set_rest_lengths` changes it (knots are built loose, then shrunk).
     pub fn new(params: CableParams, points: &[Point]) -> Result<Self, CableError> {
         let n = points.len();
         if n < 4 {
@@ -184,7 +188,7 @@ impl Cable {
             return Err(CableError::BadParameter("frame_rate_hz/substeps/iterations"));
         }
         let mass = params.linear_density * params.spacing();
-        let rest = params.spacing();
+        let rest = vec![params.spacing(); n - 1];
         Ok(Self {
             w_free: 1.0 / mass,
             w: vec![1.0 / mass; n],
@@ -237,13 +241,15 @@ impl Cable {
     pub fn reset_stats(&mut self) {
         self.stats = Stats::default();
     }
-    pub fn rest_length(&self) -> f64 {
-        self.rest
+    /// Rest length of segment `j`, metres.
+    pub fn rest_length(&self, j: usize) -> f64 {
+        self.rest.get(j).copied().unwrap_or(0.0)
     }
-    /// Segment rest length, metres (the knot builder shrinks it from loose to the spacing).
-    pub fn set_rest_length(&mut self, rest: f64) {
-        if rest.is_finite() && rest > 0.0 {
-            self.rest = rest;
+    /// Sets every segment's rest length (metres); ignored unless one finite positive value is
+    /// given per segment.
+    pub fn set_rest_lengths(&mut self, rest: &[f64]) {
+        if rest.len() == self.rest.len() && rest.iter().all(|r| r.is_finite() && *r > 0.0) {
+            self.rest.copy_from_slice(rest);
         }
     }
     /// Bending compliance multiplier (1 = the configured EI, larger = softer).
@@ -337,13 +343,16 @@ impl Cable {
         // locally, and long segments are how a strand tunnels.
         self.solve_stretch();
         let inv_h = 1.0 / h;
+        let max_speed = self.params.max_speed;
         let inv_h2 = inv_h * inv_h;
         for j in 0..n - 1 {
             self.tension[j] = -self.lambda[j] * inv_h2;
         }
         for i in 0..n {
             if self.pins[i].is_none() {
-                self.v[i] = scale(sub(self.x[i], self.x0[i]), inv_h);
+                let v = scale(sub(self.x[i], self.x0[i]), inv_h);
+                let speed = norm(v);
+                self.v[i] = if speed > max_speed { scale(v, max_speed / speed) } else { v };
             }
         }
         self.update_stats();
@@ -355,7 +364,7 @@ impl Cable {
         let n = self.x.len();
         let m = n - 1;
         let h = self.params.substep_s();
-        let alpha = self.rest / self.params.stretch_ea / (h * h);
+        let compliance = 1.0 / (self.params.stretch_ea * h * h);
         for j in 0..m {
             let d = sub(self.x[j + 1], self.x[j]);
             let len = norm(d);
@@ -364,7 +373,8 @@ impl Cable {
             } else {
                 [1.0, 0.0, 0.0]
             };
-            let c = len - self.rest;
+            let c = len - self.rest[j];
+            let alpha = self.rest[j] * compliance;
             self.diag[j] = self.w[j] + self.w[j + 1] + alpha;
             self.rhs[j] = -c - alpha * self.lambda[j];
         }
@@ -402,9 +412,10 @@ impl Cable {
             return;
         }
         let h = self.params.substep_s();
-        let d = self.rest;
-        let alpha = d * d * d / (4.0 * ei) * self.bend_softness / (h * h);
+        let scale_bend = self.bend_softness / (4.0 * ei * h * h);
         for i in 1..self.x.len() - 1 {
+            let d = 0.5 * (self.rest[i - 1] + self.rest[i]);
+            let alpha = d * d * d * scale_bend;
             let (wa, wb, wc) = (self.w[i - 1], self.w[i], self.w[i + 1]);
             let denom = wb + 0.25 * (wa + wc) + alpha;
             if wb + wa + wc == 0.0 {
@@ -553,5 +564,64 @@ impl Cable {
         self.stats.max_segment_radii = self.stats.max_segment_radii.max(seg / r);
         self.stats.max_penetration_radii = self.stats.max_penetration_radii.max(pen / r);
         self.stats.substeps += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn straight(n: usize, z: f64) -> Vec<Point> {
+        let p = CableParams::default();
+        (0..n).map(|i| [i as f64 * p.spacing(), 0.0, z]).collect()
+    }
+
+    #[test]
+    fn a_straight_cable_on_the_table_stays_put() {
+        let p = CableParams::default();
+        let start = straight(p.nodes, p.radius);
+        let mut cable = Cable::new(p.clone(), &start).unwrap();
+        for _ in 0..60 {
+            cable.step_frame(&[]);
+        }
+        let moved = start.iter().zip(cable.positions()).map(|(a, b)| dist(*a, *b)).fold(0.0, f64::max);
+        assert!(moved < 1e-5, "moved {moved} m");
+    }
+
+    #[test]
+    fn a_dropped_cable_lands_on_the_table() {
+        let p = CableParams::default();
+        let mut cable = Cable::new(p.clone(), &straight(p.nodes, 0.01)).unwrap();
+        for _ in 0..60 {
+            cable.step_frame(&[]);
+        }
+        for x in cable.positions() {
+            assert!((x[2] - p.radius).abs() < 1e-4, "z {}", x[2]);
+        }
+    }
+
+    #[test]
+    fn a_bent_cable_straightens_and_keeps_its_length() {
+        let p = CableParams::default();
+        // A quarter circle of the cable's length.
+        let n = p.nodes;
+        let radius = p.length() / std::f64::consts::FRAC_PI_2;
+        let pts: Vec<Point> = (0..n)
+            .map(|i| {
+                let a = i as f64 / (n - 1) as f64 * std::f64::consts::FRAC_PI_2;
+                [radius * a.cos(), radius * a.sin(), p.radius]
+            })
+            .collect();
+        let mut cable = Cable::new(p.clone(), &pts).unwrap();
+        let chord = |c: &Cable| dist(c.positions()[0], c.positions()[n - 1]);
+        let before = chord(&cable);
+        for _ in 0..120 {
+            cable.step_frame(&[]);
+        }
+        assert!(chord(&cable) > before, "the elastic cable opens up: {} -> {}", before, chord(&cable));
+        for j in 0..n - 1 {
+            let seg = dist(cable.positions()[j], cable.positions()[j + 1]);
+            assert!((seg / p.spacing() - 1.0).abs() < 0.02, "segment {j}: {seg}");
+        }
     }
 }

@@ -181,6 +181,8 @@ pub enum KnotError {
     /// The diagram needs more cable than there is.
     DoesNotFit { needed_m: f64, available_m: f64 },
     Cable(CableError),
+    /// No draw of the seed kept its knot while settling.
+    Unsettled,
 }
 
 impl std::fmt::Display for KnotError {
@@ -194,6 +196,7 @@ impl std::fmt::Display for KnotError {
                 available_m * 100.0
             ),
             KnotError::Cable(e) => write!(f, "{e}"),
+            KnotError::Unsettled => write!(f, "no draw of this seed kept its knot while settling"),
         }
     }
 }
@@ -229,7 +232,7 @@ impl KnotLayout {
             kinds,
             strand_gap: rng.uniform(2.3, 2.5),
             box_width: rng.uniform(2.7, 3.0),
-            series_gap: if dense { rng.uniform(0.5, 1.0) } else { rng.uniform(2.5, 4.0) },
+            series_gap: if dense { rng.uniform(0.0, 1.0) } else { rng.uniform(4.0, 7.0) },
             mirrored: rng.unit() < 0.5,
             rotation: rng.uniform(0.0, std::f64::consts::TAU),
             centre: [rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004)],
@@ -253,6 +256,9 @@ struct Path {
 
 const SAMPLE: f64 = 0.1;
 const LIFT: f64 = 2.4;
+/// U-turns bulge this many times their half-width: generous loops, so a cap does not choke
+/// when the rest length shrinks.
+const CAP_BULGE: f64 = 1.5;
 
 impl Path {
     fn last(&self) -> Point {
@@ -275,7 +281,8 @@ impl Path {
         for k in 1..=n {
             let u = k as f64 / n as f64;
             let s = u * u * (3.0 - 2.0 * u);
-            let z = if over { 1.0 + LIFT * (std::f64::consts::PI * u).sin().powi(2) } else { 1.0 };
+            // Lifted over most of the box (a plateau), so the strands never touch near the crossing.
+            let z = if over { 1.0 + LIFT * (1.0 - (2.0 * u - 1.0).powi(6)) } else { 1.0 };
             self.pts.push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * s, z]);
         }
     }
@@ -288,7 +295,7 @@ impl Path {
         let n = ((std::f64::consts::PI * rad) / SAMPLE).ceil().max(6.0) as usize;
         for k in 1..=n {
             let ang = std::f64::consts::PI * k as f64 / n as f64;
-            self.pts.push([a[0] + side * rad * ang.sin(), cy - dy / 2.0 * ang.cos(), 1.0]);
+            self.pts.push([a[0] + side * CAP_BULGE * rad * ang.sin(), cy - dy / 2.0 * ang.cos(), 1.0]);
         }
     }
     fn length(&self) -> f64 {
@@ -297,15 +304,15 @@ impl Path {
 }
 
 /// Draws one 4-plat diagram with its lower-left corner at (x0, y0), entering at position 2
-/// from the left and leaving at position 3 to the left. Returns the right edge of the caps.
-fn draw_plat(path: &mut Path, word: &[Twist], mirrored: bool, x0: f64, y0: f64, gap: f64, bw: f64) -> Result<f64, KnotError> {
+/// from the left and leaving at position 2 to the right. The plat's cap (2,3) and strand 3
+/// carry no crossing, so the cable is cut there: three strands remain and the tails leave on
+/// opposite sides.
+fn draw_plat(path: &mut Path, word: &[Twist], mirrored: bool, x0: f64, y0: f64, gap: f64, bw: f64) -> Result<(), KnotError> {
     let boxes = word.len();
     let y_of = |p: usize| y0 + gap * p as f64;
-    let x_right = x0 + bw * boxes as f64;
     let (mut pos, mut dir) = (2usize, 1i32);
     let mut passes = 0;
     loop {
-        // Walk through every box in the current direction.
         let order: Vec<usize> = if dir > 0 { (0..boxes).collect() } else { (0..boxes).rev().collect() };
         for b in order {
             let tw = word[b];
@@ -313,47 +320,50 @@ fn draw_plat(path: &mut Path, word: &[Twist], mirrored: bool, x0: f64, y0: f64, 
             let x_exit = if dir > 0 { x0 + bw * (b + 1) as f64 } else { x0 + bw * b as f64 };
             if pos == lo || pos == hi {
                 let other = if pos == lo { hi } else { lo };
-                // Which position this strand has on the box's left side.
+                // The position this strand holds on the box's left side decides over/under.
                 let left_pos = if dir > 0 { pos } else { other };
                 let sign = if mirrored { -tw.sign } else { tw.sign };
-                let over = (left_pos == lo) == (sign > 0);
-                path.cross_to(x_exit, y_of(other), over);
+                path.cross_to(x_exit, y_of(other), (left_pos == lo) == (sign > 0));
                 pos = other;
             } else {
                 path.line_to(x_exit, y_of(pos));
             }
             passes += 1;
         }
-        if dir > 0 {
-            // Right caps join (0,1) and (2,3).
-            let partner = pos ^ 1;
-            path.u_turn(y_of(partner) - y_of(pos), 1.0);
-            pos = partner;
-            dir = -1;
-        } else if pos <= 1 {
-            let partner = pos ^ 1;
-            path.u_turn(y_of(partner) - y_of(pos), -1.0);
-            pos = partner;
-            dir = 1;
-        } else {
-            break;
+        match (dir > 0, pos) {
+            (true, 2) => break,
+            (_, 0 | 1) => {
+                let partner = pos ^ 1;
+                path.u_turn(y_of(partner) - y_of(pos), dir as f64);
+                pos = partner;
+                dir = -dir;
+            }
+            _ => return Err(KnotError::NotAKnot),
         }
-        if passes > 8 * boxes + 8 {
+        if passes > 4 * boxes {
             return Err(KnotError::NotAKnot);
         }
     }
-    if pos != 3 || passes != 4 * boxes {
+    if passes != 3 * boxes {
         return Err(KnotError::NotAKnot);
     }
-    Ok(x_right + gap / 2.0)
+    Ok(())
 }
 
-/// The loose 3D configuration of a layout: `nodes` sphere centres (metres) at the returned
-/// loose spacing, before settling.
-pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<(Vec<Point>, f64), KnotError> {
+/// A drawn configuration before settling: sphere centres (metres) and each segment's loose
+/// rest length (the knot cores are drawn loose, the tails at the cable's spacing).
+pub struct LooseConfiguration {
+    pub points: Vec<Point>,
+    pub rest: Vec<f64>,
+    /// Loose spacing of the knot cores, metres.
+    pub core_spacing: f64,
+}
+
+/// The loose 3D configuration of a layout.
+pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<LooseConfiguration, KnotError> {
     let gap = layout.strand_gap;
     let bw = layout.box_width;
-    // The knot core, in radii: left tail entry at the origin.
+    // The knot cores, in radii: the left tail enters at the origin at position 2.
     let mut core = Path { pts: vec![[0.0, 2.0 * gap, 1.0]] };
     let mut x0 = 0.0;
     let mut diagrams = Vec::new();
@@ -363,41 +373,37 @@ pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<
         }
     }
     for (k, (word, mirrored)) in diagrams.iter().enumerate() {
-        let right = draw_plat(&mut core, word, *mirrored, x0, 0.0, gap, bw)?;
-        // Leave at position 3 to the left: turn up, run right above the diagram.
-        core.u_turn(gap, -1.0);
-        let lane = 4.0 * gap;
-        core.line_to(right + gap / 2.0, lane);
-        if k + 1 < diagrams.len() {
-            // Down into the next diagram's entry at position 2.
-            x0 = right + gap / 2.0 + layout.series_gap + gap;
-            core.line_to(x0 - gap * 0.5, 2.0 * gap + 0.5 * gap);
+        if k > 0 {
+            // Straight on into the next diagram, clear of both diagrams' caps.
+            x0 += CAP_BULGE * gap / 2.0 + layout.series_gap + CAP_BULGE * gap / 2.0;
             core.line_to(x0, 2.0 * gap);
         }
+        draw_plat(&mut core, word, *mirrored, x0, 0.0, gap, bw)?;
+        x0 += bw * word.len() as f64;
     }
     let core_len = core.length();
-    let n = params.nodes;
-    let min_tail = 20.0;
-    let max_spacing = 2.6;
-    let spacing = ((core_len + 2.0 * min_tail) / (n - 1) as f64).max(1.5);
-    if spacing > max_spacing {
-        return Err(KnotError::DoesNotFit {
-            needed_m: (core_len + 2.0 * min_tail) * params.radius,
-            available_m: max_spacing * (n - 1) as f64 * params.radius,
-        });
+    let d = params.spacing_radii;
+    // The cores are drawn at the cable's spacing; the tails take what is left, and a cable too
+    // short for the knots plus two tails of MIN_TAIL_SEGMENTS is lengthened (documented).
+    let core_segments = (core_len / d).ceil() as usize;
+    let n_seg = params.nodes.saturating_sub(1).max(core_segments + 2 * MIN_TAIL_SEGMENTS);
+    let spare = n_seg - core_segments;
+    let left_segments = ((spare as f64 * layout.left_tail_share).round() as usize).clamp(MIN_TAIL_SEGMENTS, spare - MIN_TAIL_SEGMENTS);
+    let right_segments = spare - left_segments;
+    let core_spacing = core_len / core_segments as f64;
+    if n_seg + 1 > crate::MAX_NODES {
+        return Err(KnotError::DoesNotFit { needed_m: n_seg as f64 * d * params.radius, available_m: (crate::MAX_NODES - 1) as f64 * d * params.radius });
     }
-    let spare = spacing * (n - 1) as f64 - core_len;
-    let left_len = spare * layout.left_tail_share;
-    let right_len = spare - left_len;
+    // Points: left tail (straight, leftwards), the core resampled, right tail.
     let start = core.pts[0];
-    let mut pts = vec![[start[0] - left_len, start[1], 1.0]];
-    let mut full = Path { pts: std::mem::take(&mut pts) };
-    full.line_to(start[0], start[1]);
-    full.pts.extend_from_slice(&core.pts[1..]);
-    let end = full.last();
-    full.line_to(end[0] + right_len, end[1]);
-    let resampled = resample(&full.pts, spacing, n);
-    // Centre the core's bounding box, rotate, place; convert to metres with heights z >= r.
+    let mut pts: Vec<Point> = (0..left_segments).map(|k| [start[0] - d * (left_segments - k) as f64, start[1], 1.0]).collect();
+    pts.extend(resample(&core.pts, core_spacing, core_segments + 1));
+    let end = core.last();
+    pts.extend((1..=right_segments).map(|k| [end[0] + d * k as f64, end[1], 1.0]));
+    let mut rest = vec![d; left_segments];
+    rest.extend(std::iter::repeat_n(core_spacing, core_segments));
+    rest.extend(std::iter::repeat_n(d, right_segments));
+    // Centre the cores' bounding box, rotate, place; metres, heights slightly above z = r.
     let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
     for p in &core.pts {
         for a in 0..2 {
@@ -408,19 +414,19 @@ pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<
     let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
     let (s, co) = layout.rotation.sin_cos();
     let r = params.radius;
-    let out = resampled
+    let points = pts
         .iter()
         .map(|p| {
             let (x, y) = (p[0] - c[0], p[1] - c[1]);
-            [
-                layout.centre[0] + r * (co * x - s * y),
-                layout.centre[1] + r * (s * x + co * y),
-                r * p[2] * 1.02,
-            ]
+            [layout.centre[0] + r * (co * x - s * y), layout.centre[1] + r * (s * x + co * y), r * p[2] * 1.02]
         })
         .collect();
-    Ok((out, spacing * r))
+    Ok(LooseConfiguration { points, rest: rest.iter().map(|v| v * r).collect(), core_spacing: core_spacing * r })
 }
+
+/// Shortest tail, in segments (about 3.4 cm): long enough that a knot pulled tight stays on
+/// the cable.
+const MIN_TAIL_SEGMENTS: usize = 15;
 
 /// `n` points at equal arc-length `spacing` along a dense polyline.
 fn resample(dense: &[Point], spacing: f64, n: usize) -> Vec<Point> {
@@ -451,13 +457,15 @@ pub struct SettleSchedule {
     /// Bending starts this many times softer and ramps to the configured stiffness.
     pub initial_bend_softness: f64,
     pub damping: f64,
-    /// Held ends give way above this tension, N.
-    pub end_tension_cap_n: f64,
+    /// Speed at which the held ends are drawn apart, m/s.
+    pub pull_speed: f64,
+    /// The ends stop drawing at this tension, N.
+    pub tension_cap_n: f64,
 }
 
 impl Default for SettleSchedule {
     fn default() -> Self {
-        Self { shrink_s: 1.0, rest_s: 0.5, initial_bend_softness: 30.0, damping: 15.0, end_tension_cap_n: 1.0 }
+        Self { shrink_s: 1.5, rest_s: 0.5, initial_bend_softness: 30.0, damping: 15.0, pull_speed: 0.02, tension_cap_n: 0.5 }
     }
 }
 
@@ -465,14 +473,35 @@ impl Default for SettleSchedule {
 pub struct KnottedCable {
     pub layout: KnotLayout,
     pub cable: Cable,
+    /// Draws it took (1 when the first settled with its knot).
+    pub attempts: u64,
 }
 
-/// Builds and settles the seeded configuration of `tier`.
+/// Builds and settles the seeded configuration of `tier`. A settled cable is checked against
+/// its knot's determinant (with the ends outside the knot it is reliable); a draw whose knot
+/// sprang open while settling is replaced by the next draw of the same seed, so a seed always
+/// gives the same knot.
 pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCable, KnotError> {
-    let layout = KnotLayout::for_tier(tier, seed);
-    let cable = build(&layout, params, &SettleSchedule::default())?;
-    Ok(KnottedCable { layout, cable })
+    let mut last_error = KnotError::NotAKnot;
+    for attempt in 0..MAX_ATTEMPTS {
+        let draw = seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9));
+        let layout = KnotLayout::for_tier(tier, draw);
+        let cable = match build(&layout, params, &SettleSchedule::default()) {
+            Ok(c) => c,
+            Err(e) => {
+                last_error = e;
+                continue;
+            }
+        };
+        if crate::topology::knot_determinant(cable.positions()) == layout.determinant() {
+            return Ok(KnottedCable { layout, cable, attempts: attempt + 1 });
+        }
+        last_error = KnotError::Unsettled;
+    }
+    Err(last_error)
 }
+
+const MAX_ATTEMPTS: u64 = 8;
 
 /// Draws `layout` loose and settles it into a dense knot.
 pub fn build(layout: &KnotLayout, params: &CableParams, schedule: &SettleSchedule) -> Result<Cable, KnotError> {
@@ -486,44 +515,42 @@ pub fn build_observed(
     schedule: &SettleSchedule,
     observe: &mut dyn FnMut(usize, &Cable),
 ) -> Result<Cable, KnotError> {
-    let (points, loose) = loose_configuration(layout, params)?;
+    let loose = loose_configuration(layout, params)?;
+    let mut params = params.clone();
+    params.nodes = loose.points.len();
+    let params = &params;
     let mut settle_params = params.clone();
     settle_params.damping = schedule.damping;
-    let mut cable = Cable::new(settle_params, &points).map_err(KnotError::Cable)?;
-    let target = params.spacing();
+    let mut cable = Cable::new(settle_params, &loose.points).map_err(KnotError::Cable)?;
     let shrink_frames = (schedule.shrink_s * params.frame_rate_hz).round().max(1.0) as usize;
     let rest_frames = (schedule.rest_s * params.frame_rate_hz).round() as usize;
-    // The ends are held while the cable shrinks, so a knot cannot slide off a short tail; an
-    // end gives way (follows its neighbour) only while its tension exceeds the cap.
-    let last = points.len() - 1;
-    let mut ends = [points[0], points[last]];
+    // The ends are held and drawn apart gently, as a person pulls a knot tight: a loose knot
+    // in an elastic cable springs open and slides off its tails, a pulled one jams and holds.
+    let last = loose.points.len() - 1;
+    let mut ends = [loose.points[0], loose.points[last]];
+    let pull_step = schedule.pull_speed / params.frame_rate_hz;
+    let cap = schedule.tension_cap_n;
     for f in 0..shrink_frames + rest_frames {
         let u = ((f + 1) as f64 / shrink_frames as f64).min(1.0);
-        cable.set_rest_length(loose + (target - loose) * u);
         cable.set_bend_softness(schedule.initial_bend_softness.powf(1.0 - u));
-        let mut pins = [Pin { index: 0, from: ends[0], to: ends[0] }, Pin { index: last, from: ends[1], to: ends[1] }];
-        for (k, (end, next, seg)) in [(0, 1, 0), (last, last - 1, last - 1)].into_iter().enumerate() {
-            let excess = cable.tension(seg) - schedule.end_tension_cap_n;
-            if excess > 0.0 {
-                // Give the tail the length its stretch asks for (strain x a tail of about 20
-                // segments), at most one radius per frame.
+        let held = f < shrink_frames + rest_frames / 2;
+        let mut pins = Vec::with_capacity(2);
+        if held {
+            for (k, (end, next, seg)) in [(0, 1, 0), (last, last - 1, last - 1)].into_iter().enumerate() {
                 let x = cable.positions();
-                let dir = crate::v3::normalize_or(crate::v3::sub(x[next], x[end]), [1.0, 0.0, 0.0]);
-                let step = (excess / params.stretch_ea * 20.0 * cable.rest_length()).min(params.radius);
-                let to = crate::v3::add(ends[k], crate::v3::scale(dir, step));
-                pins[k].to = [to[0], to[1], to[2].max(params.radius)];
-                ends[k] = pins[k].to;
+                let outward = crate::v3::normalize_or(crate::v3::sub(x[end], x[next]), [1.0, 0.0, 0.0]);
+                let tension = cable.tension(seg);
+                // Draw out below the cap, hold above it.
+                let step = if tension < cap { pull_step } else { 0.0 };
+                let mut to = crate::v3::add(ends[k], crate::v3::scale([outward[0], outward[1], 0.0], step));
+                to[2] = params.radius;
+                pins.push(Pin { index: end, from: ends[k], to });
+                ends[k] = to;
             }
         }
         cable.step_frame(&pins);
         observe(f, &cable);
     }
-    cable.set_bend_softness(1.0);
-    for _ in 0..rest_frames / 2 {
-        cable.step_frame(&[]);
-    }
     cable.damp_velocities(0.0);
-    let mut out = Cable::new(params.clone(), cable.positions()).map_err(KnotError::Cable)?;
-    out.set_rest_length(target);
-    Ok(out)
+    Cable::new(params.clone(), cable.positions()).map_err(KnotError::Cable)
 }

@@ -15,3 +15,6 @@ pub mod v3;
 
 /// A point in the table frame, metres.
 pub type Point = [f64; 3];
+
+/// Most spheres a simulated cable may have (the capacity of `CableState`).
+pub const MAX_NODES: usize = 256;

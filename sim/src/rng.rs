@@ -47,3 +47,33 @@ impl Rng {
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_are_spread_over_their_range() {
+        let mut counts = [0u32; 5];
+        for seed in 0..500u64 {
+            let mut r = Rng::new(seed).fork(7);
+            counts[r.below(5) as usize] += 1;
+        }
+        for c in counts {
+            assert!((60..140).contains(&c), "{counts:?}");
+        }
+        let mut r = Rng::new(3);
+        let mean: f64 = (0..10_000).map(|_| r.unit()).sum::<f64>() / 10_000.0;
+        assert!((mean - 0.5).abs() < 0.02);
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_stream() {
+        let a: Vec<u64> = (0..8).map({
+            let mut r = Rng::new(42);
+            move |_| r.next_u64()
+        }).collect();
+        let mut r = Rng::new(42);
+        assert!(a.iter().all(|v| *v == r.next_u64()));
+    }
+}
