@@ -6,8 +6,15 @@
 //! of sphere centres from the left end (index 0) to the right end.
 #![allow(clippy::needless_range_loop)]
 
+pub mod appearance;
+pub mod camera;
+pub mod render;
 pub mod rng;
 pub mod topology;
 
 /// A point in the table frame, metres.
 pub type Point = [f64; 3];
+
+pub use appearance::Appearance;
+pub use camera::CameraModel;
+pub use render::{GripperView, RenderError, Scene, render, render_labels};
