@@ -2,8 +2,8 @@
 
 use std::process::ExitCode;
 
-use camera_proc::{PatternSource, run_camera};
-use shared::config::CameraBackend;
+use camera_proc::{FrameSource, OpenCvSource, PatternSource, ReplaySource, SimSource, run_camera};
+use shared::config::{CameraBackend, StackConfig};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
@@ -18,13 +18,12 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let mut source = match config.camera.backend {
-        CameraBackend::Pattern => PatternSource::new(),
-        other => {
+    let mut source = match open_source(&config) {
+        Ok(s) => s,
+        Err(e) => {
             eprintln!(
-                "camera_proc: camera.backend {other:?} is not available in this build; \
-                 the sim, replay and opencv sources come with the simulated world (step 3). \
-                 Use camera.backend = \"pattern\"."
+                "camera_proc: camera.backend {:?}: {e}",
+                config.camera.backend
             );
             return ExitCode::from(2);
         }
@@ -33,11 +32,11 @@ fn main() -> ExitCode {
         "camera_proc: {:?} source at {} Hz on namespace {}",
         config.camera.backend, config.camera.rate_hz, config.ipc.namespace
     );
-    match run_camera(&config, &mut source, max_frames) {
+    match run_camera(&config, source.as_mut(), max_frames) {
         Ok(stats) => {
             eprintln!(
-                "camera_proc: stopped after {} frames ({} skipped, {} overrun periods)",
-                stats.published, stats.skipped, stats.overruns
+                "camera_proc: stopped after {} frames ({} skipped, {} waiting, {} overrun periods)",
+                stats.published, stats.skipped, stats.waiting, stats.overruns
             );
             ExitCode::SUCCESS
         }
@@ -46,4 +45,17 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn open_source(config: &StackConfig) -> Result<Box<dyn FrameSource>, String> {
+    let camera = &config.camera;
+    Ok(match camera.backend {
+        CameraBackend::Pattern => Box::new(PatternSource::new()),
+        CameraBackend::Sim => Box::new(SimSource::new(config)?),
+        CameraBackend::Replay => Box::new(ReplaySource::open(
+            std::path::Path::new(&camera.replay_dir),
+            camera.replay_loop,
+        )?),
+        CameraBackend::OpenCv => Box::new(OpenCvSource::open(camera.device_index)?),
+    })
 }

@@ -21,6 +21,12 @@ pub struct CameraStats {
     pub skipped: u64,
     /// Periods in which the loop woke a whole period late (frames not produced on time).
     pub overruns: u64,
+    /// Periods in which the source had no input yet (nothing published).
+    pub waiting: u64,
+    /// Time spent in the source writing published frames, ns (summed).
+    pub fill_ns: u64,
+    /// Time spent loaning, stamping, sending and notifying published frames, ns (summed).
+    pub publish_ns: u64,
 }
 
 /// Publishes frames from `source` until SIGINT/SIGTERM, the source ends, or `max_frames`.
@@ -42,22 +48,38 @@ pub fn run_camera(
     let mut stats = CameraStats::default();
     let mut seq = 0u64;
     let mut next = monotonic_ns();
+    // Said once per wait: a camera waiting for the world would otherwise log every period.
+    let mut waiting_said = false;
 
     while !node.termination_requested() && max_frames.is_none_or(|m| stats.published < m) {
         if !sleep_until(next) {
             continue; // a signal: the loop condition decides
         }
+        let start = monotonic_ns();
+        let mut fill_ns = 0;
         let outcome = publisher.try_publish_in_place(|frame: &mut Frame| {
-            let capture_ns = source.fill(&mut frame.pixels)?;
-            frame.set_header(seq, capture_ns, origin);
+            let fill_start = monotonic_ns();
+            let capture_ns = source.fill(&mut frame.pixels);
+            fill_ns = monotonic_ns() - fill_start;
+            frame.set_header(seq, capture_ns?, origin);
             Ok::<(), SourceError>(())
         })?;
         match outcome {
             Ok(()) => {
                 stats.published += 1;
+                stats.fill_ns += fill_ns;
+                stats.publish_ns += (monotonic_ns() - start).saturating_sub(fill_ns);
                 seq += 1;
+                waiting_said = false;
             }
             Err(SourceError::Ended) => break,
+            Err(SourceError::Waiting(why)) => {
+                stats.waiting += 1;
+                if !waiting_said {
+                    eprintln!("camera_proc: {why}");
+                    waiting_said = true;
+                }
+            }
             Err(e) => {
                 stats.skipped += 1;
                 eprintln!("camera_proc: {e}");

@@ -7,6 +7,10 @@ use shared::messages::{FRAME_BYTES, FrameOrigin};
 pub enum SourceError {
     #[error("frame skipped: {0}")]
     Skipped(String),
+    /// No input yet (the sim source before the first cable state): nothing is published and the
+    /// loop says so once per wait, not every period.
+    #[error("waiting: {0}")]
+    Waiting(String),
     #[error("source ended")]
     Ended,
 }

@@ -20,6 +20,7 @@ fn write_config(namespace: &str) -> PathBuf {
             "namespace = \"untangle\"",
             &format!("namespace = \"{namespace}\""),
         )
+        .replace("backend = \"sim\"", "backend = \"pattern\"")
         .replace("rate_hz = 30.0", "rate_hz = 100.0")
         .replace("frame_deadline_ms = 200.0", "frame_deadline_ms = 60.0");
     let path = std::env::temp_dir().join(format!("{namespace}.toml"));

@@ -779,7 +779,7 @@ mod tests {
     fn defaults_validate_and_run_the_simulated_stack() {
         let c = StackConfig::defaults().unwrap();
         assert_eq!(c.mode, Mode::Sim);
-        assert_eq!(c.camera.backend, CameraBackend::Pattern);
+        assert_eq!(c.camera.backend, CameraBackend::Sim);
         assert_eq!(c.arm.backend, ArmBackend::Socket);
         assert_eq!(c.planner.policy, Policy::HLS);
         assert_eq!(c.perception.budget_hulk_ms, 314.0);

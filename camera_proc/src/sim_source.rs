@@ -1,0 +1,175 @@
+//! The simulated camera: renders the newest `CableState` of the world at the camera's rate,
+//! through a camera model derived from the stack's calibration, so pixels and table points
+//! relate exactly as the rest of the stack believes. Before the first state nothing is
+//! published.
+
+use shared::calibration::Calibration;
+use shared::clock::monotonic_ns;
+use shared::config::StackConfig;
+use shared::ipc::{IpcNode, StreamSettings, Subscriber};
+use shared::messages::{CableState, FRAME_BYTES, FrameOrigin, GripperPose};
+use shared::services;
+use sim::{Appearance, CameraModel, GripperView, Point, Scene};
+
+use crate::source::{FrameSource, SourceError};
+
+/// Height of the simulated camera above the table. The calibration fixes only the scale at the
+/// table; this sets how much taller things (lifted strands, the tools) grow in the image.
+pub const SIM_CAMERA_HEIGHT_M: f64 = 0.6;
+
+/// The simulated camera that reproduces `calibration` at the table plane: the table origin at
+/// its pixel, the table scale at that pixel.
+pub fn camera_from_calibration(calibration: &Calibration) -> Result<CameraModel, String> {
+    let origin = calibration
+        .table_to_pixel(0.0, 0.0)
+        .ok_or("the calibration maps the table origin to infinity")?;
+    let mpp = calibration
+        .metres_per_pixel_at(origin[0], origin[1])
+        .map_err(|e| e.to_string())?;
+    let camera = CameraModel::top_down(1.0 / mpp, origin, SIM_CAMERA_HEIGHT_M);
+    camera.check()?;
+    Ok(camera)
+}
+
+/// The part of a cable state the renderer needs, copied out of the shared-memory sample so the
+/// sample is released at once.
+#[derive(Debug, Default)]
+struct Latest {
+    seq: u64,
+    seed: u64,
+    radius: f64,
+    nodes: Vec<Point>,
+    grippers: [Option<GripperView>; 2],
+}
+
+pub struct SimSource {
+    // Kept alive: the subscriber's port belongs to this node.
+    _node: IpcNode,
+    cable: Subscriber<CableState>,
+    camera: CameraModel,
+    latest: Option<Latest>,
+    appearance: Option<Appearance>,
+    frame_index: u64,
+}
+
+impl SimSource {
+    pub fn new(config: &StackConfig) -> Result<Self, String> {
+        let camera = camera_from_calibration(&config.calibration)?;
+        let node = IpcNode::new("camera_proc_sim", StreamSettings::from_config(&config.ipc))
+            .map_err(|e| e.to_string())?;
+        let cable = node
+            .subscriber::<CableState>(services::WORLD_CABLE)
+            .map_err(|e| e.to_string())?;
+        Ok(Self {
+            _node: node,
+            cable,
+            camera,
+            latest: None,
+            appearance: None,
+            frame_index: 0,
+        })
+    }
+
+    pub fn camera(&self) -> &CameraModel {
+        &self.camera
+    }
+
+    /// Takes the newest state, if one came since the last frame.
+    fn update(&mut self) -> Result<(), SourceError> {
+        let sample = self
+            .cable
+            .receive_latest()
+            .map_err(|e| SourceError::Skipped(e.to_string()))?;
+        let Some(state) = sample else {
+            return Ok(());
+        };
+        let latest = self.latest.get_or_insert_with(Latest::default);
+        latest.seq = state.seq;
+        latest.seed = state.seed;
+        latest.radius = state.radius_m as f64;
+        latest.nodes.clear();
+        latest
+            .nodes
+            .extend(state.nodes.iter().map(|n| n.position.map(f64::from)));
+        latest.grippers = state.grippers.map(|g| gripper_view(&g));
+        if self
+            .appearance
+            .as_ref()
+            .is_none_or(|a| a.seed != state.seed)
+        {
+            self.appearance = Some(Appearance::from_seed(state.seed));
+        }
+        Ok(())
+    }
+}
+
+/// A tool pose with no approach axis (an all-zero pose: no tool reported) is not drawn.
+fn gripper_view(g: &GripperPose) -> Option<GripperView> {
+    let f = |v: [f32; 3]| v.map(f64::from);
+    let approach = f(g.approach);
+    if approach == [0.0; 3] {
+        return None;
+    }
+    Some(GripperView {
+        tip: f(g.tip),
+        approach,
+        closing: f(g.closing),
+        jaw_angle_rad: g.jaw_angle_rad as f64,
+    })
+}
+
+impl FrameSource for SimSource {
+    fn origin(&self) -> FrameOrigin {
+        FrameOrigin::Simulated
+    }
+
+    fn fill(&mut self, pixels: &mut [u8; FRAME_BYTES]) -> Result<u64, SourceError> {
+        self.update()?;
+        let (Some(state), Some(appearance)) = (&self.latest, &self.appearance) else {
+            return Err(SourceError::Waiting(format!(
+                "no cable state on {} yet; publishing nothing until the world sends one",
+                services::WORLD_CABLE
+            )));
+        };
+        let capture = monotonic_ns();
+        let scene = Scene {
+            nodes: &state.nodes,
+            radius: state.radius,
+            grippers: state.grippers,
+        };
+        sim::render(&scene, appearance, &self.camera, self.frame_index, pixels).map_err(|e| {
+            SourceError::Skipped(format!("cable state {} not rendered: {e}", state.seq))
+        })?;
+        self.frame_index += 1;
+        Ok(capture)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn camera_reproduces_the_stack_calibration_at_the_table() {
+        let config = StackConfig::defaults().unwrap();
+        let cam = camera_from_calibration(&config.calibration).unwrap();
+        for p in [[0.0, 0.0], [0.1, 0.05], [-0.11, -0.08]] {
+            let want = config.calibration.table_to_pixel(p[0], p[1]).unwrap();
+            let got = cam.project([p[0], p[1], 0.0]);
+            assert!(
+                (want[0] - got[0]).abs() < 0.05 && (want[1] - got[1]).abs() < 0.05,
+                "{p:?}: {want:?} vs {got:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn empty_tool_poses_are_not_drawn() {
+        assert!(gripper_view(&GripperPose::default()).is_none());
+        let g = GripperPose {
+            approach: [0.0, 0.0, -1.0],
+            ..Default::default()
+        };
+        assert!(gripper_view(&g).is_some());
+    }
+}
