@@ -6,9 +6,12 @@
 //! of sphere centres from the left end (index 0) to the right end.
 #![allow(clippy::needless_range_loop)]
 
+pub mod appearance;
 pub mod cable;
+pub mod camera;
 pub mod knots;
 pub mod oracle;
+pub mod render;
 pub mod rng;
 pub mod topology;
 pub mod v3;
@@ -18,3 +21,7 @@ pub type Point = [f64; 3];
 
 /// Most spheres a simulated cable may have (the capacity of `CableState`).
 pub const MAX_NODES: usize = 256;
+
+pub use appearance::Appearance;
+pub use camera::CameraModel;
+pub use render::{GripperView, RenderError, Scene, render, render_labels};
