@@ -339,9 +339,12 @@ impl Cable {
             self.solve_contacts();
             self.solve_table();
         }
-        // One more direct stretch pass: hard contacts in a jammed knot stretch segments
-        // locally, and long segments are how a strand tunnels.
+        // Hard contacts in a jammed knot stretch segments locally (long segments are how a
+        // strand tunnels): one more direct stretch pass, then contacts again, so friction also
+        // sees the sliding the stretch pass causes.
         self.solve_stretch();
+        self.solve_contacts();
+        self.solve_table();
         let inv_h = 1.0 / h;
         let max_speed = self.params.max_speed;
         let inv_h2 = inv_h * inv_h;
