@@ -4,7 +4,10 @@ use sim::knots::{Tier, generate};
 use sim::topology::{CableGraph, knot_determinant};
 
 fn main() {
-    let n: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(4);
+    let n: u64 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4);
     let params = CableParams::default();
     for tier in Tier::ALL {
         for seed in 1..=n {

@@ -185,7 +185,9 @@ impl Cable {
             return Err(CableError::BadParameter("bending_ei"));
         }
         if !positive(params.frame_rate_hz) || params.substeps == 0 || params.iterations == 0 {
-            return Err(CableError::BadParameter("frame_rate_hz/substeps/iterations"));
+            return Err(CableError::BadParameter(
+                "frame_rate_hz/substeps/iterations",
+            ));
         }
         let mass = params.linear_density * params.spacing();
         let rest = vec![params.spacing(); n - 1];
@@ -287,7 +289,11 @@ impl Cable {
             }
         }
         for i in 0..self.x.len() {
-            self.w[i] = if self.pins[i].is_some() { 0.0 } else { self.w_free };
+            self.w[i] = if self.pins[i].is_some() {
+                0.0
+            } else {
+                self.w_free
+            };
         }
         let n_sub = self.params.substeps;
         for k in 0..n_sub {
@@ -355,7 +361,11 @@ impl Cable {
             if self.pins[i].is_none() {
                 let v = scale(sub(self.x[i], self.x0[i]), inv_h);
                 let speed = norm(v);
-                self.v[i] = if speed > max_speed { scale(v, max_speed / speed) } else { v };
+                self.v[i] = if speed > max_speed {
+                    scale(v, max_speed / speed)
+                } else {
+                    v
+                };
             }
         }
         self.update_stats();
@@ -516,7 +526,11 @@ impl Cable {
             if dist >= r2 {
                 continue;
             }
-            let nrm = if dist > 1e-12 { scale(d, 1.0 / dist) } else { [0.0, 0.0, 1.0] };
+            let nrm = if dist > 1e-12 {
+                scale(d, 1.0 / dist)
+            } else {
+                [0.0, 0.0, 1.0]
+            };
             let pen = r2 - dist;
             self.x[i] = sub(self.x[i], scale(nrm, pen * wi / wsum));
             self.x[j] = add(self.x[j], scale(nrm, pen * wj / wsum));
@@ -525,7 +539,11 @@ impl Cable {
             let tangential = sub(rel, scale(nrm, dot(rel, nrm)));
             let tlen = norm(tangential);
             if tlen > 1e-15 {
-                let remove = if tlen <= mu * pen { 1.0 } else { mu * pen / tlen };
+                let remove = if tlen <= mu * pen {
+                    1.0
+                } else {
+                    mu * pen / tlen
+                };
                 let corr = scale(tangential, remove);
                 self.x[i] = add(self.x[i], scale(corr, wi / wsum));
                 self.x[j] = sub(self.x[j], scale(corr, wj / wsum));
@@ -547,7 +565,11 @@ impl Cable {
             let dy = self.x[i][1] - self.x0[i][1];
             let slide = dx.hypot(dy);
             if slide > 1e-15 {
-                let remove = if slide <= mu * pen { 1.0 } else { mu * pen / slide };
+                let remove = if slide <= mu * pen {
+                    1.0
+                } else {
+                    mu * pen / slide
+                };
                 self.x[i][0] -= dx * remove;
                 self.x[i][1] -= dy * remove;
             }
@@ -587,7 +609,11 @@ mod tests {
         for _ in 0..60 {
             cable.step_frame(&[]);
         }
-        let moved = start.iter().zip(cable.positions()).map(|(a, b)| dist(*a, *b)).fold(0.0, f64::max);
+        let moved = start
+            .iter()
+            .zip(cable.positions())
+            .map(|(a, b)| dist(*a, *b))
+            .fold(0.0, f64::max);
         assert!(moved < 1e-5, "moved {moved} m");
     }
 
@@ -621,7 +647,12 @@ mod tests {
         for _ in 0..120 {
             cable.step_frame(&[]);
         }
-        assert!(chord(&cable) > before, "the elastic cable opens up: {} -> {}", before, chord(&cable));
+        assert!(
+            chord(&cable) > before,
+            "the elastic cable opens up: {} -> {}",
+            before,
+            chord(&cable)
+        );
         for j in 0..n - 1 {
             let seg = dist(cable.positions()[j], cable.positions()[j + 1]);
             assert!((seg / p.spacing() - 1.0).abs() < 0.02, "segment {j}: {seg}");

@@ -124,7 +124,10 @@ impl KnotKind {
             KnotKind::Granny => vec![(twist_knot(1), false), (twist_knot(1), false)],
             KnotKind::Square => vec![(twist_knot(1), false), (twist_knot(1), true)],
             // 6_2 = C(3,1,2).
-            KnotKind::Bowline => vec![(vec![t(1, 1), t(1, 1), t(1, 1), t(0, -1), t(1, 1), t(1, 1)], false)],
+            KnotKind::Bowline => vec![(
+                vec![t(1, 1), t(1, 1), t(1, 1), t(0, -1), t(1, 1), t(1, 1)],
+                false,
+            )],
             // 5_1 = C(5), the (2,5) torus knot.
             KnotKind::AshleyStopper => vec![(vec![t(1, 1); 5], false)],
             // 7_2 = C(5,1,1).
@@ -179,7 +182,10 @@ pub enum KnotError {
     /// The word's plat closure is a link, not a knot.
     NotAKnot,
     /// The diagram needs more cable than there is.
-    DoesNotFit { needed_m: f64, available_m: f64 },
+    DoesNotFit {
+        needed_m: f64,
+        available_m: f64,
+    },
     Cable(CableError),
     /// No draw of the seed kept its knot while settling.
     Unsettled,
@@ -189,7 +195,10 @@ impl std::fmt::Display for KnotError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             KnotError::NotAKnot => write!(f, "the braid word closes into a link, not a knot"),
-            KnotError::DoesNotFit { needed_m, available_m } => write!(
+            KnotError::DoesNotFit {
+                needed_m,
+                available_m,
+            } => write!(
                 f,
                 "the knot needs {:.1} cm of loose cable, the cable gives {:.1} cm",
                 needed_m * 100.0,
@@ -232,7 +241,11 @@ impl KnotLayout {
             kinds,
             strand_gap: rng.uniform(2.3, 2.5),
             box_width: rng.uniform(2.7, 3.0),
-            series_gap: if dense { rng.uniform(0.0, 1.0) } else { rng.uniform(4.0, 7.0) },
+            series_gap: if dense {
+                rng.uniform(0.0, 1.0)
+            } else {
+                rng.uniform(4.0, 7.0)
+            },
             mirrored: rng.unit() < 0.5,
             rotation: rng.uniform(0.0, std::f64::consts::TAU),
             centre: [rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004)],
@@ -245,7 +258,11 @@ impl KnotLayout {
     }
 
     pub fn name(&self) -> String {
-        self.kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" + ")
+        self.kinds
+            .iter()
+            .map(|k| k.name())
+            .collect::<Vec<_>>()
+            .join(" + ")
     }
 }
 
@@ -270,20 +287,28 @@ impl Path {
         let n = (len / SAMPLE).ceil().max(1.0) as usize;
         for k in 1..=n {
             let u = k as f64 / n as f64;
-            self.pts.push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * u, 1.0]);
+            self.pts
+                .push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * u, 1.0]);
         }
     }
     /// A pass through a crossing box from the current point to (x, y) with a smooth S, lifted
     /// when this strand is the over strand.
     fn cross_to(&mut self, x: f64, y: f64, over: bool) {
         let a = self.last();
-        let n = (((x - a[0]).abs() + (y - a[1]).abs()) / SAMPLE).ceil().max(4.0) as usize;
+        let n = (((x - a[0]).abs() + (y - a[1]).abs()) / SAMPLE)
+            .ceil()
+            .max(4.0) as usize;
         for k in 1..=n {
             let u = k as f64 / n as f64;
             let s = u * u * (3.0 - 2.0 * u);
             // Lifted over most of the box (a plateau), so the strands never touch near the crossing.
-            let z = if over { 1.0 + LIFT * (1.0 - (2.0 * u - 1.0).powi(6)) } else { 1.0 };
-            self.pts.push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * s, z]);
+            let z = if over {
+                1.0 + LIFT * (1.0 - (2.0 * u - 1.0).powi(6))
+            } else {
+                1.0
+            };
+            self.pts
+                .push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * s, z]);
         }
     }
     /// A half circle from the current point to the point `dy` above or below it, bulging
@@ -295,11 +320,18 @@ impl Path {
         let n = ((std::f64::consts::PI * rad) / SAMPLE).ceil().max(6.0) as usize;
         for k in 1..=n {
             let ang = std::f64::consts::PI * k as f64 / n as f64;
-            self.pts.push([a[0] + side * CAP_BULGE * rad * ang.sin(), cy - dy / 2.0 * ang.cos(), 1.0]);
+            self.pts.push([
+                a[0] + side * CAP_BULGE * rad * ang.sin(),
+                cy - dy / 2.0 * ang.cos(),
+                1.0,
+            ]);
         }
     }
     fn length(&self) -> f64 {
-        self.pts.windows(2).map(|w| crate::v3::dist(w[0], w[1])).sum()
+        self.pts
+            .windows(2)
+            .map(|w| crate::v3::dist(w[0], w[1]))
+            .sum()
     }
 }
 
@@ -307,17 +339,33 @@ impl Path {
 /// from the left and leaving at position 2 to the right. The plat's cap (2,3) and strand 3
 /// carry no crossing, so the cable is cut there: three strands remain and the tails leave on
 /// opposite sides.
-fn draw_plat(path: &mut Path, word: &[Twist], mirrored: bool, x0: f64, y0: f64, gap: f64, bw: f64) -> Result<(), KnotError> {
+fn draw_plat(
+    path: &mut Path,
+    word: &[Twist],
+    mirrored: bool,
+    x0: f64,
+    y0: f64,
+    gap: f64,
+    bw: f64,
+) -> Result<(), KnotError> {
     let boxes = word.len();
     let y_of = |p: usize| y0 + gap * p as f64;
     let (mut pos, mut dir) = (2usize, 1i32);
     let mut passes = 0;
     loop {
-        let order: Vec<usize> = if dir > 0 { (0..boxes).collect() } else { (0..boxes).rev().collect() };
+        let order: Vec<usize> = if dir > 0 {
+            (0..boxes).collect()
+        } else {
+            (0..boxes).rev().collect()
+        };
         for b in order {
             let tw = word[b];
             let (lo, hi) = (tw.pair as usize, tw.pair as usize + 1);
-            let x_exit = if dir > 0 { x0 + bw * (b + 1) as f64 } else { x0 + bw * b as f64 };
+            let x_exit = if dir > 0 {
+                x0 + bw * (b + 1) as f64
+            } else {
+                x0 + bw * b as f64
+            };
             if pos == lo || pos == hi {
                 let other = if pos == lo { hi } else { lo };
                 // The position this strand holds on the box's left side decides over/under.
@@ -360,11 +408,16 @@ pub struct LooseConfiguration {
 }
 
 /// The loose 3D configuration of a layout.
-pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<LooseConfiguration, KnotError> {
+pub fn loose_configuration(
+    layout: &KnotLayout,
+    params: &CableParams,
+) -> Result<LooseConfiguration, KnotError> {
     let gap = layout.strand_gap;
     let bw = layout.box_width;
     // The knot cores, in radii: the left tail enters at the origin at position 2.
-    let mut core = Path { pts: vec![[0.0, 2.0 * gap, 1.0]] };
+    let mut core = Path {
+        pts: vec![[0.0, 2.0 * gap, 1.0]],
+    };
     let mut x0 = 0.0;
     let mut diagrams = Vec::new();
     for kind in &layout.kinds {
@@ -386,17 +439,26 @@ pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<
     // The cores are drawn at the cable's spacing; the tails take what is left, and a cable too
     // short for the knots plus two tails of MIN_TAIL_SEGMENTS is lengthened (documented).
     let core_segments = (core_len / d).ceil() as usize;
-    let n_seg = params.nodes.saturating_sub(1).max(core_segments + 2 * MIN_TAIL_SEGMENTS);
+    let n_seg = params
+        .nodes
+        .saturating_sub(1)
+        .max(core_segments + 2 * MIN_TAIL_SEGMENTS);
     let spare = n_seg - core_segments;
-    let left_segments = ((spare as f64 * layout.left_tail_share).round() as usize).clamp(MIN_TAIL_SEGMENTS, spare - MIN_TAIL_SEGMENTS);
+    let left_segments = ((spare as f64 * layout.left_tail_share).round() as usize)
+        .clamp(MIN_TAIL_SEGMENTS, spare - MIN_TAIL_SEGMENTS);
     let right_segments = spare - left_segments;
     let core_spacing = core_len / core_segments as f64;
     if n_seg + 1 > crate::MAX_NODES {
-        return Err(KnotError::DoesNotFit { needed_m: n_seg as f64 * d * params.radius, available_m: (crate::MAX_NODES - 1) as f64 * d * params.radius });
+        return Err(KnotError::DoesNotFit {
+            needed_m: n_seg as f64 * d * params.radius,
+            available_m: (crate::MAX_NODES - 1) as f64 * d * params.radius,
+        });
     }
     // Points: left tail (straight, leftwards), the core resampled, right tail.
     let start = core.pts[0];
-    let mut pts: Vec<Point> = (0..left_segments).map(|k| [start[0] - d * (left_segments - k) as f64, start[1], 1.0]).collect();
+    let mut pts: Vec<Point> = (0..left_segments)
+        .map(|k| [start[0] - d * (left_segments - k) as f64, start[1], 1.0])
+        .collect();
     pts.extend(resample(&core.pts, core_spacing, core_segments + 1));
     let end = core.last();
     pts.extend((1..=right_segments).map(|k| [end[0] + d * k as f64, end[1], 1.0]));
@@ -418,10 +480,18 @@ pub fn loose_configuration(layout: &KnotLayout, params: &CableParams) -> Result<
         .iter()
         .map(|p| {
             let (x, y) = (p[0] - c[0], p[1] - c[1]);
-            [layout.centre[0] + r * (co * x - s * y), layout.centre[1] + r * (s * x + co * y), r * p[2] * 1.02]
+            [
+                layout.centre[0] + r * (co * x - s * y),
+                layout.centre[1] + r * (s * x + co * y),
+                r * p[2] * 1.02,
+            ]
         })
         .collect();
-    Ok(LooseConfiguration { points, rest: rest.iter().map(|v| v * r).collect(), core_spacing: core_spacing * r })
+    Ok(LooseConfiguration {
+        points,
+        rest: rest.iter().map(|v| v * r).collect(),
+        core_spacing: core_spacing * r,
+    })
 }
 
 /// Shortest tail, in segments (about 3.4 cm): long enough that a knot pulled tight stays on
@@ -465,7 +535,14 @@ pub struct SettleSchedule {
 
 impl Default for SettleSchedule {
     fn default() -> Self {
-        Self { shrink_s: 1.5, rest_s: 0.5, initial_bend_softness: 30.0, damping: 15.0, pull_speed: 0.02, tension_cap_n: 0.5 }
+        Self {
+            shrink_s: 1.5,
+            rest_s: 0.5,
+            initial_bend_softness: 30.0,
+            damping: 15.0,
+            pull_speed: 0.02,
+            tension_cap_n: 0.5,
+        }
     }
 }
 
@@ -494,7 +571,11 @@ pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCa
             }
         };
         if crate::topology::knot_determinant(cable.positions()) == layout.determinant() {
-            return Ok(KnottedCable { layout, cable, attempts: attempt + 1 });
+            return Ok(KnottedCable {
+                layout,
+                cable,
+                attempts: attempt + 1,
+            });
         }
         last_error = KnotError::Unsettled;
     }
@@ -504,7 +585,11 @@ pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCa
 const MAX_ATTEMPTS: u64 = 8;
 
 /// Draws `layout` loose and settles it into a dense knot.
-pub fn build(layout: &KnotLayout, params: &CableParams, schedule: &SettleSchedule) -> Result<Cable, KnotError> {
+pub fn build(
+    layout: &KnotLayout,
+    params: &CableParams,
+    schedule: &SettleSchedule,
+) -> Result<Cable, KnotError> {
     build_observed(layout, params, schedule, &mut |_, _| {})
 }
 
@@ -536,15 +621,26 @@ pub fn build_observed(
         let held = f < shrink_frames + rest_frames / 2;
         let mut pins = Vec::with_capacity(2);
         if held {
-            for (k, (end, next, seg)) in [(0, 1, 0), (last, last - 1, last - 1)].into_iter().enumerate() {
+            for (k, (end, next, seg)) in [(0, 1, 0), (last, last - 1, last - 1)]
+                .into_iter()
+                .enumerate()
+            {
                 let x = cable.positions();
-                let outward = crate::v3::normalize_or(crate::v3::sub(x[end], x[next]), [1.0, 0.0, 0.0]);
+                let outward =
+                    crate::v3::normalize_or(crate::v3::sub(x[end], x[next]), [1.0, 0.0, 0.0]);
                 let tension = cable.tension(seg);
                 // Draw out below the cap, hold above it.
                 let step = if tension < cap { pull_step } else { 0.0 };
-                let mut to = crate::v3::add(ends[k], crate::v3::scale([outward[0], outward[1], 0.0], step));
+                let mut to = crate::v3::add(
+                    ends[k],
+                    crate::v3::scale([outward[0], outward[1], 0.0], step),
+                );
                 to[2] = params.radius;
-                pins.push(Pin { index: end, from: ends[k], to });
+                pins.push(Pin {
+                    index: end,
+                    from: ends[k],
+                    to,
+                });
                 ends[k] = to;
             }
         }

@@ -47,7 +47,11 @@ pub fn lerp(a: Point, b: Point, t: f64) -> Point {
 #[inline]
 pub fn normalize_or(a: Point, fallback: Point) -> Point {
     let n = norm(a);
-    if n > 1e-300 { scale(a, 1.0 / n) } else { fallback }
+    if n > 1e-300 {
+        scale(a, 1.0 / n)
+    } else {
+        fallback
+    }
 }
 pub fn is_finite(a: Point) -> bool {
     a.iter().all(|c| c.is_finite())

@@ -6,7 +6,9 @@ use sim::{Appearance, CameraModel, Scene, render};
 
 /// FNV-1a over the bytes: a stable hash that needs no dependency.
 fn fnv(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3))
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 fn frame_hash(tier: Tier, seed: u64) -> (u64, u64) {
@@ -16,13 +18,24 @@ fn frame_hash(tier: Tier, seed: u64) -> (u64, u64) {
     for f in 0..60 {
         let x0 = knot.cable.positions()[0];
         let d = 0.0001 * f as f64;
-        let pin = sim::cable::Pin { index: 0, from: x0, to: [x0[0] - d, x0[1], x0[2]] };
+        let pin = sim::cable::Pin {
+            index: 0,
+            from: x0,
+            to: [x0[0] - d, x0[1], x0[2]],
+        };
         knot.cable.step_frame(&[pin]);
     }
     let positions = knot.cable.positions();
-    let state_hash = fnv(&positions.iter().flat_map(|p| p.iter().flat_map(|c| c.to_le_bytes())).collect::<Vec<u8>>());
+    let state_hash = fnv(&positions
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|c| c.to_le_bytes()))
+        .collect::<Vec<u8>>());
     let camera = CameraModel::top_down(2666.7, [320.0, 240.0], 0.6);
-    let scene = Scene { nodes: positions, radius: params.radius, grippers: [None, None] };
+    let scene = Scene {
+        nodes: positions,
+        radius: params.radius,
+        grippers: [None, None],
+    };
     let mut rgb = vec![0u8; 640 * 480 * 3];
     render(&scene, &Appearance::from_seed(seed), &camera, 7, &mut rgb).expect("rendered");
     (state_hash, fnv(&rgb))
