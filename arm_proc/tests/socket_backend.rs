@@ -272,12 +272,23 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
     assert!(running);
     assert_eq!(shared.report.load().status, ArmStatus::Busy);
     peer.silent.store(true, Ordering::Relaxed);
-    assert!(wait_until(Duration::from_secs(2), || shared
-        .report
-        .load()
-        .status
-        == ArmStatus::Fault));
+    // Poll for the fault, noting this thread's own worst gap between polls: the VM stalls the
+    // watching thread too, and that delays when the fault is seen.
+    let mut poll_gap_ns = 0u64;
+    let mut last_poll = monotonic_ns();
+    let poll_start = last_poll;
+    while shared.report.load().status != ArmStatus::Fault {
+        assert!(
+            monotonic_ns() - poll_start < 2_000_000_000,
+            "no fault within 2 s of silence"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+        let now = monotonic_ns();
+        poll_gap_ns = poll_gap_ns.max(now - last_poll);
+        last_poll = now;
+    }
     let fault_seen = monotonic_ns();
+    let poll_gap_ms = poll_gap_ns as f64 / 1e6;
     let report = shared.report.load();
     let reason = report.fault.as_str().to_string();
     assert!(reason.starts_with("no measurement for"), "{reason}");
@@ -287,12 +298,13 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
         "{reason}"
     );
     // ... so, in wall time, 30 ms after the last measurement went out, plus at most the loop's
-    // own worst lateness (this VM stalls for tens of ms at times) and a few ms.
+    // own worst lateness (this VM stalls for tens of ms at times), the watcher's worst poll gap
+    // and a few ms.
     let worst_late_ms = shared.timing.load().max_lateness_ns as f64 / 1e6;
     let took_ms = (fault_seen - peer.last_sent_ns.load(Ordering::Relaxed)) as f64 / 1e6;
     assert!(
-        took_ms >= 30.0 && took_ms <= 30.0 + worst_late_ms + 8.0,
-        "fault {took_ms:.1} ms after the last measurement (loop worst lateness {worst_late_ms:.1} ms)"
+        took_ms >= 30.0 && took_ms <= 30.0 + worst_late_ms + poll_gap_ms + 8.0,
+        "fault {took_ms:.1} ms after the last measurement (loop worst lateness {worst_late_ms:.1} ms, watcher poll gap {poll_gap_ms:.1} ms)"
     );
 
     // 4. Holding: every goal streamed after the fault is the same.
