@@ -11,6 +11,7 @@ pub mod cable;
 pub mod camera;
 pub mod knots;
 pub mod oracle;
+pub mod pull;
 pub mod render;
 pub mod rng;
 pub mod topology;
