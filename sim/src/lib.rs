@@ -9,6 +9,7 @@
 pub mod appearance;
 pub mod cable;
 pub mod camera;
+pub mod grasp;
 pub mod knots;
 pub mod oracle;
 pub mod pull;

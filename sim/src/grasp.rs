@@ -1,0 +1,542 @@
+//! The grasp model: what a simulated jaw does to the cable, from geometry and physical
+//! parameters only (the jaw's pose and opening, the cable's spheres), never from which policy
+//! runs.
+//!
+//! Geometry: the two jaws hinge at the pivot, `length` behind the tip along the tool's z axis
+//! (the approach); they open symmetrically by the jaw angle along the tool's y axis (the
+//! closing axis) and are `width` wide along the tool's x axis. At distance `a` from the pivot
+//! the gap between them is 2 a tan(angle / 2).
+//!
+//! - **Closing** (the opening falls through the grip angle, where the jaw tips are one cable
+//!   diameter apart): every sphere inside the wedge just before is enclosed. Each run of
+//!   consecutive enclosed spheres is a strand; a strand whose axis runs along the closing axis
+//!   (steeper than `atan(1 / friction)` out of the jaw faces' plane) is squeezed out, not
+//!   pinched. No strand left: a miss. Two strands in a dense place: both are caught.
+//! - **Holding**: the enclosed spheres are clamped in the tool frame (a clamped segment, so a
+//!   loop cannot slide off a single point). A grip holds until the cable pulls on it harder
+//!   than `hold_force`; then it slips (stops following the tool), and it lets go once it has
+//!   slipped `slip_release`.
+//! - **Opening**: a strand deep in the jaws stays touching both jaw faces while the gap at its
+//!   depth is under its diameter; the V of the jaws then locks it by friction when
+//!   tan(angle / 2) < friction (a self-locking wedge). Such a strand stays caught between the
+//!   jaws (the paper's wedged failure) with only `wedge_hold_force`: the cable pulled harder
+//!   than that (held down elsewhere, dragged) slides out.
+
+use crate::Point;
+use crate::cable::{Cable, Pin};
+use crate::v3::{Mat3, add, dot, normalize_or, rotate, scale, sub, unrotate};
+
+/// A tool tip: position, orientation (columns: tool x, y = closing axis, z = approach, from
+/// the wrist towards the tip) and the opening angle between the jaws (radians; <= 0 closed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolPose {
+    pub tip: Point,
+    pub rot: Mat3,
+    pub jaw_angle: f64,
+}
+
+impl ToolPose {
+    pub fn approach(&self) -> Point {
+        self.rot[2]
+    }
+    pub fn closing(&self) -> Point {
+        self.rot[1]
+    }
+    fn pivot(&self, length: f64) -> Point {
+        sub(self.tip, scale(self.rot[2], length))
+    }
+    fn is_finite(&self) -> bool {
+        crate::v3::is_finite(self.tip)
+            && self.rot.iter().all(|c| crate::v3::is_finite(*c))
+            && self.jaw_angle.is_finite()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct JawParams {
+    /// Pivot to tip, metres (the dVRK large needle driver's jaws are about 9 mm).
+    pub length: f64,
+    /// Jaw width along the tool x axis, metres.
+    pub width: f64,
+    /// Jaw-cable friction coefficient.
+    pub friction: f64,
+    /// Pull the cable can exert on a grip before it slips, N.
+    pub hold_force: f64,
+    /// Pull a wedged strand withstands, N.
+    pub wedge_hold_force: f64,
+    /// Slip after which a slipping grip has lost the cable, metres.
+    pub slip_release: f64,
+}
+
+impl Default for JawParams {
+    fn default() -> Self {
+        Self {
+            length: 0.009,
+            width: 0.003,
+            friction: 0.6,
+            hold_force: 3.0,
+            wedge_hold_force: 0.3,
+            slip_release: 0.003,
+        }
+    }
+}
+
+/// What happened to a jaw in a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JawEvent {
+    None,
+    /// Closed on `strands` strands of cable.
+    Grasped {
+        strands: usize,
+    },
+    /// Closed on nothing (off the cable, or along it).
+    Missed,
+    /// Opened and let go.
+    Released,
+    /// Opened, but a strand stayed caught between the jaws.
+    Wedged,
+    /// The cable slipped out of a closed or wedged grip.
+    Slipped,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Grip {
+    /// Clamped spheres and their positions in the tool frame, relative to the tip.
+    members: Vec<(usize, Point)>,
+    strands: usize,
+    wedged: bool,
+    /// How far the grip has slipped behind the tool, table frame.
+    slip: Point,
+}
+
+/// One simulated jaw and what it holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Jaw {
+    params: JawParams,
+    grip: Option<Grip>,
+    last_angle: Option<f64>,
+}
+
+impl Jaw {
+    pub fn new(params: JawParams) -> Self {
+        Self {
+            params,
+            grip: None,
+            last_angle: None,
+        }
+    }
+
+    pub fn params(&self) -> &JawParams {
+        &self.params
+    }
+
+    /// The sphere the jaw holds nearest its centre line, if it holds any.
+    pub fn held_node(&self) -> Option<usize> {
+        self.grip.as_ref().map(|g| g.members[g.members.len() / 2].0)
+    }
+
+    pub fn held_strands(&self) -> usize {
+        self.grip.as_ref().map_or(0, |g| g.strands)
+    }
+
+    pub fn is_wedged(&self) -> bool {
+        self.grip.as_ref().is_some_and(|g| g.wedged)
+    }
+
+    /// The opening at which the jaw tips are one cable diameter apart.
+    fn grip_angle(&self, radius: f64) -> f64 {
+        2.0 * (radius / self.params.length).atan()
+    }
+
+    /// Updates the jaw for a frame in which the tool moves from `before` to `after`, and adds
+    /// the pins of whatever it holds to `pins`. A non-finite pose is ignored (the jaw keeps
+    /// what it holds where it is).
+    pub fn update(
+        &mut self,
+        before: &ToolPose,
+        after: &ToolPose,
+        cable: &Cable,
+        pins: &mut Vec<Pin>,
+    ) -> JawEvent {
+        if !before.is_finite() || !after.is_finite() {
+            self.pin_in_place(cable, pins);
+            return JawEvent::None;
+        }
+        let r = cable.params().radius;
+        let grip_angle = self.grip_angle(r);
+        let was_open = self.last_angle.unwrap_or(before.jaw_angle) > grip_angle;
+        let now_open = after.jaw_angle > grip_angle;
+        self.last_angle = Some(after.jaw_angle);
+        let mut event = JawEvent::None;
+        if was_open && !now_open && self.grip.as_ref().is_none_or(|g| g.wedged) {
+            // Closing again on a wedged strand grasps afresh.
+            self.grip = None;
+            event = self.close(before, cable);
+        } else if !was_open && now_open && self.grip.as_ref().is_some_and(|g| !g.wedged) {
+            event = self.open(after, cable);
+        }
+        if self.slipped_out(before, after, cable) {
+            self.grip = None;
+            event = JawEvent::Slipped;
+        }
+        if let Some(grip) = &self.grip {
+            for &(i, local) in &grip.members {
+                let from = add(add(before.tip, rotate(&before.rot, local)), grip.slip);
+                let to = add(add(after.tip, rotate(&after.rot, local)), grip.slip);
+                pins.push(Pin {
+                    index: i,
+                    from: lift(from, r),
+                    to: lift(to, r),
+                });
+            }
+        }
+        event
+    }
+
+    /// Lets go of everything (a reset of the world).
+    pub fn release(&mut self) {
+        self.grip = None;
+    }
+
+    fn pin_in_place(&self, cable: &Cable, pins: &mut Vec<Pin>) {
+        if let Some(grip) = &self.grip {
+            for &(i, _) in &grip.members {
+                let p = cable.positions()[i];
+                pins.push(Pin {
+                    index: i,
+                    from: p,
+                    to: p,
+                });
+            }
+        }
+    }
+
+    /// The jaws close: enclose what lies in the wedge they had open.
+    fn close(&mut self, pose: &ToolPose, cable: &Cable) -> JawEvent {
+        let x = cable.positions();
+        let r = cable.params().radius;
+        let p = &self.params;
+        let pivot = pose.pivot(p.length);
+        let half_open = (pose.jaw_angle.max(self.grip_angle(r)) / 2.0).tan();
+        let inside: Vec<usize> = (0..x.len())
+            .filter(|&i| {
+                let l = unrotate(&pose.rot, sub(x[i], pivot));
+                let a = l[2];
+                a >= 0.0
+                    && a <= p.length + 0.5 * r
+                    && l[1].abs() <= a * half_open
+                    && l[0].abs() <= 0.5 * p.width + r
+            })
+            .collect();
+        // Runs of consecutive spheres are strands; squeezed-out strands do not count.
+        let max_out_of_plane = (1.0 / p.friction).atan();
+        let mut members = Vec::new();
+        let mut strands = 0;
+        for run in runs(&inside) {
+            let (first, last) = (run[0], run[run.len() - 1]);
+            let lo = first.saturating_sub(1);
+            let hi = (last + 1).min(x.len() - 1);
+            let axis = normalize_or(sub(x[hi], x[lo]), [1.0, 0.0, 0.0]);
+            let out_of_plane = dot(axis, pose.closing()).abs().clamp(0.0, 1.0).asin();
+            if out_of_plane > max_out_of_plane {
+                continue;
+            }
+            strands += 1;
+            for &i in run {
+                members.push((i, unrotate(&pose.rot, sub(x[i], pose.tip))));
+            }
+        }
+        if strands == 0 {
+            return JawEvent::Missed;
+        }
+        self.grip = Some(Grip {
+            members,
+            strands,
+            wedged: false,
+            slip: [0.0; 3],
+        });
+        JawEvent::Grasped { strands }
+    }
+
+    /// The jaws open: strands deep enough stay wedged if the V locks them.
+    fn open(&mut self, pose: &ToolPose, cable: &Cable) -> JawEvent {
+        let r = cable.params().radius;
+        let p = &self.params;
+        let half = (pose.jaw_angle / 2.0).max(0.0).tan();
+        let locking = half < p.friction;
+        let Some(grip) = self.grip.take() else {
+            return JawEvent::None;
+        };
+        let x = cable.positions();
+        let pivot = pose.pivot(p.length);
+        let depth = |i: usize| unrotate(&pose.rot, sub(x[i], pivot))[2];
+        let stuck: Vec<(usize, Point)> = grip
+            .members
+            .iter()
+            .copied()
+            .filter(|&(i, _)| locking && depth(i) * half < r)
+            .collect();
+        if stuck.is_empty() {
+            return JawEvent::Released;
+        }
+        self.grip = Some(Grip {
+            strands: runs(&stuck.iter().map(|m| m.0).collect::<Vec<_>>()).len(),
+            members: stuck,
+            wedged: true,
+            slip: grip.slip,
+        });
+        JawEvent::Wedged
+    }
+
+    /// Accumulates slip while the cable pulls harder than the grip withstands; true once the
+    /// grip has lost the cable.
+    fn slipped_out(&mut self, before: &ToolPose, after: &ToolPose, cable: &Cable) -> bool {
+        let Some(grip) = self.grip.as_mut() else {
+            return false;
+        };
+        let limit = if grip.wedged {
+            self.params.wedge_hold_force
+        } else {
+            self.params.hold_force
+        };
+        let pull = boundary_tension(&grip.members, cable);
+        if pull <= limit {
+            return false;
+        }
+        if grip.wedged {
+            return true;
+        }
+        // The grip stays where it was while the tool moves on.
+        grip.slip = sub(grip.slip, sub(after.tip, before.tip));
+        crate::v3::norm(grip.slip) > self.params.slip_release
+    }
+}
+
+/// The largest tension in the segments joining clamped spheres to free ones.
+fn boundary_tension(members: &[(usize, Point)], cable: &Cable) -> f64 {
+    let held = |i: usize| members.iter().any(|m| m.0 == i);
+    let mut worst: f64 = 0.0;
+    for &(i, _) in members {
+        if i > 0 && !held(i - 1) {
+            worst = worst.max(cable.tension(i - 1));
+        }
+        if i + 1 < cable.len() && !held(i + 1) {
+            worst = worst.max(cable.tension(i));
+        }
+    }
+    worst
+}
+
+/// Splits sorted indices into runs of consecutive values.
+fn runs(indices: &[usize]) -> Vec<&[usize]> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for k in 1..=indices.len() {
+        if k == indices.len() || indices[k] != indices[k - 1] + 1 {
+            if k > start {
+                out.push(&indices[start..k]);
+            }
+            start = k;
+        }
+    }
+    out
+}
+
+/// A held sphere never goes below the table.
+fn lift(p: Point, r: f64) -> Point {
+    [p[0], p[1], p[2].max(r)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cable::CableParams;
+    use crate::v3::cross;
+
+    /// The stack's grasp orientation: tool z tilted `tilt` from straight down, leaning towards
+    /// azimuth `lean`, jaws closing along the table direction `theta`.
+    fn pose(tip: Point, theta: f64, jaw_deg: f64) -> ToolPose {
+        let (tilt, lean) = (30f64.to_radians(), 0.0f64);
+        let z = [
+            tilt.sin() * lean.cos(),
+            tilt.sin() * lean.sin(),
+            -tilt.cos(),
+        ];
+        let c = [theta.cos(), theta.sin(), 0.0];
+        let y = normalize_or(
+            sub(c, scale([0.0, 0.0, 1.0], dot(c, z) / z[2])),
+            [0.0, 1.0, 0.0],
+        );
+        let x = cross(y, z);
+        ToolPose {
+            tip,
+            rot: [x, y, z],
+            jaw_angle: jaw_deg.to_radians(),
+        }
+    }
+
+    fn straight_cable() -> Cable {
+        let p = CableParams::default();
+        let n = 41;
+        let pts: Vec<Point> = (0..n)
+            .map(|i| [(i as f64 - 20.0) * p.spacing(), 0.0, p.radius])
+            .collect();
+        Cable::new(p, &pts).unwrap()
+    }
+
+    /// Closes the jaw from 60 degrees to -20 at `tip`, then returns the last event.
+    fn close_at(jaw: &mut Jaw, cable: &Cable, tip: Point, theta: f64) -> JawEvent {
+        let mut pins = Vec::new();
+        let open = pose(tip, theta, 60.0);
+        jaw.update(&open, &open, cable, &mut pins);
+        let shut = pose(tip, theta, -20.0);
+        jaw.update(&open, &shut, cable, &mut pins)
+    }
+
+    const ACROSS: f64 = std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn closing_across_the_cable_holds_it() {
+        let cable = straight_cable();
+        let mut jaw = Jaw::new(JawParams::default());
+        // Jaws close along y, across the cable that runs along x; tip 2 mm above the table.
+        assert_eq!(
+            close_at(&mut jaw, &cable, [0.0, 0.0, 0.002], ACROSS),
+            JawEvent::Grasped { strands: 1 }
+        );
+        let held = jaw.held_node().unwrap();
+        assert!((18..=22).contains(&held), "held {held}");
+        // Lifting carries the held spheres with the tool.
+        let mut pins = Vec::new();
+        let a = pose([0.0, 0.0, 0.002], ACROSS, -20.0);
+        let b = pose([0.0, 0.0, 0.012], ACROSS, -20.0);
+        jaw.update(&a, &b, &cable, &mut pins);
+        assert!(
+            !pins.is_empty()
+                && pins
+                    .iter()
+                    .all(|p| (p.to[2] - p.from[2] - 0.01).abs() < 1e-9)
+        );
+    }
+
+    #[test]
+    fn closing_off_the_cable_or_along_it_misses() {
+        let cable = straight_cable();
+        let mut jaw = Jaw::new(JawParams::default());
+        assert_eq!(
+            close_at(&mut jaw, &cable, [0.0, 0.008, 0.002], ACROSS),
+            JawEvent::Missed
+        );
+        let mut jaw = Jaw::new(JawParams::default());
+        assert_eq!(
+            close_at(&mut jaw, &cable, [0.0, 0.0, 0.002], 0.0),
+            JawEvent::Missed,
+            "jaws closing along the cable squeeze it out"
+        );
+        assert_eq!(jaw.held_node(), None);
+    }
+
+    #[test]
+    fn two_strands_close_together_are_both_caught() {
+        let p = CableParams::default();
+        // A hairpin: two parallel strands 5.2 mm apart (y = +-2.6 mm), joined far away.
+        let mut pts: Vec<Point> = (0..30)
+            .map(|i| [0.03 - i as f64 * p.spacing(), 0.0026, p.radius])
+            .collect();
+        let turn: Vec<Point> = (1..8)
+            .map(|k| {
+                let a = std::f64::consts::PI * k as f64 / 8.0;
+                [
+                    0.03 - 29.0 * p.spacing() - 0.0026 * a.sin(),
+                    0.0026 * a.cos(),
+                    p.radius,
+                ]
+            })
+            .collect();
+        pts.extend(turn);
+        pts.extend(
+            (0..30)
+                .rev()
+                .map(|i| [0.03 - i as f64 * p.spacing(), -0.0026, p.radius]),
+        );
+        let cable = Cable::new(p, &pts).unwrap();
+        let mut jaw = Jaw::new(JawParams::default());
+        assert_eq!(
+            close_at(&mut jaw, &cable, [0.0, 0.0, 0.002], ACROSS),
+            JawEvent::Grasped { strands: 2 }
+        );
+    }
+
+    #[test]
+    fn a_strand_deep_in_the_jaws_stays_wedged_until_pulled_out() {
+        let mut cable = straight_cable();
+        let mut jaw = Jaw::new(JawParams::default());
+        // The tool pushed down so the cable sits 3 mm from the pivot (tip below the table is
+        // geometry only: the jaws are not collision bodies).
+        let tip = [0.0, 0.0, 0.0025 - 0.006 * 30f64.to_radians().cos()];
+        assert!(matches!(
+            close_at(&mut jaw, &cable, tip, ACROSS),
+            JawEvent::Grasped { .. }
+        ));
+        let mut pins = Vec::new();
+        let shut = pose(tip, ACROSS, -20.0);
+        let open = pose(tip, ACROSS, 60.0);
+        assert_eq!(
+            jaw.update(&shut, &open, &cable, &mut pins),
+            JawEvent::Wedged
+        );
+        assert!(jaw.is_wedged());
+        // A strand near the tips is released instead.
+        let mut jaw2 = Jaw::new(JawParams::default());
+        assert!(matches!(
+            close_at(&mut jaw2, &cable, [0.0, 0.0, 0.002], ACROSS),
+            JawEvent::Grasped { .. }
+        ));
+        let (s2, o2) = (
+            pose([0.0, 0.0, 0.002], ACROSS, -20.0),
+            pose([0.0, 0.0, 0.002], ACROSS, 60.0),
+        );
+        assert_eq!(
+            jaw2.update(&s2, &o2, &cable, &mut Vec::new()),
+            JawEvent::Released
+        );
+        // The wedged strand comes out once the cable pulls harder than the wedge holds: pin the
+        // cable's end and drag the tool away.
+        let mut event = JawEvent::None;
+        let mut tool = open;
+        for _ in 0..120 {
+            let next = ToolPose {
+                tip: add(tool.tip, [0.0, 0.0005, 0.0002]),
+                ..tool
+            };
+            pins.clear();
+            event = jaw.update(&tool, &next, &cable, &mut pins);
+            let end = cable.positions()[0];
+            pins.push(Pin {
+                index: 0,
+                from: end,
+                to: end,
+            });
+            cable.step_frame(&pins);
+            tool = next;
+            if event == JawEvent::Slipped {
+                break;
+            }
+        }
+        assert_eq!(event, JawEvent::Slipped);
+        assert!(!jaw.is_wedged());
+    }
+
+    #[test]
+    fn a_non_finite_pose_changes_nothing() {
+        let cable = straight_cable();
+        let mut jaw = Jaw::new(JawParams::default());
+        close_at(&mut jaw, &cable, [0.0, 0.0, 0.002], ACROSS);
+        let mut bad = pose([0.0, 0.0, 0.002], ACROSS, -20.0);
+        bad.tip[0] = f64::NAN;
+        let mut pins = Vec::new();
+        assert_eq!(jaw.update(&bad, &bad, &cable, &mut pins), JawEvent::None);
+        assert!(jaw.held_node().is_some());
+        assert!(pins.iter().all(|p| p.from == p.to));
+    }
+}
