@@ -45,6 +45,8 @@ pub struct CableParams {
     /// Speed limit of a free sphere, m/s: a cable on a table moved by the robot never goes
     /// faster, and the limit keeps a deep contact correction from turning into a whip.
     pub max_speed: f64,
+    /// Below this sliding speed a sphere resting on the table sticks (static friction), m/s.
+    pub stiction_speed: f64,
 }
 
 impl Default for CableParams {
@@ -67,6 +69,7 @@ impl Default for CableParams {
             damping: 1.0,
             max_step_radii: 0.25,
             max_speed: 1.0,
+            stiction_speed: 0.001,
         }
     }
 }
@@ -145,6 +148,9 @@ pub struct Cable {
     tension: Vec<f64>,
     // Tridiagonal solve scratch.
     dir: Vec<Point>,
+    bend_corr: Vec<Point>,
+    /// Table normal correction of each sphere in this substep (its friction budget).
+    table_push: Vec<f64>,
     diag: Vec<f64>,
     off: Vec<f64>,
     rhs: Vec<f64>,
@@ -156,6 +162,8 @@ pub struct Cable {
     sorted: Vec<u32>,
     seen: Vec<u32>,
     pairs: Vec<(u32, u32)>,
+    /// Normal push of each pair in this substep (its friction budget).
+    pair_push: Vec<f64>,
     stats: Stats,
     time_s: f64,
 }
@@ -203,6 +211,8 @@ impl Cable {
             lambda: vec![0.0; n - 1],
             tension: vec![0.0; n - 1],
             dir: vec![[0.0; 3]; n - 1],
+            bend_corr: vec![[0.0; 3]; n],
+            table_push: vec![0.0; n],
             diag: vec![0.0; n - 1],
             off: vec![0.0; n - 1],
             rhs: vec![0.0; n - 1],
@@ -213,6 +223,7 @@ impl Cable {
             sorted: vec![0; n],
             seen: vec![u32::MAX; n],
             pairs: Vec::with_capacity(8 * n),
+            pair_push: Vec::with_capacity(8 * n),
             stats: Stats::default(),
             params,
             time_s: 0.0,
@@ -335,6 +346,9 @@ impl Cable {
             self.x[i] = add(self.x[i], dx);
         }
         self.find_contact_pairs();
+        self.table_push.fill(0.0);
+        self.pair_push.clear();
+        self.pair_push.resize(self.pairs.len(), 0.0);
         for l in self.lambda.iter_mut() {
             *l = 0.0;
         }
@@ -426,22 +440,29 @@ impl Cable {
         }
         let h = self.params.substep_s();
         let scale_bend = self.bend_softness / (4.0 * ei * h * h);
-        for i in 1..self.x.len() - 1 {
-            let d = 0.5 * (self.rest[i - 1] + self.rest[i]);
-            let alpha = d * d * d * scale_bend;
+        let n = self.x.len();
+        // Jacobi: every correction from the same positions, then all applied. A Gauss-Seidel
+        // sweep leaves a net push along the chain even where the forces balance (a uniform
+        // arc), and that push, larger than what table friction allows per substep, made
+        // resting cables creep.
+        let corr = &mut self.bend_corr;
+        corr.fill([0.0; 3]);
+        for i in 1..n - 1 {
             let (wa, wb, wc) = (self.w[i - 1], self.w[i], self.w[i + 1]);
-            let denom = wb + 0.25 * (wa + wc) + alpha;
             if wb + wa + wc == 0.0 {
                 continue;
             }
+            let d = 0.5 * (self.rest[i - 1] + self.rest[i]);
+            let alpha = d * d * d * scale_bend;
+            let denom = wb + 0.25 * (wa + wc) + alpha;
             let mid = scale(add(self.x[i - 1], self.x[i + 1]), 0.5);
-            let c = sub(self.x[i], mid);
-            // Lagrange multipliers of bending are not carried between iterations (soft
-            // constraint, one or two iterations): plain PBD with XPBD compliance.
-            let dl = scale(c, -1.0 / denom);
-            self.x[i] = add(self.x[i], scale(dl, wb));
-            self.x[i - 1] = sub(self.x[i - 1], scale(dl, 0.5 * wa));
-            self.x[i + 1] = sub(self.x[i + 1], scale(dl, 0.5 * wc));
+            let dl = scale(sub(self.x[i], mid), -1.0 / denom);
+            corr[i] = add(corr[i], scale(dl, wb));
+            corr[i - 1] = sub(corr[i - 1], scale(dl, 0.5 * wa));
+            corr[i + 1] = sub(corr[i + 1], scale(dl, 0.5 * wc));
+        }
+        for i in 0..n {
+            self.x[i] = add(self.x[i], corr[i]);
         }
     }
 
@@ -514,6 +535,7 @@ impl Cable {
     fn solve_contacts(&mut self) {
         let r2 = 2.0 * self.params.radius;
         let mu = self.params.self_friction;
+        let stiction = self.params.stiction_speed * self.params.substep_s();
         for k in 0..self.pairs.len() {
             let (i, j) = (self.pairs[k].0 as usize, self.pairs[k].1 as usize);
             let (wi, wj) = (self.w[i], self.w[j]);
@@ -523,7 +545,12 @@ impl Cable {
             }
             let d = sub(self.x[j], self.x[i]);
             let dist = norm(d);
-            if dist >= r2 {
+            // In contact this substep: overlapping now, or pushed apart by an earlier pass and
+            // still touching (friction then still acts, with this substep's push as budget).
+            if dist >= r2 * (1.0 + 1e-9) && self.pair_push[k] == 0.0 {
+                continue;
+            }
+            if dist >= r2 * (1.0 + 1e-6) {
                 continue;
             }
             let nrm = if dist > 1e-12 {
@@ -531,18 +558,20 @@ impl Cable {
             } else {
                 [0.0, 0.0, 1.0]
             };
-            let pen = r2 - dist;
+            let pen = (r2 - dist).max(0.0);
+            self.pair_push[k] += pen;
             self.x[i] = sub(self.x[i], scale(nrm, pen * wi / wsum));
             self.x[j] = add(self.x[j], scale(nrm, pen * wj / wsum));
-            // Friction on the relative displacement of this substep.
+            // Friction on the relative sliding of this substep.
             let rel = sub(sub(self.x[j], self.x0[j]), sub(self.x[i], self.x0[i]));
             let tangential = sub(rel, scale(nrm, dot(rel, nrm)));
             let tlen = norm(tangential);
+            let allowed = mu * self.pair_push[k];
             if tlen > 1e-15 {
-                let remove = if tlen <= mu * pen {
+                let remove = if tlen <= allowed + stiction {
                     1.0
                 } else {
-                    mu * pen / tlen
+                    allowed / tlen
                 };
                 let corr = scale(tangential, remove);
                 self.x[i] = add(self.x[i], scale(corr, wi / wsum));
@@ -552,27 +581,37 @@ impl Cable {
     }
 
     /// The table: z >= r, with Coulomb friction on the horizontal motion of this substep.
+    /// Friction acts on the whole substep's sliding with the whole substep's normal correction,
+    /// in every pass: corrections made after the first pass (once the sphere already sits at
+    /// z = r) would otherwise slide frictionless, and resting cables crept.
     fn solve_table(&mut self) {
         let r = self.params.radius;
         let mu = self.params.table_friction;
+        let stiction = self.params.stiction_speed * self.params.substep_s();
         for i in 0..self.x.len() {
-            if self.w[i] == 0.0 || self.x[i][2] >= r {
+            if self.w[i] == 0.0 {
                 continue;
             }
-            let pen = r - self.x[i][2];
-            self.x[i][2] = r;
+            if self.x[i][2] < r {
+                self.table_push[i] += r - self.x[i][2];
+                self.x[i][2] = r;
+            }
+            let push = self.table_push[i];
+            if push == 0.0 || self.x[i][2] > r * (1.0 + 1e-9) {
+                continue;
+            }
             let dx = self.x[i][0] - self.x0[i][0];
             let dy = self.x[i][1] - self.x0[i][1];
             let slide = dx.hypot(dy);
-            if slide > 1e-15 {
-                let remove = if slide <= mu * pen {
-                    1.0
-                } else {
-                    mu * pen / slide
-                };
-                self.x[i][0] -= dx * remove;
-                self.x[i][1] -= dy * remove;
-            }
+            // Below the stiction speed a resting sphere sticks (static friction).
+            let allowed = mu * push;
+            let keep = if slide <= allowed + stiction {
+                0.0
+            } else {
+                (slide - allowed) / slide
+            };
+            self.x[i][0] = self.x0[i][0] + dx * keep;
+            self.x[i][1] = self.x0[i][1] + dy * keep;
         }
     }
 

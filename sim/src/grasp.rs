@@ -74,7 +74,7 @@ impl Default for JawParams {
             length: 0.009,
             width: 0.003,
             friction: 0.6,
-            hold_force: 3.0,
+            hold_force: 6.0,
             wedge_hold_force: 0.3,
             slip_release: 0.003,
         }

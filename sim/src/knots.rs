@@ -522,7 +522,11 @@ fn resample(dense: &[Point], spacing: f64, n: usize) -> Vec<Point> {
 /// Settling schedule of a freshly drawn knot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SettleSchedule {
-    pub shrink_s: f64,
+    /// The bending stiffness ramps up while the ends are drawn apart, seconds.
+    pub tighten_s: f64,
+    /// The ends are then held still, seconds.
+    pub hold_s: f64,
+    /// Then the cable lies free until it is at rest, seconds.
     pub rest_s: f64,
     /// Bending starts this many times softer and ramps to the configured stiffness.
     pub initial_bend_softness: f64,
@@ -536,12 +540,13 @@ pub struct SettleSchedule {
 impl Default for SettleSchedule {
     fn default() -> Self {
         Self {
-            shrink_s: 1.5,
-            rest_s: 0.5,
+            tighten_s: 1.5,
+            hold_s: 0.25,
+            rest_s: 1.5,
             initial_bend_softness: 30.0,
             damping: 15.0,
             pull_speed: 0.02,
-            tension_cap_n: 0.5,
+            tension_cap_n: 0.15,
         }
     }
 }
@@ -607,7 +612,8 @@ pub fn build_observed(
     let mut settle_params = params.clone();
     settle_params.damping = schedule.damping;
     let mut cable = Cable::new(settle_params, &loose.points).map_err(KnotError::Cable)?;
-    let shrink_frames = (schedule.shrink_s * params.frame_rate_hz).round().max(1.0) as usize;
+    let tighten_frames = (schedule.tighten_s * params.frame_rate_hz).round().max(1.0) as usize;
+    let hold_frames = (schedule.hold_s * params.frame_rate_hz).round() as usize;
     let rest_frames = (schedule.rest_s * params.frame_rate_hz).round() as usize;
     // The ends are held and drawn apart gently, as a person pulls a knot tight: a loose knot
     // in an elastic cable springs open and slides off its tails, a pulled one jams and holds.
@@ -615,10 +621,11 @@ pub fn build_observed(
     let mut ends = [loose.points[0], loose.points[last]];
     let pull_step = schedule.pull_speed / params.frame_rate_hz;
     let cap = schedule.tension_cap_n;
-    for f in 0..shrink_frames + rest_frames {
-        let u = ((f + 1) as f64 / shrink_frames as f64).min(1.0);
+    for f in 0..tighten_frames + hold_frames + rest_frames {
+        let u = ((f + 1) as f64 / tighten_frames as f64).min(1.0);
         cable.set_bend_softness(schedule.initial_bend_softness.powf(1.0 - u));
-        let held = f < shrink_frames + rest_frames / 2;
+        let held = f < tighten_frames + hold_frames;
+        let drawing = f < tighten_frames;
         let mut pins = Vec::with_capacity(2);
         if held {
             for (k, (end, next, seg)) in [(0, 1, 0), (last, last - 1, last - 1)]
@@ -630,7 +637,11 @@ pub fn build_observed(
                     crate::v3::normalize_or(crate::v3::sub(x[end], x[next]), [1.0, 0.0, 0.0]);
                 let tension = cable.tension(seg);
                 // Draw out below the cap, hold above it.
-                let step = if tension < cap { pull_step } else { 0.0 };
+                let step = if drawing && tension < cap {
+                    pull_step
+                } else {
+                    0.0
+                };
                 let mut to = crate::v3::add(
                     ends[k],
                     crate::v3::scale([outward[0], outward[1], 0.0], step),

@@ -17,6 +17,7 @@ pub mod render;
 pub mod rng;
 pub mod topology;
 pub mod v3;
+pub mod world;
 
 /// A point in the table frame, metres.
 pub type Point = [f64; 3];

@@ -1,8 +1,12 @@
-//! The world process plays reality in simulation. In this build it hosts the simulated robot:
-//! two PSM joint models served over UDP in the sawSocketStreamer format, so arm_proc talks to it
-//! exactly as to a dVRK, and a killed arm_proc leaves it holding its last setpoint. The cable
-//! physics, knots, grasping and ground truth join it in step 3.
+//! The world process plays reality in simulation: it hosts the simulated robot (two PSM joint
+//! models served over UDP in the sawSocketStreamer format, so arm_proc talks to it exactly as
+//! to a dVRK) and steps the simulated cable (`sim::World`) against the robot's tool tips,
+//! publishing the ground truth `CableState` for the simulated camera. `lockstep` runs the same
+//! world with the arm's real primitive planner and no clock, for tests and the evaluation.
 
+pub mod cable_state;
+pub mod lockstep;
 pub mod sim_robot;
 
+pub use lockstep::{LockStep, Outcome, tool_pose};
 pub use sim_robot::{RobotSnapshot, SimRobot};

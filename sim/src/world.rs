@@ -1,0 +1,87 @@
+//! The simulated world: the cable and the two jaws, advanced one camera frame at a time
+//! against the tool poses the robot reports. The world process runs it in real time; tests and
+//! the evaluation run it in lock-step.
+
+use crate::Point;
+use crate::cable::{Cable, CableParams, Pin};
+use crate::grasp::{Jaw, JawEvent, JawParams, ToolPose};
+use crate::knots::{KnotError, KnotLayout, Tier, generate};
+
+pub struct World {
+    cable: Cable,
+    jaws: [Jaw; 2],
+    tools: [Option<ToolPose>; 2],
+    pins: Vec<Pin>,
+    seed: u64,
+    frame: u64,
+}
+
+impl World {
+    pub fn new(cable: Cable, jaw: JawParams, seed: u64) -> Self {
+        Self {
+            cable,
+            jaws: [Jaw::new(jaw.clone()), Jaw::new(jaw)],
+            tools: [None; 2],
+            pins: Vec::with_capacity(64),
+            seed,
+            frame: 0,
+        }
+    }
+
+    /// The seeded knot of `tier` lying at the workspace centre, no tool holding it.
+    pub fn with_knot(
+        tier: Tier,
+        seed: u64,
+        params: &CableParams,
+        jaw: JawParams,
+    ) -> Result<(Self, KnotLayout), KnotError> {
+        let knot = generate(tier, seed, params)?;
+        Ok((Self::new(knot.cable, jaw, seed), knot.layout))
+    }
+
+    /// Advances one frame while each tool moves from where it was to `tools[side]` (`None`:
+    /// that tool is not in the scene and holds nothing).
+    pub fn step(&mut self, tools: [Option<ToolPose>; 2]) -> [JawEvent; 2] {
+        self.pins.clear();
+        let mut events = [JawEvent::None; 2];
+        for side in 0..2 {
+            match tools[side] {
+                Some(after) => {
+                    let before = self.tools[side].unwrap_or(after);
+                    events[side] =
+                        self.jaws[side].update(&before, &after, &self.cable, &mut self.pins);
+                }
+                None => self.jaws[side].release(),
+            }
+        }
+        self.tools = tools;
+        self.cable.step_frame(&self.pins);
+        self.frame += 1;
+        events
+    }
+
+    pub fn cable(&self) -> &Cable {
+        &self.cable
+    }
+    pub fn positions(&self) -> &[Point] {
+        self.cable.positions()
+    }
+    pub fn jaw(&self, side: usize) -> &Jaw {
+        &self.jaws[side.min(1)]
+    }
+    pub fn tools(&self) -> [Option<ToolPose>; 2] {
+        self.tools
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    pub fn frame(&self) -> u64 {
+        self.frame
+    }
+    pub fn time_s(&self) -> f64 {
+        self.cable.time_s()
+    }
+    pub fn frame_s(&self) -> f64 {
+        self.cable.params().frame_s()
+    }
+}

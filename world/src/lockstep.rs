@@ -1,0 +1,114 @@
+//! Lock-step simulation: the arm's real primitive planner and trajectories, the PSM joint
+//! model and the simulated world advanced as fast as the CPU allows, with no clock, no IPC and
+//! no UDP. Tests and the evaluation use it; the world process runs the same `sim::World` in
+//! real time against the UDP-served robot.
+
+use arm_proc::primitives::{PlanError, PrimitivePlanner};
+use arm_proc::trajectory::DualPose;
+use shared::config::StackConfig;
+use shared::kinematics::{Joints, KinematicsError, PsmMount, Workcell};
+use shared::messages::ArmCommand;
+use shared::psm_model::PsmModel;
+use sim::grasp::{JawEvent, ToolPose};
+use sim::world::World;
+
+/// The tool pose of an arm in the table frame from its joints and jaw opening.
+pub fn tool_pose(mount: &PsmMount, q: &Joints, jaw: f64) -> ToolPose {
+    let pose = mount.forward(q);
+    let r = pose.rotation.to_rotation_matrix();
+    let m = r.matrix();
+    let col = |c: usize| [m[(0, c)], m[(1, c)], m[(2, c)]];
+    let t = pose.translation.vector;
+    ToolPose {
+        tip: [t.x, t.y, t.z],
+        rot: [col(0), col(1), col(2)],
+        jaw_angle: jaw,
+    }
+}
+
+/// What happened while a primitive ran.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Outcome {
+    /// Every jaw event but `None`, with the frame and arm side.
+    pub events: Vec<(u64, usize, JawEvent)>,
+    pub duration_s: f64,
+    /// Whether a joint model faulted (a tracking error beyond the dVRK's tolerance).
+    pub faulted: bool,
+}
+
+pub struct LockStep {
+    pub world: World,
+    planner: PrimitivePlanner,
+    mounts: [PsmMount; 2],
+    models: [PsmModel; 2],
+    /// The last setpoint streamed: where the next primitive starts from.
+    pose: DualPose,
+    servo_dt: f64,
+}
+
+impl LockStep {
+    /// Both arms at home with open jaws over `world`.
+    pub fn new(config: &StackConfig, world: World) -> Result<Self, KinematicsError> {
+        let planner = PrimitivePlanner::new(&config.arm, config.workspace.table)?;
+        let cell: &Workcell = &planner.workcell;
+        let mounts = cell.mounts.clone();
+        let home = planner.home();
+        let lag = config.sim_robot.lag_ms / 1e3;
+        let models = [0, 1].map(|i| PsmModel::new(home.joints[i], home.jaws[i], lag));
+        Ok(Self {
+            world,
+            planner,
+            mounts,
+            models,
+            pose: home,
+            servo_dt: 1.0 / config.arm.rate_hz,
+        })
+    }
+
+    pub fn tools(&self) -> [ToolPose; 2] {
+        [0, 1].map(|i| {
+            tool_pose(
+                &self.mounts[i],
+                &self.models[i].position,
+                self.models[i].jaw,
+            )
+        })
+    }
+
+    /// Runs one primitive to its end (planned exactly as arm_proc plans it), then lets the
+    /// world settle for `settle_s`.
+    pub fn execute(&mut self, command: &ArmCommand, settle_s: f64) -> Result<Outcome, PlanError> {
+        let plan = self.planner.plan(command, &self.pose)?;
+        let mut outcome = Outcome {
+            duration_s: plan.duration_s(),
+            ..Default::default()
+        };
+        let total = plan.duration_s() + settle_s.max(0.0);
+        let frame_s = self.world.frame_s();
+        let mut t = 0.0;
+        let mut next_frame = frame_s;
+        while t < total {
+            if let Some((pose, _)) = plan.at(t) {
+                self.pose = pose;
+            }
+            for side in 0..2 {
+                self.models[side].servo(&self.pose.joints[side]);
+                self.models[side].servo_jaw(self.pose.jaws[side]);
+                self.models[side].step(self.servo_dt);
+                outcome.faulted |= self.models[side].fault.is_some();
+            }
+            t += self.servo_dt;
+            if t >= next_frame {
+                next_frame += frame_s;
+                let tools = self.tools().map(Some);
+                let events = self.world.step(tools);
+                for (side, e) in events.into_iter().enumerate() {
+                    if e != JawEvent::None {
+                        outcome.events.push((self.world.frame(), side, e));
+                    }
+                }
+            }
+        }
+        Ok(outcome)
+    }
+}
