@@ -170,6 +170,15 @@ pub struct ArmConfig {
     pub home_s: f64,
 }
 
+/// The simulated world (simulation only): which knot the episode starts from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// Knot tier of the paper, 1 to 5.
+    pub tier: u32,
+    /// Seed of the episode: knot, placement, appearance.
+    pub seed: u64,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimRobotConfig {
     pub period_ms: f64,
@@ -201,6 +210,7 @@ pub struct StackConfig {
     pub planner: PlannerConfig,
     pub arm: ArmConfig,
     pub sim_robot: SimRobotConfig,
+    pub world: WorldConfig,
     pub workspace: WorkspaceConfig,
     pub calibration_points: CalibrationConfig,
     /// Fitted from `calibration_points` during validation.
@@ -389,6 +399,13 @@ impl StackConfig {
         }
         s.finish()?;
 
+        let s = doc.section("world")?;
+        let world = WorldConfig {
+            tier: s.int("tier", 1, 5)? as u32,
+            seed: s.int("seed", 0, i64::MAX)? as u64,
+        };
+        s.finish()?;
+
         let s = doc.section("sim_robot")?;
         let sim_robot = SimRobotConfig {
             period_ms: s.float("period_ms", 0.1, 100.0)?,
@@ -506,6 +523,7 @@ impl StackConfig {
             planner,
             arm,
             sim_robot,
+            world,
             workspace,
             calibration_points,
             calibration,

@@ -27,12 +27,11 @@ pub fn write_cable_state(
             position: p.map(|c| c as f32),
         });
     }
-    let tools = world.tools();
-    for side in 0..2 {
+    for (side, tool) in world.tools().into_iter().enumerate() {
         let jaw = world.jaw(side);
         out.held_by[side] = jaw.held_node().map_or(-1, |i| i as i32);
         out.wedged[side] = jaw.is_wedged() as u32;
-        out.grippers[side] = tools[side].map(gripper_pose).unwrap_or_default();
+        out.grippers[side] = tool.map(gripper_pose).unwrap_or_default();
     }
 }
 

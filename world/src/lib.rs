@@ -6,7 +6,9 @@
 
 pub mod cable_state;
 pub mod lockstep;
+pub mod realtime;
 pub mod sim_robot;
 
 pub use lockstep::{LockStep, Outcome, tool_pose};
+pub use realtime::{WorldStats, run_world};
 pub use sim_robot::{RobotSnapshot, SimRobot};

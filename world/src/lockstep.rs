@@ -51,7 +51,7 @@ impl LockStep {
     pub fn new(config: &StackConfig, world: World) -> Result<Self, KinematicsError> {
         let planner = PrimitivePlanner::new(&config.arm, config.workspace.table)?;
         let cell: &Workcell = &planner.workcell;
-        let mounts = cell.mounts.clone();
+        let mounts = cell.mounts;
         let home = planner.home();
         let lag = config.sim_robot.lag_ms / 1e3;
         let models = [0, 1].map(|i| PsmModel::new(home.joints[i], home.jaws[i], lag));

@@ -1,10 +1,16 @@
-//! world binary (simulation only): the simulated dVRK until SIGINT/SIGTERM.
+//! world binary (simulation only): the simulated dVRK over UDP and the simulated cable, stepped
+//! in real time against the robot's tool tips and published as `CableState`, until
+//! SIGINT/SIGTERM.
 
 use std::process::ExitCode;
 use std::time::Duration;
 
 use shared::kinematics::Workcell;
-use world::SimRobot;
+use sim::cable::CableParams;
+use sim::grasp::JawParams;
+use sim::knots::Tier;
+use sim::world::World;
+use world::{SimRobot, run_world};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
@@ -19,6 +25,32 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // The config parser keeps the tier in 1..=5.
+    let tier = Tier::from_number(config.world.tier).unwrap_or(Tier::T1);
+    let (mut world, layout) = match World::with_knot(
+        tier,
+        config.world.seed,
+        &CableParams::default(),
+        JawParams::default(),
+    ) {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!(
+                "world: cannot generate the tier-{} knot of seed {}: {e}",
+                tier.number(),
+                config.world.seed
+            );
+            return ExitCode::from(2);
+        }
+    };
+    eprintln!(
+        "world: tier {} seed {}: {} ({} spheres, {:.1} cm)",
+        tier.number(),
+        config.world.seed,
+        layout.name(),
+        world.positions().len(),
+        world.cable().params().length() * 100.0
+    );
     let jaw_open = config.arm.jaw_open_deg.to_radians();
     let robot = match SimRobot::start(
         [config.arm.left_listen, config.arm.right_listen],
@@ -38,13 +70,30 @@ fn main() -> ExitCode {
         config.arm.left_listen, config.arm.right_listen, config.sim_robot.period_ms
     );
     shared::shutdown::install();
-    while !shared::shutdown::requested() {
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let stats = match run_world(
+        &config,
+        &mut world,
+        &robot,
+        &cell.mounts,
+        config.world.seed,
+        &shared::shutdown::requested,
+    ) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("world: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let s = robot.snapshot();
     eprintln!(
-        "world: stopping; {} servo_jp goals executed, {} datagrams refused, faults {:?}",
-        s.commands, s.refused_datagrams, s.faulted
+        "world: stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",
+        stats.frames,
+        stats.overruns,
+        stats.mean_step_ms,
+        stats.worst_step_ms,
+        s.commands,
+        s.refused_datagrams,
+        s.faulted
     );
     ExitCode::SUCCESS
 }

@@ -1,0 +1,72 @@
+//! The world process's real-time loop: every camera frame (1/60 s) it reads the simulated
+//! robot's joints, turns them into tool poses through the PSM kinematics, steps the cable and
+//! the jaws, and publishes the ground truth `CableState`.
+
+use shared::clock::{monotonic_ns, sleep_until};
+use shared::config::StackConfig;
+use shared::ipc::{IpcError, IpcNode, StreamSettings};
+use shared::kinematics::PsmMount;
+use shared::messages::CableState;
+use shared::services::WORLD_CABLE;
+use sim::world::World;
+
+use crate::cable_state::write_cable_state;
+use crate::lockstep::tool_pose;
+use crate::sim_robot::SimRobot;
+
+/// What the loop did, for the log.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WorldStats {
+    pub frames: u64,
+    /// Frames whose physics finished after the next frame was due.
+    pub overruns: u64,
+    pub worst_step_ms: f64,
+    pub mean_step_ms: f64,
+}
+
+/// Runs `world` against `robot` in real time until `stop()` says so.
+pub fn run_world(
+    config: &StackConfig,
+    world: &mut World,
+    robot: &SimRobot,
+    mounts: &[PsmMount; 2],
+    episode_id: u64,
+    stop: &dyn Fn() -> bool,
+) -> Result<WorldStats, IpcError> {
+    let node = IpcNode::new("world", StreamSettings::from_config(&config.ipc))?;
+    let mut publisher = node.publisher::<CableState>(WORLD_CABLE)?;
+    let period_ns = (world.frame_s() * 1e9) as u64;
+    let mut stats = WorldStats::default();
+    let mut total_ms = 0.0;
+    let mut deadline = monotonic_ns() + period_ns;
+    while !stop() && !node.termination_requested() {
+        let started = monotonic_ns();
+        let robot_now = robot.snapshot();
+        let tools = [0, 1].map(|i| {
+            Some(tool_pose(
+                &mounts[i],
+                &robot_now.position[i],
+                robot_now.jaw[i],
+            ))
+        });
+        world.step(tools);
+        let seq = stats.frames;
+        publisher.publish_in_place(|out| {
+            write_cable_state(world, seq, episode_id, monotonic_ns(), out)
+        })?;
+        let step_ms = (monotonic_ns() - started) as f64 / 1e6;
+        stats.frames += 1;
+        total_ms += step_ms;
+        stats.worst_step_ms = stats.worst_step_ms.max(step_ms);
+        stats.mean_step_ms = total_ms / stats.frames as f64;
+        let now = monotonic_ns();
+        if now > deadline {
+            stats.overruns += 1;
+            // Behind: start the next frame now rather than racing to catch up.
+            deadline = now;
+        }
+        sleep_until(deadline);
+        deadline += period_ns;
+    }
+    Ok(stats)
+}

@@ -1,0 +1,114 @@
+//! The world binary end to end: on a private namespace it publishes the seeded knot as
+//! `CableState` at the camera frame rate, with both tool tips, and stops cleanly on SIGTERM.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use shared::config::{DEFAULT_TOML, StackConfig};
+use shared::ipc::{IpcNode, StreamSettings};
+use shared::messages::CableState;
+use shared::services::WORLD_CABLE;
+use sim::cable::CableParams;
+use sim::knots::{Tier, generate};
+
+const NAMESPACE: &str = "t_world";
+
+/// The world process, killed when the test ends, pass or fail.
+struct WorldProc(Child);
+
+impl Drop for WorldProc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn the_world_publishes_the_seeded_knot_at_the_frame_rate() {
+    let text = DEFAULT_TOML
+        .replace(
+            "namespace = \"untangle\"",
+            &format!("namespace = \"{NAMESPACE}\""),
+        )
+        .replace("127.0.0.1:48051", "127.0.0.1:48181")
+        .replace("127.0.0.1:48052", "127.0.0.1:48182")
+        .replace("tier = 1 ", "tier = 4 ")
+        .replace("seed = 1 ", "seed = 3 ");
+    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
+    std::fs::write(&path, &text).unwrap();
+    let config = StackConfig::load(&path).unwrap();
+    assert_eq!((config.world.tier, config.world.seed), (4, 3));
+    let expected = generate(Tier::T4, 3, &CableParams::default())
+        .unwrap()
+        .cable
+        .positions()
+        .to_vec();
+
+    let node = IpcNode::new("t_world_reader", StreamSettings::from_config(&config.ipc)).unwrap();
+    let subscriber = node.subscriber::<CableState>(WORLD_CABLE).unwrap();
+    let mut world = WorldProc(
+        Command::new(env!("CARGO_BIN_EXE_world"))
+            .arg("--config")
+            .arg(&path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // Wait for the first state (generating the knot takes about a second), then count 2 s.
+    let start = Instant::now();
+    let mut first: Option<CableState> = None;
+    while first.is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no CableState within 30 s"
+        );
+        first = subscriber.receive().unwrap().map(|s| *s);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let first = first.unwrap();
+    assert_eq!(first.nodes.len(), expected.len());
+    for (n, e) in first.nodes.as_slice().iter().zip(&expected) {
+        for a in 0..3 {
+            assert!(
+                (n.position[a] as f64 - e[a]).abs() < 1e-3,
+                "the published cable is the seeded knot"
+            );
+        }
+    }
+    assert_eq!(first.seed, 3);
+    assert!((first.radius_m - 0.0025).abs() < 1e-6);
+    for g in first.grippers {
+        let len = g.approach.iter().map(|c| c * c).sum::<f32>().sqrt();
+        assert!((len - 1.0).abs() < 1e-3, "both tool tips are published");
+    }
+    let mut count = 0;
+    let mut last_seq = first.seq;
+    let window = Instant::now();
+    while window.elapsed() < Duration::from_secs(2) {
+        while let Some(s) = subscriber.receive().unwrap() {
+            assert!(s.seq > last_seq, "sequence numbers increase");
+            last_seq = s.seq;
+            count += 1;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // 60 Hz nominal; this VM stalls at times, so ask for well over half of it.
+    assert!(count >= 80, "{count} states in 2 s");
+    unsafe { libc::kill(world.0.id() as i32, libc::SIGTERM) };
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        if let Some(status) = world.0.try_wait().unwrap() {
+            assert!(
+                status.success(),
+                "the world exits cleanly on SIGTERM: {status}"
+            );
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the world did not stop on SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
