@@ -33,6 +33,7 @@ pub fn run_world(
     episode_id: u64,
     stop: &dyn Fn() -> bool,
 ) -> Result<WorldStats, IpcError> {
+    lower_this_threads_priority();
     let node = IpcNode::new("world", StreamSettings::from_config(&config.ipc))?;
     let mut publisher = node.publisher::<CableState>(WORLD_CABLE)?;
     let period_ns = (world.frame_s() * 1e9) as u64;
@@ -69,4 +70,15 @@ pub fn run_world(
         deadline += period_ns;
     }
     Ok(stats)
+}
+
+/// The physics thread yields to the simulated robot's thread (started before it, at normal
+/// priority): on a busy machine a starved robot falls silent and the arm faults, which a real
+/// dVRK never does because the physics is not in its loop.
+fn lower_this_threads_priority() {
+    // SAFETY: plain syscalls on the calling thread; failure only leaves the priority as it is.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        let _ = libc::setpriority(libc::PRIO_PROCESS, tid, 5);
+    }
 }
