@@ -69,9 +69,9 @@ fn the_world_publishes_the_seeded_knot_at_the_frame_rate() {
     let first = first.unwrap();
     assert_eq!(first.nodes.len(), expected.len());
     for (n, e) in first.nodes.as_slice().iter().zip(&expected) {
-        for a in 0..3 {
+        for (got, want) in n.position.iter().zip(e) {
             assert!(
-                (n.position[a] as f64 - e[a]).abs() < 1e-3,
+                (*got as f64 - want).abs() < 1e-3,
                 "the published cable is the seeded knot"
             );
         }
