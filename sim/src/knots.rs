@@ -240,7 +240,7 @@ impl KnotLayout {
         Self {
             kinds,
             strand_gap: rng.uniform(2.3, 2.5),
-            box_width: rng.uniform(2.7, 3.0),
+            box_width: rng.uniform(2.5, 2.8),
             series_gap: if dense {
                 rng.uniform(0.0, 1.0)
             } else {
@@ -275,7 +275,7 @@ const SAMPLE: f64 = 0.1;
 const LIFT: f64 = 2.4;
 /// U-turns bulge this many times their half-width: generous loops, so a cap does not choke
 /// when the rest length shrinks.
-const CAP_BULGE: f64 = 1.5;
+const CAP_BULGE: f64 = 1.1;
 
 impl Path {
     fn last(&self) -> Point {
@@ -496,7 +496,7 @@ pub fn loose_configuration(
 
 /// Shortest tail, in segments (about 3.4 cm): long enough that a knot pulled tight stays on
 /// the cable.
-const MIN_TAIL_SEGMENTS: usize = 15;
+const MIN_TAIL_SEGMENTS: usize = 10;
 
 /// `n` points at equal arc-length `spacing` along a dense polyline.
 fn resample(dense: &[Point], spacing: f64, n: usize) -> Vec<Point> {

@@ -99,7 +99,7 @@ fn node_deletion_lowers_the_crossing_count_of_a_tier_1_knot() {
 
 #[test]
 fn node_deletion_lowers_the_crossing_count_of_a_tier_4_knot() {
-    check(Tier::T4, 2);
+    check(Tier::T4, 5);
 }
 
 /// How often one oracle Node Deletion lowers the crossing count over seeds 1-6 (a survey, not
