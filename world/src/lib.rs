@@ -6,6 +6,7 @@
 
 pub mod cable_state;
 pub mod lockstep;
+pub mod oracle_moves;
 pub mod realtime;
 pub mod sim_robot;
 

@@ -1,0 +1,365 @@
+//! Writes a whole dataset (training/DATASETS.md): for each split, the cable states of its
+//! episodes, then the HULK frames with their keypoints, the LOKI crops (from those frames and
+//! from synthetic cylinders) and the SPiDERMan frames with their crossing counts. Work is shared
+//! between threads by index; every item draws from its own seeded stream, so the output does
+//! not depend on the thread count.
+
+use std::fs;
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use shared::config::StackConfig;
+use sim::CameraModel;
+use sim::cable::CableParams;
+use sim::knots::Tier;
+use sim::rng::Rng;
+use sim::topology::CableGraph;
+
+use crate::cylinders::{CROP_PX, cylinder_crop};
+use crate::episodes::{CableSample, episode};
+use crate::loops::looped_cable;
+use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan};
+use crate::views::{keypoints, place, render_cable};
+use crate::write;
+
+const W: usize = 640;
+const H: usize = 480;
+
+/// Streams of random numbers, one per kind of item.
+const HULK_STREAM: u64 = 1 << 40;
+const CYLINDER_STREAM: u64 = 2 << 40;
+const DENSITY_STREAM: u64 = 3 << 40;
+const LOOP_STREAM: u64 = 4 << 40;
+
+/// What was written, for the manifest and the log.
+#[derive(Debug, Default, Clone)]
+pub struct Counts {
+    pub states: usize,
+    pub hulk_frames: usize,
+    pub hulk_with_node_deletion: usize,
+    pub loki_crops: usize,
+    pub density_frames: usize,
+}
+
+/// Runs `f` on 0..n over `threads` threads; results in index order, or the first error.
+fn par_map<T: Send>(
+    n: usize,
+    threads: usize,
+    f: impl Fn(usize) -> Result<T, String> + Sync,
+) -> Result<Vec<T>, String> {
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<(usize, T)>> = Mutex::new(Vec::with_capacity(n));
+    let failure: Mutex<Option<String>> = Mutex::new(None);
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n || failure.lock().expect("not poisoned").is_some() {
+                        break;
+                    }
+                    match f(i) {
+                        Ok(v) => done.lock().expect("not poisoned").push((i, v)),
+                        Err(e) => {
+                            failure.lock().expect("not poisoned").get_or_insert(e);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().expect("not poisoned") {
+        return Err(e);
+    }
+    let mut done = done.into_inner().expect("not poisoned");
+    done.sort_by_key(|(i, _)| *i);
+    Ok(done.into_iter().map(|(_, v)| v).collect())
+}
+
+fn mkdirs(dir: &Path, subs: &[&str]) -> Result<(), String> {
+    for s in subs {
+        fs::create_dir_all(dir.join(s)).map_err(|e| format!("{}: {e}", dir.join(s).display()))?;
+    }
+    Ok(())
+}
+
+fn io<T>(what: &Path, r: std::io::Result<T>) -> Result<T, String> {
+    r.map_err(|e| format!("{}: {e}", what.display()))
+}
+
+/// A LOKI crop taken from a frame, with its label.
+struct FrameCrop {
+    rgb: Vec<u8>,
+    angle_deg: f64,
+    offset: [f64; 2],
+}
+
+/// The 60 x 60 crop whose centre is nearest `centre`, clamped inside the frame, and its
+/// top-left pixel.
+fn crop_frame(frame: &[u8], centre: [f64; 2]) -> (Vec<u8>, [usize; 2]) {
+    let half = CROP_PX as f64 / 2.0;
+    let x0 = (centre[0] - half).round().clamp(0.0, (W - CROP_PX) as f64) as usize;
+    let y0 = (centre[1] - half).round().clamp(0.0, (H - CROP_PX) as f64) as usize;
+    let mut out = Vec::with_capacity(CROP_PX * CROP_PX * 3);
+    for y in y0..y0 + CROP_PX {
+        out.extend_from_slice(&frame[(y * W + x0) * 3..(y * W + x0 + CROP_PX) * 3]);
+    }
+    (out, [x0, y0])
+}
+
+pub struct Generator {
+    pub camera: CameraModel,
+    pub config: StackConfig,
+    pub threads: usize,
+}
+
+impl Generator {
+    pub fn new(config: StackConfig, threads: usize) -> Result<Self, String> {
+        let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration)?;
+        Ok(Self {
+            camera,
+            config,
+            threads,
+        })
+    }
+
+    /// Writes the preset's dataset under `out` and returns what each split holds.
+    pub fn run(&self, preset: &Preset, out: &Path) -> Result<Vec<(String, Counts)>, String> {
+        let started = Instant::now();
+        let mut all = Vec::new();
+        for (k, plan) in preset.splits.iter().enumerate() {
+            let t = Instant::now();
+            let counts = self.split(plan, k as u64 + 1, out)?;
+            eprintln!(
+                "[datagen] {}: {counts:?} in {:.0} s",
+                plan.name,
+                t.elapsed().as_secs_f64()
+            );
+            all.push((plan.name.to_string(), counts));
+        }
+        self.reference(&out.join("spiderman"))?;
+        let manifest = manifest(preset, &all, started.elapsed().as_secs_f64(), self.threads);
+        let path = out.join("manifest.json");
+        io(&path, write::text(&path, &manifest))?;
+        Ok(all)
+    }
+
+    fn states(&self, plan: &SplitPlan) -> Result<Vec<CableSample>, String> {
+        let episodes: Vec<(Tier, u64)> = plan
+            .seeds
+            .clone()
+            .flat_map(|seed| Tier::ALL.into_iter().map(move |t| (t, seed)))
+            .collect();
+        let per_episode = par_map(episodes.len(), self.threads, |i| {
+            let (tier, seed) = episodes[i];
+            episode(&self.config, tier, seed, plan.moves)
+        })?;
+        Ok(per_episode.into_iter().flatten().collect())
+    }
+
+    fn split(&self, plan: &SplitPlan, salt: u64, out: &Path) -> Result<Counts, String> {
+        let states = self.states(plan)?;
+        let root = Rng::new(0x5eed_da7a ^ salt);
+        let hulk_dir = out.join("hulk").join(plan.name);
+        let loki_dir = out.join("loki").join(plan.name);
+        let density_dir = out.join("spiderman").join(plan.name);
+        mkdirs(&hulk_dir, &["images", "keypoints"])?;
+        mkdirs(&loki_dir, &["crops"])?;
+        mkdirs(&density_dir, &["images"])?;
+
+        // HULK frames, and LOKI crops around each of their keypoints.
+        let hulk_jobs = states.len() * plan.hulk_views;
+        let hulk = par_map(hulk_jobs, self.threads, |j| {
+            let state = &states[j / plan.hulk_views];
+            let mut rng = root.fork(HULK_STREAM + j as u64);
+            let placed = place(&state.points, &self.camera, &mut rng);
+            let kp = keypoints(&placed, state.radius, &self.camera);
+            let mut rgb = vec![0u8; W * H * 3];
+            render_cable(
+                &kp.ordered,
+                state.radius,
+                &self.camera,
+                rng.next_u64(),
+                &mut rgb,
+            )?;
+            let path = hulk_dir.join("images").join(format!("{j:05}.png"));
+            io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))?;
+            let mut flat = [f32::NAN; 8];
+            for (k, p) in kp.pixels.iter().enumerate() {
+                if let Some(p) = p {
+                    flat[2 * k] = p[0] as f32;
+                    flat[2 * k + 1] = p[1] as f32;
+                }
+            }
+            let path = hulk_dir.join("keypoints").join(format!("{j:05}.npy"));
+            io(&path, write::npy_f32(&path, &[4, 2], &flat))?;
+            let mut crops = Vec::new();
+            for (p, angle) in kp.pixels.iter().zip(kp.angles_deg) {
+                let (Some(p), Some(angle_deg)) = (p, angle) else {
+                    continue;
+                };
+                let centre = [
+                    p[0] + rng.uniform(-CROP_JITTER_PX, CROP_JITTER_PX),
+                    p[1] + rng.uniform(-CROP_JITTER_PX, CROP_JITTER_PX),
+                ];
+                let (crop, [x0, y0]) = crop_frame(&rgb, centre);
+                let half = CROP_PX as f64 / 2.0;
+                crops.push(FrameCrop {
+                    rgb: crop,
+                    angle_deg,
+                    offset: [p[0] - x0 as f64 - half, p[1] - y0 as f64 - half],
+                });
+            }
+            let row = format!(
+                "{j},{},{},{},{},{}",
+                state.tier,
+                state.seed,
+                state.step,
+                j % plan.hulk_views,
+                state.crossings
+            );
+            Ok((row, kp.pixels[2].is_some(), crops))
+        })?;
+        let mut counts = Counts {
+            states: states.len(),
+            hulk_frames: hulk.len(),
+            ..Default::default()
+        };
+        let mut hulk_rows = Vec::with_capacity(hulk.len());
+        let mut loki_rows = Vec::new();
+        let mut write_crop = |rgb: &[u8], angle: f64, offset: [f64; 2], source: &str| {
+            let i = loki_rows.len();
+            let path = loki_dir.join("crops").join(format!("{i:05}.png"));
+            io(
+                &path,
+                write::png_rgb(&path, rgb, CROP_PX as u32, CROP_PX as u32),
+            )?;
+            loki_rows.push(format!(
+                "{i},{angle:.4},{:.4},{:.4},{source}",
+                offset[0], offset[1]
+            ));
+            Ok::<(), String>(())
+        };
+        for (row, has_nd, crops) in hulk {
+            hulk_rows.push(row);
+            counts.hulk_with_node_deletion += has_nd as usize;
+            for c in crops {
+                write_crop(&c.rgb, c.angle_deg, c.offset, "frame")?;
+            }
+        }
+        let path = hulk_dir.join("meta.csv");
+        io(
+            &path,
+            write::csv(&path, "index,tier,seed,step,view,crossings", &hulk_rows),
+        )?;
+
+        // LOKI crops of synthetic cylinders.
+        let params = CableParams::default();
+        let spacing = params.spacing();
+        let cylinders = par_map(plan.cylinder_crops, self.threads, |j| {
+            let mut rng = root.fork(CYLINDER_STREAM + j as u64);
+            cylinder_crop(
+                &self.camera,
+                params.radius,
+                spacing,
+                CROP_JITTER_PX,
+                &mut rng,
+            )
+        })?;
+        for c in &cylinders {
+            write_crop(&c.rgb, c.angle_deg, c.offset, "cylinders")?;
+        }
+        counts.loki_crops = loki_rows.len();
+        let path = loki_dir.join("labels.csv");
+        io(
+            &path,
+            write::csv(
+                &path,
+                "index,angle_deg,offset_x,offset_y,source",
+                &loki_rows,
+            ),
+        )?;
+
+        // SPiDERMan frames: the episodes' states in new placements, and looped knot-free cables.
+        let state_jobs = states.len() * plan.density_views;
+        let density = par_map(state_jobs + plan.looped_cables, self.threads, |j| {
+            let (points, radius, tier, seed, step, crossings, mut rng) = if j < state_jobs {
+                let s = &states[j / plan.density_views];
+                let rng = root.fork(DENSITY_STREAM + j as u64);
+                (
+                    s.points.clone(),
+                    s.radius,
+                    s.tier,
+                    s.seed,
+                    s.step,
+                    s.crossings,
+                    rng,
+                )
+            } else {
+                let k = (j - state_jobs) as u64;
+                let mut rng = root.fork(LOOP_STREAM + k);
+                let loops = (k % 4) as u32;
+                let length = rng.uniform(0.17, 0.22) + 0.03 * loops as f64;
+                let cable = looped_cable(loops, length, params.radius, spacing, &mut rng);
+                let crossings = CableGraph::from_cable(&cable, params.radius).crossing_count();
+                (cable, params.radius, 0, k, 0, crossings, rng)
+            };
+            let placed = place(&points, &self.camera, &mut rng);
+            let mut rgb = vec![0u8; W * H * 3];
+            render_cable(&placed, radius, &self.camera, rng.next_u64(), &mut rgb)?;
+            let path = density_dir.join("images").join(format!("{j:05}.png"));
+            io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))?;
+            Ok(format!("{j},{crossings},{tier},{seed},{step}"))
+        })?;
+        counts.density_frames = density.len();
+        let path = density_dir.join("meta.csv");
+        io(
+            &path,
+            write::csv(&path, "index,crossings,tier,seed,step", &density),
+        )?;
+        Ok(counts)
+    }
+
+    /// I_ref: a knot-free cable with a single crossing, at the centre of the view.
+    fn reference(&self, dir: &Path) -> Result<(), String> {
+        let params = CableParams::default();
+        let mut rng = Rng::new(0x1_4ef);
+        let cable = looped_cable(1, 0.17, params.radius, params.spacing(), &mut rng);
+        let crossings = CableGraph::from_cable(&cable, params.radius).crossing_count();
+        if crossings != 1 {
+            return Err(format!(
+                "the reference cable has {crossings} crossings, not 1"
+            ));
+        }
+        let mut rgb = vec![0u8; W * H * 3];
+        render_cable(&cable, params.radius, &self.camera, 1, &mut rgb)?;
+        let path = dir.join("ref.png");
+        io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))
+    }
+}
+
+fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads: usize) -> String {
+    let mut s = format!(
+        "{{\n  \"generator\": \"datagen {}\",\n  \"preset\": \"{}\",\n  \"threads\": {threads},\n  \"seconds\": {seconds:.1},\n  \"splits\": {{\n",
+        env!("CARGO_PKG_VERSION"),
+        preset.name
+    );
+    for (k, ((name, c), plan)) in splits.iter().zip(&preset.splits).enumerate() {
+        s.push_str(&format!(
+            "    \"{name}\": {{\"seeds\": [{}, {}], \"tiers\": [1, 2, 3, 4, 5], \"oracle_moves\": {}, \"states\": {}, \"hulk_frames\": {}, \"hulk_with_node_deletion\": {}, \"loki_crops\": {}, \"density_frames\": {}}}{}\n",
+            plan.seeds.start(),
+            plan.seeds.end(),
+            plan.moves,
+            c.states,
+            c.hulk_frames,
+            c.hulk_with_node_deletion,
+            c.loki_crops,
+            c.density_frames,
+            if k + 1 < splits.len() { "," } else { "" }
+        ));
+    }
+    s.push_str("  }\n}\n");
+    s
+}
