@@ -2,6 +2,8 @@
 # Idempotent setup of everything the stack needs on a fresh Debian 12 machine:
 #   - system packages (apt-get): OpenCV, clang/libclang (bindgen for iceoryx2 and opencv)
 #   - the ONNX Runtime shared library, taken out of the pinned PyPI `onnxruntime` wheel into .deps/
+#   - with --training: a Python virtual environment in .deps/venv with the pinned training
+#     packages of training/requirements.txt (PyTorch, ONNX, ONNX Runtime), from PyPI
 # Nothing is downloaded from anywhere but the package registries.
 set -euo pipefail
 
@@ -61,6 +63,31 @@ PY
   ln -sfn "libonnxruntime.so.$ORT_VERSION" "$ORT_DIR/libonnxruntime.so.1"
 }
 
+install_training_python() {
+  local venv="$DEPS/venv"
+  local req="$ROOT/training/requirements.txt"
+  local stamp="$venv/.requirements.sha256"
+  local want
+  want="$(sha256sum "$req" | cut -d' ' -f1)"
+  if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+    log "training packages present: $venv"
+    return
+  fi
+  [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+  log "installing training packages from PyPI into $venv (PyTorch is large: minutes)"
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$req"
+  echo "$want" > "$stamp"
+}
+
+TRAINING=0
+for arg in "$@"; do
+  case "$arg" in
+    --training) TRAINING=1 ;;
+    *) echo "usage: setup.sh [--training]" >&2; exit 2 ;;
+  esac
+done
+
 install_apt_packages
 install_onnxruntime
+if [ "$TRAINING" -eq 1 ]; then install_training_python; fi
 log "done (ORT_DYLIB_PATH=$ORT_DIR/libonnxruntime.so)"

@@ -152,9 +152,15 @@ impl Generator {
             .clone()
             .flat_map(|seed| Tier::ALL.into_iter().map(move |t| (t, seed)))
             .collect();
+        let finished = AtomicUsize::new(0);
         let per_episode = par_map(episodes.len(), self.threads, |i| {
             let (tier, seed) = episodes[i];
-            episode(&self.config, tier, seed, plan.moves)
+            let states = episode(&self.config, tier, seed, plan.moves);
+            let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+            if n % 25 == 0 || n == episodes.len() {
+                eprintln!("[datagen] {}: {n}/{} episodes", plan.name, episodes.len());
+            }
+            states
         })?;
         Ok(per_episode.into_iter().flatten().collect())
     }

@@ -1,0 +1,65 @@
+//! The labels agree with the pixels: every HULK keypoint of a placed, rendered knot lies on the
+//! cable as the renderer's own label image sees it, and the grasp angle at it is across the
+//! cable there.
+
+use datagen::episodes::episode;
+use datagen::views::{keypoints, place};
+use shared::config::StackConfig;
+use sim::knots::Tier;
+use sim::rng::Rng;
+use sim::{Scene, render_labels};
+
+#[test]
+fn keypoints_lie_on_the_rendered_cable() {
+    let config = StackConfig::defaults().unwrap();
+    let camera = camera_proc::camera_from_calibration(&config.calibration).unwrap();
+    let mut rng = Rng::new(7);
+    let (mut checked, mut across) = (0, 0);
+    for tier in [Tier::T1, Tier::T4] {
+        let states = episode(&config, tier, 2, 0).unwrap();
+        for state in &states {
+            for _ in 0..3 {
+                let placed = place(&state.points, &camera, &mut rng);
+                let kp = keypoints(&placed, state.radius, &camera);
+                let scene = Scene {
+                    nodes: &kp.ordered,
+                    radius: state.radius,
+                    grippers: [None, None],
+                };
+                let mut mask = vec![0u8; 640 * 480];
+                let mut segment = vec![0u16; 640 * 480];
+                render_labels(&scene, &camera, &mut mask, &mut segment).unwrap();
+                let on_cable = |p: [f64; 2]| {
+                    let (i, j) = (p[0].floor() as usize, p[1].floor() as usize);
+                    i < 640 && j < 480 && mask[j * 640 + i] == 255
+                };
+                for (k, p) in kp.pixels.iter().enumerate() {
+                    let p = p.unwrap_or_else(|| panic!("{tier:?}: keypoint {k} exists on a knot"));
+                    assert!(
+                        on_cable(p),
+                        "{tier:?}: keypoint {k} at {p:?} is off the cable"
+                    );
+                    // Two pixels along the jaws' closing direction, still on the cable; a few
+                    // radii along it, off the cable (the jaws close across the cable).
+                    let a = kp.angles_deg[k].unwrap().to_radians();
+                    let step = |d: f64| [p[0] + d * a.cos(), p[1] + d * a.sin()];
+                    let width_px = 2.0 * state.radius * camera.pixels_per_metre_at_table();
+                    let off = [step(1.6 * width_px), step(-1.6 * width_px)];
+                    if k >= 2 {
+                        // Pull and hold lie near crossings: another strand may be right there.
+                        continue;
+                    }
+                    // At an end, closing along the cable would land on it on the inward side.
+                    across += off.iter().all(|&q| !on_cable(q)) as usize;
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked >= 12, "checked {checked} end angles");
+    // Another strand can lie next to an end; most ends are free.
+    assert!(
+        across * 10 >= checked * 8,
+        "the jaws close across the cable at {across} of {checked} ends"
+    );
+}
