@@ -157,7 +157,7 @@ impl Generator {
             let (tier, seed) = episodes[i];
             let states = episode(&self.config, tier, seed, plan.moves);
             let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
-            if n % 25 == 0 || n == episodes.len() {
+            if n.is_multiple_of(25) || n == episodes.len() {
                 eprintln!("[datagen] {}: {n}/{} episodes", plan.name, episodes.len());
             }
             states
