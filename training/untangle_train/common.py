@@ -1,0 +1,196 @@
+"""Shared by the three models: preprocessing, heatmap and angle decoding, seeding, threads,
+device, FLOP counting, timing and metrics files.
+
+The preprocessing and the decoders are the contract with the Rust perception process, which
+mirrors them line by line; keep them simple and change them only together with it.
+"""
+
+import json
+import math
+import os
+import random
+import time
+
+import numpy as np
+import torch
+
+FRAME_W, FRAME_H = 640, 480
+MEAN, STD = 0.5, 0.25
+HULK_WINDOW_R = 4
+LOKI_WINDOW_R = 2
+
+
+def preprocess(rgb):
+    """RGB uint8 [H, W, 3] or [N, H, W, 3] -> float32 [3, H, W] or [N, 3, H, W].
+
+    value = (pixel / 255 - 0.5) / 0.25 in float32, the same for every channel.
+    """
+    x = (np.asarray(rgb, dtype=np.uint8).astype(np.float32) / np.float32(255.0) - np.float32(MEAN)) / np.float32(STD)
+    return np.ascontiguousarray(np.moveaxis(x, -1, -3))
+
+
+def normalise(pixels01):
+    """Float pixels in [0, 1] (a torch tensor, already augmented) -> network input."""
+    return (pixels01 - MEAN) / STD
+
+
+def decode_heatmaps(logits, r):
+    """Spatial-softmax logits [C, H, W] -> points [C, 2] (x, y) and confidences [C].
+
+    Per channel, in float64:
+    1. (i, j) = argmax over the whole map, the first maximum in row-major order (numpy argmax);
+    2. window = rows j-r..j+r and columns i-r..i+r, clipped to the map;
+    3. w = exp(logit - max) over the window; point = sum(w * (col + 0.5, row + 0.5)) / sum(w),
+       the pixel-centre convention of DATASETS.md, so the point stays inside the image;
+    4. confidence = sum(w) / sum over the whole map of exp(logit - max), i.e. the softmax
+       probability mass inside the window.
+    r = 4 for HULK at 640 x 480, r = 2 for LOKI at 60 x 60.
+    """
+    logits = np.asarray(logits, dtype=np.float64)
+    c, h, w = logits.shape
+    points = np.zeros((c, 2))
+    conf = np.zeros(c)
+    for k in range(c):
+        m = logits[k]
+        flat = int(np.argmax(m))
+        j, i = divmod(flat, w)
+        top = m[j, i]
+        j0, j1 = max(j - r, 0), min(j + r + 1, h)
+        i0, i1 = max(i - r, 0), min(i + r + 1, w)
+        win = np.exp(m[j0:j1, i0:i1] - top)
+        rows = np.arange(j0, j1) + 0.5
+        cols = np.arange(i0, i1) + 0.5
+        s = win.sum()
+        points[k, 0] = (win.sum(axis=0) * cols).sum() / s
+        points[k, 1] = (win.sum(axis=1) * rows).sum() / s
+        conf[k] = s / np.exp(m - top).sum()
+    return points, conf
+
+
+def decode_angle(vec):
+    """LOKI's (cos 2θ, sin 2θ) [N, 2], unnormalised -> θ in degrees in [0, 180)."""
+    vec = np.asarray(vec, dtype=np.float64)
+    return np.mod(np.degrees(np.arctan2(vec[:, 1], vec[:, 0])) / 2.0, 180.0)
+
+
+def angle_error_deg(a, b):
+    """Distance between grasp angles in degrees, on the 180-degree circle (179 vs 1 -> 2)."""
+    d = np.mod(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), 180.0)
+    return np.minimum(d, 180.0 - d)
+
+
+def gaussian_target(points, h, w, sigma):
+    """Normalised Gaussians on the pixel-centre grid: points [B, C, 2] -> [B, C, h, w].
+
+    A NaN point gives a NaN map; the losses mask those rows out.
+    """
+    xs = torch.arange(w, dtype=torch.float32, device=points.device) + 0.5
+    ys = torch.arange(h, dtype=torch.float32, device=points.device) + 0.5
+    dx = (xs.view(1, 1, 1, w) - points[..., 0, None, None]) ** 2
+    dy = (ys.view(1, 1, h, 1) - points[..., 1, None, None]) ** 2
+    g = torch.exp(-(dx + dy) / (2.0 * sigma * sigma))
+    return g / g.sum(dim=(-2, -1), keepdim=True)
+
+
+def heatmap_cross_entropy(logits, target, valid):
+    """Spatial-softmax cross-entropy per map, averaged over the valid maps only.
+
+    logits, target [B, C, h, w]; valid bool [B, C]. Invalid maps (NaN targets) are replaced by
+    zeros before the product so their NaNs cannot reach the gradient.
+    """
+    logp = torch.log_softmax(logits.flatten(2), dim=-1)
+    t = torch.where(valid[..., None], target.flatten(2), torch.zeros_like(logp))
+    ce = -(t * logp).sum(-1)
+    return (ce * valid).sum() / valid.sum().clamp(min=1)
+
+
+def seed_all(seed):
+    """Same seed for torch, numpy and random, so one command trains the same model."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def setup_threads(n=None):
+    """Intra-op threads for torch: the argument, else $UNTANGLE_TRAIN_THREADS, else 2."""
+    n = int(n or os.environ.get("UNTANGLE_TRAIN_THREADS", 2))
+    torch.set_num_threads(n)
+    return n
+
+
+def pick_device():
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def count_gflops(model, example):
+    """GFLOPs per sample of one forward call: 2 x multiply-adds of Conv2d, ConvTranspose2d and
+    Linear layers, counted with forward hooks. Pooling, normalisation, activations and resizing
+    are not counted."""
+    total = [0]
+
+    def conv_hook(mod, inp, out):
+        k = mod.kernel_size[0] * mod.kernel_size[1]
+        total[0] += out.numel() * (mod.in_channels // mod.groups) * k * 2
+
+    def convt_hook(mod, inp, out):
+        k = mod.kernel_size[0] * mod.kernel_size[1]
+        total[0] += inp[0].numel() * (mod.out_channels // mod.groups) * k * 2
+
+    def linear_hook(mod, inp, out):
+        total[0] += out.numel() * mod.in_features * 2
+
+    hooks = []
+    for m in model.modules():
+        if isinstance(m, torch.nn.Conv2d):
+            hooks.append(m.register_forward_hook(conv_hook))
+        elif isinstance(m, torch.nn.ConvTranspose2d):
+            hooks.append(m.register_forward_hook(convt_hook))
+        elif isinstance(m, torch.nn.Linear):
+            hooks.append(m.register_forward_hook(linear_hook))
+    with torch.no_grad():
+        model(example)
+    for h in hooks:
+        h.remove()
+    return total[0] / example.shape[0] / 1e9
+
+
+class Timer:
+    """Wall time since construction, in seconds."""
+
+    def __init__(self):
+        self.start = time.perf_counter()
+
+    def seconds(self):
+        return time.perf_counter() - self.start
+
+
+def percentile(values, q):
+    """Percentile of a possibly empty list (NaN when empty), as a plain float for JSON."""
+    v = np.asarray(values, dtype=np.float64)
+    return float(np.percentile(v, q)) if v.size else math.nan
+
+
+def write_json(path, obj):
+    """Metrics as indented JSON; NaN becomes null so every JSON reader accepts the file."""
+
+    def clean(o):
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        if isinstance(o, (np.floating, float)):
+            return None if not math.isfinite(float(o)) else float(o)
+        if isinstance(o, np.integer):
+            return int(o)
+        if isinstance(o, np.bool_):
+            return bool(o)
+        return o
+
+    with open(path, "w") as f:
+        json.dump(clean(obj), f, indent=2)
+        f.write("\n")
+
+
+def read_json(path):
+    with open(path) as f:
+        return json.load(f)

@@ -1,0 +1,195 @@
+"""HULK: four keypoint heatmaps (left end, right end, pull, hold) from one 640 x 480 frame.
+
+Train, export to ONNX, check the export and evaluate it on the val split:
+    python -m untangle_train.hulk --data data/hulk --out models [--max-minutes 60]
+
+The network pools the frame 2 x 2, runs a small U-Net (strides to 1/16 of the pooled frame,
+dilated residual blocks there so the receptive field spans the frame: pull and hold depend on
+the whole knot), decodes with skips to 120 x 160 and upsamples the logits x4 inside the model.
+Training skips the pooling (it caches pooled frames) and the upsampling (the loss is on the
+120 x 160 logits).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from . import report, trainer
+from .augment import photometric
+from .common import (FRAME_H, FRAME_W, HULK_WINDOW_R, Timer, decode_heatmaps, gaussian_target,
+                     heatmap_cross_entropy, normalise, percentile, pick_device, preprocess, seed_all,
+                     setup_threads)
+from .data import hulk_frame, hulk_items, load_hulk_pooled
+from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decode_counts, run_both,
+                     session)
+from .layers import Residual, conv_bn, up2
+
+KEYPOINTS = ("left_end", "right_end", "pull", "hold")
+SIGMA_LOW = 2.0  # the paper's 8 px Gaussian, at 1/4 resolution
+CHANNELS = (16, 24, 48, 64)
+
+INTERFACE = {
+    "inputs": "`image` float32 [N, 3, 480, 640]: RGB frame, value = (pixel / 255 - 0.5) / 0.25.",
+    "outputs": "`heatmaps` float32 [N, 4, 480, 640]: spatial-softmax logits per channel, "
+               "channels left end, right end, pull, hold.",
+    "decoding": "Per channel: argmax over the 640 x 480 map (first maximum in row-major order), "
+                "then the centroid of exp(logit - max) over the 9 x 9 window around it (r = 4, "
+                "clipped to the image) at pixel centres (i + 0.5, j + 0.5); confidence = softmax "
+                "mass in that window (`common.decode_heatmaps`).",
+}
+
+
+class HulkBody(nn.Module):
+    """Pooled, normalised frame [N, 3, 240, 320] -> four logits maps [N, 4, 120, 160]."""
+
+    def __init__(self):
+        super().__init__()
+        c1, c2, c3, c4 = CHANNELS
+        self.e1 = conv_bn(3, c1, 2)
+        self.e2 = nn.Sequential(conv_bn(c1, c2, 2), conv_bn(c2, c2))
+        self.e3 = nn.Sequential(conv_bn(c2, c3, 2), conv_bn(c3, c3))
+        self.e4 = nn.Sequential(conv_bn(c3, c4, 2), Residual(c4, 1), Residual(c4, 2), Residual(c4, 4))
+        self.lateral = nn.Conv2d(c4, c3, 1)
+        self.d3 = conv_bn(c3, c2)
+        self.d2 = conv_bn(c2, c1)
+        self.d1 = conv_bn(c1, c1)
+        self.head = nn.Conv2d(c1, len(KEYPOINTS), 1)
+
+    def forward(self, x):
+        s1 = self.e1(x)
+        s2 = self.e2(s1)
+        s3 = self.e3(s2)
+        y = self.d3(up2(self.lateral(self.e4(s3))) + s3)
+        y = self.d2(up2(y) + s2)
+        return self.head(self.d1(up2(y) + s1))
+
+
+class Hulk(nn.Module):
+    """The shipped model: preprocessed full frame in, full-resolution logits out."""
+
+    def __init__(self):
+        super().__init__()
+        self.pool = nn.AvgPool2d(2)
+        self.body = HulkBody()
+
+    def forward(self, image):
+        return F.interpolate(self.body(self.pool(image)), scale_factor=4, mode="bilinear", align_corners=False)
+
+
+def hulk_loss(body, pooled_sum, keypoints, augment):
+    """Cross-entropy of the 120 x 160 logits against Gaussians at the keypoints / 4; NaN rows
+    (keypoint absent) are masked out."""
+    x = pooled_sum.float() / (4 * 255.0)
+    if augment:
+        x = photometric(x)
+    logits = body(normalise(x))
+    h, w = logits.shape[-2:]
+    target = gaussian_target(keypoints / 4.0, h, w, SIGMA_LOW)
+    valid = torch.isfinite(keypoints).all(dim=-1)
+    return heatmap_cross_entropy(logits, target, valid)
+
+
+def evaluate(model_cpu, onnx_path, items, order, threads, batch=4):
+    """One pass over the val frames through ORT and PyTorch: the ORT decodes give the metrics,
+    the pair gives the export check."""
+    sess = session(onnx_path, threads)
+    diff, counts = OutputDiff(), new_decode_counts()
+    errors = []
+    for s in range(0, len(items), batch):
+        frames, kps = zip(*(hulk_frame(it, order) for it in items[s:s + batch]))
+        t, o = run_both(model_cpu, sess, preprocess(np.stack(frames)))
+        diff.update(t, o)
+        for n, kp in enumerate(kps):
+            o_pts, _ = decode_heatmaps(o["heatmaps"][n], HULK_WINDOW_R)
+            t_pts, _ = decode_heatmaps(t["heatmaps"][n], HULK_WINDOW_R)
+            compare_heatmap_decodes(t["heatmaps"][n], o["heatmaps"][n], t_pts, o_pts, counts)
+            errors.append(np.hypot(*(o_pts - kp).T))
+    err = np.array(errors).reshape(-1, 4)  # NaN where the keypoint is absent
+    ends = err[:, :2][np.isfinite(err[:, :2])]
+    pull, hold = err[:, 2][np.isfinite(err[:, 2])], err[:, 3][np.isfinite(err[:, 3])]
+    both = err[np.isfinite(err[:, 2]) & np.isfinite(err[:, 3])][:, 2:]
+    evaluation = {
+        "frames": len(items),
+        "endpoint_error_median_px": percentile(ends, 50),
+        "endpoint_error_p90_px": percentile(ends, 90),
+        "pull_frames": int(pull.size),
+        "pull_within_10px_rate": float(np.mean(pull <= 10)) if pull.size else float("nan"),
+        "pull_error_median_px": percentile(pull, 50),
+        "hold_frames": int(hold.size),
+        "hold_within_10px_rate": float(np.mean(hold <= 10)) if hold.size else float("nan"),
+        "hold_error_median_px": percentile(hold, 50),
+        "both_within_10px_rate": float(np.mean((both <= 10).all(axis=1))) if len(both) else float("nan"),
+    }
+    outputs = diff.result()
+    check = {"frames": len(items), "outputs": outputs, "decoded_points": counts,
+             "passed": all(v["passed"] for v in outputs.values()) and counts["differ"] == 0}
+    return evaluation, check
+
+
+def targets(ev):
+    t = report.target
+    return [
+        t("endpoint error median", ev["endpoint_error_median_px"], "<=", 3, " px"),
+        t("endpoint error p90", ev["endpoint_error_p90_px"], "<=", 10, " px"),
+        t("pull within 10 px", ev["pull_within_10px_rate"], ">=", 0.85),
+        t("hold within 10 px", ev["hold_within_10px_rate"], ">=", 0.85),
+    ]
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    p = trainer.parser("Train, export and evaluate HULK.", epochs=40, batch_size=16, lr=2e-3)
+    p.add_argument("--keypoint-order", default="0,1,2,3",
+                   help="row of the keypoint files holding our left end, right end, pull, hold")
+    args = p.parse_args(argv)
+    order = [int(v) for v in args.keypoint_order.split(",")]
+    if sorted(order) != [0, 1, 2, 3]:
+        p.error("--keypoint-order must be a permutation of 0,1,2,3")
+    total = Timer()
+    threads = setup_threads(args.threads)
+    seed_all(args.seed)
+    device = pick_device()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    train_items, val_items = hulk_items(args.data, args.limit)
+    if not train_items or not val_items:
+        raise SystemExit(f"HULK: no train or val frames under {args.data}")
+    tr_x, tr_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(train_items, order))
+    va_x, va_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(val_items, order))
+    trainer.log(f"HULK: {len(train_items)} train, {len(val_items)} val frames on {device}")
+
+    model = Hulk()
+    if args.init:
+        trainer.load_init(model, args.init)
+    model.to(device)
+
+    def loss_fn(idx):
+        i = torch.from_numpy(idx).to(device)
+        return hulk_loss(model.body, tr_x[i], tr_kp[i], augment=True)
+
+    def val_fn():
+        b = args.batch_size
+        losses = [hulk_loss(model.body, va_x[s:s + b], va_kp[s:s + b], False).item() * len(va_x[s:s + b])
+                  for s in range(0, len(va_x), b)]
+        return {"val_loss": sum(losses) / len(va_x)}
+
+    train = trainer.fit(model, len(tr_x), loss_fn, val_fn, args)
+    train.update(device=str(device), seed=args.seed, threads=threads)
+    trainer.save_checkpoint(out / "hulk.pt", model, args, train)
+
+    model_cpu = model.cpu().eval()
+    example = torch.zeros(1, 3, FRAME_H, FRAME_W)
+    export_onnx(model_cpu, example, out / "hulk.onnx", "image", ["heatmaps"])
+    evaluation, check = evaluate(model_cpu, out / "hulk.onnx", val_items, order, threads)
+    return report.finish("hulk", argv, out, model_cpu, example,
+                         report.data_info(args.data, len(train_items), len(val_items)), train, evaluation,
+                         check, targets(evaluation), INTERFACE, total.seconds())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""SPiDERMan: a density score per frame; d(I1, I2) = sigmoid(score1 - score2) is the
+probability that I1 is denser (has more crossings) than I2.
+
+Train, export to ONNX, check the export and evaluate it on the val split:
+    python -m untangle_train.spiderman --data data/spiderman --out models [--max-minutes 20]
+
+Siamese by construction: one network scores each image, so the planner scores a frame once
+and compares it with any keyframe or the reference I_ref (copied next to the model as
+spiderman_ref.png, its score in the metrics). The network pools 4 x 4, runs three strided
+convolutions and one more at 1/32 of the frame, averages globally (a count of local crossing
+features, the image size being fixed) and maps to one number.
+"""
+
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from . import report, trainer
+from .augment import photometric
+from .common import (FRAME_H, FRAME_W, Timer, normalise, pick_device, preprocess, seed_all,
+                     setup_threads)
+from .data import load_rgb, load_spiderman_pooled, spiderman_items
+from .export import OutputDiff, export_onnx, run_both, session
+from .layers import conv_bn
+
+POOL = 4
+AUX_WEIGHT = 0.05
+
+INTERFACE = {
+    "inputs": "`image` float32 [N, 3, 480, 640]: RGB frame, value = (pixel / 255 - 0.5) / 0.25.",
+    "outputs": "`score` float32 [N]: density score, larger = denser.",
+    "decoding": "d(I1, I2) = sigmoid(score(I1) - score(I2)); I1 is denser when d > 0.5, i.e. "
+                "score(I1) > score(I2). Untangled test: compare with the score of "
+                "spiderman_ref.png (a knot-free cable with one crossing), recorded in the metrics.",
+}
+
+
+class SpidermanBody(nn.Module):
+    """Pooled, normalised frame [N, 3, 120, 160] -> score [N]."""
+
+    def __init__(self):
+        super().__init__()
+        self.features = nn.Sequential(conv_bn(3, 12, 2), conv_bn(12, 24, 2), conv_bn(24, 48, 2), conv_bn(48, 64))
+        self.fc = nn.Linear(64, 1)
+
+    def forward(self, x):
+        return self.fc(self.features(x).mean(dim=(2, 3)))[:, 0]
+
+
+class Spiderman(nn.Module):
+    """The shipped model: preprocessed full frame in, score out."""
+
+    def __init__(self):
+        super().__init__()
+        self.pool = nn.AvgPool2d(POOL)
+        self.body = SpidermanBody()
+
+    def forward(self, image):
+        return self.body(self.pool(image))
+
+
+def rank_loss(scores, crossings):
+    """RankNet over every ordered pair of the batch with different crossing counts (target 1
+    when the first has more), plus a small regression of the score towards the count, which
+    keeps scores on one scale across batches."""
+    diff = scores[:, None] - scores[None, :]
+    gap = crossings[:, None] - crossings[None, :]
+    mask = gap != 0
+    rank = F.binary_cross_entropy_with_logits(diff[mask], (gap[mask] > 0).float()) if mask.any() else diff.sum() * 0
+    return rank + AUX_WEIGHT * F.smooth_l1_loss(scores, crossings.float())
+
+
+def spiderman_loss(body, pooled_sum, crossings, augment):
+    x = pooled_sum.float() / (POOL * POOL * 255.0)
+    if augment:
+        x = photometric(x)
+    return rank_loss(body(normalise(x)), crossings)
+
+
+def pair_accuracy(scores, crossings):
+    """Accuracy of the decision d > 0.5 over all unordered pairs with different counts."""
+    i, j = np.triu_indices(len(scores), k=1)
+    gap = crossings[i] - crossings[j]
+    keep = gap != 0
+    i, j, gap = i[keep], j[keep], gap[keep]
+    correct = (scores[i] > scores[j]) == (gap > 0)
+
+    def rate(mask):
+        return {"pairs": int(mask.sum()), "accuracy": float(correct[mask].mean()) if mask.any() else float("nan")}
+
+    return {"overall": rate(np.ones_like(correct)), "delta_1": rate(np.abs(gap) == 1),
+            "delta_ge_2": rate(np.abs(gap) >= 2)}
+
+
+def evaluate(model_cpu, onnx_path, paths, crossings, ref_path, threads, batch=8):
+    """ORT scores of every val frame and of I_ref give the metrics; PyTorch beside them the check
+    (outputs, and every pair decision identical unless the two scores tie within the noise)."""
+    sess = session(onnx_path, threads)
+    diff = OutputDiff()
+    t_scores, o_scores = [], []
+    for s in range(0, len(paths), batch):
+        frames = np.stack([load_rgb(p)[0] for p in paths[s:s + batch]])
+        t, o = run_both(model_cpu, sess, preprocess(frames))
+        diff.update(t, o)
+        t_scores.extend(t["score"])
+        o_scores.extend(o["score"])
+    t_ref, o_ref = run_both(model_cpu, sess, preprocess(load_rgb(ref_path)[0][None]))
+    diff.update(t_ref, o_ref)
+    ts, os_ = np.array(t_scores, dtype=np.float64), np.array(o_scores, dtype=np.float64)
+    noise = max(v["max_abs_diff"] for v in diff.result().values())
+
+    i, j = np.triu_indices(len(ts), k=1)
+    keep = crossings[i] != crossings[j]
+    i, j = i[keep], j[keep]
+    flips = (ts[i] > ts[j]) != (os_[i] > os_[j])
+    ties = int((flips & (np.abs(ts[i] - ts[j]) <= 2 * noise)).sum())
+
+    ref = float(o_ref["score"][0])
+    not_one = crossings != 1
+    evaluation = {
+        "frames": len(paths),
+        "pairs": pair_accuracy(os_, crossings),
+        "ref_score": ref,
+        "ref_score_torch": float(t_ref["score"][0]),
+        "denser_than_ref_accuracy": float(((os_ > ref) == (crossings > 1))[not_one].mean()) if not_one.any() else float("nan"),
+        "score_mean_by_crossings": {int(c): float(os_[crossings == c].mean()) for c in np.unique(crossings)},
+    }
+    outputs = diff.result()
+    check = {"frames": len(paths), "outputs": outputs,
+             "decisions": {"pairs": int(len(i)), "identical": int(len(i) - flips.sum()), "ties": ties,
+                           "differ": int(flips.sum()) - ties},
+             "passed": all(v["passed"] for v in outputs.values()) and int(flips.sum()) == ties}
+    return evaluation, check
+
+
+def targets(ev):
+    t = report.target
+    return [t("pair accuracy, crossings differ by >= 2", ev["pairs"]["delta_ge_2"]["accuracy"], ">=", 0.95),
+            t("pair accuracy, crossings differ by 1", ev["pairs"]["delta_1"]["accuracy"], ">=", 0.85)]
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    args = trainer.parser("Train, export and evaluate SPiDERMan.", epochs=40, batch_size=32, lr=2e-3).parse_args(argv)
+    total = Timer()
+    threads = setup_threads(args.threads)
+    seed_all(args.seed)
+    device = pick_device()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ref_path = Path(args.data) / "ref.png"
+    if not ref_path.is_file():
+        raise SystemExit(f"SPiDERMan: the reference image {ref_path} is missing")
+
+    tr_paths, tr_c = spiderman_items(Path(args.data) / "train", args.limit)
+    va_paths, va_c = spiderman_items(Path(args.data) / "val", args.limit)
+    tr_x = torch.from_numpy(load_spiderman_pooled(tr_paths, POOL)).to(device)
+    va_x = torch.from_numpy(load_spiderman_pooled(va_paths, POOL)).to(device)
+    tr_ct, va_ct = torch.from_numpy(tr_c).to(device), torch.from_numpy(va_c).to(device)
+    trainer.log(f"SPiDERMan: {len(tr_paths)} train, {len(va_paths)} val frames on {device}")
+
+    model = Spiderman()
+    if args.init:
+        trainer.load_init(model, args.init)
+    model.to(device)
+
+    def loss_fn(idx):
+        i = torch.from_numpy(idx).to(device)
+        return spiderman_loss(model.body, tr_x[i], tr_ct[i], augment=True)
+
+    def val_fn():
+        scores = torch.cat([model.body(normalise(va_x[s:s + 64].float() / (POOL * POOL * 255.0)))
+                            for s in range(0, len(va_x), 64)])
+        acc = pair_accuracy(scores.cpu().numpy(), va_c)["overall"]["accuracy"]
+        return {"val_loss": rank_loss(scores, va_ct).item(), "val_pair_accuracy": acc}
+
+    info = trainer.fit(model, len(tr_x), loss_fn, val_fn, args)
+    info.update(device=str(device), seed=args.seed, threads=threads)
+    trainer.save_checkpoint(out / "spiderman.pt", model, args, info)
+
+    model_cpu = model.cpu().eval()
+    example = torch.zeros(1, 3, FRAME_H, FRAME_W)
+    export_onnx(model_cpu, example, out / "spiderman.onnx", "image", ["score"])
+    shutil.copyfile(ref_path, out / "spiderman_ref.png")
+    evaluation, check = evaluate(model_cpu, out / "spiderman.onnx", va_paths, va_c, ref_path, threads)
+    return report.finish("spiderman", argv, out, model_cpu, example,
+                         report.data_info(args.data, len(tr_paths), len(va_paths)), info, evaluation, check,
+                         targets(evaluation), INTERFACE, total.seconds())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,90 @@
+"""The optimisation loop and command-line options shared by the three trainers.
+
+The learning rate follows a cosine from --lr to 0 over the run's progress, where progress is
+the larger of steps done / (epochs x steps per epoch) and training time / --max-minutes: a run
+cut short by its time limit still ends annealed instead of at a high learning rate.
+"""
+
+import argparse
+import math
+import sys
+
+import numpy as np
+import torch
+
+from .common import Timer
+
+
+def parser(description, epochs, batch_size, lr):
+    """The options every trainer takes; defaults are the full-run values of that model."""
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--data", required=True, help="dataset dir with train/ and val/ (DATASETS.md)")
+    p.add_argument("--out", required=True, help="models dir: .onnx, .pt, metrics JSON and card")
+    p.add_argument("--epochs", type=int, default=epochs)
+    p.add_argument("--max-minutes", type=float, default=0.0, help="stop training after this wall time (0: none)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--init", default=None, help="checkpoint .pt to fine-tune from")
+    p.add_argument("--batch-size", type=int, default=batch_size)
+    p.add_argument("--lr", type=float, default=lr)
+    p.add_argument("--weight-decay", type=float, default=1e-4)
+    p.add_argument("--threads", type=int, default=None, help="torch / ORT threads (default $UNTANGLE_TRAIN_THREADS or 2)")
+    p.add_argument("--limit", type=int, default=0, help="use only the first N examples of each split (0: all)")
+    return p
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def fit(model, n_train, loss_fn, val_fn, args):
+    """Train `model` with AdamW; loss_fn(indices) -> loss on those training examples, val_fn() ->
+    dict of validation numbers (called in eval mode after every epoch, partial or not)."""
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    bs = min(args.batch_size, n_train)
+    steps_per_epoch = max(1, n_train // bs)
+    total = args.epochs * steps_per_epoch
+    max_s = args.max_minutes * 60.0
+    rng = np.random.default_rng(args.seed)
+    timer = Timer()
+    history, step, stopped_by = [], 0, "epochs"
+    for epoch in range(args.epochs):
+        perm = rng.permutation(n_train)
+        model.train()
+        losses, lr_now = [], args.lr
+        for k in range(steps_per_epoch):
+            progress = max(step / total, timer.seconds() / max_s if max_s > 0 else 0.0)
+            if progress >= 1.0:
+                stopped_by = "time"
+                break
+            lr_now = args.lr * 0.5 * (1.0 + math.cos(math.pi * progress))
+            for g in opt.param_groups:
+                g["lr"] = lr_now
+            loss = loss_fn(perm[k * bs:(k + 1) * bs])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            opt.step()
+            losses.append(loss.item())
+            step += 1
+        if not losses:
+            break
+        model.eval()
+        with torch.no_grad():
+            val = val_fn()
+        row = {"epoch": epoch + 1, "steps": len(losses), "train_loss": float(np.mean(losses)),
+               "lr_end": lr_now, "seconds": timer.seconds(), **val}
+        history.append(row)
+        log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
+        if stopped_by == "time":
+            break
+    return {"epochs_run": len(history), "steps": step, "wall_s": timer.seconds(),
+            "stopped_by": stopped_by, "batch_size": bs, "history": history}
+
+
+def save_checkpoint(path, model, args, train_info):
+    torch.save({"model": model.state_dict(), "args": vars(args), "train": train_info}, path)
+
+
+def load_init(model, path):
+    """Fine-tuning start: weights of a checkpoint written by save_checkpoint."""
+    model.load_state_dict(torch.load(path, map_location="cpu")["model"])
