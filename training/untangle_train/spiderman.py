@@ -6,9 +6,10 @@ Train, export to ONNX, check the export and evaluate it on the val split:
 
 Siamese by construction: one network scores each image, so the planner scores a frame once
 and compares it with any keyframe or the reference I_ref (copied next to the model as
-spiderman_ref.png, its score in the metrics). The network pools 4 x 4, runs three strided
-convolutions and one more at 1/32 of the frame, averages globally (a count of local crossing
-features, the image size being fixed) and maps to one number.
+spiderman_ref.png, its score in the metrics). The network pools 4 x 4 (the 13 px cable stays
+3 px wide), runs one convolution at that resolution and three strided ones down to 1/32 of the
+frame, averages globally (a count of local crossing features, the image size being fixed) and
+maps to one number.
 """
 
 import shutil
@@ -45,8 +46,8 @@ class SpidermanBody(nn.Module):
 
     def __init__(self):
         super().__init__()
-        self.features = nn.Sequential(conv_bn(3, 12, 2), conv_bn(12, 24, 2), conv_bn(24, 48, 2), conv_bn(48, 64))
-        self.fc = nn.Linear(64, 1)
+        self.features = nn.Sequential(conv_bn(3, 8), conv_bn(8, 16, 2), conv_bn(16, 32, 2), conv_bn(32, 48, 2))
+        self.fc = nn.Linear(48, 1)
 
     def forward(self, x):
         return self.fc(self.features(x).mean(dim=(2, 3)))[:, 0]
