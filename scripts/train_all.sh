@@ -2,14 +2,13 @@
 # Regenerates every dataset from the simulator and retrains, exports, checks and documents
 # every model (HULK, LOKI, SPiDERMan), on the CPU (a GPU is used when PyTorch sees one).
 #
-#   bash scripts/train_all.sh                    # full: data/ and models/ (about 2 h on 2 cores)
+#   bash scripts/train_all.sh                    # full: data/ and models/ (under 2 h on 2 cores)
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
 #   bash scripts/train_all.sh --data DIR --models DIR [--smoke]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-ARGS="$*"
 SMOKE=0
 DATA=""
 MODELS=""
@@ -48,6 +47,6 @@ echo "[train_all] training -> $MODELS"
 SMOKE_FLAG=()
 [ "$SMOKE" -eq 1 ] && SMOKE_FLAG=(--smoke)
 PYTHONPATH="$ROOT/training" "$ROOT/.deps/venv/bin/python" -m untangle_train.train_all \
-  --data "$DATA" --out "$MODELS" --command "bash scripts/train_all.sh${ARGS:+ $ARGS}" "${SMOKE_FLAG[@]}"
+  --data "$DATA" --out "$MODELS" "${SMOKE_FLAG[@]}"
 
 echo "[train_all] done in $(( $(date +%s) - START )) s: $MODELS"

@@ -79,8 +79,8 @@ pub fn cylinder_crop(
     }
     let dense_top: Vec<[f64; 2]> = chain[top_range.clone()].to_vec();
     let mut points = lift_over_earlier(&resample(&chain, spacing), radius);
-    // The grasp point: on the top strand, 5 to 22 pixels along it from where it crosses the
-    // strand below (pull and hold points lie about that far from their crossings).
+    // Where the view looks: on the top strand, 5 to 22 pixels along it from where it crosses
+    // the strand below (pull and hold points lie about that far from their crossings).
     let below = &chain[..top_range.start];
     let top = resample(&dense_top, spacing);
     let cross = (0..top.len())
@@ -102,16 +102,7 @@ pub fn cylinder_crop(
         .round()
         .clamp(2.0, (top.len() - 3) as f64) as usize;
     let grasp_xy = top[grasp_on_top];
-    // The same sphere in the lifted chain (nearest point of the top strand's part of it).
-    let grasp_index = (0..points.len())
-        .rev()
-        .take(top.len() + 2)
-        .min_by(|&a, &b| {
-            dist([points[a][0], points[a][1]], grasp_xy)
-                .total_cmp(&dist([points[b][0], points[b][1]], grasp_xy))
-        })
-        .ok_or("empty chain")?;
-    // Centre the view on the grasp point plus jitter.
+    // Centre the view on that point plus jitter.
     let centre = [
         grasp_xy[0] + rng.uniform(-jitter_px, jitter_px) * m_per_px,
         grasp_xy[1] + rng.uniform(-jitter_px, jitter_px) * m_per_px,
@@ -120,9 +111,23 @@ pub fn cylinder_crop(
         p[0] -= centre[0];
         p[1] -= centre[1];
     }
-    let grasp: Point = points[grasp_index];
+    // The true grasp point: the foot of the perpendicular from the crop centre onto the top
+    // strand's axis. Where along the strand a grasp should go cannot be seen in a crop of two
+    // crossing cylinders; how far the centre is off the strand can.
+    let first_top = points.len().saturating_sub(top.len());
+    let (_, grasp, segment) = (first_top..points.len() - 1)
+        .map(|k| {
+            let (a, b) = (points[k], points[k + 1]);
+            let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-18);
+            let t = (-(a[0] * d[0] + a[1] * d[1]) / len2).clamp(0.0, 1.0);
+            let q: Point = [a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2]];
+            (q[0].hypot(q[1]), q, k)
+        })
+        .min_by(|x, y| x.0.total_cmp(&y.0))
+        .ok_or("empty top strand")?;
     let uv = camera.project(grasp);
-    let angle_deg = grasp_angle_deg(&points, grasp_index, &camera);
+    let angle_deg = grasp_angle_deg(&points, segment, &camera);
     let mut rgb = vec![0u8; CROP_PX * CROP_PX * 3];
     render_cable(&points, radius, &camera, rng.next_u64(), &mut rgb)?;
     Ok(CylinderCrop {
@@ -180,6 +185,16 @@ mod tests {
                 crop.offset
             );
             assert!((0.0..180.0).contains(&crop.angle_deg));
+            // The label is the foot of the perpendicular: the offset runs along the jaws'
+            // closing direction, across the strand.
+            let a = crop.angle_deg.to_radians();
+            let along_strand = crop.offset[0] * a.sin() - crop.offset[1] * a.cos();
+            assert!(
+                along_strand.abs() < 1.0,
+                "offset {:?} angle {}",
+                crop.offset,
+                crop.angle_deg
+            );
             // The cable is in the crop: its colour differs from the table's somewhere.
             let first = &crop.rgb[..3];
             assert!(

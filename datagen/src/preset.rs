@@ -41,7 +41,7 @@ impl Preset {
                         moves: 2,
                         hulk_views: 8,
                         cylinder_crops: 8000,
-                        density_views: 3,
+                        density_views: 8,
                         looped_cables: 600,
                     },
                     SplitPlan {
@@ -50,7 +50,7 @@ impl Preset {
                         moves: 2,
                         hulk_views: 2,
                         cylinder_crops: 600,
-                        density_views: 2,
+                        density_views: 4,
                         looped_cables: 60,
                     },
                 ],

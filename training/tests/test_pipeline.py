@@ -66,13 +66,14 @@ def test_preprocess_known_pixels():
     np.testing.assert_allclose(x[:, 0, 0], [-2.0, -1.2, 2.0], atol=1e-6)
 
 
-@pytest.mark.parametrize("w, h, r, point", [(640, 480, 4, (100.3, 200.7)), (60, 60, 2, (31.2, 28.9))])
-def test_decode_subpixel_gaussian(w, h, r, point):
+@pytest.mark.parametrize("w, h, r, point, min_conf", [(640, 480, 4, (100.3, 200.7), 0.9),
+                                                     (60, 60, 1, (31.2, 28.9), 0.4)])
+def test_decode_subpixel_gaussian(w, h, r, point, min_conf):
     xs, ys = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     logits = -((xs - point[0]) ** 2 + (ys - point[1]) ** 2) / (2 * 1.2 ** 2)
     pts, conf = decode_heatmaps(logits[None].astype(np.float32), r)
     assert np.hypot(*(pts[0] - point)) < 0.1
-    assert 0.9 < conf[0] <= 1.0
+    assert min_conf < conf[0] <= 1.0
 
 
 def test_angle_decode_wraps():

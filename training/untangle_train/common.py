@@ -16,8 +16,8 @@ import torch
 
 FRAME_W, FRAME_H = 640, 480
 MEAN, STD = 0.5, 0.25
-HULK_WINDOW_R = 4
-LOKI_WINDOW_R = 2
+HULK_DECODE_STEP = 4  # the x4 upsampling of HULK's 160 x 120 logits
+LOKI_DECODE_STEP = 1
 
 
 def preprocess(rgb):
@@ -34,36 +34,44 @@ def normalise(pixels01):
     return (pixels01 - MEAN) / STD
 
 
-def decode_heatmaps(logits, r):
+def decode_heatmaps(logits, step):
     """Spatial-softmax logits [C, H, W] -> points [C, 2] (x, y) and confidences [C].
 
     Per channel, in float64:
     1. (i, j) = argmax over the whole map, the first maximum in row-major order (numpy argmax);
-    2. window = rows j-r..j+r and columns i-r..i+r, clipped to the map;
-    3. w = exp(logit - max) over the window; point = sum(w * (col + 0.5, row + 0.5)) / sum(w),
-       the pixel-centre convention of DATASETS.md, so the point stays inside the image;
-    4. confidence = sum(w) / sum over the whole map of exp(logit - max), i.e. the softmax
-       probability mass inside the window.
-    r = 4 for HULK at 640 x 480, r = 2 for LOKI at 60 x 60.
+    2. sub-pixel refinement by a parabola through the logits `step` pixels either side, per
+       axis: with a = m[j, i - step], b = m[j, i], c = m[j, i + step], the shift is
+       dx = step * (a - c) / (2 * (a - 2b + c)) when a - 2b + c < 0 and both neighbours are
+       inside the map, else 0; clamped to [-step, step]; likewise dy on the column. The logits of
+       a Gaussian peak are a parabola, so this is exact for the trained target's shape;
+    3. point = (i + 0.5 + dx, j + 0.5 + dy), the pixel-centre convention of DATASETS.md;
+    4. confidence = softmax probability mass in the window of rows j-step..j+step and columns
+       i-step..i+step (clipped to the map).
+    step = 4 for HULK (its logits are upsampled x4 from 160 x 120), 1 for LOKI (60 x 60).
     """
     logits = np.asarray(logits, dtype=np.float64)
     c, h, w = logits.shape
     points = np.zeros((c, 2))
     conf = np.zeros(c)
+
+    def shift(a, b, c_):
+        den = a - 2.0 * b + c_
+        if den >= 0.0:
+            return 0.0
+        return float(np.clip(step * (a - c_) / (2.0 * den), -step, step))
+
     for k in range(c):
         m = logits[k]
         flat = int(np.argmax(m))
         j, i = divmod(flat, w)
         top = m[j, i]
-        j0, j1 = max(j - r, 0), min(j + r + 1, h)
-        i0, i1 = max(i - r, 0), min(i + r + 1, w)
-        win = np.exp(m[j0:j1, i0:i1] - top)
-        rows = np.arange(j0, j1) + 0.5
-        cols = np.arange(i0, i1) + 0.5
-        s = win.sum()
-        points[k, 0] = (win.sum(axis=0) * cols).sum() / s
-        points[k, 1] = (win.sum(axis=1) * rows).sum() / s
-        conf[k] = s / np.exp(m - top).sum()
+        dx = shift(m[j, i - step], top, m[j, i + step]) if step <= i < w - step else 0.0
+        dy = shift(m[j - step, i], top, m[j + step, i]) if step <= j < h - step else 0.0
+        points[k] = (i + 0.5 + dx, j + 0.5 + dy)
+        j0, j1 = max(j - step, 0), min(j + step + 1, h)
+        i0, i1 = max(i - step, 0), min(i + step + 1, w)
+        e = np.exp(m - top)
+        conf[k] = e[j0:j1, i0:i1].sum() / e.sum()
     return points, conf
 
 

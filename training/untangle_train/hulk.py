@@ -20,7 +20,7 @@ import torch.nn.functional as F
 
 from . import report, trainer
 from .augment import photometric
-from .common import (FRAME_H, FRAME_W, HULK_WINDOW_R, Timer, decode_heatmaps, gaussian_target,
+from .common import (FRAME_H, FRAME_W, HULK_DECODE_STEP, Timer, decode_heatmaps, gaussian_target,
                      heatmap_cross_entropy, normalise, percentile, pick_device, preprocess, seed_all,
                      setup_threads)
 from .data import hulk_frame, hulk_items, load_hulk_pooled
@@ -37,9 +37,9 @@ INTERFACE = {
     "outputs": "`heatmaps` float32 [N, 4, 480, 640]: spatial-softmax logits per channel, "
                "channels left end, right end, pull, hold.",
     "decoding": "Per channel: argmax over the 640 x 480 map (first maximum in row-major order), "
-                "then the centroid of exp(logit - max) over the 9 x 9 window around it (r = 4, "
-                "clipped to the image) at pixel centres (i + 0.5, j + 0.5); confidence = softmax "
-                "mass in that window (`common.decode_heatmaps`).",
+                "then a parabola through the logits 4 px either side per axis for the sub-pixel "
+                "shift, at pixel centres (i + 0.5, j + 0.5); confidence = softmax mass in the "
+                "9 x 9 window around the argmax (`common.decode_heatmaps`, step 4).",
 }
 
 
@@ -104,8 +104,8 @@ def evaluate(model_cpu, onnx_path, items, order, threads, batch=4):
         t, o = run_both(model_cpu, sess, preprocess(np.stack(frames)))
         diff.update(t, o)
         for n, kp in enumerate(kps):
-            o_pts, _ = decode_heatmaps(o["heatmaps"][n], HULK_WINDOW_R)
-            t_pts, _ = decode_heatmaps(t["heatmaps"][n], HULK_WINDOW_R)
+            o_pts, _ = decode_heatmaps(o["heatmaps"][n], HULK_DECODE_STEP)
+            t_pts, _ = decode_heatmaps(t["heatmaps"][n], HULK_DECODE_STEP)
             compare_heatmap_decodes(t["heatmaps"][n], o["heatmaps"][n], t_pts, o_pts, counts)
             errors.append(np.hypot(*(o_pts - kp).T))
     err = np.array(errors).reshape(-1, 4)  # NaN where the keypoint is absent

@@ -17,7 +17,7 @@ import torch.nn as nn
 
 from . import report, trainer
 from .augment import photometric
-from .common import (LOKI_WINDOW_R, Timer, angle_error_deg, decode_angle, decode_heatmaps,
+from .common import (LOKI_DECODE_STEP, Timer, angle_error_deg, decode_angle, decode_heatmaps,
                      gaussian_target, heatmap_cross_entropy, normalise, percentile, pick_device,
                      preprocess, seed_all, setup_threads)
 from .data import load_loki
@@ -35,7 +35,7 @@ INTERFACE = {
     "outputs": "`angle` float32 [N, 2]: unnormalised (cos 2θ, sin 2θ) of the grasp angle θ; "
                "`offset_heatmap` float32 [N, 1, 60, 60]: spatial-softmax logits of the grasp point.",
     "decoding": "θ = atan2(s, c) / 2 in degrees, mod 180 into [0, 180), image coordinates (from +x "
-                "towards +y). Grasp point: `common.decode_heatmaps` with r = 2 (5 x 5 window); "
+                "towards +y). Grasp point: `common.decode_heatmaps` with step 1 (parabola through the neighbours; confidence over 3 x 3); "
                 "offset = point - (30, 30), in frame pixels.",
 }
 
@@ -92,8 +92,8 @@ def evaluate(model_cpu, onnx_path, crops, angle, offset, sources, threads, batch
         ang_err.extend(angle_error_deg(decode_angle(o["angle"]), angle[s:s + batch]))
         ang_gap.extend(angle_error_deg(decode_angle(o["angle"]), decode_angle(t["angle"])))
         for n in range(len(o["angle"])):
-            o_pt, _ = decode_heatmaps(o["offset_heatmap"][n], LOKI_WINDOW_R)
-            t_pt, _ = decode_heatmaps(t["offset_heatmap"][n], LOKI_WINDOW_R)
+            o_pt, _ = decode_heatmaps(o["offset_heatmap"][n], LOKI_DECODE_STEP)
+            t_pt, _ = decode_heatmaps(t["offset_heatmap"][n], LOKI_DECODE_STEP)
             compare_heatmap_decodes(t["offset_heatmap"][n], o["offset_heatmap"][n], t_pt, o_pt, counts)
             off_err.append(float(np.hypot(*(o_pt[0] - CROP / 2 - offset[s + n]))))
     ang_err, off_err, src = np.array(ang_err), np.array(off_err), np.array(sources)
