@@ -2,7 +2,7 @@
 .pt, metrics JSON and model card into the models dir.
 
     python -m untangle_train.train_all --data data --out models \
-        [--hulk-minutes 40 --loki-minutes 8 --spiderman-minutes 10]
+        [--hulk-minutes 50 --loki-minutes 8 --spiderman-minutes 10]
     python -m untangle_train.train_all --data DIR --out DIR --smoke   # the whole pipeline, fast
 
 --smoke: one epoch on at most 64 examples per split, training capped at 1 minute per model;
@@ -24,7 +24,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", required=True, help="dataset root with hulk/, loki/, spiderman/")
     p.add_argument("--out", required=True, help="models dir")
-    p.add_argument("--hulk-minutes", type=float, default=40.0)
+    p.add_argument("--hulk-minutes", type=float, default=50.0)
     p.add_argument("--loki-minutes", type=float, default=8.0)
     p.add_argument("--spiderman-minutes", type=float, default=10.0)
     p.add_argument("--seed", type=int, default=0)
