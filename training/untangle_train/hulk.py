@@ -36,6 +36,7 @@ INTERFACE = {
     "inputs": "`image` float32 [N, 3, 480, 640]: RGB frame, value = (pixel / 255 - 0.5) / 0.25.",
     "outputs": "`heatmaps` float32 [N, 4, 480, 640]: spatial-softmax logits per channel, "
                "channels left end, right end, pull, hold.",
+    "architecture": "AvgPool 2x2 to 320 x 240; U-Net of conv-BN-ReLU: encoder 16, 24, 48, 64 channels at strides 2-16 of the pooled frame, 3 residual blocks (dilation 1, 2, 4) at 20 x 15, decoder with additive skips to 160 x 120, 1x1 conv to 4 logits maps, bilinear x4 upsampling to 640 x 480 inside the model.",
     "decoding": "Per channel: argmax over the 640 x 480 map (first maximum in row-major order), "
                 "then a parabola through the logits 4 px either side per axis for the sub-pixel "
                 "shift, at pixel centres (i + 0.5, j + 0.5); confidence = softmax mass in the "

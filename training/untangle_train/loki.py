@@ -34,6 +34,7 @@ INTERFACE = {
               "(crop centre (30, 30) = the keypoint), value = (pixel / 255 - 0.5) / 0.25.",
     "outputs": "`angle` float32 [N, 2]: unnormalised (cos 2θ, sin 2θ) of the grasp angle θ; "
                "`offset_heatmap` float32 [N, 1, 60, 60]: spatial-softmax logits of the grasp point.",
+    "architecture": "conv-BN-ReLU trunk at 60, 30, 15 px (16, 32, 48 channels, a dilated residual block at 15 x 15); heatmap head: decoder with additive skips back to 60 x 60 and a 1x1 conv; angle head: a strided conv to 8 x 8, flattened (the layout tells the top strand through the centre from the one below), two linear layers to (cos 2θ, sin 2θ).",
     "decoding": "θ = atan2(s, c) / 2 in degrees, mod 180 into [0, 180), image coordinates (from +x "
                 "towards +y). Grasp point: `common.decode_heatmaps` with step 1 (parabola through the neighbours; confidence over 3 x 3); "
                 "offset = point - (30, 30), in frame pixels.",

@@ -35,6 +35,7 @@ AUX_WEIGHT = 0.05
 INTERFACE = {
     "inputs": "`image` float32 [N, 3, 480, 640]: RGB frame, value = (pixel / 255 - 0.5) / 0.25.",
     "outputs": "`score` float32 [N]: density score, larger = denser.",
+    "architecture": "siamese: one score per image, so past keyframes' scores are cached; AvgPool 4x4 to 160 x 120, a conv-BN-ReLU at 160 x 120 then three at stride 2 (8, 16, 32, 48 channels), global average pooling, a linear layer to the score.",
     "decoding": "d(I1, I2) = sigmoid(score(I1) - score(I2)); I1 is denser when d > 0.5, i.e. "
                 "score(I1) > score(I2). Untangled test: compare with the score of "
                 "spiderman_ref.png (a knot-free cable with one crossing), recorded in the metrics.",
