@@ -11,7 +11,6 @@ Training skips the pooling (it caches pooled frames) and the upsampling (the los
 """
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -20,9 +19,8 @@ import torch.nn.functional as F
 
 from . import report, trainer
 from .augment import photometric
-from .common import (FRAME_H, FRAME_W, HULK_DECODE_STEP, Timer, decode_heatmaps, gaussian_target,
-                     heatmap_cross_entropy, normalise, percentile, pick_device, preprocess, seed_all,
-                     setup_threads)
+from .common import (FRAME_H, FRAME_W, HULK_DECODE_STEP, decode_heatmaps, gaussian_target,
+                     heatmap_cross_entropy, normalise, percentile, preprocess)
 from .data import hulk_frame, hulk_items, load_hulk_pooled
 from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decode_counts, run_both,
                      session)
@@ -150,12 +148,7 @@ def main(argv=None):
     order = [int(v) for v in args.keypoint_order.split(",")]
     if sorted(order) != [0, 1, 2, 3]:
         p.error("--keypoint-order must be a permutation of 0,1,2,3")
-    total = Timer()
-    threads = setup_threads(args.threads)
-    seed_all(args.seed)
-    device = pick_device()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    total, threads, device, out = trainer.start(args)
 
     train_items, val_items = hulk_items(args.data, args.limit)
     if not train_items or not val_items:
@@ -164,10 +157,7 @@ def main(argv=None):
     va_x, va_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(val_items, order))
     trainer.log(f"HULK: {len(train_items)} train, {len(val_items)} val frames on {device}")
 
-    model = Hulk()
-    if args.init:
-        trainer.load_init(model, args.init)
-    model.to(device)
+    model = trainer.new_model(Hulk, args, device)
 
     def loss_fn(idx):
         i = torch.from_numpy(idx).to(device)

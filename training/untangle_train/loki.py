@@ -17,9 +17,8 @@ import torch.nn as nn
 
 from . import report, trainer
 from .augment import photometric
-from .common import (LOKI_DECODE_STEP, Timer, angle_error_deg, decode_angle, decode_heatmaps,
-                     gaussian_target, heatmap_cross_entropy, normalise, percentile, pick_device,
-                     preprocess, seed_all, setup_threads)
+from .common import (LOKI_DECODE_STEP, angle_error_deg, decode_angle, decode_heatmaps,
+                     gaussian_target, heatmap_cross_entropy, normalise, percentile, preprocess)
 from .data import load_loki
 from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decode_counts, run_both,
                      session)
@@ -124,12 +123,7 @@ def targets(ev):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     args = trainer.parser("Train, export and evaluate LOKI.", epochs=60, batch_size=64, lr=2e-3).parse_args(argv)
-    total = Timer()
-    threads = setup_threads(args.threads)
-    seed_all(args.seed)
-    device = pick_device()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    total, threads, device, out = trainer.start(args)
 
     train = load_loki(Path(args.data) / "train", args.limit)
     val = load_loki(Path(args.data) / "val", args.limit)
@@ -139,10 +133,7 @@ def main(argv=None):
     va_c = va_c.permute(0, 3, 1, 2).contiguous()
     trainer.log(f"LOKI: {len(tr_c)} train, {len(va_c)} val crops on {device}")
 
-    model = Loki()
-    if args.init:
-        trainer.load_init(model, args.init)
-    model.to(device)
+    model = trainer.new_model(Loki, args, device)
 
     def loss_fn(idx):
         i = torch.from_numpy(idx).to(device)

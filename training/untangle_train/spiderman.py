@@ -23,8 +23,7 @@ import torch.nn.functional as F
 
 from . import report, trainer
 from .augment import photometric
-from .common import (FRAME_H, FRAME_W, Timer, normalise, pick_device, preprocess, seed_all,
-                     setup_threads)
+from .common import FRAME_H, FRAME_W, normalise, preprocess
 from .data import load_rgb, load_spiderman_pooled, spiderman_items
 from .export import OutputDiff, export_onnx, run_both, session
 from .layers import conv_bn
@@ -149,12 +148,7 @@ def targets(ev):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     args = trainer.parser("Train, export and evaluate SPiDERMan.", epochs=40, batch_size=32, lr=2e-3).parse_args(argv)
-    total = Timer()
-    threads = setup_threads(args.threads)
-    seed_all(args.seed)
-    device = pick_device()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    total, threads, device, out = trainer.start(args)
     ref_path = Path(args.data) / "ref.png"
     if not ref_path.is_file():
         raise SystemExit(f"SPiDERMan: the reference image {ref_path} is missing")
@@ -166,10 +160,7 @@ def main(argv=None):
     tr_ct, va_ct = torch.from_numpy(tr_c).to(device), torch.from_numpy(va_c).to(device)
     trainer.log(f"SPiDERMan: {len(tr_paths)} train, {len(va_paths)} val frames on {device}")
 
-    model = Spiderman()
-    if args.init:
-        trainer.load_init(model, args.init)
-    model.to(device)
+    model = trainer.new_model(Spiderman, args, device)
 
     def loss_fn(idx):
         i = torch.from_numpy(idx).to(device)

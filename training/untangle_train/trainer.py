@@ -8,11 +8,12 @@ cut short by its time limit still ends annealed instead of at a high learning ra
 import argparse
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from .common import Timer
+from .common import Timer, pick_device, seed_all, setup_threads
 
 
 def parser(description, epochs, batch_size, lr):
@@ -30,6 +31,26 @@ def parser(description, epochs, batch_size, lr):
     p.add_argument("--threads", type=int, default=None, help="torch / ORT threads (default $UNTANGLE_TRAIN_THREADS or 2)")
     p.add_argument("--limit", type=int, default=0, help="use only the first N examples of each split (0: all)")
     return p
+
+
+def start(args):
+    """The start of every trainer's run: (whole-run timer, threads, device, output dir), with
+    threads set, every generator seeded and the output dir made."""
+    total = Timer()
+    threads = setup_threads(args.threads)
+    seed_all(args.seed)
+    device = pick_device()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return total, threads, device, out
+
+
+def new_model(cls, args, device):
+    """A fresh `cls()`, or the weights of --init to fine-tune from, on `device`."""
+    model = cls()
+    if args.init:
+        load_init(model, args.init)
+    return model.to(device)
 
 
 def log(msg):
