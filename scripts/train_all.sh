@@ -22,7 +22,8 @@ while [ $# -gt 0 ]; do
   shift
 done
 if [ "$SMOKE" -eq 1 ]; then
-  TMP="$(mktemp -d)"
+  # Without --data/--models the smoke run writes into a fresh temporary folder, never models/.
+  if [ -z "$DATA" ] || [ -z "$MODELS" ]; then TMP="$(mktemp -d)"; fi
   DATA="${DATA:-$TMP/data}"
   MODELS="${MODELS:-$TMP/models}"
   PRESET=smoke
