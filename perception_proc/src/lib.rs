@@ -7,3 +7,6 @@ pub mod latency;
 
 pub use intake::{FrameIntake, IntakeStats, run_intake};
 pub use latency::LatencyWindow;
+pub mod models;
+pub mod decode;
+pub mod preprocess;

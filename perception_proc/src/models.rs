@@ -1,0 +1,270 @@
+//! The three learned models in ONNX Runtime: loaded once at start, each checked against the
+//! interface the stack was built for (names, element type, shapes) and run once on a blank input,
+//! so a missing, corrupt or mismatched file stops the process at start, never at the first query.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ort::environment::Environment;
+
+use ort::session::Session;
+use ort::session::builder::GraphOptimizationLevel;
+use ort::value::{TensorElementType, TensorRef, ValueType};
+
+use shared::messages::{FRAME_HEIGHT, FRAME_WIDTH};
+
+/// Side of a LOKI crop, frame pixels (the paper's 60 x 60, fed to the network unscaled).
+pub const CROP_PX: usize = 60;
+const H: i64 = FRAME_HEIGHT as i64;
+const W: i64 = FRAME_WIDTH as i64;
+const C: i64 = CROP_PX as i64;
+
+/// What a model file must look like: one float input and named float outputs; -1 is the batch.
+struct Interface {
+    file: &'static str,
+    input: (&'static str, [i64; 4]),
+    outputs: &'static [(&'static str, &'static [i64])],
+}
+
+const HULK: Interface = Interface {
+    file: "hulk.onnx",
+    input: ("image", [-1, 3, H, W]),
+    outputs: &[("heatmaps", &[-1, 4, H, W])],
+};
+const LOKI: Interface = Interface {
+    file: "loki.onnx",
+    input: ("crop", [-1, 3, C, C]),
+    outputs: &[("angle", &[-1, 2]), ("offset_heatmap", &[-1, 1, C, C])],
+};
+const SPIDERMAN: Interface = Interface {
+    file: "spiderman.onnx",
+    input: ("image", [-1, 3, H, W]),
+    outputs: &[("score", &[-1])],
+};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error(
+        "ONNX Runtime library not found (looked at {looked:?}): run scripts/setup.sh, or set ORT_DYLIB_PATH"
+    )]
+    RuntimeMissing { looked: Vec<PathBuf> },
+    #[error("ONNX Runtime library {path}: {detail}")]
+    Runtime { path: PathBuf, detail: String },
+    #[error("model file {path} does not exist (train or copy the models: see models/README.md)")]
+    Missing { path: PathBuf },
+    #[error("model file {path} cannot be loaded (corrupt or not ONNX?): {detail}")]
+    Corrupt { path: PathBuf, detail: String },
+    #[error("model file {path} does not have the interface this stack expects: {detail}")]
+    Mismatch { path: PathBuf, detail: String },
+    #[error("{model} failed to run: {detail}")]
+    Run { model: &'static str, detail: String },
+}
+
+/// Where the ONNX Runtime library is: ORT_DYLIB_PATH, else beside the executable, else the
+/// project-local copy that scripts/setup.sh makes.
+pub fn find_runtime_library() -> Result<PathBuf, ModelError> {
+    let mut looked = Vec::new();
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
+        let p = PathBuf::from(p);
+        if p.is_file() {
+            return Ok(p);
+        }
+        looked.push(p);
+    }
+    if let Some(dir) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
+        looked.push(dir.join("libonnxruntime.so"));
+    }
+    looked.push(PathBuf::from(".deps/onnxruntime/libonnxruntime.so"));
+    // Tests and benches run from their crate's folder: the workspace root is one up.
+    looked.push(PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../.deps/onnxruntime/libonnxruntime.so"
+    )));
+    match looked.iter().skip(1).find(|p| p.is_file()) {
+        Some(p) => Ok(p.clone()),
+        None => Err(ModelError::RuntimeMissing { looked }),
+    }
+}
+
+/// The HULK, LOKI and SPiDERMan sessions.
+pub struct Models {
+    hulk: Session,
+    loki: Session,
+    spiderman: Session,
+    pub threads: usize,
+}
+
+impl Models {
+    /// Loads and checks the three models in `dir`, each with `threads` intra-op threads.
+    pub fn load(dir: &Path, threads: usize) -> Result<Self, ModelError> {
+        let env = runtime()?;
+        let mut models = Self {
+            hulk: open(env, dir, &HULK, threads)?,
+            loki: open(env, dir, &LOKI, threads)?,
+            spiderman: open(env, dir, &SPIDERMAN, threads)?,
+            threads,
+        };
+        // One run each on a blank input: a file that parses but cannot execute fails here.
+        let frame = vec![0.0f32; (3 * H * W) as usize];
+        let crop = vec![0.0f32; 3 * CROP_PX * CROP_PX];
+        models.hulk(&frame, |_| ())?;
+        models.loki(&crop, 1, |_, _| ())?;
+        models.spiderman(&frame, 1, |_| ())?;
+        Ok(models)
+    }
+
+    /// Runs HULK on one normalised frame [3, 480, 640]; `read` gets the logits [4, 480, 640].
+    pub fn hulk<R>(&mut self, frame: &[f32], read: impl FnOnce(&[f32]) -> R) -> Result<R, ModelError> {
+        run(&mut self.hulk, &HULK, frame, 1, |out| read(out[0]))
+    }
+
+    /// Runs LOKI on `n` normalised crops [n, 3, 60, 60] as one batch; `read` gets the angle
+    /// vectors [n, 2] and the offset logits [n, 1, 60, 60].
+    pub fn loki<R>(
+        &mut self,
+        crops: &[f32],
+        n: usize,
+        read: impl FnOnce(&[f32], &[f32]) -> R,
+    ) -> Result<R, ModelError> {
+        run(&mut self.loki, &LOKI, crops, n, |out| read(out[0], out[1]))
+    }
+
+    /// Runs SPiDERMan on `n` normalised frames; `read` gets the `n` density scores.
+    pub fn spiderman<R>(
+        &mut self,
+        frames: &[f32],
+        n: usize,
+        read: impl FnOnce(&[f32]) -> R,
+    ) -> Result<R, ModelError> {
+        run(&mut self.spiderman, &SPIDERMAN, frames, n, |out| read(out[0]))
+    }
+}
+
+/// Loads the shared library and builds the environment once per process (ort keeps both for the
+/// process's lifetime; every session is built in it).
+fn runtime() -> Result<&'static Environment, ModelError> {
+    static ENV: OnceLock<Result<Environment, (PathBuf, String)>> = OnceLock::new();
+    let path = find_runtime_library()?;
+    ENV.get_or_init(|| {
+        let fail = |e: &dyn std::fmt::Display| (path.clone(), e.to_string());
+        ort::init_from(&path)
+            .map_err(|e| fail(&e))?
+            .with_name("perception_proc")
+            .build()
+            .map_err(|e| fail(&e))
+    })
+    .as_ref()
+    .map_err(|(path, detail)| ModelError::Runtime {
+        path: path.clone(),
+        detail: detail.clone(),
+    })
+}
+
+fn open(
+    env: &Environment,
+    dir: &Path,
+    interface: &Interface,
+    threads: usize,
+) -> Result<Session, ModelError> {
+    let path = dir.join(interface.file);
+    if !path.is_file() {
+        return Err(ModelError::Missing { path });
+    }
+    let corrupt = |e: &dyn std::fmt::Display| ModelError::Corrupt {
+        path: path.clone(),
+        detail: e.to_string(),
+    };
+    let session = Session::builder(env)
+        .and_then(|b| Ok(b.with_optimization_level(GraphOptimizationLevel::All)?))
+        .and_then(|b| Ok(b.with_intra_threads(threads)?))
+        .and_then(|b| Ok(b.with_inter_threads(1)?))
+        .map_err(|e| corrupt(&e))?
+        .commit_from_file(&path)
+        .map_err(|e| corrupt(&e))?;
+    check_interface(&session, interface).map_err(|detail| ModelError::Mismatch {
+        path: path.clone(),
+        detail,
+    })?;
+    Ok(session)
+}
+
+fn check_interface(session: &Session, interface: &Interface) -> Result<(), String> {
+    let inputs = session.inputs();
+    let (name, dims) = interface.input;
+    if inputs.len() != 1 || inputs[0].name() != name {
+        let names: Vec<&str> = inputs.iter().map(|i| i.name()).collect();
+        return Err(format!("inputs {names:?}, expected exactly [\"{name}\"]"));
+    }
+    check_tensor(name, inputs[0].dtype(), &dims)?;
+    for (name, dims) in interface.outputs {
+        match session.outputs().iter().find(|o| o.name() == *name) {
+            Some(o) => check_tensor(name, o.dtype(), dims)?,
+            None => return Err(format!("no output named \"{name}\"")),
+        }
+    }
+    Ok(())
+}
+
+fn check_tensor(name: &str, dtype: &ValueType, want: &[i64]) -> Result<(), String> {
+    let ValueType::Tensor { ty, shape, .. } = dtype else {
+        return Err(format!("\"{name}\" is not a tensor"));
+    };
+    if *ty != TensorElementType::Float32 {
+        return Err(format!("\"{name}\" holds {ty:?}, expected float32"));
+    }
+    // A fixed dimension must match; the batch (-1 here) may be dynamic or fixed in the file.
+    let ok = shape.len() == want.len()
+        && shape
+            .iter()
+            .zip(want)
+            .all(|(&got, &w)| w == -1 || got == w || got == -1);
+    if !ok {
+        return Err(format!("\"{name}\" has shape {shape:?}, expected {want:?} (-1: any)"));
+    }
+    Ok(())
+}
+
+/// Runs `session` on a batch of `n` inputs and hands each declared output, as a flat slice of
+/// its expected length, to `read`; an output of another size is an error, not a panic.
+fn run<R>(
+    session: &mut Session,
+    interface: &Interface,
+    input: &[f32],
+    n: usize,
+    read: impl FnOnce(&[&[f32]]) -> R,
+) -> Result<R, ModelError> {
+    let model = interface.file;
+    let fail = |detail: String| ModelError::Run { model, detail };
+    let [_, c, h, w] = interface.input.1;
+    let per_item = (c * h * w) as usize;
+    if n == 0 || input.len() != n * per_item {
+        return Err(fail(format!(
+            "input of {} floats for a batch of {n} (expected {})",
+            input.len(),
+            n * per_item
+        )));
+    }
+    let shape = [n, c as usize, h as usize, w as usize];
+    let tensor = TensorRef::from_array_view((shape, input)).map_err(|e| fail(e.to_string()))?;
+    let outputs = session
+        .run(ort::inputs![interface.input.0 => tensor])
+        .map_err(|e| fail(e.to_string()))?;
+    let mut slices: Vec<&[f32]> = Vec::with_capacity(interface.outputs.len());
+    for (name, dims) in interface.outputs {
+        let value = outputs
+            .get(*name)
+            .ok_or_else(|| fail(format!("no output \"{name}\"")))?;
+        let (_, data) = value
+            .try_extract_tensor::<f32>()
+            .map_err(|e| fail(format!("output \"{name}\": {e}")))?;
+        let expected: usize = n * dims[1..].iter().product::<i64>() as usize;
+        if data.len() != expected {
+            return Err(fail(format!(
+                "output \"{name}\" holds {} floats, expected {expected}",
+                data.len()
+            )));
+        }
+        slices.push(data);
+    }
+    Ok(read(&slices))
+}

@@ -1,0 +1,174 @@
+//! The process loop: keeps the newest valid camera frame (held in shared memory, not copied),
+//! answers the planner's queries about it, waits a bounded time when a query asks for a frame
+//! newer than any it has, and reports its health.
+
+use std::time::{Duration, Instant};
+
+use shared::clock::monotonic_ns;
+use shared::config::StackConfig;
+use shared::fixed::FixedStr;
+use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
+use shared::messages::{
+    Frame, FrameSelectorKind, PerceptionRequest, PerceptionResponse, PerceptionStatus, Stage,
+};
+use shared::services;
+
+use crate::intake::FrameIntake;
+use crate::pipeline::Perception;
+
+/// Longest a query may make the process wait for its frame, whatever it asks.
+const MAX_FRAME_WAIT: Duration = Duration::from_secs(5);
+
+/// Resident set size of this process in MiB, from /proc (None where there is no /proc).
+pub fn resident_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// Does `frame` satisfy the query's frame selector? Err: the selector is malformed.
+fn matches(request: &PerceptionRequest, frame: &Frame) -> Result<bool, String> {
+    match FrameSelectorKind::try_from(request.frame.kind) {
+        Ok(FrameSelectorKind::NewestAfterTime) => Ok(frame.capture_time_ns > request.frame.value),
+        Ok(FrameSelectorKind::NewestAfterSeq) => Ok(frame.seq > request.frame.value),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+fn refuse(response: &mut PerceptionResponse, request_id: u64, status: PerceptionStatus, why: &str) {
+    *response = PerceptionResponse {
+        request_id,
+        status: status.code(),
+        error: FixedStr::truncated(why),
+        ..Default::default()
+    };
+}
+
+/// Serves queries until SIGINT/SIGTERM.
+pub fn run_service(
+    config: &StackConfig,
+    perception: &mut Perception,
+    report_every: Duration,
+) -> Result<(), IpcError> {
+    let node = IpcNode::new("perception_proc", StreamSettings::from_config(&config.ipc))?;
+    let frames = node.subscriber::<Frame>(services::CAMERA_FRAMES)?;
+    let queries = node.query_server::<PerceptionRequest, PerceptionResponse>(services::PERCEPTION_QUERY)?;
+    let deadline = Duration::from_secs_f64(config.ipc.frame_deadline_ms / 1e3);
+    let mut intake = FrameIntake::new((config.ipc.max_frame_age_ms * 1e6) as u64);
+    let mut latest = None;
+    let mut last_refusal: Option<String> = None;
+    let budgets = [
+        config.perception.budget_hulk_ms,
+        config.perception.budget_loki_ms,
+        config.perception.budget_density_ms,
+        config.perception.budget_contour_ms,
+    ];
+
+    let watches = [frames.watch(Some(deadline)), queries.watch(None)];
+    let exit = node.run_reactor(&watches, Some(report_every), |wake| {
+        if let Wake::Ready { events, .. } = &wake
+            && events.publisher_died
+        {
+            eprintln!("perception_proc: the camera process died; waiting for a new one");
+        }
+        if let Wake::Tick = wake {
+            let s = perception.stats;
+            let i = intake.stats;
+            eprintln!(
+                "perception_proc: queries {} (errors {}), over budget hulk {} loki {} density {} contour {}; \
+                 frames {} (refused {}, camera restarts {}); resident {:.0} MiB{}",
+                s.answered,
+                s.errors,
+                s.over_budget[0],
+                s.over_budget[1],
+                s.over_budget[2],
+                s.over_budget[3],
+                i.accepted,
+                i.rejected,
+                i.camera_restarts,
+                resident_mib().unwrap_or(f64::NAN),
+                last_refusal
+                    .take()
+                    .map(|e| format!("; last refusal: {e}"))
+                    .unwrap_or_default()
+            );
+        }
+        // Newest valid frame; a refused one is counted and never answered about.
+        let mut take_frames = |latest: &mut Option<_>| loop {
+            match frames.receive() {
+                Ok(Some(sample)) => match intake.accept(&sample, monotonic_ns()) {
+                    Ok(()) => *latest = Some(sample),
+                    Err(e) => last_refusal = Some(e.to_string()),
+                },
+                Ok(None) => break,
+                Err(e) => {
+                    last_refusal = Some(e.to_string());
+                    break;
+                }
+            }
+        };
+        take_frames(&mut latest);
+
+        let answered = queries.answer_pending(|request, response| {
+            let id = request.request_id;
+            let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
+            let end = Instant::now() + wait;
+            loop {
+                let fits = match latest.as_deref() {
+                    Some(frame) => matches(request, frame),
+                    None => Ok(false),
+                };
+                match fits {
+                    Err(why) => {
+                        return refuse(response, id, PerceptionStatus::BadRequest, &why);
+                    }
+                    Ok(true) => break,
+                    Ok(false) => {}
+                }
+                let left = end.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    let why = format!(
+                        "no frame matching the selector (kind {}, value {}) within {} ms",
+                        request.frame.kind,
+                        request.frame.value,
+                        wait.as_millis()
+                    );
+                    return refuse(response, id, PerceptionStatus::NoFrame, &why);
+                }
+                // Sleeps on the frame stream's event; an error here means the stream is gone.
+                if frames.wait_events(left).is_err() {
+                    std::thread::sleep(left.min(Duration::from_millis(5)));
+                }
+                take_frames(&mut latest);
+            }
+            let Some(frame) = latest.as_deref() else {
+                return refuse(response, id, PerceptionStatus::InternalError, "frame lost");
+            };
+            perception.answer(request, frame, response);
+            for stage in Stage::ALL {
+                if response.timings.over_budget(*stage) {
+                    eprintln!(
+                        "perception_proc: query {id}: {stage:?} took {:.1} ms, over its budget of {:.1} ms",
+                        response.timings.stage_ns[stage.code() as usize] as f64 / 1e6,
+                        budgets[stage.code() as usize]
+                    );
+                }
+            }
+            if response.status != PerceptionStatus::Ok.code() {
+                eprintln!(
+                    "perception_proc: query {id} refused: {}",
+                    response.error.as_str()
+                );
+            }
+        });
+        if let Err(e) = answered {
+            eprintln!("perception_proc: query service: {e}");
+        }
+        Flow::Continue
+    })?;
+    if exit == Exit::Signal {
+        eprintln!("perception_proc: termination requested");
+    }
+    Ok(())
+}
