@@ -1,12 +1,19 @@
-//! perception_proc: takes camera frames out of shared memory where they lie and checks them
-//! (layout, age, sequence) before anything reads their pixels. The learned models and the
-//! contour analysis of Sec. IV-V that answer the planner's queries come in step 5.
+//! perception_proc: answers the planner's queries about camera frames with HULK's keypoints
+//! (Sec. IV-B), LOKI's refinements (Sec. V-A), SPiDERMan's density comparisons and the contour
+//! analysis of Sec. V-B, each stage timed against its budget. Frames are read where they lie in
+//! shared memory and checked (layout, age, sequence) before any pixel is read.
 
-pub mod intake;
-pub mod latency;
-
-pub use intake::{FrameIntake, IntakeStats, run_intake};
-pub use latency::LatencyWindow;
-pub mod models;
+pub mod contour;
 pub mod decode;
+pub mod intake;
+pub mod keyframes;
+pub mod latency;
+pub mod models;
+pub mod pipeline;
 pub mod preprocess;
+pub mod service;
+
+pub use intake::{FrameIntake, IntakeStats};
+pub use latency::LatencyWindow;
+pub use pipeline::{Perception, QueryError, StartError};
+pub use service::{resident_mib, run_service};

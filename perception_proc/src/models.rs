@@ -142,7 +142,7 @@ impl Models {
 
 /// Loads the shared library and builds the environment once per process (ort keeps both for the
 /// process's lifetime; every session is built in it).
-fn runtime() -> Result<&'static Environment, ModelError> {
+pub fn runtime() -> Result<&'static Environment, ModelError> {
     static ENV: OnceLock<Result<Environment, (PathBuf, String)>> = OnceLock::new();
     let path = find_runtime_library()?;
     ENV.get_or_init(|| {

@@ -1,0 +1,51 @@
+//! Helpers shared by perception_proc's integration tests (each test file uses some of them).
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use shared::clock::monotonic_ns;
+use shared::config::{DEFAULT_TOML, StackConfig};
+use shared::messages::{FRAME_BYTES, Frame, FrameOrigin};
+use sim::cable::CableParams;
+use sim::knots::{Tier, generate};
+use sim::{Appearance, Scene, render};
+
+/// The workspace root (tests run in the crate's folder).
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The default configuration with the shipped models (absolute path) and `namespace`.
+pub fn config(namespace: &str) -> StackConfig {
+    let text = DEFAULT_TOML.replace(
+        "namespace = \"untangle\"",
+        &format!("namespace = \"{namespace}\""),
+    );
+    let mut c = StackConfig::from_toml_str(&text).expect("default config");
+    c.perception.models_dir = root().join("models").to_string_lossy().into_owned();
+    c
+}
+
+/// A zeroed frame on the heap (900 KiB: too big for a test thread's stack).
+pub fn blank_frame() -> Box<Frame> {
+    // SAFETY: Frame is plain data; zero is a valid value.
+    unsafe { Box::new_zeroed().assume_init() }
+}
+
+/// The seeded knot of `tier` as the simulated camera sees it (the stack's calibration, the
+/// seed's appearance), captured now.
+pub fn knot_frame(tier: Tier, seed: u64, config: &StackConfig) -> Box<Frame> {
+    let knot = generate(tier, seed, &CableParams::default()).expect("knot");
+    let nodes: Vec<[f64; 3]> = knot.cable.positions().iter().map(|p| [p.x, p.y, p.z]).collect();
+    let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration).unwrap();
+    let scene = Scene {
+        nodes: &nodes,
+        radius: CableParams::default().radius,
+        grippers: [None, None],
+    };
+    let mut frame = blank_frame();
+    render(&scene, &Appearance::from_seed(seed), &camera, seed, &mut frame.pixels[..FRAME_BYTES])
+        .expect("render");
+    frame.set_header(seed, monotonic_ns(), FrameOrigin::Simulated);
+    frame
+}

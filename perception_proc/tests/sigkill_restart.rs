@@ -1,0 +1,179 @@
+//! Acceptance (step 5): SIGKILL perception_proc in the middle of a query stream; after a
+//! restart, the planner's next query is answered correctly, including density comparisons
+//! against keyframes the killed process had stored (rebuilt from the planner's copy). This test
+//! plays camera and planner; perception_proc is the real binary.
+
+mod common;
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use shared::clock::monotonic_ns;
+use shared::fixed::FixedVec;
+use shared::ipc::{IpcNode, StreamSettings};
+use shared::messages::{
+    DensityComparison, DensityDescriptor, FRAME_BYTES, Frame, FrameOrigin, FrameSelector,
+    FrameSelectorKind, ImageRef, ImageRefKind, PerceptionRequest, PerceptionResponse,
+    PerceptionStatus,
+};
+use shared::services;
+use sim::knots::Tier;
+
+const NAMESPACE: &str = "t_perception_kill";
+
+/// perception_proc, killed when the test ends however it ends.
+struct PerceptionProc(Child);
+
+impl Drop for PerceptionProc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn start(config: &PathBuf) -> PerceptionProc {
+    PerceptionProc(
+        Command::new(env!("CARGO_BIN_EXE_perception_proc"))
+            .arg("--config")
+            .arg(config)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start perception_proc"),
+    )
+}
+
+/// VmRSS of process `pid`, MiB.
+fn resident_mib(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? / 1024.0)
+}
+
+fn write_config() -> PathBuf {
+    let models = common::root().join("models");
+    let text = shared::config::DEFAULT_TOML
+        .replace("namespace = \"untangle\"", &format!("namespace = \"{NAMESPACE}\""))
+        .replace("models_dir = \"models\"", &format!("models_dir = {:?}", models.to_string_lossy()));
+    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
+    let mut comparisons = FixedVec::<DensityComparison, 6>::new();
+    if t > 0 {
+        comparisons
+            .push(DensityComparison {
+                first: ImageRef { kind: ImageRefKind::Current.code(), keyframe: 0 },
+                second: ImageRef { kind: ImageRefKind::Keyframe.code(), keyframe: 0 },
+            })
+            .unwrap();
+    }
+    PerceptionRequest {
+        request_id: id,
+        sent_ns: monotonic_ns(),
+        frame: FrameSelector {
+            kind: FrameSelectorKind::NewestAfterTime.code(),
+            value: monotonic_ns() - 50_000_000,
+        },
+        frame_wait_ms: 500,
+        refine_mask: 0b1111,
+        comparisons,
+        store_keyframe: 1,
+        store_as_keyframe: t,
+        known_keyframes: FixedVec::from_slice(known).unwrap(),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn answers_correctly_after_sigkill_and_restart() {
+    let config_path = write_config();
+    let config = shared::config::StackConfig::load(&config_path).unwrap();
+    let node = IpcNode::new("perception_kill_probe", StreamSettings::from_config(&config.ipc)).unwrap();
+    let mut camera = node.publisher::<Frame>(services::CAMERA_FRAMES).unwrap();
+    let planner = node
+        .query_client::<PerceptionRequest, PerceptionResponse>(services::PERCEPTION_QUERY)
+        .unwrap();
+    let frames = [
+        common::knot_frame(Tier::T2, 1001, &config),
+        common::knot_frame(Tier::T1, 1002, &config),
+    ];
+    let mut seq = 0u64;
+    let mut publish = |which: usize| {
+        seq += 1;
+        camera
+            .publish_in_place(|f| {
+                f.set_header(seq, monotonic_ns(), FrameOrigin::Simulated);
+                f.pixels[..FRAME_BYTES].copy_from_slice(&frames[which].pixels[..FRAME_BYTES]);
+            })
+            .unwrap();
+    };
+
+    // One query: a fresh frame, then wait for the answer (None: no answer in time).
+    let mut ask = |publish: &mut dyn FnMut(usize), which: usize, r: PerceptionRequest, wait: Duration| {
+        publish(which);
+        let pending = planner.send(r).unwrap();
+        planner.await_response(&pending, wait).unwrap()
+    };
+
+    let mut process = start(&config_path);
+    // Loading the models takes a moment: ask until the first answer comes.
+    let begun = Instant::now();
+    let mut known: Vec<DensityDescriptor> = Vec::new();
+    let first = loop {
+        assert!(begun.elapsed() < Duration::from_secs(60), "perception_proc never answered");
+        if let Some(r) = ask(&mut publish, 0, request(1, 0, &known), Duration::from_millis(500)) {
+            break r;
+        }
+    };
+    assert_eq!(first.status, PerceptionStatus::Ok.code(), "{}", first.error.as_str());
+    known.push(first.descriptor);
+
+    // A stream of queries, each storing its keyframe and comparing with keyframe 0.
+    let mut before_kill = None;
+    for t in 1..4u32 {
+        let r = ask(&mut publish, 1, request(t as u64 + 1, t, &known), Duration::from_secs(10))
+            .expect("answer");
+        assert_eq!(r.status, PerceptionStatus::Ok.code(), "{}", r.error.as_str());
+        assert_eq!(r.request_id, t as u64 + 1);
+        known.push(r.descriptor);
+        before_kill = Some(r);
+    }
+    let before_kill = before_kill.unwrap();
+    let rss = resident_mib(process.0.id()).expect("/proc");
+    eprintln!("perception_proc resident after {} queries: {rss:.0} MiB", known.len());
+    assert!(rss <= 600.0, "perception_proc holds {rss:.0} MiB, the limit is 600");
+
+    // SIGKILL with a query in flight.
+    publish(1);
+    let _in_flight = planner.send(request(100, 4, &known)).unwrap();
+    // SAFETY: plain kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(process.0.id() as i32, libc::SIGKILL) }, 0);
+    process.0.wait().unwrap();
+    drop(process);
+
+    let _restarted = start(&config_path);
+    let begun = Instant::now();
+    let mut id = 200;
+    let after = loop {
+        assert!(begun.elapsed() < Duration::from_secs(60), "no answer after the restart");
+        id += 1;
+        if let Some(r) = ask(&mut publish, 1, request(id, 4, &known), Duration::from_millis(500))
+            && r.request_id == id
+        {
+            break r;
+        }
+    };
+    assert_eq!(after.status, PerceptionStatus::Ok.code(), "{}", after.error.as_str());
+    // The same frame as before the kill, compared with keyframe 0 that only the planner's copy
+    // carried into the new process: the same answer.
+    assert_eq!(after.keypoints, before_kill.keypoints);
+    assert_eq!(
+        after.density.as_slice()[0].probability_first_denser,
+        before_kill.density.as_slice()[0].probability_first_denser
+    );
+    assert_eq!(after.descriptor.keyframe, 4);
+}

@@ -1,0 +1,127 @@
+//! A missing, corrupt or mismatched model file, or one whose output is NaN, stops or refuses
+//! with a message that says which file and what is wrong: at start, never at the first query.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use shared::messages::{PerceptionRequest, PerceptionResponse, PerceptionStatus};
+use sim::knots::Tier;
+
+use perception_proc::Perception;
+
+const FILES: [&str; 4] = ["hulk.onnx", "loki.onnx", "spiderman.onnx", "spiderman_ref.png"];
+
+/// A copy of the shipped models in a fresh folder, for one test to break.
+fn models_copy(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("perception_models_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in FILES {
+        std::fs::copy(common::root().join("models").join(f), dir.join(f)).unwrap();
+    }
+    dir
+}
+
+fn start_error(dir: &Path) -> String {
+    let mut config = common::config("t_startup");
+    config.perception.models_dir = dir.to_string_lossy().into_owned();
+    match Perception::start(&config) {
+        Ok(_) => panic!("started with broken models in {}", dir.display()),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn missing_model_is_named() {
+    let dir = models_copy("missing");
+    std::fs::remove_file(dir.join("loki.onnx")).unwrap();
+    let e = start_error(&dir);
+    assert!(e.contains("loki.onnx") && e.contains("does not exist"), "{e}");
+}
+
+#[test]
+fn corrupt_model_is_named() {
+    let dir = models_copy("corrupt");
+    let bytes = std::fs::read(dir.join("spiderman.onnx")).unwrap();
+    std::fs::write(dir.join("spiderman.onnx"), &bytes[..bytes.len() / 3]).unwrap();
+    let e = start_error(&dir);
+    assert!(e.contains("spiderman.onnx") && e.contains("cannot be loaded"), "{e}");
+}
+
+#[test]
+fn mismatched_model_is_named() {
+    let dir = models_copy("mismatch");
+    // LOKI where HULK should be: its input is a 60 x 60 crop, not a frame.
+    std::fs::copy(dir.join("loki.onnx"), dir.join("hulk.onnx")).unwrap();
+    let e = start_error(&dir);
+    assert!(e.contains("hulk.onnx") && e.contains("interface"), "{e}");
+}
+
+#[test]
+fn missing_reference_image_is_named() {
+    let dir = models_copy("noref");
+    std::fs::remove_file(dir.join("spiderman_ref.png")).unwrap();
+    let e = start_error(&dir);
+    assert!(e.contains("spiderman_ref.png"), "{e}");
+}
+
+#[test]
+fn the_binary_stops_at_start_with_the_message() {
+    let dir = models_copy("binary");
+    std::fs::remove_file(dir.join("hulk.onnx")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_perception_proc"))
+        .arg("--models")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("cannot start") && stderr.contains("hulk.onnx"), "{stderr}");
+}
+
+/// A HULK of the right interface whose heatmaps are NaN: sqrt(-1 - |x|), built with the
+/// training venv's onnx package.
+#[test]
+fn nan_model_output_is_an_error_answer() {
+    let dir = models_copy("nan");
+    let python = common::root().join(".deps/venv/bin/python");
+    assert!(python.is_file(), "run `bash scripts/setup.sh --training` first");
+    let script = r#"
+import sys, onnx
+from onnx import helper, TensorProto as T
+x = helper.make_tensor_value_info("image", T.FLOAT, ["N", 3, 480, 640])
+y = helper.make_tensor_value_info("heatmaps", T.FLOAT, ["N", 4, 480, 640])
+one = helper.make_tensor("one", T.FLOAT, [], [1.0])
+nodes = [
+    helper.make_node("Slice", ["image", "s", "e", "a"], ["first"]),
+    helper.make_node("Concat", ["image", "first"], ["four"], axis=1),
+    helper.make_node("Abs", ["four"], ["abs"]),
+    helper.make_node("Add", ["abs", "one"], ["pos"]),
+    helper.make_node("Neg", ["pos"], ["neg"]),
+    helper.make_node("Sqrt", ["neg"], ["heatmaps"]),
+]
+inits = [one, helper.make_tensor("s", T.INT64, [1], [0]), helper.make_tensor("e", T.INT64, [1], [1]),
+         helper.make_tensor("a", T.INT64, [1], [1])]
+g = helper.make_graph(nodes, "nan_hulk", [x], [y], inits)
+m = helper.make_model(g, opset_imports=[helper.make_opsetid("", 17)])
+m.ir_version = 8
+onnx.checker.check_model(m)
+onnx.save(m, sys.argv[1])
+"#;
+    let status = Command::new(&python)
+        .args(["-c", script])
+        .arg(dir.join("hulk.onnx"))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mut config = common::config("t_nan");
+    config.perception.models_dir = dir.to_string_lossy().into_owned();
+    let mut perception = Perception::start(&config).expect("a NaN model still loads");
+    let frame = common::knot_frame(Tier::T1, 7, &config);
+    let mut response = PerceptionResponse::default();
+    perception.answer(&PerceptionRequest::default(), &frame, &mut response);
+    assert_eq!(response.status, PerceptionStatus::ModelOutputInvalid.code());
+    assert!(response.error.as_str().contains("HULK"), "{}", response.error.as_str());
+}
