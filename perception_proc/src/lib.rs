@@ -1,9 +1,12 @@
 //! perception_proc: takes camera frames out of shared memory where they lie and checks them
-//! (layout, age, sequence) before anything reads their pixels. The learned models and the
-//! contour analysis of Sec. IV-V that answer the planner's queries come in step 5.
+//! (layout, age, sequence) before anything reads their pixels; `contour` is the contour
+//! analysis of Sec. V-B (Eq. 5 and 6). The learned models of Sec. IV-V and the query service
+//! that answer the planner come in step 5.
 
+pub mod contour;
 pub mod intake;
 pub mod latency;
 
+pub use contour::{ContourAnalyzer, ContourError, ContourParams};
 pub use intake::{FrameIntake, IntakeStats, run_intake};
 pub use latency::LatencyWindow;
