@@ -6,6 +6,7 @@
 //! - contour: the OpenCV contour analysis of Sec. V-B;
 //! - full_query: one step of Algorithm 1 through `Perception::answer` (HULK, contour, LOKI on
 //!   four keypoints, density with four comparisons, store the keyframe).
+//!
 //! Baselines (files from `python -m untangle_train.baseline --out runs/baseline_models`):
 //! dilated ResNet-34 stride 8 HULK on the frame and LOKI on four 200 x 200 crops, ResNet-34
 //! SPiDERMan on a 6-channel pair (one pair, and the four pairs of a query as one batch).
@@ -50,10 +51,21 @@ fn knot_frame(config: &StackConfig) -> Box<Frame> {
     let knot = generate(Tier::T3, 1001, &CableParams::default()).expect("knot");
     let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
     let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration).unwrap();
-    let scene = Scene { nodes: &nodes, radius: CableParams::default().radius, grippers: [None, None] };
+    let scene = Scene {
+        nodes: &nodes,
+        radius: CableParams::default().radius,
+        grippers: [None, None],
+    };
     // SAFETY: Frame is plain data; zero is a valid value.
     let mut frame: Box<Frame> = unsafe { Box::new_zeroed().assume_init() };
-    render(&scene, &Appearance::from_seed(1001), &camera, 1, &mut frame.pixels[..FRAME_BYTES]).unwrap();
+    render(
+        &scene,
+        &Appearance::from_seed(1001),
+        &camera,
+        1,
+        &mut frame.pixels[..FRAME_BYTES],
+    )
+    .unwrap();
     frame.set_header(1, monotonic_ns(), FrameOrigin::Simulated);
     frame
 }
@@ -61,7 +73,10 @@ fn knot_frame(config: &StackConfig) -> Box<Frame> {
 fn baseline_session(file: &str) -> Option<Session> {
     let path = root().join("runs/baseline_models").join(file);
     if !path.is_file() {
-        eprintln!("baseline {} missing: run scripts/bench_perception.sh", path.display());
+        eprintln!(
+            "baseline {} missing: run scripts/bench_perception.sh",
+            path.display()
+        );
         return None;
     }
     let env = runtime().unwrap();
@@ -99,7 +114,8 @@ fn bench(c: &mut Criterion) {
         .hulk(&input, |m| {
             (0..4)
                 .map(|k| {
-                    let p = decode_heatmap(&m[k * W * H..(k + 1) * W * H], H, W, HULK_DECODE_STEP).unwrap();
+                    let p = decode_heatmap(&m[k * W * H..(k + 1) * W * H], H, W, HULK_DECODE_STEP)
+                        .unwrap();
                     PixelPoint::new(p.x as f32, p.y as f32)
                 })
                 .collect()
@@ -107,14 +123,20 @@ fn bench(c: &mut Criterion) {
         .unwrap();
 
     let mut g = c.benchmark_group("perception_2_threads");
-    g.sample_size(30).measurement_time(Duration::from_secs(4)).warm_up_time(Duration::from_secs(1));
+    g.sample_size(30)
+        .measurement_time(Duration::from_secs(4))
+        .warm_up_time(Duration::from_secs(1));
     g.bench_function("hulk", |b| {
         b.iter(|| {
             norm.frame(black_box(pixels), W, H, &mut input);
             models
                 .hulk(&input, |m| {
                     (0..4)
-                        .map(|k| decode_heatmap(&m[k * W * H..(k + 1) * W * H], H, W, HULK_DECODE_STEP).unwrap().x)
+                        .map(|k| {
+                            decode_heatmap(&m[k * W * H..(k + 1) * W * H], H, W, HULK_DECODE_STEP)
+                                .unwrap()
+                                .x
+                        })
                         .sum::<f64>()
                 })
                 .unwrap()
@@ -124,7 +146,12 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let plane = 3 * CROP_PX * CROP_PX;
             for (i, p) in points.iter().enumerate() {
-                norm.crop(pixels, W, crop_origin(*p, W, H), &mut crops[i * plane..(i + 1) * plane]);
+                norm.crop(
+                    pixels,
+                    W,
+                    crop_origin(*p, W, H),
+                    &mut crops[i * plane..(i + 1) * plane],
+                );
             }
             models
                 .loki(&crops, 4, |angles, heat| {
@@ -132,7 +159,14 @@ fn bench(c: &mut Criterion) {
                         .map(|i| {
                             let hp = CROP_PX * CROP_PX;
                             decode_angle(angles[2 * i], angles[2 * i + 1]).unwrap()
-                                + decode_heatmap(&heat[i * hp..(i + 1) * hp], CROP_PX, CROP_PX, LOKI_DECODE_STEP).unwrap().x
+                                + decode_heatmap(
+                                    &heat[i * hp..(i + 1) * hp],
+                                    CROP_PX,
+                                    CROP_PX,
+                                    LOKI_DECODE_STEP,
+                                )
+                                .unwrap()
+                                .x
                         })
                         .sum::<f64>()
                 })
@@ -143,25 +177,47 @@ fn bench(c: &mut Criterion) {
     g.bench_function("density_stage", |b| {
         b.iter(|| {
             let s = models.spiderman(black_box(&input), 1, |s| s[0]).unwrap();
-            cached.iter().map(|&k| density_probability(s, k)).sum::<f64>()
+            cached
+                .iter()
+                .map(|&k| density_probability(s, k))
+                .sum::<f64>()
         })
     });
     let mut contour = ContourAnalyzer::new(ContourParams::from_config(&config));
     g.bench_function("contour", |b| {
         b.iter(|| {
             contour
-                .analyse(black_box(pixels), 640, 480, PixelPoint::new(20.0, 460.0), PixelPoint::new(620.0, 460.0))
+                .analyse(
+                    black_box(pixels),
+                    640,
+                    480,
+                    PixelPoint::new(20.0, 460.0),
+                    PixelPoint::new(620.0, 460.0),
+                )
                 .unwrap()
         })
     });
     drop(models);
     let mut perception = Perception::start(&config).unwrap();
-    let keyframe = |t: u32| ImageRef { kind: ImageRefKind::Keyframe.code(), keyframe: t };
-    let current = ImageRef { kind: ImageRefKind::Current.code(), keyframe: 0 };
-    let reference = ImageRef { kind: ImageRefKind::Reference.code(), keyframe: 0 };
+    let keyframe = |t: u32| ImageRef {
+        kind: ImageRefKind::Keyframe.code(),
+        keyframe: t,
+    };
+    let current = ImageRef {
+        kind: ImageRefKind::Current.code(),
+        keyframe: 0,
+    };
+    let reference = ImageRef {
+        kind: ImageRefKind::Reference.code(),
+        keyframe: 0,
+    };
     let mut response = PerceptionResponse::default();
     for t in 0..3 {
-        let store = PerceptionRequest { store_keyframe: 1, store_as_keyframe: t, ..Default::default() };
+        let store = PerceptionRequest {
+            store_keyframe: 1,
+            store_as_keyframe: t,
+            ..Default::default()
+        };
         perception.answer(&store, &frame, &mut response);
     }
     // Algorithm 1's busiest step: Eq. 3 (against I_t'-1, I_t'-2) and Eq. 4 (I_t'-5 is not
@@ -189,7 +245,9 @@ fn bench(c: &mut Criterion) {
     drop(perception);
 
     let mut g = c.benchmark_group("baseline_authors_2_threads");
-    g.sample_size(10).measurement_time(Duration::from_secs(8)).warm_up_time(Duration::from_secs(1));
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(8))
+        .warm_up_time(Duration::from_secs(1));
     if let Some(mut s) = baseline_session("hulk_resnet34.onnx") {
         g.bench_function("hulk_resnet34", |b| {
             b.iter(|| {
@@ -197,7 +255,13 @@ fn bench(c: &mut Criterion) {
                 let t = TensorRef::from_array_view(([1usize, 3, H, W], &input[..])).unwrap();
                 let out = s.run(ort::inputs!["image" => t]).unwrap();
                 let (_, m) = out["heatmaps"].try_extract_tensor::<f32>().unwrap();
-                (0..4).map(|k| decode_heatmap(&m[k * W * H..(k + 1) * W * H], H, W, 1).unwrap().x).sum::<f64>()
+                (0..4)
+                    .map(|k| {
+                        decode_heatmap(&m[k * W * H..(k + 1) * W * H], H, W, 1)
+                            .unwrap()
+                            .x
+                    })
+                    .sum::<f64>()
             })
         });
     }
@@ -208,7 +272,13 @@ fn bench(c: &mut Criterion) {
                 let t = TensorRef::from_array_view(([4usize, 3, 200, 200], &crops200[..])).unwrap();
                 let out = s.run(ort::inputs!["crop" => t]).unwrap();
                 let (_, m) = out["offset_heatmap"].try_extract_tensor::<f32>().unwrap();
-                (0..4).map(|i| decode_heatmap(&m[i * 40_000..(i + 1) * 40_000], 200, 200, 1).unwrap().x).sum::<f64>()
+                (0..4)
+                    .map(|i| {
+                        decode_heatmap(&m[i * 40_000..(i + 1) * 40_000], 200, 200, 1)
+                            .unwrap()
+                            .x
+                    })
+                    .sum::<f64>()
             })
         });
     }
@@ -217,7 +287,8 @@ fn bench(c: &mut Criterion) {
         for n in [1usize, 4] {
             g.bench_function(format!("spiderman_resnet34_{n}_pairs"), |b| {
                 b.iter(|| {
-                    let t = TensorRef::from_array_view(([n, 6, H, W], &pairs[..n * 6 * W * H])).unwrap();
+                    let t = TensorRef::from_array_view(([n, 6, H, W], &pairs[..n * 6 * W * H]))
+                        .unwrap();
                     let out = s.run(ort::inputs!["pair" => t]).unwrap();
                     let (_, v) = out["logit"].try_extract_tensor::<f32>().unwrap();
                     v[0]

@@ -26,7 +26,12 @@ pub struct NotFinite;
 ///    to +-step;
 /// 3. point = (i + 0.5 + dx, j + 0.5 + dy);
 /// 4. confidence = softmax mass in rows j-step..=j+step and columns i-step..=i+step.
-pub fn decode_heatmap(map: &[f32], height: usize, width: usize, step: usize) -> Result<Peak, NotFinite> {
+pub fn decode_heatmap(
+    map: &[f32],
+    height: usize,
+    width: usize,
+    step: usize,
+) -> Result<Peak, NotFinite> {
     debug_assert_eq!(map.len(), height * width);
     let mut best = 0usize;
     let mut top = f64::NEG_INFINITY;
@@ -117,12 +122,18 @@ mod tests {
     fn sub_pixel_peak_of_a_gaussian_is_exact() {
         let m = gaussian_logits(60, 60, 31.3, 27.8, 1.5);
         let p = decode_heatmap(&m, 60, 60, 1).unwrap();
-        assert!((p.x - 31.3).abs() < 1e-3 && (p.y - 27.8).abs() < 1e-3, "{p:?}");
+        assert!(
+            (p.x - 31.3).abs() < 1e-3 && (p.y - 27.8).abs() < 1e-3,
+            "{p:?}"
+        );
         assert!(p.confidence > 0.3 && p.confidence <= 1.0);
         // HULK's step of 4 on a wide peak.
         let m = gaussian_logits(120, 160, 100.7, 40.2, 8.0);
         let p = decode_heatmap(&m, 120, 160, 4).unwrap();
-        assert!((p.x - 100.7).abs() < 1e-3 && (p.y - 40.2).abs() < 1e-3, "{p:?}");
+        assert!(
+            (p.x - 100.7).abs() < 1e-3 && (p.y - 40.2).abs() < 1e-3,
+            "{p:?}"
+        );
     }
 
     #[test]

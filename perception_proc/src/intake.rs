@@ -1,14 +1,7 @@
 //! Frame intake: validation of every frame (layout, age), sequence tracking (gaps, camera
-//! restarts) and capture-to-receive latency, plus the process loop that sleeps on the frame
-//! stream's event and notices a silent or dead camera.
+//! restarts) and capture-to-receive latency.
 
-use std::time::Duration;
-
-use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
 use shared::messages::{Frame, FrameError};
-use shared::services;
 
 use crate::latency::LatencyWindow;
 
@@ -60,85 +53,6 @@ impl FrameIntake {
             .record(now_ns.saturating_sub(frame.capture_time_ns));
         Ok(())
     }
-}
-
-/// Receives frames until SIGINT/SIGTERM or `max_frames` accepted, printing a status line every
-/// `report_every`.
-pub fn run_intake(
-    config: &StackConfig,
-    report_every: Duration,
-    max_frames: Option<u64>,
-) -> Result<IntakeStats, IpcError> {
-    let node = IpcNode::new("perception_proc", StreamSettings::from_config(&config.ipc))?;
-    let frames = node.subscriber::<Frame>(services::CAMERA_FRAMES)?;
-    let deadline = Duration::from_secs_f64(config.ipc.frame_deadline_ms / 1e3);
-    let mut intake = FrameIntake::new((config.ipc.max_frame_age_ms * 1e6) as u64);
-    let mut last_error: Option<String> = None;
-
-    let watches = [frames.watch(Some(deadline))];
-    let exit = node.run_reactor(&watches, Some(report_every), |wake| {
-        match wake {
-            Wake::Ready { events, .. } => {
-                if events.publisher_died {
-                    intake.stats.publisher_deaths += 1;
-                    eprintln!("perception_proc: the camera process died; waiting for a new one");
-                }
-                loop {
-                    match frames.receive() {
-                        Ok(Some(sample)) => {
-                            if let Err(e) = intake.accept(&sample, monotonic_ns()) {
-                                last_error = Some(e.to_string());
-                            }
-                        }
-                        Ok(None) => break,
-                        Err(e) => {
-                            last_error = Some(e.to_string());
-                            break;
-                        }
-                    }
-                }
-            }
-            Wake::DeadlineMissed { .. } => {
-                intake.stats.silent_periods += 1;
-                if intake.stats.silent_periods == 1
-                    || intake.stats.silent_periods.is_multiple_of(50)
-                {
-                    eprintln!(
-                        "perception_proc: no frame for {:.0} ms: camera stream stale",
-                        config.ipc.frame_deadline_ms
-                    );
-                }
-            }
-            Wake::Tick => {
-                let s = intake.stats;
-                let p50 = intake.latency.quantile(0.5).unwrap_or(0);
-                let p99 = intake.latency.quantile(0.99).unwrap_or(0);
-                eprintln!(
-                    "perception_proc: frames {} (refused {}, missed {}, camera restarts {}), \
-                     capture->receive p50 {:.1} us, p99 {:.1} us{}",
-                    s.accepted,
-                    s.rejected,
-                    s.missed,
-                    s.camera_restarts,
-                    p50 as f64 / 1e3,
-                    p99 as f64 / 1e3,
-                    last_error
-                        .take()
-                        .map(|e| format!("; last refusal: {e}"))
-                        .unwrap_or_default()
-                );
-            }
-        }
-        if max_frames.is_some_and(|m| intake.stats.accepted >= m) {
-            Flow::Stop
-        } else {
-            Flow::Continue
-        }
-    })?;
-    if exit == Exit::Signal {
-        eprintln!("perception_proc: termination requested");
-    }
-    Ok(intake.stats)
 }
 
 #[cfg(test)]

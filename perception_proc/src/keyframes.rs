@@ -81,7 +81,10 @@ mod tests {
         }
         assert_eq!(s.len(), MAX_KEYFRAMES);
         assert!(s.get(0).is_none() && s.get(2).is_none());
-        assert_eq!(s.get(MAX_KEYFRAMES as u32 + 2).unwrap().values[0], (MAX_KEYFRAMES + 2) as f32);
+        assert_eq!(
+            s.get(MAX_KEYFRAMES as u32 + 2).unwrap().values[0],
+            (MAX_KEYFRAMES + 2) as f32
+        );
         s.insert(desc(5, 42.0));
         assert_eq!(s.get(5).unwrap().values[0], 42.0);
         assert_eq!(s.len(), MAX_KEYFRAMES);

@@ -13,6 +13,7 @@ pub mod pipeline;
 pub mod preprocess;
 pub mod service;
 
+pub use contour::{ContourAnalyzer, ContourError, ContourParams};
 pub use intake::{FrameIntake, IntakeStats};
 pub use latency::LatencyWindow;
 pub use pipeline::{Perception, QueryError, StartError};

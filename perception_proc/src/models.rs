@@ -71,7 +71,10 @@ pub fn find_runtime_library() -> Result<PathBuf, ModelError> {
         }
         looked.push(p);
     }
-    if let Some(dir) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
+    if let Some(dir) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
         looked.push(dir.join("libonnxruntime.so"));
     }
     looked.push(PathBuf::from(".deps/onnxruntime/libonnxruntime.so"));
@@ -114,7 +117,11 @@ impl Models {
     }
 
     /// Runs HULK on one normalised frame [3, 480, 640]; `read` gets the logits [4, 480, 640].
-    pub fn hulk<R>(&mut self, frame: &[f32], read: impl FnOnce(&[f32]) -> R) -> Result<R, ModelError> {
+    pub fn hulk<R>(
+        &mut self,
+        frame: &[f32],
+        read: impl FnOnce(&[f32]) -> R,
+    ) -> Result<R, ModelError> {
         run(&mut self.hulk, &HULK, frame, 1, |out| read(out[0]))
     }
 
@@ -136,7 +143,9 @@ impl Models {
         n: usize,
         read: impl FnOnce(&[f32]) -> R,
     ) -> Result<R, ModelError> {
-        run(&mut self.spiderman, &SPIDERMAN, frames, n, |out| read(out[0]))
+        run(&mut self.spiderman, &SPIDERMAN, frames, n, |out| {
+            read(out[0])
+        })
     }
 }
 
@@ -219,7 +228,9 @@ fn check_tensor(name: &str, dtype: &ValueType, want: &[i64]) -> Result<(), Strin
             .zip(want)
             .all(|(&got, &w)| w == -1 || got == w || got == -1);
     if !ok {
-        return Err(format!("\"{name}\" has shape {shape:?}, expected {want:?} (-1: any)"));
+        return Err(format!(
+            "\"{name}\" has shape {shape:?}, expected {want:?} (-1: any)"
+        ));
     }
     Ok(())
 }

@@ -215,9 +215,14 @@ impl Perception {
         let keypoints = self
             .models
             .hulk(&self.frame_input, |logits| {
-                let mut out = [Ok(crate::decode::Peak { x: 0.0, y: 0.0, confidence: 0.0 }); 4];
+                let mut out = [Ok(crate::decode::Peak {
+                    x: 0.0,
+                    y: 0.0,
+                    confidence: 0.0,
+                }); 4];
                 for (k, o) in out.iter_mut().enumerate() {
-                    *o = decode_heatmap(&logits[k * W * H..(k + 1) * W * H], H, W, HULK_DECODE_STEP);
+                    *o =
+                        decode_heatmap(&logits[k * W * H..(k + 1) * W * H], H, W, HULK_DECODE_STEP);
                 }
                 out
             })
@@ -304,9 +309,10 @@ impl Perception {
             }
             let c = &response.contour;
             let coarse = match kind {
-                KeypointKind::Left | KeypointKind::Right | KeypointKind::Pull | KeypointKind::Hold => {
-                    response.keypoints[kind.code() as usize].point
-                }
+                KeypointKind::Left
+                | KeypointKind::Right
+                | KeypointKind::Pull
+                | KeypointKind::Hold => response.keypoints[kind.code() as usize].point,
                 // No cable contour: nothing to refine; `contour.found` tells the planner.
                 _ if c.found == 0 => continue,
                 KeypointKind::Centre => c.centre,
@@ -316,8 +322,12 @@ impl Perception {
             let origin = crop_origin(coarse, W, H);
             let n = asked.len();
             let size = 3 * CROP_PX * CROP_PX;
-            self.normaliser
-                .crop(pixels, W, origin, &mut self.crop_input[n * size..(n + 1) * size]);
+            self.normaliser.crop(
+                pixels,
+                W,
+                origin,
+                &mut self.crop_input[n * size..(n + 1) * size],
+            );
             // Cannot fail: seven kinds, eight slots.
             let _ = asked.push((kind, coarse, origin));
         }
@@ -327,19 +337,30 @@ impl Perception {
         let n = asked.len();
         let decoded = self
             .models
-            .loki(&self.crop_input[..n * 3 * CROP_PX * CROP_PX], n, |angles, heatmaps| {
-                let mut out: heapless::Vec<Result<(f64, crate::decode::Peak), NotFinite>, MAX_REFINEMENTS> =
-                    heapless::Vec::new();
-                for i in 0..n {
-                    let plane = CROP_PX * CROP_PX;
-                    let r = decode_angle(angles[2 * i], angles[2 * i + 1]).and_then(|a| {
-                        decode_heatmap(&heatmaps[i * plane..(i + 1) * plane], CROP_PX, CROP_PX, LOKI_DECODE_STEP)
+            .loki(
+                &self.crop_input[..n * 3 * CROP_PX * CROP_PX],
+                n,
+                |angles, heatmaps| {
+                    let mut out: heapless::Vec<
+                        Result<(f64, crate::decode::Peak), NotFinite>,
+                        MAX_REFINEMENTS,
+                    > = heapless::Vec::new();
+                    for i in 0..n {
+                        let plane = CROP_PX * CROP_PX;
+                        let r = decode_angle(angles[2 * i], angles[2 * i + 1]).and_then(|a| {
+                            decode_heatmap(
+                                &heatmaps[i * plane..(i + 1) * plane],
+                                CROP_PX,
+                                CROP_PX,
+                                LOKI_DECODE_STEP,
+                            )
                             .map(|p| (a, p))
-                    });
-                    let _ = out.push(r);
-                }
-                out
-            })
+                        });
+                        let _ = out.push(r);
+                    }
+                    out
+                },
+            )
             .map_err(model_failure)?;
         for ((kind, coarse, origin), r) in asked.iter().zip(decoded.iter()) {
             let (angle, peak) = r.map_err(|NotFinite| QueryError::ModelOutputInvalid("LOKI"))?;
@@ -381,10 +402,16 @@ impl Perception {
             return bad("a list length exceeds its capacity".into());
         }
         if r.refine_mask & !KNOWN_KEYPOINTS_MASK != 0 {
-            return bad(format!("refine mask {:#x} names unknown keypoints", r.refine_mask));
+            return bad(format!(
+                "refine mask {:#x} names unknown keypoints",
+                r.refine_mask
+            ));
         }
         if r.store_keyframe > 1 {
-            return bad(format!("store_keyframe is {}, must be 0 or 1", r.store_keyframe));
+            return bad(format!(
+                "store_keyframe is {}, must be 0 or 1",
+                r.store_keyframe
+            ));
         }
         if !(r.gripper_left_px.is_finite() && r.gripper_right_px.is_finite()) {
             return bad("gripper jaw pixels hold NaN or infinity".into());
@@ -441,8 +468,7 @@ pub fn read_rgb_png(path: &Path) -> Result<Vec<u8>, String> {
     if !path.is_file() {
         return Err("file does not exist".into());
     }
-    let bgr = imgcodecs::imread(&path.to_string_lossy(), imgcodecs::IMREAD_COLOR)
-        .map_err(|e| e.to_string())?;
+    let bgr = imgcodecs::imread(path, imgcodecs::IMREAD_COLOR).map_err(|e| e.to_string())?;
     if bgr.empty() {
         return Err("not a readable image".into());
     }

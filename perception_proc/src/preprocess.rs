@@ -34,7 +34,10 @@ impl Normaliser {
     /// Interleaved RGB8 `width` x `height` -> planar [3, height, width] into `out`.
     pub fn frame(&self, rgb: &[u8], width: usize, height: usize, out: &mut [f32]) {
         let plane = width * height;
-        assert!(rgb.len() >= plane * 3 && out.len() >= plane * 3, "caller sizes the buffers");
+        assert!(
+            rgb.len() >= plane * 3 && out.len() >= plane * 3,
+            "caller sizes the buffers"
+        );
         let (r, rest) = out.split_at_mut(plane);
         let (g, b) = rest.split_at_mut(plane);
         for (i, px) in rgb[..plane * 3].chunks_exact(3).enumerate() {
@@ -65,8 +68,12 @@ impl Normaliser {
 /// `height` frame (the rule datagen cut LOKI's training crops by). `centre` must be finite.
 pub fn crop_origin(centre: PixelPoint, width: usize, height: usize) -> [usize; 2] {
     let half = CROP_PX as f64 / 2.0;
-    let clamp = |v: f64, size: usize| (v - half).round().clamp(0.0, (size - CROP_PX) as f64) as usize;
-    [clamp(centre.x as f64, width), clamp(centre.y as f64, height)]
+    let clamp =
+        |v: f64, size: usize| (v - half).round().clamp(0.0, (size - CROP_PX) as f64) as usize;
+    [
+        clamp(centre.x as f64, width),
+        clamp(centre.y as f64, height),
+    ]
 }
 
 #[cfg(test)]
@@ -93,7 +100,10 @@ mod tests {
 
     #[test]
     fn crops_are_clamped_at_the_border() {
-        assert_eq!(crop_origin(PixelPoint::new(320.4, 240.6), 640, 480), [290, 211]);
+        assert_eq!(
+            crop_origin(PixelPoint::new(320.4, 240.6), 640, 480),
+            [290, 211]
+        );
         assert_eq!(crop_origin(PixelPoint::new(2.0, 470.0), 640, 480), [0, 420]);
         assert_eq!(crop_origin(PixelPoint::new(-50.0, 1e6), 640, 480), [0, 420]);
         assert_eq!(crop_origin(PixelPoint::new(639.9, 0.0), 640, 480), [580, 0]);

@@ -53,7 +53,8 @@ pub fn run_service(
 ) -> Result<(), IpcError> {
     let node = IpcNode::new("perception_proc", StreamSettings::from_config(&config.ipc))?;
     let frames = node.subscriber::<Frame>(services::CAMERA_FRAMES)?;
-    let queries = node.query_server::<PerceptionRequest, PerceptionResponse>(services::PERCEPTION_QUERY)?;
+    let queries =
+        node.query_server::<PerceptionRequest, PerceptionResponse>(services::PERCEPTION_QUERY)?;
     let deadline = Duration::from_secs_f64(config.ipc.frame_deadline_ms / 1e3);
     let mut intake = FrameIntake::new((config.ipc.max_frame_age_ms * 1e6) as u64);
     let mut latest = None;

@@ -10,11 +10,11 @@ mod common;
 use std::process::Command;
 
 use serde_json::Value;
+use shared::fixed::FixedVec;
 use shared::messages::{
     DensityComparison, FRAME_BYTES, FrameSelector, FrameSelectorKind, ImageRef, ImageRefKind,
     PerceptionRequest, PerceptionResponse, PerceptionStatus,
 };
-use shared::fixed::FixedVec;
 use sim::knots::Tier;
 
 use perception_proc::Perception;
@@ -37,7 +37,7 @@ fn write_png(path: &std::path::Path, rgb: &[u8]) {
     let img = flat.reshape(3, 480).unwrap();
     let mut bgr = Mat::default();
     imgproc::cvt_color_def(&img, &mut bgr, imgproc::COLOR_RGB2BGR).unwrap();
-    assert!(imgcodecs::imwrite(&path.to_string_lossy(), &bgr, &Vector::new()).unwrap());
+    assert!(imgcodecs::imwrite(path, &bgr, &Vector::new()).unwrap());
 }
 
 fn f(v: &Value) -> f64 {
@@ -63,12 +63,15 @@ fn rust_pipeline_matches_the_python_reference() {
 
     let dir = std::env::temp_dir().join(format!("perception_equivalence_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let frames: Vec<_> = FRAMES
+    let mut frames: Vec<_> = FRAMES
         .iter()
         .map(|&(tier, seed)| common::knot_frame(tier, seed, &config))
         .collect();
     for (i, frame) in frames.iter().enumerate() {
-        write_png(&dir.join(format!("{i:02}.png")), &frame.pixels[..FRAME_BYTES]);
+        write_png(
+            &dir.join(format!("{i:02}.png")),
+            &frame.pixels[..FRAME_BYTES],
+        );
     }
     let reference = dir.join("reference.json");
     let status = Command::new(&python)
@@ -84,33 +87,50 @@ fn rust_pipeline_matches_the_python_reference() {
         .status()
         .expect("run the Python reference");
     assert!(status.success(), "reference.py failed");
-    let reference: Value = serde_json::from_str(&std::fs::read_to_string(&reference).unwrap()).unwrap();
+    let reference: Value =
+        serde_json::from_str(&std::fs::read_to_string(&reference).unwrap()).unwrap();
     let ref_frames = reference["frames"].as_array().unwrap();
     assert_eq!(ref_frames.len(), frames.len());
 
     let mut worst_point = 0.0f64;
     let mut worst_angle = 0.0f64;
-    for (i, frame) in frames.iter().enumerate() {
+    for (i, frame) in frames.iter_mut().enumerate() {
+        frame.capture_time_ns = shared::clock::monotonic_ns();
         // Frame i is stored as keyframe i and compared with every earlier one and with I_ref,
         // the comparisons Python makes for its pairs (k, i) and for i vs I_ref.
         let mut comparisons = FixedVec::<DensityComparison, 6>::new();
         for k in 0..i {
             comparisons
                 .push(DensityComparison {
-                    first: ImageRef { kind: ImageRefKind::Keyframe.code(), keyframe: k as u32 },
-                    second: ImageRef { kind: ImageRefKind::Current.code(), keyframe: 0 },
+                    first: ImageRef {
+                        kind: ImageRefKind::Keyframe.code(),
+                        keyframe: k as u32,
+                    },
+                    second: ImageRef {
+                        kind: ImageRefKind::Current.code(),
+                        keyframe: 0,
+                    },
                 })
                 .unwrap();
         }
         comparisons
             .push(DensityComparison {
-                first: ImageRef { kind: ImageRefKind::Current.code(), keyframe: 0 },
-                second: ImageRef { kind: ImageRefKind::Reference.code(), keyframe: 0 },
+                first: ImageRef {
+                    kind: ImageRefKind::Current.code(),
+                    keyframe: 0,
+                },
+                second: ImageRef {
+                    kind: ImageRefKind::Reference.code(),
+                    keyframe: 0,
+                },
             })
             .unwrap();
         let request = PerceptionRequest {
             request_id: i as u64 + 1,
-            frame: FrameSelector { kind: FrameSelectorKind::NewestAfterTime.code(), value: 0 },
+            frame: FrameSelector {
+                kind: FrameSelectorKind::NewestAfterTime.code(),
+                value: 0,
+            },
             refine_mask: 0b1111,
             comparisons,
             store_keyframe: 1,
@@ -119,7 +139,12 @@ fn rust_pipeline_matches_the_python_reference() {
         };
         let mut response = PerceptionResponse::default();
         perception.answer(&request, frame, &mut response);
-        assert_eq!(response.status, PerceptionStatus::Ok.code(), "{}", response.error.as_str());
+        assert_eq!(
+            response.status,
+            PerceptionStatus::Ok.code(),
+            "{}",
+            response.error.as_str()
+        );
 
         let want = &ref_frames[i];
         for k in 0..4 {
@@ -138,13 +163,21 @@ fn rust_pipeline_matches_the_python_reference() {
         for (k, r) in response.refinements.iter().enumerate() {
             let w = &loki[k];
             let gap = angle_gap(r.angle_deg as f64, f(&w["angle_deg"]));
-            assert!(gap <= 0.5, "frame {i} crop {k}: angle {} vs {}", r.angle_deg, w["angle_deg"]);
+            assert!(
+                gap <= 0.5,
+                "frame {i} crop {k}: angle {} vs {}",
+                r.angle_deg,
+                w["angle_deg"]
+            );
             worst_angle = worst_angle.max(gap);
             let refined = [r.coarse.x + r.offset.x, r.coarse.y + r.offset.y];
             let want_refined = w["refined"].as_array().unwrap();
             assert_eq!(
                 (refined[0].floor(), refined[1].floor()),
-                (f(&want_refined[0]).floor() as f32, f(&want_refined[1]).floor() as f32),
+                (
+                    f(&want_refined[0]).floor() as f32,
+                    f(&want_refined[1]).floor() as f32
+                ),
                 "frame {i} crop {k}: refined {refined:?} vs {want_refined:?}"
             );
         }
@@ -160,11 +193,18 @@ fn rust_pipeline_matches_the_python_reference() {
                 .iter()
                 .find(|p| p["i"] == k && p["j"] == i)
                 .expect("pair in the reference");
-            assert_eq!(d.first_denser == 1, pair["first_denser"].as_bool().unwrap(), "pair ({k}, {i})");
+            assert_eq!(
+                d.first_denser == 1,
+                pair["first_denser"].as_bool().unwrap(),
+                "pair ({k}, {i})"
+            );
             assert!((d.probability_first_denser as f64 - f(&pair["probability"])).abs() < 1e-4);
         }
         let vs_ref = &reference["vs_ref"][i];
-        assert_eq!(density[i].first_denser == 1, vs_ref["first_denser"].as_bool().unwrap());
+        assert_eq!(
+            density[i].first_denser == 1,
+            vs_ref["first_denser"].as_bool().unwrap()
+        );
     }
     eprintln!(
         "equivalence: {} frames; worst keypoint distance {worst_point:.2e} px, worst angle gap {worst_angle:.2e} deg",

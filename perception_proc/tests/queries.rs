@@ -15,19 +15,34 @@ use sim::knots::Tier;
 use perception_proc::Perception;
 
 fn keyframe(t: u32) -> ImageRef {
-    ImageRef { kind: ImageRefKind::Keyframe.code(), keyframe: t }
+    ImageRef {
+        kind: ImageRefKind::Keyframe.code(),
+        keyframe: t,
+    }
 }
 fn current() -> ImageRef {
-    ImageRef { kind: ImageRefKind::Current.code(), keyframe: 0 }
+    ImageRef {
+        kind: ImageRefKind::Current.code(),
+        keyframe: 0,
+    }
 }
 fn reference() -> ImageRef {
-    ImageRef { kind: ImageRefKind::Reference.code(), keyframe: 0 }
+    ImageRef {
+        kind: ImageRefKind::Reference.code(),
+        keyframe: 0,
+    }
 }
 fn compare(first: ImageRef, second: ImageRef) -> DensityComparison {
     DensityComparison { first, second }
 }
 
-fn ask(p: &mut Perception, request: &PerceptionRequest, frame: &shared::messages::Frame) -> PerceptionResponse {
+/// Answers `request` about `frame`, stamped as just captured.
+fn ask(
+    p: &mut Perception,
+    request: &PerceptionRequest,
+    frame: &mut shared::messages::Frame,
+) -> PerceptionResponse {
+    frame.capture_time_ns = monotonic_ns();
     let mut response = PerceptionResponse::default();
     p.answer(request, frame, &mut response);
     response
@@ -37,8 +52,8 @@ fn ask(p: &mut Perception, request: &PerceptionRequest, frame: &shared::messages
 fn one_step_of_algorithm_1_and_the_keyframe_store() {
     let config = common::config("t_queries");
     let mut p = Perception::start(&config).unwrap();
-    let before = common::knot_frame(Tier::T3, 1003, &config);
-    let after = common::knot_frame(Tier::T1, 1004, &config);
+    let mut before = common::knot_frame(Tier::T3, 1003, &config);
+    let mut after = common::knot_frame(Tier::T1, 1004, &config);
 
     // Step t' = 0: store the frame, refine every point (HULK's and the contour's).
     let first = PerceptionRequest {
@@ -51,12 +66,21 @@ fn one_step_of_algorithm_1_and_the_keyframe_store() {
         gripper_right_px: PixelPoint::new(620.0, 460.0),
         ..Default::default()
     };
-    let r0 = ask(&mut p, &first, &before);
-    assert_eq!(r0.status, PerceptionStatus::Ok.code(), "{}", r0.error.as_str());
+    let r0 = ask(&mut p, &first, &mut before);
+    assert_eq!(
+        r0.status,
+        PerceptionStatus::Ok.code(),
+        "{}",
+        r0.error.as_str()
+    );
     assert_eq!(r0.request_id, 1);
-    assert_eq!(r0.frame_seq, before.seq);
+    assert_eq!(r0.frame_seq, 1003);
     for k in &r0.keypoints {
-        assert!(k.point.is_finite() && (0.0..640.0).contains(&k.point.x) && (0.0..480.0).contains(&k.point.y));
+        assert!(
+            k.point.is_finite()
+                && (0.0..640.0).contains(&k.point.x)
+                && (0.0..480.0).contains(&k.point.y)
+        );
         assert!((0.0..=1.0).contains(&k.confidence));
     }
     assert_eq!(r0.contour.found, 1, "a knotted cable has a contour");
@@ -65,15 +89,25 @@ fn one_step_of_algorithm_1_and_the_keyframe_store() {
     for r in r0.refinements.iter() {
         assert!((0.0..180.0).contains(&r.angle_deg), "{r:?}");
         // The refined point lies in the crop around the coarse one.
-        assert!(r.offset.x.abs() <= 60.0 && r.offset.y.abs() <= 60.0, "{r:?}");
+        assert!(
+            r.offset.x.abs() <= 60.0 && r.offset.y.abs() <= 60.0,
+            "{r:?}"
+        );
     }
-    let centre = r0.refinements.iter().find(|r| r.kind == KeypointKind::Centre.code()).unwrap();
+    let centre = r0
+        .refinements
+        .iter()
+        .find(|r| r.kind == KeypointKind::Centre.code())
+        .unwrap();
     assert_eq!(centre.coarse, r0.contour.centre);
     assert_eq!(r0.descriptor.keyframe, 0);
     assert_eq!(r0.descriptor.valid, 1);
     assert_eq!(p.keyframes().len(), 1);
     for stage in Stage::ALL {
-        assert!(r0.timings.stage_ns[stage.code() as usize] > 0, "{stage:?} ran");
+        assert!(
+            r0.timings.stage_ns[stage.code() as usize] > 0,
+            "{stage:?} ran"
+        );
     }
     assert!(r0.timings.total_ns >= r0.timings.stage_ns.iter().sum::<u64>());
 
@@ -90,8 +124,13 @@ fn one_step_of_algorithm_1_and_the_keyframe_store() {
         store_as_keyframe: 1,
         ..Default::default()
     };
-    let r1 = ask(&mut p, &second, &after);
-    assert_eq!(r1.status, PerceptionStatus::Ok.code(), "{}", r1.error.as_str());
+    let r1 = ask(&mut p, &second, &mut after);
+    assert_eq!(
+        r1.status,
+        PerceptionStatus::Ok.code(),
+        "{}",
+        r1.error.as_str()
+    );
     let d = r1.density.as_slice();
     assert_eq!(d.len(), 3);
     assert!((d[0].probability_first_denser + d[1].probability_first_denser - 1.0).abs() < 1e-5);
@@ -106,17 +145,29 @@ fn one_step_of_algorithm_1_and_the_keyframe_store() {
         comparisons: FixedVec::from_slice(&[compare(current(), keyframe(0))]).unwrap(),
         ..Default::default()
     };
-    let refused = ask(&mut restarted, &third, &after);
+    let refused = ask(&mut restarted, &third, &mut after);
     assert_eq!(refused.status, PerceptionStatus::UnknownKeyframe.code());
-    assert!(refused.error.as_str().contains("keyframe 0"), "{}", refused.error.as_str());
+    assert!(
+        refused.error.as_str().contains("keyframe 0"),
+        "{}",
+        refused.error.as_str()
+    );
     let known: [DensityDescriptor; 2] = [r0.descriptor, r1.descriptor];
     let rebuilt = PerceptionRequest {
         known_keyframes: FixedVec::from_slice(&known).unwrap(),
         ..third
     };
-    let r3 = ask(&mut restarted, &rebuilt, &after);
-    assert_eq!(r3.status, PerceptionStatus::Ok.code(), "{}", r3.error.as_str());
-    assert_eq!(r3.density.as_slice()[0].probability_first_denser, d[0].probability_first_denser);
+    let r3 = ask(&mut restarted, &rebuilt, &mut after);
+    assert_eq!(
+        r3.status,
+        PerceptionStatus::Ok.code(),
+        "{}",
+        r3.error.as_str()
+    );
+    assert_eq!(
+        r3.density.as_slice()[0].probability_first_denser,
+        d[0].probability_first_denser
+    );
     assert_eq!(restarted.keyframes().len(), 2);
 }
 
@@ -124,58 +175,100 @@ fn one_step_of_algorithm_1_and_the_keyframe_store() {
 fn bad_input_gets_an_error_answer() {
     let config = common::config("t_bad_input");
     let mut p = Perception::start(&config).unwrap();
-    let good = common::knot_frame(Tier::T1, 1005, &config);
-    let ok = PerceptionRequest { request_id: 9, ..Default::default() };
-    assert_eq!(ask(&mut p, &ok, &good).status, PerceptionStatus::Ok.code());
+    let mut good = common::knot_frame(Tier::T1, 1005, &config);
+    let ok = PerceptionRequest {
+        request_id: 9,
+        ..Default::default()
+    };
+    assert_eq!(
+        ask(&mut p, &ok, &mut good).status,
+        PerceptionStatus::Ok.code()
+    );
 
     let mut wrong_size = common::knot_frame(Tier::T1, 1005, &config);
     wrong_size.width = 320;
-    let r = ask(&mut p, &ok, &wrong_size);
+    let r = ask(&mut p, &ok, &mut wrong_size);
     assert_eq!(r.status, PerceptionStatus::BadFrame.code());
     assert_eq!(r.request_id, 9);
     assert!(r.error.as_str().contains("320"), "{}", r.error.as_str());
 
     let mut wrong_format = common::knot_frame(Tier::T1, 1005, &config);
     wrong_format.format = 77;
-    assert_eq!(ask(&mut p, &ok, &wrong_format).status, PerceptionStatus::BadFrame.code());
+    assert_eq!(
+        ask(&mut p, &ok, &mut wrong_format).status,
+        PerceptionStatus::BadFrame.code()
+    );
 
     let mut stale = common::knot_frame(Tier::T1, 1005, &config);
     stale.capture_time_ns = monotonic_ns().saturating_sub(10_000_000_000);
-    let r = ask(&mut p, &ok, &stale);
+    let mut r = PerceptionResponse::default();
+    p.answer(&ok, &stale, &mut r);
     assert_eq!(r.status, PerceptionStatus::StaleFrame.code());
 
     let unknown = PerceptionRequest {
         comparisons: FixedVec::from_slice(&[compare(current(), keyframe(4))]).unwrap(),
         ..ok
     };
-    let r = ask(&mut p, &unknown, &good);
+    let r = ask(&mut p, &unknown, &mut good);
     assert_eq!(r.status, PerceptionStatus::UnknownKeyframe.code());
     assert!(r.error.as_str().contains('4'));
 
-    let nan_gripper = PerceptionRequest { gripper_left_px: PixelPoint::new(f32::NAN, 0.0), ..ok };
-    assert_eq!(ask(&mut p, &nan_gripper, &good).status, PerceptionStatus::BadRequest.code());
-
-    let bad_mask = PerceptionRequest { refine_mask: 1 << 12, ..ok };
-    assert_eq!(ask(&mut p, &bad_mask, &good).status, PerceptionStatus::BadRequest.code());
-
-    let bad_ref = PerceptionRequest {
-        comparisons: FixedVec::from_slice(&[compare(ImageRef { kind: 99, keyframe: 0 }, current())]).unwrap(),
+    let nan_gripper = PerceptionRequest {
+        gripper_left_px: PixelPoint::new(f32::NAN, 0.0),
         ..ok
     };
-    assert_eq!(ask(&mut p, &bad_ref, &good).status, PerceptionStatus::BadRequest.code());
+    assert_eq!(
+        ask(&mut p, &nan_gripper, &mut good).status,
+        PerceptionStatus::BadRequest.code()
+    );
+
+    let bad_mask = PerceptionRequest {
+        refine_mask: 1 << 12,
+        ..ok
+    };
+    assert_eq!(
+        ask(&mut p, &bad_mask, &mut good).status,
+        PerceptionStatus::BadRequest.code()
+    );
+
+    let bad_ref = PerceptionRequest {
+        comparisons: FixedVec::from_slice(&[compare(
+            ImageRef {
+                kind: 99,
+                keyframe: 0,
+            },
+            current(),
+        )])
+        .unwrap(),
+        ..ok
+    };
+    assert_eq!(
+        ask(&mut p, &bad_ref, &mut good).status,
+        PerceptionStatus::BadRequest.code()
+    );
 
     // A NaN descriptor from the planner is not taken in: the keyframe stays unknown.
-    let mut nan_desc = DensityDescriptor { keyframe: 2, valid: 1, ..Default::default() };
+    let mut nan_desc = DensityDescriptor {
+        keyframe: 2,
+        valid: 1,
+        ..Default::default()
+    };
     nan_desc.values[0] = f32::NAN;
     let nan_known = PerceptionRequest {
         known_keyframes: FixedVec::from_slice(&[nan_desc]).unwrap(),
         comparisons: FixedVec::from_slice(&[compare(current(), keyframe(2))]).unwrap(),
         ..ok
     };
-    assert_eq!(ask(&mut p, &nan_known, &good).status, PerceptionStatus::UnknownKeyframe.code());
+    assert_eq!(
+        ask(&mut p, &nan_known, &mut good).status,
+        PerceptionStatus::UnknownKeyframe.code()
+    );
 
     // After all that, it still answers.
-    assert_eq!(ask(&mut p, &ok, &good).status, PerceptionStatus::Ok.code());
+    assert_eq!(
+        ask(&mut p, &ok, &mut good).status,
+        PerceptionStatus::Ok.code()
+    );
     assert_eq!(p.stats.errors, 8);
 }
 
@@ -184,8 +277,8 @@ fn a_stage_over_budget_is_flagged_and_counted() {
     let mut config = common::config("t_budget");
     config.perception.budget_hulk_ms = 0.01;
     let mut p = Perception::start(&config).unwrap();
-    let frame = common::knot_frame(Tier::T2, 1006, &config);
-    let r = ask(&mut p, &PerceptionRequest::default(), &frame);
+    let mut frame = common::knot_frame(Tier::T2, 1006, &config);
+    let r = ask(&mut p, &PerceptionRequest::default(), &mut frame);
     assert_eq!(r.status, PerceptionStatus::Ok.code());
     assert!(r.timings.over_budget(Stage::Hulk));
     assert_eq!(p.stats.over_budget[Stage::Hulk.code() as usize], 1);

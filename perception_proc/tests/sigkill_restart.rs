@@ -54,8 +54,14 @@ fn resident_mib(pid: u32) -> Option<f64> {
 fn write_config() -> PathBuf {
     let models = common::root().join("models");
     let text = shared::config::DEFAULT_TOML
-        .replace("namespace = \"untangle\"", &format!("namespace = \"{NAMESPACE}\""))
-        .replace("models_dir = \"models\"", &format!("models_dir = {:?}", models.to_string_lossy()));
+        .replace(
+            "namespace = \"untangle\"",
+            &format!("namespace = \"{NAMESPACE}\""),
+        )
+        .replace(
+            "models_dir = \"models\"",
+            &format!("models_dir = {:?}", models.to_string_lossy()),
+        );
     let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
     std::fs::write(&path, text).unwrap();
     path
@@ -66,8 +72,14 @@ fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
     if t > 0 {
         comparisons
             .push(DensityComparison {
-                first: ImageRef { kind: ImageRefKind::Current.code(), keyframe: 0 },
-                second: ImageRef { kind: ImageRefKind::Keyframe.code(), keyframe: 0 },
+                first: ImageRef {
+                    kind: ImageRefKind::Current.code(),
+                    keyframe: 0,
+                },
+                second: ImageRef {
+                    kind: ImageRefKind::Keyframe.code(),
+                    keyframe: 0,
+                },
             })
             .unwrap();
     }
@@ -92,7 +104,11 @@ fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
 fn answers_correctly_after_sigkill_and_restart() {
     let config_path = write_config();
     let config = shared::config::StackConfig::load(&config_path).unwrap();
-    let node = IpcNode::new("perception_kill_probe", StreamSettings::from_config(&config.ipc)).unwrap();
+    let node = IpcNode::new(
+        "perception_kill_probe",
+        StreamSettings::from_config(&config.ipc),
+    )
+    .unwrap();
     let mut camera = node.publisher::<Frame>(services::CAMERA_FRAMES).unwrap();
     let planner = node
         .query_client::<PerceptionRequest, PerceptionResponse>(services::PERCEPTION_QUERY)
@@ -113,45 +129,78 @@ fn answers_correctly_after_sigkill_and_restart() {
     };
 
     // One query: a fresh frame, then wait for the answer (None: no answer in time).
-    let mut ask = |publish: &mut dyn FnMut(usize), which: usize, r: PerceptionRequest, wait: Duration| {
-        publish(which);
-        let pending = planner.send(r).unwrap();
-        planner.await_response(&pending, wait).unwrap()
-    };
+    let ask =
+        |publish: &mut dyn FnMut(usize), which: usize, r: PerceptionRequest, wait: Duration| {
+            publish(which);
+            let pending = planner.send(r).unwrap();
+            planner.await_response(&pending, wait).unwrap()
+        };
 
     let mut process = start(&config_path);
     // Loading the models takes a moment: ask until the first answer comes.
     let begun = Instant::now();
     let mut known: Vec<DensityDescriptor> = Vec::new();
     let first = loop {
-        assert!(begun.elapsed() < Duration::from_secs(60), "perception_proc never answered");
-        if let Some(r) = ask(&mut publish, 0, request(1, 0, &known), Duration::from_millis(500)) {
+        assert!(
+            begun.elapsed() < Duration::from_secs(60),
+            "perception_proc never answered"
+        );
+        if let Some(r) = ask(
+            &mut publish,
+            0,
+            request(1, 0, &known),
+            Duration::from_millis(500),
+        ) {
             break r;
         }
     };
-    assert_eq!(first.status, PerceptionStatus::Ok.code(), "{}", first.error.as_str());
+    assert_eq!(
+        first.status,
+        PerceptionStatus::Ok.code(),
+        "{}",
+        first.error.as_str()
+    );
     known.push(first.descriptor);
 
     // A stream of queries, each storing its keyframe and comparing with keyframe 0.
     let mut before_kill = None;
     for t in 1..4u32 {
-        let r = ask(&mut publish, 1, request(t as u64 + 1, t, &known), Duration::from_secs(10))
-            .expect("answer");
-        assert_eq!(r.status, PerceptionStatus::Ok.code(), "{}", r.error.as_str());
+        let r = ask(
+            &mut publish,
+            1,
+            request(t as u64 + 1, t, &known),
+            Duration::from_secs(10),
+        )
+        .expect("answer");
+        assert_eq!(
+            r.status,
+            PerceptionStatus::Ok.code(),
+            "{}",
+            r.error.as_str()
+        );
         assert_eq!(r.request_id, t as u64 + 1);
         known.push(r.descriptor);
         before_kill = Some(r);
     }
     let before_kill = before_kill.unwrap();
     let rss = resident_mib(process.0.id()).expect("/proc");
-    eprintln!("perception_proc resident after {} queries: {rss:.0} MiB", known.len());
-    assert!(rss <= 600.0, "perception_proc holds {rss:.0} MiB, the limit is 600");
+    eprintln!(
+        "perception_proc resident after {} queries: {rss:.0} MiB",
+        known.len()
+    );
+    assert!(
+        rss <= 600.0,
+        "perception_proc holds {rss:.0} MiB, the limit is 600"
+    );
 
     // SIGKILL with a query in flight.
     publish(1);
     let _in_flight = planner.send(request(100, 4, &known)).unwrap();
     // SAFETY: plain kill(2) on our own child's pid.
-    assert_eq!(unsafe { libc::kill(process.0.id() as i32, libc::SIGKILL) }, 0);
+    assert_eq!(
+        unsafe { libc::kill(process.0.id() as i32, libc::SIGKILL) },
+        0
+    );
     process.0.wait().unwrap();
     drop(process);
 
@@ -159,15 +208,27 @@ fn answers_correctly_after_sigkill_and_restart() {
     let begun = Instant::now();
     let mut id = 200;
     let after = loop {
-        assert!(begun.elapsed() < Duration::from_secs(60), "no answer after the restart");
+        assert!(
+            begun.elapsed() < Duration::from_secs(60),
+            "no answer after the restart"
+        );
         id += 1;
-        if let Some(r) = ask(&mut publish, 1, request(id, 4, &known), Duration::from_millis(500))
-            && r.request_id == id
+        if let Some(r) = ask(
+            &mut publish,
+            1,
+            request(id, 4, &known),
+            Duration::from_millis(500),
+        ) && r.request_id == id
         {
             break r;
         }
     };
-    assert_eq!(after.status, PerceptionStatus::Ok.code(), "{}", after.error.as_str());
+    assert_eq!(
+        after.status,
+        PerceptionStatus::Ok.code(),
+        "{}",
+        after.error.as_str()
+    );
     // The same frame as before the kill, compared with keyframe 0 that only the planner's copy
     // carried into the new process: the same answer.
     assert_eq!(after.keypoints, before_kill.keypoints);

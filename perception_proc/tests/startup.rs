@@ -11,7 +11,12 @@ use sim::knots::Tier;
 
 use perception_proc::Perception;
 
-const FILES: [&str; 4] = ["hulk.onnx", "loki.onnx", "spiderman.onnx", "spiderman_ref.png"];
+const FILES: [&str; 4] = [
+    "hulk.onnx",
+    "loki.onnx",
+    "spiderman.onnx",
+    "spiderman_ref.png",
+];
 
 /// A copy of the shipped models in a fresh folder, for one test to break.
 fn models_copy(name: &str) -> PathBuf {
@@ -38,7 +43,10 @@ fn missing_model_is_named() {
     let dir = models_copy("missing");
     std::fs::remove_file(dir.join("loki.onnx")).unwrap();
     let e = start_error(&dir);
-    assert!(e.contains("loki.onnx") && e.contains("does not exist"), "{e}");
+    assert!(
+        e.contains("loki.onnx") && e.contains("does not exist"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -47,7 +55,10 @@ fn corrupt_model_is_named() {
     let bytes = std::fs::read(dir.join("spiderman.onnx")).unwrap();
     std::fs::write(dir.join("spiderman.onnx"), &bytes[..bytes.len() / 3]).unwrap();
     let e = start_error(&dir);
-    assert!(e.contains("spiderman.onnx") && e.contains("cannot be loaded"), "{e}");
+    assert!(
+        e.contains("spiderman.onnx") && e.contains("cannot be loaded"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -78,7 +89,10 @@ fn the_binary_stops_at_start_with_the_message() {
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("cannot start") && stderr.contains("hulk.onnx"), "{stderr}");
+    assert!(
+        stderr.contains("cannot start") && stderr.contains("hulk.onnx"),
+        "{stderr}"
+    );
 }
 
 /// A HULK of the right interface whose heatmaps are NaN: sqrt(-1 - |x|), built with the
@@ -87,7 +101,10 @@ fn the_binary_stops_at_start_with_the_message() {
 fn nan_model_output_is_an_error_answer() {
     let dir = models_copy("nan");
     let python = common::root().join(".deps/venv/bin/python");
-    assert!(python.is_file(), "run `bash scripts/setup.sh --training` first");
+    assert!(
+        python.is_file(),
+        "run `bash scripts/setup.sh --training` first"
+    );
     let script = r#"
 import sys, onnx
 from onnx import helper, TensorProto as T
@@ -123,5 +140,9 @@ onnx.save(m, sys.argv[1])
     let mut response = PerceptionResponse::default();
     perception.answer(&PerceptionRequest::default(), &frame, &mut response);
     assert_eq!(response.status, PerceptionStatus::ModelOutputInvalid.code());
-    assert!(response.error.as_str().contains("HULK"), "{}", response.error.as_str());
+    assert!(
+        response.error.as_str().contains("HULK"),
+        "{}",
+        response.error.as_str()
+    );
 }

@@ -36,7 +36,7 @@ pub fn blank_frame() -> Box<Frame> {
 /// seed's appearance), captured now.
 pub fn knot_frame(tier: Tier, seed: u64, config: &StackConfig) -> Box<Frame> {
     let knot = generate(tier, seed, &CableParams::default()).expect("knot");
-    let nodes: Vec<[f64; 3]> = knot.cable.positions().iter().map(|p| [p.x, p.y, p.z]).collect();
+    let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
     let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration).unwrap();
     let scene = Scene {
         nodes: &nodes,
@@ -44,8 +44,14 @@ pub fn knot_frame(tier: Tier, seed: u64, config: &StackConfig) -> Box<Frame> {
         grippers: [None, None],
     };
     let mut frame = blank_frame();
-    render(&scene, &Appearance::from_seed(seed), &camera, seed, &mut frame.pixels[..FRAME_BYTES])
-        .expect("render");
+    render(
+        &scene,
+        &Appearance::from_seed(seed),
+        &camera,
+        seed,
+        &mut frame.pixels[..FRAME_BYTES],
+    )
+    .expect("render");
     frame.set_header(seed, monotonic_ns(), FrameOrigin::Simulated);
     frame
 }
