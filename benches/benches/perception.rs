@@ -79,7 +79,7 @@ fn baseline_session(file: &str) -> Option<Session> {
         );
         return None;
     }
-    let env = runtime().unwrap();
+    let env = runtime(2).unwrap();
     Some(
         Session::builder(env)
             .unwrap()
@@ -242,6 +242,15 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
+    let t = response.timings;
+    eprintln!(
+        "full_query, last run: hulk {:.2} ms, contour {:.2} ms, loki {:.2} ms, density {:.2} ms, capture to answer {:.2} ms",
+        t.stage_ns[0] as f64 / 1e6,
+        t.stage_ns[3] as f64 / 1e6,
+        t.stage_ns[1] as f64 / 1e6,
+        t.stage_ns[2] as f64 / 1e6,
+        t.total_ns as f64 / 1e6
+    );
     drop(perception);
 
     let mut g = c.benchmark_group("baseline_authors_2_threads");

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use ort::environment::Environment;
+use ort::environment::{Environment, GlobalThreadPoolOptions};
 
 use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
@@ -100,11 +100,11 @@ pub struct Models {
 impl Models {
     /// Loads and checks the three models in `dir`, each with `threads` intra-op threads.
     pub fn load(dir: &Path, threads: usize) -> Result<Self, ModelError> {
-        let env = runtime()?;
+        let env = runtime(threads)?;
         let mut models = Self {
-            hulk: open(env, dir, &HULK, threads)?,
-            loki: open(env, dir, &LOKI, threads)?,
-            spiderman: open(env, dir, &SPIDERMAN, threads)?,
+            hulk: open(env, dir, &HULK)?,
+            loki: open(env, dir, &LOKI)?,
+            spiderman: open(env, dir, &SPIDERMAN)?,
             threads,
         };
         // One run each on a blank input: a file that parses but cannot execute fails here.
@@ -150,15 +150,24 @@ impl Models {
 }
 
 /// Loads the shared library and builds the environment once per process (ort keeps both for the
-/// process's lifetime; every session is built in it).
-pub fn runtime() -> Result<&'static Environment, ModelError> {
+/// process's lifetime; every session is built in it). The environment owns one intra-op thread
+/// pool of `threads` threads that all sessions share: three sessions run one after another, and
+/// a pool of its own per session would still be spinning from its run while the next model's
+/// pool wants the same cores. The first call's `threads` holds for the process.
+pub fn runtime(threads: usize) -> Result<&'static Environment, ModelError> {
     static ENV: OnceLock<Result<Environment, (PathBuf, String)>> = OnceLock::new();
     let path = find_runtime_library()?;
     ENV.get_or_init(|| {
         let fail = |e: &dyn std::fmt::Display| (path.clone(), e.to_string());
+        let pool = GlobalThreadPoolOptions::default()
+            .with_intra_threads(threads)
+            .and_then(|p| p.with_inter_threads(1))
+            .and_then(|p| p.with_spin_control(true))
+            .map_err(|e| fail(&e))?;
         ort::init_from(&path)
             .map_err(|e| fail(&e))?
             .with_name("perception_proc")
+            .with_global_thread_pool(pool)
             .build()
             .map_err(|e| fail(&e))
     })
@@ -169,12 +178,7 @@ pub fn runtime() -> Result<&'static Environment, ModelError> {
     })
 }
 
-fn open(
-    env: &Environment,
-    dir: &Path,
-    interface: &Interface,
-    threads: usize,
-) -> Result<Session, ModelError> {
+fn open(env: &Environment, dir: &Path, interface: &Interface) -> Result<Session, ModelError> {
     let path = dir.join(interface.file);
     if !path.is_file() {
         return Err(ModelError::Missing { path });
@@ -185,8 +189,6 @@ fn open(
     };
     let session = Session::builder(env)
         .and_then(|b| Ok(b.with_optimization_level(GraphOptimizationLevel::All)?))
-        .and_then(|b| Ok(b.with_intra_threads(threads)?))
-        .and_then(|b| Ok(b.with_inter_threads(1)?))
         .map_err(|e| corrupt(&e))?
         .commit_from_file(&path)
         .map_err(|e| corrupt(&e))?;

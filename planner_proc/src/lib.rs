@@ -3,5 +3,6 @@
 //! the episode journal build on this link in step 6.
 
 pub mod arm_link;
+pub mod journal;
 
 pub use arm_link::{ArmLink, Outcome};

@@ -1,0 +1,304 @@
+//! The episode journal: append-only JSON lines, each flushed and fsynced before the planner goes
+//! on, so a planner killed at any point restarts from what it had done. Per step of Algorithm 1
+//! two records: `sent` (the perception used and the command, written before the command goes
+//! out) and `outcome` (the arm's answer). A `sent` without its `outcome` is a primitive that may
+//! be running or done: the restarted planner asks the arm, never sends it again.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// One perception answer, as used for a decision.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PerceptionRecord {
+    pub request_id: u64,
+    pub frame_seq: u64,
+    pub frame_capture_ns: u64,
+    /// HULK's left, right, pull, hold: (x, y, confidence), frame pixels.
+    pub keypoints: Vec<[f32; 3]>,
+    pub refinements: Vec<RefinementRecord>,
+    pub contour: ContourRecord,
+    pub density: Vec<DensityRecord>,
+    /// SPiDERMan's score of this frame (the descriptor the planner keeps for keyframes).
+    pub score: f32,
+    pub timings_ms: TimingsRecord,
+    /// Names of the stages over budget.
+    pub over_budget: Vec<String>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RefinementRecord {
+    /// "left", "right", "pull", "hold", "centre", "far_left", "far_right".
+    pub kind: String,
+    pub coarse: [f32; 2],
+    pub offset: [f32; 2],
+    pub angle_deg: f32,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ContourRecord {
+    pub found: bool,
+    pub centre: [f32; 2],
+    pub far_left: [f32; 2],
+    pub far_right: [f32; 2],
+    pub wedged_left: bool,
+    pub wedged_right: bool,
+    pub leaving_workspace: bool,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DensityRecord {
+    /// "current", "ref", or "keyframe N".
+    pub first: String,
+    pub second: String,
+    pub probability: f32,
+    pub first_denser: bool,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TimingsRecord {
+    pub hulk: f64,
+    pub loki: f64,
+    pub density: f64,
+    pub contour: f64,
+    /// Frame capture to answer.
+    pub total: f64,
+    /// Request sent to answer received, as the planner saw it.
+    pub round_trip: f64,
+}
+
+/// One arm's part of a command, in pixels (for people and figures) and in table coordinates
+/// (what was sent).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ArmRecord {
+    /// "left" or "right".
+    pub side: String,
+    pub grasp_px: [f32; 2],
+    /// Jaw closing direction in the image, degrees.
+    pub angle_deg: f32,
+    /// Displacement after grasping, pixels (zero: holding).
+    pub move_px: [f32; 2],
+    pub rotate_deg: f32,
+    pub grasp: bool,
+    /// x_m, y_m, theta_rad, dx_m, dy_m, dtheta_rad as sent.
+    pub table: [f64; 6],
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CommandRecord {
+    pub command_id: u64,
+    /// A `PrimitiveKind` name: "Reidemeister", "NodeDeletion", "RePoseRotation",
+    /// "RePoseTranslation", "WedgedRecoveryRelease", "WedgedRecoveryRetreat".
+    pub primitive: String,
+    pub based_on_frame_seq: u64,
+    /// The active arms only.
+    pub arms: Vec<ArmRecord>,
+}
+
+/// The planner's state machine position and memory after a step, enough to resume.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StateRecord {
+    /// Node Deletions completed.
+    pub t_prime: u32,
+    /// Keyframe scores I_0 .. I_t' (index = t').
+    pub keyframe_scores: Vec<f32>,
+    /// Where in Algorithm 1's loop the next decision starts (see `algorithm::Cursor`).
+    pub cursor: String,
+    pub actions: u32,
+    pub node_deletions: u32,
+    pub recoveries: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Record {
+    /// The first line: what this episode is.
+    Start {
+        episode_id: u64,
+        policy: String,
+        /// For simulation: the knot's tier and seed; empty on a robot.
+        scenario: String,
+        started_unix_s: f64,
+    },
+    /// Written before the command goes out.
+    Sent {
+        step: u32,
+        /// Why this primitive (the check that chose it), for a person.
+        reason: String,
+        perception: PerceptionRecord,
+        command: CommandRecord,
+        /// The annotated figures' source: the frame behind the decision, relative to the run
+        /// folder (absent when frames are not saved).
+        frame_png: Option<String>,
+        /// The state once this step is done.
+        after: StateRecord,
+    },
+    /// The arm's answer to the step's command.
+    Outcome {
+        step: u32,
+        command_id: u64,
+        /// "done", "fault: ...", "rejected: ...", "timeout".
+        outcome: String,
+        arm_s: f64,
+    },
+    /// The episode is over.
+    End {
+        /// "untangled (Eq. 4: as dense as I_ref)", "no progress (Eq. 4: I_t' vs I_t'-5)",
+        /// "action cap", "arm fault", ...
+        reason: String,
+        actions: u32,
+        node_deletions: u32,
+        recoveries: u32,
+        /// Simulation only: the ground truth at the end (crossings, knotted).
+        ground_truth: Option<String>,
+        /// Final frame, relative to the run folder.
+        frame_png: Option<String>,
+    },
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    #[error("journal {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("journal {path} line {line}: {detail}")]
+    Corrupt {
+        path: PathBuf,
+        line: usize,
+        detail: String,
+    },
+}
+
+pub struct Journal {
+    path: PathBuf,
+    file: File,
+}
+
+impl Journal {
+    /// Opens (creating) the journal at `path` for appending.
+    pub fn open(path: &Path) -> Result<Self, JournalError> {
+        let io = |source| JournalError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(io)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Appends one record and syncs it to disk before returning.
+    pub fn append(&mut self, record: &Record) -> Result<(), JournalError> {
+        let io = |source| JournalError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        let mut line = serde_json::to_string(record).map_err(|e| JournalError::Corrupt {
+            path: self.path.clone(),
+            line: 0,
+            detail: e.to_string(),
+        })?;
+        line.push('\n');
+        self.file.write_all(line.as_bytes()).map_err(io)?;
+        self.file.sync_data().map_err(io)
+    }
+}
+
+/// Every record of the journal at `path` (none when it does not exist). A torn last line (the
+/// process died while writing it) is dropped; a bad line elsewhere is an error.
+pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
+    let file = match File::open(path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(source) => {
+            return Err(JournalError::Io {
+                path: path.to_path_buf(),
+                source,
+            });
+        }
+    };
+    let lines: Vec<String> = BufReader::new(file)
+        .lines()
+        .collect::<Result<_, _>>()
+        .map_err(|source| JournalError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let mut records = Vec::with_capacity(lines.len());
+    for (i, line) in lines.iter().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str(line) {
+            Ok(r) => records.push(r),
+            Err(_) if i + 1 == lines.len() => break,
+            Err(e) => {
+                return Err(JournalError::Corrupt {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                    detail: e.to_string(),
+                });
+            }
+        }
+    }
+    Ok(records)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp(name: &str) -> PathBuf {
+        let p = std::env::temp_dir().join(format!("journal_{name}_{}.jsonl", std::process::id()));
+        let _ = std::fs::remove_file(&p);
+        p
+    }
+
+    #[test]
+    fn appends_reads_back_and_drops_a_torn_last_line() {
+        let path = temp("torn");
+        let mut j = Journal::open(&path).unwrap();
+        let start = Record::Start {
+            episode_id: 7,
+            policy: "H+L+S".into(),
+            scenario: "tier 1 seed 3".into(),
+            started_unix_s: 1.5,
+        };
+        let outcome = Record::Outcome {
+            step: 0,
+            command_id: 1,
+            outcome: "done".into(),
+            arm_s: 10.0,
+        };
+        j.append(&start).unwrap();
+        j.append(&outcome).unwrap();
+        drop(j);
+        assert_eq!(read(&path).unwrap(), vec![start.clone(), outcome.clone()]);
+        // A process killed mid-write leaves half a line.
+        let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+        f.write_all(b"{\"kind\":\"outcome\",\"st").unwrap();
+        assert_eq!(read(&path).unwrap(), vec![start, outcome]);
+        // Garbage before the last line is an error naming the line.
+        let bad = temp("bad");
+        std::fs::write(&bad, "nonsense\n{\"kind\":\"outcome\",\"step\":0,\"command_id\":1,\"outcome\":\"done\",\"arm_s\":1.0}\n").unwrap();
+        let e = read(&bad).unwrap_err().to_string();
+        assert!(e.contains("line 1"), "{e}");
+        assert!(read(&temp("absent")).unwrap().is_empty());
+    }
+}
