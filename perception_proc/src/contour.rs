@@ -214,6 +214,14 @@ impl ContourAnalyzer {
         let dist_left = p_c.distance(&g_l);
         let dist_right = p_c.distance(&g_r);
         let dist_centre = p_c.distance(&self.params.w_c);
+        let mut axis_deg = [0.0f32; 3];
+        let mut axis_valid = 0u32;
+        for (i, p) in [p_c, far_left, far_right].iter().enumerate() {
+            if let Some(a) = self.cable_axis_deg(*p) {
+                axis_deg[i] = a;
+                axis_valid |= 1 << i;
+            }
+        }
         Ok(ContourAnalysis {
             found: 1,
             area_px: area as f32,
@@ -228,9 +236,50 @@ impl ContourAnalyzer {
             wedged_right: u32::from(dist_right < self.params.wedge_threshold_px),
             // Eq. 6.
             leaving_workspace: u32::from(dist_centre > self.params.leaving_workspace_px),
+            axis_deg,
+            axis_valid,
         })
     }
+
+    /// Orientation in degrees [0, 180) of the cable pixels (thresholded and closed, from the last
+    /// [`Self::analyse`]) in the AXIS_WINDOW_PX square around `at`: their first principal axis,
+    /// the analytic grasp planning of Sec. IV-B. None with too few cable pixels there.
+    pub fn cable_axis_deg(&self, at: PixelPoint) -> Option<f32> {
+        if !at.is_finite() {
+            return None;
+        }
+        let (rows, cols) = (self.closed.rows(), self.closed.cols());
+        let mask = self.closed.data_bytes().ok()?;
+        let half = AXIS_WINDOW_PX / 2;
+        let (cx, cy) = (at.x.floor() as i32, at.y.floor() as i32);
+        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for y in (cy - half).max(0)..(cy + half + 1).min(rows) {
+            for x in (cx - half).max(0)..(cx + half + 1).min(cols) {
+                if mask[(y * cols + x) as usize] != 0 {
+                    let (fx, fy) = (f64::from(x), f64::from(y));
+                    n += 1.0;
+                    sx += fx;
+                    sy += fy;
+                    sxx += fx * fx;
+                    syy += fy * fy;
+                    sxy += fx * fy;
+                }
+            }
+        }
+        if n < 20.0 {
+            return None;
+        }
+        let (mx, my) = (sx / n, sy / n);
+        let (cxx, cyy, cxy) = (sxx / n - mx * mx, syy / n - my * my, sxy / n - mx * my);
+        let deg = (0.5 * (2.0 * cxy).atan2(cxx - cyy))
+            .to_degrees()
+            .rem_euclid(180.0);
+        Some(deg as f32)
+    }
 }
+
+/// Side of the window of [`ContourAnalyzer::cable_axis_deg`], pixels (LOKI's crop).
+const AXIS_WINDOW_PX: i32 = 60;
 
 /// Checks the frame's size against the buffer; gives (rows, cols) for OpenCV.
 fn check_frame(len: usize, width: u32, height: u32) -> Result<(i32, i32), ContourError> {
@@ -634,5 +683,42 @@ mod tests {
             let d = far.distance(&w);
             assert!(near(d, best, 1e-3), "{far:?}: {d} vs {best}");
         }
+    }
+
+    #[test]
+    fn principal_axis_follows_the_cable() {
+        // A bright diagonal bar at 30 degrees (image coordinates, y down).
+        let (w, h) = (640usize, 480usize);
+        let mut img = Mat::new_rows_cols_with_default(
+            h as i32,
+            w as i32,
+            opencv::core::CV_8UC3,
+            opencv::core::Scalar::all(20.0),
+        )
+        .unwrap();
+        let a = 30f64.to_radians();
+        let (x0, y0) = (320.0, 240.0);
+        let p1 = Point::new((x0 - 100.0 * a.cos()) as i32, (y0 - 100.0 * a.sin()) as i32);
+        let p2 = Point::new((x0 + 100.0 * a.cos()) as i32, (y0 + 100.0 * a.sin()) as i32);
+        imgproc::line(
+            &mut img,
+            p1,
+            p2,
+            opencv::core::Scalar::all(230.0),
+            12,
+            imgproc::LINE_8,
+            0,
+        )
+        .unwrap();
+        let rgb = img.data_bytes().unwrap().to_vec();
+        let mut an = analyzer();
+        let r = an.analyse(&rgb, w as u32, h as u32, AWAY, AWAY).unwrap();
+        assert_eq!(r.found, 1);
+        let axis = an.cable_axis_deg(PixelPoint::new(320.0, 240.0)).unwrap();
+        assert!((axis - 30.0).abs() < 2.0, "{axis}");
+        assert_eq!(r.axis_valid & 1, 1);
+        assert!((r.axis_deg[0] - 30.0).abs() < 3.0, "{:?}", r.axis_deg);
+        // Far from any cable: no axis.
+        assert!(an.cable_axis_deg(PixelPoint::new(30.0, 30.0)).is_none());
     }
 }

@@ -246,6 +246,14 @@ impl Perception {
                 request.gripper_right_px,
             )
             .map_err(|e| QueryError::Internal(format!("contour analysis: {e}")))?;
+        // The cable's principal axis at HULK's points: the analytic grasps of the policies
+        // without LOKI.
+        for k in response.keypoints.iter_mut() {
+            if let Some(a) = self.contour.cable_axis_deg(k.point) {
+                k.axis_deg = a;
+                k.axis_valid = 1;
+            }
+        }
         self.finish_stage(Stage::Contour, t, response);
 
         // LOKI (Sec. V-A): every requested point's crop in one batch.

@@ -2,6 +2,7 @@
 //! refusal), never assuming a move happened. Algorithm 1, the policies, perception queries and
 //! the episode journal build on this link in step 6.
 
+pub mod algorithm;
 pub mod arm_link;
 pub mod journal;
 

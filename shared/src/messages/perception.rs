@@ -143,6 +143,11 @@ pub struct Keypoint {
     pub point: PixelPoint,
     /// Heatmap peak value, 0..1.
     pub confidence: f32,
+    /// Orientation of the cable around the point, degrees in [0, 180): the first principal
+    /// axis of the thresholded cable pixels in the crop around it (the analytic grasp planning
+    /// of the policies without LOKI grasps across it). Meaningful when `axis_valid` is 1.
+    pub axis_deg: f32,
+    pub axis_valid: u32,
 }
 
 /// LOKI's answer for one keypoint (Sec. V-A): the refined point p + p_off and the grasp angle.
@@ -179,6 +184,10 @@ pub struct ContourAnalysis {
     pub wedged_right: u32,
     /// Eq. 6.
     pub leaving_workspace: u32,
+    /// Cable orientation (see [`Keypoint::axis_deg`]) at centre, far_left, far_right.
+    pub axis_deg: [f32; 3],
+    /// Bit i set: `axis_deg[i]` is meaningful.
+    pub axis_valid: u32,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]

@@ -1,0 +1,672 @@
+//! Algorithm 1 of the paper as an explicit state machine, in image pixels. It asks perception
+//! one query per state of the cable ([`Algorithm::query`]), decides from the answer
+//! ([`Algorithm::decide`]) and learns the arm's outcome ([`Algorithm::completed`]). No IPC and no
+//! clock: the planner process, the lock-step evaluation and the unit tests drive the same code.
+//!
+//! ```text
+//! Reidemeister move (left, right)
+//! while not Eq. 4:                      Termination
+//!     while Eq. 5: Wedged Recovery      Wedge, WedgeRetreat(side)      (SPiDERMan)
+//!     if Eq. 3: Re-Pose (Rotation)      PoorActions                    (SPiDERMan)
+//!     if Eq. 6: Re-Pose (Translation)   LeavingWorkspace               (SPiDERMan)
+//!     Node Deletion                     NodeDeletion
+//! ```
+//! One answer can pass several checks (Termination, Wedge, PoorActions, LeavingWorkspace,
+//! NodeDeletion) until one of them acts; after every motion the next answer is about a new frame.
+
+use shared::config::Policy;
+use shared::messages::{
+    ArmSide, DensityComparison, DensityResult, ImageRef, ImageRefKind, KeypointKind,
+    PerceptionResponse, PixelPoint, PrimitiveKind,
+};
+
+/// What a policy of Sec. VI-A uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PolicyFlags {
+    /// LOKI's offsets and angles for every grasp; without: analytic angles, no offsets.
+    pub loki: bool,
+    /// SPiDERMan's recovery primitives (Eq. 3, 5, 6); every policy terminates by Eq. 4.
+    pub spiderman: bool,
+}
+
+impl From<Policy> for PolicyFlags {
+    fn from(p: Policy) -> Self {
+        match p {
+            Policy::H => Self {
+                loki: false,
+                spiderman: false,
+            },
+            Policy::HL => Self {
+                loki: true,
+                spiderman: false,
+            },
+            Policy::HS => Self {
+                loki: false,
+                spiderman: true,
+            },
+            Policy::HLS => Self {
+                loki: true,
+                spiderman: true,
+            },
+        }
+    }
+}
+
+/// The fixed points and distances of the workspace, pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Workspace {
+    pub w_l: PixelPoint,
+    pub w_c: PixelPoint,
+    pub w_r: PixelPoint,
+    /// |n|, the Node Deletion pull.
+    pub pull_distance_px: f32,
+    /// Eq. 4 looks back this many Node Deletions (the paper's 5).
+    pub progress_horizon: u32,
+    pub max_actions: u32,
+}
+
+/// Where in Algorithm 1 the next decision starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cursor {
+    Reidemeister,
+    Termination,
+    Wedge,
+    /// The second step of a Wedged Recovery of the given arm.
+    WedgeRetreat(ArmSide),
+    PoorActions,
+    LeavingWorkspace,
+    NodeDeletion,
+    Finished,
+}
+
+impl Cursor {
+    pub fn name(&self) -> String {
+        match self {
+            Cursor::WedgeRetreat(side) => format!("WedgeRetreat({side:?})"),
+            other => format!("{other:?}"),
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "Reidemeister" => Cursor::Reidemeister,
+            "Termination" => Cursor::Termination,
+            "Wedge" => Cursor::Wedge,
+            "WedgeRetreat(Left)" => Cursor::WedgeRetreat(ArmSide::Left),
+            "WedgeRetreat(Right)" => Cursor::WedgeRetreat(ArmSide::Right),
+            "PoorActions" => Cursor::PoorActions,
+            "LeavingWorkspace" => Cursor::LeavingWorkspace,
+            "NodeDeletion" => Cursor::NodeDeletion,
+            "Finished" => Cursor::Finished,
+            _ => return None,
+        })
+    }
+}
+
+/// One arm's action of Eq. 2 in image pixels: grasp at `grasp` with the jaws closing along
+/// `angle_deg`, move by `move_px`, turn by `rotate_deg`; `grasp` false moves without closing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelAction {
+    pub grasp_px: PixelPoint,
+    pub angle_deg: f32,
+    pub move_px: [f32; 2],
+    pub rotate_deg: f32,
+    pub grasp: bool,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decision {
+    Act {
+        primitive: PrimitiveKind,
+        /// Indexed by [`ArmSide`] code; None leaves that arm at home.
+        arms: [Option<PixelAction>; 2],
+        /// Which check chose it, for the journal and the console.
+        reason: String,
+    },
+    Finish {
+        reason: EndReason,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndReason {
+    /// Eq. 4, second term: I_ref is denser than I_t'.
+    Untangled,
+    /// Eq. 4, first term: I_t' is as dense as I_{t'-horizon}.
+    NoProgress,
+    ActionCap,
+}
+
+impl EndReason {
+    pub fn describe(&self) -> &'static str {
+        match self {
+            EndReason::Untangled => "untangled (Eq. 4: I_ref is denser than I_t')",
+            EndReason::NoProgress => "no progress (Eq. 4: I_t' is as dense as I_t'-5)",
+            EndReason::ActionCap => "action cap reached",
+        }
+    }
+}
+
+/// What to ask perception for the next decision.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct QueryPlan {
+    pub refine_mask: u32,
+    pub comparisons: Vec<DensityComparison>,
+    /// Store this frame as keyframe t'.
+    pub store_keyframe: Option<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DecideError {
+    #[error("perception answered status {0}, not Ok")]
+    NotOk(u32),
+    #[error("perception did not return the density comparison {0} asked for")]
+    MissingComparison(String),
+    #[error("{0} is not finite")]
+    NotFinite(&'static str),
+    #[error("the episode is finished")]
+    Finished,
+}
+
+fn image(kind: ImageRefKind, keyframe: u32) -> ImageRef {
+    ImageRef {
+        kind: kind.code(),
+        keyframe,
+    }
+}
+fn current() -> ImageRef {
+    image(ImageRefKind::Current, 0)
+}
+fn keyframe(t: u32) -> ImageRef {
+    image(ImageRefKind::Keyframe, t)
+}
+fn reference() -> ImageRef {
+    image(ImageRefKind::Reference, 0)
+}
+fn compare(first: ImageRef, second: ImageRef) -> DensityComparison {
+    DensityComparison { first, second }
+}
+fn bit(kind: KeypointKind) -> u32 {
+    1 << kind.code()
+}
+
+/// The state of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Algorithm {
+    pub flags: PolicyFlags,
+    pub workspace: Workspace,
+    pub cursor: Cursor,
+    /// Node Deletions completed.
+    pub t_prime: u32,
+    /// SPiDERMan scores of I_0 .. I_t', index t' (what the planner sends back as keyframes).
+    pub keyframe_scores: Vec<f32>,
+    pub actions: u32,
+    pub node_deletions: u32,
+    pub recoveries: u32,
+    /// The next Termination answer stores I_t' (after the Reidemeister move and each Node
+    /// Deletion).
+    keyframe_due: bool,
+    /// The primitive decided and not yet completed, with the cursor it leads to.
+    pending: Option<(PrimitiveKind, Cursor)>,
+}
+
+impl Algorithm {
+    pub fn new(flags: PolicyFlags, workspace: Workspace) -> Self {
+        Self {
+            flags,
+            workspace,
+            cursor: Cursor::Reidemeister,
+            t_prime: 0,
+            keyframe_scores: Vec::new(),
+            actions: 0,
+            node_deletions: 0,
+            recoveries: 0,
+            keyframe_due: false,
+            pending: None,
+        }
+    }
+
+    /// Rebuilds the state a journal recorded after a completed step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn resume(
+        flags: PolicyFlags,
+        workspace: Workspace,
+        cursor: Cursor,
+        t_prime: u32,
+        keyframe_scores: Vec<f32>,
+        actions: u32,
+        node_deletions: u32,
+        recoveries: u32,
+    ) -> Self {
+        let keyframe_due =
+            cursor == Cursor::Termination && keyframe_scores.len() <= t_prime as usize;
+        Self {
+            flags,
+            workspace,
+            cursor,
+            t_prime,
+            keyframe_scores,
+            actions,
+            node_deletions,
+            recoveries,
+            keyframe_due,
+            pending: None,
+        }
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.cursor == Cursor::Finished
+    }
+
+    /// The query for the current state of the cable.
+    pub fn query(&self) -> QueryPlan {
+        let loki = self.flags.loki;
+        let s = self.flags.spiderman;
+        let mut plan = QueryPlan::default();
+        let contour_points =
+            bit(KeypointKind::Centre) | bit(KeypointKind::FarLeft) | bit(KeypointKind::FarRight);
+        match self.cursor {
+            Cursor::Reidemeister => {
+                if loki {
+                    plan.refine_mask = bit(KeypointKind::Left) | bit(KeypointKind::Right);
+                }
+            }
+            Cursor::WedgeRetreat(side) => {
+                if loki {
+                    // The arm that was not wedged holds the far point on its own side.
+                    plan.refine_mask = match side {
+                        ArmSide::Left => bit(KeypointKind::FarRight),
+                        ArmSide::Right => bit(KeypointKind::FarLeft),
+                    };
+                }
+            }
+            Cursor::Finished => {}
+            cursor => {
+                if loki {
+                    plan.refine_mask = bit(KeypointKind::Pull) | bit(KeypointKind::Hold);
+                    if s {
+                        plan.refine_mask |= contour_points;
+                    }
+                }
+                if cursor == Cursor::Termination {
+                    let t = self.t_prime;
+                    // Eq. 4: d(I_ref, I_t') and, once there are enough, d(I_t', I_t'-5).
+                    plan.comparisons.push(compare(reference(), current()));
+                    if t >= self.workspace.progress_horizon {
+                        plan.comparisons.push(compare(
+                            current(),
+                            keyframe(t - self.workspace.progress_horizon),
+                        ));
+                    }
+                    // Eq. 3: d(I_t', I_t'-1) and d(I_t'-1, I_t'-2).
+                    if s && t >= 2 {
+                        plan.comparisons.push(compare(current(), keyframe(t - 1)));
+                        plan.comparisons
+                            .push(compare(keyframe(t - 1), keyframe(t - 2)));
+                    }
+                    if self.keyframe_due {
+                        plan.store_keyframe = Some(t);
+                    }
+                }
+            }
+        }
+        plan
+    }
+
+    /// Decides the next primitive (or the end) from perception's answer to [`Self::query`].
+    pub fn decide(&mut self, answer: &PerceptionResponse) -> Result<Decision, DecideError> {
+        if answer.status != 0 {
+            return Err(DecideError::NotOk(answer.status));
+        }
+        if self.is_finished() {
+            return Err(DecideError::Finished);
+        }
+        for k in &answer.keypoints {
+            if !k.point.is_finite() {
+                return Err(DecideError::NotFinite("a HULK keypoint"));
+            }
+        }
+        loop {
+            match self.cursor {
+                Cursor::Reidemeister => {
+                    let left = self.grasp_at(answer, KeypointKind::Left);
+                    let right = self.grasp_at(answer, KeypointKind::Right);
+                    let w = self.workspace;
+                    let arms = [
+                        Some(PixelAction {
+                            move_px: [w.w_l.x - left.0.x, w.w_l.y - left.0.y],
+                            ..grasp(left)
+                        }),
+                        Some(PixelAction {
+                            move_px: [w.w_r.x - right.0.x, w.w_r.y - right.0.y],
+                            ..grasp(right)
+                        }),
+                    ];
+                    return Ok(self.act(
+                        PrimitiveKind::Reidemeister,
+                        arms,
+                        Cursor::Termination,
+                        "initial Reidemeister move: ends to w_l and w_r".into(),
+                    ));
+                }
+                Cursor::Termination => {
+                    if self.keyframe_due {
+                        let score = answer.descriptor.values[0];
+                        if !score.is_finite() || answer.descriptor.valid != 1 {
+                            return Err(DecideError::NotFinite("the keyframe descriptor"));
+                        }
+                        self.keyframe_scores.truncate(self.t_prime as usize);
+                        self.keyframe_scores.push(score);
+                        self.keyframe_due = false;
+                    }
+                    let t = self.t_prime;
+                    if density(answer, compare(reference(), current()))? {
+                        return Ok(self.finish(EndReason::Untangled));
+                    }
+                    let h = self.workspace.progress_horizon;
+                    if t >= h && density(answer, compare(current(), keyframe(t - h)))? {
+                        return Ok(self.finish(EndReason::NoProgress));
+                    }
+                    if self.actions >= self.workspace.max_actions {
+                        return Ok(self.finish(EndReason::ActionCap));
+                    }
+                    self.cursor = Cursor::Wedge;
+                }
+                Cursor::Wedge => {
+                    let c = &answer.contour;
+                    if self.flags.spiderman
+                        && c.found == 1
+                        && (c.wedged_left == 1 || c.wedged_right == 1)
+                    {
+                        if self.actions >= self.workspace.max_actions {
+                            return Ok(self.finish(EndReason::ActionCap));
+                        }
+                        // Sec. V-B: the wedged arm carries the stuck cable from its home to
+                        // w_c and lets go.
+                        let side = if c.wedged_left == 1 {
+                            ArmSide::Left
+                        } else {
+                            ArmSide::Right
+                        };
+                        let (home, dist) = match side {
+                            ArmSide::Left => (self.workspace.w_l, c.dist_gripper_left_px),
+                            ArmSide::Right => (self.workspace.w_r, c.dist_gripper_right_px),
+                        };
+                        let w_c = self.workspace.w_c;
+                        let mut arms = [None, None];
+                        arms[side.code() as usize] = Some(PixelAction {
+                            grasp_px: home,
+                            angle_deg: 0.0,
+                            move_px: [w_c.x - home.x, w_c.y - home.y],
+                            rotate_deg: 0.0,
+                            grasp: true,
+                        });
+                        return Ok(self.act(
+                            PrimitiveKind::WedgedRecoveryRelease,
+                            arms,
+                            Cursor::WedgeRetreat(side),
+                            format!("Eq. 5: cable wedged in the {side:?} gripper (p_c {dist:.0} px from its jaws)"),
+                        ));
+                    }
+                    self.cursor = Cursor::PoorActions;
+                }
+                Cursor::WedgeRetreat(side) => {
+                    let c = &answer.contour;
+                    let (far_kind, far, axis, home) = match side {
+                        ArmSide::Left => {
+                            (KeypointKind::FarRight, c.far_right, 2, self.workspace.w_l)
+                        }
+                        ArmSide::Right => {
+                            (KeypointKind::FarLeft, c.far_left, 1, self.workspace.w_r)
+                        }
+                    };
+                    let other = match side {
+                        ArmSide::Left => ArmSide::Right,
+                        ArmSide::Right => ArmSide::Left,
+                    };
+                    let w_c = self.workspace.w_c;
+                    let mut arms = [None, None];
+                    if c.found == 1 {
+                        let hold = self.grasp_at_point(
+                            answer,
+                            far_kind,
+                            far,
+                            across_contour(answer, axis),
+                        );
+                        arms[other.code() as usize] = Some(grasp(hold));
+                    }
+                    arms[side.code() as usize] = Some(PixelAction {
+                        grasp_px: w_c,
+                        angle_deg: 0.0,
+                        move_px: [home.x - w_c.x, home.y - w_c.y],
+                        rotate_deg: 0.0,
+                        grasp: false,
+                    });
+                    return Ok(self.act(
+                        PrimitiveKind::WedgedRecoveryRetreat,
+                        arms,
+                        Cursor::Wedge,
+                        format!("Wedged Recovery, step 2: {other:?} arm holds the far point, {side:?} arm returns home"),
+                    ));
+                }
+                Cursor::PoorActions => {
+                    let t = self.t_prime;
+                    if self.flags.spiderman
+                        && t >= 2
+                        && density(answer, compare(current(), keyframe(t - 1)))?
+                        && density(answer, compare(keyframe(t - 1), keyframe(t - 2)))?
+                        && answer.contour.found == 1
+                    {
+                        return Ok(self.repose(answer, true));
+                    }
+                    self.cursor = Cursor::LeavingWorkspace;
+                }
+                Cursor::LeavingWorkspace => {
+                    if self.flags.spiderman
+                        && answer.contour.found == 1
+                        && answer.contour.leaving_workspace == 1
+                    {
+                        return Ok(self.repose(answer, false));
+                    }
+                    self.cursor = Cursor::NodeDeletion;
+                }
+                Cursor::NodeDeletion => {
+                    let pull = self.grasp_at(answer, KeypointKind::Pull);
+                    let hold = self.grasp_at(answer, KeypointKind::Hold);
+                    let away = [pull.0.x - hold.0.x, pull.0.y - hold.0.y];
+                    let len = away[0].hypot(away[1]).max(1e-3);
+                    let n = self.workspace.pull_distance_px;
+                    // Sec. IV-B: analytic angles along the pull-hold direction and across it.
+                    let along = away[1].atan2(away[0]).to_degrees();
+                    let pull_angle = if self.flags.loki { pull.1 } else { along };
+                    let hold_angle = if self.flags.loki {
+                        hold.1
+                    } else {
+                        along + 90.0
+                    };
+                    let arms = [
+                        Some(PixelAction {
+                            grasp_px: pull.0,
+                            angle_deg: pull_angle,
+                            move_px: [away[0] / len * n, away[1] / len * n],
+                            rotate_deg: 0.0,
+                            grasp: true,
+                        }),
+                        Some(PixelAction {
+                            grasp_px: hold.0,
+                            angle_deg: hold_angle,
+                            move_px: [0.0, 0.0],
+                            rotate_deg: 0.0,
+                            grasp: true,
+                        }),
+                    ];
+                    return Ok(self.act(
+                        PrimitiveKind::NodeDeletion,
+                        arms,
+                        Cursor::Termination,
+                        format!(
+                            "Node Deletion {}: pull away from hold by {n:.0} px",
+                            self.t_prime + 1
+                        ),
+                    ));
+                }
+                Cursor::Finished => return Err(DecideError::Finished),
+            }
+        }
+    }
+
+    /// The arm finished the decided primitive (`done`), or failed it.
+    pub fn completed(&mut self, done: bool) {
+        let Some((primitive, next)) = self.pending.take() else {
+            return;
+        };
+        if !done {
+            // A failed primitive changed the cable in unknown ways: look again from the top.
+            self.cursor = Cursor::Termination;
+            return;
+        }
+        self.cursor = next;
+        match primitive {
+            PrimitiveKind::Reidemeister => self.keyframe_due = true,
+            PrimitiveKind::NodeDeletion => {
+                self.t_prime += 1;
+                self.node_deletions += 1;
+                self.keyframe_due = true;
+            }
+            PrimitiveKind::RePoseRotation
+            | PrimitiveKind::RePoseTranslation
+            | PrimitiveKind::WedgedRecoveryRelease
+            | PrimitiveKind::WedgedRecoveryRetreat => self.recoveries += 1,
+            _ => {}
+        }
+    }
+
+    /// The cursor the pending primitive leads to when done (for the journal's `after` state).
+    pub fn pending_next(&self) -> Option<Cursor> {
+        self.pending.map(|(_, c)| c)
+    }
+
+    fn act(
+        &mut self,
+        primitive: PrimitiveKind,
+        arms: [Option<PixelAction>; 2],
+        next: Cursor,
+        reason: String,
+    ) -> Decision {
+        self.actions += 1;
+        self.pending = Some((primitive, next));
+        Decision::Act {
+            primitive,
+            arms,
+            reason,
+        }
+    }
+
+    fn finish(&mut self, reason: EndReason) -> Decision {
+        self.cursor = Cursor::Finished;
+        Decision::Finish { reason }
+    }
+
+    /// Re-Posing (Sec. V-B): the right arm grasps the cable at p_c, carries it to w_c and,
+    /// after two poor actions (Eq. 3), turns it by 180 degrees.
+    fn repose(&mut self, answer: &PerceptionResponse, rotate: bool) -> Decision {
+        let c = &answer.contour;
+        let centre = self.grasp_at_point(
+            answer,
+            KeypointKind::Centre,
+            c.centre,
+            across_contour(answer, 0),
+        );
+        let w_c = self.workspace.w_c;
+        let arms = [
+            None,
+            Some(PixelAction {
+                move_px: [w_c.x - centre.0.x, w_c.y - centre.0.y],
+                rotate_deg: if rotate { 180.0 } else { 0.0 },
+                ..grasp(centre)
+            }),
+        ];
+        if rotate {
+            self.act(
+                PrimitiveKind::RePoseRotation,
+                arms,
+                Cursor::LeavingWorkspace,
+                "Eq. 3: two poor actions in a row; Re-Pose (Rotation) at p_c".into(),
+            )
+        } else {
+            self.act(
+                PrimitiveKind::RePoseTranslation,
+                arms,
+                Cursor::NodeDeletion,
+                format!(
+                    "Eq. 6: cable leaving the workspace (p_c {:.0} px from w_c); Re-Pose (Translation)",
+                    c.dist_workspace_centre_px
+                ),
+            )
+        }
+    }
+
+    /// A HULK keypoint as a grasp: LOKI's refined point and angle under H+L / H+L+S, else the
+    /// coarse point with the analytic angle (the endpoints' principal axis for the
+    /// Reidemeister move; callers replace it where the paper defines another).
+    fn grasp_at(&self, answer: &PerceptionResponse, kind: KeypointKind) -> (PixelPoint, f32) {
+        let k = &answer.keypoints[kind.code() as usize];
+        let analytic = if k.axis_valid == 1 {
+            k.axis_deg + 90.0
+        } else {
+            0.0
+        };
+        self.grasp_at_point(answer, kind, k.point, analytic)
+    }
+
+    fn grasp_at_point(
+        &self,
+        answer: &PerceptionResponse,
+        kind: KeypointKind,
+        point: PixelPoint,
+        analytic_deg: f32,
+    ) -> (PixelPoint, f32) {
+        if self.flags.loki
+            && let Some(r) = answer.refinements.iter().find(|r| r.kind == kind.code())
+            && r.offset.is_finite()
+            && r.angle_deg.is_finite()
+        {
+            return (
+                PixelPoint::new(point.x + r.offset.x, point.y + r.offset.y),
+                r.angle_deg,
+            );
+        }
+        (point, analytic_deg)
+    }
+}
+
+/// The analytic grasp angle at contour point `i` (0 p_c, 1 far-left, 2 far-right): across the
+/// cable's principal axis there, 0 when unknown.
+fn across_contour(answer: &PerceptionResponse, i: usize) -> f32 {
+    let c = &answer.contour;
+    if c.axis_valid & (1 << i) != 0 {
+        c.axis_deg[i] + 90.0
+    } else {
+        0.0
+    }
+}
+
+fn grasp((point, angle): (PixelPoint, f32)) -> PixelAction {
+    PixelAction {
+        grasp_px: point,
+        angle_deg: angle,
+        move_px: [0.0, 0.0],
+        rotate_deg: 0.0,
+        grasp: true,
+    }
+}
+
+/// The decision of the comparison `c` in the answer.
+fn density(answer: &PerceptionResponse, c: DensityComparison) -> Result<bool, DecideError> {
+    answer
+        .density
+        .iter()
+        .find(|d: &&DensityResult| d.comparison == c)
+        .map(|d| d.first_denser == 1)
+        .ok_or_else(|| DecideError::MissingComparison(format!("{c:?}")))
+}
