@@ -142,6 +142,9 @@ pub enum Record {
         /// "done", "fault: ...", "rejected: ...", "timeout".
         outcome: String,
         arm_s: f64,
+        /// The planner's state after this outcome: where a restarted planner resumes.
+        #[serde(default)]
+        state: Option<StateRecord>,
     },
     /// The episode is over.
     End {
@@ -285,6 +288,7 @@ mod tests {
             command_id: 1,
             outcome: "done".into(),
             arm_s: 10.0,
+            state: Some(StateRecord::default()),
         };
         j.append(&start).unwrap();
         j.append(&outcome).unwrap();

@@ -4,6 +4,8 @@
 
 pub mod algorithm;
 pub mod arm_link;
+pub mod commander;
+pub mod episode;
 pub mod journal;
 
 pub use arm_link::{ArmLink, Outcome};
