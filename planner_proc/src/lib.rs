@@ -4,5 +4,6 @@
 
 pub mod arm_link;
 pub mod journal;
+pub mod report;
 
 pub use arm_link::{ArmLink, Outcome};
