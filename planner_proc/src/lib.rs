@@ -7,5 +7,6 @@ pub mod arm_link;
 pub mod commander;
 pub mod episode;
 pub mod journal;
+pub mod report;
 
 pub use arm_link::{ArmLink, Outcome};
