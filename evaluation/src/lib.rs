@@ -10,12 +10,12 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use perception_proc::Perception;
+use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
 use planner_proc::episode::{
     ArmResult, EpisodeEnd, EpisodeSettings, EpisodeSummary, Executor, Perceiver, run_episode,
     workspace_from,
 };
-use planner_proc::algorithm::EndReason;
 use shared::clock::monotonic_ns;
 use shared::config::{Policy, StackConfig};
 use shared::messages::{
@@ -191,7 +191,9 @@ impl Executor for SimExecutor {
                     .count() as u32;
                 if outcome.faulted {
                     w.faults += 1;
-                    Ok(ArmResult::Fault("joint tracking error beyond tolerance".into()))
+                    Ok(ArmResult::Fault(
+                        "joint tracking error beyond tolerance".into(),
+                    ))
                 } else {
                     Ok(ArmResult::Done)
                 }
@@ -314,7 +316,10 @@ pub fn classify(
         FailureMode::LeftWorkspace
     } else if wedge_events > 0 {
         FailureMode::Wedged
-    } else if faults > 0 || matches!(summary.end, EpisodeEnd::ArmFailed(_)) || summary.failed_actions > 0 {
+    } else if faults > 0
+        || matches!(summary.end, EpisodeEnd::ArmFailed(_))
+        || summary.failed_actions > 0
+    {
         FailureMode::ArmFailure
     } else if summary.end == EpisodeEnd::Algorithm(EndReason::Untangled) {
         FailureMode::PrematureTermination

@@ -135,6 +135,9 @@ pub enum EndReason {
     /// Eq. 4, first term: I_t' is as dense as I_{t'-horizon}.
     NoProgress,
     ActionCap,
+    /// A grasp the planner had to refuse: outside the reachable workspace, and Re-Posing (or
+    /// the policy) could not bring the cable back.
+    OutOfReach,
 }
 
 impl EndReason {
@@ -143,6 +146,7 @@ impl EndReason {
             EndReason::Untangled => "untangled (Eq. 4: I_ref is denser than I_t')",
             EndReason::NoProgress => "no progress (Eq. 4: I_t' is as dense as I_t'-5)",
             EndReason::ActionCap => "action cap reached",
+            EndReason::OutOfReach => "cable out of reach (a grasp outside the workspace)",
         }
     }
 }
@@ -208,6 +212,12 @@ pub struct Algorithm {
     keyframe_due: bool,
     /// The primitive decided and not yet completed, with the cursor it leads to.
     pending: Option<(PrimitiveKind, Cursor)>,
+    /// Grasps refused as outside the workspace since the last completed primitive.
+    refusals: u32,
+    /// The next Eq. 6 check re-poses whatever the distance says (after a refused grasp).
+    force_repose: bool,
+    /// Why the episode ended, once it has.
+    pub end: Option<EndReason>,
 }
 
 impl Algorithm {
@@ -223,6 +233,9 @@ impl Algorithm {
             recoveries: 0,
             keyframe_due: false,
             pending: None,
+            refusals: 0,
+            force_repose: false,
+            end: None,
         }
     }
 
@@ -251,6 +264,9 @@ impl Algorithm {
             recoveries,
             keyframe_due,
             pending: None,
+            refusals: 0,
+            force_repose: false,
+            end: None,
         }
     }
 
@@ -462,10 +478,9 @@ impl Algorithm {
                     self.cursor = Cursor::LeavingWorkspace;
                 }
                 Cursor::LeavingWorkspace => {
-                    if self.flags.spiderman
-                        && answer.contour.found == 1
-                        && answer.contour.leaving_workspace == 1
-                    {
+                    let leaving = answer.contour.leaving_workspace == 1 || self.force_repose;
+                    if self.flags.spiderman && answer.contour.found == 1 && leaving {
+                        self.force_repose = false;
                         return Ok(self.repose(answer, false));
                     }
                     self.cursor = Cursor::NodeDeletion;
@@ -525,6 +540,7 @@ impl Algorithm {
             self.cursor = Cursor::Termination;
             return;
         }
+        self.refusals = 0;
         self.cursor = next;
         match primitive {
             PrimitiveKind::Reidemeister => self.keyframe_due = true,
@@ -538,6 +554,20 @@ impl Algorithm {
             | PrimitiveKind::WedgedRecoveryRelease
             | PrimitiveKind::WedgedRecoveryRetreat => self.recoveries += 1,
             _ => {}
+        }
+    }
+
+    /// The planner refused the decided primitive: a grasp outside the reachable workspace.
+    /// With SPiDERMan the cable is re-posed to w_c first (once); otherwise, or when that did not
+    /// help, the episode ends (the paper's failure mode E).
+    pub fn refused_outside(&mut self) {
+        self.pending = None;
+        self.refusals += 1;
+        if self.flags.spiderman && self.refusals == 1 {
+            self.force_repose = true;
+            self.cursor = Cursor::LeavingWorkspace;
+        } else {
+            self.finish(EndReason::OutOfReach);
         }
     }
 
@@ -564,6 +594,7 @@ impl Algorithm {
 
     fn finish(&mut self, reason: EndReason) -> Decision {
         self.cursor = Cursor::Finished;
+        self.end = Some(reason);
         Decision::Finish { reason }
     }
 

@@ -213,7 +213,12 @@ mod tests {
         assert!(cmd.validate(c.bounds()).is_ok());
         let b = c.bounds();
         let (ex, ey) = (a.x_m + a.dx_m, a.y_m + a.dy_m);
-        assert!((ex - b.x_min).abs() < 1e-12 || (ex - b.x_max).abs() < 1e-12 || (ey - b.y_min).abs() < 1e-12 || (ey - b.y_max).abs() < 1e-12);
+        assert!(
+            (ex - b.x_min).abs() < 1e-12
+                || (ex - b.x_max).abs() < 1e-12
+                || (ey - b.y_min).abs() < 1e-12
+                || (ey - b.y_max).abs() < 1e-12
+        );
     }
 
     #[test]

@@ -12,7 +12,9 @@ use shared::messages::{
     PerceptionStatus, PrimitiveKind, Stage,
 };
 
-use crate::algorithm::{Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, Workspace};
+use crate::algorithm::{
+    Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, Workspace,
+};
 use crate::commander::Commander;
 use crate::journal::{
     ArmRecord, CommandRecord, ContourRecord, DensityRecord, Journal, JournalError,
@@ -182,7 +184,12 @@ pub fn resume_point(records: &[Record], flags: PolicyFlags, ws: Workspace) -> Re
                     .unwrap_or(PrimitiveKind::Hold);
                 point.unanswered = Some((*step, command.command_id, kind));
             }
-            Record::Outcome { step, command_id, state, .. } => {
+            Record::Outcome {
+                step,
+                command_id,
+                state,
+                ..
+            } => {
                 if point.unanswered.is_some_and(|(s, _, _)| s == *step) {
                     point.unanswered = None;
                 }
@@ -228,7 +235,11 @@ pub fn perception_record(a: &PerceptionResponse, round_trip_ms: f64) -> Percepti
         request_id: a.request_id,
         frame_seq: a.frame_seq,
         frame_capture_ns: a.frame_capture_ns,
-        keypoints: a.keypoints.iter().map(|k| [k.point.x, k.point.y, k.confidence]).collect(),
+        keypoints: a
+            .keypoints
+            .iter()
+            .map(|k| [k.point.x, k.point.y, k.confidence])
+            .collect(),
         refinements: a
             .refinements
             .iter()
@@ -282,7 +293,12 @@ fn command_record(command: &ArmCommand, arms: &[Option<PixelAction>; 2]) -> Comm
         if let Some(p) = &arms[i] {
             let a = &command.actions[i];
             out.push(ArmRecord {
-                side: if *side == ArmSide::Left { "left" } else { "right" }.into(),
+                side: if *side == ArmSide::Left {
+                    "left"
+                } else {
+                    "right"
+                }
+                .into(),
                 grasp_px: [p.grasp_px.x, p.grasp_px.y],
                 angle_deg: p.angle_deg,
                 move_px: p.move_px,
@@ -315,7 +331,11 @@ fn request_for(
     let mut known = FixedVec::<DensityDescriptor, MAX_KEYFRAMES>::new();
     // The newest keyframes first fit; Algorithm 1 looks back at most five.
     let scores = &algorithm.keyframe_scores;
-    for (t, s) in scores.iter().enumerate().skip(scores.len().saturating_sub(MAX_KEYFRAMES)) {
+    for (t, s) in scores
+        .iter()
+        .enumerate()
+        .skip(scores.len().saturating_sub(MAX_KEYFRAMES))
+    {
         let mut d = DensityDescriptor {
             keyframe: t as u32,
             valid: 1,
@@ -356,10 +376,19 @@ fn console_line(step: u32, decision: &Decision, answer: &PerceptionResponse) -> 
     let k = &answer.keypoints;
     let pts = format!(
         "keypoints L ({:.0},{:.0}) R ({:.0},{:.0}) pull ({:.0},{:.0}) hold ({:.0},{:.0})",
-        k[0].point.x, k[0].point.y, k[1].point.x, k[1].point.y, k[2].point.x, k[2].point.y, k[3].point.x, k[3].point.y
+        k[0].point.x,
+        k[0].point.y,
+        k[1].point.x,
+        k[1].point.y,
+        k[2].point.x,
+        k[2].point.y,
+        k[3].point.x,
+        k[3].point.y
     );
     match decision {
-        Decision::Act { primitive, reason, .. } => {
+        Decision::Act {
+            primitive, reason, ..
+        } => {
             format!("step {step}: {primitive:?} | {pts} | {reason} | {lat}")
         }
         Decision::Finish { reason } => format!("end: {} | {lat}", reason.describe()),
@@ -420,9 +449,7 @@ pub fn run_episode(
 
     // A command in flight when the last planner died: its outcome, never a second send.
     if let Some((s, id, primitive)) = point.unanswered.take() {
-        let result = executor
-            .await_sent(id)
-            .unwrap_or_else(ArmResult::Fault);
+        let result = executor.await_sent(id).unwrap_or_else(ArmResult::Fault);
         let done = result == ArmResult::Done;
         // The state it leads to is in its Sent record.
         if let Some(Record::Sent { after, .. }) = records
@@ -438,7 +465,10 @@ pub fn run_episode(
             }
         }
         if settings.verbose {
-            println!("planner: resumed; step {s} ({primitive:?}, command {id}) was {}", result.describe());
+            println!(
+                "planner: resumed; step {s} ({primitive:?}, command {id}) was {}",
+                result.describe()
+            );
         }
         write(&Record::Outcome {
             step: s,
@@ -525,10 +555,19 @@ pub fn run_episode(
                 })?;
                 break;
             }
-            Decision::Act { primitive, arms, reason } => (primitive, arms, reason),
+            Decision::Act {
+                primitive,
+                arms,
+                reason,
+            } => (primitive, arms, reason),
         };
 
-        let frame_png = save_frame(settings, perceiver, answer.frame_seq, &format!("step_{step:03}"));
+        let frame_png = save_frame(
+            settings,
+            perceiver,
+            answer.frame_seq,
+            &format!("step_{step:03}"),
+        );
         let id = next_id;
         next_id += 1;
         let perception = perception_record(&answer, round_trip_ms);
@@ -541,7 +580,13 @@ pub fn run_episode(
             executor.now_ns(),
         );
         let stage_ms = perception.timings_ms.clone();
-        let stage_ms = [stage_ms.hulk, stage_ms.loki, stage_ms.density, stage_ms.contour];
+        let stage_ms = [
+            stage_ms.hulk,
+            stage_ms.loki,
+            stage_ms.density,
+            stage_ms.contour,
+        ];
+        let command_refused = command.is_err();
         let (result, arm_s, command_record) = match command {
             Err(refusal) => {
                 let record = CommandRecord {
@@ -550,15 +595,21 @@ pub fn run_episode(
                     based_on_frame_seq: answer.frame_seq,
                     arms: Vec::new(),
                 };
+                let mut after = algorithm.clone();
+                after.refused_outside();
                 write(&Record::Sent {
                     step,
                     reason: reason.clone(),
                     perception,
                     command: record.clone(),
                     frame_png,
-                    after: state_record(&algorithm, algorithm.pending_next().unwrap_or(Cursor::Termination)),
+                    after: state_record(&after, after.cursor),
                 })?;
-                (ArmResult::Rejected(format!("refused by the planner: {refusal}")), 0.0, record)
+                (
+                    ArmResult::Rejected(format!("refused by the planner: {refusal}")),
+                    0.0,
+                    record,
+                )
             }
             Ok(cmd) => {
                 // The state if it completes, for a planner that dies while it runs.
@@ -581,7 +632,11 @@ pub fn run_episode(
         };
         let _ = command_record;
         let done = result == ArmResult::Done;
-        algorithm.completed(done);
+        if command_refused {
+            algorithm.refused_outside();
+        } else {
+            algorithm.completed(done);
+        }
         last_motion_ns = executor.now_ns();
         write(&Record::Outcome {
             step,
@@ -591,7 +646,10 @@ pub fn run_episode(
             state: Some(state_record(&algorithm, algorithm.cursor)),
         })?;
         if settings.verbose {
-            println!("planner: step {step}: {primitive:?} -> {} ({arm_s:.1} s)", result.describe());
+            println!(
+                "planner: step {step}: {primitive:?} -> {} ({arm_s:.1} s)",
+                result.describe()
+            );
         }
         summary.steps.push(StepSummary {
             primitive,
@@ -602,6 +660,18 @@ pub fn run_episode(
             arm_s,
         });
         step += 1;
+        if let Some(reason) = algorithm.end {
+            summary.end = EpisodeEnd::Algorithm(reason);
+            write(&Record::End {
+                reason: reason.describe().into(),
+                actions: algorithm.actions,
+                node_deletions: algorithm.node_deletions,
+                recoveries: algorithm.recoveries,
+                ground_truth: None,
+                frame_png: None,
+            })?;
+            break;
+        }
         match result {
             ArmResult::Done => {}
             ArmResult::Timeout => {

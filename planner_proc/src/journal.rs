@@ -111,6 +111,8 @@ pub struct StateRecord {
     pub recoveries: u32,
 }
 
+// Records are written once per step, never in a loop that cares about their size.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Record {

@@ -346,6 +346,7 @@ impl Episode {
                     command_id,
                     outcome,
                     arm_s,
+                    ..
                 } => {
                     let sent = episode.steps.iter_mut().rev().find(|s| {
                         s.step == step && s.command.command_id == command_id && s.outcome.is_none()
@@ -1552,6 +1553,7 @@ mod tests {
             })
             .unwrap();
             j.append(&Record::Outcome {
+                state: None,
                 step,
                 command_id: 100 + step as u64,
                 outcome: if i == 2 {

@@ -545,3 +545,26 @@ fn bad_answers_are_errors_not_actions() {
     assert!(a.decide(&r).is_err());
     let _: &[DensityComparison] = &a.query().comparisons;
 }
+
+#[test]
+fn a_grasp_outside_the_workspace_re_poses_once_then_ends() {
+    // Without SPiDERMan there is no recovery: the episode ends (failure mode E).
+    let mut a = after_node_deletions(HL, 1);
+    let plan = a.query();
+    a.decide(&answer(&plan, Scene::default())).unwrap();
+    a.refused_outside();
+    assert!(a.is_finished());
+    assert_eq!(a.end, Some(EndReason::OutOfReach));
+
+    // With SPiDERMan: a Re-Pose (Translation) first, whatever Eq. 6 says.
+    let mut a = after_node_deletions(HS, 1);
+    let plan = a.query();
+    a.decide(&answer(&plan, Scene::default())).unwrap();
+    a.refused_outside();
+    let plan = a.query();
+    let d = a.decide(&answer(&plan, Scene::default())).unwrap();
+    assert_eq!(act(d).0, PrimitiveKind::RePoseTranslation);
+    // The re-pose itself refused as well: give up.
+    a.refused_outside();
+    assert_eq!(a.end, Some(EndReason::OutOfReach));
+}

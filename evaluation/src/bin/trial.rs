@@ -15,7 +15,9 @@ fn main() -> ExitCode {
         ExitCode::from(2)
     };
     let (Some(tier), Some(seed), Some(policy)) = (
-        args.get(1).and_then(|t| t.parse().ok()).and_then(Tier::from_number),
+        args.get(1)
+            .and_then(|t| t.parse().ok())
+            .and_then(Tier::from_number),
         args.get(2).and_then(|s| s.parse::<u64>().ok()),
         args.get(3).and_then(|p| parse_policy(p)),
     ) else {
@@ -36,7 +38,13 @@ fn main() -> ExitCode {
         }
     };
     let spec = TrialSpec { tier, seed, policy };
-    match run_trial(&config, &mut perception, spec, args.get(4).map(Into::into), true) {
+    match run_trial(
+        &config,
+        &mut perception,
+        spec,
+        args.get(4).map(Into::into),
+        true,
+    ) {
         Ok(r) => {
             println!("{r:?}");
             ExitCode::SUCCESS
