@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# The main job. Until the stack can untangle (step 6) it runs what exists: the world process
-# serves the simulated dVRK over UDP in the sawSocketStreamer format; arm_proc streams joint
-# setpoints to it at 1 kHz; the camera process streams frames through iceoryx2 to the
-# perception process, which checks every frame and reports the hand-off latency; the planner
-# process runs the arm check (a Hold, a refused NaN command, a Node Deletion, a Reidemeister
-# move, home). Then everything is shut down with SIGTERM and the shared memory is left clean.
+# The main job: sets up, builds (release) and runs the full stack in simulation on the seeded
+# tier-1 knot of config/stack.toml ([world] tier, seed). The launcher starts world (the simulated
+# dVRK and cable), arm_proc, camera_proc, perception_proc and planner_proc, with restart on
+# failure; the planner runs Algorithm 1 (policy planner.policy) and prints a line per action;
+# when it ends, the launcher stops everything with SIGTERM and checks the shared memory is
+# clean. The run folder (runs/main-<time>/) holds the journal, the frames, the annotated
+# figures (figures/step_NNN.png, figures/episode.png) and report.md with the latency summary
+# and the simulator's ground truth.
+#   bash scripts/run_main.sh [--config FILE]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -14,30 +17,25 @@ source scripts/env.sh
 echo "[main] building (release)"
 cargo build --release --quiet --workspace --bins
 
-BIN="$ROOT/target/release"
-SECONDS_TO_RUN="${SECONDS_TO_RUN:-1}"
-pids=()
-stop_all() {
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
-}
-trap stop_all EXIT
+RUN_DIR="$ROOT/runs/main-$(date -u +%Y%m%dT%H%M%SZ)"
+mkdir -p "$RUN_DIR"
+export UNTANGLE_GROUND_TRUTH="$RUN_DIR/ground_truth.txt"
+echo "[main] run folder: $RUN_DIR"
+rc=0
+"$ROOT/target/release/launcher" "$@" -- --run-dir "$RUN_DIR" || rc=$?
 
-"$BIN/world" "$@" & pids+=($!)
-"$BIN/arm_proc" "$@" & pids+=($!)
-"$BIN/perception_proc" "$@" & pids+=($!)
-sleep 0.3
-"$BIN/camera_proc" "$@" & pids+=($!)
-
-echo "[main] arm check through planner_proc (primitives on the simulated dVRK)"
-check=0
-"$BIN/planner_proc" "$@" || check=$?
-sleep "$SECONDS_TO_RUN"
-echo "[main] stopping the processes (SIGTERM)"
-stop_all
-trap - EXIT
-if [ "$check" -ne 0 ]; then
-  echo "[main] FAILED: the arm check did not pass"
+if [[ -f "$UNTANGLE_GROUND_TRUTH" && -f "$RUN_DIR/report.md" ]]; then
+  { echo; echo "## Ground truth (simulator)"; echo; cat "$UNTANGLE_GROUND_TRUTH"; } >> "$RUN_DIR/report.md"
+fi
+echo "[main] outcome: $(grep -m1 '"kind":"end"' "$RUN_DIR/journal.jsonl" | sed 's/.*"reason":"\([^"]*\)".*/\1/' || echo 'no end record')"
+[[ -f "$UNTANGLE_GROUND_TRUTH" ]] && echo "[main] ground truth: $(cat "$UNTANGLE_GROUND_TRUTH")"
+echo "[main] report: $RUN_DIR/report.md"
+if [[ "$rc" -ne 0 ]]; then
+  echo "[main] FAILED: the launcher exited with status $rc"
+  exit "$rc"
+fi
+if ! grep -q ", untangled" "$UNTANGLE_GROUND_TRUTH" 2>/dev/null; then
+  echo "[main] the episode ended but the cable is not untangled"
   exit 1
 fi
-echo "[main] done"
+echo "[main] done: untangled"

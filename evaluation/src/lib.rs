@@ -30,6 +30,9 @@ use sim::world::World;
 use sim::{Appearance, CameraModel, GripperView, Scene};
 use world::lockstep::LockStep;
 
+/// Wall-clock budget of one trial on this machine.
+pub const TRIAL_WALL_BUDGET: Duration = Duration::from_secs(240);
+
 /// Simulated seconds the world settles after each primitive before the camera looks.
 pub const SETTLE_S: f64 = 0.75;
 
@@ -176,10 +179,16 @@ pub fn write_png(rgb: &[u8], path: &Path) -> Result<(), String> {
 
 struct SimExecutor {
     world: Rc<RefCell<SimWorld>>,
+    /// Wall-clock budget of the trial: a simulation that crawls (a violent contact can need
+    /// many substeps) ends the trial instead of the evaluation.
+    deadline: Instant,
 }
 
 impl Executor for SimExecutor {
     fn execute(&mut self, command: &ArmCommand) -> Result<ArmResult, String> {
+        if Instant::now() > self.deadline {
+            return Ok(ArmResult::Timeout);
+        }
         let mut w = self.world.borrow_mut();
         match w.lockstep.execute(command, SETTLE_S) {
             Ok(outcome) => {
@@ -272,6 +281,7 @@ pub fn run_trial(
     };
     let mut executor = SimExecutor {
         world: shared_world.clone(),
+        deadline: started + TRIAL_WALL_BUDGET,
     };
     let summary = run_episode(&settings, &commander, &mut perceiver, &mut executor)
         .map_err(|e| e.to_string())?;

@@ -342,6 +342,10 @@ impl Algorithm {
                 return Err(DecideError::NotFinite("a HULK keypoint"));
             }
         }
+        // The last guard, whatever the loop is doing (recoveries included).
+        if self.actions >= self.workspace.max_actions {
+            return Ok(self.finish(EndReason::ActionCap));
+        }
         loop {
             match self.cursor {
                 Cursor::Reidemeister => {
@@ -540,11 +544,14 @@ impl Algorithm {
             self.cursor = Cursor::Termination;
             return;
         }
-        self.refusals = 0;
         self.cursor = next;
         match primitive {
-            PrimitiveKind::Reidemeister => self.keyframe_due = true,
+            PrimitiveKind::Reidemeister => {
+                self.keyframe_due = true;
+                self.refusals = 0;
+            }
             PrimitiveKind::NodeDeletion => {
+                self.refusals = 0;
                 self.t_prime += 1;
                 self.node_deletions += 1;
                 self.keyframe_due = true;

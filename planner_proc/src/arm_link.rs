@@ -58,6 +58,11 @@ impl ArmLink {
         Ok(id)
     }
 
+    /// Command ids from here on start at `id` or above (a resumed episode continues its ids).
+    pub fn set_next_id(&mut self, id: u64) {
+        self.next_id = self.next_id.max(id);
+    }
+
     /// Sends a raw command as given (ids and all): for checks of the arm's refusals.
     pub fn send_raw(&mut self, command: ArmCommand) -> Result<(), IpcError> {
         self.next_id = self.next_id.max(command.command_id + 1);

@@ -1,7 +1,8 @@
-//! planner_proc binary. Until Algorithm 1 arrives (step 6) it runs the arm check through the real
-//! arm_proc: a Hold (must be done), a command holding NaN (must be refused without motion), then
-//! a Node Deletion and a Reidemeister move at the workspace centre and a return home, each
-//! reported with its outcome and duration.
+//! planner_proc binary: one episode of Algorithm 1 through the real processes, journaled in the
+//! run folder (`--run-dir DIR`, default `planner.journal_dir`) and resumed from it after a
+//! restart; at the end the report is written there. `--arm-check` instead runs the arm check of
+//! step 2: a Hold (must be done), a command holding NaN (must be refused without motion), a Node
+//! Deletion, a Reidemeister move and a return home.
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -18,7 +19,28 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
-    match check_arm(&config) {
+    if args.iter().any(|a| a == "--arm-check") {
+        return arm_check(&config);
+    }
+    let run_dir = match shared::cli::flag_value::<String>(&args, "--run-dir") {
+        Ok(v) => std::path::PathBuf::from(v.unwrap_or_else(|| config.planner.journal_dir.clone())),
+        Err(e) => {
+            eprintln!("planner_proc: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match planner_proc::process::run(&config, &run_dir) {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::FAILURE,
+        Err(e) => {
+            eprintln!("planner_proc: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn arm_check(config: &StackConfig) -> ExitCode {
+    match check_arm(config) {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::FAILURE,
         Err(e) => {

@@ -568,3 +568,33 @@ fn a_grasp_outside_the_workspace_re_poses_once_then_ends() {
     a.refused_outside();
     assert_eq!(a.end, Some(EndReason::OutOfReach));
 }
+
+#[test]
+fn the_action_cap_holds_through_recoveries_and_refusals() {
+    let ws = Workspace {
+        max_actions: 6,
+        ..WS
+    };
+    let mut a = Algorithm::new(HS, ws);
+    step(&mut a, Scene::default());
+    // Refused Node Deletion -> Re-Pose -> refused again ... must end by the cap or out of reach.
+    let mut decisions = 0;
+    while !a.is_finished() && decisions < 50 {
+        let plan = a.query();
+        match a.decide(&answer(&plan, Scene::default())).unwrap() {
+            Decision::Act {
+                primitive: PrimitiveKind::NodeDeletion,
+                ..
+            } => a.refused_outside(),
+            Decision::Act { .. } => a.completed(true),
+            Decision::Finish { .. } => break,
+        }
+        decisions += 1;
+    }
+    assert!(a.is_finished(), "still going after {decisions} decisions");
+    assert!(a.actions <= 6);
+    assert!(matches!(
+        a.end,
+        Some(EndReason::ActionCap | EndReason::OutOfReach)
+    ));
+}

@@ -17,5 +17,6 @@ pub mod kinematics;
 pub mod messages;
 pub mod psm_model;
 pub mod sched;
+pub mod sd_notify;
 pub mod services;
 pub mod shutdown;

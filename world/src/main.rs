@@ -84,6 +84,28 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    // The ground truth a person (and the main job's report) judges the episode by: the paper's
+    // success predicate on the final cable.
+    let points = world.positions();
+    let radius = world.cable().params().radius;
+    let crossings = sim::topology::graph::CableGraph::from_cable(points, radius).crossing_count();
+    let verdict = format!(
+        "final cable: {crossings} crossings, {} (the paper's success: at most one crossing and no knot)",
+        if sim::topology::is_untangled(points, radius) {
+            "untangled"
+        } else {
+            "not untangled"
+        }
+    );
+    eprintln!("world: {verdict}");
+    if let Some(path) = std::env::var_os("UNTANGLE_GROUND_TRUTH")
+        && let Err(e) = std::fs::write(&path, format!("{verdict}\n"))
+    {
+        eprintln!(
+            "world: cannot write {}: {e}",
+            std::path::Path::new(&path).display()
+        );
+    }
     let s = robot.snapshot();
     eprintln!(
         "world: stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",

@@ -1,0 +1,178 @@
+//! The episode over the real processes: perception queries on iceoryx2's request/response
+//! service, primitives through arm_proc, frames for the report from the camera stream.
+
+use std::path::Path;
+use std::time::Duration;
+
+use shared::clock::monotonic_ns;
+use shared::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
+use shared::messages::{
+    ArmAction, ArmCommand, FRAME_BYTES, FRAME_HEIGHT, Frame, PerceptionRequest, PerceptionResponse,
+    PrimitiveKind,
+};
+use shared::services;
+
+use crate::arm_link::{ArmLink, Outcome};
+use crate::episode::{ArmResult, Executor, Perceiver};
+
+pub struct LivePerceiver {
+    pub heartbeat: Option<crate::notify::Heartbeat>,
+    client: QueryClient<PerceptionRequest, PerceptionResponse>,
+    frames: Subscriber<Frame>,
+    /// Newest frames seen, copied only when the report needs one: (seq, pixels).
+    kept: Option<(u64, Box<[u8]>)>,
+    /// How long to wait for an answer beyond the frame wait.
+    answer_margin: Duration,
+}
+
+impl LivePerceiver {
+    pub fn open(node: &IpcNode) -> Result<Self, IpcError> {
+        Ok(Self {
+            heartbeat: None,
+            client: node.query_client(services::PERCEPTION_QUERY)?,
+            frames: node.subscriber(services::CAMERA_FRAMES)?,
+            kept: None,
+            answer_margin: Duration::from_secs(3),
+        })
+    }
+
+    /// Keeps a copy of the frame with sequence number `seq` if it passes by (the camera keeps
+    /// streaming while perception answers), else of the first one after it: the arm is still
+    /// between motions, so that one shows the same cable.
+    fn look_for(&mut self, seq: u64) {
+        while let Ok(Some(sample)) = self.frames.receive() {
+            if sample.validate_layout().is_err() || sample.seq < seq {
+                continue;
+            }
+            let better = match &self.kept {
+                Some((s, _)) => *s < seq || (*s != seq && sample.seq == seq),
+                None => true,
+            };
+            if better {
+                self.kept = Some((sample.seq, sample.pixels[..FRAME_BYTES].into()));
+            }
+        }
+    }
+}
+
+impl Perceiver for LivePerceiver {
+    fn perceive(&mut self, request: &PerceptionRequest) -> Result<PerceptionResponse, String> {
+        if let Some(h) = &self.heartbeat {
+            h.beat();
+        }
+        let pending = self.client.send(*request).map_err(|e| e.to_string())?;
+        let wait = Duration::from_millis(request.frame_wait_ms as u64) + self.answer_margin;
+        let answer = self
+            .client
+            .await_response(&pending, wait)
+            .map_err(|e| e.to_string())?
+            .ok_or_else(|| {
+                format!(
+                    "no answer within {} ms (is perception_proc running?)",
+                    wait.as_millis()
+                )
+            })?;
+        self.look_for(answer.frame_seq);
+        Ok(answer)
+    }
+
+    fn save_frame(&mut self, seq: u64, path: &Path) -> bool {
+        self.look_for(seq);
+        match &self.kept {
+            Some((s, pixels)) if *s >= seq => write_png(pixels, path).is_ok(),
+            _ => false,
+        }
+    }
+}
+
+/// An RGB 640 x 480 frame as a PNG.
+pub fn write_png(rgb: &[u8], path: &Path) -> Result<(), String> {
+    use opencv::core::{Mat, Vector};
+    use opencv::prelude::*;
+    use opencv::{imgcodecs, imgproc};
+    let flat = Mat::from_slice(rgb).map_err(|e| e.to_string())?;
+    let img = flat
+        .reshape(3, FRAME_HEIGHT as i32)
+        .map_err(|e| e.to_string())?;
+    let mut bgr = Mat::default();
+    imgproc::cvt_color_def(&img, &mut bgr, imgproc::COLOR_RGB2BGR).map_err(|e| e.to_string())?;
+    match imgcodecs::imwrite(path, &bgr, &Vector::new()) {
+        Ok(true) => Ok(()),
+        Ok(false) => Err(format!("{}: not written", path.display())),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+pub struct LiveExecutor {
+    pub heartbeat: Option<crate::notify::Heartbeat>,
+    arm: ArmLink,
+    /// Longest a primitive may take before the planner calls it a timeout.
+    pub timeout: Duration,
+}
+
+impl LiveExecutor {
+    pub fn new(arm: ArmLink, timeout: Duration) -> Self {
+        Self {
+            heartbeat: None,
+            arm,
+            timeout,
+        }
+    }
+
+    fn result(outcome: Outcome) -> ArmResult {
+        match outcome {
+            Outcome::Done => ArmResult::Done,
+            Outcome::Fault(r) => ArmResult::Fault(r),
+            Outcome::Rejected(r) => ArmResult::Rejected(r),
+            Outcome::Timeout => ArmResult::Timeout,
+        }
+    }
+}
+
+impl Executor for LiveExecutor {
+    fn execute(&mut self, command: &ArmCommand) -> Result<ArmResult, String> {
+        if let Some(h) = &self.heartbeat {
+            h.beat();
+        }
+        self.arm.send_raw(*command).map_err(|e| e.to_string())?;
+        let outcome = self
+            .arm
+            .await_outcome(command.command_id, self.timeout)
+            .map_err(|e| e.to_string())?;
+        Ok(Self::result(outcome))
+    }
+
+    fn await_sent(&mut self, command_id: u64) -> Result<ArmResult, String> {
+        self.arm.set_next_id(command_id + 1);
+        let outcome = self
+            .arm
+            .await_outcome(command_id, self.timeout)
+            .map_err(|e| e.to_string())?;
+        Ok(Self::result(outcome))
+    }
+
+    fn recover(&mut self, next_id: u64) -> Result<u64, String> {
+        self.arm.set_next_id(next_id);
+        let mut used = 0;
+        for primitive in [PrimitiveKind::ResetFault, PrimitiveKind::Home] {
+            let id = self
+                .arm
+                .send(primitive, [ArmAction::default(); 2], 0)
+                .map_err(|e| e.to_string())?;
+            used += 1;
+            match self
+                .arm
+                .await_outcome(id, self.timeout)
+                .map_err(|e| e.to_string())?
+            {
+                Outcome::Done => {}
+                other => return Err(format!("{primitive:?}: {other:?}")),
+            }
+        }
+        Ok(used)
+    }
+
+    fn now_ns(&self) -> u64 {
+        monotonic_ns()
+    }
+}

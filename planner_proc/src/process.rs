@@ -1,0 +1,96 @@
+//! The planner process: one episode through the real perception and arm processes, journaled
+//! and reported in the run folder.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use shared::config::{Mode, StackConfig};
+use shared::ipc::{IpcNode, StreamSettings};
+
+use crate::arm_link::ArmLink;
+use crate::commander::Commander;
+use crate::episode::{EpisodeEnd, EpisodeSettings, run_episode, workspace_from};
+use crate::journal::{self, Record};
+use crate::live::{LiveExecutor, LivePerceiver};
+
+/// Longest one primitive may run before the planner calls it a timeout.
+const PRIMITIVE_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Runs (or resumes) the episode of `run_dir`; Ok(true) when it has ended, whatever its outcome.
+pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
+    let journal_path = run_dir.join("journal.jsonl");
+    let records = journal::read(&journal_path).map_err(|e| e.to_string())?;
+    let episode_id = records
+        .iter()
+        .find_map(|r| match r {
+            Record::Start { episode_id, .. } => Some(*episode_id),
+            _ => None,
+        })
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(1)
+        });
+    if !records.is_empty() {
+        println!(
+            "planner: resuming episode {episode_id} from {} ({} records)",
+            journal_path.display(),
+            records.len()
+        );
+    }
+
+    let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc))
+        .map_err(|e| e.to_string())?;
+    let mut perceiver = LivePerceiver::open(&node).map_err(|e| e.to_string())?;
+    let arm = ArmLink::open(&node, episode_id).map_err(|e| e.to_string())?;
+    let started = Instant::now();
+    while !arm
+        .wait_for_arm(Duration::from_secs(1))
+        .map_err(|e| e.to_string())?
+    {
+        if node.termination_requested() {
+            return Err("termination requested before the arm was ready".into());
+        }
+        if started.elapsed() > Duration::from_secs(60) {
+            return Err("no arm_proc heard from in 60 s".into());
+        }
+    }
+    crate::notify::ready();
+    let heartbeat = crate::notify::start_watchdog(PRIMITIVE_TIMEOUT + Duration::from_secs(30));
+    perceiver.heartbeat = Some(heartbeat.clone());
+    let mut executor = LiveExecutor::new(arm, PRIMITIVE_TIMEOUT);
+    executor.heartbeat = Some(heartbeat);
+    let settings = EpisodeSettings {
+        episode_id,
+        policy: config.planner.policy,
+        workspace: workspace_from(config),
+        run_dir: Some(run_dir.to_path_buf()),
+        scenario: match config.mode {
+            Mode::Sim => format!(
+                "simulation, tier {} seed {}",
+                config.world.tier, config.world.seed
+            ),
+            _ => String::new(),
+        },
+        verbose: true,
+        frame_wait: Duration::from_secs(2),
+        // Perception may be (re)starting: keep asking for about a minute.
+        max_perception_failures: 20,
+    };
+    let commander = Commander::new(config);
+    let summary = run_episode(&settings, &commander, &mut perceiver, &mut executor)
+        .map_err(|e| e.to_string())?;
+    println!(
+        "planner: episode {episode_id} over: {} after {} actions ({} Node Deletions, {} recoveries)",
+        summary.end.describe(),
+        summary.actions,
+        summary.node_deletions,
+        summary.recoveries
+    );
+    match crate::report::write_report(run_dir) {
+        Ok(r) => println!("planner: report {}", r.report_path.display()),
+        Err(e) => eprintln!("planner: report not written: {e}"),
+    }
+    Ok(!matches!(summary.end, EpisodeEnd::Journal(ref why) if !why.contains("already ended")))
+}
