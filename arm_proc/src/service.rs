@@ -8,6 +8,7 @@ use shared::clock::monotonic_ns;
 use shared::config::{ArmBackend as BackendChoice, StackConfig};
 use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
 use shared::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
+use shared::sd_notify::{self, Watchdog};
 use shared::services;
 
 use crate::backend::ArmBackend;
@@ -60,6 +61,11 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     let mut in_flight: Option<u64> = None;
     let mut seq = 0u64;
     let mut ipc_error = None;
+    sd_notify::ready_or_log("arm_proc");
+    // Kept alive from this (periodic, 100 Hz) thread, never from the loop, and only while the
+    // loop's tick count moves: a stalled loop falls silent and the service manager restarts us.
+    let mut watchdog = Watchdog::from_env();
+    let mut loop_ticks = 0;
     // The deadline is not a demand on the planner (it is silent while a primitive runs): each
     // miss makes the reactor reap dead nodes, which is how a planner that died is noticed.
     let watches = [commands.watch(Some(Duration::from_millis(100)))];
@@ -104,6 +110,10 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
         while shared.retired.pop().is_some() {}
         seq += 1;
         let state = arm_state(seq, &shared, &planner, rejection);
+        if state.timing.ticks != loop_ticks {
+            loop_ticks = state.timing.ticks;
+            watchdog.tick();
+        }
         if let Err(e) = states.publish_copy(state) {
             ipc_error = Some(e);
             return Flow::Stop;

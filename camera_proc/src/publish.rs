@@ -5,6 +5,7 @@ use shared::clock::{monotonic_ns, sleep_until};
 use shared::config::StackConfig;
 use shared::ipc::{IpcError, IpcNode, StreamSettings};
 use shared::messages::Frame;
+use shared::sd_notify::{self, Watchdog};
 use shared::services;
 
 use crate::source::{FrameSource, SourceError};
@@ -43,6 +44,8 @@ pub fn run_camera(
         );
     }
     let mut publisher = node.publisher::<Frame>(services::CAMERA_FRAMES)?;
+    sd_notify::ready_or_log("camera_proc");
+    let mut watchdog = Watchdog::from_env();
     let period_ns = (1e9 / config.camera.rate_hz) as u64;
     let origin = source.origin();
     let mut stats = CameraStats::default();
@@ -52,6 +55,7 @@ pub fn run_camera(
     let mut waiting_said = false;
 
     while !node.termination_requested() && max_frames.is_none_or(|m| stats.published < m) {
+        watchdog.tick();
         if !sleep_until(next) {
             continue; // a signal: the loop condition decides
         }

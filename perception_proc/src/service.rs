@@ -11,6 +11,7 @@ use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
 use shared::messages::{
     Frame, FrameSelectorKind, PerceptionRequest, PerceptionResponse, PerceptionStatus, Stage,
 };
+use shared::sd_notify::{self, Watchdog};
 use shared::services;
 
 use crate::intake::FrameIntake;
@@ -66,8 +67,14 @@ pub fn run_service(
         config.perception.budget_contour_ms,
     ];
 
+    // The models are loaded (`perception` exists) and the query service is up.
+    sd_notify::ready_or_log("perception_proc");
+    let mut watchdog = Watchdog::from_env();
+
     let watches = [frames.watch(Some(deadline)), queries.watch(None)];
     let exit = node.run_reactor(&watches, Some(report_every), |wake| {
+        // Every wake: frames (30 Hz), the frame deadline (a silent camera), queries, the tick.
+        watchdog.tick();
         if let Wake::Ready { events, .. } = &wake
             && events.publisher_died
         {

@@ -7,6 +7,7 @@ use shared::config::StackConfig;
 use shared::ipc::{IpcError, IpcNode, StreamSettings};
 use shared::kinematics::PsmMount;
 use shared::messages::CableState;
+use shared::sd_notify::{self, Watchdog};
 use shared::services::WORLD_CABLE;
 use sim::world::World;
 
@@ -36,11 +37,15 @@ pub fn run_world(
     lower_this_threads_priority();
     let node = IpcNode::new("world", StreamSettings::from_config(&config.ipc))?;
     let mut publisher = node.publisher::<CableState>(WORLD_CABLE)?;
+    // The simulated robot is serving (the caller started it) and the cable stream is open.
+    sd_notify::ready_or_log("world");
+    let mut watchdog = Watchdog::from_env();
     let period_ns = (world.frame_s() * 1e9) as u64;
     let mut stats = WorldStats::default();
     let mut total_ms = 0.0;
     let mut deadline = monotonic_ns() + period_ns;
     while !stop() && !node.termination_requested() {
+        watchdog.tick();
         let started = monotonic_ns();
         let robot_now = robot.snapshot();
         let tools = [0, 1].map(|i| {
