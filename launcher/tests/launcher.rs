@@ -1,0 +1,505 @@
+//! The launcher against real processes and against stand-ins.
+//!
+//! `real_stack_restart_watchdog_and_shutdown` runs the real world, arm_proc, camera_proc and
+//! perception_proc binaries (built by this test through `cargo build --bins` when cargo is at
+//! hand, so they are never stale) on their own iceoryx2 namespace and UDP ports. Each reports
+//! READY=1 and keeps its watchdog alive through the launcher's notification socket; then
+//! (a) perception_proc killed with SIGKILL is restarted and the new one serves;
+//! (b) arm_proc stopped with SIGSTOP misses its watchdog and is replaced;
+//! (c) SIGTERM to the launcher stops every child within seconds, the launcher exits 0 and no
+//!     dead iceoryx2 node is left.
+//! The other tests use shell scripts as the processes: the end of an episode (planner exit 0),
+//! giving up after repeated failures.
+
+use std::io::{BufRead, BufReader};
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use shared::config::{DEFAULT_TOML, StackConfig};
+use shared::ipc::{IpcNode, StreamSettings};
+
+mod common;
+use common::{built_binaries, repo_root};
+
+const REAL_BINARIES: [&str; 4] = ["world", "arm_proc", "camera_proc", "perception_proc"];
+
+/// The default configuration on its own namespace and UDP ports, with the shipped models.
+fn write_config(namespace: &str) -> PathBuf {
+    let models = repo_root().join("models");
+    let text = DEFAULT_TOML
+        .replace(
+            "namespace = \"untangle\"",
+            &format!("namespace = \"{namespace}\""),
+        )
+        .replace("127.0.0.1:48051", "127.0.0.1:48251")
+        .replace("127.0.0.1:48052", "127.0.0.1:48252")
+        .replace(
+            "models_dir = \"models\"",
+            &format!("models_dir = {:?}", models.to_string_lossy()),
+        );
+    let path = std::env::temp_dir().join(format!("{namespace}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn ort_dylib() -> PathBuf {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
+        return PathBuf::from(p);
+    }
+    let p = repo_root().join(".deps/onnxruntime/libonnxruntime.so");
+    assert!(
+        p.exists(),
+        "{} is missing: run scripts/setup.sh (perception_proc loads ONNX Runtime from it)",
+        p.display()
+    );
+    p
+}
+
+fn alive(pid: i32) -> bool {
+    // A zombie (ended, not yet reaped) is not alive.
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            s.rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().next().map(str::to_string))
+        })
+        .is_some_and(|state| state != "Z" && state != "X")
+}
+
+fn exe_name(pid: i32) -> Option<String> {
+    std::fs::read_link(format!("/proc/{pid}/exe"))
+        .ok()?
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+}
+
+fn signal(pid: i32, sig: i32) {
+    // SAFETY: plain kill(2).
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}
+
+/// The launcher process with its output collected line by line; on drop it and every child it
+/// reported are killed, so a failing test leaves nothing running.
+struct Launcher {
+    child: Child,
+    lines: Receiver<String>,
+    log: Arc<Mutex<Vec<String>>>,
+    /// The stdout lines received so far, and where `expect` goes on from.
+    seen: Vec<String>,
+    cursor: usize,
+    /// (name, pid) of every child the launcher reported starting.
+    started: Vec<(String, i32)>,
+}
+
+impl Launcher {
+    fn start(bin_dir: &Path, config: &Path, extra: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_launcher"))
+            .arg("--config")
+            .arg(config)
+            .arg("--bin-dir")
+            .arg(bin_dir)
+            .args(extra)
+            .env("ORT_DYLIB_PATH", ort_dylib())
+            .env_remove("NOTIFY_SOCKET")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start the launcher");
+        let log = Arc::new(Mutex::new(vec![]));
+        let (tx, lines) = channel();
+        let (out, err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
+        let out_log = log.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines().map_while(Result::ok) {
+                out_log.lock().unwrap().push(line.clone());
+                let _ = tx.send(line);
+            }
+        });
+        let err_log = log.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(err).lines().map_while(Result::ok) {
+                err_log.lock().unwrap().push(line);
+            }
+        });
+        Self {
+            child,
+            lines,
+            log,
+            seen: vec![],
+            cursor: 0,
+            started: vec![],
+        }
+    }
+
+    fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
+    fn output(&self) -> String {
+        self.log.lock().unwrap().join("\n")
+    }
+
+    fn record(&mut self, line: String) {
+        if let Some(started) = started_child(&line) {
+            self.started.push(started);
+        }
+        self.seen.push(line);
+    }
+
+    /// Takes the next stdout line into `seen`, waiting at most `timeout`; false on timeout.
+    fn pump(&mut self, what: &str, timeout: Duration) -> bool {
+        match self.lines.recv_timeout(timeout) {
+            Ok(line) => {
+                self.record(line);
+                true
+            }
+            Err(RecvTimeoutError::Timeout) => false,
+            Err(RecvTimeoutError::Disconnected) => panic!(
+                "the launcher's output ended before {what}; output:\n{}",
+                self.output()
+            ),
+        }
+    }
+
+    /// The next stdout line after the last one `expect` returned that satisfies `want`, within
+    /// `timeout`; panics with the output so far otherwise.
+    fn expect(&mut self, what: &str, timeout: Duration, want: impl Fn(&str) -> bool) -> String {
+        self.find(what, timeout, want, false)
+    }
+
+    /// Like `expect`, but the line may be anywhere in the output so far (lines of several
+    /// processes interleave); the position `expect` continues from is not moved.
+    fn expect_anywhere(
+        &mut self,
+        what: &str,
+        timeout: Duration,
+        want: impl Fn(&str) -> bool,
+    ) -> String {
+        self.find(what, timeout, want, true)
+    }
+
+    fn find(
+        &mut self,
+        what: &str,
+        timeout: Duration,
+        want: impl Fn(&str) -> bool,
+        anywhere: bool,
+    ) -> String {
+        let end = Instant::now() + timeout;
+        let mut from = if anywhere { 0 } else { self.cursor };
+        loop {
+            if let Some(i) = (from..self.seen.len()).find(|i| want(&self.seen[*i])) {
+                if !anywhere {
+                    self.cursor = i + 1;
+                }
+                return self.seen[i].clone();
+            }
+            from = self.seen.len();
+            let left = end.saturating_duration_since(Instant::now());
+            if !self.pump(what, left) {
+                panic!("no {what} within {timeout:?}; output:\n{}", self.output());
+            }
+        }
+    }
+
+    fn wait_exit(&mut self, timeout: Duration) -> ExitStatus {
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                // Let the reader threads drain what is left.
+                std::thread::sleep(Duration::from_millis(100));
+                while let Ok(line) = self.lines.try_recv() {
+                    self.record(line);
+                }
+                return status;
+            }
+            if Instant::now() > end {
+                panic!(
+                    "the launcher did not exit within {timeout:?}; output:\n{}",
+                    self.output()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Launcher {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        for (name, pid) in &self.started {
+            // Only a process still running our binary (a pid is reused only after it ended).
+            if alive(*pid) && exe_name(*pid).as_deref() == Some(name.as_str()) {
+                signal(*pid, libc::SIGKILL);
+            }
+        }
+    }
+}
+
+/// "launcher: started NAME (pid N)" or "launcher: restarted NAME (pid N)".
+fn started_child(line: &str) -> Option<(String, i32)> {
+    let rest = line
+        .strip_prefix("launcher: started ")
+        .or_else(|| line.strip_prefix("launcher: restarted "))?;
+    let (name, rest) = rest.split_once(" (pid ")?;
+    let pid = rest.strip_suffix(')')?.parse().ok()?;
+    Some((name.to_string(), pid))
+}
+
+/// The pid in "... (pid N)...".
+fn pid_in(line: &str) -> i32 {
+    let rest = line.split_once("(pid ").expect("a pid").1;
+    rest[..rest.find(')').unwrap()].parse().unwrap()
+}
+
+#[test]
+fn real_stack_restart_watchdog_and_shutdown() {
+    let bin_dir = built_binaries(&REAL_BINARIES);
+    let namespace = &format!("t_launcher_real_{}", std::process::id());
+    let config_path = write_config(namespace);
+    let config = StackConfig::load(&config_path).unwrap();
+    let mut launcher = Launcher::start(
+        &bin_dir,
+        &config_path,
+        &["--only", "world,arm_proc,camera_proc,perception_proc"],
+    );
+    let long = Duration::from_secs(60);
+
+    // Every process reports READY=1 through the launcher's notification socket.
+    let mut pids = std::collections::HashMap::new();
+    for name in REAL_BINARIES {
+        let line = launcher.expect(&format!("{name} ready"), long, |l| {
+            l.starts_with(&format!("launcher: {name} ready (pid "))
+        });
+        pids.insert(name, pid_in(&line));
+    }
+    // ... and keeps its watchdog alive (perception_proc's 15 s would outlast this test).
+    for name in REAL_BINARIES {
+        let pid = pids[name];
+        launcher.expect_anywhere(&format!("{name}'s first keep-alive"), long, |l| {
+            l.starts_with(&format!(
+                "launcher: {name} (pid {pid}) keeps its watchdog alive"
+            ))
+        });
+    }
+    assert_eq!(
+        launcher
+            .started
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .collect::<Vec<_>>(),
+        REAL_BINARIES,
+        "start order"
+    );
+    for (name, pid) in &pids {
+        assert!(alive(*pid), "{name} (pid {pid}) is not running");
+        assert_eq!(exe_name(*pid).as_deref(), Some(*name));
+    }
+
+    // (a) SIGKILL perception_proc: it is restarted and the new one is up and serving.
+    let old = pids["perception_proc"];
+    signal(old, libc::SIGKILL);
+    launcher.expect("perception_proc's death", long, |l| {
+        l.starts_with(&format!(
+            "launcher: perception_proc (pid {old}) died after "
+        )) && l.ends_with("killed by signal 9 (SIGKILL)")
+    });
+    let line = launcher.expect("perception_proc's restart", long, |l| {
+        l.starts_with("launcher: restarted perception_proc (pid ")
+    });
+    let new = pid_in(&line);
+    assert_ne!(new, old);
+    launcher.expect("the new perception_proc ready", long, |l| {
+        l.starts_with(&format!("launcher: perception_proc ready (pid {new})"))
+    });
+    assert!(
+        alive(new),
+        "the new perception_proc (pid {new}) is not running"
+    );
+    assert_eq!(exe_name(new).as_deref(), Some("perception_proc"));
+    assert!(!alive(old));
+    let probe = IpcNode::new("launcher_probe", StreamSettings::from_config(&config.ipc)).unwrap();
+    assert!(probe.node_alive("perception_proc").unwrap());
+    drop(probe);
+
+    // (b) A hung arm_proc (SIGSTOP: no keep-alives) misses its 2 s watchdog and is replaced.
+    let arm = pids["arm_proc"];
+    signal(arm, libc::SIGSTOP);
+    launcher.expect("arm_proc's watchdog timeout", long, |l| {
+        l.starts_with(&format!("launcher: arm_proc (pid {arm}) watchdog timeout"))
+    });
+    // A stopped process cannot act on SIGABRT: SIGKILL follows 5 s later.
+    launcher.expect("arm_proc's death", long, |l| {
+        l.starts_with(&format!("launcher: arm_proc (pid {arm}) died")) && l.contains("SIGKILL")
+    });
+    let line = launcher.expect("arm_proc's restart", long, |l| {
+        l.starts_with("launcher: restarted arm_proc (pid ")
+    });
+    let new_arm = pid_in(&line);
+    launcher.expect("the new arm_proc ready", long, |l| {
+        l.starts_with(&format!("launcher: arm_proc ready (pid {new_arm})"))
+    });
+
+    // (c) SIGTERM to the launcher: everything stops, exit 0, no dead node left.
+    let t0 = Instant::now();
+    signal(launcher.pid(), libc::SIGTERM);
+    let status = launcher.wait_exit(Duration::from_secs(30));
+    let output = launcher.output();
+    eprintln!("{output}");
+    assert!(status.success(), "launcher: {status}; output:\n{output}");
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "stopping took {:?}; output:\n{output}",
+        t0.elapsed()
+    );
+    for (name, pid) in &launcher.started {
+        assert!(
+            !alive(*pid),
+            "{name} (pid {pid}) still running; output:\n{output}"
+        );
+    }
+    assert!(
+        output.contains(&format!(
+            "launcher: shared memory clean (namespace {namespace})"
+        )),
+        "{output}"
+    );
+    assert_eq!(
+        output.matches("watchdog timeout").count(),
+        1,
+        "only the stopped arm_proc misses its watchdog; output:\n{output}"
+    );
+    // Stopped in reverse start order.
+    let stops: Vec<&str> = output
+        .lines()
+        .filter_map(|l| l.strip_prefix("launcher: stopped "))
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    assert_eq!(
+        stops,
+        ["perception_proc", "camera_proc", "arm_proc", "world"],
+        "{output}"
+    );
+    let probe = IpcNode::new("launcher_probe", StreamSettings::from_config(&config.ipc)).unwrap();
+    assert_eq!(probe.dead_node_names().unwrap(), Vec::<String>::new());
+    let _ = std::fs::remove_file(&config_path);
+}
+
+/// A folder of shell scripts standing in for the process binaries.
+fn fake_bin_dir(tag: &str, scripts: &[(&str, &str)]) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("launcher_fake_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, body) in scripts {
+        let path = dir.join(name);
+        std::fs::write(&path, format!("#!/bin/sh\n{body}\n")).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    dir
+}
+
+#[test]
+fn the_planners_exit_0_ends_the_episode() {
+    let dir = fake_bin_dir(
+        "episode",
+        &[
+            ("world", "exec sleep 600"),
+            ("arm_proc", "exec sleep 600"),
+            (
+                "planner_proc",
+                "echo \"$@\" > \"$(dirname \"$0\")/planner_args\"; sleep 0.5; exit 0",
+            ),
+        ],
+    );
+    let config = write_config(&format!("t_launcher_episode_{}", std::process::id()));
+    let mut launcher = Launcher::start(
+        &dir,
+        &config,
+        &[
+            "--only",
+            "planner_proc,world,arm_proc",
+            "--ready-timeout",
+            "0.1",
+            "--",
+            "--episode",
+            "7",
+        ],
+    );
+    let status = launcher.wait_exit(Duration::from_secs(30));
+    let output = launcher.output();
+    assert!(status.success(), "{status}; output:\n{output}");
+    assert!(output.contains("launcher: the episode is over"), "{output}");
+    // The stand-ins do not speak sd_notify: each start waited for the ready timeout.
+    assert!(
+        output.contains("world did not report READY=1 within 0.1 s"),
+        "{output}"
+    );
+    let names: Vec<&str> = launcher.started.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["world", "arm_proc", "planner_proc"], "{output}");
+    assert!(
+        output.contains("stopped arm_proc") && output.contains("stopped world"),
+        "{output}"
+    );
+    assert!(!output.contains("restart"), "{output}");
+    let args = std::fs::read_to_string(dir.join("planner_args")).unwrap();
+    assert_eq!(
+        args.trim(),
+        format!("--config {} --episode 7", config.display())
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&config);
+}
+
+#[test]
+fn a_process_failing_5_times_in_60_s_stops_the_stack() {
+    let dir = fake_bin_dir(
+        "give_up",
+        &[
+            ("camera_proc", "exec sleep 600"),
+            ("perception_proc", "exit 3"),
+        ],
+    );
+    let config = write_config(&format!("t_launcher_give_up_{}", std::process::id()));
+    let t0 = Instant::now();
+    let mut launcher = Launcher::start(
+        &dir,
+        &config,
+        &[
+            "--only",
+            "camera_proc,perception_proc",
+            "--ready-timeout",
+            "0.1",
+        ],
+    );
+    let status = launcher.wait_exit(Duration::from_secs(40));
+    let output = launcher.output();
+    assert_eq!(status.code(), Some(1), "{output}");
+    assert!(
+        output.contains("launcher: perception_proc failed 5 times in 60 s"),
+        "{output}"
+    );
+    let delays: Vec<&str> = output
+        .lines()
+        .filter_map(|l| l.strip_prefix("launcher: restarting perception_proc in "))
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    assert_eq!(delays, ["0.5", "1.0", "2.0", "4.0"], "{output}");
+    assert_eq!(
+        output.matches("died after").count(),
+        5,
+        "every death is reported; output:\n{output}"
+    );
+    assert!(output.contains("exited with status 3"), "{output}");
+    // 0.5 + 1 + 2 + 4 s of backoff.
+    assert!(t0.elapsed() >= Duration::from_millis(7400), "{output}");
+    assert!(output.contains("stopped camera_proc"), "{output}");
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&config);
+}
