@@ -1,0 +1,223 @@
+//! deploy/systemd: `systemd-analyze verify` accepts every unit without a warning, and the
+//! units keep what the stack relies on (readiness, watchdogs, restart limits, a shared /tmp and
+//! /dev/shm for iceoryx2, the arm's real-time limits).
+//!
+//! verify checks that each ExecStart= executable exists, so the units are copied to a temporary
+//! folder with /opt/untangle/bin/ rewritten to the freshly built binaries. It does not check that
+//! User=untangle exists (the robot PC creates it from untangle.sysusers; see the README).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod common;
+use common::{built_binaries, repo_root};
+
+const SYSTEMD_ANALYZE: &str = "/usr/bin/systemd-analyze";
+
+/// (unit file, binary it runs)
+const SERVICES: [(&str, &str); 5] = [
+    ("untangle-world.service", "world"),
+    ("untangle-arm.service", "arm_proc"),
+    ("untangle-camera.service", "camera_proc"),
+    ("untangle-perception.service", "perception_proc"),
+    ("untangle-planner.service", "planner_proc"),
+];
+
+fn units_dir() -> PathBuf {
+    repo_root().join("deploy/systemd")
+}
+
+fn read_unit(name: &str) -> String {
+    std::fs::read_to_string(units_dir().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// Every `Key=value` of a unit (comments skipped), values of repeated keys joined by spaces.
+fn keys(text: &str) -> BTreeMap<String, String> {
+    let mut map: BTreeMap<String, String> = BTreeMap::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with('#') || line.starts_with('[') || line.is_empty() {
+            continue;
+        }
+        let (k, v) = line.split_once('=').expect("Key=value");
+        map.entry(k.to_string())
+            .and_modify(|old| {
+                old.push(' ');
+                old.push_str(v);
+            })
+            .or_insert_with(|| v.to_string());
+    }
+    map
+}
+
+#[test]
+fn systemd_analyze_verify_accepts_the_units() {
+    assert!(
+        Path::new(SYSTEMD_ANALYZE).exists(),
+        "{SYSTEMD_ANALYZE} is missing: install the `systemd` package (scripts/setup.sh does)"
+    );
+    let binaries: Vec<&str> = SERVICES.iter().map(|(_, b)| *b).collect();
+    let bin_dir = built_binaries(&binaries);
+    let dir = std::env::temp_dir().join(format!("untangle_units_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut files = vec![];
+    for name in SERVICES.iter().map(|(u, _)| *u).chain(["untangle.target"]) {
+        let text = read_unit(name).replace(
+            "/opt/untangle/bin/",
+            &format!("{}/", bin_dir.to_string_lossy()),
+        );
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        files.push(path);
+    }
+    let out = Command::new(SYSTEMD_ANALYZE)
+        .args(["verify", "--man=no"])
+        .args(&files)
+        .output()
+        .expect("run systemd-analyze");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "systemd-analyze verify: {}\nstderr:\n{stderr}\nstdout:\n{stdout}",
+        out.status
+    );
+    // verify warns (unknown keys, bad values) on stderr and still exits 0.
+    let about_units: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("untangle") || l.contains(&*dir.to_string_lossy()))
+        .collect();
+    assert!(
+        about_units.is_empty(),
+        "systemd-analyze verify warns about the units:\n{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_units_keep_what_the_stack_relies_on() {
+    for (unit, binary) in SERVICES {
+        let k = keys(&read_unit(unit));
+        let get = |key: &str| k.get(key).map(String::as_str).unwrap_or("");
+        assert_eq!(
+            get("ExecStart"),
+            format!("/opt/untangle/bin/{binary} --config /etc/untangle/stack.toml"),
+            "{unit}"
+        );
+        for (key, want) in [
+            ("Restart", "on-failure"),
+            ("RestartSec", "1"),
+            ("StartLimitIntervalSec", "60"),
+            ("StartLimitBurst", "5"),
+            ("PartOf", "untangle.target"),
+            ("User", "untangle"),
+            ("WorkingDirectory", "/opt/untangle"),
+            ("NoNewPrivileges", "yes"),
+            ("ProtectSystem", "strict"),
+            ("ProtectHome", "yes"),
+            ("PrivateTmp", "no"),
+        ] {
+            assert_eq!(get(key), want, "{unit}: {key}");
+        }
+        // iceoryx2 must be shared between the processes, and writable.
+        let rw = get("ReadWritePaths");
+        assert!(
+            rw.split_whitespace().any(|p| p == "/dev/shm")
+                && rw.split_whitespace().any(|p| p == "/tmp/iceoryx2"),
+            "{unit}: ReadWritePaths={rw}"
+        );
+        for forbidden in ["PrivateDevices", "DynamicUser", "RemoveIPC", "Requires"] {
+            assert!(
+                !k.contains_key(forbidden),
+                "{unit}: {forbidden}= breaks the shared memory or restarts (see the README)"
+            );
+        }
+        if binary == "planner_proc" {
+            // Today's planner speaks no sd_notify (see the unit).
+            assert_eq!(get("Type"), "exec", "{unit}");
+            assert!(!k.contains_key("WatchdogSec"), "{unit}");
+        } else {
+            assert_eq!(get("Type"), "notify", "{unit}");
+            assert_eq!(get("NotifyAccess"), "main", "{unit}");
+            let want = match binary {
+                "arm_proc" => "2",
+                "perception_proc" => "15",
+                _ => "5",
+            };
+            assert_eq!(get("WatchdogSec"), want, "{unit}: WatchdogSec");
+            // The launcher gives the same watchdog.
+            assert_eq!(
+                launcher::processes::watchdog_of(binary).map(|d| d.as_secs().to_string()),
+                Some(want.to_string()),
+                "{unit}: the launcher's watchdog differs"
+            );
+        }
+        let families = get("RestrictAddressFamilies");
+        if matches!(binary, "world" | "arm_proc") {
+            assert!(families.contains("AF_INET"), "{unit}: UDP to the dVRK");
+        }
+        assert!(families.contains("AF_UNIX"), "{unit}: iceoryx2 events");
+    }
+
+    let arm = keys(&read_unit("untangle-arm.service"));
+    assert_eq!(arm["LimitMEMLOCK"], "infinity");
+    assert_eq!(arm["CPUSchedulingPolicy"], "fifo");
+    let default_priority = shared::config::StackConfig::defaults()
+        .unwrap()
+        .arm
+        .realtime_priority;
+    let rtprio: u32 = arm["LimitRTPRIO"].parse().unwrap();
+    assert!(
+        rtprio >= default_priority,
+        "LimitRTPRIO={rtprio} below arm.realtime_priority = {default_priority}"
+    );
+    let process_priority: u32 = arm["CPUSchedulingPriority"].parse().unwrap();
+    assert!(
+        process_priority < default_priority,
+        "the loop must outrank the arm's other threads"
+    );
+    assert!(!arm.contains_key("RestrictRealtime"));
+
+    let perception = keys(&read_unit("untangle-perception.service"));
+    assert_eq!(
+        perception["Environment"],
+        "ORT_DYLIB_PATH=/opt/untangle/lib/libonnxruntime.so"
+    );
+    assert!(perception["After"].contains("untangle-camera.service"));
+    let planner = keys(&read_unit("untangle-planner.service"));
+    assert!(planner["After"].contains("untangle-perception.service"));
+    assert!(planner["After"].contains("untangle-arm.service"));
+
+    let target = keys(&read_unit("untangle.target"));
+    for (unit, _) in &SERVICES[1..] {
+        assert!(
+            target["Wants"].contains(unit),
+            "untangle.target wants {unit}"
+        );
+    }
+    // The simulated world joins the target only where it is enabled.
+    assert!(!target["Wants"].contains("untangle-world.service"));
+    assert_eq!(
+        keys(&read_unit("untangle-world.service"))["WantedBy"],
+        "untangle.target"
+    );
+}
+
+#[test]
+fn the_tmpfiles_entry_is_iceoryx2s_root() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let root = iceoryx2::config::Config::global_config()
+        .global
+        .root_path()
+        .to_string();
+    let root = root.trim_end_matches('/');
+    assert_eq!(root, "/tmp/iceoryx2", "iceoryx2's default root moved");
+    let tmpfiles = read_unit("untangle.tmpfiles");
+    assert!(
+        tmpfiles
+            .lines()
+            .any(|l| l.starts_with(&format!("d {root} ")) && l.contains("untangle untangle")),
+        "untangle.tmpfiles must create {root} for the stack's user:\n{tmpfiles}"
+    );
+}
