@@ -232,6 +232,14 @@ impl Launcher {
 
 impl Drop for Launcher {
     fn drop(&mut self) {
+        // An orderly stop first, so a failed test leaves no dead node behind either.
+        if self.child.try_wait().ok().flatten().is_none() {
+            signal(self.pid(), libc::SIGTERM);
+            let end = Instant::now() + Duration::from_secs(30);
+            while Instant::now() < end && self.child.try_wait().ok().flatten().is_none() {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
         for (name, pid) in &self.started {
@@ -262,7 +270,7 @@ fn pid_in(line: &str) -> i32 {
 #[test]
 fn real_stack_restart_watchdog_and_shutdown() {
     let bin_dir = built_binaries(&REAL_BINARIES);
-    let namespace = &format!("t_launcher_real_{}", std::process::id());
+    let namespace = "t_launcher_real";
     let config_path = write_config(namespace);
     let config = StackConfig::load(&config_path).unwrap();
     let mut launcher = Launcher::start(
@@ -418,7 +426,7 @@ fn the_planners_exit_0_ends_the_episode() {
             ),
         ],
     );
-    let config = write_config(&format!("t_launcher_episode_{}", std::process::id()));
+    let config = write_config("t_launcher_episode");
     let mut launcher = Launcher::start(
         &dir,
         &config,
@@ -466,7 +474,7 @@ fn a_process_failing_5_times_in_60_s_stops_the_stack() {
             ("perception_proc", "exit 3"),
         ],
     );
-    let config = write_config(&format!("t_launcher_give_up_{}", std::process::id()));
+    let config = write_config("t_launcher_give_up");
     let t0 = Instant::now();
     let mut launcher = Launcher::start(
         &dir,
