@@ -22,12 +22,14 @@ pub const PLANNER: &str = "planner_proc";
 
 /// The watchdog interval each process is given (`WATCHDOG_USEC`), the same as `WatchdogSec=` in
 /// deploy/systemd. perception_proc's covers a query that waits up to 5 s for its frame and then
-/// runs the models; planner_proc does not send keep-alives (yet).
+/// runs the models; planner_proc's feeds it from a thread while its main loop's heartbeat is
+/// younger than its longest primitive wait (planner_proc/src/notify.rs).
 pub fn watchdog_of(name: &str) -> Option<Duration> {
     match name {
         "world" | "camera_proc" => Some(Duration::from_secs(5)),
         "arm_proc" => Some(Duration::from_secs(2)),
         "perception_proc" => Some(Duration::from_secs(15)),
+        "planner_proc" => Some(Duration::from_secs(10)),
         _ => None,
     }
 }
@@ -161,7 +163,7 @@ mod tests {
         );
         assert_eq!(set[0].program, dir.join("world"));
         assert_eq!(set[1].watchdog, Some(Duration::from_secs(2)));
-        assert_eq!(set[4].watchdog, None);
+        assert_eq!(set[4].watchdog, Some(Duration::from_secs(10)));
         let quiet = Options {
             watchdog: false,
             ..Options::default()

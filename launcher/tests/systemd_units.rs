@@ -100,11 +100,13 @@ fn the_units_keep_what_the_stack_relies_on() {
     for (unit, binary) in SERVICES {
         let k = keys(&read_unit(unit));
         let get = |key: &str| k.get(key).map(String::as_str).unwrap_or("");
-        assert_eq!(
-            get("ExecStart"),
-            format!("/opt/untangle/bin/{binary} --config /etc/untangle/stack.toml"),
-            "{unit}"
-        );
+        let exec = format!("/opt/untangle/bin/{binary} --config /etc/untangle/stack.toml");
+        let exec = if binary == "planner_proc" {
+            format!("{exec} --run-dir /var/lib/untangle/episode")
+        } else {
+            exec
+        };
+        assert_eq!(get("ExecStart"), exec, "{unit}");
         for (key, want) in [
             ("Restart", "on-failure"),
             ("RestartSec", "1"),
@@ -133,16 +135,13 @@ fn the_units_keep_what_the_stack_relies_on() {
                 "{unit}: {forbidden}= breaks the shared memory or restarts (see the README)"
             );
         }
-        if binary == "planner_proc" {
-            // Today's planner speaks no sd_notify (see the unit).
-            assert_eq!(get("Type"), "exec", "{unit}");
-            assert!(!k.contains_key("WatchdogSec"), "{unit}");
-        } else {
+        {
             assert_eq!(get("Type"), "notify", "{unit}");
             assert_eq!(get("NotifyAccess"), "main", "{unit}");
             let want = match binary {
                 "arm_proc" => "2",
                 "perception_proc" => "15",
+                "planner_proc" => "10",
                 _ => "5",
             };
             assert_eq!(get("WatchdogSec"), want, "{unit}: WatchdogSec");

@@ -207,9 +207,6 @@ pub struct Algorithm {
     pub actions: u32,
     pub node_deletions: u32,
     pub recoveries: u32,
-    /// The next Termination answer stores I_t' (after the Reidemeister move and each Node
-    /// Deletion).
-    keyframe_due: bool,
     /// The primitive decided and not yet completed, with the cursor it leads to.
     pending: Option<(PrimitiveKind, Cursor)>,
     /// Grasps refused as outside the workspace since the last completed primitive.
@@ -231,7 +228,6 @@ impl Algorithm {
             actions: 0,
             node_deletions: 0,
             recoveries: 0,
-            keyframe_due: false,
             pending: None,
             refusals: 0,
             force_repose: false,
@@ -251,8 +247,6 @@ impl Algorithm {
         node_deletions: u32,
         recoveries: u32,
     ) -> Self {
-        let keyframe_due =
-            cursor == Cursor::Termination && keyframe_scores.len() <= t_prime as usize;
         Self {
             flags,
             workspace,
@@ -262,12 +256,17 @@ impl Algorithm {
             actions,
             node_deletions,
             recoveries,
-            keyframe_due,
             pending: None,
             refusals: 0,
             force_repose: false,
             end: None,
         }
+    }
+
+    /// I_t' is stored at the first Termination check after the Reidemeister move and after
+    /// each Node Deletion: whenever it is not stored yet (a failed move changes nothing).
+    fn keyframe_due(&self) -> bool {
+        self.keyframe_scores.len() <= self.t_prime as usize && self.cursor == Cursor::Termination
     }
 
     pub fn is_finished(&self) -> bool {
@@ -320,7 +319,7 @@ impl Algorithm {
                         plan.comparisons
                             .push(compare(keyframe(t - 1), keyframe(t - 2)));
                     }
-                    if self.keyframe_due {
+                    if self.keyframe_due() {
                         plan.store_keyframe = Some(t);
                     }
                 }
@@ -370,14 +369,13 @@ impl Algorithm {
                     ));
                 }
                 Cursor::Termination => {
-                    if self.keyframe_due {
+                    if self.keyframe_due() {
                         let score = answer.descriptor.values[0];
                         if !score.is_finite() || answer.descriptor.valid != 1 {
                             return Err(DecideError::NotFinite("the keyframe descriptor"));
                         }
                         self.keyframe_scores.truncate(self.t_prime as usize);
                         self.keyframe_scores.push(score);
-                        self.keyframe_due = false;
                     }
                     let t = self.t_prime;
                     if density(answer, compare(reference(), current()))? {
@@ -547,14 +545,12 @@ impl Algorithm {
         self.cursor = next;
         match primitive {
             PrimitiveKind::Reidemeister => {
-                self.keyframe_due = true;
                 self.refusals = 0;
             }
             PrimitiveKind::NodeDeletion => {
                 self.refusals = 0;
                 self.t_prime += 1;
                 self.node_deletions += 1;
-                self.keyframe_due = true;
             }
             PrimitiveKind::RePoseRotation
             | PrimitiveKind::RePoseTranslation

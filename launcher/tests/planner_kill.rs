@@ -1,0 +1,212 @@
+//! Acceptance (step 6): SIGKILL planner_proc in the middle of an episode, with a primitive
+//! running. The launcher restarts it; the new planner resumes from the journal without sending
+//! the interrupted primitive again (arm_proc held meanwhile and reports the command as faulted),
+//! recovers, and the episode finishes. The whole stack is the real binaries in simulation.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::{built_binaries, repo_root};
+use planner_proc::journal::{Record, read};
+use shared::config::DEFAULT_TOML;
+
+const NAMESPACE: &str = "t_planner_kill";
+
+fn write_config() -> PathBuf {
+    let models = repo_root().join("models");
+    let text = DEFAULT_TOML
+        .replace(
+            "namespace = \"untangle\"",
+            &format!("namespace = \"{NAMESPACE}\""),
+        )
+        .replace("127.0.0.1:48051", "127.0.0.1:48261")
+        .replace("127.0.0.1:48052", "127.0.0.1:48262")
+        .replace("max_actions = 30", "max_actions = 6")
+        .replace(
+            "models_dir = \"models\"",
+            &format!("models_dir = {:?}", models.to_string_lossy()),
+        );
+    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The launcher, stopped (SIGTERM, then SIGKILL) when the test ends however it ends.
+struct Stack {
+    child: Child,
+    lines: Arc<Mutex<Vec<String>>>,
+}
+
+impl Stack {
+    fn lines(&self) -> Vec<String> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    /// Waits for an output line satisfying `want` (searching all output so far).
+    fn wait_for(&self, what: &str, timeout: Duration, want: impl Fn(&str) -> bool) -> String {
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(l) = self.lines().into_iter().find(|l| want(l)) {
+                return l;
+            }
+            assert!(
+                Instant::now() < end,
+                "no {what} within {timeout:?}; output:\n{}",
+                self.lines().join("\n")
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Stack {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+            let end = Instant::now() + Duration::from_secs(30);
+            while Instant::now() < end && self.child.try_wait().ok().flatten().is_none() {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = self.child.kill();
+        }
+        let _ = self.child.wait();
+    }
+}
+
+fn start(bin_dir: &Path, config: &Path, run_dir: &Path) -> Stack {
+    let ort = std::env::var_os("ORT_DYLIB_PATH")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join(".deps/onnxruntime/libonnxruntime.so"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_launcher"))
+        .arg("--config")
+        .arg(config)
+        .arg("--bin-dir")
+        .arg(bin_dir)
+        .arg("--")
+        .arg("--run-dir")
+        .arg(run_dir)
+        .env("ORT_DYLIB_PATH", ort)
+        .env_remove("NOTIFY_SOCKET")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the launcher");
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    for stream in [
+        Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
+        Box::new(child.stderr.take().unwrap()),
+    ] {
+        let lines = lines.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                lines.lock().unwrap().push(line);
+            }
+        });
+    }
+    Stack { child, lines }
+}
+
+fn pid_of(line: &str) -> i32 {
+    let rest = line.split_once("(pid ").expect("a pid").1;
+    rest[..rest.find(')').unwrap()].parse().unwrap()
+}
+
+#[test]
+fn planner_resumes_from_its_journal_after_sigkill() {
+    let bin_dir = built_binaries(&[
+        "world",
+        "arm_proc",
+        "camera_proc",
+        "perception_proc",
+        "planner_proc",
+    ]);
+    let config = write_config();
+    let run_dir = std::env::temp_dir().join(format!("{NAMESPACE}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let mut stack = start(&bin_dir, &config, &run_dir);
+
+    // The first decision is printed just before its command goes out; the Reidemeister move
+    // takes 2 s, so 300 ms later it is under way.
+    stack.wait_for("the first decision", Duration::from_secs(120), |l| {
+        l.starts_with("planner: step 0: Reidemeister |")
+    });
+    let started = stack.wait_for("the planner's pid", Duration::from_secs(1), |l| {
+        l.starts_with("launcher: started planner_proc (pid ")
+    });
+    let first_pid = pid_of(&started);
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: kill(2) on a process of this test.
+    assert_eq!(unsafe { libc::kill(first_pid, libc::SIGKILL) }, 0);
+
+    let restarted = stack.wait_for("the planner's restart", Duration::from_secs(30), |l| {
+        l.starts_with("launcher: restarted planner_proc (pid ")
+    });
+    assert_ne!(pid_of(&restarted), first_pid);
+    let resumed = stack.wait_for("the resume", Duration::from_secs(60), |l| {
+        l.starts_with("planner: resumed; step 0")
+    });
+    let status = {
+        let end = Instant::now() + Duration::from_secs(240);
+        loop {
+            if let Some(s) = stack.child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                Instant::now() < end,
+                "the episode did not finish; output:\n{}",
+                stack.lines().join("\n")
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    let output = stack.lines().join("\n");
+    assert!(
+        status.success(),
+        "launcher exit {status:?}; output:\n{output}"
+    );
+    assert!(output.contains("shared memory clean"), "{output}");
+
+    let records = read(&run_dir.join("journal.jsonl")).unwrap();
+    let starts = records
+        .iter()
+        .filter(|r| matches!(r, Record::Start { .. }))
+        .count();
+    assert_eq!(starts, 1, "one episode, resumed, not a new one");
+    // Never sent twice: every command id once, increasing; step 0 has one Sent.
+    let sent: Vec<(u32, u64, String)> = records
+        .iter()
+        .filter_map(|r| match r {
+            Record::Sent { step, command, .. } => {
+                Some((*step, command.command_id, command.primitive.clone()))
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(sent.windows(2).all(|w| w[0].1 < w[1].1), "{sent:?}");
+    assert_eq!(sent.iter().filter(|s| s.0 == 0).count(), 1, "{sent:?}");
+    assert_eq!(sent[0].2, "Reidemeister");
+    // The interrupted primitive: the arm held (faulted on the planner's death) and the new
+    // planner recorded that, without sending it again.
+    let outcome0 = records
+        .iter()
+        .find_map(|r| match r {
+            Record::Outcome {
+                step: 0, outcome, ..
+            } => Some(outcome.clone()),
+            _ => None,
+        })
+        .expect("step 0's outcome, written by the restarted planner");
+    assert!(outcome0.contains("planner died"), "{outcome0}; {resumed}");
+    assert!(
+        records.iter().any(|r| matches!(r, Record::End { .. })),
+        "the episode finished"
+    );
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
