@@ -1,0 +1,45 @@
+//! One lock-step trial end to end: the seeded tier-1 knot of the main job, H+L+S, with its run
+//! folder (journal, frames) and the report written from it.
+
+use evaluation::{FailureMode, TrialSpec, run_trial};
+use perception_proc::Perception;
+use planner_proc::journal::{Record, read};
+use shared::config::{Policy, StackConfig};
+use sim::knots::Tier;
+
+#[test]
+fn tier_1_seed_1_is_untangled_and_journaled() {
+    let mut config = StackConfig::defaults().unwrap();
+    config.perception.models_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../models").into();
+    let mut perception = Perception::start(&config).expect("models");
+    let run_dir = std::env::temp_dir().join(format!("lockstep_trial_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let spec = TrialSpec { tier: Tier::T1, seed: 1, policy: Policy::HLS };
+    let r = run_trial(&config, &mut perception, spec, Some(run_dir.clone()), false).unwrap();
+    assert!(r.success, "{r:?}");
+    assert_eq!(r.failure, None);
+    assert!(r.actions >= 1 && r.actions <= config.planner.max_actions);
+
+    let records = read(&run_dir.join("journal.jsonl")).unwrap();
+    assert!(matches!(records.first(), Some(Record::Start { .. })));
+    assert!(matches!(records.last(), Some(Record::End { .. })), "{:?}", records.last());
+    let sent = records.iter().filter(|r| matches!(r, Record::Sent { .. })).count();
+    let outcomes = records.iter().filter(|r| matches!(r, Record::Outcome { .. })).count();
+    assert_eq!(sent, outcomes);
+    assert_eq!(sent as u32, r.actions);
+    match &records[1] {
+        Record::Sent { command, frame_png, .. } => {
+            assert_eq!(command.primitive, "Reidemeister");
+            assert_eq!(command.arms.len(), 2);
+            assert!(run_dir.join(frame_png.as_ref().expect("frame saved")).is_file());
+        }
+        other => panic!("{other:?}"),
+    }
+    let report = planner_proc::report::write_report(&run_dir).unwrap();
+    assert_eq!(report.steps, sent);
+    assert!(run_dir.join("figures/episode.png").is_file());
+    let _ = std::fs::remove_dir_all(&run_dir);
+    // The failure letters match the paper's.
+    let letters: String = FailureMode::ALL.iter().map(|m| m.letter()).collect();
+    assert_eq!(letters, "ABCDE");
+}
