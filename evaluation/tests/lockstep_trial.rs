@@ -14,7 +14,11 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
     let mut perception = Perception::start(&config).expect("models");
     let run_dir = std::env::temp_dir().join(format!("lockstep_trial_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
-    let spec = TrialSpec { tier: Tier::T1, seed: 1, policy: Policy::HLS };
+    let spec = TrialSpec {
+        tier: Tier::T1,
+        seed: 1,
+        policy: Policy::HLS,
+    };
     let r = run_trial(&config, &mut perception, spec, Some(run_dir.clone()), false).unwrap();
     assert!(r.success, "{r:?}");
     assert_eq!(r.failure, None);
@@ -22,16 +26,32 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
 
     let records = read(&run_dir.join("journal.jsonl")).unwrap();
     assert!(matches!(records.first(), Some(Record::Start { .. })));
-    assert!(matches!(records.last(), Some(Record::End { .. })), "{:?}", records.last());
-    let sent = records.iter().filter(|r| matches!(r, Record::Sent { .. })).count();
-    let outcomes = records.iter().filter(|r| matches!(r, Record::Outcome { .. })).count();
+    assert!(
+        matches!(records.last(), Some(Record::End { .. })),
+        "{:?}",
+        records.last()
+    );
+    let sent = records
+        .iter()
+        .filter(|r| matches!(r, Record::Sent { .. }))
+        .count();
+    let outcomes = records
+        .iter()
+        .filter(|r| matches!(r, Record::Outcome { .. }))
+        .count();
     assert_eq!(sent, outcomes);
     assert_eq!(sent as u32, r.actions);
     match &records[1] {
-        Record::Sent { command, frame_png, .. } => {
+        Record::Sent {
+            command, frame_png, ..
+        } => {
             assert_eq!(command.primitive, "Reidemeister");
             assert_eq!(command.arms.len(), 2);
-            assert!(run_dir.join(frame_png.as_ref().expect("frame saved")).is_file());
+            assert!(
+                run_dir
+                    .join(frame_png.as_ref().expect("frame saved"))
+                    .is_file()
+            );
         }
         other => panic!("{other:?}"),
     }

@@ -203,7 +203,15 @@ fn planner_resumes_from_its_journal_after_sigkill() {
             _ => None,
         })
         .expect("step 0's outcome, written by the restarted planner");
-    assert!(outcome0.contains("planner died"), "{outcome0}; {resumed}");
+    // Killed 300 ms into a 2 s move, the arm faults on the planner's death and holds; should the
+    // move have ended first (a stalled machine), the restarted planner reads "done" instead:
+    // either way it reports the arm's answer and sends nothing again.
+    assert!(
+        outcome0.contains("planner died") || outcome0 == "done",
+        "{outcome0}; {resumed}"
+    );
+    assert!(resumed.contains(&outcome0), "{resumed} vs {outcome0}");
+    eprintln!("{resumed}");
     assert!(
         records.iter().any(|r| matches!(r, Record::End { .. })),
         "the episode finished"
