@@ -25,7 +25,9 @@ rc=0
 "$ROOT/target/release/launcher" "$@" -- --run-dir "$RUN_DIR" || rc=$?
 
 if [[ -f "$UNTANGLE_GROUND_TRUTH" && -f "$RUN_DIR/report.md" ]]; then
-  { echo; echo "## Ground truth (simulator)"; echo; cat "$UNTANGLE_GROUND_TRUTH"; } >> "$RUN_DIR/report.md"
+  # The planner cannot see the simulator's ground truth; the world wrote it at its shutdown.
+  truth="$(cat "$UNTANGLE_GROUND_TRUTH")"
+  sed -i "s|^- \*\*Ground truth:\*\* .*|- **Ground truth (simulator):** ${truth}|" "$RUN_DIR/report.md"
 fi
 echo "[main] outcome: $(grep -m1 '"kind":"end"' "$RUN_DIR/journal.jsonl" | sed 's/.*"reason":"\([^"]*\)".*/\1/' || echo 'no end record')"
 [[ -f "$UNTANGLE_GROUND_TRUTH" ]] && echo "[main] ground truth: $(cat "$UNTANGLE_GROUND_TRUTH")"
