@@ -265,7 +265,8 @@ pub fn run_trial(
     let mut config = config.clone();
     config.planner.policy = spec.policy;
     let settings = EpisodeSettings {
-        episode_id: spec.seed,
+        // Unique per trial: perception keeps keyframes per episode.
+        episode_id: spec.tier.number() as u64 * 1_000_000 + spec.seed * 10 + spec.policy as u64,
         policy: spec.policy,
         workspace: workspace_from(&config),
         run_dir,

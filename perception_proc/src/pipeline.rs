@@ -104,6 +104,8 @@ pub struct Perception {
     frame_input: Vec<f32>,
     crop_input: Vec<f32>,
     keyframes: KeyframeStore,
+    /// The episode the keyframes belong to.
+    episode_id: Option<u64>,
     reference_score: f32,
     budgets_ns: [u64; 4],
     density_threshold: f64,
@@ -140,6 +142,7 @@ impl Perception {
             frame_input,
             crop_input: vec![0.0f32; MAX_REFINEMENTS * 3 * CROP_PX * CROP_PX],
             keyframes: KeyframeStore::default(),
+            episode_id: None,
             reference_score,
             budgets_ns: [
                 ms(p.budget_hulk_ms),
@@ -205,6 +208,11 @@ impl Perception {
         response: &mut PerceptionResponse,
     ) -> Result<(), QueryError> {
         frame.validate(monotonic_ns(), self.max_frame_age_ns)?;
+        // Keyframes belong to one episode: a new episode's t' = 0 is not the last one's.
+        if self.episode_id != Some(request.episode_id) {
+            self.keyframes = KeyframeStore::default();
+            self.episode_id = Some(request.episode_id);
+        }
         self.check_request(request)?;
         self.keyframes.absorb(request.known_keyframes.as_slice());
         let pixels = &frame.pixels[..];

@@ -283,3 +283,37 @@ fn a_stage_over_budget_is_flagged_and_counted() {
     assert!(r.timings.over_budget(Stage::Hulk));
     assert_eq!(p.stats.over_budget[Stage::Hulk.code() as usize], 1);
 }
+
+#[test]
+fn keyframes_belong_to_their_episode() {
+    let config = common::config("t_episodes");
+    let mut p = Perception::start(&config).unwrap();
+    let mut frame = common::knot_frame(Tier::T1, 1007, &config);
+    let store = PerceptionRequest {
+        episode_id: 1,
+        store_keyframe: 1,
+        store_as_keyframe: 0,
+        ..Default::default()
+    };
+    assert_eq!(
+        ask(&mut p, &store, &mut frame).status,
+        PerceptionStatus::Ok.code()
+    );
+    let compare_0 = PerceptionRequest {
+        comparisons: FixedVec::from_slice(&[compare(current(), keyframe(0))]).unwrap(),
+        ..store
+    };
+    assert_eq!(
+        ask(&mut p, &compare_0, &mut frame).status,
+        PerceptionStatus::Ok.code()
+    );
+    // The next episode's keyframe 0 is not the last one's.
+    let next = PerceptionRequest {
+        episode_id: 2,
+        ..compare_0
+    };
+    assert_eq!(
+        ask(&mut p, &next, &mut frame).status,
+        PerceptionStatus::UnknownKeyframe.code()
+    );
+}
