@@ -103,6 +103,9 @@ pub fn write_png(rgb: &[u8], path: &Path) -> Result<(), String> {
     }
 }
 
+/// ResetFault + Home tries after a fault.
+const RECOVERY_ATTEMPTS: u32 = 5;
+
 pub struct LiveExecutor {
     pub heartbeat: Option<crate::notify::Heartbeat>,
     arm: ArmLink,
@@ -151,25 +154,39 @@ impl Executor for LiveExecutor {
         Ok(Self::result(outcome))
     }
 
+    /// ResetFault then Home; a fault that comes back at once (a measurement gap that has not
+    /// closed yet) gets a few more tries, a second apart, before the episode gives up.
     fn recover(&mut self, next_id: u64) -> Result<u64, String> {
         self.arm.set_next_id(next_id);
         let mut used = 0;
-        for primitive in [PrimitiveKind::ResetFault, PrimitiveKind::Home] {
-            let id = self
-                .arm
-                .send(primitive, [ArmAction::default(); 2], 0)
-                .map_err(|e| e.to_string())?;
-            used += 1;
-            match self
-                .arm
-                .await_outcome(id, self.timeout)
-                .map_err(|e| e.to_string())?
-            {
-                Outcome::Done => {}
-                other => return Err(format!("{primitive:?}: {other:?}")),
+        let mut last = String::new();
+        for attempt in 0..RECOVERY_ATTEMPTS {
+            if attempt > 0 {
+                std::thread::sleep(Duration::from_secs(1));
+            }
+            let mut ok = true;
+            for primitive in [PrimitiveKind::ResetFault, PrimitiveKind::Home] {
+                let id = self
+                    .arm
+                    .send(primitive, [ArmAction::default(); 2], 0)
+                    .map_err(|e| e.to_string())?;
+                used += 1;
+                let outcome = self
+                    .arm
+                    .await_outcome(id, self.timeout)
+                    .map_err(|e| e.to_string())?;
+                if outcome != Outcome::Done {
+                    last = format!("{primitive:?}: {outcome:?}");
+                    eprintln!("planner_proc: recovery attempt {}: {last}", attempt + 1);
+                    ok = false;
+                    break;
+                }
+            }
+            if ok {
+                return Ok(used);
             }
         }
-        Ok(used)
+        Err(last)
     }
 
     fn now_ns(&self) -> u64 {
