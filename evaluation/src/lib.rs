@@ -16,6 +16,7 @@ use planner_proc::episode::{
     ArmResult, EpisodeEnd, EpisodeSettings, EpisodeSummary, Executor, Perceiver, run_episode,
     workspace_from,
 };
+use planner_proc::live::write_png;
 use shared::clock::monotonic_ns;
 use shared::config::{Policy, StackConfig};
 use shared::messages::{
@@ -158,22 +159,6 @@ impl Perceiver for SimPerceiver<'_> {
     fn save_frame(&mut self, seq: u64, path: &Path) -> bool {
         let w = self.world.borrow();
         w.frame.seq == seq && write_png(&w.frame.pixels[..FRAME_BYTES], path).is_ok()
-    }
-}
-
-/// An RGB 640 x 480 frame as a PNG.
-pub fn write_png(rgb: &[u8], path: &Path) -> Result<(), String> {
-    use opencv::core::{Mat, Vector};
-    use opencv::prelude::*;
-    use opencv::{imgcodecs, imgproc};
-    let flat = Mat::from_slice(rgb).map_err(|e| e.to_string())?;
-    let img = flat.reshape(3, 480).map_err(|e| e.to_string())?;
-    let mut bgr = Mat::default();
-    imgproc::cvt_color_def(&img, &mut bgr, imgproc::COLOR_RGB2BGR).map_err(|e| e.to_string())?;
-    match imgcodecs::imwrite(path, &bgr, &Vector::new()) {
-        Ok(true) => Ok(()),
-        Ok(false) => Err(format!("{}: not written", path.display())),
-        Err(e) => Err(e.to_string()),
     }
 }
 

@@ -545,14 +545,7 @@ pub fn run_episode(
             Decision::Finish { reason } => {
                 summary.end = EpisodeEnd::Algorithm(reason);
                 let frame_png = save_frame(settings, perceiver, answer.frame_seq, "final");
-                write(&Record::End {
-                    reason: reason.describe().into(),
-                    actions: algorithm.actions,
-                    node_deletions: algorithm.node_deletions,
-                    recoveries: algorithm.recoveries,
-                    ground_truth: None,
-                    frame_png,
-                })?;
+                write(&end_record(&algorithm, reason.describe().into(), frame_png))?;
                 break;
             }
             Decision::Act {
@@ -662,28 +655,14 @@ pub fn run_episode(
         step += 1;
         if let Some(reason) = algorithm.end {
             summary.end = EpisodeEnd::Algorithm(reason);
-            write(&Record::End {
-                reason: reason.describe().into(),
-                actions: algorithm.actions,
-                node_deletions: algorithm.node_deletions,
-                recoveries: algorithm.recoveries,
-                ground_truth: None,
-                frame_png: None,
-            })?;
+            write(&end_record(&algorithm, reason.describe().into(), None))?;
             break;
         }
         match result {
             ArmResult::Done => {}
             ArmResult::Timeout => {
                 summary.end = EpisodeEnd::ArmFailed("no outcome from the arm in time".into());
-                write(&Record::End {
-                    reason: summary.end.describe(),
-                    actions: algorithm.actions,
-                    node_deletions: algorithm.node_deletions,
-                    recoveries: algorithm.recoveries,
-                    ground_truth: None,
-                    frame_png: None,
-                })?;
+                write(&end_record(&algorithm, summary.end.describe(), None))?;
                 break;
             }
             ArmResult::Fault(_) | ArmResult::Rejected(_) => {
@@ -693,14 +672,7 @@ pub fn run_episode(
                         Ok(id) => next_id = id,
                         Err(end) => {
                             summary.end = end;
-                            write(&Record::End {
-                                reason: summary.end.describe(),
-                                actions: algorithm.actions,
-                                node_deletions: algorithm.node_deletions,
-                                recoveries: algorithm.recoveries,
-                                ground_truth: None,
-                                frame_png: None,
-                            })?;
+                            write(&end_record(&algorithm, summary.end.describe(), None))?;
                             break;
                         }
                     }
@@ -713,6 +685,18 @@ pub fn run_episode(
     summary.node_deletions = algorithm.node_deletions;
     summary.recoveries = algorithm.recoveries;
     Ok(summary)
+}
+
+/// The journal's last record: why the episode ended and its counts.
+fn end_record(algorithm: &Algorithm, reason: String, frame_png: Option<String>) -> Record {
+    Record::End {
+        reason,
+        actions: algorithm.actions,
+        node_deletions: algorithm.node_deletions,
+        recoveries: algorithm.recoveries,
+        ground_truth: None,
+        frame_png,
+    }
 }
 
 /// Clears a fault and brings the arms home; Err ends the episode.
