@@ -503,26 +503,24 @@ pub fn run_episode(
         );
         let asked = std::time::Instant::now();
         let answer = match perceiver.perceive(&request) {
-            Ok(a) if a.status == PerceptionStatus::Ok.code() && a.request_id == request_id => a,
-            Ok(a) => {
+            Ok(a) if a.status == PerceptionStatus::Ok.code() && a.request_id == request_id => Ok(a),
+            Ok(a) => Err(format!(
+                "refused query {request_id}: status {}: {}",
+                a.status,
+                a.error.as_str()
+            )),
+            Err(e) => Err(format!("no answer to query {request_id}: {e}")),
+        };
+        let answer = match answer {
+            Ok(a) => a,
+            Err(why) => {
                 perception_failures += 1;
-                let why = format!("status {}: {}", a.status, a.error.as_str());
                 if settings.verbose {
-                    println!("planner: perception refused query {request_id}: {why}");
+                    println!("planner: perception {why}");
                 }
                 if perception_failures >= settings.max_perception_failures {
                     summary.end = EpisodeEnd::PerceptionFailed(why);
-                    break;
-                }
-                continue;
-            }
-            Err(e) => {
-                perception_failures += 1;
-                if settings.verbose {
-                    println!("planner: no perception answer to query {request_id}: {e}");
-                }
-                if perception_failures >= settings.max_perception_failures {
-                    summary.end = EpisodeEnd::PerceptionFailed(e);
+                    write(&end_record(&algorithm, summary.end.describe(), None))?;
                     break;
                 }
                 continue;
@@ -534,6 +532,7 @@ pub fn run_episode(
             Ok(d) => d,
             Err(e) => {
                 summary.end = EpisodeEnd::PerceptionFailed(e.to_string());
+                write(&end_record(&algorithm, summary.end.describe(), None))?;
                 break;
             }
         };
