@@ -11,9 +11,9 @@ use arm_proc::controller::Controller;
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{LoopCore, LoopShared};
 use criterion::{Criterion, criterion_group, criterion_main};
-use shared::config::StackConfig;
-use shared::kinematics::{forward, inverse};
-use shared::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use stack_config::StackConfig;
+use dvrk::kinematics::{forward, inverse};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 fn kinematics(c: &mut Criterion) {
     let q = [0.3, -0.2, 0.15, 1.0, 0.4, -0.3];

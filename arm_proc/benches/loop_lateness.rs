@@ -15,7 +15,7 @@ use arm_proc::backend::sim::SimBackend;
 use arm_proc::controller::Controller;
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{self, Lateness, LoopCore, LoopShared};
-use shared::config::StackConfig;
+use stack_config::StackConfig;
 
 fn quantile(sorted: &[u32], q: f64) -> f64 {
     let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
@@ -37,7 +37,7 @@ fn run(
     let hog = load_other_core.then(|| {
         let stop = hog_stop.clone();
         std::thread::spawn(move || {
-            let _ = shared::sched::pin_current_thread(1 - loop_cpu.min(1));
+            let _ = platform::sched::pin_current_thread(1 - loop_cpu.min(1));
             let mut x = 0u64;
             while !stop.load(Ordering::Relaxed) {
                 x = x.wrapping_mul(6364136223846793005).wrapping_add(1);

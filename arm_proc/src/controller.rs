@@ -13,9 +13,9 @@
 
 use core::fmt::Write;
 
-use shared::fixed::FixedStr;
-use shared::kinematics::{JAW_VELOCITY_LIMIT, TRACKING_TOLERANCE, VELOCITY_LIMITS};
-use shared::messages::{ArmStatus, PrimitiveKind};
+use bus::fixed::FixedStr;
+use dvrk::kinematics::{JAW_VELOCITY_LIMIT, TRACKING_TOLERANCE, VELOCITY_LIMITS};
+use bus::messages::{ArmStatus, PrimitiveKind};
 
 use crate::backend::Measurement;
 use crate::primitives::Plan;

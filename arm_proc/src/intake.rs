@@ -1,6 +1,6 @@
 //! Command intake: each command is executed at most once and only after validation.
 
-use shared::messages::{ArmCommand, CommandRejection, PrimitiveKind, TableBounds};
+use bus::messages::{ArmCommand, CommandRejection, PrimitiveKind, TableBounds};
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Decision {
@@ -42,8 +42,8 @@ impl CommandIntake {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::config::StackConfig;
-    use shared::messages::ArmAction;
+    use stack_config::StackConfig;
+    use bus::messages::ArmAction;
 
     fn intake() -> CommandIntake {
         CommandIntake::new(StackConfig::defaults().unwrap().workspace.table)

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match shared::cli::config_or_exit("arm_proc", &args) {
+    let config = match stack_config::cli::config_or_exit("arm_proc", &args) {
         Ok(c) => c,
         Err(code) => return code,
     };

@@ -9,9 +9,9 @@
 //! instead of lifting and moving. An arm that is not active goes (or stays) home.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use shared::config::ArmConfig;
-use shared::kinematics::{KinematicsError, Workcell};
-use shared::messages::{
+use stack_config::ArmConfig;
+use dvrk::kinematics::{KinematicsError, Workcell};
+use bus::messages::{
     ArmAction, ArmCommand, ArmSide, CommandRejection, PrimitiveKind, TableBounds,
 };
 

@@ -5,8 +5,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use crossbeam::atomic::AtomicCell;
 use crossbeam::queue::ArrayQueue;
-use shared::clock::{monotonic_ns, sleep_until};
-use shared::messages::LoopTiming;
+use platform::clock::{monotonic_ns, sleep_until};
+use bus::messages::LoopTiming;
 
 use crate::backend::{ArmBackend, BackendHealth};
 use crate::controller::{Controller, Input, Report};
@@ -57,7 +57,7 @@ pub fn prepare_realtime(priority: u32, cpu: usize) -> RealtimeReport {
     };
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let pinned = if cpu < cpus {
-        shared::sched::pin_current_thread(cpu)
+        platform::sched::pin_current_thread(cpu)
     } else {
         Err(format!("cpu {cpu} not available ({cpus} CPUs)"))
     };

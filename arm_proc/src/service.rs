@@ -4,12 +4,12 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use shared::clock::monotonic_ns;
-use shared::config::{ArmBackend as BackendChoice, StackConfig};
-use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
-use shared::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
-use shared::sd_notify::{self, Watchdog};
-use shared::services;
+use platform::clock::monotonic_ns;
+use stack_config::{ArmBackend as BackendChoice, StackConfig};
+use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
+use bus::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
+use platform::sd_notify::{self, Watchdog};
+use bus::services;
 
 use crate::backend::ArmBackend;
 use crate::backend::sim::SimBackend;
@@ -24,7 +24,7 @@ pub enum ArmError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
     #[error("workcell: {0}")]
-    Workcell(#[from] shared::kinematics::KinematicsError),
+    Workcell(#[from] dvrk::kinematics::KinematicsError),
     #[error("backend: {0}")]
     Backend(#[from] std::io::Error),
 }

@@ -2,7 +2,7 @@
 //! both jaws) follows one trapezoidal time-scaling s(t), so all arrive together, and each segment
 //! lasts long enough that no joint exceeds its velocity or acceleration limit.
 
-use shared::kinematics::{
+use dvrk::kinematics::{
     ACCELERATION_LIMITS, JAW_ACCELERATION_LIMIT, JAW_VELOCITY_LIMIT, Joints, VELOCITY_LIMITS,
 };
 

@@ -9,9 +9,9 @@ use std::time::{Duration, Instant};
 
 use common::{start_arm, write_config};
 use planner_proc::ArmLink;
-use shared::config::StackConfig;
-use shared::ipc::{IpcNode, StreamSettings};
-use shared::messages::{ArmStatus, PrimitiveKind};
+use stack_config::StackConfig;
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmStatus, PrimitiveKind};
 
 const HELPER_ENV: &str = "UNTANGLE_TEST_PLANNER_HELPER";
 
@@ -65,7 +65,7 @@ fn arm_holds_when_the_planner_dies_mid_primitive() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let wait_for = |want: &dyn Fn(&shared::messages::ArmState) -> bool| {
+    let wait_for = |want: &dyn Fn(&bus::messages::ArmState) -> bool| {
         let end = Instant::now() + Duration::from_secs(10);
         while Instant::now() < end {
             if let Some(s) = observer.latest_state().unwrap()

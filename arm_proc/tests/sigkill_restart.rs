@@ -8,10 +8,10 @@ use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
 use planner_proc::ArmLink;
-use shared::config::StackConfig;
-use shared::ipc::{IpcNode, StreamSettings};
-use shared::kinematics::VELOCITY_LIMITS;
-use shared::messages::{ArmAction, ArmStatus, PrimitiveKind};
+use stack_config::StackConfig;
+use bus::ipc::{IpcNode, StreamSettings};
+use dvrk::kinematics::VELOCITY_LIMITS;
+use bus::messages::{ArmAction, ArmStatus, PrimitiveKind};
 use world::SimRobot;
 
 mod common;
@@ -35,7 +35,7 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
         ],
     );
     let config = StackConfig::load(&path).unwrap();
-    let cell = shared::kinematics::Workcell::from_config(&config.arm).unwrap();
+    let cell = dvrk::kinematics::Workcell::from_config(&config.arm).unwrap();
     let clients: [SocketAddr; 2] = [config.arm.left_listen, config.arm.right_listen];
     let jaw_open = config.arm.jaw_open_deg.to_radians();
     let period = Duration::from_secs_f64(config.sim_robot.period_ms / 1e3);
@@ -52,7 +52,7 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     let mut arm = ArmLink::open(&node, 7).unwrap();
     let mut arm_proc = start_arm(&path);
     assert!(arm.wait_for_arm(Duration::from_secs(10)).unwrap());
-    let wait_state = |arm: &ArmLink, want: &dyn Fn(&shared::messages::ArmState) -> bool| {
+    let wait_state = |arm: &ArmLink, want: &dyn Fn(&bus::messages::ArmState) -> bool| {
         let end = Instant::now() + Duration::from_secs(10);
         let mut last = None;
         while Instant::now() < end {

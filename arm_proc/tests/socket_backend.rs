@@ -16,11 +16,11 @@ use arm_proc::backend::socket::SocketBackend;
 use arm_proc::controller::{Controller, Input};
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{self, LoopCore, LoopShared};
-use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::dvrk_protocol::{self, Command, Datagram};
-use shared::messages::ArmStatus;
-use shared::psm_model::PsmModel;
+use platform::clock::monotonic_ns;
+use stack_config::StackConfig;
+use dvrk::protocol::{self, Command, Datagram};
+use bus::messages::ArmStatus;
+use dvrk::psm_model::PsmModel;
 
 /// One received datagram: arrival time, arm, decoded command.
 type Log = Arc<Mutex<Vec<(u64, usize, Command)>>>;
@@ -65,7 +65,7 @@ impl Peer {
                     std::thread::sleep(Duration::from_millis(2));
                     for (side, s) in sockets.iter().enumerate() {
                         while let Ok((n, _)) = s.recv_from(&mut buf) {
-                            let c = dvrk_protocol::decode_command(&buf[..n])
+                            let c = protocol::decode_command(&buf[..n])
                                 .expect("the arm sends well-formed commands");
                             if let Command::ServoJp(goal) = c {
                                 models[side].servo(&goal);
@@ -75,7 +75,7 @@ impl Peer {
                         models[side].step(0.002);
                         if !silent.load(Ordering::Relaxed) {
                             let m = &models[side];
-                            dvrk_protocol::encode_measured_js(
+                            protocol::encode_measured_js(
                                 &m.position,
                                 &m.velocity,
                                 0.0,
@@ -83,7 +83,7 @@ impl Peer {
                             )
                             .unwrap();
                             let _ = s.send_to(out.as_bytes(), arm[side]);
-                            dvrk_protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
+                            protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
                             let _ = s.send_to(out.as_bytes(), arm[side]);
                             last_sent.store(monotonic_ns(), Ordering::Relaxed);
                         }

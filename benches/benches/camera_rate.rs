@@ -13,11 +13,11 @@ use std::time::{Duration, Instant};
 use camera_proc::{CameraStats, FrameSource, ReplaySource, SimSource, run_camera};
 use opencv::core::{Mat, Vec3b, Vector};
 use opencv::imgcodecs;
-use shared::config::StackConfig;
-use shared::fixed::FixedVec;
-use shared::ipc::{IpcNode, StreamSettings};
-use shared::messages::{CableNode, CableState};
-use shared::services;
+use stack_config::StackConfig;
+use bus::fixed::FixedVec;
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{CableNode, CableState};
+use bus::services;
 use sim::{Appearance, Scene};
 
 const NAMESPACE: &str = "b_camrate";
@@ -135,7 +135,7 @@ fn main() {
     let dir = replay_folder(&config, 10);
     let mut replay = ReplaySource::open(&dir, true).unwrap();
     // OpenCV's first decode loads its codecs (a few hundred ms): keep that out of the rate.
-    let mut scratch = vec![0u8; shared::messages::FRAME_BYTES].into_boxed_slice();
+    let mut scratch = vec![0u8; bus::messages::FRAME_BYTES].into_boxed_slice();
     replay.fill((&mut scratch[..]).try_into().unwrap()).unwrap();
     let (replay_stats, replay_s) = measure(&config, &mut replay, frames);
     let _ = std::fs::remove_dir_all(&dir);

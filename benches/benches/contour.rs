@@ -10,8 +10,8 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
-use shared::config::StackConfig;
-use shared::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
+use stack_config::StackConfig;
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render};

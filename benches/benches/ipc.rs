@@ -21,9 +21,9 @@ use std::time::{Duration, Instant};
 
 use benches::{Ack, BigFrame, Ping, names, quantile};
 use criterion::Criterion;
-use shared::clock::monotonic_ns;
-use shared::ipc::{IpcNode, PlainData, Publisher, StreamSettings, Subscriber};
-use shared::messages::{FRAME_BYTES, Frame, FrameOrigin};
+use platform::clock::monotonic_ns;
+use bus::ipc::{IpcNode, PlainData, Publisher, StreamSettings, Subscriber};
+use bus::messages::{FRAME_BYTES, Frame, FrameOrigin};
 
 struct Peer(Child);
 
@@ -56,7 +56,7 @@ const CROSS_CORE: Placement = Placement {
 };
 
 fn spawn_peer(mode: &str, arg: &str, placement: Placement) -> Peer {
-    shared::sched::pin_current_thread(placement.sender_cpu).expect("pin the benchmark");
+    platform::sched::pin_current_thread(placement.sender_cpu).expect("pin the benchmark");
     let child = Command::new(env!("CARGO_BIN_EXE_ipc_peer"))
         .args([mode, arg, "--cpu", &placement.peer_cpu.to_string()])
         .stdout(Stdio::null())

@@ -29,10 +29,10 @@ use perception_proc::decode::{
 };
 use perception_proc::models::{CROP_PX, Models, runtime};
 use perception_proc::preprocess::{Normaliser, crop_origin};
-use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::fixed::FixedVec;
-use shared::messages::{
+use platform::clock::monotonic_ns;
+use stack_config::StackConfig;
+use bus::fixed::FixedVec;
+use bus::messages::{
     DensityComparison, FRAME_BYTES, Frame, FrameOrigin, ImageRef, ImageRefKind, PerceptionRequest,
     PerceptionResponse, PixelPoint,
 };

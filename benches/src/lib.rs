@@ -3,7 +3,7 @@
 //! boundary as it does in the stack.
 
 use iceoryx2::prelude::*;
-use shared::ipc::PlainData;
+use bus::ipc::PlainData;
 
 /// Bytes of the large frame used to show that hand-off cost does not grow with size.
 pub const BIG_FRAME_BYTES: usize = 4 << 20;
@@ -27,7 +27,7 @@ pub struct Ack {
     pub check: u64,
 }
 
-/// A 4 MiB frame, laid out like [`shared::messages::Frame`].
+/// A 4 MiB frame, laid out like [`bus::messages::Frame`].
 #[derive(ZeroCopySend)]
 #[repr(C)]
 pub struct BigFrame {

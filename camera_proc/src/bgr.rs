@@ -2,7 +2,7 @@
 
 use opencv::core::{CV_8UC3, Mat};
 use opencv::prelude::*;
-use shared::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH};
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH};
 
 /// Copies a 640x480 BGR8 image into `pixels` as RGB; an error names what is wrong with it.
 pub fn bgr_to_rgb(image: &Mat, pixels: &mut [u8; FRAME_BYTES]) -> Result<(), String> {

@@ -3,15 +3,15 @@
 use std::process::ExitCode;
 
 use camera_proc::{FrameSource, OpenCvSource, PatternSource, ReplaySource, SimSource, run_camera};
-use shared::config::{CameraBackend, StackConfig};
+use stack_config::{CameraBackend, StackConfig};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match shared::cli::config_or_exit("camera_proc", &args) {
+    let config = match stack_config::cli::config_or_exit("camera_proc", &args) {
         Ok(c) => c,
         Err(code) => return code,
     };
-    let max_frames = match shared::cli::flag_value::<u64>(&args, "--frames") {
+    let max_frames = match stack_config::cli::flag_value::<u64>(&args, "--frames") {
         Ok(v) => v,
         Err(e) => {
             eprintln!("camera_proc: {e}");

@@ -4,8 +4,8 @@
 use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture};
-use shared::clock::monotonic_ns;
-use shared::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, FrameOrigin};
+use platform::clock::monotonic_ns;
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, FrameOrigin};
 
 use crate::bgr::bgr_to_rgb;
 use crate::source::{FrameSource, SourceError};

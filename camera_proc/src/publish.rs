@@ -1,12 +1,12 @@
 //! The camera loop: on absolute deadlines at `camera.rate_hz`, loan a sample, let the source
 //! write the frame into it, stamp it, send it and wake the subscribers.
 
-use shared::clock::{monotonic_ns, sleep_until};
-use shared::config::StackConfig;
-use shared::ipc::{IpcError, IpcNode, StreamSettings};
-use shared::messages::Frame;
-use shared::sd_notify::{self, Watchdog};
-use shared::services;
+use platform::clock::{monotonic_ns, sleep_until};
+use stack_config::StackConfig;
+use bus::ipc::{IpcError, IpcNode, StreamSettings};
+use bus::messages::Frame;
+use platform::sd_notify::{self, Watchdog};
+use bus::services;
 
 use crate::source::{FrameSource, SourceError};
 

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use opencv::imgcodecs;
-use shared::clock::monotonic_ns;
-use shared::messages::{FRAME_BYTES, FrameOrigin};
+use platform::clock::monotonic_ns;
+use bus::messages::{FRAME_BYTES, FrameOrigin};
 
 use crate::bgr::bgr_to_rgb;
 use crate::source::{FrameSource, SourceError};

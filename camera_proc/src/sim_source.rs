@@ -3,12 +3,12 @@
 //! relate exactly as the rest of the stack believes. Before the first state nothing is
 //! published.
 
-use shared::calibration::Calibration;
-use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::ipc::{IpcNode, StreamSettings, Subscriber};
-use shared::messages::{CableState, FRAME_BYTES, FrameOrigin, GripperPose};
-use shared::services;
+use calibration::Calibration;
+use platform::clock::monotonic_ns;
+use stack_config::StackConfig;
+use bus::ipc::{IpcNode, StreamSettings, Subscriber};
+use bus::messages::{CableState, FRAME_BYTES, FrameOrigin, GripperPose};
+use bus::services;
 use sim::{Appearance, CameraModel, GripperView, Point, Scene};
 
 use crate::source::{FrameSource, SourceError};

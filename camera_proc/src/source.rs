@@ -1,6 +1,6 @@
 //! The frame source trait: a source fills 640x480 RGB8 pixels in place.
 
-use shared::messages::{FRAME_BYTES, FrameOrigin};
+use bus::messages::{FRAME_BYTES, FrameOrigin};
 
 /// Why a source could not produce a frame; the camera loop logs it, skips the frame and goes on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -7,11 +7,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use camera_proc::PatternSource;
-use shared::clock::monotonic_ns;
-use shared::config::{DEFAULT_TOML, StackConfig};
-use shared::ipc::{Flow, IpcNode, StreamSettings, Wake};
-use shared::messages::Frame;
-use shared::services;
+use platform::clock::monotonic_ns;
+use stack_config::{DEFAULT_TOML, StackConfig};
+use bus::ipc::{Flow, IpcNode, StreamSettings, Wake};
+use bus::messages::Frame;
+use bus::services;
 
 /// The default configuration with its own namespace and a faster camera.
 fn write_config(namespace: &str) -> PathBuf {

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use camera_proc::{FrameSource, ReplaySource, SourceError};
 use opencv::core::{Mat, Scalar, Vector};
 use opencv::imgcodecs;
-use shared::messages::FRAME_BYTES;
+use bus::messages::FRAME_BYTES;
 
 /// Removes the folder when the test ends, pass or fail.
 struct TempDir(PathBuf);

@@ -7,11 +7,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use camera_proc::camera_from_calibration;
-use shared::config::{DEFAULT_TOML, StackConfig};
-use shared::fixed::FixedVec;
-use shared::ipc::{IpcNode, StreamSettings};
-use shared::messages::{CableNode, CableState, Frame, FrameOrigin};
-use shared::services;
+use stack_config::{DEFAULT_TOML, StackConfig};
+use bus::fixed::FixedVec;
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{CableNode, CableState, Frame, FrameOrigin};
+use bus::services;
 
 const NAMESPACE: &str = "t_camsim";
 const RADIUS: f64 = 0.0025;
@@ -107,7 +107,7 @@ fn sim_camera_waits_for_the_world_then_shows_the_cable() {
             .publish_in_place(|s: &mut CableState| {
                 s.seq = seq;
                 s.sim_time_ns = seq * 10_000_000;
-                s.published_ns = shared::clock::monotonic_ns();
+                s.published_ns = platform::clock::monotonic_ns();
                 s.episode_id = 1;
                 s.seed = 7;
                 s.radius_m = RADIUS as f32;

@@ -3,7 +3,7 @@
 //! grippers (lock-step, no clock). Failed moves (two-strand grasps, slips) are kept: their
 //! states are as real as the successful ones.
 
-use shared::config::StackConfig;
+use stack_config::StackConfig;
 use sim::Point;
 use sim::cable::CableParams;
 use sim::grasp::JawParams;

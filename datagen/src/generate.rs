@@ -10,7 +10,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use shared::config::StackConfig;
+use stack_config::StackConfig;
 use sim::CameraModel;
 use sim::cable::CableParams;
 use sim::knots::Tier;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use datagen::{Generator, Preset};
-use shared::config::StackConfig;
+use stack_config::StackConfig;
 
 const USAGE: &str = "usage: datagen --out DIR [--preset full|smoke] [--threads N] [--config FILE]";
 

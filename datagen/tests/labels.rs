@@ -4,7 +4,7 @@
 
 use datagen::episodes::episode;
 use datagen::views::{keypoints, place};
-use shared::config::StackConfig;
+use stack_config::StackConfig;
 use sim::knots::Tier;
 use sim::rng::Rng;
 use sim::{Scene, render_labels};

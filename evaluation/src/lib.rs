@@ -17,9 +17,9 @@ use planner_proc::episode::{
     workspace_from,
 };
 use planner_proc::live::write_png;
-use shared::clock::monotonic_ns;
-use shared::config::{Policy, StackConfig};
-use shared::messages::{
+use platform::clock::monotonic_ns;
+use stack_config::{Policy, StackConfig};
+use bus::messages::{
     ArmAction, ArmCommand, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse,
     PrimitiveKind,
 };

@@ -4,7 +4,7 @@
 use evaluation::{FailureMode, TrialSpec, run_trial};
 use perception_proc::Perception;
 use planner_proc::journal::{Record, read};
-use shared::config::{Policy, StackConfig};
+use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
 
 #[test]

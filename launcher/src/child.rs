@@ -223,9 +223,9 @@ mod tests {
     fn a_child_reports_through_its_socket() {
         let socket = NotifySocket::bind("notify_test").unwrap();
         assert!(socket.env_value.starts_with("@untangle-launcher/"));
-        let addr = shared::sd_notify::parse_socket_addr(socket.env_value.as_ref()).unwrap();
-        shared::sd_notify::send_to(&addr, b"READY=1").unwrap();
-        shared::sd_notify::send_to(&addr, b"WATCHDOG=1").unwrap();
+        let addr = platform::sd_notify::parse_socket_addr(socket.env_value.as_ref()).unwrap();
+        platform::sd_notify::send_to(&addr, b"READY=1").unwrap();
+        platform::sd_notify::send_to(&addr, b"WATCHDOG=1").unwrap();
         let n = socket.take();
         assert!(n.ready && n.watchdog);
         assert_eq!(socket.take(), Notifications::default());

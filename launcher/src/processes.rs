@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use shared::config::{CameraBackend, StackConfig};
+use stack_config::{CameraBackend, StackConfig};
 
 use crate::cli::Options;
 
@@ -101,7 +101,7 @@ fn is_executable(path: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::config::DEFAULT_TOML;
+    use stack_config::DEFAULT_TOML;
 
     fn bin_dir(tag: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("launcher_set_{tag}_{}", std::process::id()));

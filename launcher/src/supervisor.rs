@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use shared::config::StackConfig;
-use shared::ipc::{IpcNode, StreamSettings};
+use stack_config::StackConfig;
+use bus::ipc::{IpcNode, StreamSettings};
 
 use crate::child::{self, ExitKind, NotifySocket};
 use crate::cli::Options;
@@ -130,7 +130,7 @@ pub fn run(options: &Options) -> u8 {
             }
         }
     }
-    shared::shutdown::install();
+    platform::shutdown::install();
     say!(
         "starting {} from {} (namespace {})",
         children
@@ -143,7 +143,7 @@ pub fn run(options: &Options) -> u8 {
     );
 
     let outcome = supervise(&mut children, options, &RestartPolicy::default());
-    let _ = shared::sd_notify::stopping();
+    let _ = platform::sd_notify::stopping();
     match &outcome {
         Outcome::EpisodeOver => say!("the episode is over: stopping the stack"),
         Outcome::Signal => say!("termination requested: stopping the stack"),
@@ -177,7 +177,7 @@ fn supervise(children: &mut [Child], options: &Options, policy: &RestartPolicy) 
     let mut gate: Option<Instant> = None;
     let mut announced = false;
     loop {
-        if shared::shutdown::requested() {
+        if platform::shutdown::requested() {
             return Outcome::Signal;
         }
         let now = Instant::now();
@@ -233,7 +233,7 @@ fn supervise(children: &mut [Child], options: &Options, policy: &RestartPolicy) 
             if !announced {
                 announced = true;
                 // Under a service manager of its own, the launcher is ready once all started.
-                let _ = shared::sd_notify::ready();
+                let _ = platform::sd_notify::ready();
             }
             if children.iter().all(|c| matches!(c.state, State::Ended)) {
                 return Outcome::AllExited;

@@ -19,8 +19,8 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use shared::config::{DEFAULT_TOML, StackConfig};
-use shared::ipc::{IpcNode, StreamSettings};
+use stack_config::{DEFAULT_TOML, StackConfig};
+use bus::ipc::{IpcNode, StreamSettings};
 
 mod common;
 use common::{built_binaries, repo_root};

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use common::{built_binaries, repo_root};
 use planner_proc::journal::{Record, read};
-use shared::config::DEFAULT_TOML;
+use stack_config::DEFAULT_TOML;
 
 const NAMESPACE: &str = "t_planner_kill";
 

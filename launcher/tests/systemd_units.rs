@@ -162,7 +162,7 @@ fn the_units_keep_what_the_stack_relies_on() {
     let arm = keys(&read_unit("untangle-arm.service"));
     assert_eq!(arm["LimitMEMLOCK"], "infinity");
     assert_eq!(arm["CPUSchedulingPolicy"], "fifo");
-    let default_priority = shared::config::StackConfig::defaults()
+    let default_priority = stack_config::StackConfig::defaults()
         .unwrap()
         .arm
         .realtime_priority;

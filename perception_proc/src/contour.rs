@@ -9,8 +9,8 @@
 use opencv::core::{Mat, Point, Vec3b, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
-use shared::config::StackConfig;
-use shared::messages::{ContourAnalysis, PixelPoint};
+use stack_config::StackConfig;
+use bus::messages::{ContourAnalysis, PixelPoint};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContourParams {
@@ -331,7 +331,7 @@ fn nearest(points: &[Point], target: PixelPoint) -> &Point {
 mod tests {
     use super::*;
     use opencv::core::{CV_8UC3, Rect, Scalar};
-    use shared::messages::{FRAME_HEIGHT, FRAME_WIDTH};
+    use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH};
 
     const W: u32 = FRAME_WIDTH;
     const H: u32 = FRAME_HEIGHT;

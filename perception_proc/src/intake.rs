@@ -1,7 +1,7 @@
 //! Frame intake: validation of every frame (layout, age), sequence tracking (gaps, camera
 //! restarts) and capture-to-receive latency.
 
-use shared::messages::{Frame, FrameError};
+use bus::messages::{Frame, FrameError};
 
 use crate::latency::LatencyWindow;
 
@@ -58,7 +58,7 @@ impl FrameIntake {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::messages::FrameOrigin;
+    use bus::messages::FrameOrigin;
 
     fn frame(seq: u64, capture: u64) -> Box<Frame> {
         // SAFETY: Frame is plain data; zero is a valid value.

@@ -3,7 +3,7 @@
 //! keeps its own copy and sends it with every query, so a restarted perception process rebuilds
 //! the store from the next request instead of keeping state on disk.
 
-use shared::messages::{DensityDescriptor, MAX_KEYFRAMES};
+use bus::messages::{DensityDescriptor, MAX_KEYFRAMES};
 
 #[derive(Debug, Default)]
 pub struct KeyframeStore {

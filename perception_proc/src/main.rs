@@ -8,11 +8,11 @@ use perception_proc::{Perception, resident_mib, run_service};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let mut config = match shared::cli::config_or_exit("perception_proc", &args) {
+    let mut config = match stack_config::cli::config_or_exit("perception_proc", &args) {
         Ok(c) => c,
         Err(code) => return code,
     };
-    match shared::cli::flag_value::<String>(&args, "--models") {
+    match stack_config::cli::flag_value::<String>(&args, "--models") {
         Ok(Some(dir)) => config.perception.models_dir = dir,
         Ok(None) => {}
         Err(e) => {

@@ -11,7 +11,7 @@ use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
 use ort::value::{TensorElementType, TensorRef, ValueType};
 
-use shared::messages::{FRAME_HEIGHT, FRAME_WIDTH};
+use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH};
 
 /// Side of a LOKI crop, frame pixels (the paper's 60 x 60, fed to the network unscaled).
 pub const CROP_PX: usize = 60;

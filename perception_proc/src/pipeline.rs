@@ -6,10 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::fixed::FixedStr;
-use shared::messages::{
+use platform::clock::monotonic_ns;
+use stack_config::StackConfig;
+use bus::fixed::FixedStr;
+use bus::messages::{
     DensityDescriptor, DensityResult, FRAME_HEIGHT, FRAME_WIDTH, Frame, FrameError, ImageRef,
     ImageRefKind, KeypointKind, MAX_REFINEMENTS, PerceptionRequest, PerceptionResponse,
     PerceptionStatus, PixelPoint, Refinement, Stage,

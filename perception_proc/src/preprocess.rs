@@ -3,7 +3,7 @@
 //! float32, RGB channel order, NCHW. The same float32 operations in the same order give the same
 //! bits, so a 256-entry table computed once is exact.
 
-use shared::messages::PixelPoint;
+use bus::messages::PixelPoint;
 
 use crate::models::CROP_PX;
 

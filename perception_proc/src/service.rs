@@ -4,15 +4,15 @@
 
 use std::time::{Duration, Instant};
 
-use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::fixed::FixedStr;
-use shared::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
-use shared::messages::{
+use platform::clock::monotonic_ns;
+use stack_config::StackConfig;
+use bus::fixed::FixedStr;
+use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
+use bus::messages::{
     Frame, FrameSelectorKind, PerceptionRequest, PerceptionResponse, PerceptionStatus, Stage,
 };
-use shared::sd_notify::{self, Watchdog};
-use shared::services;
+use platform::sd_notify::{self, Watchdog};
+use bus::services;
 
 use crate::intake::FrameIntake;
 use crate::pipeline::Perception;

@@ -10,8 +10,8 @@ mod common;
 use std::process::Command;
 
 use serde_json::Value;
-use shared::fixed::FixedVec;
-use shared::messages::{
+use bus::fixed::FixedVec;
+use bus::messages::{
     DensityComparison, FRAME_BYTES, FrameSelector, FrameSelectorKind, ImageRef, ImageRefKind,
     PerceptionRequest, PerceptionResponse, PerceptionStatus,
 };
@@ -95,7 +95,7 @@ fn rust_pipeline_matches_the_python_reference() {
     let mut worst_point = 0.0f64;
     let mut worst_angle = 0.0f64;
     for (i, frame) in frames.iter_mut().enumerate() {
-        frame.capture_time_ns = shared::clock::monotonic_ns();
+        frame.capture_time_ns = platform::clock::monotonic_ns();
         // Frame i is stored as keyframe i and compared with every earlier one and with I_ref,
         // the comparisons Python makes for its pairs (k, i) and for i vs I_ref.
         let mut comparisons = FixedVec::<DensityComparison, 6>::new();

@@ -4,9 +4,9 @@
 
 mod common;
 
-use shared::clock::monotonic_ns;
-use shared::fixed::FixedVec;
-use shared::messages::{
+use platform::clock::monotonic_ns;
+use bus::fixed::FixedVec;
+use bus::messages::{
     DensityComparison, DensityDescriptor, ImageRef, ImageRefKind, KeypointKind, PerceptionRequest,
     PerceptionResponse, PerceptionStatus, PixelPoint, Stage,
 };
@@ -40,7 +40,7 @@ fn compare(first: ImageRef, second: ImageRef) -> DensityComparison {
 fn ask(
     p: &mut Perception,
     request: &PerceptionRequest,
-    frame: &mut shared::messages::Frame,
+    frame: &mut bus::messages::Frame,
 ) -> PerceptionResponse {
     frame.capture_time_ns = monotonic_ns();
     let mut response = PerceptionResponse::default();

@@ -9,15 +9,15 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use shared::clock::monotonic_ns;
-use shared::fixed::FixedVec;
-use shared::ipc::{IpcNode, StreamSettings};
-use shared::messages::{
+use platform::clock::monotonic_ns;
+use bus::fixed::FixedVec;
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{
     DensityComparison, DensityDescriptor, FRAME_BYTES, Frame, FrameOrigin, FrameSelector,
     FrameSelectorKind, ImageRef, ImageRefKind, PerceptionRequest, PerceptionResponse,
     PerceptionStatus,
 };
-use shared::services;
+use bus::services;
 use sim::knots::Tier;
 
 const NAMESPACE: &str = "t_perception_kill";
@@ -53,7 +53,7 @@ fn resident_mib(pid: u32) -> Option<f64> {
 
 fn write_config() -> PathBuf {
     let models = common::root().join("models");
-    let text = shared::config::DEFAULT_TOML
+    let text = stack_config::DEFAULT_TOML
         .replace(
             "namespace = \"untangle\"",
             &format!("namespace = \"{NAMESPACE}\""),
@@ -103,7 +103,7 @@ fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
 #[test]
 fn answers_correctly_after_sigkill_and_restart() {
     let config_path = write_config();
-    let config = shared::config::StackConfig::load(&config_path).unwrap();
+    let config = stack_config::StackConfig::load(&config_path).unwrap();
     let node = IpcNode::new(
         "perception_kill_probe",
         StreamSettings::from_config(&config.ipc),

@@ -6,7 +6,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use shared::messages::{PerceptionRequest, PerceptionResponse, PerceptionStatus};
+use bus::messages::{PerceptionRequest, PerceptionResponse, PerceptionStatus};
 use sim::knots::Tier;
 
 use perception_proc::Perception;

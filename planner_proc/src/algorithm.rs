@@ -14,8 +14,8 @@
 //! One answer can pass several checks (Termination, Wedge, PoorActions, LeavingWorkspace,
 //! NodeDeletion) until one of them acts; after every motion the next answer is about a new frame.
 
-use shared::config::Policy;
-use shared::messages::{
+use stack_config::Policy;
+use bus::messages::{
     ArmSide, DensityComparison, DensityResult, ImageRef, ImageRefKind, KeypointKind,
     PerceptionResponse, PixelPoint, PrimitiveKind,
 };

@@ -2,10 +2,10 @@
 
 use std::time::{Duration, Instant};
 
-use shared::clock::monotonic_ns;
-use shared::ipc::{IpcError, IpcNode, Publisher, Subscriber};
-use shared::messages::{ArmAction, ArmCommand, ArmState, ArmStatus, PrimitiveKind};
-use shared::services;
+use platform::clock::monotonic_ns;
+use bus::ipc::{IpcError, IpcNode, Publisher, Subscriber};
+use bus::messages::{ArmAction, ArmCommand, ArmState, ArmStatus, PrimitiveKind};
+use bus::services;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
@@ -143,7 +143,7 @@ pub fn outcome_of(state: &ArmState, id: u64) -> Option<Outcome> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::fixed::FixedStr;
+    use bus::fixed::FixedStr;
 
     #[test]
     fn outcomes_are_read_for_the_right_command_only() {

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use shared::fixed::FixedVec;
-use shared::messages::{
+use bus::fixed::FixedVec;
+use bus::messages::{
     ArmCommand, ArmSide, DensityDescriptor, FrameSelector, FrameSelectorKind, ImageRef,
     ImageRefKind, KeypointKind, MAX_KEYFRAMES, PerceptionRequest, PerceptionResponse,
     PerceptionStatus, PrimitiveKind, Stage,
@@ -67,7 +67,7 @@ pub trait Executor {
 #[derive(Debug, Clone)]
 pub struct EpisodeSettings {
     pub episode_id: u64,
-    pub policy: shared::config::Policy,
+    pub policy: stack_config::Policy,
     pub workspace: Workspace,
     /// Where the journal and frames go; None: neither (the evaluation's many trials).
     pub run_dir: Option<PathBuf>,
@@ -722,7 +722,7 @@ fn save_frame(
 }
 
 /// Algorithm 1's workspace from the stack's configuration.
-pub fn workspace_from(config: &shared::config::StackConfig) -> Workspace {
+pub fn workspace_from(config: &stack_config::StackConfig) -> Workspace {
     Workspace {
         w_l: config.workspace.w_l,
         w_c: config.workspace.w_c,

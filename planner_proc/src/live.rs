@@ -4,13 +4,13 @@
 use std::path::Path;
 use std::time::Duration;
 
-use shared::clock::monotonic_ns;
-use shared::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
-use shared::messages::{
+use platform::clock::monotonic_ns;
+use bus::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
+use bus::messages::{
     ArmAction, ArmCommand, FRAME_BYTES, FRAME_HEIGHT, Frame, PerceptionRequest, PerceptionResponse,
     PrimitiveKind,
 };
-use shared::services;
+use bus::services;
 
 use crate::arm_link::{ArmLink, Outcome};
 use crate::episode::{ArmResult, Executor, Perceiver};

@@ -8,21 +8,21 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use planner_proc::{ArmLink, Outcome};
-use shared::clock::monotonic_ns;
-use shared::config::StackConfig;
-use shared::ipc::{IpcNode, StreamSettings};
-use shared::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use platform::clock::monotonic_ns;
+use stack_config::StackConfig;
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match shared::cli::config_or_exit("planner_proc", &args) {
+    let config = match stack_config::cli::config_or_exit("planner_proc", &args) {
         Ok(c) => c,
         Err(code) => return code,
     };
     if args.iter().any(|a| a == "--arm-check") {
         return arm_check(&config);
     }
-    let run_dir = match shared::cli::flag_value::<String>(&args, "--run-dir") {
+    let run_dir = match stack_config::cli::flag_value::<String>(&args, "--run-dir") {
         Ok(v) => std::path::PathBuf::from(v.unwrap_or_else(|| config.planner.journal_dir.clone())),
         Err(e) => {
             eprintln!("planner_proc: {e}");
@@ -63,7 +63,7 @@ fn grasp(x: f64, y: f64, theta_deg: f64, dx: f64, dy: f64) -> ArmAction {
     }
 }
 
-fn check_arm(config: &StackConfig) -> Result<bool, shared::ipc::IpcError> {
+fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
     let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc))?;
     let mut arm = ArmLink::open(&node, monotonic_ns())?;
     if !arm.wait_for_arm(Duration::from_secs(5))? {

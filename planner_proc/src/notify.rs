@@ -6,10 +6,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use shared::clock::monotonic_ns;
+use platform::clock::monotonic_ns;
 
 pub fn ready() {
-    shared::sd_notify::ready_or_log("planner_proc");
+    platform::sd_notify::ready_or_log("planner_proc");
 }
 
 /// The main thread's sign of life.
@@ -25,12 +25,12 @@ impl Heartbeat {
 /// Starts feeding the watchdog (when systemd asked for one) and returns the heartbeat to keep.
 pub fn start_watchdog(stale_after: Duration) -> Heartbeat {
     let heartbeat = Heartbeat(Arc::new(AtomicU64::new(monotonic_ns())));
-    let mut watchdog = shared::sd_notify::Watchdog::from_env();
+    let mut watchdog = platform::sd_notify::Watchdog::from_env();
     if !watchdog.enabled() {
         return heartbeat;
     }
     let beat = heartbeat.clone();
-    let period = shared::sd_notify::watchdog_interval()
+    let period = platform::sd_notify::watchdog_interval()
         .map(|i| i / 4)
         .unwrap_or(Duration::from_secs(1));
     let spawned = std::thread::Builder::new()

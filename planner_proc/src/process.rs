@@ -4,8 +4,8 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use shared::config::{Mode, StackConfig};
-use shared::ipc::{IpcNode, StreamSettings};
+use stack_config::{Mode, StackConfig};
+use bus::ipc::{IpcNode, StreamSettings};
 
 use crate::arm_link::ArmLink;
 use crate::commander::Commander;

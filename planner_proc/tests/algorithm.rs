@@ -4,8 +4,8 @@
 use planner_proc::algorithm::{
     Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, QueryPlan, Workspace,
 };
-use shared::fixed::FixedVec;
-use shared::messages::{
+use bus::fixed::FixedVec;
+use bus::messages::{
     ArmSide, ContourAnalysis, DensityComparison, DensityResult, ImageRefKind, Keypoint,
     KeypointKind, PerceptionResponse, PixelPoint, PrimitiveKind, Refinement,
 };

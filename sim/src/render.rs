@@ -26,7 +26,7 @@ const SHAFT_RADIUS_M: f64 = 0.0042;
 const SHAFT_CLEARANCE_M: f64 = 0.05;
 const FIBRE_RADIUS_M: f64 = 0.00025;
 
-/// A tool tip as the camera sees it (see `shared::messages::GripperPose`).
+/// A tool tip as the camera sees it (see `bus::messages::GripperPose`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GripperView {
     /// Tip of the closed jaws, table frame, metres.

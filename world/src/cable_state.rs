@@ -1,6 +1,6 @@
 //! The world's ground truth as the `CableState` message the simulated camera renders.
 
-use shared::messages::{CABLE_MAX_NODES, CableNode, CableState, GripperPose};
+use bus::messages::{CABLE_MAX_NODES, CableNode, CableState, GripperPose};
 use sim::grasp::ToolPose;
 use sim::world::World;
 

@@ -5,10 +5,10 @@
 
 use arm_proc::primitives::{PlanError, PrimitivePlanner};
 use arm_proc::trajectory::DualPose;
-use shared::config::StackConfig;
-use shared::kinematics::{Joints, KinematicsError, PsmMount, Workcell};
-use shared::messages::ArmCommand;
-use shared::psm_model::PsmModel;
+use stack_config::StackConfig;
+use dvrk::kinematics::{Joints, KinematicsError, PsmMount, Workcell};
+use bus::messages::ArmCommand;
+use dvrk::psm_model::PsmModel;
 use sim::grasp::{JawEvent, ToolPose};
 use sim::world::World;
 

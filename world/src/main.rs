@@ -5,7 +5,7 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use shared::kinematics::Workcell;
+use dvrk::kinematics::Workcell;
 use sim::cable::CableParams;
 use sim::grasp::JawParams;
 use sim::knots::Tier;
@@ -14,7 +14,7 @@ use world::{SimRobot, run_world};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let config = match shared::cli::config_or_exit("world", &args) {
+    let config = match stack_config::cli::config_or_exit("world", &args) {
         Ok(c) => c,
         Err(code) => return code,
     };
@@ -69,14 +69,14 @@ fn main() -> ExitCode {
         "world: simulated dVRK streaming to {} and {} every {} ms",
         config.arm.left_listen, config.arm.right_listen, config.sim_robot.period_ms
     );
-    shared::shutdown::install();
+    platform::shutdown::install();
     let stats = match run_world(
         &config,
         &mut world,
         &robot,
         &cell.mounts,
         config.world.seed,
-        &shared::shutdown::requested,
+        &platform::shutdown::requested,
     ) {
         Ok(s) => s,
         Err(e) => {

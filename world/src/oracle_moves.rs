@@ -2,7 +2,7 @@
 //! supervisor acting through the real primitives. Dataset generation uses it to walk knots along
 //! untangling sequences; the Node Deletion test uses it to check the simulated grippers.
 
-use shared::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 use sim::Point;
 use sim::oracle::bruce;
 

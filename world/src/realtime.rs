@@ -2,13 +2,13 @@
 //! robot's joints, turns them into tool poses through the PSM kinematics, steps the cable and
 //! the jaws, and publishes the ground truth `CableState`.
 
-use shared::clock::{monotonic_ns, sleep_until};
-use shared::config::StackConfig;
-use shared::ipc::{IpcError, IpcNode, StreamSettings};
-use shared::kinematics::PsmMount;
-use shared::messages::CableState;
-use shared::sd_notify::{self, Watchdog};
-use shared::services::WORLD_CABLE;
+use platform::clock::{monotonic_ns, sleep_until};
+use stack_config::StackConfig;
+use bus::ipc::{IpcError, IpcNode, StreamSettings};
+use dvrk::kinematics::PsmMount;
+use bus::messages::CableState;
+use platform::sd_notify::{self, Watchdog};
+use bus::services::WORLD_CABLE;
 use sim::world::World;
 
 use crate::cable_state::write_cable_state;

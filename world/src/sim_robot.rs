@@ -8,10 +8,10 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use shared::clock::{monotonic_ns, sleep_until};
-use shared::dvrk_protocol::{self, Command, Datagram};
-use shared::kinematics::Joints;
-use shared::psm_model::PsmModel;
+use platform::clock::{monotonic_ns, sleep_until};
+use dvrk::protocol::{self, Command, Datagram};
+use dvrk::kinematics::Joints;
+use dvrk::psm_model::PsmModel;
 
 /// What the robot did, for logs and tests.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -118,7 +118,7 @@ fn serve(
         sleep_until(next);
         for (side, socket) in sockets.iter().enumerate() {
             while let Ok((n, _)) = socket.recv_from(&mut buf) {
-                match dvrk_protocol::decode_command(&buf[..n]) {
+                match protocol::decode_command(&buf[..n]) {
                     Ok(Command::ServoJp(goal)) => {
                         models[side].servo(&goal);
                         if record_goals {
@@ -140,7 +140,7 @@ fn serve(
         for (side, model) in models.iter_mut().enumerate() {
             model.step(period.as_secs_f64());
             // A client that is not running makes these sends fail: the robot does not care.
-            if dvrk_protocol::encode_measured_js(
+            if protocol::encode_measured_js(
                 &model.position,
                 &model.velocity,
                 timestamp,
@@ -150,7 +150,7 @@ fn serve(
             {
                 let _ = sockets[side].send_to(out.as_bytes(), clients[side]);
             }
-            if dvrk_protocol::encode_jaw_measured_js(model.jaw, timestamp, &mut out).is_ok() {
+            if protocol::encode_jaw_measured_js(model.jaw, timestamp, &mut out).is_ok() {
                 let _ = sockets[side].send_to(out.as_bytes(), clients[side]);
             }
         }

@@ -3,7 +3,7 @@
 //! planner and trajectories, the PSM joint model, the grasp model and the cable physics, in
 //! lock-step.
 
-use shared::config::StackConfig;
+use stack_config::StackConfig;
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
 use sim::knots::Tier;

@@ -4,10 +4,10 @@
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use shared::config::{DEFAULT_TOML, StackConfig};
-use shared::ipc::{IpcNode, StreamSettings};
-use shared::messages::CableState;
-use shared::services::WORLD_CABLE;
+use stack_config::{DEFAULT_TOML, StackConfig};
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::CableState;
+use bus::services::WORLD_CABLE;
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 

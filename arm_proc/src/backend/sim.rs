@@ -1,7 +1,7 @@
 //! In-process backend: two PSM joint models (first-order lag, tracking-error faults), advanced
 //! on every command by the time since the last one. For unit tests and benchmarks.
 
-use shared::psm_model::PsmModel;
+use dvrk::psm_model::PsmModel;
 
 use super::{ArmBackend, BackendHealth, Measurement};
 use crate::trajectory::DualPose;

@@ -11,9 +11,9 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crossbeam::atomic::AtomicCell;
-use shared::clock::monotonic_ns;
-use shared::dvrk_protocol::{self, Datagram, Measured, ProtocolError};
-use shared::kinematics::Joints;
+use platform::clock::monotonic_ns;
+use dvrk::protocol::{self, Datagram, Measured, ProtocolError};
+use dvrk::kinematics::Joints;
 
 use super::{ArmBackend, BackendHealth, Measurement};
 use crate::trajectory::DualPose;
@@ -147,7 +147,7 @@ fn serve(socket: UdpSocket, channel: &ArmChannel, stop: &AtomicBool, period: Dur
     while !stop.load(Ordering::Relaxed) {
         if let Ok((n, from)) = socket.recv_from(&mut buf) {
             c.received.fetch_add(1, Ordering::Relaxed);
-            match dvrk_protocol::decode_measured(&buf[..n]) {
+            match protocol::decode_measured(&buf[..n]) {
                 Ok(Measured::Joints { position, .. }) => {
                     let mut m = channel.measured.load();
                     m.joints = position;
@@ -185,8 +185,8 @@ fn serve(socket: UdpSocket, channel: &ArmChannel, stop: &AtomicBool, period: Dur
             continue;
         };
         for encoded in [
-            dvrk_protocol::encode_servo_jp(&setpoint.joints, &mut out).map(|_| out.clone()),
-            dvrk_protocol::encode_jaw_servo_jp(setpoint.jaw, &mut out).map(|_| out.clone()),
+            protocol::encode_servo_jp(&setpoint.joints, &mut out).map(|_| out.clone()),
+            protocol::encode_jaw_servo_jp(setpoint.jaw, &mut out).map(|_| out.clone()),
         ] {
             let sent = encoded
                 .ok()

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
-use shared::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 /// A Node Deletion's two actions, as HULK plans it: the left arm grasps at (0, y) with the jaw
 /// closing at `theta` and pulls by `dx`; the right arm holds 2 cm to the right.
@@ -61,7 +61,7 @@ pub fn start_arm(config: &Path) -> ArmProc {
 
 /// The default configuration with `edits` (from, to) applied, written to a temporary file.
 pub fn write_config(name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let mut text = shared::config::DEFAULT_TOML.to_string();
+    let mut text = stack_config::DEFAULT_TOML.to_string();
     for (from, to) in edits {
         assert!(
             text.contains(from),

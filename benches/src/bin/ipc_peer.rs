@@ -11,9 +11,9 @@ use std::os::unix::net::UnixListener;
 use std::process::ExitCode;
 
 use benches::{Ack, BigFrame, Ping, frame_check, names};
-use shared::clock::monotonic_ns;
-use shared::ipc::{Flow, IpcNode, StreamSettings, Subscriber};
-use shared::messages::{FRAME_BYTES, Frame};
+use platform::clock::monotonic_ns;
+use bus::ipc::{Flow, IpcNode, StreamSettings, Subscriber};
+use bus::messages::{FRAME_BYTES, Frame};
 
 fn settings(namespace: &str) -> StreamSettings {
     StreamSettings {
@@ -31,9 +31,9 @@ fn main() -> ExitCode {
         eprintln!("usage: ipc_peer MODE NAMESPACE|PATH");
         return ExitCode::from(2);
     };
-    match shared::cli::flag_value::<usize>(&args, "--cpu") {
+    match stack_config::cli::flag_value::<usize>(&args, "--cpu") {
         Ok(Some(cpu)) => {
-            if let Err(e) = shared::sched::pin_current_thread(cpu) {
+            if let Err(e) = platform::sched::pin_current_thread(cpu) {
                 eprintln!("ipc_peer: {e}");
                 return ExitCode::FAILURE;
             }
@@ -69,7 +69,7 @@ fn main() -> ExitCode {
 
 /// Receives `T` on `stream` (sleeping on the event, or spinning when `wake_on_event` is false)
 /// and acknowledges each message with its receive time.
-fn serve<T: shared::ipc::PlainData>(
+fn serve<T: bus::ipc::PlainData>(
     namespace: &str,
     stream: &str,
     wake_on_event: bool,

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use evaluation::{FailureMode, TrialResult, TrialSpec, run_trial};
 use perception_proc::Perception;
-use shared::config::{Policy, StackConfig};
+use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
 
 const POLICIES: [Policy; 4] = [Policy::H, Policy::HL, Policy::HS, Policy::HLS];
@@ -29,7 +29,7 @@ fn policy_name(p: Policy) -> &'static str {
 }
 
 fn arg<T: std::str::FromStr>(args: &[String], flag: &str, default: T) -> Result<T, String> {
-    shared::cli::flag_value(args, flag).map(|v| v.unwrap_or(default))
+    stack_config::cli::flag_value(args, flag).map(|v| v.unwrap_or(default))
 }
 
 fn main() -> ExitCode {

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use evaluation::{TrialSpec, run_trial};
 use perception_proc::Perception;
-use shared::config::{Policy, StackConfig};
+use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
 
 fn main() -> ExitCode {

@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use shared::clock::monotonic_ns;
-use shared::config::{DEFAULT_TOML, StackConfig};
-use shared::messages::{FRAME_BYTES, Frame, FrameOrigin};
+use platform::clock::monotonic_ns;
+use stack_config::{DEFAULT_TOML, StackConfig};
+use bus::messages::{FRAME_BYTES, Frame, FrameOrigin};
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render};

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 use std::str::FromStr;
 
-use crate::config::StackConfig;
+use crate::StackConfig;
 
 /// The process's configuration ([`StackConfig::for_process`]); on an error, prints it prefixed
 /// with the process name and gives the exit code to stop with (2, a usage error).

@@ -19,7 +19,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::config::IpcConfig;
+
 use crate::services;
 
 type Svc = ipc::Service;
@@ -63,6 +63,18 @@ fn err(what: &'static str, service: &str, detail: impl Debug) -> IpcError {
 /// such a type can be handed out as `&mut T` and overwritten field by field, without first
 /// writing the whole (up to megabytes) value.
 pub unsafe trait PlainData: ZeroCopySend + Debug + 'static {}
+
+/// The `[ipc]` section of the stack's configuration (validated there).
+#[derive(Debug, Clone, PartialEq)]
+pub struct IpcConfig {
+    /// Prefix of every iceoryx2 resource: separate stacks (or test runs) on one machine.
+    pub namespace: String,
+    pub subscriber_buffer: usize,
+    pub max_subscribers: usize,
+    pub frame_deadline_ms: f64,
+    pub arm_state_deadline_ms: f64,
+    pub max_frame_age_ms: f64,
+}
 
 /// Settings every side of a stream opens it with.
 #[derive(Debug, Clone, PartialEq, Eq)]

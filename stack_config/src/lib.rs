@@ -7,8 +7,12 @@
 use std::cell::RefCell;
 use std::path::Path;
 
-use crate::calibration::Calibration;
-use crate::messages::{FRAME_HEIGHT, FRAME_WIDTH, PixelPoint, TableBounds};
+pub mod cli;
+
+pub use bus::ipc::IpcConfig;
+
+use calibration::Calibration;
+use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH, PixelPoint, TableBounds};
 
 /// The shipped default configuration.
 pub const DEFAULT_TOML: &str = include_str!("../../config/stack.toml");
@@ -94,17 +98,6 @@ impl Policy {
             Policy::HLS => "H+L+S",
         }
     }
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct IpcConfig {
-    /// Prefix of every iceoryx2 resource: separate stacks (or test runs) on one machine.
-    pub namespace: String,
-    pub subscriber_buffer: usize,
-    pub max_subscribers: usize,
-    pub frame_deadline_ms: f64,
-    pub arm_state_deadline_ms: f64,
-    pub max_frame_age_ms: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]

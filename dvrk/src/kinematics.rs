@@ -401,7 +401,7 @@ pub struct Workcell {
 
 impl Workcell {
     /// Builds the workcell from the `[arm]` configuration; fails when a home pose is unreachable.
-    pub fn from_config(arm: &crate::config::ArmConfig) -> Result<Self, KinematicsError> {
+    pub fn from_config(arm: &stack_config::ArmConfig) -> Result<Self, KinematicsError> {
         let mounts = [0, 1].map(|i| PsmMount::new(arm.rcm_m[i], arm.base_yaw_deg[i].to_radians()));
         let approach_tilt = arm.approach_tilt_deg.to_radians();
         let mut cell = Self {
@@ -467,7 +467,7 @@ impl Workcell {
 #[cfg(test)]
 mod workcell_tests {
     use super::*;
-    use crate::config::StackConfig;
+    use stack_config::StackConfig;
 
     #[test]
     fn default_workcell_reaches_the_whole_table_with_the_tilted_tool() {

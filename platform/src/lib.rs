@@ -1,0 +1,7 @@
+//! What every process needs from the operating system: CLOCK_MONOTONIC time, CPU placement,
+//! termination signals, and the systemd notification protocol.
+
+pub mod clock;
+pub mod sched;
+pub mod sd_notify;
+pub mod shutdown;
