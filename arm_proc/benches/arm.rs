@@ -10,10 +10,10 @@ use arm_proc::backend::sim::SimBackend;
 use arm_proc::controller::Controller;
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{LoopCore, LoopShared};
-use criterion::{Criterion, criterion_group, criterion_main};
-use stack_config::StackConfig;
-use dvrk::kinematics::{forward, inverse};
 use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use criterion::{Criterion, criterion_group, criterion_main};
+use dvrk::kinematics::{forward, inverse};
+use stack_config::StackConfig;
 
 fn kinematics(c: &mut Criterion) {
     let q = [0.3, -0.2, 0.15, 1.0, 0.4, -0.3];

@@ -14,8 +14,8 @@
 use core::fmt::Write;
 
 use bus::fixed::FixedStr;
-use dvrk::kinematics::{JAW_VELOCITY_LIMIT, TRACKING_TOLERANCE, VELOCITY_LIMITS};
 use bus::messages::{ArmStatus, PrimitiveKind};
+use dvrk::kinematics::{JAW_VELOCITY_LIMIT, TRACKING_TOLERANCE, VELOCITY_LIMITS};
 
 use crate::backend::Measurement;
 use crate::primitives::Plan;

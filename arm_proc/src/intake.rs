@@ -42,8 +42,8 @@ impl CommandIntake {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use stack_config::StackConfig;
     use bus::messages::ArmAction;
+    use stack_config::StackConfig;
 
     fn intake() -> CommandIntake {
         CommandIntake::new(StackConfig::defaults().unwrap().workspace.table)

@@ -8,12 +8,10 @@
 //! back up the approach -> home. A holding arm (dx = dy = dtheta = 0) stays at its grasp point
 //! instead of lifting and moving. An arm that is not active goes (or stays) home.
 
+use bus::messages::{ArmAction, ArmCommand, ArmSide, CommandRejection, PrimitiveKind, TableBounds};
+use dvrk::kinematics::{KinematicsError, Workcell};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use stack_config::ArmConfig;
-use dvrk::kinematics::{KinematicsError, Workcell};
-use bus::messages::{
-    ArmAction, ArmCommand, ArmSide, CommandRejection, PrimitiveKind, TableBounds,
-};
 
 use crate::trajectory::{DualPose, Segment};
 

@@ -3,10 +3,10 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use bus::messages::LoopTiming;
 use crossbeam::atomic::AtomicCell;
 use crossbeam::queue::ArrayQueue;
 use platform::clock::{monotonic_ns, sleep_until};
-use bus::messages::LoopTiming;
 
 use crate::backend::{ArmBackend, BackendHealth};
 use crate::controller::{Controller, Input, Report};

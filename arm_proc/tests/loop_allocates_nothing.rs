@@ -14,8 +14,8 @@ use arm_proc::backend::sim::SimBackend;
 use arm_proc::controller::{Controller, Input, Reason};
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{LoopCore, LoopShared};
-use stack_config::StackConfig;
 use bus::messages::ArmStatus;
+use stack_config::StackConfig;
 
 struct Counting;
 

@@ -7,11 +7,11 @@ mod common;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmStatus, PrimitiveKind};
 use common::{start_arm, write_config};
 use planner_proc::ArmLink;
 use stack_config::StackConfig;
-use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmStatus, PrimitiveKind};
 
 const HELPER_ENV: &str = "UNTANGLE_TEST_PLANNER_HELPER";
 

@@ -9,9 +9,9 @@ use arm_proc::controller::{Controller, Input};
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{LoopCore, LoopShared};
 use arm_proc::trajectory::DualPose;
-use stack_config::StackConfig;
-use dvrk::kinematics::{JAW_VELOCITY_LIMIT, VELOCITY_LIMITS};
 use bus::messages::{ArmAction, ArmCommand, ArmStatus, PrimitiveKind};
+use dvrk::kinematics::{JAW_VELOCITY_LIMIT, VELOCITY_LIMITS};
+use stack_config::StackConfig;
 
 const TICK_NS: u64 = 1_000_000;
 

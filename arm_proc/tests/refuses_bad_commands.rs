@@ -7,11 +7,11 @@
 use std::time::Duration;
 
 mod common;
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 use common::{start_arm, write_config};
 use planner_proc::{ArmLink, Outcome};
 use stack_config::StackConfig;
-use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 #[test]
 fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {

@@ -7,11 +7,11 @@
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmAction, ArmStatus, PrimitiveKind};
+use dvrk::kinematics::VELOCITY_LIMITS;
 use planner_proc::ArmLink;
 use stack_config::StackConfig;
-use bus::ipc::{IpcNode, StreamSettings};
-use dvrk::kinematics::VELOCITY_LIMITS;
-use bus::messages::{ArmAction, ArmStatus, PrimitiveKind};
 use world::SimRobot;
 
 mod common;

@@ -16,11 +16,11 @@ use arm_proc::backend::socket::SocketBackend;
 use arm_proc::controller::{Controller, Input};
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{self, LoopCore, LoopShared};
+use bus::messages::ArmStatus;
+use dvrk::protocol::{self, Command, Datagram};
+use dvrk::psm_model::PsmModel;
 use platform::clock::monotonic_ns;
 use stack_config::StackConfig;
-use dvrk::protocol::{self, Command, Datagram};
-use bus::messages::ArmStatus;
-use dvrk::psm_model::PsmModel;
 
 /// One received datagram: arrival time, arm, decoded command.
 type Log = Arc<Mutex<Vec<(u64, usize, Command)>>>;
@@ -75,13 +75,8 @@ impl Peer {
                         models[side].step(0.002);
                         if !silent.load(Ordering::Relaxed) {
                             let m = &models[side];
-                            protocol::encode_measured_js(
-                                &m.position,
-                                &m.velocity,
-                                0.0,
-                                &mut out,
-                            )
-                            .unwrap();
+                            protocol::encode_measured_js(&m.position, &m.velocity, 0.0, &mut out)
+                                .unwrap();
                             let _ = s.send_to(out.as_bytes(), arm[side]);
                             protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
                             let _ = s.send_to(out.as_bytes(), arm[side]);

@@ -8,13 +8,13 @@
 use std::hint::black_box;
 use std::time::Duration;
 
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use criterion::{Criterion, criterion_group, criterion_main};
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
-use stack_config::StackConfig;
-use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render};
+use stack_config::StackConfig;
 
 fn knot_frame(config: &StackConfig, tier: Tier, seed: u64) -> Vec<u8> {
     let params = CableParams::default();

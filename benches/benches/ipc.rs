@@ -20,10 +20,10 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use benches::{Ack, BigFrame, Ping, names, quantile};
-use criterion::Criterion;
-use platform::clock::monotonic_ns;
 use bus::ipc::{IpcNode, PlainData, Publisher, StreamSettings, Subscriber};
 use bus::messages::{FRAME_BYTES, Frame, FrameOrigin};
+use criterion::Criterion;
+use platform::clock::monotonic_ns;
 
 struct Peer(Child);
 

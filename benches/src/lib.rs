@@ -2,8 +2,8 @@
 //! protocol. The peer is a second process (`ipc_peer`), so every figure crosses a process
 //! boundary as it does in the stack.
 
-use iceoryx2::prelude::*;
 use bus::ipc::PlainData;
+use iceoryx2::prelude::*;
 
 /// Bytes of the large frame used to show that hand-off cost does not grow with size.
 pub const BIG_FRAME_BYTES: usize = 4 << 20;

@@ -19,7 +19,6 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::waitset::WaitSetRunResult;
 
-
 use crate::services;
 
 type Svc = ipc::Service;

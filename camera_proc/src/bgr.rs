@@ -1,8 +1,8 @@
 //! OpenCV's 8-bit BGR images into the stack's RGB frames, with the size checked first.
 
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH};
 use opencv::core::{CV_8UC3, Mat};
 use opencv::prelude::*;
-use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH};
 
 /// Copies a 640x480 BGR8 image into `pixels` as RGB; an error names what is wrong with it.
 pub fn bgr_to_rgb(image: &Mat, pixels: &mut [u8; FRAME_BYTES]) -> Result<(), String> {

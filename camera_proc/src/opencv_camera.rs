@@ -1,11 +1,11 @@
 //! A real camera through OpenCV's VideoCapture: BGR frames converted to RGB in the sample,
 //! frames of the wrong size refused with an error.
 
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, FrameOrigin};
 use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture};
 use platform::clock::monotonic_ns;
-use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, FrameOrigin};
 
 use crate::bgr::bgr_to_rgb;
 use crate::source::{FrameSource, SourceError};

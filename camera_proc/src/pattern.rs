@@ -2,8 +2,8 @@
 //! frame counter encoded in the first pixels, so a receiver can check it got the frame it was
 //! sent (not a stale or torn one).
 
-use platform::clock::monotonic_ns;
 use bus::messages::{FRAME_BYTES, FRAME_CHANNELS, FRAME_HEIGHT, FRAME_WIDTH, FrameOrigin};
+use platform::clock::monotonic_ns;
 
 use crate::source::{FrameSource, SourceError};
 

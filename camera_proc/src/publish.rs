@@ -1,12 +1,12 @@
 //! The camera loop: on absolute deadlines at `camera.rate_hz`, loan a sample, let the source
 //! write the frame into it, stamp it, send it and wake the subscribers.
 
-use platform::clock::{monotonic_ns, sleep_until};
-use stack_config::StackConfig;
 use bus::ipc::{IpcError, IpcNode, StreamSettings};
 use bus::messages::Frame;
-use platform::sd_notify::{self, Watchdog};
 use bus::services;
+use platform::clock::{monotonic_ns, sleep_until};
+use platform::sd_notify::{self, Watchdog};
+use stack_config::StackConfig;
 
 use crate::source::{FrameSource, SourceError};
 

@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
+use bus::messages::{FRAME_BYTES, FrameOrigin};
 use opencv::imgcodecs;
 use platform::clock::monotonic_ns;
-use bus::messages::{FRAME_BYTES, FrameOrigin};
 
 use crate::bgr::bgr_to_rgb;
 use crate::source::{FrameSource, SourceError};

@@ -3,13 +3,13 @@
 //! relate exactly as the rest of the stack believes. Before the first state nothing is
 //! published.
 
-use calibration::Calibration;
-use platform::clock::monotonic_ns;
-use stack_config::StackConfig;
 use bus::ipc::{IpcNode, StreamSettings, Subscriber};
 use bus::messages::{CableState, FRAME_BYTES, FrameOrigin, GripperPose};
 use bus::services;
+use calibration::Calibration;
+use platform::clock::monotonic_ns;
 use sim::{Appearance, CameraModel, GripperView, Point, Scene};
+use stack_config::StackConfig;
 
 use crate::source::{FrameSource, SourceError};
 

@@ -6,12 +6,12 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use camera_proc::PatternSource;
-use platform::clock::monotonic_ns;
-use stack_config::{DEFAULT_TOML, StackConfig};
 use bus::ipc::{Flow, IpcNode, StreamSettings, Wake};
 use bus::messages::Frame;
 use bus::services;
+use camera_proc::PatternSource;
+use platform::clock::monotonic_ns;
+use stack_config::{DEFAULT_TOML, StackConfig};
 
 /// The default configuration with its own namespace and a faster camera.
 fn write_config(namespace: &str) -> PathBuf {

@@ -5,10 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
+use bus::messages::FRAME_BYTES;
 use camera_proc::{FrameSource, ReplaySource, SourceError};
 use opencv::core::{Mat, Scalar, Vector};
 use opencv::imgcodecs;
-use bus::messages::FRAME_BYTES;
 
 /// Removes the folder when the test ends, pass or fail.
 struct TempDir(PathBuf);

@@ -3,13 +3,13 @@
 //! grippers (lock-step, no clock). Failed moves (two-strand grasps, slips) are kept: their
 //! states are as real as the successful ones.
 
-use stack_config::StackConfig;
 use sim::Point;
 use sim::cable::CableParams;
 use sim::grasp::JawParams;
 use sim::knots::Tier;
 use sim::topology::CableGraph;
 use sim::world::World;
+use stack_config::StackConfig;
 use world::LockStep;
 use world::oracle_moves::node_deletion_command;
 

@@ -10,12 +10,12 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use stack_config::StackConfig;
 use sim::CameraModel;
 use sim::cable::CableParams;
 use sim::knots::Tier;
 use sim::rng::Rng;
 use sim::topology::CableGraph;
+use stack_config::StackConfig;
 
 use crate::cylinders::{CROP_PX, cylinder_crop};
 use crate::episodes::{CableSample, episode};

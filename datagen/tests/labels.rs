@@ -4,10 +4,10 @@
 
 use datagen::episodes::episode;
 use datagen::views::{keypoints, place};
-use stack_config::StackConfig;
 use sim::knots::Tier;
 use sim::rng::Rng;
 use sim::{Scene, render_labels};
+use stack_config::StackConfig;
 
 #[test]
 fn keypoints_lie_on_the_rendered_cable() {

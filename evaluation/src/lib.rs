@@ -9,6 +9,10 @@ use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+use bus::messages::{
+    ArmAction, ArmCommand, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse,
+    PrimitiveKind,
+};
 use perception_proc::Perception;
 use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
@@ -18,17 +22,13 @@ use planner_proc::episode::{
 };
 use planner_proc::live::write_png;
 use platform::clock::monotonic_ns;
-use stack_config::{Policy, StackConfig};
-use bus::messages::{
-    ArmAction, ArmCommand, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse,
-    PrimitiveKind,
-};
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
 use sim::knots::Tier;
 use sim::topology::is_untangled;
 use sim::world::World;
 use sim::{Appearance, CameraModel, GripperView, Scene};
+use stack_config::{Policy, StackConfig};
 use world::lockstep::LockStep;
 
 /// Wall-clock budget of one trial on this machine.

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use stack_config::StackConfig;
 use bus::ipc::{IpcNode, StreamSettings};
+use stack_config::StackConfig;
 
 use crate::child::{self, ExitKind, NotifySocket};
 use crate::cli::Options;

@@ -19,8 +19,8 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use stack_config::{DEFAULT_TOML, StackConfig};
 use bus::ipc::{IpcNode, StreamSettings};
+use stack_config::{DEFAULT_TOML, StackConfig};
 
 mod common;
 use common::{built_binaries, repo_root};

@@ -6,14 +6,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use platform::clock::monotonic_ns;
-use stack_config::StackConfig;
 use bus::fixed::FixedStr;
 use bus::messages::{
     DensityDescriptor, DensityResult, FRAME_HEIGHT, FRAME_WIDTH, Frame, FrameError, ImageRef,
     ImageRefKind, KeypointKind, MAX_REFINEMENTS, PerceptionRequest, PerceptionResponse,
     PerceptionStatus, PixelPoint, Refinement, Stage,
 };
+use platform::clock::monotonic_ns;
+use stack_config::StackConfig;
 
 use crate::contour::{ContourAnalyzer, ContourParams};
 use crate::decode::{

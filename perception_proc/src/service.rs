@@ -4,15 +4,15 @@
 
 use std::time::{Duration, Instant};
 
-use platform::clock::monotonic_ns;
-use stack_config::StackConfig;
 use bus::fixed::FixedStr;
 use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
 use bus::messages::{
     Frame, FrameSelectorKind, PerceptionRequest, PerceptionResponse, PerceptionStatus, Stage,
 };
-use platform::sd_notify::{self, Watchdog};
 use bus::services;
+use platform::clock::monotonic_ns;
+use platform::sd_notify::{self, Watchdog};
+use stack_config::StackConfig;
 
 use crate::intake::FrameIntake;
 use crate::pipeline::Perception;

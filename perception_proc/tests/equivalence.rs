@@ -9,12 +9,12 @@ mod common;
 
 use std::process::Command;
 
-use serde_json::Value;
 use bus::fixed::FixedVec;
 use bus::messages::{
     DensityComparison, FRAME_BYTES, FrameSelector, FrameSelectorKind, ImageRef, ImageRefKind,
     PerceptionRequest, PerceptionResponse, PerceptionStatus,
 };
+use serde_json::Value;
 use sim::knots::Tier;
 
 use perception_proc::Perception;

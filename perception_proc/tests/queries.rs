@@ -4,12 +4,12 @@
 
 mod common;
 
-use platform::clock::monotonic_ns;
 use bus::fixed::FixedVec;
 use bus::messages::{
     DensityComparison, DensityDescriptor, ImageRef, ImageRefKind, KeypointKind, PerceptionRequest,
     PerceptionResponse, PerceptionStatus, PixelPoint, Stage,
 };
+use platform::clock::monotonic_ns;
 use sim::knots::Tier;
 
 use perception_proc::Perception;

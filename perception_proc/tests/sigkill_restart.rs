@@ -9,7 +9,6 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use platform::clock::monotonic_ns;
 use bus::fixed::FixedVec;
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{
@@ -18,6 +17,7 @@ use bus::messages::{
     PerceptionStatus,
 };
 use bus::services;
+use platform::clock::monotonic_ns;
 use sim::knots::Tier;
 
 const NAMESPACE: &str = "t_perception_kill";

@@ -4,13 +4,13 @@
 use std::path::Path;
 use std::time::Duration;
 
-use platform::clock::monotonic_ns;
 use bus::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
 use bus::messages::{
     ArmAction, ArmCommand, FRAME_BYTES, FRAME_HEIGHT, Frame, PerceptionRequest, PerceptionResponse,
     PrimitiveKind,
 };
 use bus::services;
+use platform::clock::monotonic_ns;
 
 use crate::arm_link::{ArmLink, Outcome};
 use crate::episode::{ArmResult, Executor, Perceiver};

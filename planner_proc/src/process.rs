@@ -4,8 +4,8 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use stack_config::{Mode, StackConfig};
 use bus::ipc::{IpcNode, StreamSettings};
+use stack_config::{Mode, StackConfig};
 
 use crate::arm_link::ArmLink;
 use crate::commander::Commander;

@@ -2,6 +2,7 @@
 //! termination signals, and the systemd notification protocol.
 
 pub mod clock;
+pub mod log;
 pub mod sched;
 pub mod sd_notify;
 pub mod shutdown;

@@ -11,8 +11,8 @@ pub mod cli;
 
 pub use bus::ipc::IpcConfig;
 
-use calibration::Calibration;
 use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH, PixelPoint, TableBounds};
+use calibration::Calibration;
 
 /// The shipped default configuration.
 pub const DEFAULT_TOML: &str = include_str!("../../config/stack.toml");

@@ -5,12 +5,12 @@
 
 use arm_proc::primitives::{PlanError, PrimitivePlanner};
 use arm_proc::trajectory::DualPose;
-use stack_config::StackConfig;
-use dvrk::kinematics::{Joints, KinematicsError, PsmMount, Workcell};
 use bus::messages::ArmCommand;
+use dvrk::kinematics::{Joints, KinematicsError, PsmMount, Workcell};
 use dvrk::psm_model::PsmModel;
 use sim::grasp::{JawEvent, ToolPose};
 use sim::world::World;
+use stack_config::StackConfig;
 
 /// The tool pose of an arm in the table frame from its joints and jaw opening.
 pub fn tool_pose(mount: &PsmMount, q: &Joints, jaw: f64) -> ToolPose {

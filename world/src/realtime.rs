@@ -2,14 +2,14 @@
 //! robot's joints, turns them into tool poses through the PSM kinematics, steps the cable and
 //! the jaws, and publishes the ground truth `CableState`.
 
-use platform::clock::{monotonic_ns, sleep_until};
-use stack_config::StackConfig;
 use bus::ipc::{IpcError, IpcNode, StreamSettings};
-use dvrk::kinematics::PsmMount;
 use bus::messages::CableState;
-use platform::sd_notify::{self, Watchdog};
 use bus::services::WORLD_CABLE;
+use dvrk::kinematics::PsmMount;
+use platform::clock::{monotonic_ns, sleep_until};
+use platform::sd_notify::{self, Watchdog};
 use sim::world::World;
+use stack_config::StackConfig;
 
 use crate::cable_state::write_cable_state;
 use crate::lockstep::tool_pose;

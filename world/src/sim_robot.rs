@@ -8,10 +8,10 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use platform::clock::{monotonic_ns, sleep_until};
-use dvrk::protocol::{self, Command, Datagram};
 use dvrk::kinematics::Joints;
+use dvrk::protocol::{self, Command, Datagram};
 use dvrk::psm_model::PsmModel;
+use platform::clock::{monotonic_ns, sleep_until};
 
 /// What the robot did, for logs and tests.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -140,13 +140,8 @@ fn serve(
         for (side, model) in models.iter_mut().enumerate() {
             model.step(period.as_secs_f64());
             // A client that is not running makes these sends fail: the robot does not care.
-            if protocol::encode_measured_js(
-                &model.position,
-                &model.velocity,
-                timestamp,
-                &mut out,
-            )
-            .is_ok()
+            if protocol::encode_measured_js(&model.position, &model.velocity, timestamp, &mut out)
+                .is_ok()
             {
                 let _ = sockets[side].send_to(out.as_bytes(), clients[side]);
             }

@@ -3,12 +3,12 @@
 //! planner and trajectories, the PSM joint model, the grasp model and the cable physics, in
 //! lock-step.
 
-use stack_config::StackConfig;
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
 use sim::knots::Tier;
 use sim::topology::CableGraph;
 use sim::world::World;
+use stack_config::StackConfig;
 use world::LockStep;
 use world::oracle_moves::node_deletion_command;
 

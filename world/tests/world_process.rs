@@ -4,12 +4,12 @@
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use stack_config::{DEFAULT_TOML, StackConfig};
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::CableState;
 use bus::services::WORLD_CABLE;
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
+use stack_config::{DEFAULT_TOML, StackConfig};
 
 const NAMESPACE: &str = "t_world";
 

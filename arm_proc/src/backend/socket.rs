@@ -11,9 +11,9 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crossbeam::atomic::AtomicCell;
-use platform::clock::monotonic_ns;
-use dvrk::protocol::{self, Datagram, Measured, ProtocolError};
 use dvrk::kinematics::Joints;
+use dvrk::protocol::{self, Datagram, Measured, ProtocolError};
+use platform::clock::monotonic_ns;
 
 use super::{ArmBackend, BackendHealth, Measurement};
 use crate::trajectory::DualPose;

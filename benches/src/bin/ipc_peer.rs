@@ -11,9 +11,9 @@ use std::os::unix::net::UnixListener;
 use std::process::ExitCode;
 
 use benches::{Ack, BigFrame, Ping, frame_check, names};
-use platform::clock::monotonic_ns;
 use bus::ipc::{Flow, IpcNode, StreamSettings, Subscriber};
 use bus::messages::{FRAME_BYTES, Frame};
+use platform::clock::monotonic_ns;
 
 fn settings(namespace: &str) -> StreamSettings {
     StreamSettings {

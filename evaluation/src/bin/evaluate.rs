@@ -14,8 +14,8 @@ use std::time::Instant;
 
 use evaluation::{FailureMode, TrialResult, TrialSpec, run_trial};
 use perception_proc::Perception;
-use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
+use stack_config::{Policy, StackConfig};
 
 const POLICIES: [Policy; 4] = [Policy::H, Policy::HL, Policy::HS, Policy::HLS];
 

@@ -5,8 +5,8 @@ use std::process::ExitCode;
 
 use evaluation::{TrialSpec, run_trial};
 use perception_proc::Perception;
-use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
+use stack_config::{Policy, StackConfig};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();

@@ -3,12 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
-use platform::clock::monotonic_ns;
-use stack_config::{DEFAULT_TOML, StackConfig};
 use bus::messages::{FRAME_BYTES, Frame, FrameOrigin};
+use platform::clock::monotonic_ns;
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render};
+use stack_config::{DEFAULT_TOML, StackConfig};
 
 /// The workspace root (tests run in the crate's folder).
 pub fn root() -> PathBuf {
