@@ -4,9 +4,10 @@
 # dVRK and cable), arm_proc, camera_proc, perception_proc and planner_proc, with restart on
 # failure; the planner runs Algorithm 1 (policy planner.policy) and prints a line per action;
 # when it ends, the launcher stops everything with SIGTERM and checks the shared memory is
-# clean. The run folder (runs/main-<time>/) holds the journal, the frames, the annotated
+# clean. Then `report` draws the run folder's report. The run folder (runs/main-<time>/) holds
+# the journal, the frames, the simulator's ground truth (ground_truth.txt), the annotated
 # figures (figures/step_NNN.png, figures/episode.png) and report.md with the latency summary
-# and the simulator's ground truth.
+# and that ground truth.
 #   bash scripts/run_main.sh [--config FILE]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -24,10 +25,11 @@ echo "[main] run folder: $RUN_DIR"
 rc=0
 "$ROOT/target/release/launcher" "$@" -- --run-dir "$RUN_DIR" || rc=$?
 
-if [[ -f "$UNTANGLE_GROUND_TRUTH" && -f "$RUN_DIR/report.md" ]]; then
-  # The planner cannot see the simulator's ground truth; the world wrote it at its shutdown.
-  truth="$(cat "$UNTANGLE_GROUND_TRUTH")"
-  sed -i "s|^- \*\*Ground truth:\*\* .*|- **Ground truth (simulator):** ${truth}|" "$RUN_DIR/report.md"
+# After the launcher: by then the world has written its ground truth at its shutdown, and the
+# report reads it from the run folder. A report that cannot be written is said, not fatal: the
+# checks below judge the episode.
+if ! "$ROOT/target/release/report" "$RUN_DIR"; then
+  echo "[main] report not written"
 fi
 echo "[main] outcome: $(grep -m1 '"kind":"end"' "$RUN_DIR/journal.jsonl" | sed 's/.*"reason":"\([^"]*\)".*/\1/' || echo 'no end record')"
 [[ -f "$UNTANGLE_GROUND_TRUTH" ]] && echo "[main] ground truth: $(cat "$UNTANGLE_GROUND_TRUTH")"

@@ -2,10 +2,10 @@
 //! folder (journal, frames) and the report written from it.
 
 use evaluation::{FailureMode, TrialSpec, run_trial};
+use journal::{Record, read};
 use perception_proc::Perception;
-use planner_proc::journal::{Record, read};
-use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
+use stack_config::{Policy, StackConfig};
 
 #[test]
 fn tier_1_seed_1_is_untangled_and_journaled() {
@@ -55,7 +55,7 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
         }
         other => panic!("{other:?}"),
     }
-    let report = planner_proc::report::write_report(&run_dir).unwrap();
+    let report = report::write_report(&run_dir).unwrap();
     assert_eq!(report.steps, sent);
     assert!(run_dir.join("figures/episode.png").is_file());
     let _ = std::fs::remove_dir_all(&run_dir);

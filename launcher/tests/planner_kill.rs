@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use common::{built_binaries, repo_root};
-use planner_proc::journal::{Record, read};
+use journal::{Record, read};
 use stack_config::DEFAULT_TOML;
 
 const NAMESPACE: &str = "t_planner_kill";

@@ -11,15 +11,15 @@ use bus::messages::{
     ImageRefKind, KeypointKind, MAX_KEYFRAMES, PerceptionRequest, PerceptionResponse,
     PerceptionStatus, PrimitiveKind, Stage,
 };
+use journal::{
+    ArmRecord, CommandRecord, ContourRecord, DensityRecord, Journal, JournalError,
+    PerceptionRecord, Record, RefinementRecord, StateRecord, TimingsRecord,
+};
 
 use crate::algorithm::{
     Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, Workspace,
 };
 use crate::commander::Commander;
-use crate::journal::{
-    ArmRecord, CommandRecord, ContourRecord, DensityRecord, Journal, JournalError,
-    PerceptionRecord, Record, RefinementRecord, StateRecord, TimingsRecord,
-};
 
 /// The arm's answer to one command.
 #[derive(Debug, Clone, PartialEq)]
@@ -405,7 +405,7 @@ pub fn run_episode(
     let flags = PolicyFlags::from(settings.policy);
     let journal_path = settings.run_dir.as_ref().map(|d| d.join("journal.jsonl"));
     let records = match &journal_path {
-        Some(p) => crate::journal::read(p)?,
+        Some(p) => journal::read(p)?,
         None => Vec::new(),
     };
     let mut point = resume_point(&records, flags, settings.workspace);

@@ -6,10 +6,8 @@ pub mod algorithm;
 pub mod arm_link;
 pub mod commander;
 pub mod episode;
-pub mod journal;
 pub mod live;
 pub mod notify;
 pub mod process;
-pub mod report;
 
 pub use arm_link::{ArmLink, Outcome};

@@ -1,16 +1,16 @@
 //! The episode over the real processes: perception queries on iceoryx2's request/response
 //! service, primitives through arm_proc, frames for the report from the camera stream.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use platform::clock::monotonic_ns;
 use bus::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
 use bus::messages::{
-    ArmAction, ArmCommand, FRAME_BYTES, FRAME_HEIGHT, Frame, PerceptionRequest, PerceptionResponse,
-    PrimitiveKind,
+    ArmAction, ArmCommand, FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, Frame, PerceptionRequest,
+    PerceptionResponse, PrimitiveKind,
 };
 use bus::services;
+use platform::clock::monotonic_ns;
 
 use crate::arm_link::{ArmLink, Outcome};
 use crate::episode::{ArmResult, Executor, Perceiver};
@@ -85,22 +85,54 @@ impl Perceiver for LivePerceiver {
     }
 }
 
-/// An RGB 640 x 480 frame as a PNG.
-pub fn write_png(rgb: &[u8], path: &Path) -> Result<(), String> {
-    use opencv::core::{Mat, Vector};
-    use opencv::prelude::*;
-    use opencv::{imgcodecs, imgproc};
-    let flat = Mat::from_slice(rgb).map_err(|e| e.to_string())?;
-    let img = flat
-        .reshape(3, FRAME_HEIGHT as i32)
-        .map_err(|e| e.to_string())?;
-    let mut bgr = Mat::default();
-    imgproc::cvt_color_def(&img, &mut bgr, imgproc::COLOR_RGB2BGR).map_err(|e| e.to_string())?;
-    match imgcodecs::imwrite(path, &bgr, &Vector::new()) {
-        Ok(true) => Ok(()),
-        Ok(false) => Err(format!("{}: not written", path.display())),
-        Err(e) => Err(e.to_string()),
+/// Why a frame was not written as a PNG.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameWriteError {
+    #[error("{path}: {len} bytes is not one {FRAME_WIDTH}x{FRAME_HEIGHT} RGB frame")]
+    Size { path: PathBuf, len: usize },
+    #[error("{path}: PNG encoding failed: {source}")]
+    Encode {
+        path: PathBuf,
+        source: png::EncodingError,
+    },
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// An RGB 640 x 480 frame as an 8-bit RGB PNG: the pixels exactly as the camera delivered them
+/// (the report reads them back with OpenCV, which turns the file's RGB into its BGR).
+pub fn write_png(rgb: &[u8], path: &Path) -> Result<(), FrameWriteError> {
+    if rgb.len() != FRAME_BYTES {
+        return Err(FrameWriteError::Size {
+            path: path.to_path_buf(),
+            len: rgb.len(),
+        });
     }
+    let encode = |source| FrameWriteError::Encode {
+        path: path.to_path_buf(),
+        source,
+    };
+    // Encoded in memory, then written in one call: a file writer's flush error would be lost
+    // when the encoder drops it.
+    let mut bytes = Vec::with_capacity(FRAME_BYTES / 2);
+    {
+        let mut encoder = png::Encoder::new(&mut bytes, FRAME_WIDTH, FRAME_HEIGHT);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        // One frame per step, beside primitives that take seconds: the default level, for
+        // small run folders.
+        encoder.set_compression(png::Compression::Default);
+        let mut writer = encoder.write_header().map_err(encode)?;
+        writer.write_image_data(rgb).map_err(encode)?;
+        writer.finish().map_err(encode)?;
+    }
+    std::fs::write(path, &bytes).map_err(|source| FrameWriteError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// ResetFault + Home tries after a fault.
@@ -191,5 +223,43 @@ impl Executor for LiveExecutor {
 
     fn now_ns(&self) -> u64 {
         monotonic_ns()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_are_written_as_the_camera_delivered_them() {
+        let dir = std::env::temp_dir().join(format!("planner_frames_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("step_000.png");
+        let rgb: Vec<u8> = (0..FRAME_BYTES).map(|i| (i * 7 % 251) as u8).collect();
+        write_png(&rgb, &path).unwrap();
+
+        let decoder = png::Decoder::new(std::fs::File::open(&path).unwrap());
+        let mut reader = decoder.read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!((info.width, info.height), (FRAME_WIDTH, FRAME_HEIGHT));
+        assert_eq!(
+            (info.color_type, info.bit_depth),
+            (png::ColorType::Rgb, png::BitDepth::Eight)
+        );
+        assert!(pixels[..info.buffer_size()] == rgb[..], "pixels changed");
+
+        let short = write_png(&rgb[..FRAME_BYTES - 1], &dir.join("short.png"));
+        assert!(
+            matches!(short, Err(FrameWriteError::Size { .. })),
+            "{short:?}"
+        );
+        assert!(!dir.join("short.png").exists());
+        let nowhere = write_png(&rgb, &dir.join("no_such_folder/step_001.png"));
+        assert!(
+            matches!(nowhere, Err(FrameWriteError::Io { .. })),
+            "{nowhere:?}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,8 +1,8 @@
 //! planner_proc binary: one episode of Algorithm 1 through the real processes, journaled in the
 //! run folder (`--run-dir DIR`, default `planner.journal_dir`) and resumed from it after a
-//! restart; at the end the report is written there. `--arm-check` instead runs the arm check of
-//! step 2: a Hold (must be done), a command holding NaN (must be refused without motion), a Node
-//! Deletion, a Reidemeister move and a return home.
+//! restart; the `report` binary draws its report from there. `--arm-check` instead runs the
+//! arm check of step 2: a Hold (must be done), a command holding NaN (must be refused without
+//! motion), a Node Deletion, a Reidemeister move and a return home.
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};

@@ -1,16 +1,17 @@
 //! The planner process: one episode through the real perception and arm processes, journaled
-//! and reported in the run folder.
+//! in the run folder. The report is drawn from that folder afterwards by the `report` binary,
+//! so the planner links no drawing code.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use stack_config::{Mode, StackConfig};
 use bus::ipc::{IpcNode, StreamSettings};
+use journal::Record;
 
 use crate::arm_link::ArmLink;
 use crate::commander::Commander;
 use crate::episode::{EpisodeEnd, EpisodeSettings, run_episode, workspace_from};
-use crate::journal::{self, Record};
 use crate::live::{LiveExecutor, LivePerceiver};
 
 /// Longest one primitive may run before the planner calls it a timeout.
@@ -88,9 +89,5 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         summary.node_deletions,
         summary.recoveries
     );
-    match crate::report::write_report(run_dir) {
-        Ok(r) => println!("planner: report {}", r.report_path.display()),
-        Err(e) => eprintln!("planner: report not written: {e}"),
-    }
     Ok(!matches!(summary.end, EpisodeEnd::Journal(ref why) if !why.contains("already ended")))
 }

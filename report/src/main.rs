@@ -10,7 +10,7 @@ fn main() -> ExitCode {
         eprintln!("usage: report RUN_DIR   (a run folder holding journal.jsonl)");
         return ExitCode::from(2);
     };
-    match planner_proc::report::write_report(Path::new(run_dir)) {
+    match report::write_report(Path::new(run_dir)) {
         Ok(s) => {
             println!(
                 "report: {} steps, {} figures written, {}",

@@ -3,6 +3,10 @@
 //! two records: `sent` (the perception used and the command, written before the command goes
 //! out) and `outcome` (the arm's answer). A `sent` without its `outcome` is a primitive that may
 //! be running or done: the restarted planner asks the arm, never sends it again.
+//!
+//! Its own crate because two sides read it: the planner (resuming an episode) and the offline
+//! report, which must not pull the planner's process code in, nor the planner the report's
+//! drawing.
 
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
@@ -104,7 +108,8 @@ pub struct StateRecord {
     pub t_prime: u32,
     /// Keyframe scores I_0 .. I_t' (index = t').
     pub keyframe_scores: Vec<f32>,
-    /// Where in Algorithm 1's loop the next decision starts (see `algorithm::Cursor`).
+    /// Where in Algorithm 1's loop the next decision starts (see
+    /// `planner_proc::algorithm::Cursor`).
     pub cursor: String,
     pub actions: u32,
     pub node_deletions: u32,

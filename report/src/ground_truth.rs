@@ -1,0 +1,60 @@
+//! The simulator's ground truth: the simulated world writes its verdict on the final cable
+//! (crossings, untangled or not) at its shutdown, after the planner has journaled the end, so the
+//! report reads it from the run folder rather than from the journal. A robot run has none.
+
+use std::path::Path;
+
+/// The file's name in the run folder (the main job points the world's `UNTANGLE_GROUND_TRUTH`
+/// at it).
+pub(crate) const GROUND_TRUTH_FILE: &str = "ground_truth.txt";
+
+/// What the run folder says about the simulator's verdict.
+#[derive(Debug, PartialEq)]
+pub(crate) enum GroundTruth {
+    /// No file: a robot run, or a simulation that did not write one.
+    Absent,
+    /// The verdict, trimmed.
+    Found(String),
+    /// A file the report cannot use: why, for the report's notes.
+    Unusable(String),
+}
+
+/// Reads `run_dir`'s ground-truth file.
+pub(crate) fn read_ground_truth(run_dir: &Path) -> GroundTruth {
+    match std::fs::read_to_string(run_dir.join(GROUND_TRUTH_FILE)) {
+        Ok(text) if text.trim().is_empty() => {
+            GroundTruth::Unusable(format!("{GROUND_TRUTH_FILE} is empty"))
+        }
+        Ok(text) => GroundTruth::Found(text.trim().to_string()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => GroundTruth::Absent,
+        Err(e) => GroundTruth::Unusable(format!("{GROUND_TRUTH_FILE} could not be read: {e}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn absent_found_empty_or_unreadable() {
+        let dir = std::env::temp_dir().join(format!("report_truth_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        assert_eq!(read_ground_truth(&dir), GroundTruth::Absent);
+
+        let file = dir.join(GROUND_TRUTH_FILE);
+        std::fs::write(&file, "final cable: 0 crossings, untangled\n").unwrap();
+        assert_eq!(
+            read_ground_truth(&dir),
+            GroundTruth::Found("final cable: 0 crossings, untangled".into())
+        );
+
+        std::fs::write(&file, " \n").unwrap();
+        assert!(matches!(read_ground_truth(&dir), GroundTruth::Unusable(_)));
+
+        // Not UTF-8 text.
+        std::fs::write(&file, [0xff, 0xfe, 0x00]).unwrap();
+        assert!(matches!(read_ground_truth(&dir), GroundTruth::Unusable(_)));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
