@@ -2,10 +2,10 @@
 
 use std::time::{Duration, Instant};
 
-use platform::clock::monotonic_ns;
 use bus::ipc::{IpcError, IpcNode, Publisher, Subscriber};
 use bus::messages::{ArmAction, ArmCommand, ArmState, ArmStatus, PrimitiveKind};
 use bus::services;
+use platform::clock::monotonic_ns;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {

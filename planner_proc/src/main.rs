@@ -7,11 +7,11 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 use planner_proc::{ArmLink, Outcome};
 use platform::clock::monotonic_ns;
 use stack_config::StackConfig;
-use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();

@@ -5,9 +5,9 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use stack_config::{Mode, StackConfig};
 use bus::ipc::{IpcNode, StreamSettings};
 use journal::Record;
+use stack_config::{Mode, StackConfig};
 
 use crate::arm_link::ArmLink;
 use crate::commander::Commander;
