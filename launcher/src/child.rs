@@ -2,10 +2,14 @@
 //! READY=1 / WATCHDOG=1 to (the launcher's side of the sd_notify protocol).
 
 use std::io;
-use std::os::linux::net::SocketAddrExt;
-use std::os::unix::net::{SocketAddr, UnixDatagram};
+use std::os::unix::fs::DirBuilderExt;
+use std::os::unix::net::UnixDatagram;
 use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use nix::sys::signal::Signal;
 
 use crate::processes::ChildSpec;
 
@@ -51,25 +55,9 @@ impl std::fmt::Display for ExitKind {
     }
 }
 
+/// The signal's name ("SIGKILL"), "?" for a number that names none.
 pub fn signal_name(signal: i32) -> &'static str {
-    match signal {
-        libc::SIGHUP => "SIGHUP",
-        libc::SIGINT => "SIGINT",
-        libc::SIGQUIT => "SIGQUIT",
-        libc::SIGILL => "SIGILL",
-        libc::SIGTRAP => "SIGTRAP",
-        libc::SIGABRT => "SIGABRT",
-        libc::SIGBUS => "SIGBUS",
-        libc::SIGFPE => "SIGFPE",
-        libc::SIGKILL => "SIGKILL",
-        libc::SIGUSR1 => "SIGUSR1",
-        libc::SIGSEGV => "SIGSEGV",
-        libc::SIGUSR2 => "SIGUSR2",
-        libc::SIGPIPE => "SIGPIPE",
-        libc::SIGALRM => "SIGALRM",
-        libc::SIGTERM => "SIGTERM",
-        _ => "?",
-    }
+    Signal::try_from(signal).map_or("?", Signal::as_str)
 }
 
 /// Sends `signal` to `pid`; a process already gone is not an error.
@@ -89,12 +77,53 @@ pub fn try_wait(pid: i32) -> Option<(i32, ExitKind)> {
     (rc > 0).then(|| (rc, ExitKind::from_wait_status(status)))
 }
 
-/// The launcher's end of a child's `$NOTIFY_SOCKET`: an abstract-namespace datagram socket
-/// named after the launcher's pid and the child, so nothing is left in the file system.
+/// The folder of the children's notification sockets: the launcher's own (mode 0700, so only
+/// its user can notify), named after its pid, removed with everything in it when dropped.
+/// A socket file rather than an abstract name because the processes' `sd-notify` crate reaches
+/// only socket files, as systemd gives them.
+pub struct NotifyDir {
+    path: PathBuf,
+}
+
+impl NotifyDir {
+    /// In `$XDG_RUNTIME_DIR` (private to the user) when set, else in the temporary folder.
+    pub fn create() -> io::Result<Self> {
+        // More than one in a process: the unit tests.
+        static NEXT: AtomicU32 = AtomicU32::new(0);
+        let parent = std::env::var_os("XDG_RUNTIME_DIR")
+            .filter(|d| !d.is_empty())
+            .map_or_else(std::env::temp_dir, PathBuf::from);
+        let path = parent.join(format!(
+            "untangle-launcher-{}-{}",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed)
+        ));
+        // Left by a launcher that had this pid and was killed: not anyone's any more.
+        match std::fs::remove_dir_all(&path) {
+            Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e),
+            _ => {}
+        }
+        std::fs::DirBuilder::new().mode(0o700).create(&path)?;
+        Ok(Self { path })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for NotifyDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+/// The launcher's end of a child's `$NOTIFY_SOCKET`: a datagram socket in the [`NotifyDir`],
+/// named after the child.
 pub struct NotifySocket {
     socket: UnixDatagram,
-    /// `@name`, the child's `$NOTIFY_SOCKET`.
-    pub env_value: String,
+    /// The child's `$NOTIFY_SOCKET`.
+    pub path: PathBuf,
 }
 
 /// What a child reported since the last look.
@@ -109,14 +138,11 @@ pub struct Notifications {
 }
 
 impl NotifySocket {
-    pub fn bind(child: &str) -> io::Result<Self> {
-        let name = format!("untangle-launcher/{}/{child}", std::process::id());
-        let socket = UnixDatagram::bind_addr(&SocketAddr::from_abstract_name(name.as_bytes())?)?;
+    pub fn bind(dir: &NotifyDir, child: &str) -> io::Result<Self> {
+        let path = dir.path().join(child);
+        let socket = UnixDatagram::bind(&path)?;
         socket.set_nonblocking(true)?;
-        Ok(Self {
-            socket,
-            env_value: format!("@{name}"),
-        })
+        Ok(Self { socket, path })
     }
 
     /// Reads every pending datagram.
@@ -152,7 +178,7 @@ pub fn spawn(spec: &ChildSpec, notify: &NotifySocket) -> io::Result<i32> {
     command
         .args(&spec.args)
         .stdin(Stdio::null())
-        .env("NOTIFY_SOCKET", &notify.env_value)
+        .env("NOTIFY_SOCKET", &notify.path)
         .env_remove("WATCHDOG_PID")
         .process_group(0);
     match spec.watchdog {
@@ -220,14 +246,32 @@ mod tests {
     }
 
     #[test]
+    fn signal_names() {
+        assert_eq!(signal_name(libc::SIGTERM), "SIGTERM");
+        assert_eq!(signal_name(libc::SIGSEGV), "SIGSEGV");
+        assert_eq!(signal_name(0), "?");
+        assert_eq!(signal_name(-3), "?");
+        assert_eq!(signal_name(1000), "?");
+    }
+
+    #[test]
     fn a_child_reports_through_its_socket() {
-        let socket = NotifySocket::bind("notify_test").unwrap();
-        assert!(socket.env_value.starts_with("@untangle-launcher/"));
-        let addr = platform::sd_notify::parse_socket_addr(socket.env_value.as_ref()).unwrap();
-        platform::sd_notify::send_to(&addr, b"READY=1").unwrap();
-        platform::sd_notify::send_to(&addr, b"WATCHDOG=1").unwrap();
+        let dir = NotifyDir::create().unwrap();
+        let socket = NotifySocket::bind(&dir, "notify_test").unwrap();
+        assert_eq!(socket.path, dir.path().join("notify_test"));
+        // What sd_notify(3) sends: one datagram of newline-terminated assignments.
+        let child = UnixDatagram::unbound().unwrap();
+        child.send_to(b"READY=1\n", &socket.path).unwrap();
+        child.send_to(b"WATCHDOG=1\n", &socket.path).unwrap();
         let n = socket.take();
         assert!(n.ready && n.watchdog);
         assert_eq!(socket.take(), Notifications::default());
+        // Only the launcher's user may notify, and nothing is left behind.
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(dir.path()).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o700);
+        let path = dir.path().to_path_buf();
+        drop(dir);
+        assert!(!path.exists());
     }
 }

@@ -1,5 +1,6 @@
 //! The launcher: starts the stack's processes the way the systemd units in deploy/systemd do,
-//! for a developer machine or a robot PC without them.
+//! for a developer machine or a robot PC without them, both from the one process graph
+//! (`process_graph`); `launcher units --out DIR` writes those units.
 //!
 //! - Start order world (only with `camera.backend = "sim"`), arm_proc, camera_proc,
 //!   perception_proc, planner_proc; each after the one before reported `READY=1` through the
@@ -18,6 +19,7 @@ pub mod cli;
 pub mod processes;
 pub mod restart;
 pub mod supervisor;
+pub mod units;
 
-pub use cli::{Command, Options, USAGE, parse_args};
+pub use cli::{Command, Options, parse_args};
 pub use supervisor::{Outcome, run};

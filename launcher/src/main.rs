@@ -1,18 +1,26 @@
-//! launcher binary: the command line, then the supervisor.
+//! launcher binary: the command line, then the supervisor (or the units' writer).
 
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match launcher::parse_args(&args) {
-        Ok(launcher::Command::Help) => {
-            println!("{}", launcher::USAGE);
-            ExitCode::SUCCESS
-        }
+    match launcher::parse_args(std::env::args_os()) {
         Ok(launcher::Command::Run(options)) => ExitCode::from(launcher::run(&options)),
+        Ok(launcher::Command::Units { out }) => match launcher::units::write_all(&out) {
+            Ok(written) => {
+                for path in written {
+                    println!("{}", path.display());
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("launcher: {e}");
+                ExitCode::FAILURE
+            }
+        },
+        // Help (exit 0, stdout) or a usage error (exit 2, stderr), as clap formats them.
         Err(e) => {
-            eprintln!("launcher: {e}\n{}", launcher::USAGE);
-            ExitCode::from(2)
+            let _ = e.print();
+            ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2))
         }
     }
 }

@@ -1,93 +1,69 @@
-//! The process set: which binaries, in which order, with which arguments and watchdogs.
+//! The process set: which of the graph's processes to start, with which binaries, arguments
+//! and watchdogs.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use process_graph::{PROCESSES, Process};
 use stack_config::{CameraBackend, StackConfig};
 
 use crate::cli::Options;
 
-/// Every process the launcher knows, in start order (producers before their consumers; the
-/// planner, which drives an episode, last).
-pub const PROCESSES: [&str; 5] = [
-    "world",
-    "arm_proc",
-    "camera_proc",
-    "perception_proc",
-    "planner_proc",
-];
-
-/// The process that ends an episode: its exit with status 0 stops the stack.
-pub const PLANNER: &str = "planner_proc";
-
-/// The watchdog interval each process is given (`WATCHDOG_USEC`), the same as `WatchdogSec=` in
-/// deploy/systemd. perception_proc's covers a query that waits up to 5 s for its frame and then
-/// runs the models; planner_proc's feeds it from a thread while its main loop's heartbeat is
-/// younger than its longest primitive wait (planner_proc/src/notify.rs).
-pub fn watchdog_of(name: &str) -> Option<Duration> {
-    match name {
-        "world" | "camera_proc" => Some(Duration::from_secs(5)),
-        "arm_proc" => Some(Duration::from_secs(2)),
-        "perception_proc" => Some(Duration::from_secs(15)),
-        "planner_proc" => Some(Duration::from_secs(10)),
-        _ => None,
-    }
-}
-
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChildSpec {
-    pub name: &'static str,
+    pub process: &'static Process,
     pub program: PathBuf,
     pub args: Vec<String>,
     pub watchdog: Option<Duration>,
 }
 
-/// The processes to start, in start order. The world (the simulated robot and cable) is in the
-/// default set only when the camera renders it (`camera.backend = "sim"`); `--only` picks from
-/// all five, in start order whatever order it lists them.
+impl ChildSpec {
+    pub fn name(&self) -> &'static str {
+        self.process.binary
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SetError {
+    #[error(
+        "no executable {} (build it with `cargo build --bins`, or point --bin-dir at it)",
+        program.display()
+    )]
+    NotExecutable { program: PathBuf },
+}
+
+/// The processes to start, in start order. A simulation-only process (the world: the simulated
+/// robot and cable) is in the default set only when the camera renders it
+/// (`camera.backend = "sim"`); `--only` picks from all of them, in start order whatever order it
+/// lists them.
 pub fn process_set(
     options: &Options,
     config: &StackConfig,
     bin_dir: &Path,
-) -> Result<Vec<ChildSpec>, String> {
-    let wanted: Vec<&'static str> = match &options.only {
-        Some(only) => PROCESSES
-            .iter()
-            .copied()
-            .filter(|p| only.iter().any(|o| o == p))
-            .collect(),
-        None => PROCESSES
-            .iter()
-            .copied()
-            .filter(|p| *p != "world" || config.camera.backend == CameraBackend::Sim)
-            .collect(),
-    };
-    let mut set = Vec::with_capacity(wanted.len());
-    for name in wanted {
-        let program = bin_dir.join(name);
+) -> Result<Vec<ChildSpec>, SetError> {
+    let wanted = PROCESSES.iter().copied().filter(|p| match &options.only {
+        Some(only) => only.contains(p),
+        None => !p.sim_only || config.camera.backend == CameraBackend::Sim,
+    });
+    let mut set = Vec::with_capacity(PROCESSES.len());
+    for process in wanted {
+        let program = bin_dir.join(process.binary);
         if !is_executable(&program) {
-            return Err(format!(
-                "no executable {} (build it with `cargo build --bins`, or point --bin-dir at it)",
-                program.display()
-            ));
+            return Err(SetError::NotExecutable { program });
         }
         let mut args = vec![];
         if let Some(config) = &options.config {
             args.push("--config".to_string());
             args.push(config.to_string_lossy().into_owned());
         }
-        if name == PLANNER {
+        if process.ends_episode {
             args.extend(options.planner_args.iter().cloned());
         }
         set.push(ChildSpec {
-            name,
+            process,
             program,
             args,
-            watchdog: if options.watchdog {
-                watchdog_of(name)
-            } else {
-                None
-            },
+            watchdog: options.watchdog.then_some(process.watchdog.interval),
         });
     }
     Ok(set)
@@ -101,12 +77,13 @@ fn is_executable(path: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cli::ProcessList;
     use stack_config::DEFAULT_TOML;
 
     fn bin_dir(tag: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("launcher_set_{tag}_{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        for p in PROCESSES {
+        for p in process_graph::binaries() {
             let path = dir.join(p);
             std::fs::write(&path, "#!/bin/sh\n").unwrap();
             use std::os::unix::fs::PermissionsExt;
@@ -116,7 +93,7 @@ mod tests {
     }
 
     fn names(set: &[ChildSpec]) -> Vec<&str> {
-        set.iter().map(|c| c.name).collect()
+        set.iter().map(|c| c.name()).collect()
     }
 
     #[test]
@@ -124,7 +101,7 @@ mod tests {
         let dir = bin_dir("world");
         let sim = StackConfig::defaults().unwrap();
         let set = process_set(&Options::default(), &sim, &dir).unwrap();
-        assert_eq!(names(&set), PROCESSES);
+        assert_eq!(names(&set), process_graph::binaries().collect::<Vec<_>>());
         let camera = StackConfig::from_toml_str(
             &DEFAULT_TOML.replace("backend = \"sim\"", "backend = \"opencv\""),
         )
@@ -136,7 +113,10 @@ mod tests {
         );
         // Asked for by name, it starts whatever the camera.
         let only = Options {
-            only: Some(vec!["camera_proc".into(), "world".into()]),
+            only: Some(ProcessList(vec![
+                &process_graph::CAMERA,
+                &process_graph::WORLD,
+            ])),
             ..Options::default()
         };
         assert_eq!(
@@ -182,6 +162,11 @@ mod tests {
         let config = StackConfig::defaults().unwrap();
         let e =
             process_set(&Options::default(), &config, Path::new("/nonexistent/bin")).unwrap_err();
-        assert!(e.contains("/nonexistent/bin/world"), "{e}");
+        assert_eq!(
+            e,
+            SetError::NotExecutable {
+                program: PathBuf::from("/nonexistent/bin/world")
+            }
+        );
     }
 }

@@ -1,6 +1,7 @@
 //! When to restart a failed process, and when to give up: systemd's `Restart=on-failure` with
-//! `StartLimitIntervalSec=60` / `StartLimitBurst=5` (at most 5 starts, the first one included,
-//! in any 60 s), and a backoff that doubles from 0.5 s to 8 s with the failures in that window.
+//! the graph's start limit (`StartLimitIntervalSec=60` / `StartLimitBurst=5`: at most 5 starts,
+//! the first one included, in any 60 s), and a backoff that doubles from 0.5 s to 8 s with the
+//! failures in that window (`process_graph::RestartPolicy`).
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -14,14 +15,21 @@ pub struct RestartPolicy {
     pub interval: Duration,
 }
 
+impl From<&process_graph::RestartPolicy> for RestartPolicy {
+    fn from(graph: &process_graph::RestartPolicy) -> Self {
+        Self {
+            first_delay: graph.backoff_first,
+            max_delay: graph.backoff_max,
+            burst: graph.start_limit_burst as usize,
+            interval: graph.start_limit_interval,
+        }
+    }
+}
+
+/// The policy every process of the graph has.
 impl Default for RestartPolicy {
     fn default() -> Self {
-        Self {
-            first_delay: Duration::from_millis(500),
-            max_delay: Duration::from_secs(8),
-            burst: 5,
-            interval: Duration::from_secs(60),
-        }
+        Self::from(&process_graph::RESTART)
     }
 }
 

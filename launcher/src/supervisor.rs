@@ -4,18 +4,16 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use stack_config::StackConfig;
 use bus::ipc::{IpcNode, StreamSettings};
+use stack_config::StackConfig;
 
-use crate::child::{self, ExitKind, NotifySocket};
+use crate::child::{self, ExitKind, NotifyDir, NotifySocket};
 use crate::cli::Options;
-use crate::processes::{ChildSpec, PLANNER, process_set};
+use crate::processes::{ChildSpec, process_set};
 use crate::restart::{RestartPolicy, StartHistory, Verdict};
 
 /// How often the loop looks at sockets, children and timers.
 const POLL: Duration = Duration::from_millis(20);
-/// How long a child may take to end after SIGTERM (and after SIGKILL) before the next step.
-const STOP_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Why the launcher stopped the stack.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -64,6 +62,7 @@ enum State {
 struct Child {
     spec: ChildSpec,
     notify: NotifySocket,
+    policy: RestartPolicy,
     history: StartHistory,
     state: State,
     /// Some instance of it reported READY=1 (what the start sequence waits for).
@@ -114,10 +113,19 @@ pub fn run(options: &Options) -> u8 {
         eprintln!("launcher: nothing to start");
         return 2;
     }
+    // Dropped (the sockets removed) once the stack is stopped.
+    let notify_dir = match NotifyDir::create() {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("launcher: folder for the notification sockets: {e}");
+            return 1;
+        }
+    };
     let mut children = Vec::with_capacity(set.len());
     for spec in set {
-        match NotifySocket::bind(spec.name) {
+        match NotifySocket::bind(&notify_dir, spec.name()) {
             Ok(notify) => children.push(Child {
+                policy: RestartPolicy::from(&spec.process.restart),
                 spec,
                 notify,
                 history: StartHistory::default(),
@@ -125,7 +133,7 @@ pub fn run(options: &Options) -> u8 {
                 ever_ready: false,
             }),
             Err(e) => {
-                eprintln!("launcher: notification socket for {}: {e}", spec.name);
+                eprintln!("launcher: notification socket for {}: {e}", spec.name());
                 return 1;
             }
         }
@@ -135,14 +143,14 @@ pub fn run(options: &Options) -> u8 {
         "starting {} from {} (namespace {})",
         children
             .iter()
-            .map(|c| c.spec.name)
+            .map(|c| c.spec.name())
             .collect::<Vec<_>>()
             .join(", "),
         bin_dir.display(),
         config.ipc.namespace
     );
 
-    let outcome = supervise(&mut children, options, &RestartPolicy::default());
+    let outcome = supervise(&mut children, options);
     let _ = platform::sd_notify::stopping();
     match &outcome {
         Outcome::EpisodeOver => say!("the episode is over: stopping the stack"),
@@ -171,7 +179,7 @@ fn own_dir() -> Result<PathBuf, String> {
         .ok_or_else(|| format!("{} has no parent directory", exe.display()))
 }
 
-fn supervise(children: &mut [Child], options: &Options, policy: &RestartPolicy) -> Outcome {
+fn supervise(children: &mut [Child], options: &Options) -> Outcome {
     let mut next = 0;
     // Start time of the child the start sequence waits on.
     let mut gate: Option<Instant> = None;
@@ -188,7 +196,7 @@ fn supervise(children: &mut [Child], options: &Options, policy: &RestartPolicy) 
             if let Some(c) = children
                 .iter_mut()
                 .find(|c| matches!(&c.state, State::Running(r) if r.pid == pid))
-                && let Some(outcome) = on_exit(c, exit, Instant::now(), policy)
+                && let Some(outcome) = on_exit(c, exit, Instant::now())
             {
                 return outcome;
             }
@@ -198,7 +206,7 @@ fn supervise(children: &mut [Child], options: &Options, policy: &RestartPolicy) 
         }
         for c in children.iter_mut() {
             if matches!(c.state, State::RestartAt(at) if at <= now)
-                && let Some(outcome) = start(c, now, policy)
+                && let Some(outcome) = start(c, now)
             {
                 return outcome;
             }
@@ -213,7 +221,7 @@ fn supervise(children: &mut [Child], options: &Options, policy: &RestartPolicy) 
                     } else if now.duration_since(since) >= options.ready_timeout {
                         say!(
                             "{} did not report READY=1 within {:.1} s: starting the next anyway",
-                            previous.spec.name,
+                            previous.spec.name(),
                             secs(options.ready_timeout)
                         );
                         true
@@ -223,7 +231,7 @@ fn supervise(children: &mut [Child], options: &Options, policy: &RestartPolicy) 
                 }
             };
             if may_start {
-                if let Some(outcome) = start(&mut children[next], now, policy) {
+                if let Some(outcome) = start(&mut children[next], now) {
                     return outcome;
                 }
                 gate = Some(now);
@@ -254,7 +262,7 @@ fn take_notifications(c: &mut Child, now: Instant) {
         c.ever_ready = true;
         say!(
             "{} ready (pid {}) {:.1} s after start",
-            c.spec.name,
+            c.spec.name(),
             r.pid,
             secs(now.duration_since(r.started))
         );
@@ -265,7 +273,7 @@ fn take_notifications(c: &mut Child, now: Instant) {
             if let Some(interval) = c.spec.watchdog {
                 say!(
                     "{} (pid {}) keeps its watchdog alive (interval {:.1} s)",
-                    c.spec.name,
+                    c.spec.name(),
                     r.pid,
                     secs(interval)
                 );
@@ -274,12 +282,12 @@ fn take_notifications(c: &mut Child, now: Instant) {
         r.last_keepalive = Some(now);
     }
     if let Some(status) = n.status {
-        say!("{} (pid {}): {status}", c.spec.name, r.pid);
+        say!("{} (pid {}): {status}", c.spec.name(), r.pid);
     }
     if n.watchdog_trigger && r.aborted.is_none() {
         say!(
             "{} (pid {}) asked for a watchdog trigger: SIGABRT",
-            c.spec.name,
+            c.spec.name(),
             r.pid
         );
         child::send_signal(r.pid, libc::SIGABRT);
@@ -288,8 +296,8 @@ fn take_notifications(c: &mut Child, now: Instant) {
 }
 
 /// systemd's watchdog: no keep-alive for the whole interval (counted from READY=1 or the last
-/// WATCHDOG=1) is a hung process: SIGABRT, SIGKILL if it is still there 5 s later. Its death
-/// is then a failure like any other.
+/// WATCHDOG=1) is a hung process: SIGABRT, SIGKILL if it is still there its stop timeout (5 s)
+/// later. Its death is then a failure like any other.
 fn enforce_watchdog(c: &mut Child, now: Instant) {
     let State::Running(r) = &mut c.state else {
         return;
@@ -298,7 +306,7 @@ fn enforce_watchdog(c: &mut Child, now: Instant) {
         (Some(interval), Some(last), None) if now.duration_since(last) > interval => {
             say!(
                 "{} (pid {}) watchdog timeout: no WATCHDOG=1 for {:.1} s (interval {:.1} s): SIGABRT",
-                c.spec.name,
+                c.spec.name(),
                 r.pid,
                 secs(now.duration_since(last)),
                 secs(interval)
@@ -306,11 +314,12 @@ fn enforce_watchdog(c: &mut Child, now: Instant) {
             child::send_signal(r.pid, libc::SIGABRT);
             r.aborted = Some((now, false));
         }
-        (_, _, Some((at, false))) if now.duration_since(at) > STOP_TIMEOUT => {
+        (_, _, Some((at, false))) if now.duration_since(at) > c.spec.process.stop_timeout => {
             say!(
-                "{} (pid {}) still running 5 s after SIGABRT: SIGKILL",
-                c.spec.name,
-                r.pid
+                "{} (pid {}) still running {} s after SIGABRT: SIGKILL",
+                c.spec.name(),
+                r.pid,
+                secs(c.spec.process.stop_timeout)
             );
             child::send_signal(r.pid, libc::SIGKILL);
             r.aborted = Some((at, true));
@@ -320,7 +329,7 @@ fn enforce_watchdog(c: &mut Child, now: Instant) {
 }
 
 /// Starts (or restarts) `c`; a failure to start counts as a failure of the process.
-fn start(c: &mut Child, now: Instant, policy: &RestartPolicy) -> Option<Outcome> {
+fn start(c: &mut Child, now: Instant) -> Option<Outcome> {
     let restart = !matches!(c.state, State::NotStarted);
     // Whatever an earlier instance sent and was not read is not this instance's.
     let _ = c.notify.take();
@@ -328,9 +337,9 @@ fn start(c: &mut Child, now: Instant, policy: &RestartPolicy) -> Option<Outcome>
     match child::spawn(&c.spec, &c.notify) {
         Ok(pid) => {
             if restart {
-                say!("restarted {} (pid {pid})", c.spec.name);
+                say!("restarted {} (pid {pid})", c.spec.name());
             } else {
-                say!("started {} (pid {pid})", c.spec.name);
+                say!("started {} (pid {pid})", c.spec.name());
             }
             c.state = State::Running(Running {
                 pid,
@@ -345,23 +354,23 @@ fn start(c: &mut Child, now: Instant, policy: &RestartPolicy) -> Option<Outcome>
         Err(e) => {
             say!(
                 "cannot start {} ({}): {e}",
-                c.spec.name,
+                c.spec.name(),
                 c.spec.program.display()
             );
-            after_failure(c, now, policy)
+            after_failure(c, now)
         }
     }
 }
 
-fn on_exit(c: &mut Child, exit: ExitKind, now: Instant, policy: &RestartPolicy) -> Option<Outcome> {
+fn on_exit(c: &mut Child, exit: ExitKind, now: Instant) -> Option<Outcome> {
     let State::Running(r) = &c.state else {
         return None;
     };
     let (pid, ran) = (r.pid, secs(now.duration_since(r.started)));
-    let name = c.spec.name;
+    let name = c.spec.name();
     if exit.is_success() {
         c.state = State::Ended;
-        if name == PLANNER {
+        if c.spec.process.ends_episode {
             say!("{name} (pid {pid}) exited with status 0 after {ran:.1} s");
             return Some(Outcome::EpisodeOver);
         }
@@ -371,15 +380,16 @@ fn on_exit(c: &mut Child, exit: ExitKind, now: Instant, policy: &RestartPolicy) 
         return None;
     }
     say!("{name} (pid {pid}) died after {ran:.1} s: {exit}");
-    after_failure(c, now, policy)
+    after_failure(c, now)
 }
 
-fn after_failure(c: &mut Child, now: Instant, policy: &RestartPolicy) -> Option<Outcome> {
+fn after_failure(c: &mut Child, now: Instant) -> Option<Outcome> {
+    let policy = &c.policy;
     match c.history.on_failure(now, policy) {
         Verdict::RestartAfter(delay) => {
             say!(
                 "restarting {} in {:.1} s (failure {} in {} s; at most {} starts)",
-                c.spec.name,
+                c.spec.name(),
                 secs(delay),
                 c.history.recent_failures(now, policy),
                 policy.interval.as_secs(),
@@ -392,7 +402,7 @@ fn after_failure(c: &mut Child, now: Instant, policy: &RestartPolicy) -> Option<
             c.state = State::Ended;
             Some(Outcome::GaveUp(format!(
                 "{} failed {failures} times in {} s (at most {} starts): giving up",
-                c.spec.name,
+                c.spec.name(),
                 policy.interval.as_secs(),
                 policy.burst
             )))
@@ -414,19 +424,24 @@ fn wait_for(pid: i32, timeout: Duration) -> Option<ExitKind> {
     }
 }
 
-/// SIGTERM to every running child in reverse start order, each given 5 s before SIGKILL.
+/// SIGTERM to every running child in reverse start order, each given its stop timeout (5 s)
+/// before SIGKILL.
 fn stop_all(children: &mut [Child]) {
     for c in children.iter_mut().rev() {
         let State::Running(r) = &c.state else {
             c.state = State::Ended;
             continue;
         };
-        let (pid, name, t0) = (r.pid, c.spec.name, Instant::now());
+        let (pid, name, t0) = (r.pid, c.spec.name(), Instant::now());
+        let timeout = c.spec.process.stop_timeout;
         child::send_signal(pid, libc::SIGTERM);
-        let exit = wait_for(pid, STOP_TIMEOUT).or_else(|| {
-            say!("{name} (pid {pid}) still running 5 s after SIGTERM: SIGKILL");
+        let exit = wait_for(pid, timeout).or_else(|| {
+            say!(
+                "{name} (pid {pid}) still running {} s after SIGTERM: SIGKILL",
+                secs(timeout)
+            );
             child::send_signal(pid, libc::SIGKILL);
-            wait_for(pid, STOP_TIMEOUT)
+            wait_for(pid, timeout)
         });
         match exit {
             Some(exit) => say!(

@@ -1,28 +1,36 @@
-//! deploy/systemd: `systemd-analyze verify` accepts every unit without a warning, and the
-//! units keep what the stack relies on (readiness, watchdogs, restart limits, a shared /tmp and
-//! /dev/shm for iceoryx2, the arm's real-time limits).
+//! deploy/systemd: the committed units are the ones the process graph generates, byte for
+//! byte; `systemd-analyze verify` accepts every unit without a warning, and the units keep what
+//! the stack relies on (readiness, watchdogs, restart limits, a shared /tmp and /dev/shm for
+//! iceoryx2, the arm's real-time limits).
 //!
-//! verify checks that each ExecStart= executable exists, so the units are copied to a temporary
-//! folder with /opt/untangle/bin/ rewritten to the freshly built binaries. It does not check that
-//! User=untangle exists (the robot PC creates it from untangle.sysusers; see the README).
+//! verify checks that each ExecStart= (and ExecStopPost=) executable exists, so the units are
+//! copied to a temporary folder with /opt/untangle/bin/ rewritten to the freshly built binaries.
+//! It does not check that User=untangle exists (the robot PC creates it from untangle.sysusers;
+//! see the README).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use process_graph::PROCESSES;
+
 mod common;
-use common::{built_binaries, repo_root};
+use common::{built_executables, repo_root};
 
 const SYSTEMD_ANALYZE: &str = "/usr/bin/systemd-analyze";
 
-/// (unit file, binary it runs)
-const SERVICES: [(&str, &str); 5] = [
-    ("untangle-world.service", "world"),
-    ("untangle-arm.service", "arm_proc"),
-    ("untangle-camera.service", "camera_proc"),
-    ("untangle-perception.service", "perception_proc"),
-    ("untangle-planner.service", "planner_proc"),
-];
+/// Every binary the units run: the processes and what runs after them.
+fn unit_binaries() -> Vec<&'static str> {
+    PROCESSES
+        .iter()
+        .map(|p| p.binary)
+        .chain(
+            PROCESSES
+                .iter()
+                .filter_map(|p| Some(p.after_stop.as_ref()?.binary)),
+        )
+        .collect()
+}
 
 fn units_dir() -> PathBuf {
     repo_root().join("deploy/systemd")
@@ -51,18 +59,44 @@ fn keys(text: &str) -> BTreeMap<String, String> {
 }
 
 #[test]
+fn the_committed_units_are_the_generated_ones() {
+    let regenerate = "run `cargo run -p launcher -- units --out deploy/systemd`";
+    let generated = launcher::units::all();
+    for (name, text) in &generated {
+        let committed = std::fs::read(units_dir().join(name)).unwrap_or_default();
+        assert!(
+            committed == text.as_bytes(),
+            "deploy/systemd/{name} is not what the process graph generates: {regenerate}"
+        );
+    }
+    // No unit the graph no longer has.
+    for entry in std::fs::read_dir(units_dir()).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        if name.ends_with(".service") || name.ends_with(".target") {
+            assert!(
+                generated.iter().any(|(g, _)| *g == name),
+                "deploy/systemd/{name} is not in the process graph: remove it"
+            );
+        }
+    }
+}
+
+#[test]
 fn systemd_analyze_verify_accepts_the_units() {
     assert!(
         Path::new(SYSTEMD_ANALYZE).exists(),
         "{SYSTEMD_ANALYZE} is missing: install the `systemd` package (scripts/setup.sh does)"
     );
-    let binaries: Vec<&str> = SERVICES.iter().map(|(_, b)| *b).collect();
-    let bin_dir = built_binaries(&binaries);
+    let bin_dir = built_executables(&unit_binaries());
     let dir = std::env::temp_dir().join(format!("untangle_units_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let mut files = vec![];
-    for name in SERVICES.iter().map(|(u, _)| *u).chain(["untangle.target"]) {
+    for name in PROCESSES
+        .iter()
+        .map(|p| p.unit)
+        .chain([process_graph::TARGET.unit])
+    {
         let text = read_unit(name).replace(
             "/opt/untangle/bin/",
             &format!("{}/", bin_dir.to_string_lossy()),
@@ -97,7 +131,8 @@ fn systemd_analyze_verify_accepts_the_units() {
 
 #[test]
 fn the_units_keep_what_the_stack_relies_on() {
-    for (unit, binary) in SERVICES {
+    for p in PROCESSES {
+        let (unit, binary) = (p.unit, p.binary);
         let k = keys(&read_unit(unit));
         let get = |key: &str| k.get(key).map(String::as_str).unwrap_or("");
         let exec = format!("/opt/untangle/bin/{binary} --config /etc/untangle/stack.toml");
@@ -147,8 +182,8 @@ fn the_units_keep_what_the_stack_relies_on() {
             assert_eq!(get("WatchdogSec"), want, "{unit}: WatchdogSec");
             // The launcher gives the same watchdog.
             assert_eq!(
-                launcher::processes::watchdog_of(binary).map(|d| d.as_secs().to_string()),
-                Some(want.to_string()),
+                p.watchdog.interval.as_secs().to_string(),
+                want,
                 "{unit}: the launcher's watchdog differs"
             );
         }
@@ -187,12 +222,18 @@ fn the_units_keep_what_the_stack_relies_on() {
     let planner = keys(&read_unit("untangle-planner.service"));
     assert!(planner["After"].contains("untangle-perception.service"));
     assert!(planner["After"].contains("untangle-arm.service"));
+    // The report is drawn from the episode's run folder once the planner stops.
+    assert_eq!(
+        planner["ExecStopPost"],
+        "/opt/untangle/bin/report /var/lib/untangle/episode"
+    );
 
     let target = keys(&read_unit("untangle.target"));
-    for (unit, _) in &SERVICES[1..] {
+    for p in PROCESSES.iter().filter(|p| !p.sim_only) {
         assert!(
-            target["Wants"].contains(unit),
-            "untangle.target wants {unit}"
+            target["Wants"].contains(p.unit),
+            "untangle.target wants {}",
+            p.unit
         );
     }
     // The simulated world joins the target only where it is enabled.
