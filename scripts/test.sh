@@ -26,3 +26,12 @@ echo "[test] training: pytest"
 (cd training && "$ROOT/.deps/venv/bin/python" -m pytest -q -p no:cacheprovider)
 echo "[test] cargo test"
 cargo test --workspace --all-targets
+echo "[test] dependency direction: the simulated world never depends on the controller"
+if cargo tree -p world | grep arm_proc >/dev/null; then
+  echo "[test] world depends on arm_proc" >&2; exit 1
+fi
+echo "[test] camera_proc without the simulator (a robot build)"
+if cargo tree -p camera_proc --no-default-features | grep -w sim >/dev/null; then
+  echo "[test] camera_proc --no-default-features still links sim" >&2; exit 1
+fi
+cargo test -p camera_proc --no-default-features --lib

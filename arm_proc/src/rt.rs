@@ -1,12 +1,14 @@
-//! The fixed-rate loop: absolute deadlines on CLOCK_MONOTONIC, lateness measured every tick,
-//! memory locked and SCHED_FIFO on a pinned CPU when the process is allowed to.
+//! The fixed-rate loop: absolute deadlines on CLOCK_MONOTONIC (`platform::periodic`), lateness
+//! measured every tick, memory locked and SCHED_FIFO on a pinned CPU when the process is
+//! allowed to.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use bus::messages::LoopTiming;
 use crossbeam::atomic::AtomicCell;
 use crossbeam::queue::ArrayQueue;
-use platform::clock::{monotonic_ns, sleep_until};
-use bus::messages::LoopTiming;
+use platform::clock::monotonic_ns;
+use platform::periodic::{LatePolicy, LoopStats, Periodic, Tick, Wake};
 
 use crate::backend::{ArmBackend, BackendHealth};
 use crate::controller::{Controller, Input, Report};
@@ -68,7 +70,7 @@ pub fn prepare_realtime(priority: u32, cpu: usize) -> RealtimeReport {
     }
 }
 
-/// Lateness statistics of the loop (wake-up minus deadline).
+/// Lateness statistics of the loop (wake-up minus deadline), as `ArmState.timing` carries them.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Lateness {
     pub timing: LoopTiming,
@@ -86,23 +88,25 @@ impl Lateness {
         }
     }
 
-    pub fn record(&mut self, lateness_ns: u64, period_ns: u64) {
+    /// Takes `tick`'s raw lateness and the schedule's statistics after it.
+    pub fn record(&mut self, tick: &Tick, stats: &LoopStats) {
         if self.samples.len() < self.samples.capacity() {
-            self.samples.push(lateness_ns.min(u32::MAX as u64) as u32);
+            self.samples
+                .push(tick.lateness_ns.min(u32::MAX as u64) as u32);
         }
-        let t = &mut self.timing;
-        t.ticks += 1;
-        t.max_lateness_ns = t.max_lateness_ns.max(lateness_ns);
-        if lateness_ns >= period_ns {
-            t.missed_deadlines += 1;
-        }
-        let us = lateness_ns / 1_000;
-        let bucket = if us == 0 {
-            0
-        } else {
-            (63 - us.leading_zeros() as usize).min(15)
-        };
-        t.lateness_histogram_us[bucket] += 1;
+        self.timing = loop_timing(stats);
+    }
+}
+
+/// The schedule's statistics in the message's layout.
+pub fn loop_timing(stats: &LoopStats) -> LoopTiming {
+    LoopTiming {
+        ticks: stats.ticks,
+        // The message counts ticks that woke a whole period or more late, which the schedule
+        // calls late ticks (its missed deadlines are the periods those ticks dropped).
+        missed_deadlines: stats.late_ticks,
+        max_lateness_ns: stats.worst_lateness_ns,
+        lateness_histogram_us: stats.lateness_histogram_us,
     }
 }
 
@@ -159,30 +163,31 @@ impl<B: ArmBackend> LoopCore<B> {
 }
 
 /// Runs the loop at `period_ns` until `shared.stop`: wait for the absolute deadline, measure the
-/// lateness, tick. The wait sleeps until `spin_ns` before the deadline and spins the rest:
-/// waking a halted CPU from a timer costs tens of microseconds on some machines (VMs, deep
-/// C-states), more than the loop can afford. A tick a whole period late counts as missed and
-/// the schedule moves on rather than bursting to catch up.
+/// lateness, tick. The wait sleeps until `spin_ns` before the deadline and spins the rest (see
+/// `Periodic::spin_before_deadline`).
+///
+/// Late ticks: `KeepPhase`. A tick a whole period late runs at once, counts as missed, and the
+/// schedule moves on to its next deadline rather than bursting to catch up: the controller
+/// clamps each setpoint step to one period of velocity and samples the trajectory at the time
+/// the tick runs, so ticks run back to back would move the arm several periods' worth of steps
+/// in no time. Keeping the phase keeps the long-run rate exactly `1 / period` and every
+/// lateness measured against the one schedule.
 pub fn run<B: ArmBackend>(
     core: &mut LoopCore<B>,
     shared: &LoopShared,
     period_ns: u64,
     spin_ns: u64,
 ) {
-    let mut deadline = monotonic_ns() + period_ns;
+    let mut schedule = Periodic::new(period_ns, LatePolicy::KeepPhase)
+        .spin_before_deadline(spin_ns)
+        .first_deadline_at(monotonic_ns() + period_ns);
     while !shared.stop.load(Ordering::Relaxed) {
-        sleep_until(deadline.saturating_sub(spin_ns));
-        while monotonic_ns() < deadline {
-            std::hint::spin_loop();
-        }
-        let now = monotonic_ns();
-        let lateness = now.saturating_sub(deadline);
-        core.lateness.record(lateness, period_ns);
-        core.tick(shared, now);
-        deadline += period_ns;
-        if now > deadline {
-            deadline = now + period_ns - (now - deadline) % period_ns;
-        }
+        // A signal cut the sleep short: look at the stop flag, then wait for the same deadline.
+        let Wake::Tick(tick) = schedule.wait() else {
+            continue;
+        };
+        core.lateness.record(&tick, schedule.stats());
+        core.tick(shared, tick.now_ns);
     }
 }
 
@@ -191,18 +196,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn lateness_buckets_and_misses() {
-        let mut l = Lateness::default();
-        for ns in [0, 999, 1_000, 3_000, 70_000, 1_000_000, 5_000_000_000] {
-            l.record(ns, 1_000_000);
-        }
-        let h = l.timing.lateness_histogram_us;
-        assert_eq!(h[0], 3); // 0, 999 ns, 1 us
-        assert_eq!(h[1], 1); // 3 us
-        assert_eq!(h[6], 1); // 70 us
-        assert_eq!(h[9], 1); // 1 ms
-        assert_eq!(h[15], 1); // 5 s, clamped to the last bucket
-        assert_eq!(l.timing.missed_deadlines, 2);
-        assert_eq!(l.timing.max_lateness_ns, 5_000_000_000);
+    fn timing_carries_the_schedules_statistics() {
+        let stats = LoopStats {
+            ticks: 10,
+            late_ticks: 2,
+            missed_deadlines: 5,
+            worst_lateness_ns: 3_000_000,
+            last_lateness_ns: 1_000,
+            lateness_histogram_us: [1; 16],
+        };
+        let tick = Tick {
+            deadline_ns: 0,
+            now_ns: 1_000,
+            lateness_ns: 1_000,
+            missed: 0,
+        };
+        let mut l = Lateness::with_samples(1);
+        l.record(&tick, &stats);
+        l.record(&tick, &stats);
+        assert_eq!(l.samples, [1_000], "kept within the preallocated capacity");
+        let t = l.timing;
+        assert_eq!((t.ticks, t.missed_deadlines), (10, 2));
+        assert_eq!(t.max_lateness_ns, 3_000_000);
+        assert_eq!(t.lateness_histogram_us, [1; 16]);
     }
 }

@@ -1,6 +1,7 @@
-//! The loop's tick allocates nothing: a counting global allocator watches this thread while the
-//! real tick (backend read, inputs, controller, backend write, shared cells) runs a whole
-//! primitive, a hold, a fault and a reset.
+//! The loop allocates nothing: a counting global allocator watches this thread while the real
+//! tick (backend read, inputs, controller, backend write, shared cells) runs a whole primitive,
+//! a hold, a fault and a reset, and while the loop's wait for its deadline and the lateness
+//! recording run.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -13,9 +14,10 @@ mod common;
 use arm_proc::backend::sim::SimBackend;
 use arm_proc::controller::{Controller, Input, Reason};
 use arm_proc::primitives::PrimitivePlanner;
-use arm_proc::rt::{LoopCore, LoopShared};
-use stack_config::StackConfig;
+use arm_proc::rt::{Lateness, LoopCore, LoopShared};
 use bus::messages::ArmStatus;
+use platform::periodic::{LatePolicy, Periodic, Wake};
+use stack_config::StackConfig;
 
 struct Counting;
 
@@ -110,4 +112,28 @@ fn ticks_allocate_and_free_nothing() {
     );
     // The finished plan went back through the retired queue, to be freed outside the loop.
     assert!(shared.retired.pop().is_some());
+}
+
+#[test]
+fn waiting_for_the_deadline_allocates_nothing() {
+    // The arm's wait (sleep, then spin) at a short period; nothing here depends on how late
+    // the ticks come on a busy machine.
+    let mut schedule = Periodic::new(50_000, LatePolicy::KeepPhase).spin_before_deadline(20_000);
+    let mut lateness = Lateness::default();
+    let (ticks, allocations) = watched(|| {
+        let mut ticks = 0;
+        while ticks < 200 {
+            if let Wake::Tick(tick) = schedule.wait() {
+                lateness.record(&tick, schedule.stats());
+                ticks += 1;
+            }
+        }
+        ticks
+    });
+    assert_eq!(ticks, 200);
+    assert_eq!(lateness.timing.ticks, 200);
+    assert_eq!(
+        allocations, 0,
+        "the wait allocated or freed {allocations} times"
+    );
 }

@@ -10,15 +10,15 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use camera_proc::{CameraStats, FrameSource, ReplaySource, SimSource, run_camera};
-use opencv::core::{Mat, Vec3b, Vector};
-use opencv::imgcodecs;
-use stack_config::StackConfig;
 use bus::fixed::FixedVec;
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{CableNode, CableState};
 use bus::services;
+use camera_proc::{CameraStats, FrameSource, ReplaySource, SimSource, run_camera};
+use opencv::core::{Mat, Vec3b, Vector};
+use opencv::imgcodecs;
 use sim::{Appearance, Scene};
+use stack_config::StackConfig;
 
 const NAMESPACE: &str = "b_camrate";
 const R: f64 = 0.0025;
@@ -67,7 +67,7 @@ fn replay_folder(config: &StackConfig, files: usize) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("{NAMESPACE}_replay"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let camera = camera_proc::camera_from_calibration(&config.calibration).unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let nodes = cable();
     let scene = Scene {
         nodes: &nodes,

@@ -22,6 +22,11 @@ use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
 use ort::value::TensorRef;
 
+use bus::fixed::FixedVec;
+use bus::messages::{
+    DensityComparison, FRAME_BYTES, Frame, FrameOrigin, ImageRef, ImageRefKind, PerceptionRequest,
+    PerceptionResponse, PixelPoint,
+};
 use perception_proc::Perception;
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
 use perception_proc::decode::{
@@ -30,15 +35,10 @@ use perception_proc::decode::{
 use perception_proc::models::{CROP_PX, Models, runtime};
 use perception_proc::preprocess::{Normaliser, crop_origin};
 use platform::clock::monotonic_ns;
-use stack_config::StackConfig;
-use bus::fixed::FixedVec;
-use bus::messages::{
-    DensityComparison, FRAME_BYTES, Frame, FrameOrigin, ImageRef, ImageRefKind, PerceptionRequest,
-    PerceptionResponse, PixelPoint,
-};
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render};
+use stack_config::StackConfig;
 
 const W: usize = 640;
 const H: usize = 480;
@@ -50,7 +50,7 @@ fn root() -> PathBuf {
 fn knot_frame(config: &StackConfig) -> Box<Frame> {
     let knot = generate(Tier::T3, 1001, &CableParams::default()).expect("knot");
     let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
-    let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration).unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let scene = Scene {
         nodes: &nodes,
         radius: CableParams::default().radius,

@@ -2,6 +2,9 @@
 //! fitted from point pairs (pixel, table x/y) plus the table height, as DVRK.md describes
 //! (touch points on the table with each PSM tip, find them in the image).
 
+#[cfg(feature = "sim")]
+pub mod sim_camera;
+
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 
 /// Table coordinates in metres: x, y on the table plane, z = the table height.

@@ -2,8 +2,7 @@
 
 use std::process::ExitCode;
 
-use camera_proc::{FrameSource, OpenCvSource, PatternSource, ReplaySource, SimSource, run_camera};
-use stack_config::{CameraBackend, StackConfig};
+use camera_proc::{open_source, run_camera};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
@@ -45,17 +44,4 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-fn open_source(config: &StackConfig) -> Result<Box<dyn FrameSource>, String> {
-    let camera = &config.camera;
-    Ok(match camera.backend {
-        CameraBackend::Pattern => Box::new(PatternSource::new()),
-        CameraBackend::Sim => Box::new(SimSource::new(config)?),
-        CameraBackend::Replay => Box::new(ReplaySource::open(
-            std::path::Path::new(&camera.replay_dir),
-            camera.replay_loop,
-        )?),
-        CameraBackend::OpenCv => Box::new(OpenCvSource::open(camera.device_index)?),
-    })
 }

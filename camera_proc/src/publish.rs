@@ -1,12 +1,13 @@
 //! The camera loop: on absolute deadlines at `camera.rate_hz`, loan a sample, let the source
 //! write the frame into it, stamp it, send it and wake the subscribers.
 
-use platform::clock::{monotonic_ns, sleep_until};
-use stack_config::StackConfig;
 use bus::ipc::{IpcError, IpcNode, StreamSettings};
 use bus::messages::Frame;
-use platform::sd_notify::{self, Watchdog};
 use bus::services;
+use platform::clock::monotonic_ns;
+use platform::periodic::{LatePolicy, Periodic, Wake};
+use platform::sd_notify::{self, Watchdog};
+use stack_config::StackConfig;
 
 use crate::source::{FrameSource, SourceError};
 
@@ -20,7 +21,7 @@ pub enum CameraError {
 pub struct CameraStats {
     pub published: u64,
     pub skipped: u64,
-    /// Periods in which the loop woke a whole period late (frames not produced on time).
+    /// Periods dropped because the loop woke a whole period or more late (frames not produced).
     pub overruns: u64,
     /// Periods in which the source had no input yet (nothing published).
     pub waiting: u64,
@@ -47,18 +48,22 @@ pub fn run_camera(
     sd_notify::ready_or_log("camera_proc");
     let mut watchdog = Watchdog::from_env();
     let period_ns = (1e9 / config.camera.rate_hz) as u64;
+    // Late frames: `Restart`. A frame is captured (or rendered) for the moment it is published,
+    // so frames owed for a stall (suspended, overloaded) are worth nothing, and a burst of them
+    // would only load perception; after a stall the frames are evenly spaced again from the
+    // late one. Nothing downstream depends on the camera's phase.
+    let mut schedule = Periodic::new(period_ns, LatePolicy::Restart);
     let origin = source.origin();
     let mut stats = CameraStats::default();
     let mut seq = 0u64;
-    let mut next = monotonic_ns();
     // Said once per wait: a camera waiting for the world would otherwise log every period.
     let mut waiting_said = false;
 
     while !node.termination_requested() && max_frames.is_none_or(|m| stats.published < m) {
         watchdog.tick();
-        if !sleep_until(next) {
+        let Wake::Tick(_) = schedule.wait() else {
             continue; // a signal: the loop condition decides
-        }
+        };
         let start = monotonic_ns();
         let mut fill_ns = 0;
         let outcome = publisher.try_publish_in_place(|frame: &mut Frame| {
@@ -89,13 +94,7 @@ pub fn run_camera(
                 eprintln!("camera_proc: {e}");
             }
         }
-        next += period_ns;
-        let now = monotonic_ns();
-        if now > next + period_ns {
-            // Far behind (suspended, overloaded): skip the lost periods instead of bursting.
-            stats.overruns += (now - next) / period_ns;
-            next = now;
-        }
     }
+    stats.overruns = schedule.stats().missed_deadlines;
     Ok(stats)
 }

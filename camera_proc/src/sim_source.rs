@@ -1,35 +1,17 @@
-//! The simulated camera: renders the newest `CableState` of the world at the camera's rate,
-//! through a camera model derived from the stack's calibration, so pixels and table points
-//! relate exactly as the rest of the stack believes. Before the first state nothing is
-//! published.
+//! The simulated camera (feature `sim`): renders the newest `CableState` of the world at the
+//! camera's rate, through the camera model the stack's calibration describes
+//! (`calibration::sim_camera`), so pixels and table points relate exactly as the rest of the
+//! stack believes. Before the first state nothing is published.
 
-use calibration::Calibration;
-use platform::clock::monotonic_ns;
-use stack_config::StackConfig;
 use bus::ipc::{IpcNode, StreamSettings, Subscriber};
 use bus::messages::{CableState, FRAME_BYTES, FrameOrigin, GripperPose};
 use bus::services;
+use calibration::sim_camera::camera_from_calibration;
+use platform::clock::monotonic_ns;
 use sim::{Appearance, CameraModel, GripperView, Point, Scene};
+use stack_config::StackConfig;
 
 use crate::source::{FrameSource, SourceError};
-
-/// Height of the simulated camera above the table. The calibration fixes only the scale at the
-/// table; this sets how much taller things (lifted strands, the tools) grow in the image.
-pub const SIM_CAMERA_HEIGHT_M: f64 = 0.6;
-
-/// The simulated camera that reproduces `calibration` at the table plane: the table origin at
-/// its pixel, the table scale at that pixel.
-pub fn camera_from_calibration(calibration: &Calibration) -> Result<CameraModel, String> {
-    let origin = calibration
-        .table_to_pixel(0.0, 0.0)
-        .ok_or("the calibration maps the table origin to infinity")?;
-    let mpp = calibration
-        .metres_per_pixel_at(origin[0], origin[1])
-        .map_err(|e| e.to_string())?;
-    let camera = CameraModel::top_down(1.0 / mpp, origin, SIM_CAMERA_HEIGHT_M);
-    camera.check()?;
-    Ok(camera)
-}
 
 /// The part of a cable state the renderer needs, copied out of the shared-memory sample so the
 /// sample is released at once.
@@ -54,7 +36,7 @@ pub struct SimSource {
 
 impl SimSource {
     pub fn new(config: &StackConfig) -> Result<Self, String> {
-        let camera = camera_from_calibration(&config.calibration)?;
+        let camera = camera_from_calibration(&config.calibration).map_err(|e| e.to_string())?;
         let node = IpcNode::new("camera_proc_sim", StreamSettings::from_config(&config.ipc))
             .map_err(|e| e.to_string())?;
         let cable = node
@@ -148,20 +130,6 @@ impl FrameSource for SimSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn camera_reproduces_the_stack_calibration_at_the_table() {
-        let config = StackConfig::defaults().unwrap();
-        let cam = camera_from_calibration(&config.calibration).unwrap();
-        for p in [[0.0, 0.0], [0.1, 0.05], [-0.11, -0.08]] {
-            let want = config.calibration.table_to_pixel(p[0], p[1]).unwrap();
-            let got = cam.project([p[0], p[1], 0.0]);
-            assert!(
-                (want[0] - got[0]).abs() < 0.05 && (want[1] - got[1]).abs() < 0.05,
-                "{p:?}: {want:?} vs {got:?}"
-            );
-        }
-    }
 
     #[test]
     fn empty_tool_poses_are_not_drawn() {

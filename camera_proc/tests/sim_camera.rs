@@ -6,12 +6,12 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use camera_proc::camera_from_calibration;
-use stack_config::{DEFAULT_TOML, StackConfig};
 use bus::fixed::FixedVec;
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{CableNode, CableState, Frame, FrameOrigin};
 use bus::services;
+use calibration::sim_camera::camera_from_calibration;
+use stack_config::{DEFAULT_TOML, StackConfig};
 
 const NAMESPACE: &str = "t_camsim";
 const RADIUS: f64 = 0.0025;

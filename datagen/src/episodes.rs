@@ -3,15 +3,15 @@
 //! grippers (lock-step, no clock). Failed moves (two-strand grasps, slips) are kept: their
 //! states are as real as the successful ones.
 
-use stack_config::StackConfig;
+use lockstep::LockStep;
+use lockstep::oracle_moves::node_deletion_command;
 use sim::Point;
 use sim::cable::CableParams;
 use sim::grasp::JawParams;
 use sim::knots::Tier;
 use sim::topology::CableGraph;
 use sim::world::World;
-use world::LockStep;
-use world::oracle_moves::node_deletion_command;
+use stack_config::StackConfig;
 
 /// Seconds the world settles after each primitive before the state is taken.
 const SETTLE_S: f64 = 0.75;

@@ -10,12 +10,12 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use stack_config::StackConfig;
 use sim::CameraModel;
 use sim::cable::CableParams;
 use sim::knots::Tier;
 use sim::rng::Rng;
 use sim::topology::CableGraph;
+use stack_config::StackConfig;
 
 use crate::cylinders::{CROP_PX, cylinder_crop};
 use crate::episodes::{CableSample, episode};
@@ -117,7 +117,8 @@ pub struct Generator {
 
 impl Generator {
     pub fn new(config: StackConfig, threads: usize) -> Result<Self, String> {
-        let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration)?;
+        let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)
+            .map_err(|e| e.to_string())?;
         Ok(Self {
             camera,
             config,

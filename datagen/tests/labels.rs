@@ -4,15 +4,15 @@
 
 use datagen::episodes::episode;
 use datagen::views::{keypoints, place};
-use stack_config::StackConfig;
 use sim::knots::Tier;
 use sim::rng::Rng;
 use sim::{Scene, render_labels};
+use stack_config::StackConfig;
 
 #[test]
 fn keypoints_lie_on_the_rendered_cable() {
     let config = StackConfig::defaults().unwrap();
-    let camera = camera_proc::camera_from_calibration(&config.calibration).unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let mut rng = Rng::new(7);
     let (mut checked, mut across) = (0, 0);
     for tier in [Tier::T1, Tier::T4] {

@@ -2,13 +2,18 @@
 //! and the arm's primitive planner and trajectories run against the simulated world as fast as
 //! the CPU allows. The same code as the live stack, minus the clock and the processes: the
 //! perceiver renders the world through the stack's camera model and answers in-process; the
-//! executor runs each command through `world::LockStep`.
+//! executor runs each command through `lockstep::LockStep`.
 
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+use bus::messages::{
+    ArmAction, ArmCommand, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse,
+    PrimitiveKind,
+};
+use lockstep::LockStep;
 use perception_proc::Perception;
 use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
@@ -18,18 +23,13 @@ use planner_proc::episode::{
 };
 use planner_proc::live::write_png;
 use platform::clock::monotonic_ns;
-use stack_config::{Policy, StackConfig};
-use bus::messages::{
-    ArmAction, ArmCommand, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse,
-    PrimitiveKind,
-};
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
 use sim::knots::Tier;
 use sim::topology::is_untangled;
 use sim::world::World;
 use sim::{Appearance, CameraModel, GripperView, Scene};
-use world::lockstep::LockStep;
+use stack_config::{Policy, StackConfig};
 
 /// Wall-clock budget of one trial on this machine.
 pub const TRIAL_WALL_BUDGET: Duration = Duration::from_secs(240);
@@ -233,7 +233,8 @@ pub fn run_trial(
     let (world, _layout) = World::with_knot(spec.tier, spec.seed, &params, JawParams::default())
         .map_err(|e| format!("tier {} seed {}: {e}", spec.tier.number(), spec.seed))?;
     let lockstep = LockStep::new(config, world).map_err(|e| e.to_string())?;
-    let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration)?;
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)
+        .map_err(|e| e.to_string())?;
     // SAFETY: Frame is plain data; zero is a valid value.
     let frame: Box<Frame> = unsafe { Box::new_zeroed().assume_init() };
     let shared_world = Rc::new(RefCell::new(SimWorld {

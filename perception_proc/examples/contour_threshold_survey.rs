@@ -9,15 +9,15 @@
 //!
 //! Run: `cargo run -p perception_proc --example contour_threshold_survey -- [seeds] [t1,t2,..] [tier]`
 
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use opencv::core::{Mat, Vec3b};
 use opencv::imgproc;
 use opencv::prelude::*;
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
-use stack_config::StackConfig;
-use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render, render_labels};
+use stack_config::StackConfig;
 
 const W: u32 = FRAME_WIDTH;
 const H: u32 = FRAME_HEIGHT;
@@ -60,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => None,
     };
     let config = StackConfig::defaults()?;
-    let camera = camera_proc::camera_from_calibration(&config.calibration)?;
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)?;
     let params = CableParams::default();
     let base = ContourParams::from_config(&config);
     // Per threshold (Otsu's last): (p_c error, worse far-point error) per frame.

@@ -6,11 +6,11 @@
 //! Pixel coordinates follow the rest of the stack: pixel i covers [i, i + 1), so a contour point
 //! at integer pixel (x, y) is reported at its centre (x + 0.5, y + 0.5).
 
+use bus::messages::{ContourAnalysis, PixelPoint};
 use opencv::core::{Mat, Point, Vec3b, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
 use stack_config::StackConfig;
-use bus::messages::{ContourAnalysis, PixelPoint};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContourParams {
@@ -330,8 +330,8 @@ fn nearest(points: &[Point], target: PixelPoint) -> &Point {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use opencv::core::{CV_8UC3, Rect, Scalar};
     use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH};
+    use opencv::core::{CV_8UC3, Rect, Scalar};
 
     const W: u32 = FRAME_WIDTH;
     const H: u32 = FRAME_HEIGHT;
@@ -589,7 +589,7 @@ mod tests {
         let tier = Tier::from_number(config.world.tier).unwrap();
         let params = CableParams::default();
         let knot = generate(tier, config.world.seed, &params).unwrap();
-        let camera = camera_proc::camera_from_calibration(&config.calibration).unwrap();
+        let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
         let scene = Scene {
             nodes: knot.cable.positions(),
             radius: params.radius,

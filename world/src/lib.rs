@@ -1,15 +1,14 @@
 //! The world process plays reality in simulation: it hosts the simulated robot (two PSM joint
 //! models served over UDP in the sawSocketStreamer format, so arm_proc talks to it exactly as
 //! to a dVRK) and steps the simulated cable (`sim::World`) against the robot's tool tips,
-//! publishing the ground truth `CableState` for the simulated camera. `lockstep` runs the same
-//! world with the arm's real primitive planner and no clock, for tests and the evaluation.
+//! publishing the ground truth `CableState` for the simulated camera. The `lockstep` crate runs
+//! the same world with the arm's real primitive planner and no clock.
 
 pub mod cable_state;
-pub mod lockstep;
-pub mod oracle_moves;
 pub mod realtime;
 pub mod sim_robot;
+mod tool_pose;
 
-pub use lockstep::{LockStep, Outcome, tool_pose};
 pub use realtime::{WorldStats, run_world};
 pub use sim_robot::{RobotSnapshot, SimRobot};
+pub use tool_pose::tool_pose;

@@ -2,18 +2,19 @@
 //! robot's joints, turns them into tool poses through the PSM kinematics, steps the cable and
 //! the jaws, and publishes the ground truth `CableState`.
 
-use platform::clock::{monotonic_ns, sleep_until};
-use stack_config::StackConfig;
 use bus::ipc::{IpcError, IpcNode, StreamSettings};
-use dvrk::kinematics::PsmMount;
 use bus::messages::CableState;
-use platform::sd_notify::{self, Watchdog};
 use bus::services::WORLD_CABLE;
+use dvrk::kinematics::PsmMount;
+use platform::clock::monotonic_ns;
+use platform::periodic::{LatePolicy, Periodic, Wake};
+use platform::sd_notify::{self, Watchdog};
 use sim::world::World;
+use stack_config::StackConfig;
 
 use crate::cable_state::write_cable_state;
-use crate::lockstep::tool_pose;
 use crate::sim_robot::SimRobot;
+use crate::tool_pose::tool_pose;
 
 /// What the loop did, for the log.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -43,9 +44,18 @@ pub fn run_world(
     let period_ns = (world.frame_s() * 1e9) as u64;
     let mut stats = WorldStats::default();
     let mut total_ms = 0.0;
-    let mut deadline = monotonic_ns() + period_ns;
+    // Late frames: `Restart`. A whole period or more behind, the frames owed are dropped and
+    // the schedule restarts from the late one rather than racing to catch up: frames run back
+    // to back would starve the simulated robot's thread (see `lower_this_threads_priority`) on
+    // a machine already too slow for the physics, and nothing is phase-locked to the world (the
+    // camera renders the newest state). The simulated cable falls behind the clock by the
+    // frames dropped.
+    let mut schedule = Periodic::new(period_ns, LatePolicy::Restart);
     while !stop() && !node.termination_requested() {
         watchdog.tick();
+        let Wake::Tick(_) = schedule.wait() else {
+            continue; // a signal: the loop condition decides
+        };
         let started = monotonic_ns();
         let robot_now = robot.snapshot();
         let tools = [0, 1].map(|i| {
@@ -65,14 +75,9 @@ pub fn run_world(
         total_ms += step_ms;
         stats.worst_step_ms = stats.worst_step_ms.max(step_ms);
         stats.mean_step_ms = total_ms / stats.frames as f64;
-        let now = monotonic_ns();
-        if now > deadline {
+        if monotonic_ns() > schedule.next_deadline_ns() {
             stats.overruns += 1;
-            // Behind: start the next frame now rather than racing to catch up.
-            deadline = now;
         }
-        sleep_until(deadline);
-        deadline += period_ns;
     }
     Ok(stats)
 }

@@ -8,10 +8,11 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use platform::clock::{monotonic_ns, sleep_until};
-use dvrk::protocol::{self, Command, Datagram};
 use dvrk::kinematics::Joints;
+use dvrk::protocol::{self, Command, Datagram};
 use dvrk::psm_model::PsmModel;
+use platform::clock::monotonic_ns;
+use platform::periodic::{LatePolicy, Periodic, Wake};
 
 /// What the robot did, for logs and tests.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -108,14 +109,20 @@ fn serve(
 ) {
     let period_ns = period.as_nanos() as u64;
     let start = monotonic_ns();
-    let mut next = start;
+    // Late ticks: `CatchUp`. Each tick advances the joint models by one period, so ticks run
+    // back to back after a stall keep the simulated arm's time with the clock that stamps its
+    // measurements, as a real dVRK's stays; dropping them would slow the simulated arm down
+    // against arm_proc's setpoints (more tracking error than the robot shows).
+    let mut schedule =
+        Periodic::new(period_ns, LatePolicy::CatchUp).first_deadline_at(start + period_ns);
     let mut buf = [0u8; 4096];
     let mut out = Datagram::new();
     let (mut commands, mut refused) = (0u64, 0u64);
     let mut goals = Vec::new();
     while !stop.load(Ordering::Relaxed) {
-        next += period_ns;
-        sleep_until(next);
+        let Wake::Tick(_) = schedule.wait() else {
+            continue; // a signal: look at the stop flag, then wait for the same deadline
+        };
         for (side, socket) in sockets.iter().enumerate() {
             while let Ok((n, _)) = socket.recv_from(&mut buf) {
                 match protocol::decode_command(&buf[..n]) {
@@ -140,13 +147,8 @@ fn serve(
         for (side, model) in models.iter_mut().enumerate() {
             model.step(period.as_secs_f64());
             // A client that is not running makes these sends fail: the robot does not care.
-            if protocol::encode_measured_js(
-                &model.position,
-                &model.velocity,
-                timestamp,
-                &mut out,
-            )
-            .is_ok()
+            if protocol::encode_measured_js(&model.position, &model.velocity, timestamp, &mut out)
+                .is_ok()
             {
                 let _ = sockets[side].send_to(out.as_bytes(), clients[side]);
             }

@@ -3,12 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
-use platform::clock::monotonic_ns;
-use stack_config::{DEFAULT_TOML, StackConfig};
 use bus::messages::{FRAME_BYTES, Frame, FrameOrigin};
+use platform::clock::monotonic_ns;
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render};
+use stack_config::{DEFAULT_TOML, StackConfig};
 
 /// The workspace root (tests run in the crate's folder).
 pub fn root() -> PathBuf {
@@ -37,7 +37,7 @@ pub fn blank_frame() -> Box<Frame> {
 pub fn knot_frame(tier: Tier, seed: u64, config: &StackConfig) -> Box<Frame> {
     let knot = generate(tier, seed, &CableParams::default()).expect("knot");
     let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
-    let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration).unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let scene = Scene {
         nodes: &nodes,
         radius: CableParams::default().radius,

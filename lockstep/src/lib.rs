@@ -1,30 +1,22 @@
-//! Lock-step simulation: the arm's real primitive planner and trajectories, the PSM joint
-//! model and the simulated world advanced as fast as the CPU allows, with no clock, no IPC and
-//! no UDP. Tests and the evaluation use it; the world process runs the same `sim::World` in
-//! real time against the UDP-served robot.
+//! Lock-step simulation (simulation only): the arm's real primitive planner and trajectories,
+//! the PSM joint model and the simulated world advanced as fast as the CPU allows, with no
+//! clock, no IPC and no UDP. Tests, dataset generation and the evaluation use it; the world
+//! process runs the same `sim::World` in real time against the UDP-served robot.
+//!
+//! It is its own crate because it joins the controller (arm_proc's planner) to the simulated
+//! world: neither `world` nor `sim` may depend on the controller.
+
+pub mod oracle_moves;
 
 use arm_proc::primitives::{PlanError, PrimitivePlanner};
 use arm_proc::trajectory::DualPose;
-use stack_config::StackConfig;
-use dvrk::kinematics::{Joints, KinematicsError, PsmMount, Workcell};
 use bus::messages::ArmCommand;
+use dvrk::kinematics::{KinematicsError, PsmMount, Workcell};
 use dvrk::psm_model::PsmModel;
 use sim::grasp::{JawEvent, ToolPose};
 use sim::world::World;
-
-/// The tool pose of an arm in the table frame from its joints and jaw opening.
-pub fn tool_pose(mount: &PsmMount, q: &Joints, jaw: f64) -> ToolPose {
-    let pose = mount.forward(q);
-    let r = pose.rotation.to_rotation_matrix();
-    let m = r.matrix();
-    let col = |c: usize| [m[(0, c)], m[(1, c)], m[(2, c)]];
-    let t = pose.translation.vector;
-    ToolPose {
-        tip: [t.x, t.y, t.z],
-        rot: [col(0), col(1), col(2)],
-        jaw_angle: jaw,
-    }
-}
+use stack_config::StackConfig;
+use world::tool_pose;
 
 /// What happened while a primitive ran.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -3,14 +3,14 @@
 //! planner and trajectories, the PSM joint model, the grasp model and the cable physics, in
 //! lock-step.
 
-use stack_config::StackConfig;
+use lockstep::LockStep;
+use lockstep::oracle_moves::node_deletion_command;
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
 use sim::knots::Tier;
 use sim::topology::CableGraph;
 use sim::world::World;
-use world::LockStep;
-use world::oracle_moves::node_deletion_command;
+use stack_config::StackConfig;
 
 fn check(tier: Tier, seed: u64) {
     let config = StackConfig::defaults().expect("default config");
@@ -60,7 +60,7 @@ fn node_deletion_lowers_the_crossing_count_of_a_tier_4_knot() {
 
 /// How often one oracle Node Deletion lowers the crossing count over seeds 1-6 (a survey, not
 /// a check: dense grasps catching two strands, slips and wedges fail some, as on the robot):
-/// `cargo test --release -p world --test node_deletion survey -- --ignored --nocapture`.
+/// `cargo test --release -p lockstep --test node_deletion survey -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn survey() {
