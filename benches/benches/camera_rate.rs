@@ -67,7 +67,7 @@ fn replay_folder(config: &StackConfig, files: usize) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("{NAMESPACE}_replay"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let camera = camera_proc::camera_from_calibration(&config.calibration).unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let nodes = cable();
     let scene = Scene {
         nodes: &nodes,

@@ -19,7 +19,8 @@ use stack_config::StackConfig;
 fn knot_frame(config: &StackConfig, tier: Tier, seed: u64) -> Vec<u8> {
     let params = CableParams::default();
     let knot = generate(tier, seed, &params).expect("knot");
-    let camera = camera_proc::camera_from_calibration(&config.calibration).expect("camera");
+    let camera =
+        calibration::sim_camera::camera_from_calibration(&config.calibration).expect("camera");
     let scene = Scene {
         nodes: knot.cable.positions(),
         radius: params.radius,

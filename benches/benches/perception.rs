@@ -50,7 +50,7 @@ fn root() -> PathBuf {
 fn knot_frame(config: &StackConfig) -> Box<Frame> {
     let knot = generate(Tier::T3, 1001, &CableParams::default()).expect("knot");
     let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
-    let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration).unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let scene = Scene {
         nodes: &nodes,
         radius: CableParams::default().radius,

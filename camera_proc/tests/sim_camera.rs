@@ -10,7 +10,7 @@ use bus::fixed::FixedVec;
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{CableNode, CableState, Frame, FrameOrigin};
 use bus::services;
-use camera_proc::camera_from_calibration;
+use calibration::sim_camera::camera_from_calibration;
 use stack_config::{DEFAULT_TOML, StackConfig};
 
 const NAMESPACE: &str = "t_camsim";

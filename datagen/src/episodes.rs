@@ -3,6 +3,8 @@
 //! grippers (lock-step, no clock). Failed moves (two-strand grasps, slips) are kept: their
 //! states are as real as the successful ones.
 
+use lockstep::LockStep;
+use lockstep::oracle_moves::node_deletion_command;
 use sim::Point;
 use sim::cable::CableParams;
 use sim::grasp::JawParams;
@@ -10,8 +12,6 @@ use sim::knots::Tier;
 use sim::topology::CableGraph;
 use sim::world::World;
 use stack_config::StackConfig;
-use world::LockStep;
-use world::oracle_moves::node_deletion_command;
 
 /// Seconds the world settles after each primitive before the state is taken.
 const SETTLE_S: f64 = 0.75;

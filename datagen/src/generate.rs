@@ -117,7 +117,8 @@ pub struct Generator {
 
 impl Generator {
     pub fn new(config: StackConfig, threads: usize) -> Result<Self, String> {
-        let camera = camera_proc::sim_source::camera_from_calibration(&config.calibration)?;
+        let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)
+            .map_err(|e| e.to_string())?;
         Ok(Self {
             camera,
             config,

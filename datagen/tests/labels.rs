@@ -12,7 +12,7 @@ use stack_config::StackConfig;
 #[test]
 fn keypoints_lie_on_the_rendered_cable() {
     let config = StackConfig::defaults().unwrap();
-    let camera = camera_proc::camera_from_calibration(&config.calibration).unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let mut rng = Rng::new(7);
     let (mut checked, mut across) = (0, 0);
     for tier in [Tier::T1, Tier::T4] {

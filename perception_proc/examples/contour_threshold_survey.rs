@@ -60,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => None,
     };
     let config = StackConfig::defaults()?;
-    let camera = camera_proc::camera_from_calibration(&config.calibration)?;
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)?;
     let params = CableParams::default();
     let base = ContourParams::from_config(&config);
     // Per threshold (Otsu's last): (p_c error, worse far-point error) per frame.

@@ -589,7 +589,7 @@ mod tests {
         let tier = Tier::from_number(config.world.tier).unwrap();
         let params = CableParams::default();
         let knot = generate(tier, config.world.seed, &params).unwrap();
-        let camera = camera_proc::camera_from_calibration(&config.calibration).unwrap();
+        let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
         let scene = Scene {
             nodes: knot.cable.positions(),
             radius: params.radius,
