@@ -2,9 +2,23 @@
 
 use std::process::ExitCode;
 
+use clap::Parser;
+use stack_config::cli::ConfigArgs;
+
+/// The arm service: fixed-rate dVRK joint streaming and primitive execution.
+#[derive(Parser)]
+#[command(name = "arm_proc")]
+struct Args {
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let config = match stack_config::cli::config_or_exit("arm_proc", &args) {
+    let args: Args = match stack_config::cli::parse_or_exit("arm_proc") {
+        Ok(a) => a,
+        Err(code) => return code,
+    };
+    let config = match args.config.load_or_exit("arm_proc") {
         Ok(c) => c,
         Err(code) => return code,
     };

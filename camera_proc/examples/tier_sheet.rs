@@ -5,6 +5,7 @@
 //!
 //! cargo run --release -p camera_proc --example tier_sheet [-- <seed> <output.png>]
 
+use clap::Parser;
 use opencv::core::{Mat, Point, Scalar, Vector};
 use opencv::prelude::*;
 use opencv::{imgcodecs, imgproc};
@@ -14,14 +15,19 @@ use sim::oracle::bruce;
 use sim::topology::{CableGraph, knot_determinant};
 use sim::{Appearance, CameraModel, Scene, render};
 
+/// One seeded initial configuration of each tier, with its graph, on one sheet.
+#[derive(Parser)]
+struct Args {
+    /// The seed of every tier's knot
+    #[arg(default_value_t = 1)]
+    seed: u64,
+    /// The PNG to write
+    #[arg(default_value = "docs/knot_tiers.png")]
+    out: String,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let seed: u64 = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1);
-    let out = std::env::args()
-        .nth(2)
-        .unwrap_or_else(|| "docs/knot_tiers.png".into());
+    let Args { seed, out } = Args::parse();
     let params = CableParams::default();
     let camera = CameraModel::top_down(2666.7, [320.0, 240.0], 0.6);
     let mut tiles = Vec::new();

@@ -3,21 +3,31 @@
 use std::process::ExitCode;
 
 use camera_proc::{FrameSource, OpenCvSource, PatternSource, ReplaySource, SimSource, run_camera};
+use clap::Parser;
+use stack_config::cli::ConfigArgs;
 use stack_config::{CameraBackend, StackConfig};
 
+/// The frame source: publishes camera frames at `camera.rate_hz`.
+#[derive(Parser)]
+#[command(name = "camera_proc")]
+struct Args {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Stop after publishing N frames [default: run until SIGINT/SIGTERM]
+    #[arg(long, value_name = "N")]
+    frames: Option<u64>,
+}
+
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let config = match stack_config::cli::config_or_exit("camera_proc", &args) {
+    let args: Args = match stack_config::cli::parse_or_exit("camera_proc") {
+        Ok(a) => a,
+        Err(code) => return code,
+    };
+    let config = match args.config.load_or_exit("camera_proc") {
         Ok(c) => c,
         Err(code) => return code,
     };
-    let max_frames = match stack_config::cli::flag_value::<u64>(&args, "--frames") {
-        Ok(v) => v,
-        Err(e) => {
-            eprintln!("camera_proc: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let max_frames = args.frames;
     let mut source = match open_source(&config) {
         Ok(s) => s,
         Err(e) => {

@@ -9,15 +9,16 @@
 //!
 //! Run: `cargo run -p perception_proc --example contour_threshold_survey -- [seeds] [t1,t2,..] [tier]`
 
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
+use clap::Parser;
 use opencv::core::{Mat, Vec3b};
 use opencv::imgproc;
 use opencv::prelude::*;
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
-use stack_config::StackConfig;
-use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render, render_labels};
+use stack_config::StackConfig;
 
 const W: u32 = FRAME_WIDTH;
 const H: u32 = FRAME_HEIGHT;
@@ -48,17 +49,28 @@ fn quantile(v: &[u8], q: f64) -> u8 {
     v[((v.len() - 1) as f64 * q) as usize]
 }
 
+/// The contour analysis at fixed grey thresholds against the exact cable mask.
+#[derive(Parser)]
+struct Args {
+    /// Seeds 0 to N-1
+    #[arg(default_value_t = 20)]
+    seeds: u64,
+    /// The thresholds to compare, comma separated
+    #[arg(
+        num_args = 1,
+        value_delimiter = ',',
+        default_value = "40,50,60,70,80,90,100,120"
+    )]
+    thresholds: Vec<u8>,
+    /// Every seed's knot of this tier [default: tier 1 + seed % 5]
+    #[arg(value_parser = clap::value_parser!(u32).range(1..=5))]
+    tier: Option<u32>,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let seeds: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
-    let thresholds: Vec<u8> = match args.get(2) {
-        Some(s) => s.split(',').map(str::parse).collect::<Result<_, _>>()?,
-        None => vec![40, 50, 60, 70, 80, 90, 100, 120],
-    };
-    let fixed_tier = match args.get(3) {
-        Some(s) => Some(Tier::from_number(s.parse()?).ok_or("tier must be 1 to 5")?),
-        None => None,
-    };
+    let args = Args::parse();
+    let (seeds, thresholds) = (args.seeds, args.thresholds);
+    let fixed_tier = args.tier.and_then(Tier::from_number);
     let config = StackConfig::defaults()?;
     let camera = camera_proc::camera_from_calibration(&config.calibration)?;
     let params = CableParams::default();

@@ -4,21 +4,33 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
+use clap::Parser;
 use perception_proc::{Perception, resident_mib, run_service};
+use stack_config::cli::ConfigArgs;
+
+/// The perception service: HULK, LOKI, SPiDERMan and the contour analysis, queried by the
+/// planner.
+#[derive(Parser)]
+#[command(name = "perception_proc")]
+struct Args {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// The models folder [default: perception.models_dir]
+    #[arg(long, value_name = "DIR")]
+    models: Option<String>,
+}
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let mut config = match stack_config::cli::config_or_exit("perception_proc", &args) {
+    let args: Args = match stack_config::cli::parse_or_exit("perception_proc") {
+        Ok(a) => a,
+        Err(code) => return code,
+    };
+    let mut config = match args.config.load_or_exit("perception_proc") {
         Ok(c) => c,
         Err(code) => return code,
     };
-    match stack_config::cli::flag_value::<String>(&args, "--models") {
-        Ok(Some(dir)) => config.perception.models_dir = dir,
-        Ok(None) => {}
-        Err(e) => {
-            eprintln!("perception_proc: {e}");
-            return ExitCode::from(2);
-        }
+    if let Some(dir) = args.models {
+        config.perception.models_dir = dir;
     }
     let mut perception = match Perception::start(&config) {
         Ok(p) => p,

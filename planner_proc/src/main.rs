@@ -4,31 +4,48 @@
 //! step 2: a Hold (must be done), a command holding NaN (must be refused without motion), a Node
 //! Deletion, a Reidemeister move and a return home.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use clap::Parser;
 use planner_proc::{ArmLink, Outcome};
 use platform::clock::monotonic_ns;
 use stack_config::StackConfig;
-use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use stack_config::cli::ConfigArgs;
+
+/// One episode of Algorithm 1 through the running processes, journaled and resumable.
+#[derive(Parser)]
+#[command(name = "planner_proc")]
+struct Args {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// The run folder: the journal, resumed after a restart, and the report
+    /// [default: planner.journal_dir]
+    #[arg(long, value_name = "DIR")]
+    run_dir: Option<PathBuf>,
+    /// Run the arm check (step 2) instead of an episode
+    #[arg(long)]
+    arm_check: bool,
+}
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let config = match stack_config::cli::config_or_exit("planner_proc", &args) {
+    let args: Args = match stack_config::cli::parse_or_exit("planner_proc") {
+        Ok(a) => a,
+        Err(code) => return code,
+    };
+    let config = match args.config.load_or_exit("planner_proc") {
         Ok(c) => c,
         Err(code) => return code,
     };
-    if args.iter().any(|a| a == "--arm-check") {
+    if args.arm_check {
         return arm_check(&config);
     }
-    let run_dir = match stack_config::cli::flag_value::<String>(&args, "--run-dir") {
-        Ok(v) => std::path::PathBuf::from(v.unwrap_or_else(|| config.planner.journal_dir.clone())),
-        Err(e) => {
-            eprintln!("planner_proc: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let run_dir = args
+        .run_dir
+        .unwrap_or_else(|| PathBuf::from(&config.planner.journal_dir));
     match planner_proc::process::run(&config, &run_dir) {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::FAILURE,

@@ -3,16 +3,25 @@
 //! Every key is required and unknown keys are refused, so a typo cannot silently fall back to a
 //! default. The shipped `config/stack.toml` is the default (embedded at build time): it runs the
 //! simulated stack. Every error names the key, the value and the rule it broke.
+//!
+//! Each table is read by serde into its struct of `file.rs` (`read.rs` turns what serde reports
+//! into a [`ConfigError`]), then checked by the rules of `rules.rs` (ranges, formats) and the
+//! rules across keys below.
 
-use std::cell::RefCell;
 use std::path::Path;
 
+use serde::Deserialize;
+
 pub mod cli;
+mod file;
+mod read;
+mod rules;
 
 pub use bus::ipc::IpcConfig;
 
+use bus::messages::{PixelPoint, TableBounds};
 use calibration::Calibration;
-use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH, PixelPoint, TableBounds};
+use read::Document;
 
 /// The shipped default configuration.
 pub const DEFAULT_TOML: &str = include_str!("../../config/stack.toml");
@@ -40,7 +49,12 @@ pub enum ConfigErrorKind {
 }
 
 impl ConfigError {
-    fn new(kind: ConfigErrorKind, key: &str, value: impl ToString, rule: impl ToString) -> Self {
+    pub(crate) fn new(
+        kind: ConfigErrorKind,
+        key: &str,
+        value: impl ToString,
+        rule: impl ToString,
+    ) -> Self {
         Self {
             kind,
             key: key.to_string(),
@@ -50,7 +64,8 @@ impl ConfigError {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// Simulated world, simulated dVRK over UDP, simulated camera.
     Sim,
@@ -58,7 +73,8 @@ pub enum Mode {
     Robot,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum CameraBackend {
     Sim,
     Replay,
@@ -66,18 +82,22 @@ pub enum CameraBackend {
     Pattern,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ArmBackend {
     Socket,
     Sim,
 }
 
 /// The four policies of the paper's ablation (Sec. VI-A).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 pub enum Policy {
     H,
+    #[serde(rename = "H+L")]
     HL,
+    #[serde(rename = "H+S")]
     HS,
+    #[serde(rename = "H+L+S")]
     HLS,
 }
 
@@ -210,6 +230,14 @@ pub struct StackConfig {
     pub calibration: Calibration,
 }
 
+/// `check!(s.rule(f.key, args..))` is `s.rule("key", f.key, args..)?`: a rule of the table `s`
+/// applied to the key `key` that serde read into `f`, so the key an error names is the one read.
+macro_rules! check {
+    ($s:ident . $rule:ident ( $f:ident . $key:ident $(, $arg:expr)* )) => {
+        $s.$rule(stringify!($key), $f.$key $(, $arg)*)?
+    };
+}
+
 impl StackConfig {
     /// The shipped defaults (the simulated stack).
     pub fn defaults() -> Result<Self, ConfigError> {
@@ -242,112 +270,98 @@ impl StackConfig {
         }
     }
 
+    /// Reads and checks the document table by table, in the order below: the first error found
+    /// is the one returned.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let root: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            ConfigError::new(ConfigErrorKind::Syntax, "(file)", "(not TOML)", e.message())
-        })?;
-        let doc = Section::root(&root);
+        let mut doc = Document::parse(text)?;
 
-        let stack = doc.section("stack")?;
-        let mode = match stack.choice("mode", &["sim", "robot"])? {
-            "sim" => Mode::Sim,
-            _ => Mode::Robot,
-        };
-        stack.finish()?;
+        let stack: file::Stack = doc.section("stack")?;
+        let mode = stack.mode;
 
-        let s = doc.section("ipc")?;
+        let f: file::Ipc = doc.section("ipc")?;
+        let s = doc.rules("ipc");
         let ipc = IpcConfig {
-            namespace: s.identifier("namespace")?,
-            subscriber_buffer: s.int("subscriber_buffer", 1, 64)? as usize,
-            max_subscribers: s.int("max_subscribers", 1, 64)? as usize,
-            frame_deadline_ms: s.float("frame_deadline_ms", 1.0, 60_000.0)?,
-            arm_state_deadline_ms: s.float("arm_state_deadline_ms", 1.0, 60_000.0)?,
-            max_frame_age_ms: s.float("max_frame_age_ms", 1.0, 60_000.0)?,
+            namespace: check!(s.identifier(f.namespace)),
+            subscriber_buffer: check!(s.int(f.subscriber_buffer, 1, 64)),
+            max_subscribers: check!(s.int(f.max_subscribers, 1, 64)),
+            frame_deadline_ms: check!(s.float(f.frame_deadline_ms, 1.0, 60_000.0)),
+            arm_state_deadline_ms: check!(s.float(f.arm_state_deadline_ms, 1.0, 60_000.0)),
+            max_frame_age_ms: check!(s.float(f.max_frame_age_ms, 1.0, 60_000.0)),
         };
-        s.finish()?;
 
-        let s = doc.section("camera")?;
+        let f: file::Camera = doc.section("camera")?;
+        let s = doc.rules("camera");
         let camera = CameraConfig {
-            backend: match s.choice("backend", &["sim", "replay", "opencv", "pattern"])? {
-                "sim" => CameraBackend::Sim,
-                "replay" => CameraBackend::Replay,
-                "opencv" => CameraBackend::OpenCv,
-                _ => CameraBackend::Pattern,
-            },
-            rate_hz: s.float("rate_hz", 0.1, 240.0)?,
-            replay_dir: s.string("replay_dir")?,
-            replay_loop: s.boolean("replay_loop")?,
-            device_index: s.int("device_index", 0, 63)? as u32,
+            backend: f.backend,
+            rate_hz: check!(s.float(f.rate_hz, 0.1, 240.0)),
+            replay_dir: f.replay_dir,
+            replay_loop: f.replay_loop,
+            device_index: check!(s.int(f.device_index, 0, 63)),
         };
-        s.finish()?;
 
-        let s = doc.section("perception")?;
+        let f: file::Perception = doc.section("perception")?;
+        let s = doc.rules("perception");
         let perception = PerceptionConfig {
-            models_dir: s.string("models_dir")?,
-            threads: s.int("threads", 1, 64)? as usize,
-            budget_hulk_ms: s.float("budget_hulk_ms", 0.01, 60_000.0)?,
-            budget_loki_ms: s.float("budget_loki_ms", 0.01, 60_000.0)?,
-            budget_density_ms: s.float("budget_density_ms", 0.01, 60_000.0)?,
-            budget_contour_ms: s.float("budget_contour_ms", 0.01, 60_000.0)?,
-            crop_px: s.int("crop_px", 8, 480)? as u32,
-            binary_threshold: s.int("binary_threshold", 0, 255)? as u32,
-            min_contour_area_px: s.float("min_contour_area_px", 0.0, 307_200.0)?,
-            density_threshold: s.float("density_threshold", 0.0, 1.0)?,
+            models_dir: f.models_dir,
+            threads: check!(s.int(f.threads, 1, 64)),
+            budget_hulk_ms: check!(s.float(f.budget_hulk_ms, 0.01, 60_000.0)),
+            budget_loki_ms: check!(s.float(f.budget_loki_ms, 0.01, 60_000.0)),
+            budget_density_ms: check!(s.float(f.budget_density_ms, 0.01, 60_000.0)),
+            budget_contour_ms: check!(s.float(f.budget_contour_ms, 0.01, 60_000.0)),
+            crop_px: check!(s.int(f.crop_px, 8, 480)),
+            binary_threshold: check!(s.int(f.binary_threshold, 0, 255)),
+            min_contour_area_px: check!(s.float(f.min_contour_area_px, 0.0, 307_200.0)),
+            density_threshold: check!(s.float(f.density_threshold, 0.0, 1.0)),
         };
-        s.finish()?;
 
-        let s = doc.section("planner")?;
+        let f: file::Planner = doc.section("planner")?;
+        let s = doc.rules("planner");
         let planner = PlannerConfig {
-            policy: match s.choice("policy", &["H", "H+L", "H+S", "H+L+S"])? {
-                "H" => Policy::H,
-                "H+L" => Policy::HL,
-                "H+S" => Policy::HS,
-                _ => Policy::HLS,
-            },
-            max_actions: s.int("max_actions", 1, 1_000)? as u32,
-            wedge_threshold_px: s.float("wedge_threshold_px", 0.0, 800.0)?,
-            leaving_workspace_px: s.float("leaving_workspace_px", 0.0, 800.0)?,
-            progress_horizon: s.int("progress_horizon", 1, 6)? as u32,
-            pull_distance_px: s.float("pull_distance_px", 1.0, 640.0)?,
-            journal_dir: s.string("journal_dir")?,
+            policy: f.policy,
+            max_actions: check!(s.int(f.max_actions, 1, 1_000)),
+            wedge_threshold_px: check!(s.float(f.wedge_threshold_px, 0.0, 800.0)),
+            leaving_workspace_px: check!(s.float(f.leaving_workspace_px, 0.0, 800.0)),
+            progress_horizon: check!(s.int(f.progress_horizon, 1, 6)),
+            pull_distance_px: check!(s.float(f.pull_distance_px, 1.0, 640.0)),
+            journal_dir: f.journal_dir,
         };
-        s.finish()?;
 
-        let s = doc.section("arm")?;
+        let f: file::Arm = doc.section("arm")?;
+        let s = doc.rules("arm");
         let arm = ArmConfig {
-            backend: match s.choice("backend", &["socket", "sim"])? {
-                "socket" => ArmBackend::Socket,
-                _ => ArmBackend::Sim,
-            },
-            rate_hz: s.float("rate_hz", 10.0, 5_000.0)?,
-            stream_period_ms: s.float("stream_period_ms", 0.5, 100.0)?,
-            measurement_timeout_ms: s.float("measurement_timeout_ms", 1.0, 1_000.0)?,
-            command_timeout_ms: s.float("command_timeout_ms", 1.0, 600_000.0)?,
-            left_listen: s.socket_addr("left_listen")?,
-            right_listen: s.socket_addr("right_listen")?,
-            realtime_priority: s.int("realtime_priority", 1, 99)? as u32,
-            cpu: s.int("cpu", 0, 1023)? as u32,
-            spin_us: s.float("spin_us", 0.0, 1_000.0)?,
-            rcm_m: [s.triple("left_rcm_m", 1.0)?, s.triple("right_rcm_m", 1.0)?],
+            backend: f.backend,
+            rate_hz: check!(s.float(f.rate_hz, 10.0, 5_000.0)),
+            stream_period_ms: check!(s.float(f.stream_period_ms, 0.5, 100.0)),
+            measurement_timeout_ms: check!(s.float(f.measurement_timeout_ms, 1.0, 1_000.0)),
+            command_timeout_ms: check!(s.float(f.command_timeout_ms, 1.0, 600_000.0)),
+            left_listen: check!(s.socket_addr(f.left_listen)),
+            right_listen: check!(s.socket_addr(f.right_listen)),
+            realtime_priority: check!(s.int(f.realtime_priority, 1, 99)),
+            cpu: check!(s.int(f.cpu, 0, 1023)),
+            spin_us: check!(s.float(f.spin_us, 0.0, 1_000.0)),
+            rcm_m: [
+                check!(s.coords(f.left_rcm_m, 1.0)),
+                check!(s.coords(f.right_rcm_m, 1.0)),
+            ],
             base_yaw_deg: [
-                s.float("left_base_yaw_deg", -360.0, 360.0)?,
-                s.float("right_base_yaw_deg", -360.0, 360.0)?,
+                check!(s.float(f.left_base_yaw_deg, -360.0, 360.0)),
+                check!(s.float(f.right_base_yaw_deg, -360.0, 360.0)),
             ],
             home_m: [
-                s.triple("left_home_m", 1.0)?,
-                s.triple("right_home_m", 1.0)?,
+                check!(s.coords(f.left_home_m, 1.0)),
+                check!(s.coords(f.right_home_m, 1.0)),
             ],
-            approach_tilt_deg: s.float("approach_tilt_deg", 0.0, 60.0)?,
-            approach_distance_m: s.float("approach_distance_m", 0.0, 0.1)?,
-            grasp_height_m: s.float("grasp_height_m", -0.01, 0.05)?,
-            lift_height_m: s.float("lift_height_m", 0.0, 0.1)?,
-            jaw_open_deg: s.float("jaw_open_deg", -40.0, 80.0)?,
-            jaw_closed_deg: s.float("jaw_closed_deg", -40.0, 80.0)?,
-            reidemeister_s: s.float("reidemeister_s", 0.05, 600.0)?,
-            node_deletion_s: s.float("node_deletion_s", 0.05, 600.0)?,
-            repose_s: s.float("repose_s", 0.05, 600.0)?,
-            wedged_recovery_s: s.float("wedged_recovery_s", 0.05, 600.0)?,
-            home_s: s.float("home_s", 0.05, 600.0)?,
+            approach_tilt_deg: check!(s.float(f.approach_tilt_deg, 0.0, 60.0)),
+            approach_distance_m: check!(s.float(f.approach_distance_m, 0.0, 0.1)),
+            grasp_height_m: check!(s.float(f.grasp_height_m, -0.01, 0.05)),
+            lift_height_m: check!(s.float(f.lift_height_m, 0.0, 0.1)),
+            jaw_open_deg: check!(s.float(f.jaw_open_deg, -40.0, 80.0)),
+            jaw_closed_deg: check!(s.float(f.jaw_closed_deg, -40.0, 80.0)),
+            reidemeister_s: check!(s.float(f.reidemeister_s, 0.05, 600.0)),
+            node_deletion_s: check!(s.float(f.node_deletion_s, 0.05, 600.0)),
+            repose_s: check!(s.float(f.repose_s, 0.05, 600.0)),
+            wedged_recovery_s: check!(s.float(f.wedged_recovery_s, 0.05, 600.0)),
+            home_s: check!(s.float(f.home_s, 0.05, 600.0)),
         };
         if arm.spin_us * 1e-3 >= 1_000.0 / arm.rate_hz {
             return Err(s.inconsistent(
@@ -390,19 +404,19 @@ impl StackConfig {
                 "must differ from arm.left_listen",
             ));
         }
-        s.finish()?;
 
-        let s = doc.section("world")?;
+        let f: file::World = doc.section("world")?;
+        let s = doc.rules("world");
         let world = WorldConfig {
-            tier: s.int("tier", 1, 5)? as u32,
-            seed: s.int("seed", 0, i64::MAX)? as u64,
+            tier: check!(s.int(f.tier, 1, 5)),
+            seed: check!(s.int(f.seed, 0, i64::MAX)),
         };
-        s.finish()?;
 
-        let s = doc.section("sim_robot")?;
+        let f: file::SimRobot = doc.section("sim_robot")?;
+        let s = doc.rules("sim_robot");
         let sim_robot = SimRobotConfig {
-            period_ms: s.float("period_ms", 0.1, 100.0)?,
-            lag_ms: s.float("lag_ms", 0.1, 1_000.0)?,
+            period_ms: check!(s.float(f.period_ms, 0.1, 100.0)),
+            lag_ms: check!(s.float(f.lag_ms, 0.1, 1_000.0)),
         };
         if sim_robot.period_ms >= arm.measurement_timeout_ms {
             return Err(s.inconsistent(
@@ -414,18 +428,18 @@ impl StackConfig {
                 ),
             ));
         }
-        s.finish()?;
 
-        let s = doc.section("workspace")?;
+        let f: file::Workspace = doc.section("workspace")?;
+        let s = doc.rules("workspace");
         let workspace = WorkspaceConfig {
-            w_l: s.image_point("w_l_px")?,
-            w_c: s.image_point("w_c_px")?,
-            w_r: s.image_point("w_r_px")?,
+            w_l: check!(s.image_point(f.w_l_px)),
+            w_c: check!(s.image_point(f.w_c_px)),
+            w_r: check!(s.image_point(f.w_r_px)),
             table: TableBounds {
-                x_min: s.float("table_x_min_m", -1.0, 1.0)?,
-                x_max: s.float("table_x_max_m", -1.0, 1.0)?,
-                y_min: s.float("table_y_min_m", -1.0, 1.0)?,
-                y_max: s.float("table_y_max_m", -1.0, 1.0)?,
+                x_min: check!(s.float(f.table_x_min_m, -1.0, 1.0)),
+                x_max: check!(s.float(f.table_x_max_m, -1.0, 1.0)),
+                y_min: check!(s.float(f.table_y_min_m, -1.0, 1.0)),
+                y_max: check!(s.float(f.table_y_max_m, -1.0, 1.0)),
             },
         };
         if !(workspace.w_l.x < workspace.w_c.x && workspace.w_c.x < workspace.w_r.x) {
@@ -453,14 +467,14 @@ impl StackConfig {
                 "must be below workspace.table_y_max_m",
             ));
         }
-        s.finish()?;
 
-        let s = doc.section("calibration")?;
+        let f: file::Calibration = doc.section("calibration")?;
+        let s = doc.rules("calibration");
         let calibration_points = CalibrationConfig {
-            table_height_m: s.float("table_height_m", -2.0, 2.0)?,
-            max_rms_error_px: s.float("max_rms_error_px", 0.0, 100.0)?,
-            pixel_points: s.points("pixel_points")?,
-            table_points: s.points("table_points")?,
+            table_height_m: check!(s.float(f.table_height_m, -2.0, 2.0)),
+            max_rms_error_px: check!(s.float(f.max_rms_error_px, 0.0, 100.0)),
+            pixel_points: check!(s.points(f.pixel_points)),
+            table_points: check!(s.points(f.table_points)),
         };
         let c = &calibration_points;
         let calibration = Calibration::fit(&c.pixel_points, &c.table_points, c.table_height_m)
@@ -481,7 +495,6 @@ impl StackConfig {
                 ),
             ));
         }
-        s.finish()?;
         doc.finish()?;
 
         // The recovery points must be reachable: each w_* maps inside the table workspace.
@@ -526,238 +539,6 @@ impl StackConfig {
 
 fn fmt_point(p: PixelPoint) -> String {
     format!("[{}, {}]", p.x, p.y)
-}
-
-/// One table of the document; remembers which keys were read so leftovers can be refused.
-struct Section<'a> {
-    path: String,
-    table: &'a toml::Table,
-    read: RefCell<Vec<String>>,
-}
-
-impl<'a> Section<'a> {
-    fn root(table: &'a toml::Table) -> Self {
-        Self {
-            path: String::new(),
-            table,
-            read: RefCell::new(vec![]),
-        }
-    }
-
-    fn key(&self, name: &str) -> String {
-        if self.path.is_empty() {
-            name.to_string()
-        } else {
-            format!("{}.{name}", self.path)
-        }
-    }
-
-    fn get(&self, name: &str) -> Result<&'a toml::Value, ConfigError> {
-        self.read.borrow_mut().push(name.to_string());
-        self.table.get(name).ok_or_else(|| {
-            ConfigError::new(
-                ConfigErrorKind::Missing,
-                &self.key(name),
-                "(missing)",
-                "required key",
-            )
-        })
-    }
-
-    fn wrong_type(&self, name: &str, v: &toml::Value, expected: &str) -> ConfigError {
-        ConfigError::new(
-            ConfigErrorKind::WrongType,
-            &self.key(name),
-            v,
-            format!("expected {expected}, found {}", v.type_str()),
-        )
-    }
-
-    fn inconsistent(&self, name: &str, value: impl ToString, rule: impl ToString) -> ConfigError {
-        ConfigError::new(ConfigErrorKind::Inconsistent, &self.key(name), value, rule)
-    }
-
-    fn section(&self, name: &str) -> Result<Section<'a>, ConfigError> {
-        let v = self.get(name)?;
-        let table = v
-            .as_table()
-            .ok_or_else(|| self.wrong_type(name, v, "a table"))?;
-        Ok(Section {
-            path: self.key(name),
-            table,
-            read: RefCell::new(vec![]),
-        })
-    }
-
-    /// Refuses keys nobody read: a misspelt key must not pass as "use the default".
-    fn finish(&self) -> Result<(), ConfigError> {
-        let read = self.read.borrow();
-        match self.table.iter().find(|(k, _)| !read.contains(k)) {
-            Some((k, v)) => Err(ConfigError::new(
-                ConfigErrorKind::Unknown,
-                &self.key(k),
-                v,
-                "unknown key",
-            )),
-            None => Ok(()),
-        }
-    }
-
-    fn float(&self, name: &str, min: f64, max: f64) -> Result<f64, ConfigError> {
-        let v = self.get(name)?;
-        let x = match v {
-            toml::Value::Float(f) => *f,
-            toml::Value::Integer(i) => *i as f64,
-            _ => return Err(self.wrong_type(name, v, "a number")),
-        };
-        if !x.is_finite() || x < min || x > max {
-            return Err(ConfigError::new(
-                ConfigErrorKind::OutOfRange,
-                &self.key(name),
-                v,
-                format!("must be a finite number in [{min}, {max}]"),
-            ));
-        }
-        Ok(x)
-    }
-
-    fn int(&self, name: &str, min: i64, max: i64) -> Result<i64, ConfigError> {
-        let v = self.get(name)?;
-        let i = v
-            .as_integer()
-            .ok_or_else(|| self.wrong_type(name, v, "an integer"))?;
-        if i < min || i > max {
-            return Err(ConfigError::new(
-                ConfigErrorKind::OutOfRange,
-                &self.key(name),
-                v,
-                format!("must be an integer in [{min}, {max}]"),
-            ));
-        }
-        Ok(i)
-    }
-
-    fn boolean(&self, name: &str) -> Result<bool, ConfigError> {
-        let v = self.get(name)?;
-        v.as_bool()
-            .ok_or_else(|| self.wrong_type(name, v, "true or false"))
-    }
-
-    fn string(&self, name: &str) -> Result<String, ConfigError> {
-        let v = self.get(name)?;
-        v.as_str()
-            .map(str::to_string)
-            .ok_or_else(|| self.wrong_type(name, v, "a string"))
-    }
-
-    /// A short name of lowercase letters, digits and underscores (safe in file names).
-    fn identifier(&self, name: &str) -> Result<String, ConfigError> {
-        let text = self.string(name)?;
-        let ok = !text.is_empty()
-            && text.len() <= 32
-            && text
-                .bytes()
-                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
-        if !ok {
-            return Err(ConfigError::new(
-                ConfigErrorKind::OutOfRange,
-                &self.key(name),
-                format!("{text:?}"),
-                "must be 1 to 32 characters of a-z, 0-9 and _",
-            ));
-        }
-        Ok(text)
-    }
-
-    fn choice(&self, name: &str, allowed: &[&'static str]) -> Result<&'static str, ConfigError> {
-        let v = self.get(name)?;
-        let s = v
-            .as_str()
-            .ok_or_else(|| self.wrong_type(name, v, "a string"))?;
-        allowed.iter().copied().find(|a| *a == s).ok_or_else(|| {
-            ConfigError::new(
-                ConfigErrorKind::OutOfRange,
-                &self.key(name),
-                v,
-                format!("must be one of {}", allowed.join(", ")),
-            )
-        })
-    }
-
-    fn socket_addr(&self, name: &str) -> Result<std::net::SocketAddr, ConfigError> {
-        let v = self.get(name)?;
-        let s = v
-            .as_str()
-            .ok_or_else(|| self.wrong_type(name, v, "a string \"ip:port\""))?;
-        s.parse().map_err(|_| {
-            ConfigError::new(
-                ConfigErrorKind::OutOfRange,
-                &self.key(name),
-                v,
-                "must be an address \"ip:port\"",
-            )
-        })
-    }
-
-    /// An array of exactly N finite numbers, each within [-limit, limit].
-    fn numbers<const N: usize>(
-        &self,
-        name: &str,
-        v: &toml::Value,
-        limit: f64,
-    ) -> Result<[f64; N], ConfigError> {
-        let bad = || self.wrong_type(name, v, &format!("an array of {N} numbers"));
-        let arr = v.as_array().filter(|a| a.len() == N).ok_or_else(bad)?;
-        let mut out = [0.0; N];
-        for (o, e) in out.iter_mut().zip(arr) {
-            *o = match e {
-                toml::Value::Float(f) => *f,
-                toml::Value::Integer(i) => *i as f64,
-                _ => return Err(bad()),
-            };
-            if !o.is_finite() || o.abs() > limit {
-                return Err(ConfigError::new(
-                    ConfigErrorKind::OutOfRange,
-                    &self.key(name),
-                    v,
-                    format!("coordinates must be finite and within [-{limit}, {limit}]"),
-                ));
-            }
-        }
-        Ok(out)
-    }
-
-    fn pair(&self, name: &str, v: &toml::Value) -> Result<[f64; 2], ConfigError> {
-        self.numbers(name, v, f64::MAX)
-    }
-
-    fn triple(&self, name: &str, limit: f64) -> Result<[f64; 3], ConfigError> {
-        let v = self.get(name)?;
-        self.numbers(name, v, limit)
-    }
-
-    /// A point inside the 640x480 image.
-    fn image_point(&self, name: &str) -> Result<PixelPoint, ConfigError> {
-        let v = self.get(name)?;
-        let [x, y] = self.pair(name, v)?;
-        if !(0.0..FRAME_WIDTH as f64).contains(&x) || !(0.0..FRAME_HEIGHT as f64).contains(&y) {
-            return Err(ConfigError::new(
-                ConfigErrorKind::OutOfRange,
-                &self.key(name),
-                v,
-                format!("must lie inside the {FRAME_WIDTH}x{FRAME_HEIGHT} image"),
-            ));
-        }
-        Ok(PixelPoint::new(x as f32, y as f32))
-    }
-
-    fn points(&self, name: &str) -> Result<Vec<[f64; 2]>, ConfigError> {
-        let v = self.get(name)?;
-        let arr = v
-            .as_array()
-            .ok_or_else(|| self.wrong_type(name, v, "an array of [x, y] pairs"))?;
-        arr.iter().map(|p| self.pair(name, p)).collect()
-    }
 }
 
 #[cfg(test)]
@@ -926,5 +707,37 @@ mod tests {
         let e = StackConfig::load(Path::new("/nonexistent/stack.toml")).unwrap_err();
         assert_eq!(e.kind, ConfigErrorKind::Io);
         assert!(e.to_string().contains("/nonexistent/stack.toml"));
+    }
+
+    #[test]
+    fn what_serde_alone_would_let_through_is_refused() {
+        // serde_value reads a fixed-size array without refusing extra elements.
+        let e = error_of(&edit(
+            "left_rcm_m",
+            Some("left_rcm_m = [0.0, 0.0, 0.1, 5.0]"),
+        ));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::WrongType, "arm.left_rcm_m")
+        );
+        // A derived struct would take an array by position.
+        let e = error_of(&edit("mode", None).replace("[stack]", "stack = [\"robot\"]"));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::WrongType, "stack")
+        );
+        // The range, not the width of the stack's unsigned type, is the rule a negative breaks.
+        let e = error_of(&edit("device_index", Some("device_index = -1")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "camera.device_index")
+        );
+        assert!(e.rule.contains("[0, 63]"), "{e}");
+        // Inside a table a misspelt key is refused by its own name.
+        let e = error_of(&edit("rate_hz = 1000.0", Some("rate_hx = 1000.0")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Unknown, "arm.rate_hx")
+        );
     }
 }

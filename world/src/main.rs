@@ -5,16 +5,29 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
+use clap::Parser;
 use dvrk::kinematics::Workcell;
 use sim::cable::CableParams;
 use sim::grasp::JawParams;
 use sim::knots::Tier;
 use sim::world::World;
+use stack_config::cli::ConfigArgs;
 use world::{SimRobot, run_world};
 
+/// The simulated world: the simulated dVRK over UDP and the simulated cable, in real time.
+#[derive(Parser)]
+#[command(name = "world")]
+struct Args {
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let config = match stack_config::cli::config_or_exit("world", &args) {
+    let args: Args = match stack_config::cli::parse_or_exit("world") {
+        Ok(a) => a,
+        Err(code) => return code,
+    };
+    let config = match args.config.load_or_exit("world") {
         Ok(c) => c,
         Err(code) => return code,
     };

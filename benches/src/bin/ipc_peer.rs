@@ -11,9 +11,10 @@ use std::os::unix::net::UnixListener;
 use std::process::ExitCode;
 
 use benches::{Ack, BigFrame, Ping, frame_check, names};
-use platform::clock::monotonic_ns;
 use bus::ipc::{Flow, IpcNode, StreamSettings, Subscriber};
 use bus::messages::{FRAME_BYTES, Frame};
+use clap::Parser;
+use platform::clock::monotonic_ns;
 
 fn settings(namespace: &str) -> StreamSettings {
     StreamSettings {
@@ -25,38 +26,54 @@ fn settings(namespace: &str) -> StreamSettings {
     }
 }
 
+/// What the peer receives.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Mode {
+    SmallEvent,
+    SmallPoll,
+    Frame,
+    BigFrame,
+    Uds,
+    Dgram,
+}
+
+/// The receiving process of the IPC benchmark.
+#[derive(Parser)]
+#[command(name = "ipc_peer")]
+struct Args {
+    mode: Mode,
+    /// The iceoryx2 namespace; for uds and dgram, the socket's path
+    #[arg(value_name = "NAMESPACE|PATH")]
+    target: String,
+    /// Pin the peer to CPU N
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
+}
+
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let (Some(mode), Some(arg)) = (args.get(1), args.get(2)) else {
-        eprintln!("usage: ipc_peer MODE NAMESPACE|PATH");
-        return ExitCode::from(2);
+    let args: Args = match stack_config::cli::parse_or_exit("ipc_peer") {
+        Ok(a) => a,
+        Err(code) => return code,
     };
-    match stack_config::cli::flag_value::<usize>(&args, "--cpu") {
-        Ok(Some(cpu)) => {
-            if let Err(e) = platform::sched::pin_current_thread(cpu) {
-                eprintln!("ipc_peer: {e}");
-                return ExitCode::FAILURE;
-            }
-        }
-        Ok(None) => {}
-        Err(e) => {
-            eprintln!("ipc_peer: {e}");
-            return ExitCode::from(2);
-        }
+    if let Some(cpu) = args.cpu
+        && let Err(e) = platform::sched::pin_current_thread(cpu)
+    {
+        eprintln!("ipc_peer: {e}");
+        return ExitCode::FAILURE;
     }
-    let result = match mode.as_str() {
-        "uds" => serve_uds(arg),
-        "dgram" => serve_datagram(arg),
-        "small-event" => serve(arg, names::PING, true, |p: &Ping| (p.seq, p.payload[6])),
-        "small-poll" => serve(arg, names::PING, false, |p: &Ping| (p.seq, p.payload[6])),
-        "frame" => serve(arg, names::FRAME, true, |f: &Frame| {
+    let arg = &args.target;
+    let result = match args.mode {
+        Mode::Uds => serve_uds(arg),
+        Mode::Dgram => serve_datagram(arg),
+        Mode::SmallEvent => serve(arg, names::PING, true, |p: &Ping| (p.seq, p.payload[6])),
+        Mode::SmallPoll => serve(arg, names::PING, false, |p: &Ping| (p.seq, p.payload[6])),
+        Mode::Frame => serve(arg, names::FRAME, true, |f: &Frame| {
             let ok = f.validate_layout().is_ok() as u64;
             (f.seq, frame_check(f.seq, &f.pixels) ^ ok)
         }),
-        "big-frame" => serve(arg, names::BIG_FRAME, true, |f: &BigFrame| {
+        Mode::BigFrame => serve(arg, names::BIG_FRAME, true, |f: &BigFrame| {
             (f.seq, frame_check(f.seq, &f.pixels))
         }),
-        other => Err(format!("unknown mode {other}")),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
