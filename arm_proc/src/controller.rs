@@ -14,8 +14,8 @@
 use core::fmt::Write;
 
 use bus::fixed::FixedStr;
+use bus::messages::{ArmStatus, FaultKind, PrimitiveKind};
 use dvrk::kinematics::{JAW_VELOCITY_LIMIT, TRACKING_TOLERANCE, VELOCITY_LIMITS};
-use bus::messages::{ArmStatus, PrimitiveKind};
 
 use crate::backend::Measurement;
 use crate::primitives::Plan;
@@ -54,6 +54,7 @@ pub struct Report {
     pub primitive: u32,
     pub phase: u32,
     pub fault: Reason,
+    pub fault_kind: FaultKind,
     pub setpoint: DualPose,
     pub measured: DualPose,
     pub commanding: bool,
@@ -93,6 +94,7 @@ impl Controller {
                 primitive: PrimitiveKind::Hold.code(),
                 phase: 0,
                 fault: Reason::default(),
+                fault_kind: FaultKind::NoFault,
                 setpoint: DualPose::default(),
                 measured: DualPose::default(),
                 commanding: false,
@@ -126,7 +128,7 @@ impl Controller {
         matches!(self.mode, Mode::Idle)
     }
 
-    fn fault(&mut self, reason: core::fmt::Arguments<'_>) {
+    fn fault(&mut self, kind: FaultKind, reason: core::fmt::Arguments<'_>) {
         if matches!(self.mode, Mode::Faulted) {
             return;
         }
@@ -137,6 +139,7 @@ impl Controller {
         }
         self.report.status = ArmStatus::Fault;
         self.report.fault = FixedStr::from_heapless(&text);
+        self.report.fault_kind = kind;
     }
 
     pub fn apply(&mut self, input: Input, now_ns: u64, measured: &Measurement) {
@@ -177,10 +180,11 @@ impl Controller {
                     self.report.command_id = id;
                     self.report.primitive = PrimitiveKind::ResetFault.code();
                     self.report.fault = Reason::default();
+                    self.report.fault_kind = FaultKind::NoFault;
                 }
             }
             Input::Fault(reason) => {
-                self.fault(format_args!("{}", reason.as_str()));
+                self.fault(FaultKind::External, format_args!("{}", reason.as_str()));
             }
         }
     }
@@ -205,7 +209,9 @@ impl Controller {
         let age = now_ns.saturating_sub(oldest);
         let (silent, limit_ms) = (self.silent_ticks, self.measurement_timeout_ns as f64 / 1e6);
         if age > self.measurement_timeout_ns && silent >= self.timeout_ticks {
-            self.fault(format_args!(
+            self.fault(
+                FaultKind::MeasurementGap,
+                format_args!(
                 "no measurement for {:.1} ms ({silent} loop ticks; limit {limit_ms:.1} ms): holding",
                 age as f64 / 1e6,
             ));
@@ -214,13 +220,16 @@ impl Controller {
             for j in 0..6 {
                 let error = self.setpoint.joints[a][j] - measured.pose.joints[a][j];
                 if error.abs() > TRACKING_TOLERANCE[j] {
-                    self.fault(format_args!(
-                        "PSM{} joint {} tracking error {:.4} beyond {:.2}: holding",
-                        a + 1,
-                        j + 1,
-                        error,
-                        TRACKING_TOLERANCE[j]
-                    ));
+                    self.fault(
+                        FaultKind::TrackingError,
+                        format_args!(
+                            "PSM{} joint {} tracking error {:.4} beyond {:.2}: holding",
+                            a + 1,
+                            j + 1,
+                            error,
+                            TRACKING_TOLERANCE[j]
+                        ),
+                    );
                 }
             }
         }
@@ -249,9 +258,10 @@ impl Controller {
             _ => self.setpoint,
         };
         if !target.is_finite() {
-            self.fault(format_args!(
-                "non-finite setpoint from the trajectory: holding"
-            ));
+            self.fault(
+                FaultKind::NonFiniteSetpoint,
+                format_args!("non-finite setpoint from the trajectory: holding"),
+            );
         }
         if !matches!(self.mode, Mode::Faulted) {
             self.setpoint = self.limited_step(&target);

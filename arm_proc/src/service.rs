@@ -4,12 +4,12 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use platform::clock::monotonic_ns;
-use stack_config::{ArmBackend as BackendChoice, StackConfig};
 use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
 use bus::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
-use platform::sd_notify::{self, Watchdog};
 use bus::services;
+use platform::clock::monotonic_ns;
+use platform::sd_notify::{self, Watchdog};
+use stack_config::{ArmBackend as BackendChoice, StackConfig};
 
 use crate::backend::ArmBackend;
 use crate::backend::sim::SimBackend;
@@ -238,6 +238,7 @@ fn arm_state(
         phase: report.phase,
         status: report.status.code(),
         fault_reason: report.fault,
+        fault_kind: report.fault_kind.code(),
         timing: shared.timing.load(),
         ..Default::default()
     };

@@ -11,7 +11,7 @@ use common::{start_arm, write_config};
 use planner_proc::ArmLink;
 use stack_config::StackConfig;
 use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmStatus, PrimitiveKind};
+use bus::messages::{ArmStatus, FaultKind, PrimitiveKind};
 
 const HELPER_ENV: &str = "UNTANGLE_TEST_PLANNER_HELPER";
 
@@ -91,6 +91,7 @@ fn arm_holds_when_the_planner_dies_mid_primitive() {
         "{:?}",
         fault.fault_reason
     );
+    assert_eq!(fault.fault_kind, FaultKind::External.code());
     // Noticed at the next reaping, within a few of the 100 ms command deadlines.
     assert!(
         killed_at.elapsed() < Duration::from_secs(2),

@@ -19,7 +19,7 @@ use arm_proc::rt::{self, LoopCore, LoopShared};
 use platform::clock::monotonic_ns;
 use stack_config::StackConfig;
 use dvrk::protocol::{self, Command, Datagram};
-use bus::messages::ArmStatus;
+use bus::messages::{ArmStatus, FaultKind};
 use dvrk::psm_model::PsmModel;
 
 /// One received datagram: arrival time, arm, decoded command.
@@ -292,6 +292,7 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
     let report = shared.report.load();
     let reason = report.fault.as_str().to_string();
     assert!(reason.starts_with("no measurement for"), "{reason}");
+    assert_eq!(report.fault_kind, FaultKind::MeasurementGap);
     // The watchdog fired after 30 ms of silence seen by the loop: 30 or 31 ticks of 1 ms...
     assert!(
         reason.contains("(30 loop ticks") || reason.contains("(31 loop ticks"),

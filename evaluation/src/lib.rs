@@ -9,26 +9,27 @@ use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+use arm_proc::primitives::PlanError;
+use bus::messages::{
+    ArmAction, ArmCommand, CommandRejection, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest,
+    PerceptionResponse, PrimitiveKind,
+};
 use perception_proc::Perception;
 use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
 use planner_proc::episode::{
-    ArmResult, EpisodeEnd, EpisodeSettings, EpisodeSummary, Executor, Perceiver, run_episode,
-    workspace_from,
+    ArmResult, EpisodeEnd, EpisodeSettings, EpisodeSummary, Executor, Perceiver, Refusal,
+    run_episode, workspace_from,
 };
 use planner_proc::live::write_png;
 use platform::clock::monotonic_ns;
-use stack_config::{Policy, StackConfig};
-use bus::messages::{
-    ArmAction, ArmCommand, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse,
-    PrimitiveKind,
-};
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
 use sim::knots::Tier;
 use sim::topology::is_untangled;
 use sim::world::World;
 use sim::{Appearance, CameraModel, GripperView, Scene};
+use stack_config::{Policy, StackConfig};
 use world::lockstep::LockStep;
 
 /// Wall-clock budget of one trial on this machine.
@@ -192,7 +193,7 @@ impl Executor for SimExecutor {
                     Ok(ArmResult::Done)
                 }
             }
-            Err(e) => Ok(ArmResult::Rejected(e.to_string())),
+            Err(e) => Ok(ArmResult::Rejected(refusal(&e))),
         }
     }
 
@@ -216,6 +217,16 @@ impl Executor for SimExecutor {
 
     fn now_ns(&self) -> u64 {
         monotonic_ns()
+    }
+}
+
+/// The arm's refusal as the planner reads it: a target off the table is the cable out of reach.
+fn refusal(e: &PlanError) -> Refusal {
+    match e {
+        PlanError::Rejected(CommandRejection::OutsideWorkspace { .. }) => {
+            Refusal::OutsideWorkspace(e.to_string())
+        }
+        _ => Refusal::Arm(e.to_string()),
     }
 }
 
@@ -307,7 +318,7 @@ pub fn classify(
     let refused_outside = summary
         .steps
         .iter()
-        .any(|s| s.outcome.contains("outside the table workspace"));
+        .any(|s| s.result.refused_outside_workspace());
     Some(if cable_outside || refused_outside {
         FailureMode::LeftWorkspace
     } else if wedge_events > 0 {

@@ -4,8 +4,8 @@
 use evaluation::{FailureMode, TrialSpec, run_trial};
 use perception_proc::Perception;
 use planner_proc::journal::{Record, read};
-use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
+use stack_config::{Policy, StackConfig};
 
 #[test]
 fn tier_1_seed_1_is_untangled_and_journaled() {

@@ -14,11 +14,11 @@
 //! One answer can pass several checks (Termination, Wedge, PoorActions, LeavingWorkspace,
 //! NodeDeletion) until one of them acts; after every motion the next answer is about a new frame.
 
-use stack_config::Policy;
 use bus::messages::{
     ArmSide, DensityComparison, DensityResult, ImageRef, ImageRefKind, KeypointKind,
     PerceptionResponse, PixelPoint, PrimitiveKind,
 };
+use stack_config::Policy;
 
 /// What a policy of Sec. VI-A uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

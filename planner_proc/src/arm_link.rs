@@ -2,16 +2,20 @@
 
 use std::time::{Duration, Instant};
 
-use platform::clock::monotonic_ns;
 use bus::ipc::{IpcError, IpcNode, Publisher, Subscriber};
-use bus::messages::{ArmAction, ArmCommand, ArmState, ArmStatus, PrimitiveKind};
+use bus::messages::{ArmAction, ArmCommand, ArmState, ArmStatus, FaultKind, PrimitiveKind};
 use bus::services;
+use platform::clock::monotonic_ns;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
     Done,
-    /// The arm faulted (and holds); the reason it gave.
-    Fault(String),
+    /// The arm faulted (and holds): which rule latched it (None: the state did not say, in a
+    /// code this planner does not know) and the reason it gave.
+    Fault {
+        kind: Option<FaultKind>,
+        reason: String,
+    },
     /// The arm refused the command without moving; the reason it gave.
     Rejected(String),
     /// No outcome within the timeout: no arm, or it is stuck.
@@ -134,9 +138,15 @@ pub fn outcome_of(state: &ArmState, id: u64) -> Option<Outcome> {
     }
     match ArmStatus::try_from(state.status) {
         Ok(ArmStatus::Done) => Some(Outcome::Done),
-        Ok(ArmStatus::Fault) => Some(Outcome::Fault(state.fault_reason.as_str().to_string())),
+        Ok(ArmStatus::Fault) => Some(Outcome::Fault {
+            kind: FaultKind::try_from(state.fault_kind).ok(),
+            reason: state.fault_reason.as_str().to_string(),
+        }),
         Ok(ArmStatus::Idle | ArmStatus::Busy) => None,
-        Err(e) => Some(Outcome::Fault(format!("arm state unreadable: {e}"))),
+        Err(e) => Some(Outcome::Fault {
+            kind: None,
+            reason: format!("arm state unreadable: {e}"),
+        }),
     }
 }
 
@@ -159,7 +169,25 @@ mod tests {
         s.rejected_command_id = 4;
         s.rejection_reason = FixedStr::truncated("NaN");
         assert_eq!(outcome_of(&s, 4), Some(Outcome::Rejected("NaN".into())));
+        s.status = ArmStatus::Fault.code();
+        s.fault_kind = FaultKind::MeasurementGap.code();
+        s.fault_reason = FixedStr::truncated("no measurement for 30 ms");
+        assert_eq!(
+            outcome_of(&s, 3),
+            Some(Outcome::Fault {
+                kind: Some(FaultKind::MeasurementGap),
+                reason: "no measurement for 30 ms".into()
+            })
+        );
+        s.fault_kind = 99;
+        assert!(matches!(
+            outcome_of(&s, 3),
+            Some(Outcome::Fault { kind: None, .. })
+        ));
         s.status = 99;
-        assert!(matches!(outcome_of(&s, 3), Some(Outcome::Fault(_))));
+        assert!(matches!(
+            outcome_of(&s, 3),
+            Some(Outcome::Fault { kind: None, .. })
+        ));
     }
 }

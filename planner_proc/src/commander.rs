@@ -2,9 +2,9 @@
 //! radians) through the stack's calibration, with every target checked against the table
 //! workspace before anything is sent.
 
+use bus::messages::{ArmAction, ArmCommand, ArmSide, PixelPoint, PrimitiveKind, TableBounds};
 use calibration::Calibration;
 use stack_config::StackConfig;
-use bus::messages::{ArmAction, ArmCommand, ArmSide, PixelPoint, PrimitiveKind, TableBounds};
 
 use crate::algorithm::PixelAction;
 

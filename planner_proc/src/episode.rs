@@ -2,8 +2,9 @@
 //! executor (the arm), with the journal: the planner process drives it over iceoryx2, the
 //! lock-step evaluation in-process with the simulator. Both see the same decisions.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use bus::fixed::FixedVec;
 use bus::messages::{
@@ -15,7 +16,7 @@ use bus::messages::{
 use crate::algorithm::{
     Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, Workspace,
 };
-use crate::commander::Commander;
+use crate::commander::{CommandError, Commander};
 use crate::journal::{
     ArmRecord, CommandRecord, ContourRecord, DensityRecord, Journal, JournalError,
     PerceptionRecord, Record, RefinementRecord, StateRecord, TimingsRecord,
@@ -26,18 +27,48 @@ use crate::journal::{
 pub enum ArmResult {
     Done,
     Fault(String),
-    Rejected(String),
+    /// Refused without motion.
+    Rejected(Refusal),
     Timeout,
 }
 
+/// Who refused a command, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// The planner never sent it: the calibration or the table workspace rules a target out.
+    Planner(CommandError),
+    /// The arm's validation: a grasp or release point outside the table workspace (its words).
+    OutsideWorkspace(String),
+    /// The arm, for another reason, or for one only its words tell (the live arm's refusals
+    /// cross the process boundary as text).
+    Arm(String),
+}
+
 impl ArmResult {
+    /// The outcome as the journal and the console write it.
     pub fn describe(&self) -> String {
         match self {
             ArmResult::Done => "done".into(),
             ArmResult::Fault(r) => format!("fault: {r}"),
-            ArmResult::Rejected(r) => format!("rejected: {r}"),
+            ArmResult::Rejected(Refusal::Planner(e)) => {
+                format!("rejected: refused by the planner: {e}")
+            }
+            ArmResult::Rejected(Refusal::OutsideWorkspace(r) | Refusal::Arm(r)) => {
+                format!("rejected: {r}")
+            }
             ArmResult::Timeout => "timeout".into(),
         }
+    }
+
+    /// Refused for a grasp or release point off the table workspace, by the planner or by the
+    /// arm: the cable is out of reach (the evaluation's failure mode E).
+    pub fn refused_outside_workspace(&self) -> bool {
+        matches!(
+            self,
+            ArmResult::Rejected(
+                Refusal::Planner(CommandError::GraspOutside { .. }) | Refusal::OutsideWorkspace(_)
+            )
+        )
     }
 }
 
@@ -86,7 +117,7 @@ pub struct EpisodeSettings {
 pub struct StepSummary {
     pub primitive: PrimitiveKind,
     pub reason: String,
-    pub outcome: String,
+    pub result: ArmResult,
     /// Per [`Stage`] code, ms.
     pub stage_ms: [f64; 4],
     pub perception_total_ms: f64,
@@ -99,7 +130,8 @@ pub enum EpisodeEnd {
     /// The arm failed in a way the planner cannot act on (timeouts).
     ArmFailed(String),
     PerceptionFailed(String),
-    Journal(String),
+    /// The journal says the episode ended before this run: nothing was driven.
+    AlreadyEnded,
 }
 
 impl EpisodeEnd {
@@ -108,7 +140,9 @@ impl EpisodeEnd {
             EpisodeEnd::Algorithm(r) => r.describe().into(),
             EpisodeEnd::ArmFailed(r) => format!("arm failed: {r}"),
             EpisodeEnd::PerceptionFailed(r) => format!("perception failed: {r}"),
-            EpisodeEnd::Journal(r) => format!("journal: {r}"),
+            EpisodeEnd::AlreadyEnded => {
+                "journal: the journal says this episode already ended".into()
+            }
         }
     }
 }
@@ -138,11 +172,11 @@ pub struct ResumePoint {
     pub finished: bool,
 }
 
-fn state_record(a: &Algorithm, cursor: Cursor) -> StateRecord {
+fn state_record(a: &Algorithm) -> StateRecord {
     StateRecord {
         t_prime: a.t_prime,
         keyframe_scores: a.keyframe_scores.clone(),
-        cursor: cursor.name(),
+        cursor: a.cursor.name(),
         actions: a.actions,
         node_deletions: a.node_deletions,
         recoveries: a.recoveries,
@@ -318,6 +352,20 @@ fn command_record(command: &ArmCommand, arms: &[Option<PixelAction>; 2]) -> Comm
     }
 }
 
+/// A command the planner refused: nothing of it was sent, so no arms.
+fn refused_command_record(
+    command_id: u64,
+    primitive: PrimitiveKind,
+    based_on_frame_seq: u64,
+) -> CommandRecord {
+    CommandRecord {
+        command_id,
+        primitive: format!("{primitive:?}"),
+        based_on_frame_seq,
+        arms: Vec::new(),
+    }
+}
+
 /// The perception request for the algorithm's next decision.
 fn request_for(
     algorithm: &Algorithm,
@@ -402,288 +450,418 @@ pub fn run_episode(
     perceiver: &mut dyn Perceiver,
     executor: &mut dyn Executor,
 ) -> Result<EpisodeSummary, JournalError> {
-    let flags = PolicyFlags::from(settings.policy);
-    let journal_path = settings.run_dir.as_ref().map(|d| d.join("journal.jsonl"));
-    let records = match &journal_path {
-        Some(p) => crate::journal::read(p)?,
-        None => Vec::new(),
+    let (records, journal) = open_journal(settings)?;
+    let point = resume_point(
+        &records,
+        PolicyFlags::from(settings.policy),
+        settings.workspace,
+    );
+    let mut driver = Driver {
+        settings,
+        commander,
+        perceiver,
+        executor,
+        journal,
+        console: Console {
+            verbose: settings.verbose,
+        },
+        algorithm: point.algorithm.clone(),
+        step: point.next_step,
+        next_id: point.next_command_id,
+        request_id: 0,
+        last_motion_ns: 0,
+        summary: EpisodeSummary {
+            end: EpisodeEnd::Algorithm(EndReason::ActionCap),
+            steps: Vec::new(),
+            actions: 0,
+            node_deletions: 0,
+            recoveries: 0,
+            failed_actions: 0,
+            last_answer: None,
+        },
     };
-    let mut point = resume_point(&records, flags, settings.workspace);
-    let mut journal = match &journal_path {
-        Some(p) => Some(Journal::open(p)?),
-        None => None,
+    if records.is_empty() {
+        driver.record(&start_record(settings))?;
+    }
+    // The two early ends leave the summary's counts at zero: nothing was driven in this run.
+    if point.finished {
+        return Ok(driver.summary_of(EpisodeEnd::AlreadyEnded));
+    }
+    if let Some(unanswered) = point.unanswered
+        && let ControlFlow::Break(end) = driver.resume_unanswered(unanswered, &records)?
+    {
+        // No end record: the next planner to start resumes and tries the recovery again.
+        return Ok(driver.summary_of(end));
+    }
+    let end = driver.drive_to_end()?;
+    driver.summary.actions = driver.algorithm.actions;
+    driver.summary.node_deletions = driver.algorithm.node_deletions;
+    driver.summary.recoveries = driver.algorithm.recoveries;
+    Ok(driver.summary_of(end))
+}
+
+/// The run folder's journal: its records so far, and the journal to append to. Neither without
+/// a run folder (the evaluation's many trials).
+fn open_journal(
+    settings: &EpisodeSettings,
+) -> Result<(Vec<Record>, Option<Journal>), JournalError> {
+    let Some(path) = settings.run_dir.as_ref().map(|d| d.join("journal.jsonl")) else {
+        return Ok((Vec::new(), None));
     };
-    let mut write = |r: &Record| -> Result<(), JournalError> {
-        match journal.as_mut() {
+    let records = crate::journal::read(&path)?;
+    Ok((records, Some(Journal::open(&path)?)))
+}
+
+/// One episode being driven: Algorithm 1's state, where the episode stands (step, ids, the last
+/// motion) and what it has done so far.
+struct Driver<'a> {
+    settings: &'a EpisodeSettings,
+    commander: &'a Commander,
+    perceiver: &'a mut dyn Perceiver,
+    executor: &'a mut dyn Executor,
+    journal: Option<Journal>,
+    console: Console,
+    algorithm: Algorithm,
+    step: u32,
+    next_id: u64,
+    request_id: u64,
+    /// Frames stamped before this do not show the cable as the last motion left it.
+    last_motion_ns: u64,
+    summary: EpisodeSummary,
+}
+
+impl Driver<'_> {
+    /// Appends `r` to the journal, if the episode has one.
+    fn record(&mut self, r: &Record) -> Result<(), JournalError> {
+        match self.journal.as_mut() {
             Some(j) => j.append(r),
             None => Ok(()),
         }
-    };
-    if records.is_empty() {
-        write(&Record::Start {
-            episode_id: settings.episode_id,
-            policy: format!("{:?}", settings.policy),
-            scenario: settings.scenario.clone(),
-            started_unix_s: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs_f64())
-                .unwrap_or(0.0),
-        })?;
-    }
-    let mut summary = EpisodeSummary {
-        end: EpisodeEnd::Algorithm(EndReason::ActionCap),
-        steps: Vec::new(),
-        actions: 0,
-        node_deletions: 0,
-        recoveries: 0,
-        failed_actions: 0,
-        last_answer: None,
-    };
-    let mut algorithm = point.algorithm.clone();
-    let mut step = point.next_step;
-    let mut next_id = point.next_command_id;
-    if point.finished {
-        summary.end = EpisodeEnd::Journal("the journal says this episode already ended".into());
-        return Ok(summary);
     }
 
-    // A command in flight when the last planner died: its outcome, never a second send.
-    if let Some((s, id, primitive)) = point.unanswered.take() {
-        let result = executor.await_sent(id).unwrap_or_else(ArmResult::Fault);
+    fn summary_of(self, end: EpisodeEnd) -> EpisodeSummary {
+        EpisodeSummary {
+            end,
+            ..self.summary
+        }
+    }
+
+    /// A command in flight when the last planner died: its outcome (awaited, never sent a
+    /// second time), the state it led to, and a recovery unless it completed.
+    fn resume_unanswered(
+        &mut self,
+        (step, command_id, primitive): (u32, u64, PrimitiveKind),
+        records: &[Record],
+    ) -> Result<ControlFlow<EpisodeEnd>, JournalError> {
+        let result = self
+            .executor
+            .await_sent(command_id)
+            .unwrap_or_else(ArmResult::Fault);
         let done = result == ArmResult::Done;
         // The state it leads to is in its Sent record.
-        if let Some(Record::Sent { after, .. }) = records
-            .iter()
-            .rev()
-            .find(|r| matches!(r, Record::Sent { step, .. } if *step == s))
-        {
+        if let Some(after) = sent_after(records, step) {
             if done {
-                algorithm = algorithm_from(flags, settings.workspace, after);
+                self.algorithm = algorithm_from(
+                    PolicyFlags::from(self.settings.policy),
+                    self.settings.workspace,
+                    after,
+                );
             } else {
-                algorithm.actions = after.actions;
-                algorithm.cursor = Cursor::Termination;
+                self.algorithm.actions = after.actions;
+                self.algorithm.cursor = Cursor::Termination;
             }
         }
-        if settings.verbose {
-            println!(
-                "planner: resumed; step {s} ({primitive:?}, command {id}) was {}",
-                result.describe()
-            );
-        }
-        write(&Record::Outcome {
-            step: s,
-            command_id: id,
-            outcome: result.describe(),
-            arm_s: 0.0,
-            state: Some(state_record(&algorithm, algorithm.cursor)),
-        })?;
-        if !done {
-            match recover(executor, next_id) {
-                Ok(id) => next_id = id,
-                Err(end) => {
-                    summary.end = end;
-                    return Ok(summary);
-                }
-            }
-        }
+        self.console.resumed(step, primitive, command_id, &result);
+        self.record(&outcome_record(
+            step,
+            command_id,
+            &result,
+            0.0,
+            &self.algorithm,
+        ))?;
+        Ok(if done {
+            ControlFlow::Continue(())
+        } else {
+            self.recover_after_fault()
+        })
     }
 
-    let mut last_motion_ns = executor.now_ns();
-    let mut request_id = (step as u64 + 1) * 1000;
-    let mut perception_failures = 0;
-    loop {
-        request_id += 1;
-        let request = request_for(
-            &algorithm,
-            request_id,
-            settings.episode_id,
-            last_motion_ns,
-            commander,
-            settings.frame_wait,
-        );
-        let asked = std::time::Instant::now();
-        let answer = match perceiver.perceive(&request) {
-            Ok(a) if a.status == PerceptionStatus::Ok.code() && a.request_id == request_id => Ok(a),
-            Ok(a) => Err(format!(
-                "refused query {request_id}: status {}: {}",
-                a.status,
-                a.error.as_str()
-            )),
-            Err(e) => Err(format!("no answer to query {request_id}: {e}")),
-        };
-        let answer = match answer {
-            Ok(a) => a,
-            Err(why) => {
-                perception_failures += 1;
-                if settings.verbose {
-                    println!("planner: perception {why}");
+    /// Algorithm 1's loop: look, decide, act, until the algorithm, the arm or perception ends
+    /// the episode.
+    fn drive_to_end(&mut self) -> Result<EpisodeEnd, JournalError> {
+        self.last_motion_ns = self.executor.now_ns();
+        // Request ids of a resumed episode do not repeat those of the planner before it.
+        self.request_id = (self.step as u64 + 1) * 1000;
+        loop {
+            let (answer, round_trip_ms) = match self.perceive_with_retries() {
+                ControlFlow::Continue(a) => a,
+                ControlFlow::Break(end) => return self.end_episode(end, None),
+            };
+            let decision = match self.algorithm.decide(&answer) {
+                Ok(d) => d,
+                Err(e) => {
+                    return self.end_episode(EpisodeEnd::PerceptionFailed(e.to_string()), None);
                 }
-                if perception_failures >= settings.max_perception_failures {
-                    summary.end = EpisodeEnd::PerceptionFailed(why);
-                    write(&end_record(&algorithm, summary.end.describe(), None))?;
-                    break;
+            };
+            self.console.decision(self.step, &decision, &answer);
+            self.summary.last_answer = Some(answer);
+            let (primitive, arms, reason) = match decision {
+                Decision::Finish { reason } => {
+                    let frame_png = self.save_frame(answer.frame_seq, "final");
+                    return self.end_episode(EpisodeEnd::Algorithm(reason), frame_png);
                 }
-                continue;
-            }
-        };
-        perception_failures = 0;
-        let round_trip_ms = asked.elapsed().as_secs_f64() * 1e3;
-        let decision = match algorithm.decide(&answer) {
-            Ok(d) => d,
-            Err(e) => {
-                summary.end = EpisodeEnd::PerceptionFailed(e.to_string());
-                write(&end_record(&algorithm, summary.end.describe(), None))?;
-                break;
-            }
-        };
-        if settings.verbose {
-            println!("planner: {}", console_line(step, &decision, &answer));
-        }
-        summary.last_answer = Some(answer);
-        let (primitive, arms, reason) = match decision {
-            Decision::Finish { reason } => {
-                summary.end = EpisodeEnd::Algorithm(reason);
-                let frame_png = save_frame(settings, perceiver, answer.frame_seq, "final");
-                write(&end_record(&algorithm, reason.describe().into(), frame_png))?;
-                break;
-            }
-            Decision::Act {
+                Decision::Act {
+                    primitive,
+                    arms,
+                    reason,
+                } => (primitive, arms, reason),
+            };
+            let result = self.send_primitive_and_await_outcome(
+                &answer,
+                round_trip_ms,
                 primitive,
                 arms,
                 reason,
-            } => (primitive, arms, reason),
-        };
+            )?;
+            if let Some(reason) = self.algorithm.end {
+                return self.end_episode(EpisodeEnd::Algorithm(reason), None);
+            }
+            match result {
+                ArmResult::Done => {}
+                ArmResult::Timeout => {
+                    let end = EpisodeEnd::ArmFailed("no outcome from the arm in time".into());
+                    return self.end_episode(end, None);
+                }
+                ArmResult::Fault(_) | ArmResult::Rejected(_) => {
+                    // Counted, and the cable looked at again; a fault is cleared first.
+                    self.summary.failed_actions += 1;
+                    if matches!(result, ArmResult::Fault(_))
+                        && let ControlFlow::Break(end) = self.recover_after_fault()
+                    {
+                        return self.end_episode(end, None);
+                    }
+                    self.last_motion_ns = self.executor.now_ns();
+                }
+            }
+        }
+    }
 
-        let frame_png = save_frame(
-            settings,
-            perceiver,
-            answer.frame_seq,
-            &format!("step_{step:03}"),
-        );
-        let id = next_id;
-        next_id += 1;
-        let perception = perception_record(&answer, round_trip_ms);
-        let command = commander.command(
+    /// Perception's answer for the algorithm's next decision, asked again while it fails (it
+    /// may be restarting), up to `max_perception_failures` times in a row; with its round trip,
+    /// ms. Break: perception gave out.
+    fn perceive_with_retries(&mut self) -> ControlFlow<EpisodeEnd, (PerceptionResponse, f64)> {
+        let mut failures = 0;
+        loop {
+            self.request_id += 1;
+            let request = request_for(
+                &self.algorithm,
+                self.request_id,
+                self.settings.episode_id,
+                self.last_motion_ns,
+                self.commander,
+                self.settings.frame_wait,
+            );
+            let asked = Instant::now();
+            match answer_to(self.perceiver, &request) {
+                Ok(answer) => {
+                    return ControlFlow::Continue((answer, asked.elapsed().as_secs_f64() * 1e3));
+                }
+                Err(why) => {
+                    failures += 1;
+                    self.console.perception_failed(&why);
+                    if failures >= self.settings.max_perception_failures {
+                        return ControlFlow::Break(EpisodeEnd::PerceptionFailed(why));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Sends the decided primitive and waits for its outcome. The Sent record goes first, with
+    /// the state the primitive leads to, for a planner that dies while it runs; a command the
+    /// commander refuses (a target off the table) is journaled and never sent. The algorithm
+    /// learns the outcome, which is journaled and printed.
+    fn send_primitive_and_await_outcome(
+        &mut self,
+        answer: &PerceptionResponse,
+        round_trip_ms: f64,
+        primitive: PrimitiveKind,
+        arms: [Option<PixelAction>; 2],
+        reason: String,
+    ) -> Result<ArmResult, JournalError> {
+        let step = self.step;
+        let frame_png = self.save_frame(answer.frame_seq, &format!("step_{step:03}"));
+        let id = self.next_id;
+        self.next_id += 1;
+        let perception = perception_record(answer, round_trip_ms);
+        let stage_ms = stage_ms(&perception.timings_ms);
+        let command = self.commander.command(
             id,
-            settings.episode_id,
+            self.settings.episode_id,
             primitive,
             &arms,
             answer.frame_seq,
-            executor.now_ns(),
+            self.executor.now_ns(),
         );
-        let stage_ms = perception.timings_ms.clone();
-        let stage_ms = [
-            stage_ms.hulk,
-            stage_ms.loki,
-            stage_ms.density,
-            stage_ms.contour,
-        ];
-        let command_refused = command.is_err();
-        let (result, arm_s, command_record) = match command {
+        let (result, arm_s) = match command {
             Err(refusal) => {
-                let record = CommandRecord {
-                    command_id: id,
-                    primitive: format!("{primitive:?}"),
-                    based_on_frame_seq: answer.frame_seq,
-                    arms: Vec::new(),
-                };
-                let mut after = algorithm.clone();
-                after.refused_outside();
-                write(&Record::Sent {
-                    step,
-                    reason: reason.clone(),
-                    perception,
-                    command: record.clone(),
-                    frame_png,
-                    after: state_record(&after, after.cursor),
-                })?;
-                (
-                    ArmResult::Rejected(format!("refused by the planner: {refusal}")),
-                    0.0,
-                    record,
-                )
+                let refused = ArmResult::Rejected(Refusal::Planner(refusal));
+                let record = refused_command_record(id, primitive, answer.frame_seq);
+                let after = state_after(&self.algorithm, &refused);
+                self.record(&sent_record(
+                    step, &reason, perception, record, frame_png, &after,
+                ))?;
+                (refused, 0.0)
             }
-            Ok(cmd) => {
-                // The state if it completes, for a planner that dies while it runs.
-                let mut after = algorithm.clone();
-                after.completed(true);
-                let record = command_record(&cmd, &arms);
-                write(&Record::Sent {
-                    step,
-                    reason: reason.clone(),
-                    perception,
-                    command: record.clone(),
-                    frame_png,
-                    after: state_record(&after, after.cursor),
-                })?;
-                let started = executor.now_ns();
-                let result = executor.execute(&cmd).unwrap_or_else(ArmResult::Fault);
-                let arm_s = executor.now_ns().saturating_sub(started) as f64 / 1e9;
-                (result, arm_s, record)
+            Ok(command) => {
+                let record = command_record(&command, &arms);
+                let after = state_after(&self.algorithm, &ArmResult::Done);
+                self.record(&sent_record(
+                    step, &reason, perception, record, frame_png, &after,
+                ))?;
+                let started = self.executor.now_ns();
+                let result = self
+                    .executor
+                    .execute(&command)
+                    .unwrap_or_else(ArmResult::Fault);
+                let arm_s = self.executor.now_ns().saturating_sub(started) as f64 / 1e9;
+                (result, arm_s)
             }
         };
-        let _ = command_record;
-        let done = result == ArmResult::Done;
-        if command_refused {
-            algorithm.refused_outside();
-        } else {
-            algorithm.completed(done);
-        }
-        last_motion_ns = executor.now_ns();
-        write(&Record::Outcome {
-            step,
-            command_id: id,
-            outcome: result.describe(),
-            arm_s,
-            state: Some(state_record(&algorithm, algorithm.cursor)),
-        })?;
-        if settings.verbose {
-            println!(
-                "planner: step {step}: {primitive:?} -> {} ({arm_s:.1} s)",
-                result.describe()
-            );
-        }
-        summary.steps.push(StepSummary {
+        learn_outcome(&mut self.algorithm, &result);
+        self.last_motion_ns = self.executor.now_ns();
+        self.record(&outcome_record(step, id, &result, arm_s, &self.algorithm))?;
+        self.console.step_outcome(step, primitive, &result, arm_s);
+        self.summary.steps.push(StepSummary {
             primitive,
             reason,
-            outcome: result.describe(),
+            result: result.clone(),
             stage_ms,
             perception_total_ms: answer.timings.total_ns as f64 / 1e6,
             arm_s,
         });
-        step += 1;
-        if let Some(reason) = algorithm.end {
-            summary.end = EpisodeEnd::Algorithm(reason);
-            write(&end_record(&algorithm, reason.describe().into(), None))?;
-            break;
-        }
-        match result {
-            ArmResult::Done => {}
-            ArmResult::Timeout => {
-                summary.end = EpisodeEnd::ArmFailed("no outcome from the arm in time".into());
-                write(&end_record(&algorithm, summary.end.describe(), None))?;
-                break;
+        self.step += 1;
+        Ok(result)
+    }
+
+    /// Clears a fault and brings the arms home (the executor's ResetFault + Home tries), with
+    /// command ids from the next free one. Break: the arm could not be recovered.
+    fn recover_after_fault(&mut self) -> ControlFlow<EpisodeEnd> {
+        match self.executor.recover(self.next_id) {
+            Ok(used) => {
+                self.next_id += used;
+                ControlFlow::Continue(())
             }
-            ArmResult::Fault(_) | ArmResult::Rejected(_) => {
-                summary.failed_actions += 1;
-                if matches!(result, ArmResult::Fault(_)) {
-                    match recover(executor, next_id) {
-                        Ok(id) => next_id = id,
-                        Err(end) => {
-                            summary.end = end;
-                            write(&end_record(&algorithm, summary.end.describe(), None))?;
-                            break;
-                        }
-                    }
-                }
-                last_motion_ns = executor.now_ns();
-            }
+            Err(e) => ControlFlow::Break(EpisodeEnd::ArmFailed(format!(
+                "recovery after a fault failed: {e}"
+            ))),
         }
     }
-    summary.actions = algorithm.actions;
-    summary.node_deletions = algorithm.node_deletions;
-    summary.recoveries = algorithm.recoveries;
-    Ok(summary)
+
+    /// Journals why the episode ended (with the frame it ended on, when saved) and returns it.
+    fn end_episode(
+        &mut self,
+        end: EpisodeEnd,
+        frame_png: Option<String>,
+    ) -> Result<EpisodeEnd, JournalError> {
+        self.record(&end_record(&self.algorithm, end.describe(), frame_png))?;
+        Ok(end)
+    }
+
+    /// Saves frame `seq` as `frames/{name}.png` in the run folder; its path there, or None
+    /// without a run folder or when the perceiver cannot.
+    fn save_frame(&mut self, seq: u64, name: &str) -> Option<String> {
+        let dir = self.settings.run_dir.as_ref()?;
+        let rel = format!("frames/{name}.png");
+        let path = dir.join(&rel);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent).ok()?;
+        }
+        self.perceiver.save_frame(seq, &path).then_some(rel)
+    }
+}
+
+/// Perception's answer to `request`, or why there is none: no answer, or one that is not Ok
+/// or not for this request.
+fn answer_to(
+    perceiver: &mut dyn Perceiver,
+    request: &PerceptionRequest,
+) -> Result<PerceptionResponse, String> {
+    let id = request.request_id;
+    match perceiver.perceive(request) {
+        Ok(a) if a.status == PerceptionStatus::Ok.code() && a.request_id == id => Ok(a),
+        Ok(a) => Err(format!(
+            "refused query {id}: status {}: {}",
+            a.status,
+            a.error.as_str()
+        )),
+        Err(e) => Err(format!("no answer to query {id}: {e}")),
+    }
+}
+
+/// What the algorithm learns from a primitive's outcome: the planner's refusal (a target off
+/// the table) leads to Re-Posing or to the end; everything else completed, or failed.
+fn learn_outcome(algorithm: &mut Algorithm, result: &ArmResult) {
+    match result {
+        ArmResult::Rejected(Refusal::Planner(_)) => algorithm.refused_outside(),
+        other => algorithm.completed(*other == ArmResult::Done),
+    }
+}
+
+/// The algorithm's state should the primitive end with `result`.
+fn state_after(algorithm: &Algorithm, result: &ArmResult) -> Algorithm {
+    let mut after = algorithm.clone();
+    learn_outcome(&mut after, result);
+    after
+}
+
+/// The journal's first record.
+fn start_record(settings: &EpisodeSettings) -> Record {
+    Record::Start {
+        episode_id: settings.episode_id,
+        policy: format!("{:?}", settings.policy),
+        scenario: settings.scenario.clone(),
+        started_unix_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs_f64())
+            .unwrap_or(0.0),
+    }
+}
+
+/// A primitive about to be sent (or refused), with what led to it and the state it leads to.
+fn sent_record(
+    step: u32,
+    reason: &str,
+    perception: PerceptionRecord,
+    command: CommandRecord,
+    frame_png: Option<String>,
+    after: &Algorithm,
+) -> Record {
+    Record::Sent {
+        step,
+        reason: reason.to_string(),
+        perception,
+        command,
+        frame_png,
+        after: state_record(after),
+    }
+}
+
+/// A primitive's outcome and the state after it.
+fn outcome_record(
+    step: u32,
+    command_id: u64,
+    result: &ArmResult,
+    arm_s: f64,
+    algorithm: &Algorithm,
+) -> Record {
+    Record::Outcome {
+        step,
+        command_id,
+        outcome: result.describe(),
+        arm_s,
+        state: Some(state_record(algorithm)),
+    }
 }
 
 /// The journal's last record: why the episode ended and its counts.
@@ -698,27 +876,54 @@ fn end_record(algorithm: &Algorithm, reason: String, frame_png: Option<String>) 
     }
 }
 
-/// Clears a fault and brings the arms home; Err ends the episode.
-fn recover(executor: &mut dyn Executor, next_id: u64) -> Result<u64, EpisodeEnd> {
-    executor
-        .recover(next_id)
-        .map(|used| next_id + used)
-        .map_err(|e| EpisodeEnd::ArmFailed(format!("recovery after a fault failed: {e}")))
+/// The state a step's Sent record says it leads to.
+fn sent_after(records: &[Record], step: u32) -> Option<&StateRecord> {
+    records.iter().rev().find_map(|r| match r {
+        Record::Sent { step: s, after, .. } if *s == step => Some(after),
+        _ => None,
+    })
 }
 
-fn save_frame(
-    settings: &EpisodeSettings,
-    perceiver: &mut dyn Perceiver,
-    seq: u64,
-    name: &str,
-) -> Option<String> {
-    let dir = settings.run_dir.as_ref()?;
-    let rel = format!("frames/{name}.png");
-    let path = dir.join(&rel);
-    if let Some(parent) = path.parent() {
-        std::fs::create_dir_all(parent).ok()?;
+/// Per [`Stage`] code, ms.
+fn stage_ms(t: &TimingsRecord) -> [f64; 4] {
+    [t.hulk, t.loki, t.density, t.contour]
+}
+
+/// The driver's console lines, printed with `settings.verbose`.
+struct Console {
+    verbose: bool,
+}
+
+impl Console {
+    fn resumed(&self, step: u32, primitive: PrimitiveKind, command_id: u64, result: &ArmResult) {
+        if self.verbose {
+            println!(
+                "planner: resumed; step {step} ({primitive:?}, command {command_id}) was {}",
+                result.describe()
+            );
+        }
     }
-    perceiver.save_frame(seq, &path).then_some(rel)
+
+    fn perception_failed(&self, why: &str) {
+        if self.verbose {
+            println!("planner: perception {why}");
+        }
+    }
+
+    fn decision(&self, step: u32, decision: &Decision, answer: &PerceptionResponse) {
+        if self.verbose {
+            println!("planner: {}", console_line(step, decision, answer));
+        }
+    }
+
+    fn step_outcome(&self, step: u32, primitive: PrimitiveKind, result: &ArmResult, arm_s: f64) {
+        if self.verbose {
+            println!(
+                "planner: step {step}: {primitive:?} -> {} ({arm_s:.1} s)",
+                result.describe()
+            );
+        }
+    }
 }
 
 /// Algorithm 1's workspace from the stack's configuration.

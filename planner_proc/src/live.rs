@@ -4,16 +4,16 @@
 use std::path::Path;
 use std::time::Duration;
 
-use platform::clock::monotonic_ns;
 use bus::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
 use bus::messages::{
     ArmAction, ArmCommand, FRAME_BYTES, FRAME_HEIGHT, Frame, PerceptionRequest, PerceptionResponse,
     PrimitiveKind,
 };
 use bus::services;
+use platform::clock::monotonic_ns;
 
 use crate::arm_link::{ArmLink, Outcome};
-use crate::episode::{ArmResult, Executor, Perceiver};
+use crate::episode::{ArmResult, Executor, Perceiver, Refusal};
 
 pub struct LivePerceiver {
     pub heartbeat: Option<crate::notify::Heartbeat>,
@@ -125,8 +125,8 @@ impl LiveExecutor {
     fn result(outcome: Outcome) -> ArmResult {
         match outcome {
             Outcome::Done => ArmResult::Done,
-            Outcome::Fault(r) => ArmResult::Fault(r),
-            Outcome::Rejected(r) => ArmResult::Rejected(r),
+            Outcome::Fault { reason, .. } => ArmResult::Fault(reason),
+            Outcome::Rejected(r) => ArmResult::Rejected(Refusal::Arm(r)),
             Outcome::Timeout => ArmResult::Timeout,
         }
     }

@@ -7,11 +7,11 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use bus::ipc::{IpcNode, StreamSettings};
+use bus::messages::{ArmAction, ArmCommand, FaultKind, PrimitiveKind};
 use planner_proc::{ArmLink, Outcome};
 use platform::clock::monotonic_ns;
 use stack_config::StackConfig;
-use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
@@ -123,12 +123,13 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
             outcome = arm.await_outcome(id, Duration::from_secs(60))?;
             // A fault on a silent robot (on a VM, a stalled robot process) is reset and the
             // move sent again, as Algorithm 1's planner will; other outcomes stand.
-            let Outcome::Fault(reason) = &outcome else {
+            let Outcome::Fault {
+                kind: Some(FaultKind::MeasurementGap),
+                reason,
+            } = &outcome
+            else {
                 break;
             };
-            if !reason.starts_with("no measurement") {
-                break;
-            }
             println!("planner_proc: {kind:?} -> fault ({reason}); resetting and retrying");
             let reset = arm.send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)?;
             arm.await_outcome(reset, Duration::from_secs(5))?;

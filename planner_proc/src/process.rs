@@ -4,8 +4,8 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use stack_config::{Mode, StackConfig};
 use bus::ipc::{IpcNode, StreamSettings};
+use stack_config::{Mode, StackConfig};
 
 use crate::arm_link::ArmLink;
 use crate::commander::Commander;
@@ -92,5 +92,17 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         Ok(r) => println!("planner: report {}", r.report_path.display()),
         Err(e) => eprintln!("planner: report not written: {e}"),
     }
-    Ok(!matches!(summary.end, EpisodeEnd::Journal(ref why) if !why.contains("already ended")))
+    Ok(is_over(&summary.end))
+}
+
+/// Whether `end` closes the episode, whatever its outcome (`run`'s Ok(true): the process
+/// exits with success). Every end the driver returns does; a journal it cannot read or write
+/// comes back as an error instead.
+fn is_over(end: &EpisodeEnd) -> bool {
+    match end {
+        EpisodeEnd::Algorithm(_)
+        | EpisodeEnd::ArmFailed(_)
+        | EpisodeEnd::PerceptionFailed(_)
+        | EpisodeEnd::AlreadyEnded => true,
+    }
 }

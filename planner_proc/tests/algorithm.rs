@@ -1,13 +1,13 @@
 //! Algorithm 1 driven by scripted perception answers: every check (Eq. 3, 4, 5, 6) true and
 //! false, both wedge sides, and each policy's grasp parameters.
 
-use planner_proc::algorithm::{
-    Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, QueryPlan, Workspace,
-};
 use bus::fixed::FixedVec;
 use bus::messages::{
     ArmSide, ContourAnalysis, DensityComparison, DensityResult, ImageRefKind, Keypoint,
     KeypointKind, PerceptionResponse, PixelPoint, PrimitiveKind, Refinement,
+};
+use planner_proc::algorithm::{
+    Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, QueryPlan, Workspace,
 };
 
 const H: PolicyFlags = PolicyFlags {

@@ -187,8 +187,26 @@ wire_enum! {
         Busy = 1,
         /// `command_id` finished.
         Done = 2,
-        /// Holding position until an explicit reset; `fault_reason` says why.
+        /// Holding position until an explicit reset; `fault_kind` and `fault_reason` say why.
         Fault = 3,
+    }
+}
+
+wire_enum! {
+    /// Which safety rule latched the arm's fault, for a reader that acts on it (the reason's
+    /// text is for people).
+    FaultKind, "fault kind" {
+        /// No fault latched.
+        NoFault = 0,
+        /// The robot's measurements stopped coming (a silent robot, or a stalled VM host): the
+        /// one fault that may clear by itself, so a reset and a retry are worth it.
+        MeasurementGap = 1,
+        /// A joint strayed beyond the dVRK's tracking tolerance.
+        TrackingError = 2,
+        /// The trajectory gave a NaN or infinite setpoint.
+        NonFiniteSetpoint = 3,
+        /// Reported from outside the loop (the planner died during a primitive).
+        External = 4,
     }
 }
 
@@ -237,6 +255,8 @@ pub struct ArmState {
     /// An [`ArmStatus`] code.
     pub status: u32,
     pub fault_reason: FixedStr<128>,
+    /// A [`FaultKind`] code: which rule latched the fault (with `ArmStatus::Fault`).
+    pub fault_kind: u32,
     /// The last command refused by validation, with the reason (the arm did not move for it).
     pub rejected_command_id: u64,
     pub rejection_reason: FixedStr<128>,
