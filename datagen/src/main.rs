@@ -5,13 +5,35 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use clap::Parser;
 use datagen::{Generator, Preset};
 use stack_config::StackConfig;
 
-const USAGE: &str = "usage: datagen --out DIR [--preset full|smoke] [--threads N] [--config FILE]";
+/// Writes the HULK, LOKI and SPiDERMan datasets (training/DATASETS.md) from the simulator.
+#[derive(Debug, Parser)]
+#[command(name = "datagen")]
+struct Args {
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// How much data: full (what the shipped models were trained on) or smoke (a few of
+    /// everything, for the test suite).
+    #[arg(long, default_value = "full", value_parser = parse_preset)]
+    preset: Preset,
+    /// Worker threads.
+    #[arg(long, default_value_t = std::thread::available_parallelism().map_or(2, |n| n.get()))]
+    threads: usize,
+    /// The stack's configuration file (default: the built-in defaults).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn parse_preset(name: &str) -> Result<Preset, String> {
+    Preset::named(name).ok_or(format!("unknown preset {name} (full or smoke)"))
+}
 
 fn main() -> ExitCode {
-    match run() {
+    match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("datagen: {e}");
@@ -20,44 +42,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn run() -> Result<(), String> {
-    let mut out = None;
-    let mut preset = "full".to_string();
-    let mut threads = std::thread::available_parallelism().map_or(2, |n| n.get());
-    let mut config_path = None;
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        let mut value = || args.next().ok_or(format!("{a} needs a value\n{USAGE}"));
-        match a.as_str() {
-            "--out" => out = Some(PathBuf::from(value()?)),
-            "--preset" => preset = value()?,
-            "--threads" => {
-                threads = value()?
-                    .parse()
-                    .map_err(|_| format!("--threads: not a number\n{USAGE}"))?
-            }
-            "--config" => config_path = Some(PathBuf::from(value()?)),
-            "-h" | "--help" => {
-                println!("{USAGE}");
-                return Ok(());
-            }
-            other => return Err(format!("unknown argument {other}\n{USAGE}")),
-        }
-    }
-    let out = out.ok_or(format!("--out is required\n{USAGE}"))?;
-    let preset = Preset::named(&preset).ok_or(format!("unknown preset {preset}\n{USAGE}"))?;
-    let config = match config_path {
-        Some(p) => StackConfig::load(&p).map_err(|e| e.to_string())?,
+fn run(args: Args) -> Result<(), String> {
+    let config = match &args.config {
+        Some(p) => StackConfig::load(p).map_err(|e| e.to_string())?,
         None => StackConfig::defaults().map_err(|e| e.to_string())?,
     };
-    let generator = Generator::new(config, threads)?;
-    let counts = generator.run(&preset, &out)?;
+    let generator = Generator::new(config, args.threads)?;
+    let counts = generator.run(&args.preset, &args.out)?;
     for (split, c) in counts {
         println!(
             "{split}: {} states, {} HULK frames ({} with a Node Deletion), {} LOKI crops, {} density frames",
             c.states, c.hulk_frames, c.hulk_with_node_deletion, c.loki_crops, c.density_frames
         );
     }
-    println!("wrote {}", out.display());
+    println!("wrote {}", args.out.display());
     Ok(())
 }

@@ -4,6 +4,8 @@
 //! perceiver renders the world through the stack's camera model and answers in-process; the
 //! executor runs each command through `world::LockStep`.
 
+pub mod cli;
+
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;

@@ -1,28 +1,35 @@
 //! One lock-step trial with a line per action:
 //! `cargo run --release -p evaluation --bin trial -- TIER SEED POLICY [RUN_DIR]`.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+use clap::Parser;
+use evaluation::cli::{parse_policy, parse_tier};
 use evaluation::{TrialSpec, run_trial};
 use perception_proc::Perception;
-use stack_config::{Policy, StackConfig};
 use sim::knots::Tier;
+use stack_config::{Policy, StackConfig};
+
+/// One lock-step trial, printed action by action; with RUN_DIR, journaled there with its
+/// frames, as the live planner writes them.
+#[derive(Debug, Parser)]
+#[command(name = "trial")]
+struct Args {
+    /// Knot tier, 1 to 5.
+    #[arg(value_parser = parse_tier)]
+    tier: Tier,
+    /// Knot seed.
+    seed: u64,
+    /// H, H+L, H+S or H+L+S.
+    #[arg(value_parser = parse_policy)]
+    policy: Policy,
+    /// Folder for the journal and frames.
+    run_dir: Option<PathBuf>,
+}
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let usage = || {
-        eprintln!("usage: trial TIER SEED H|H+L|H+S|H+L+S [RUN_DIR]");
-        ExitCode::from(2)
-    };
-    let (Some(tier), Some(seed), Some(policy)) = (
-        args.get(1)
-            .and_then(|t| t.parse().ok())
-            .and_then(Tier::from_number),
-        args.get(2).and_then(|s| s.parse::<u64>().ok()),
-        args.get(3).and_then(|p| parse_policy(p)),
-    ) else {
-        return usage();
-    };
+    let args = Args::parse();
     let config = match StackConfig::defaults() {
         Ok(c) => c,
         Err(e) => {
@@ -37,14 +44,12 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let spec = TrialSpec { tier, seed, policy };
-    match run_trial(
-        &config,
-        &mut perception,
-        spec,
-        args.get(4).map(Into::into),
-        true,
-    ) {
+    let spec = TrialSpec {
+        tier: args.tier,
+        seed: args.seed,
+        policy: args.policy,
+    };
+    match run_trial(&config, &mut perception, spec, args.run_dir, true) {
         Ok(r) => {
             println!("{r:?}");
             ExitCode::SUCCESS
@@ -54,14 +59,4 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-fn parse_policy(p: &str) -> Option<Policy> {
-    Some(match p {
-        "H" => Policy::H,
-        "H+L" => Policy::HL,
-        "H+S" => Policy::HS,
-        "H+L+S" => Policy::HLS,
-        _ => return None,
-    })
 }

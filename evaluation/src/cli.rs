@@ -1,0 +1,44 @@
+//! What the evaluation's binaries read from their command lines: tiers and policies as the
+//! paper names them.
+
+use sim::knots::Tier;
+use stack_config::Policy;
+
+/// The paper's four policies, in Table I's order.
+pub const POLICIES: [Policy; 4] = [Policy::H, Policy::HL, Policy::HS, Policy::HLS];
+
+/// A tier by its number, 1 to 5.
+pub fn parse_tier(s: &str) -> Result<Tier, String> {
+    s.trim()
+        .parse()
+        .ok()
+        .and_then(Tier::from_number)
+        .ok_or(format!("bad tier {s:?} (1 to 5)"))
+}
+
+/// A policy by its name in the paper: H, H+L, H+S or H+L+S.
+pub fn parse_policy(s: &str) -> Result<Policy, String> {
+    POLICIES
+        .into_iter()
+        .find(|p| p.name() == s)
+        .ok_or(format!("bad policy {s:?} (H, H+L, H+S or H+L+S)"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiers_and_policies_by_their_names() {
+        assert_eq!(parse_tier("3"), Ok(Tier::T3));
+        assert_eq!(parse_tier(" 5"), Ok(Tier::T5));
+        assert!(parse_tier("0").is_err());
+        assert!(parse_tier("6").is_err());
+        assert!(parse_tier("x").is_err());
+        assert_eq!(parse_policy("H"), Ok(Policy::H));
+        assert_eq!(parse_policy("H+L"), Ok(Policy::HL));
+        assert_eq!(parse_policy("H+S"), Ok(Policy::HS));
+        assert_eq!(parse_policy("H+L+S"), Ok(Policy::HLS));
+        assert!(parse_policy("HLS").is_err());
+    }
+}
