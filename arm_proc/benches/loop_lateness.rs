@@ -17,9 +17,9 @@ use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{self, Lateness, LoopCore, LoopShared};
 use stack_config::StackConfig;
 
+/// The nearest-rank quantile `q` of sorted lateness samples (ns), in microseconds.
 fn quantile(sorted: &[u32], q: f64) -> f64 {
-    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-    sorted[rank - 1] as f64 / 1e3
+    stats::nearest_rank(sorted, q).map_or(f64::NAN, |ns| ns as f64 / 1e3)
 }
 
 fn run(

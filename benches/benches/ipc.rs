@@ -19,11 +19,11 @@ use std::os::unix::net::{UnixDatagram, UnixStream};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use benches::{Ack, BigFrame, Ping, names, quantile};
-use criterion::Criterion;
-use platform::clock::monotonic_ns;
+use benches::{Ack, BigFrame, Ping, names};
 use bus::ipc::{IpcNode, PlainData, Publisher, StreamSettings, Subscriber};
 use bus::messages::{FRAME_BYTES, Frame, FrameOrigin};
+use criterion::Criterion;
+use platform::clock::monotonic_ns;
 
 struct Peer(Child);
 
@@ -147,7 +147,7 @@ impl Results {
         self.cases
             .iter()
             .find(|(n, _)| *n == name)
-            .map(|(_, s)| quantile(s, 0.5) as f64)
+            .map(|(_, s)| stats::nearest_rank(s, 0.5).unwrap_or(0) as f64)
             .unwrap_or(f64::NAN)
     }
 }
@@ -361,7 +361,7 @@ fn print_summary(results: &mut Results) {
     );
     for (name, samples) in &mut results.cases {
         samples.sort_unstable();
-        let us = |q: f64| quantile(samples, q) as f64 / 1e3;
+        let us = |q: f64| stats::nearest_rank(samples, q).unwrap_or(0) as f64 / 1e3;
         println!(
             "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
             samples.len(),

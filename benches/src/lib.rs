@@ -2,8 +2,8 @@
 //! protocol. The peer is a second process (`ipc_peer`), so every figure crosses a process
 //! boundary as it does in the stack.
 
-use iceoryx2::prelude::*;
 use bus::ipc::PlainData;
+use iceoryx2::prelude::*;
 
 /// Bytes of the large frame used to show that hand-off cost does not grow with size.
 pub const BIG_FRAME_BYTES: usize = 4 << 20;
@@ -63,13 +63,4 @@ pub mod names {
 /// pixel bytes (a consumer reads a frame where it lies; it does not copy it).
 pub fn frame_check(seq: u64, pixels: &[u8]) -> u64 {
     seq ^ ((pixels[0] as u64) << 8) ^ ((pixels[pixels.len() - 1] as u64) << 16)
-}
-
-/// Nearest-rank quantile of sorted samples.
-pub fn quantile(sorted: &[u64], q: f64) -> u64 {
-    if sorted.is_empty() {
-        return 0;
-    }
-    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-    sorted[rank - 1]
 }

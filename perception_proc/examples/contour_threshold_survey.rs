@@ -9,15 +9,15 @@
 //!
 //! Run: `cargo run -p perception_proc --example contour_threshold_survey -- [seeds] [t1,t2,..] [tier]`
 
+use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use opencv::core::{Mat, Vec3b};
 use opencv::imgproc;
 use opencv::prelude::*;
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
-use stack_config::StackConfig;
-use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 use sim::{Appearance, Scene, render, render_labels};
+use stack_config::StackConfig;
 
 const W: u32 = FRAME_WIDTH;
 const H: u32 = FRAME_HEIGHT;
@@ -43,9 +43,9 @@ fn otsu(grey: &[u8]) -> opencv::Result<u8> {
     Ok(t as u8)
 }
 
-/// The value at quantile `q` of sorted `v`.
-fn quantile(v: &[u8], q: f64) -> u8 {
-    v[((v.len() - 1) as f64 * q) as usize]
+/// The nearest-rank quantile `q` of sorted `v`, for printing ("-" when there are none).
+fn quantile(v: &[u8], q: f64) -> String {
+    stats::nearest_rank(v, q).map_or("-".into(), |x| x.to_string())
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -97,7 +97,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let dark = cable.iter().filter(|&&v| v <= 100).count();
         let otsu = otsu(&g)?;
         print!(
-            "seed {seed:3} t{} cable p5 {:3} p50 {:3} | table p50 {:3} p99.9 {:3} | cable <= 100: {:4.1}% | otsu {otsu:3} | p_c/far error:",
+            "seed {seed:3} t{} cable p5 {:>3} p50 {:>3} | table p50 {:>3} p99.9 {:>3} | cable <= 100: {:4.1}% | otsu {otsu:3} | p_c/far error:",
             tier.number(),
             quantile(&cable, 0.05),
             quantile(&cable, 0.5),

@@ -35,16 +35,13 @@ impl LatencyWindow {
     }
 
     /// The q-quantile (0..=1) of the samples in the window, nearest rank; None when empty.
+    /// Sorted in the preallocated scratch buffer: no allocation.
     pub fn quantile(&mut self, q: f64) -> Option<u64> {
-        if self.filled == 0 {
-            return None;
-        }
         self.scratch.clear();
         self.scratch
             .extend_from_slice(&self.samples_ns[..self.filled]);
         self.scratch.sort_unstable();
-        let rank = ((q.clamp(0.0, 1.0) * self.filled as f64).ceil() as usize).clamp(1, self.filled);
-        Some(self.scratch[rank - 1])
+        stats::nearest_rank(&self.scratch, q)
     }
 }
 
