@@ -937,3 +937,392 @@ pub fn workspace_from(config: &stack_config::StackConfig) -> Workspace {
         max_actions: config.planner.max_actions,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::cell::Cell;
+    use std::collections::VecDeque;
+
+    use bus::messages::{ContourAnalysis, DensityResult, Keypoint, PixelPoint};
+    use stack_config::{Policy, StackConfig};
+
+    use super::*;
+
+    /// What the scripted perception does with one query.
+    #[derive(Debug, Clone, Copy)]
+    enum Answer {
+        /// A quiet cable, denser than I_ref by every comparison: Reidemeister first, then
+        /// untangled at the first termination check.
+        Good,
+        /// No answer (perception restarting).
+        Down,
+        /// An answer that is not Ok.
+        Refused,
+    }
+
+    struct Camera {
+        script: VecDeque<Answer>,
+        /// Where HULK puts the left endpoint.
+        left: PixelPoint,
+        asked: Vec<u64>,
+    }
+
+    impl Camera {
+        fn new(script: &[Answer]) -> Self {
+            Self {
+                script: script.iter().copied().collect(),
+                left: PixelPoint::new(250.0, 250.0),
+                asked: Vec::new(),
+            }
+        }
+    }
+
+    impl Perceiver for Camera {
+        fn perceive(&mut self, request: &PerceptionRequest) -> Result<PerceptionResponse, String> {
+            self.asked.push(request.request_id);
+            let mut r = PerceptionResponse {
+                request_id: request.request_id,
+                frame_seq: request.request_id,
+                ..Default::default()
+            };
+            match self.script.pop_front().unwrap_or(Answer::Good) {
+                Answer::Down => return Err("perception is down".into()),
+                Answer::Refused => {
+                    r.status = PerceptionStatus::NoFrame.code();
+                    return Ok(r);
+                }
+                Answer::Good => {}
+            }
+            let points = [
+                self.left,
+                PixelPoint::new(390.0, 230.0),
+                PixelPoint::new(330.0, 260.0),
+                PixelPoint::new(300.0, 220.0),
+            ];
+            for (k, p) in r.keypoints.iter_mut().zip(points) {
+                *k = Keypoint {
+                    point: p,
+                    confidence: 0.9,
+                    axis_deg: 10.0,
+                    axis_valid: 1,
+                };
+            }
+            r.contour = ContourAnalysis {
+                found: 1,
+                centre: PixelPoint::new(318.0, 244.0),
+                far_left: PixelPoint::new(245.0, 250.0),
+                far_right: PixelPoint::new(395.0, 228.0),
+                dist_gripper_left_px: 300.0,
+                dist_gripper_right_px: 300.0,
+                dist_workspace_centre_px: 10.0,
+                ..Default::default()
+            };
+            for c in request.comparisons.iter() {
+                let _ = r.density.push(DensityResult {
+                    comparison: *c,
+                    probability_first_denser: 0.8,
+                    first_denser: 1,
+                });
+            }
+            r.descriptor.valid = 1;
+            r.descriptor.values[0] = 1.0;
+            Ok(r)
+        }
+    }
+
+    #[derive(Default)]
+    struct Arm {
+        /// Outcomes of the commands executed, in turn (then done).
+        results: VecDeque<ArmResult>,
+        /// The outcome of a command sent before a restart.
+        sent_result: Option<ArmResult>,
+        recovery_fails: bool,
+        executed: Vec<u64>,
+        awaited: Vec<u64>,
+        recovered_from: Vec<u64>,
+        clock: Cell<u64>,
+    }
+
+    impl Executor for Arm {
+        fn execute(&mut self, command: &ArmCommand) -> Result<ArmResult, String> {
+            self.executed.push(command.command_id);
+            Ok(self.results.pop_front().unwrap_or(ArmResult::Done))
+        }
+
+        fn await_sent(&mut self, command_id: u64) -> Result<ArmResult, String> {
+            self.awaited.push(command_id);
+            Ok(self.sent_result.clone().unwrap_or(ArmResult::Done))
+        }
+
+        fn recover(&mut self, next_id: u64) -> Result<u64, String> {
+            self.recovered_from.push(next_id);
+            if self.recovery_fails {
+                Err("ResetFault: Timeout".into())
+            } else {
+                Ok(2)
+            }
+        }
+
+        fn now_ns(&self) -> u64 {
+            self.clock.set(self.clock.get() + 1_000_000);
+            self.clock.get()
+        }
+    }
+
+    fn config() -> StackConfig {
+        StackConfig::defaults().unwrap()
+    }
+
+    fn settings(run_dir: Option<PathBuf>) -> EpisodeSettings {
+        EpisodeSettings {
+            episode_id: 7,
+            policy: Policy::H,
+            workspace: workspace_from(&config()),
+            run_dir,
+            scenario: "scripted".into(),
+            verbose: false,
+            frame_wait: Duration::ZERO,
+            max_perception_failures: 3,
+        }
+    }
+
+    fn run(run_dir: Option<PathBuf>, camera: &mut Camera, arm: &mut Arm) -> EpisodeSummary {
+        run_episode(&settings(run_dir), &Commander::new(&config()), camera, arm).unwrap()
+    }
+
+    /// A fresh run folder for one test.
+    fn run_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("episode_{name}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    fn journal(dir: &Path) -> Vec<Record> {
+        crate::journal::read(&dir.join("journal.jsonl")).unwrap()
+    }
+
+    fn end_reason(records: &[Record]) -> Option<&str> {
+        match records.last() {
+            Some(Record::End { reason, .. }) => Some(reason),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn an_episode_is_journaled_from_start_to_end() {
+        let dir = run_dir("whole");
+        let (mut camera, mut arm) = (Camera::new(&[]), Arm::default());
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::Untangled));
+        assert_eq!((s.actions, s.failed_actions), (1, 0));
+        assert_eq!(s.steps.len(), 1);
+        assert_eq!(s.steps[0].primitive, PrimitiveKind::Reidemeister);
+        assert_eq!(s.steps[0].result, ArmResult::Done);
+        assert_eq!(arm.executed, [1]);
+        assert_eq!(camera.asked, [1001, 1002]);
+        let records = journal(&dir);
+        assert!(matches!(records[0], Record::Start { episode_id: 7, .. }));
+        match &records[1] {
+            Record::Sent {
+                step,
+                command,
+                after,
+                ..
+            } => {
+                assert_eq!((*step, command.command_id), (0, 1));
+                assert_eq!(command.arms.len(), 2);
+                // The state should it complete, for a planner that dies while it runs.
+                assert_eq!((after.actions, after.cursor.as_str()), (1, "Termination"));
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            &records[2],
+            Record::Outcome { step: 0, command_id: 1, outcome, .. } if outcome == "done"
+        ));
+        assert_eq!(records.len(), 4);
+        assert_eq!(end_reason(&records), Some(EndReason::Untangled.describe()));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn perception_is_asked_again_until_it_fails_too_often_in_a_row() {
+        // Two failures, an answer (the count starts again), then three: the end.
+        use Answer::*;
+        let dir = run_dir("perception");
+        let mut camera = Camera::new(&[Down, Refused, Good, Down, Refused, Down]);
+        let mut arm = Arm::default();
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert_eq!(camera.asked, [1001, 1002, 1003, 1004, 1005, 1006]);
+        assert_eq!(
+            s.end,
+            EpisodeEnd::PerceptionFailed("no answer to query 1006: perception is down".into())
+        );
+        assert_eq!(
+            arm.executed,
+            [1],
+            "the Reidemeister move, after the third query"
+        );
+        assert_eq!(
+            end_reason(&journal(&dir)),
+            Some("perception failed: no answer to query 1006: perception is down")
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_fault_is_counted_and_recovered_with_the_next_command_ids() {
+        let mut camera = Camera::new(&[]);
+        let mut arm = Arm {
+            results: [ArmResult::Fault("lost grip".into())].into(),
+            ..Default::default()
+        };
+        let s = run(None, &mut camera, &mut arm);
+        assert_eq!(arm.recovered_from, [2]);
+        assert_eq!(s.failed_actions, 1);
+        assert_eq!(s.steps[0].result, ArmResult::Fault("lost grip".into()));
+        // A failed primitive: the cable is looked at again from the top (untangled here).
+        assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::Untangled));
+        assert_eq!(camera.asked.len(), 2);
+    }
+
+    #[test]
+    fn a_failed_recovery_or_a_timeout_ends_the_episode() {
+        let dir = run_dir("recovery");
+        let mut arm = Arm {
+            results: [ArmResult::Fault("lost grip".into())].into(),
+            recovery_fails: true,
+            ..Default::default()
+        };
+        let s = run(Some(dir.clone()), &mut Camera::new(&[]), &mut arm);
+        let end =
+            EpisodeEnd::ArmFailed("recovery after a fault failed: ResetFault: Timeout".into());
+        assert_eq!(s.end, end);
+        assert_eq!(end_reason(&journal(&dir)), Some(end.describe().as_str()));
+        let _ = std::fs::remove_dir_all(&dir);
+
+        let mut arm = Arm {
+            results: [ArmResult::Timeout].into(),
+            ..Default::default()
+        };
+        let s = run(None, &mut Camera::new(&[]), &mut arm);
+        assert_eq!(
+            s.end,
+            EpisodeEnd::ArmFailed("no outcome from the arm in time".into())
+        );
+        assert!(arm.recovered_from.is_empty());
+        assert_eq!(s.failed_actions, 0);
+    }
+
+    #[test]
+    fn a_grasp_off_the_table_is_journaled_and_never_sent() {
+        let dir = run_dir("refused");
+        let mut camera = Camera::new(&[]);
+        camera.left = PixelPoint::new(-5000.0, 240.0);
+        let mut arm = Arm::default();
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert!(arm.executed.is_empty());
+        assert!(matches!(
+            s.steps[0].result,
+            ArmResult::Rejected(Refusal::Planner(CommandError::GraspOutside { .. }))
+        ));
+        assert!(s.steps[0].result.refused_outside_workspace());
+        assert_eq!(s.failed_actions, 0, "the episode ends on it first");
+        // Without SPiDERMan there is no Re-Posing to bring the cable back.
+        assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::OutOfReach));
+        let records = journal(&dir);
+        assert!(matches!(&records[1], Record::Sent { command, .. } if command.arms.is_empty()));
+        assert!(matches!(
+            &records[2],
+            Record::Outcome { outcome, .. }
+                if outcome.starts_with("rejected: refused by the planner: Left arm")
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_typed_refusals_read_as_before() {
+        let outside = ArmResult::Rejected(Refusal::OutsideWorkspace("command 3: ...".into()));
+        assert!(outside.refused_outside_workspace());
+        assert_eq!(outside.describe(), "rejected: command 3: ...");
+        let busy = ArmResult::Rejected(Refusal::Arm("command 3: busy".into()));
+        assert!(!busy.refused_outside_workspace());
+        assert_eq!(busy.describe(), "rejected: command 3: busy");
+        let unmappable = ArmResult::Rejected(Refusal::Planner(CommandError::Unmappable {
+            side: ArmSide::Left,
+            x: 1.0,
+            y: 2.0,
+            detail: "at infinity".into(),
+        }));
+        assert!(!unmappable.refused_outside_workspace());
+    }
+
+    /// A run folder whose journal ends with the first command sent and not answered, as a
+    /// planner that died while it ran leaves it.
+    fn died_during_the_first_command(name: &str) -> PathBuf {
+        let dir = run_dir(name);
+        run(
+            Some(dir.clone()),
+            &mut Camera::new(&[]),
+            &mut Arm::default(),
+        );
+        let path = dir.join("journal.jsonl");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let kept: Vec<&str> = text.lines().take(2).collect();
+        std::fs::write(&path, kept.join("\n") + "\n").unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_resumed_episode_awaits_its_unanswered_command_and_goes_on() {
+        let dir = died_during_the_first_command("resume");
+        let (mut camera, mut arm) = (Camera::new(&[]), Arm::default());
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert_eq!(arm.awaited, [1]);
+        assert!(arm.executed.is_empty(), "never sent a second time");
+        // From the Sent record's state: the move done, the termination check next.
+        assert_eq!(s.actions, 1);
+        assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::Untangled));
+        assert_eq!(
+            camera.asked,
+            [2001],
+            "request ids follow the journal's steps"
+        );
+        let records = journal(&dir);
+        assert!(matches!(
+            &records[2],
+            Record::Outcome { step: 0, command_id: 1, outcome, .. } if outcome == "done"
+        ));
+        assert!(matches!(records[3], Record::End { .. }));
+        assert_eq!(records.len(), 4, "no second Start");
+
+        // Over: a third run drives nothing.
+        let (mut camera, mut arm) = (Camera::new(&[]), Arm::default());
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert_eq!(s.end, EpisodeEnd::AlreadyEnded);
+        assert!(camera.asked.is_empty() && arm.executed.is_empty() && arm.awaited.is_empty());
+        assert_eq!(journal(&dir).len(), 4);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_resumed_command_that_failed_is_recovered_or_left_for_the_next_planner() {
+        let dir = died_during_the_first_command("resume_fault");
+        let mut arm = Arm {
+            sent_result: Some(ArmResult::Fault("lost grip".into())),
+            recovery_fails: true,
+            ..Default::default()
+        };
+        let s = run(Some(dir.clone()), &mut Camera::new(&[]), &mut arm);
+        assert_eq!(arm.recovered_from, [2]);
+        assert!(matches!(s.end, EpisodeEnd::ArmFailed(_)));
+        // No end record: the next planner resumes and tries the recovery again.
+        let records = journal(&dir);
+        assert!(matches!(
+            records.last(),
+            Some(Record::Outcome { outcome, state: Some(state), .. })
+                if outcome == "fault: lost grip" && state.cursor == "Termination"
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
