@@ -238,6 +238,7 @@ fn arm_state(
         phase: report.phase,
         status: report.status.code(),
         fault_reason: report.fault,
+        fault_kind: report.fault_kind.code(),
         timing: shared.timing.load(),
         ..Default::default()
     };

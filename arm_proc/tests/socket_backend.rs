@@ -16,7 +16,7 @@ use arm_proc::backend::socket::SocketBackend;
 use arm_proc::controller::{Controller, Input};
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{self, LoopCore, LoopShared};
-use bus::messages::ArmStatus;
+use bus::messages::{ArmStatus, FaultKind};
 use dvrk::protocol::{self, Command, Datagram};
 use dvrk::psm_model::PsmModel;
 use platform::clock::monotonic_ns;
@@ -287,6 +287,7 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
     let report = shared.report.load();
     let reason = report.fault.as_str().to_string();
     assert!(reason.starts_with("no measurement for"), "{reason}");
+    assert_eq!(report.fault_kind, FaultKind::MeasurementGap);
     // The watchdog fired after 30 ms of silence seen by the loop: 30 or 31 ticks of 1 ms...
     assert!(
         reason.contains("(30 loop ticks") || reason.contains("(31 loop ticks"),

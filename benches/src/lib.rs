@@ -64,12 +64,3 @@ pub mod names {
 pub fn frame_check(seq: u64, pixels: &[u8]) -> u64 {
     seq ^ ((pixels[0] as u64) << 8) ^ ((pixels[pixels.len() - 1] as u64) << 16)
 }
-
-/// Nearest-rank quantile of sorted samples.
-pub fn quantile(sorted: &[u64], q: f64) -> u64 {
-    if sorted.is_empty() {
-        return 0;
-    }
-    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-    sorted[rank - 1]
-}

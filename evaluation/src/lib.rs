@@ -4,22 +4,25 @@
 //! perceiver renders the world through the stack's camera model and answers in-process; the
 //! executor runs each command through `lockstep::LockStep`.
 
+pub mod cli;
+
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+use arm_proc::primitives::PlanError;
 use bus::messages::{
-    ArmAction, ArmCommand, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse,
-    PrimitiveKind,
+    ArmAction, ArmCommand, CommandRejection, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest,
+    PerceptionResponse, PrimitiveKind,
 };
 use lockstep::LockStep;
 use perception_proc::Perception;
 use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
 use planner_proc::episode::{
-    ArmResult, EpisodeEnd, EpisodeSettings, EpisodeSummary, Executor, Perceiver, run_episode,
-    workspace_from,
+    ArmResult, EpisodeEnd, EpisodeSettings, EpisodeSummary, Executor, Perceiver, Refusal,
+    run_episode, workspace_from,
 };
 use planner_proc::live::write_png;
 use platform::clock::monotonic_ns;
@@ -192,7 +195,7 @@ impl Executor for SimExecutor {
                     Ok(ArmResult::Done)
                 }
             }
-            Err(e) => Ok(ArmResult::Rejected(e.to_string())),
+            Err(e) => Ok(ArmResult::Rejected(refusal(&e))),
         }
     }
 
@@ -216,6 +219,16 @@ impl Executor for SimExecutor {
 
     fn now_ns(&self) -> u64 {
         monotonic_ns()
+    }
+}
+
+/// The arm's refusal as the planner reads it: a target off the table is the cable out of reach.
+fn refusal(e: &PlanError) -> Refusal {
+    match e {
+        PlanError::Rejected(CommandRejection::OutsideWorkspace { .. }) => {
+            Refusal::OutsideWorkspace(e.to_string())
+        }
+        _ => Refusal::Arm(e.to_string()),
     }
 }
 
@@ -308,7 +321,7 @@ pub fn classify(
     let refused_outside = summary
         .steps
         .iter()
-        .any(|s| s.outcome.contains("outside the table workspace"));
+        .any(|s| s.result.refused_outside_workspace());
     Some(if cable_outside || refused_outside {
         FailureMode::LeftWorkspace
     } else if wedge_events > 0 {

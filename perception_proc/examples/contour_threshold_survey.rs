@@ -44,9 +44,9 @@ fn otsu(grey: &[u8]) -> opencv::Result<u8> {
     Ok(t as u8)
 }
 
-/// The value at quantile `q` of sorted `v`.
-fn quantile(v: &[u8], q: f64) -> u8 {
-    v[((v.len() - 1) as f64 * q) as usize]
+/// The nearest-rank quantile `q` of sorted `v`, for printing ("-" when there are none).
+fn quantile(v: &[u8], q: f64) -> String {
+    stats::nearest_rank(v, q).map_or("-".into(), |x| x.to_string())
 }
 
 /// The contour analysis at fixed grey thresholds against the exact cable mask.
@@ -109,7 +109,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let dark = cable.iter().filter(|&&v| v <= 100).count();
         let otsu = otsu(&g)?;
         print!(
-            "seed {seed:3} t{} cable p5 {:3} p50 {:3} | table p50 {:3} p99.9 {:3} | cable <= 100: {:4.1}% | otsu {otsu:3} | p_c/far error:",
+            "seed {seed:3} t{} cable p5 {:>3} p50 {:>3} | table p50 {:>3} p99.9 {:>3} | cable <= 100: {:4.1}% | otsu {otsu:3} | p_c/far error:",
             tier.number(),
             quantile(&cable, 0.05),
             quantile(&cable, 0.5),

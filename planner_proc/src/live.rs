@@ -13,7 +13,7 @@ use bus::services;
 use platform::clock::monotonic_ns;
 
 use crate::arm_link::{ArmLink, Outcome};
-use crate::episode::{ArmResult, Executor, Perceiver};
+use crate::episode::{ArmResult, Executor, Perceiver, Refusal};
 
 pub struct LivePerceiver {
     pub heartbeat: Option<crate::notify::Heartbeat>,
@@ -157,8 +157,8 @@ impl LiveExecutor {
     fn result(outcome: Outcome) -> ArmResult {
         match outcome {
             Outcome::Done => ArmResult::Done,
-            Outcome::Fault(r) => ArmResult::Fault(r),
-            Outcome::Rejected(r) => ArmResult::Rejected(r),
+            Outcome::Fault { reason, .. } => ArmResult::Fault(reason),
+            Outcome::Rejected(r) => ArmResult::Rejected(Refusal::Arm(r)),
             Outcome::Timeout => ArmResult::Timeout,
         }
     }

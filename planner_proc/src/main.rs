@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use bus::messages::{ArmAction, ArmCommand, FaultKind, PrimitiveKind};
 use clap::Parser;
 use planner_proc::{ArmLink, Outcome};
 use platform::clock::monotonic_ns;
@@ -140,12 +140,13 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
             outcome = arm.await_outcome(id, Duration::from_secs(60))?;
             // A fault on a silent robot (on a VM, a stalled robot process) is reset and the
             // move sent again, as Algorithm 1's planner will; other outcomes stand.
-            let Outcome::Fault(reason) = &outcome else {
+            let Outcome::Fault {
+                kind: Some(FaultKind::MeasurementGap),
+                reason,
+            } = &outcome
+            else {
                 break;
             };
-            if !reason.starts_with("no measurement") {
-                break;
-            }
             println!("planner_proc: {kind:?} -> fault ({reason}); resetting and retrying");
             let reset = arm.send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)?;
             arm.await_outcome(reset, Duration::from_secs(5))?;

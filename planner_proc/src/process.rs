@@ -89,5 +89,17 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         summary.node_deletions,
         summary.recoveries
     );
-    Ok(!matches!(summary.end, EpisodeEnd::Journal(ref why) if !why.contains("already ended")))
+    Ok(is_over(&summary.end))
+}
+
+/// Whether `end` closes the episode, whatever its outcome (`run`'s Ok(true): the process
+/// exits with success). Every end the driver returns does; a journal it cannot read or write
+/// comes back as an error instead.
+fn is_over(end: &EpisodeEnd) -> bool {
+    match end {
+        EpisodeEnd::Algorithm(_)
+        | EpisodeEnd::ArmFailed(_)
+        | EpisodeEnd::PerceptionFailed(_)
+        | EpisodeEnd::AlreadyEnded => true,
+    }
 }
