@@ -9,7 +9,7 @@
 //! instead of lifting and moving. An arm that is not active goes (or stays) home.
 
 use bus::messages::{ArmAction, ArmCommand, ArmSide, CommandRejection, PrimitiveKind, TableBounds};
-use dvrk::kinematics::{KinematicsError, Workcell};
+use dvrk::kinematics::{KinematicsError, Workcell, WorkcellGeometry};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use stack_config::ArmConfig;
 
@@ -101,7 +101,7 @@ struct Target {
 impl PrimitivePlanner {
     pub fn new(arm: &ArmConfig, bounds: TableBounds) -> Result<Self, KinematicsError> {
         Ok(Self {
-            workcell: Workcell::from_config(arm)?,
+            workcell: Workcell::new(&workcell_geometry(arm))?,
             bounds,
             approach_distance: arm.approach_distance_m,
             grasp_height: arm.grasp_height_m,
@@ -255,5 +255,15 @@ impl PrimitivePlanner {
             t(back(&lowered), open),
             home,
         ]
+    }
+}
+
+/// The workcell's geometry from the `[arm]` configuration.
+pub fn workcell_geometry(arm: &ArmConfig) -> WorkcellGeometry {
+    WorkcellGeometry {
+        rcm_m: arm.rcm_m,
+        base_yaw_deg: arm.base_yaw_deg,
+        home_m: arm.home_m,
+        approach_tilt_deg: arm.approach_tilt_deg,
     }
 }

@@ -35,7 +35,9 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
         ],
     );
     let config = StackConfig::load(&path).unwrap();
-    let cell = dvrk::kinematics::Workcell::from_config(&config.arm).unwrap();
+    let cell =
+        dvrk::kinematics::Workcell::new(&arm_proc::primitives::workcell_geometry(&config.arm))
+            .unwrap();
     let clients: [SocketAddr; 2] = [config.arm.left_listen, config.arm.right_listen];
     let jaw_open = config.arm.jaw_open_deg.to_radians();
     let period = Duration::from_secs_f64(config.sim_robot.period_ms / 1e3);

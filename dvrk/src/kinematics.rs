@@ -399,9 +399,23 @@ pub struct Workcell {
     pub approach_tilt: f64,
 }
 
+/// Where the two PSMs stand and rest, as the `[arm]` configuration gives it (indexed by arm
+/// side: left, right). A plain description, so this crate needs no configuration parser.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkcellGeometry {
+    /// Each RCM's position in the table frame.
+    pub rcm_m: [[f64; 3]; 2],
+    /// Each base's yaw about the table's z axis.
+    pub base_yaw_deg: [f64; 2],
+    /// Each tool tip's home position in the table frame.
+    pub home_m: [[f64; 3]; 2],
+    /// The approach tilt of every grasp (the paper's 30 degrees).
+    pub approach_tilt_deg: f64,
+}
+
 impl Workcell {
-    /// Builds the workcell from the `[arm]` configuration; fails when a home pose is unreachable.
-    pub fn from_config(arm: &stack_config::ArmConfig) -> Result<Self, KinematicsError> {
+    /// Builds the workcell; fails when a home pose is unreachable.
+    pub fn new(arm: &WorkcellGeometry) -> Result<Self, KinematicsError> {
         let mounts = [0, 1].map(|i| PsmMount::new(arm.rcm_m[i], arm.base_yaw_deg[i].to_radians()));
         let approach_tilt = arm.approach_tilt_deg.to_radians();
         let mut cell = Self {
@@ -472,7 +486,14 @@ mod workcell_tests {
     #[test]
     fn default_workcell_reaches_the_whole_table_with_the_tilted_tool() {
         let config = StackConfig::defaults().unwrap();
-        let cell = Workcell::from_config(&config.arm).unwrap();
+        let a = &config.arm;
+        let cell = Workcell::new(&WorkcellGeometry {
+            rcm_m: a.rcm_m,
+            base_yaw_deg: a.base_yaw_deg,
+            home_m: a.home_m,
+            approach_tilt_deg: a.approach_tilt_deg,
+        })
+        .unwrap();
         let t = config.workspace.table;
         let heights = [
             config.arm.grasp_height_m,

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use dvrk::kinematics::Workcell;
+use dvrk::kinematics::{Workcell, WorkcellGeometry};
 use sim::cable::CableParams;
 use sim::grasp::JawParams;
 use sim::knots::Tier;
@@ -31,7 +31,14 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
-    let cell = match Workcell::from_config(&config.arm) {
+    let arm = &config.arm;
+    let geometry = WorkcellGeometry {
+        rcm_m: arm.rcm_m,
+        base_yaw_deg: arm.base_yaw_deg,
+        home_m: arm.home_m,
+        approach_tilt_deg: arm.approach_tilt_deg,
+    };
+    let cell = match Workcell::new(&geometry) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("world: workcell: {e}");
