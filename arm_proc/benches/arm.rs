@@ -1,5 +1,5 @@
 //! Costs of the arm's building blocks (criterion): forward and inverse kinematics per call,
-//! planning a primitive, and one loop tick on the in-process backend.
+//! planning a primitive, one loop tick on the in-process backend, and encoding a `servo_jp` datagram.
 //! Run: `cargo bench -p arm_proc --bench arm`.
 
 #![allow(clippy::needless_range_loop)]
@@ -13,6 +13,7 @@ use arm_proc::rt::{LoopCore, LoopShared};
 use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 use criterion::{Criterion, criterion_group, criterion_main};
 use dvrk::kinematics::{forward, inverse};
+use dvrk::protocol::{self, Datagram};
 use stack_config::StackConfig;
 
 fn kinematics(c: &mut Criterion) {
@@ -71,5 +72,14 @@ fn planning_and_tick(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, kinematics, planning_and_tick);
+/// The `servo_jp` datagram the socket thread writes every stream period (2 ms).
+fn servo_jp_encoding(c: &mut Criterion) {
+    let goal = [0.1, -0.2, 0.123456789012345, 3.0, -1.0, 1e-17];
+    let mut out = Datagram::new();
+    c.bench_function("servo_jp_encode", |b| {
+        b.iter(|| protocol::encode_servo_jp(black_box(&goal), &mut out).unwrap())
+    });
+}
+
+criterion_group!(benches, kinematics, planning_and_tick, servo_jp_encoding);
 criterion_main!(benches);

@@ -1,11 +1,10 @@
 //! The dVRK sawSocketStreamer UDP format (one JSON object per datagram, under 1024 bytes):
 //! encoding and decoding for both sides, the arm (client) and the simulated robot (streamer).
-//! Encoding writes into a fixed buffer (no allocation); decoding refuses anything malformed,
+//! Both directions go through serde_json. Encoding writes straight into a fixed datagram (no
+//! allocation, `tests/encode_allocates_nothing.rs`); decoding refuses anything malformed,
 //! oversized or unexpected with a reason, never panics.
 
-use core::fmt::Write;
-
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The streamer reads datagrams into a 1024-byte buffer and appends a NUL.
 pub const MAX_DATAGRAM: usize = 1023;
@@ -107,12 +106,12 @@ fn finite(values: &[f64]) -> Result<(), ProtocolError> {
     }
 }
 
+/// JSON of another shape (an unknown message, a missing field) is unexpected; anything that is
+/// not JSON at all is malformed. serde_json's own category tells them apart.
 fn malformed(e: serde_json::Error) -> ProtocolError {
-    let text = e.to_string();
-    if text.starts_with("unknown variant") {
-        ProtocolError::Unexpected(text)
-    } else {
-        ProtocolError::Malformed(text)
+    match e.classify() {
+        serde_json::error::Category::Data => ProtocolError::Unexpected(e.to_string()),
+        _ => ProtocolError::Malformed(e.to_string()),
     }
 }
 
@@ -182,36 +181,85 @@ pub fn decode_command(bytes: &[u8]) -> Result<Command, ProtocolError> {
     }
 }
 
-fn write_list(out: &mut Datagram, values: &[f64]) -> core::fmt::Result {
-    out.push('[').map_err(|_| core::fmt::Error)?;
-    for (i, v) in values.iter().enumerate() {
-        if i > 0 {
-            out.push(',').map_err(|_| core::fmt::Error)?;
-        }
-        write!(out, "{v:?}")?;
+/// serde_json's output appended to a datagram in place: no intermediate buffer, no allocation.
+/// A message that does not fit is refused (`WriteZero`), never truncated.
+struct DatagramWriter<'a>(&'a mut Datagram);
+
+impl std::io::Write for DatagramWriter<'_> {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+        // serde_json writes whole tokens of UTF-8 (these messages are ASCII).
+        let text = core::str::from_utf8(bytes)
+            .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidData))?;
+        self.0
+            .push_str(text)
+            .map_err(|_| std::io::Error::from(std::io::ErrorKind::WriteZero))?;
+        Ok(bytes.len())
     }
-    out.push(']').map_err(|_| core::fmt::Error)
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Replaces `out` with `message` as one JSON object.
+fn encode<T: Serialize>(message: &T, out: &mut Datagram) -> core::fmt::Result {
+    out.clear();
+    serde_json::to_writer(DatagramWriter(out), message).map_err(|_| core::fmt::Error)
+}
+
+#[derive(Serialize)]
+struct GoalOut<'a> {
+    #[serde(rename = "Goal")]
+    goal: &'a [f64],
+}
+
+#[derive(Serialize)]
+enum ToRobotOut<'a> {
+    #[serde(rename = "servo_jp")]
+    ServoJp(GoalOut<'a>),
+    #[serde(rename = "jaw/servo_jp")]
+    JawServoJp(GoalOut<'a>),
+}
+
+/// A joint state with the streamer's fields, in its order.
+#[derive(Serialize)]
+#[serde(rename_all = "PascalCase")]
+struct JointStateOut<'a> {
+    automatic_timestamp: bool,
+    effort: Option<&'a [f64]>,
+    name: &'a [&'a str],
+    position: &'a [f64],
+    timestamp: f64,
+    valid: bool,
+    velocity: Option<&'a [f64]>,
+}
+
+#[derive(Serialize)]
+enum FromRobotOut<'a> {
+    #[serde(rename = "measured_js")]
+    MeasuredJs(JointStateOut<'a>),
+    #[serde(rename = "jaw/measured_js")]
+    JawMeasuredJs(JointStateOut<'a>),
 }
 
 /// `{"servo_jp":{"Goal":[q1,...,q6]}}`. Values must be finite (the safety layer guarantees it).
 pub fn encode_servo_jp(goal: &[f64; 6], out: &mut Datagram) -> core::fmt::Result {
-    out.clear();
-    out.push_str("{\"servo_jp\":{\"Goal\":")
-        .map_err(|_| core::fmt::Error)?;
-    write_list(out, goal)?;
-    out.push_str("}}").map_err(|_| core::fmt::Error)
+    encode(&ToRobotOut::ServoJp(GoalOut { goal }), out)
 }
 
 /// `{"jaw/servo_jp":{"Goal":[jaw]}}`.
 pub fn encode_jaw_servo_jp(jaw: f64, out: &mut Datagram) -> core::fmt::Result {
-    out.clear();
-    out.push_str("{\"jaw/servo_jp\":{\"Goal\":")
-        .map_err(|_| core::fmt::Error)?;
-    write_list(out, &[jaw])?;
-    out.push_str("}}").map_err(|_| core::fmt::Error)
+    encode(&ToRobotOut::JawServoJp(GoalOut { goal: &[jaw] }), out)
 }
 
-const JOINT_NAMES: &str = "[\"outer_yaw\",\"outer_pitch\",\"outer_insertion\",\"outer_roll\",\"outer_wrist_pitch\",\"outer_wrist_yaw\"]";
+const JOINT_NAMES: [&str; 6] = [
+    "outer_yaw",
+    "outer_pitch",
+    "outer_insertion",
+    "outer_roll",
+    "outer_wrist_pitch",
+    "outer_wrist_yaw",
+];
 
 /// `{"measured_js":{...}}` as the streamer sends it.
 pub fn encode_measured_js(
@@ -220,19 +268,16 @@ pub fn encode_measured_js(
     timestamp_s: f64,
     out: &mut Datagram,
 ) -> core::fmt::Result {
-    out.clear();
-    out.push_str("{\"measured_js\":{\"AutomaticTimestamp\":false,\"Effort\":null,\"Name\":")
-        .map_err(|_| core::fmt::Error)?;
-    out.push_str(JOINT_NAMES).map_err(|_| core::fmt::Error)?;
-    out.push_str(",\"Position\":")
-        .map_err(|_| core::fmt::Error)?;
-    write_list(out, position)?;
-    write!(
-        out,
-        ",\"Timestamp\":{timestamp_s:?},\"Valid\":true,\"Velocity\":"
-    )?;
-    write_list(out, velocity)?;
-    out.push_str("}}").map_err(|_| core::fmt::Error)
+    let state = JointStateOut {
+        automatic_timestamp: false,
+        effort: None,
+        name: &JOINT_NAMES,
+        position,
+        timestamp: timestamp_s,
+        valid: true,
+        velocity: Some(velocity),
+    };
+    encode(&FromRobotOut::MeasuredJs(state), out)
 }
 
 /// `{"jaw/measured_js":{...}}`.
@@ -241,19 +286,47 @@ pub fn encode_jaw_measured_js(
     timestamp_s: f64,
     out: &mut Datagram,
 ) -> core::fmt::Result {
-    out.clear();
-    out.push_str("{\"jaw/measured_js\":{\"AutomaticTimestamp\":false,\"Effort\":null,\"Name\":[\"jaw\"],\"Position\":")
-        .map_err(|_| core::fmt::Error)?;
-    write_list(out, &[position])?;
-    write!(
-        out,
-        ",\"Timestamp\":{timestamp_s:?},\"Valid\":true,\"Velocity\":null}}}}"
-    )
+    let state = JointStateOut {
+        automatic_timestamp: false,
+        effort: None,
+        name: &["jaw"],
+        position: &[position],
+        timestamp: timestamp_s,
+        valid: true,
+        velocity: None,
+    };
+    encode(&FromRobotOut::JawMeasuredJs(state), out)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The exact text the streamer's side reads (the format of `deploy/dvrk`'s streamer).
+    #[test]
+    fn datagrams_read_as_the_streamer_writes_them() {
+        let mut d = Datagram::new();
+        encode_servo_jp(&[0.1, -0.2, 0.15, 3.0, -1.0, 1e-17], &mut d).unwrap();
+        assert_eq!(
+            d.as_str(),
+            r#"{"servo_jp":{"Goal":[0.1,-0.2,0.15,3.0,-1.0,1e-17]}}"#
+        );
+        encode_jaw_servo_jp(-0.349, &mut d).unwrap();
+        assert_eq!(d.as_str(), r#"{"jaw/servo_jp":{"Goal":[-0.349]}}"#);
+        encode_measured_js(&[0.0, 0.5, 0.1, 0.0, 0.0, 0.0], &[0.0; 6], 12.5, &mut d).unwrap();
+        assert_eq!(
+            d.as_str(),
+            concat!(
+                r#"{"measured_js":{"AutomaticTimestamp":false,"Effort":null,"Name":["outer_yaw","outer_pitch","outer_insertion","outer_roll","outer_wrist_pitch","outer_wrist_yaw"],"#,
+                r#""Position":[0.0,0.5,0.1,0.0,0.0,0.0],"Timestamp":12.5,"Valid":true,"Velocity":[0.0,0.0,0.0,0.0,0.0,0.0]}}"#
+            )
+        );
+        encode_jaw_measured_js(0.7, 0.0, &mut d).unwrap();
+        assert_eq!(
+            d.as_str(),
+            r#"{"jaw/measured_js":{"AutomaticTimestamp":false,"Effort":null,"Name":["jaw"],"Position":[0.7],"Timestamp":0.0,"Valid":true,"Velocity":null}}"#
+        );
+    }
 
     #[test]
     fn commands_round_trip() {

@@ -1,0 +1,44 @@
+//! The arm's socket thread encodes a `servo_jp` and a `jaw/servo_jp` datagram every stream
+//! period: encoding must not touch the heap. Counted with a global allocator; this file holds
+//! one test so nothing else allocates while it counts.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use dvrk::protocol::{self, Datagram};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn encoding_every_datagram_allocates_nothing() {
+    let mut out = Datagram::new();
+    let goal = [0.1, -0.2, 0.123456789012345, 3.0, -1.0, 1e-17];
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    for i in 0..1_000 {
+        let t = i as f64 * 1e-3;
+        protocol::encode_servo_jp(&goal, &mut out).unwrap();
+        protocol::encode_jaw_servo_jp(t, &mut out).unwrap();
+        protocol::encode_measured_js(&goal, &goal, t, &mut out).unwrap();
+        protocol::encode_jaw_measured_js(t, t, &mut out).unwrap();
+    }
+    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst) - before, 0);
+    assert!(out.starts_with("{\"jaw/measured_js\""));
+}
