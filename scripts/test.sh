@@ -26,12 +26,15 @@ echo "[test] training: pytest"
 (cd training && "$ROOT/.deps/venv/bin/python" -m pytest -q -p no:cacheprovider)
 echo "[test] cargo test"
 cargo test --workspace --all-targets
-echo "[test] dependency direction: the simulated world never depends on the controller"
-if cargo tree -p world | grep arm_proc >/dev/null; then
-  echo "[test] world depends on arm_proc" >&2; exit 1
-fi
-echo "[test] camera_proc without the simulator (a robot build)"
-if cargo tree -p camera_proc --no-default-features | grep -w sim >/dev/null; then
-  echo "[test] camera_proc --no-default-features still links sim" >&2; exit 1
-fi
+# The dependency cuts of docs/ARCHITECTURE.md: CRATE [cargo tree flags] must not link DEP.
+refuse_dependency() {
+  local dep="$1" crate="$2"; shift 2
+  if cargo tree -p "$crate" "$@" --prefix none | grep -qw "^$dep"; then
+    echo "[test] $crate $* links $dep" >&2; exit 1
+  fi
+}
+echo "[test] dependency direction (the world never uses the controller, the planner no OpenCV, a robot camera no simulator)"
+refuse_dependency arm_proc world
+refuse_dependency opencv planner_proc
+refuse_dependency sim camera_proc --no-default-features
 cargo test -p camera_proc --no-default-features --lib
