@@ -234,6 +234,26 @@ struct JointStateOut<'a> {
     velocity: Option<&'a [f64]>,
 }
 
+impl<'a> JointStateOut<'a> {
+    /// A valid measurement stamped by the sender, as the streamer writes one.
+    fn measured(
+        name: &'a [&'a str],
+        position: &'a [f64],
+        velocity: Option<&'a [f64]>,
+        timestamp: f64,
+    ) -> Self {
+        Self {
+            automatic_timestamp: false,
+            effort: None,
+            name,
+            position,
+            timestamp,
+            valid: true,
+            velocity,
+        }
+    }
+}
+
 #[derive(Serialize)]
 enum FromRobotOut<'a> {
     #[serde(rename = "measured_js")]
@@ -268,15 +288,7 @@ pub fn encode_measured_js(
     timestamp_s: f64,
     out: &mut Datagram,
 ) -> core::fmt::Result {
-    let state = JointStateOut {
-        automatic_timestamp: false,
-        effort: None,
-        name: &JOINT_NAMES,
-        position,
-        timestamp: timestamp_s,
-        valid: true,
-        velocity: Some(velocity),
-    };
+    let state = JointStateOut::measured(&JOINT_NAMES, position, Some(velocity), timestamp_s);
     encode(&FromRobotOut::MeasuredJs(state), out)
 }
 
@@ -286,15 +298,7 @@ pub fn encode_jaw_measured_js(
     timestamp_s: f64,
     out: &mut Datagram,
 ) -> core::fmt::Result {
-    let state = JointStateOut {
-        automatic_timestamp: false,
-        effort: None,
-        name: &["jaw"],
-        position: &[position],
-        timestamp: timestamp_s,
-        valid: true,
-        velocity: None,
-    };
+    let state = JointStateOut::measured(&["jaw"], &[position], None, timestamp_s);
     encode(&FromRobotOut::JawMeasuredJs(state), out)
 }
 
