@@ -14,25 +14,27 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("arm_proc");
     let args: Args = match stack_config::cli::parse_or_exit("arm_proc") {
         Ok(a) => a,
         Err(code) => return code,
     };
-    let config = match args.config.load_or_exit("arm_proc") {
+    let config = match args.config.load_or_exit() {
         Ok(c) => c,
         Err(code) => return code,
     };
-    eprintln!(
-        "arm_proc: {:?} backend, loop at {} Hz",
-        config.arm.backend, config.arm.rate_hz
+    tracing::info!(
+        "{:?} backend, loop at {} Hz",
+        config.arm.backend,
+        config.arm.rate_hz
     );
     match arm_proc::run_arm(&config) {
         Ok(exit) => {
-            eprintln!("arm_proc: stopped ({exit:?}); the robot holds its last setpoint");
+            tracing::info!("stopped ({exit:?}); the robot holds its last setpoint");
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("arm_proc: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }

@@ -23,6 +23,11 @@ pub struct RealtimeReport {
 }
 
 impl RealtimeReport {
+    /// Every part of the set-up succeeded (otherwise the loop runs, with worse timing).
+    pub fn complete(&self) -> bool {
+        self.memory_locked.is_ok() && self.fifo.is_ok() && self.pinned.is_ok()
+    }
+
     /// One line, said once at start.
     pub fn describe(&self) -> String {
         let part = |name: &str, r: &Result<(), String>| match r {

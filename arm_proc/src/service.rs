@@ -61,7 +61,7 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     let mut in_flight: Option<u64> = None;
     let mut seq = 0u64;
     let mut ipc_error = None;
-    sd_notify::ready_or_log("arm_proc");
+    sd_notify::ready_or_log();
     // Kept alive from this (periodic, 100 Hz) thread, never from the loop, and only while the
     // loop's tick count moves: a stalled loop falls silent and the service manager restarts us.
     let mut watchdog = Watchdog::from_env();
@@ -102,7 +102,7 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
                     &mut in_flight,
                 );
                 if let Err(reason) = outcome {
-                    eprintln!("arm_proc: refused: {reason}");
+                    tracing::warn!("refused: {reason}");
                     rejection = Some((command.command_id, Reason::truncated(&reason)));
                 }
             }
@@ -144,7 +144,12 @@ fn spawn_loop<B: ArmBackend + 'static>(
         .name("arm-loop".into())
         .spawn(move || {
             let report = rt::prepare_realtime(priority, cpu);
-            eprintln!("arm_proc: {}", report.describe());
+            // Said here, before the loop starts: nothing is logged from inside it.
+            if report.complete() {
+                tracing::info!("{}", report.describe());
+            } else {
+                tracing::warn!("{}", report.describe());
+            }
             let mut core = LoopCore {
                 controller,
                 backend,

@@ -18,11 +18,12 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("camera_proc");
     let args: Args = match stack_config::cli::parse_or_exit("camera_proc") {
         Ok(a) => a,
         Err(code) => return code,
     };
-    let config = match args.config.load_or_exit("camera_proc") {
+    let config = match args.config.load_or_exit() {
         Ok(c) => c,
         Err(code) => return code,
     };
@@ -30,27 +31,29 @@ fn main() -> ExitCode {
     let mut source = match open_source(&config) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!(
-                "camera_proc: camera.backend {:?}: {e}",
-                config.camera.backend
-            );
+            tracing::error!("camera.backend {:?}: {e}", config.camera.backend);
             return ExitCode::from(2);
         }
     };
-    eprintln!(
-        "camera_proc: {:?} source at {} Hz on namespace {}",
-        config.camera.backend, config.camera.rate_hz, config.ipc.namespace
+    tracing::info!(
+        "{:?} source at {} Hz on namespace {}",
+        config.camera.backend,
+        config.camera.rate_hz,
+        config.ipc.namespace
     );
     match run_camera(&config, source.as_mut(), max_frames) {
         Ok(stats) => {
-            eprintln!(
-                "camera_proc: stopped after {} frames ({} skipped, {} waiting, {} overrun periods)",
-                stats.published, stats.skipped, stats.waiting, stats.overruns
+            tracing::info!(
+                "stopped after {} frames ({} skipped, {} waiting, {} overrun periods)",
+                stats.published,
+                stats.skipped,
+                stats.waiting,
+                stats.overruns
             );
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("camera_proc: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }

@@ -39,13 +39,13 @@ pub fn run_camera(
 ) -> Result<CameraStats, CameraError> {
     let node = IpcNode::new("camera_proc", StreamSettings::from_config(&config.ipc))?;
     if node.cleaned_at_start > 0 {
-        eprintln!(
-            "camera_proc: removed the resources of {} dead node(s)",
+        tracing::info!(
+            "removed the resources of {} dead node(s)",
             node.cleaned_at_start
         );
     }
     let mut publisher = node.publisher::<Frame>(services::CAMERA_FRAMES)?;
-    sd_notify::ready_or_log("camera_proc");
+    sd_notify::ready_or_log();
     let mut watchdog = Watchdog::from_env();
     let period_ns = (1e9 / config.camera.rate_hz) as u64;
     // Late frames: `Restart`. A frame is captured (or rendered) for the moment it is published,
@@ -85,13 +85,15 @@ pub fn run_camera(
             Err(SourceError::Waiting(why)) => {
                 stats.waiting += 1;
                 if !waiting_said {
-                    eprintln!("camera_proc: {why}");
+                    // Expected until the source has input (the world's first state): said as
+                    // progress, not as a fault.
+                    tracing::info!("{why}");
                     waiting_said = true;
                 }
             }
             Err(e) => {
                 stats.skipped += 1;
-                eprintln!("camera_proc: {e}");
+                tracing::warn!("{e}");
             }
         }
     }

@@ -85,7 +85,7 @@ impl FrameSource for ReplaySource {
     fn fill(&mut self, pixels: &mut [u8; FRAME_BYTES]) -> Result<u64, SourceError> {
         let Some(i) = self.advance() else {
             if self.bad.iter().all(|&b| b) {
-                eprintln!("camera_proc: replay: no readable image left");
+                tracing::error!("replay: no readable image left");
             }
             return Err(SourceError::Ended);
         };

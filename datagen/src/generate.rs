@@ -133,8 +133,8 @@ impl Generator {
         for (k, plan) in preset.splits.iter().enumerate() {
             let t = Instant::now();
             let counts = self.split(plan, k as u64 + 1, out)?;
-            eprintln!(
-                "[datagen] {}: {counts:?} in {:.0} s",
+            tracing::info!(
+                "{}: {counts:?} in {:.0} s",
                 plan.name,
                 t.elapsed().as_secs_f64()
             );
@@ -159,7 +159,7 @@ impl Generator {
             let states = episode(&self.config, tier, seed, plan.moves);
             let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
             if n.is_multiple_of(25) || n == episodes.len() {
-                eprintln!("[datagen] {}: {n}/{} episodes", plan.name, episodes.len());
+                tracing::info!("{}: {n}/{} episodes", plan.name, episodes.len());
             }
             states
         })?;

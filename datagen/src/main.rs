@@ -33,10 +33,11 @@ fn parse_preset(name: &str) -> Result<Preset, String> {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("datagen");
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("datagen: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }
@@ -49,6 +50,8 @@ fn run(args: Args) -> Result<(), String> {
     };
     let generator = Generator::new(config, args.threads)?;
     let counts = generator.run(&args.preset, &args.out)?;
+    // Not log lines: what was written (each split, then the folder) is the binary's result, on
+    // stdout; its progress is logged.
     for (split, c) in counts {
         println!(
             "{split}: {} states, {} HULK frames ({} with a Node Deletion), {} LOKI crops, {} density frames",

@@ -3,17 +3,20 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    platform::log::init("launcher");
     match launcher::parse_args(std::env::args_os()) {
         Ok(launcher::Command::Run(options)) => ExitCode::from(launcher::run(&options)),
         Ok(launcher::Command::Units { out }) => match launcher::units::write_all(&out) {
             Ok(written) => {
+                // Not log lines: the files written are the command's output, on stdout, one
+                // path a line (for the person installing the units, or a script).
                 for path in written {
                     println!("{}", path.display());
                 }
                 ExitCode::SUCCESS
             }
             Err(e) => {
-                eprintln!("launcher: {e}");
+                tracing::error!("{e}");
                 ExitCode::FAILURE
             }
         },

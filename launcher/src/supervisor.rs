@@ -73,15 +73,6 @@ fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
 }
 
-/// The launcher's lines go to stdout, each prefixed like the children's. A closed stdout (the
-/// reader of a pipe gone) must not stop the launcher halfway: write errors are ignored.
-macro_rules! say {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), "launcher: {}", format_args!($($arg)*));
-    }};
-}
-
 /// Runs the launcher with `options`; returns the process exit code.
 pub fn run(options: &Options) -> u8 {
     let config = match &options.config {
@@ -91,33 +82,33 @@ pub fn run(options: &Options) -> u8 {
     let config = match config {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("launcher: {e}");
+            tracing::error!("{e}");
             return 2;
         }
     };
     let bin_dir = match options.bin_dir.clone().map(Ok).unwrap_or_else(own_dir) {
         Ok(d) => d,
         Err(e) => {
-            eprintln!("launcher: cannot find the binaries' directory: {e}");
+            tracing::error!("cannot find the binaries' directory: {e}");
             return 2;
         }
     };
     let set = match process_set(options, &config, &bin_dir) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("launcher: {e}");
+            tracing::error!("{e}");
             return 2;
         }
     };
     if set.is_empty() {
-        eprintln!("launcher: nothing to start");
+        tracing::error!("nothing to start");
         return 2;
     }
     // Dropped (the sockets removed) once the stack is stopped.
     let notify_dir = match NotifyDir::create() {
         Ok(d) => d,
         Err(e) => {
-            eprintln!("launcher: folder for the notification sockets: {e}");
+            tracing::error!("folder for the notification sockets: {e}");
             return 1;
         }
     };
@@ -133,13 +124,13 @@ pub fn run(options: &Options) -> u8 {
                 ever_ready: false,
             }),
             Err(e) => {
-                eprintln!("launcher: notification socket for {}: {e}", spec.name());
+                tracing::error!("notification socket for {}: {e}", spec.name());
                 return 1;
             }
         }
     }
     platform::shutdown::install();
-    say!(
+    tracing::info!(
         "starting {} from {} (namespace {})",
         children
             .iter()
@@ -153,16 +144,16 @@ pub fn run(options: &Options) -> u8 {
     let outcome = supervise(&mut children, options);
     let _ = platform::sd_notify::stopping();
     match &outcome {
-        Outcome::EpisodeOver => say!("the episode is over: stopping the stack"),
-        Outcome::Signal => say!("termination requested: stopping the stack"),
-        Outcome::AllExited => say!("every process has ended"),
-        Outcome::GaveUp(why) => say!("{why}: stopping the stack"),
+        Outcome::EpisodeOver => tracing::info!("the episode is over: stopping the stack"),
+        Outcome::Signal => tracing::info!("termination requested: stopping the stack"),
+        Outcome::AllExited => tracing::info!("every process has ended"),
+        Outcome::GaveUp(why) => tracing::error!("{why}: stopping the stack"),
     }
     stop_all(&mut children);
     let clean = match clean_shared_memory(&config) {
         Ok(clean) => clean,
         Err(e) => {
-            say!("cannot check the shared memory: {e}");
+            tracing::error!("cannot check the shared memory: {e}");
             false
         }
     };
@@ -219,7 +210,7 @@ fn supervise(children: &mut [Child], options: &Options) -> Outcome {
                     if previous.ever_ready || matches!(previous.state, State::Ended) {
                         true
                     } else if now.duration_since(since) >= options.ready_timeout {
-                        say!(
+                        tracing::warn!(
                             "{} did not report READY=1 within {:.1} s: starting the next anyway",
                             previous.spec.name(),
                             secs(options.ready_timeout)
@@ -260,7 +251,7 @@ fn take_notifications(c: &mut Child, now: Instant) {
         r.ready = true;
         r.last_keepalive = Some(now);
         c.ever_ready = true;
-        say!(
+        tracing::info!(
             "{} ready (pid {}) {:.1} s after start",
             c.spec.name(),
             r.pid,
@@ -271,7 +262,7 @@ fn take_notifications(c: &mut Child, now: Instant) {
         if !r.kept_alive {
             r.kept_alive = true;
             if let Some(interval) = c.spec.watchdog {
-                say!(
+                tracing::info!(
                     "{} (pid {}) keeps its watchdog alive (interval {:.1} s)",
                     c.spec.name(),
                     r.pid,
@@ -282,10 +273,10 @@ fn take_notifications(c: &mut Child, now: Instant) {
         r.last_keepalive = Some(now);
     }
     if let Some(status) = n.status {
-        say!("{} (pid {}): {status}", c.spec.name(), r.pid);
+        tracing::info!("{} (pid {}): {status}", c.spec.name(), r.pid);
     }
     if n.watchdog_trigger && r.aborted.is_none() {
-        say!(
+        tracing::warn!(
             "{} (pid {}) asked for a watchdog trigger: SIGABRT",
             c.spec.name(),
             r.pid
@@ -304,7 +295,7 @@ fn enforce_watchdog(c: &mut Child, now: Instant) {
     };
     match (c.spec.watchdog, r.last_keepalive, r.aborted) {
         (Some(interval), Some(last), None) if now.duration_since(last) > interval => {
-            say!(
+            tracing::warn!(
                 "{} (pid {}) watchdog timeout: no WATCHDOG=1 for {:.1} s (interval {:.1} s): SIGABRT",
                 c.spec.name(),
                 r.pid,
@@ -315,7 +306,7 @@ fn enforce_watchdog(c: &mut Child, now: Instant) {
             r.aborted = Some((now, false));
         }
         (_, _, Some((at, false))) if now.duration_since(at) > c.spec.process.stop_timeout => {
-            say!(
+            tracing::warn!(
                 "{} (pid {}) still running {} s after SIGABRT: SIGKILL",
                 c.spec.name(),
                 r.pid,
@@ -337,9 +328,9 @@ fn start(c: &mut Child, now: Instant) -> Option<Outcome> {
     match child::spawn(&c.spec, &c.notify) {
         Ok(pid) => {
             if restart {
-                say!("restarted {} (pid {pid})", c.spec.name());
+                tracing::info!("restarted {} (pid {pid})", c.spec.name());
             } else {
-                say!("started {} (pid {pid})", c.spec.name());
+                tracing::info!("started {} (pid {pid})", c.spec.name());
             }
             c.state = State::Running(Running {
                 pid,
@@ -352,7 +343,7 @@ fn start(c: &mut Child, now: Instant) -> Option<Outcome> {
             None
         }
         Err(e) => {
-            say!(
+            tracing::error!(
                 "cannot start {} ({}): {e}",
                 c.spec.name(),
                 c.spec.program.display()
@@ -371,15 +362,15 @@ fn on_exit(c: &mut Child, exit: ExitKind, now: Instant) -> Option<Outcome> {
     if exit.is_success() {
         c.state = State::Ended;
         if c.spec.process.ends_episode {
-            say!("{name} (pid {pid}) exited with status 0 after {ran:.1} s");
+            tracing::info!("{name} (pid {pid}) exited with status 0 after {ran:.1} s");
             return Some(Outcome::EpisodeOver);
         }
-        say!(
+        tracing::info!(
             "{name} (pid {pid}) exited with status 0 after {ran:.1} s; not restarted (only failures are)"
         );
         return None;
     }
-    say!("{name} (pid {pid}) died after {ran:.1} s: {exit}");
+    tracing::warn!("{name} (pid {pid}) died after {ran:.1} s: {exit}");
     after_failure(c, now)
 }
 
@@ -387,7 +378,7 @@ fn after_failure(c: &mut Child, now: Instant) -> Option<Outcome> {
     let policy = &c.policy;
     match c.history.on_failure(now, policy) {
         Verdict::RestartAfter(delay) => {
-            say!(
+            tracing::info!(
                 "restarting {} in {:.1} s (failure {} in {} s; at most {} starts)",
                 c.spec.name(),
                 secs(delay),
@@ -436,7 +427,7 @@ fn stop_all(children: &mut [Child]) {
         let timeout = c.spec.process.stop_timeout;
         child::send_signal(pid, libc::SIGTERM);
         let exit = wait_for(pid, timeout).or_else(|| {
-            say!(
+            tracing::warn!(
                 "{name} (pid {pid}) still running {} s after SIGTERM: SIGKILL",
                 secs(timeout)
             );
@@ -444,11 +435,11 @@ fn stop_all(children: &mut [Child]) {
             wait_for(pid, timeout)
         });
         match exit {
-            Some(exit) => say!(
+            Some(exit) => tracing::info!(
                 "stopped {name} (pid {pid}) in {:.2} s: {exit}",
                 secs(t0.elapsed())
             ),
-            None => say!("{name} (pid {pid}) did not end even after SIGKILL"),
+            None => tracing::error!("{name} (pid {pid}) did not end even after SIGKILL"),
         }
         c.state = State::Ended;
     }
@@ -462,14 +453,14 @@ fn clean_shared_memory(config: &StackConfig) -> Result<bool, String> {
         .map_err(|e| e.to_string())?;
     let removed = node.cleaned_at_start + node.reap_dead_nodes();
     if removed > 0 {
-        say!("removed the resources of {removed} dead iceoryx2 node(s)");
+        tracing::info!("removed the resources of {removed} dead iceoryx2 node(s)");
     }
     let dead = node.dead_node_names().map_err(|e| e.to_string())?;
     if dead.is_empty() {
-        say!("shared memory clean (namespace {})", config.ipc.namespace);
+        tracing::info!("shared memory clean (namespace {})", config.ipc.namespace);
         Ok(true)
     } else {
-        say!(
+        tracing::error!(
             "shared memory NOT clean (namespace {}): dead nodes left: {}",
             config.ipc.namespace,
             dead.join(", ")

@@ -90,7 +90,8 @@ struct Launcher {
     child: Child,
     lines: Receiver<String>,
     log: Arc<Mutex<Vec<String>>>,
-    /// The stdout lines received so far, and where `expect` goes on from.
+    /// The lines received so far (stdout and stderr, each in its order), and where `expect`
+    /// goes on from.
     seen: Vec<String>,
     cursor: usize,
     /// (name, pid) of every child the launcher reported starting.
@@ -113,6 +114,7 @@ impl Launcher {
             .expect("start the launcher");
         let log = Arc::new(Mutex::new(vec![]));
         let (tx, lines) = channel();
+        let err_tx = tx.clone();
         let (out, err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
         let out_log = log.clone();
         std::thread::spawn(move || {
@@ -121,10 +123,12 @@ impl Launcher {
                 let _ = tx.send(line);
             }
         });
+        // The launcher's own lines are its log, on stderr; the children's go to either.
         let err_log = log.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(err).lines().map_while(Result::ok) {
-                err_log.lock().unwrap().push(line);
+                err_log.lock().unwrap().push(line.clone());
+                let _ = err_tx.send(line);
             }
         });
         Self {
@@ -152,7 +156,7 @@ impl Launcher {
         self.seen.push(line);
     }
 
-    /// Takes the next stdout line into `seen`, waiting at most `timeout`; false on timeout.
+    /// Takes the next output line into `seen`, waiting at most `timeout`; false on timeout.
     fn pump(&mut self, what: &str, timeout: Duration) -> bool {
         match self.lines.recv_timeout(timeout) {
             Ok(line) => {
@@ -167,7 +171,7 @@ impl Launcher {
         }
     }
 
-    /// The next stdout line after the last one `expect` returned that satisfies `want`, within
+    /// The next output line after the last one `expect` returned that satisfies `want`, within
     /// `timeout`; panics with the output so far otherwise.
     fn expect(&mut self, what: &str, timeout: Duration, want: impl Fn(&str) -> bool) -> String {
         self.find(what, timeout, want, false)
@@ -316,7 +320,7 @@ fn real_stack_restart_watchdog_and_shutdown() {
     signal(old, libc::SIGKILL);
     launcher.expect("perception_proc's death", long, |l| {
         l.starts_with(&format!(
-            "launcher: perception_proc (pid {old}) died after "
+            "launcher: warning: perception_proc (pid {old}) died after "
         )) && l.ends_with("killed by signal 9 (SIGKILL)")
     });
     let line = launcher.expect("perception_proc's restart", long, |l| {
@@ -341,11 +345,14 @@ fn real_stack_restart_watchdog_and_shutdown() {
     let arm = pids["arm_proc"];
     signal(arm, libc::SIGSTOP);
     launcher.expect("arm_proc's watchdog timeout", long, |l| {
-        l.starts_with(&format!("launcher: arm_proc (pid {arm}) watchdog timeout"))
+        l.starts_with(&format!(
+            "launcher: warning: arm_proc (pid {arm}) watchdog timeout"
+        ))
     });
     // A stopped process cannot act on SIGABRT: SIGKILL follows 5 s later.
     launcher.expect("arm_proc's death", long, |l| {
-        l.starts_with(&format!("launcher: arm_proc (pid {arm}) died")) && l.contains("SIGKILL")
+        l.starts_with(&format!("launcher: warning: arm_proc (pid {arm}) died"))
+            && l.contains("SIGKILL")
     });
     let line = launcher.expect("arm_proc's restart", long, |l| {
         l.starts_with("launcher: restarted arm_proc (pid ")
@@ -490,7 +497,7 @@ fn a_process_failing_5_times_in_60_s_stops_the_stack() {
     let output = launcher.output();
     assert_eq!(status.code(), Some(1), "{output}");
     assert!(
-        output.contains("launcher: perception_proc failed 5 times in 60 s"),
+        output.contains("launcher: error: perception_proc failed 5 times in 60 s"),
         "{output}"
     );
     let delays: Vec<&str> = output

@@ -21,11 +21,12 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("perception_proc");
     let args: Args = match stack_config::cli::parse_or_exit("perception_proc") {
         Ok(a) => a,
         Err(code) => return code,
     };
-    let mut config = match args.config.load_or_exit("perception_proc") {
+    let mut config = match args.config.load_or_exit() {
         Ok(c) => c,
         Err(code) => return code,
     };
@@ -35,12 +36,12 @@ fn main() -> ExitCode {
     let mut perception = match Perception::start(&config) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("perception_proc: cannot start: {e}");
+            tracing::error!("cannot start: {e}");
             return ExitCode::FAILURE;
         }
     };
-    eprintln!(
-        "perception_proc: models loaded from {} ({} threads), I_ref score {:.4}, resident {:.0} MiB",
+    tracing::info!(
+        "models loaded from {} ({} threads), I_ref score {:.4}, resident {:.0} MiB",
         config.perception.models_dir,
         perception.threads(),
         perception.reference_score(),
@@ -49,7 +50,7 @@ fn main() -> ExitCode {
     match run_service(&config, &mut perception, Duration::from_secs(5)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("perception_proc: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }

@@ -68,7 +68,7 @@ pub fn run_service(
     ];
 
     // The models are loaded (`perception` exists) and the query service is up.
-    sd_notify::ready_or_log("perception_proc");
+    sd_notify::ready_or_log();
     let mut watchdog = Watchdog::from_env();
 
     let watches = [frames.watch(Some(deadline)), queries.watch(None)];
@@ -78,13 +78,13 @@ pub fn run_service(
         if let Wake::Ready { events, .. } = &wake
             && events.publisher_died
         {
-            eprintln!("perception_proc: the camera process died; waiting for a new one");
+            tracing::warn!("the camera process died; waiting for a new one");
         }
         if let Wake::Tick = wake {
             let s = perception.stats;
             let i = intake.stats;
-            eprintln!(
-                "perception_proc: queries {} (errors {}), over budget hulk {} loki {} density {} contour {}; \
+            tracing::info!(
+                "queries {} (errors {}), over budget hulk {} loki {} density {} contour {}; \
                  frames {} (refused {}, camera restarts {}); resident {:.0} MiB{}",
                 s.answered,
                 s.errors,
@@ -156,27 +156,24 @@ pub fn run_service(
             perception.answer(request, frame, response);
             for stage in Stage::ALL {
                 if response.timings.over_budget(*stage) {
-                    eprintln!(
-                        "perception_proc: query {id}: {stage:?} took {:.1} ms, over its budget of {:.1} ms",
+                    tracing::warn!(
+                        "query {id}: {stage:?} took {:.1} ms, over its budget of {:.1} ms",
                         response.timings.stage_ns[stage.code() as usize] as f64 / 1e6,
                         budgets[stage.code() as usize]
                     );
                 }
             }
             if response.status != PerceptionStatus::Ok.code() {
-                eprintln!(
-                    "perception_proc: query {id} refused: {}",
-                    response.error.as_str()
-                );
+                tracing::warn!("query {id} refused: {}", response.error.as_str());
             }
         });
         if let Err(e) = answered {
-            eprintln!("perception_proc: query service: {e}");
+            tracing::error!("query service: {e}");
         }
         Flow::Continue
     })?;
     if exit == Exit::Signal {
-        eprintln!("perception_proc: termination requested");
+        tracing::info!("termination requested");
     }
     Ok(())
 }

@@ -889,11 +889,15 @@ fn stage_ms(t: &TimingsRecord) -> [f64; 4] {
     [t.hulk, t.loki, t.density, t.contour]
 }
 
-/// The driver's console lines, printed with `settings.verbose`.
+/// The driver's console lines, printed with `settings.verbose`: a line per decision and per
+/// outcome. They are the episode's account for the person watching (the main job, the
+/// lock-step `trial` binary) rather than log lines, so they go to stdout with their own
+/// `planner: ` prefix, whatever the log levels; tests and people read them by that text.
 struct Console {
     verbose: bool,
 }
 
+// Every line printed here is a console line, not a log line (see `Console`).
 impl Console {
     fn resumed(&self, step: u32, primitive: PrimitiveKind, command_id: u64, result: &ArmResult) {
         if self.verbose {

@@ -209,7 +209,7 @@ impl Executor for LiveExecutor {
                     .map_err(|e| e.to_string())?;
                 if outcome != Outcome::Done {
                     last = format!("{primitive:?}: {outcome:?}");
-                    eprintln!("planner_proc: recovery attempt {}: {last}", attempt + 1);
+                    tracing::warn!("recovery attempt {}: {last}", attempt + 1);
                     ok = false;
                     break;
                 }

@@ -32,11 +32,12 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("planner_proc");
     let args: Args = match stack_config::cli::parse_or_exit("planner_proc") {
         Ok(a) => a,
         Err(code) => return code,
     };
-    let config = match args.config.load_or_exit("planner_proc") {
+    let config = match args.config.load_or_exit() {
         Ok(c) => c,
         Err(code) => return code,
     };
@@ -50,7 +51,7 @@ fn main() -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::FAILURE,
         Err(e) => {
-            eprintln!("planner_proc: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }
@@ -61,7 +62,7 @@ fn arm_check(config: &StackConfig) -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::FAILURE,
         Err(e) => {
-            eprintln!("planner_proc: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }
@@ -84,14 +85,14 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
     let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc))?;
     let mut arm = ArmLink::open(&node, monotonic_ns())?;
     if !arm.wait_for_arm(Duration::from_secs(5))? {
-        println!("planner_proc: no arm_proc heard from in 5 s (is it running on this namespace?)");
+        tracing::error!("no arm_proc heard from in 5 s (is it running on this namespace?)");
         return Ok(false);
     }
     let mut ok = true;
 
     let hold = arm.send(PrimitiveKind::Hold, [ArmAction::default(); 2], 0)?;
     let outcome = arm.await_outcome(hold, Duration::from_secs(2))?;
-    println!("planner_proc: Hold -> {outcome:?}");
+    tracing::info!("Hold -> {outcome:?}");
     ok &= outcome == Outcome::Done;
 
     let bad_id = hold + 1;
@@ -110,7 +111,7 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
     };
     arm.send_raw(bad)?;
     let outcome = arm.await_outcome(bad_id, Duration::from_secs(2))?;
-    println!("planner_proc: Node Deletion with NaN -> {outcome:?}");
+    tracing::info!("Node Deletion with NaN -> {outcome:?}");
     ok &= matches!(outcome, Outcome::Rejected(_));
 
     let moves = [
@@ -147,7 +148,7 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
             else {
                 break;
             };
-            println!("planner_proc: {kind:?} -> fault ({reason}); resetting and retrying");
+            tracing::warn!("{kind:?} -> fault ({reason}); resetting and retrying");
             let reset = arm.send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)?;
             arm.await_outcome(reset, Duration::from_secs(5))?;
         }
@@ -155,8 +156,8 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
             .last_state()
             .map(|s| s.arms.map(|a| a.tip_position_m))
             .unwrap_or_default();
-        println!(
-            "planner_proc: {kind:?} -> {outcome:?} in {:.2} s; tips now at left ({:.3}, {:.3}, {:.3}) m, right ({:.3}, {:.3}, {:.3}) m",
+        tracing::info!(
+            "{kind:?} -> {outcome:?} in {:.2} s; tips now at left ({:.3}, {:.3}, {:.3}) m, right ({:.3}, {:.3}, {:.3}) m",
             start.elapsed().as_secs_f64(),
             tips[0][0],
             tips[0][1],
@@ -167,9 +168,10 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
         );
         ok &= outcome == Outcome::Done;
     }
-    println!(
-        "planner_proc: arm check {}",
-        if ok { "passed" } else { "FAILED" }
-    );
+    if ok {
+        tracing::info!("arm check passed");
+    } else {
+        tracing::error!("arm check FAILED");
+    }
     Ok(ok)
 }

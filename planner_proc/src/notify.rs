@@ -9,7 +9,7 @@ use std::time::Duration;
 use platform::clock::monotonic_ns;
 
 pub fn ready() {
-    platform::sd_notify::ready_or_log("planner_proc");
+    platform::sd_notify::ready_or_log();
 }
 
 /// The main thread's sign of life.
@@ -45,7 +45,7 @@ pub fn start_watchdog(stale_after: Duration) -> Heartbeat {
             }
         });
     if let Err(e) = spawned {
-        eprintln!("planner_proc: watchdog thread not started: {e}");
+        tracing::warn!("watchdog thread not started: {e}");
     }
     heartbeat
 }

@@ -34,8 +34,8 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
                 .unwrap_or(1)
         });
     if !records.is_empty() {
-        println!(
-            "planner: resuming episode {episode_id} from {} ({} records)",
+        tracing::info!(
+            "resuming episode {episode_id} from {} ({} records)",
             journal_path.display(),
             records.len()
         );
@@ -82,8 +82,8 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
     let commander = Commander::new(config);
     let summary = run_episode(&settings, &commander, &mut perceiver, &mut executor)
         .map_err(|e| e.to_string())?;
-    println!(
-        "planner: episode {episode_id} over: {} after {} actions ({} Node Deletions, {} recoveries)",
+    tracing::info!(
+        "episode {episode_id} over: {} after {} actions ({} Node Deletions, {} recoveries)",
         summary.end.describe(),
         summary.actions,
         summary.node_deletions,

@@ -2,7 +2,8 @@
 //! has always printed (`planner_proc: episode 3 over: ...`), with the level named when it is
 //! not plain information (`arm_proc: warning: ...`). Everything goes to stderr, which systemd's
 //! journal and the launcher both capture. `UNTANGLE_LOG` picks the levels, with the syntax of
-//! tracing-subscriber's `Targets` (`debug`, or `info,perception_proc=debug`); default `info`.
+//! tracing-subscriber's `Targets` (`debug`, or `info,perception_proc=debug`); default `info`,
+//! also for the targets a value does not name (`perception_proc=debug` keeps the others at info).
 
 use std::fmt;
 
@@ -63,8 +64,18 @@ fn level_prefix(level: Level) -> &'static str {
 /// The levels from `UNTANGLE_LOG`, or `info`; a value that does not parse falls back to `info`
 /// and says so, rather than silencing the process.
 fn filter_from_env() -> (Targets, Option<String>) {
-    match std::env::var(LOG_ENV) {
-        Ok(spec) if !spec.trim().is_empty() => match spec.parse::<Targets>() {
+    filter_from(std::env::var(LOG_ENV).ok().as_deref())
+}
+
+/// [`filter_from_env`] for the variable's value. `Targets` drops every target a value does not
+/// name when it gives no bare level: `perception_proc=debug` alone would then hide the other
+/// targets' warnings and errors (stack_config's, platform's), so those stay at info.
+fn filter_from(spec: Option<&str>) -> (Targets, Option<String>) {
+    match spec {
+        Some(spec) if !spec.trim().is_empty() => match spec.parse::<Targets>() {
+            Ok(targets) if targets.default_level().is_none() => {
+                (targets.with_default(Level::INFO), None)
+            }
             Ok(targets) => (targets, None),
             Err(e) => (
                 Targets::new().with_default(Level::INFO),
@@ -80,8 +91,11 @@ fn filter_from_env() -> (Targets, Option<String>) {
 /// Installs the process's logger (once; later calls do nothing). Call first thing in `main`.
 pub fn init(process: &'static str) {
     let (filter, complaint) = filter_from_env();
+    // A stderr that cannot be written (the reader of its pipe gone) must not stop a process
+    // halfway, nor have each event complain about it on that same stderr: the line is dropped.
     let layer = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
+        .log_internal_errors(false)
         .event_format(CompactLine::new(process));
     if tracing_subscriber::registry()
         .with(layer.with_filter(filter))
@@ -140,5 +154,29 @@ mod tests {
         let t: Targets = "warn,perception_proc=debug".parse().unwrap();
         assert!(t.would_enable("perception_proc::service", &Level::DEBUG));
         assert!(!t.would_enable("planner_proc", &Level::INFO));
+    }
+
+    #[test]
+    fn unnamed_targets_stay_at_info_and_a_bad_value_falls_back_to_info() {
+        let (t, complaint) = filter_from(Some("perception_proc=debug"));
+        assert!(complaint.is_none());
+        assert!(t.would_enable("perception_proc::service", &Level::DEBUG));
+        assert!(t.would_enable("stack_config::cli", &Level::INFO));
+        assert!(!t.would_enable("stack_config::cli", &Level::DEBUG));
+
+        let (t, complaint) = filter_from(Some("warn,perception_proc=debug"));
+        assert!(complaint.is_none());
+        assert!(!t.would_enable("planner_proc", &Level::INFO));
+
+        for unset in [None, Some(""), Some("  ")] {
+            let (t, complaint) = filter_from(unset);
+            assert!(complaint.is_none());
+            assert!(t.would_enable("planner_proc", &Level::INFO));
+            assert!(!t.would_enable("planner_proc", &Level::DEBUG));
+        }
+
+        let (t, complaint) = filter_from(Some("perception_proc=loud"));
+        assert!(complaint.is_some_and(|c| c.contains("not understood")));
+        assert!(t.would_enable("perception_proc", &Level::INFO));
     }
 }

@@ -50,11 +50,11 @@ pub fn status(text: &str) -> io::Result<()> {
     notify(NotifyState::Status(text))
 }
 
-/// [`ready`] for a process binary: a failure to notify is logged (prefixed with the process
-/// name), never fatal: the service manager's start timeout is what deals with it.
-pub fn ready_or_log(process: &str) {
+/// [`ready`] for a process binary: a failure to notify is logged (a warning; the log names the
+/// process), never fatal: the service manager's start timeout is what deals with it.
+pub fn ready_or_log() {
     if let Err(e) = ready() {
-        eprintln!("{process}: sd_notify READY=1: {e}");
+        tracing::warn!("sd_notify READY=1: {e}");
     }
 }
 
@@ -136,7 +136,9 @@ impl Watchdog {
             Err(e) => {
                 if !self.error_said {
                     self.error_said = true;
-                    eprintln!("sd_notify: WATCHDOG=1 not sent: {e} (further errors not logged)");
+                    tracing::warn!(
+                        "sd_notify WATCHDOG=1 not sent: {e} (further errors not logged)"
+                    );
                 }
                 false
             }

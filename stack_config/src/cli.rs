@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::str::FromStr;
 
 use crate::{ConfigError, StackConfig};
 
@@ -29,11 +28,12 @@ impl ConfigArgs {
         }
     }
 
-    /// [`Self::load`]; on an error, prints it after the process name and gives the exit code to
-    /// stop with (2, as for a usage error).
-    pub fn load_or_exit(&self, process: &str) -> Result<StackConfig, ExitCode> {
+    /// [`Self::load`]; on an error, logs it (an error event: the binary installs its log,
+    /// `platform::log::init`, before this) and gives the exit code to stop with (2, as for a
+    /// usage error).
+    pub fn load_or_exit(&self) -> Result<StackConfig, ExitCode> {
         self.load().map_err(|e| {
-            eprintln!("{process}: {e}");
+            tracing::error!("{e}");
             ExitCode::from(2)
         })
     }
@@ -44,6 +44,8 @@ impl ConfigArgs {
 pub fn parse_or_exit<P: clap::Parser>(process: &str) -> Result<P, ExitCode> {
     P::try_parse().map_err(|e| {
         if e.use_stderr() {
+            // Not a log line: clap's usage message, as clap formats it (it ends in a newline),
+            // which must be seen whatever the log levels.
             eprint!("{process}: {e}");
             ExitCode::from(2)
         } else {
@@ -52,21 +54,6 @@ pub fn parse_or_exit<P: clap::Parser>(process: &str) -> Result<P, ExitCode> {
             ExitCode::SUCCESS
         }
     })
-}
-
-/// The value after `flag` parsed as T: Ok(None) when the flag is absent, an error naming the
-/// flag when its value is missing or malformed. Only evaluation's `evaluate` binary still reads
-/// its flags this way; it goes when that binary parses with clap too.
-pub fn flag_value<T: FromStr>(args: &[String], flag: &str) -> Result<Option<T>, String> {
-    let Some(i) = args.iter().position(|a| a == flag) else {
-        return Ok(None);
-    };
-    let raw = args
-        .get(i + 1)
-        .ok_or_else(|| format!("{flag} needs a value"))?;
-    raw.parse()
-        .map(Some)
-        .map_err(|_| format!("{flag}: cannot read {raw:?}"))
 }
 
 #[cfg(test)]
@@ -116,18 +103,6 @@ mod tests {
         unsafe { std::env::set_var("UNTANGLE_CONFIG", "") };
         assert_eq!(load("p"), StackConfig::defaults());
         unsafe { std::env::remove_var("UNTANGLE_CONFIG") };
-    }
-
-    #[test]
-    fn flag_value_present_absent_and_malformed() {
-        let args = |s: &str| -> Vec<String> { s.split_whitespace().map(str::to_string).collect() };
-        assert_eq!(
-            flag_value::<u64>(&args("p --frames 12"), "--frames"),
-            Ok(Some(12))
-        );
-        assert_eq!(flag_value::<u64>(&args("p"), "--frames"), Ok(None));
-        assert!(flag_value::<u64>(&args("p --frames"), "--frames").is_err());
-        assert!(flag_value::<u64>(&args("p --frames x"), "--frames").is_err());
     }
 
     fn a_config(a: &Args) -> String {

@@ -23,18 +23,19 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("world");
     let args: Args = match stack_config::cli::parse_or_exit("world") {
         Ok(a) => a,
         Err(code) => return code,
     };
-    let config = match args.config.load_or_exit("world") {
+    let config = match args.config.load_or_exit() {
         Ok(c) => c,
         Err(code) => return code,
     };
     let cell = match Workcell::from_config(&config.arm) {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("world: workcell: {e}");
+            tracing::error!("workcell: {e}");
             return ExitCode::from(2);
         }
     };
@@ -48,16 +49,16 @@ fn main() -> ExitCode {
     ) {
         Ok(w) => w,
         Err(e) => {
-            eprintln!(
-                "world: cannot generate the tier-{} knot of seed {}: {e}",
+            tracing::error!(
+                "cannot generate the tier-{} knot of seed {}: {e}",
                 tier.number(),
                 config.world.seed
             );
             return ExitCode::from(2);
         }
     };
-    eprintln!(
-        "world: tier {} seed {}: {} ({} spheres, {:.1} cm)",
+    tracing::info!(
+        "tier {} seed {}: {} ({} spheres, {:.1} cm)",
         tier.number(),
         config.world.seed,
         layout.name(),
@@ -74,13 +75,15 @@ fn main() -> ExitCode {
     ) {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("world: cannot start the simulated robot: {e}");
+            tracing::error!("cannot start the simulated robot: {e}");
             return ExitCode::FAILURE;
         }
     };
-    eprintln!(
-        "world: simulated dVRK streaming to {} and {} every {} ms",
-        config.arm.left_listen, config.arm.right_listen, config.sim_robot.period_ms
+    tracing::info!(
+        "simulated dVRK streaming to {} and {} every {} ms",
+        config.arm.left_listen,
+        config.arm.right_listen,
+        config.sim_robot.period_ms
     );
     platform::shutdown::install();
     let stats = match run_world(
@@ -93,7 +96,7 @@ fn main() -> ExitCode {
     ) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("world: {e}");
+            tracing::error!("{e}");
             return ExitCode::FAILURE;
         }
     };
@@ -110,18 +113,18 @@ fn main() -> ExitCode {
             "not untangled"
         }
     );
-    eprintln!("world: {verdict}");
+    tracing::info!("{verdict}");
     if let Some(path) = std::env::var_os("UNTANGLE_GROUND_TRUTH")
         && let Err(e) = std::fs::write(&path, format!("{verdict}\n"))
     {
-        eprintln!(
-            "world: cannot write {}: {e}",
+        tracing::error!(
+            "cannot write {}: {e}",
             std::path::Path::new(&path).display()
         );
     }
     let s = robot.snapshot();
-    eprintln!(
-        "world: stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",
+    tracing::info!(
+        "stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",
         stats.frames,
         stats.overruns,
         stats.mean_step_ms,

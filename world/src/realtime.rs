@@ -39,7 +39,7 @@ pub fn run_world(
     let node = IpcNode::new("world", StreamSettings::from_config(&config.ipc))?;
     let mut publisher = node.publisher::<CableState>(WORLD_CABLE)?;
     // The simulated robot is serving (the caller started it) and the cable stream is open.
-    sd_notify::ready_or_log("world");
+    sd_notify::ready_or_log();
     let mut watchdog = Watchdog::from_env();
     let period_ns = (world.frame_s() * 1e9) as u64;
     let mut stats = WorldStats::default();

@@ -51,6 +51,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("ipc_peer");
     let args: Args = match stack_config::cli::parse_or_exit("ipc_peer") {
         Ok(a) => a,
         Err(code) => return code,
@@ -58,7 +59,7 @@ fn main() -> ExitCode {
     if let Some(cpu) = args.cpu
         && let Err(e) = platform::sched::pin_current_thread(cpu)
     {
-        eprintln!("ipc_peer: {e}");
+        tracing::error!("{e}");
         return ExitCode::FAILURE;
     }
     let arg = &args.target;
@@ -78,7 +79,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ipc_peer: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }

@@ -41,6 +41,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("evaluate");
     let args = Args::parse();
     let (trials, threads, out, tiers, first_seed) = (
         args.trials,
@@ -52,12 +53,12 @@ fn main() -> ExitCode {
     let config = match StackConfig::defaults() {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("evaluate: {e}");
+            tracing::error!("{e}");
             return ExitCode::from(2);
         }
     };
     if let Err(e) = std::fs::create_dir_all(&out) {
-        eprintln!("evaluate: {}: {e}", out.display());
+        tracing::error!("{}: {e}", out.display());
         return ExitCode::FAILURE;
     }
 
@@ -110,7 +111,7 @@ fn main() -> ExitCode {
     let mut csv = match trials_csv(&csv_path) {
         Ok(w) => w,
         Err(e) => {
-            eprintln!("evaluate: {}: {e}", csv_path.display());
+            tracing::error!("{}: {e}", csv_path.display());
             return ExitCode::FAILURE;
         }
     };
@@ -121,9 +122,9 @@ fn main() -> ExitCode {
             Ok(t) => {
                 // Each row as it comes (flushed), so an evaluation cut short keeps its trials.
                 if let Err(e) = write_row(&mut csv, &t) {
-                    eprintln!("evaluate: {}: {e}", csv_path.display());
+                    tracing::warn!("{}: {e}", csv_path.display());
                 }
-                eprintln!(
+                tracing::info!(
                     "[{}/{total}, {:.0} s] tier {} seed {} {}: {} ({}, {} actions)",
                     results.len() + 1,
                     started.elapsed().as_secs_f64(),
@@ -138,7 +139,7 @@ fn main() -> ExitCode {
             }
             Err(e) => {
                 errors += 1;
-                eprintln!("evaluate: trial failed to run: {e}");
+                tracing::error!("trial failed to run: {e}");
             }
         }
     }
@@ -152,14 +153,15 @@ fn main() -> ExitCode {
     let write = |name: &str, text: &str| {
         let p = out.join(name);
         if let Err(e) = std::fs::write(&p, text) {
-            eprintln!("evaluate: {}: {e}", p.display());
+            tracing::error!("{}: {e}", p.display());
         }
     };
     write("table.md", &table);
     match success_plot(&results, &tiers, trials) {
         Ok(svg) => write("success.svg", &svg),
-        Err(e) => eprintln!("evaluate: success.svg: {e}"),
+        Err(e) => tracing::error!("success.svg: {e}"),
     }
+    // Not a log line: the table is the binary's result, on stdout.
     println!("{table}");
     if errors > 0 {
         ExitCode::FAILURE

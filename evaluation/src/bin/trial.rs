@@ -29,18 +29,19 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("trial");
     let args = Args::parse();
     let config = match StackConfig::defaults() {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("trial: {e}");
+            tracing::error!("{e}");
             return ExitCode::from(2);
         }
     };
     let mut perception = match Perception::start(&config) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("trial: cannot start perception: {e}");
+            tracing::error!("cannot start perception: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -51,11 +52,13 @@ fn main() -> ExitCode {
     };
     match run_trial(&config, &mut perception, spec, args.run_dir, true) {
         Ok(r) => {
+            // Not a log line: the trial's result is the binary's output, on stdout, after the
+            // planner's per-action lines.
             println!("{r:?}");
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("trial: {e}");
+            tracing::error!("{e}");
             ExitCode::FAILURE
         }
     }
