@@ -23,11 +23,12 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    platform::log::init("world");
     let args: Args = match stack_config::cli::parse_or_exit("world") {
         Ok(a) => a,
         Err(code) => return code,
     };
-    let config = match args.config.load_or_exit("world") {
+    let config = match args.config.load_or_exit() {
         Ok(c) => c,
         Err(code) => return code,
     };
@@ -41,7 +42,7 @@ fn main() -> ExitCode {
     let cell = match Workcell::new(&geometry) {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("world: workcell: {e}");
+            tracing::error!("workcell: {e}");
             return ExitCode::from(2);
         }
     };
@@ -55,16 +56,16 @@ fn main() -> ExitCode {
     ) {
         Ok(w) => w,
         Err(e) => {
-            eprintln!(
-                "world: cannot generate the tier-{} knot of seed {}: {e}",
+            tracing::error!(
+                "cannot generate the tier-{} knot of seed {}: {e}",
                 tier.number(),
                 config.world.seed
             );
             return ExitCode::from(2);
         }
     };
-    eprintln!(
-        "world: tier {} seed {}: {} ({} spheres, {:.1} cm)",
+    tracing::info!(
+        "tier {} seed {}: {} ({} spheres, {:.1} cm)",
         tier.number(),
         config.world.seed,
         layout.name(),
@@ -81,13 +82,15 @@ fn main() -> ExitCode {
     ) {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("world: cannot start the simulated robot: {e}");
+            tracing::error!("cannot start the simulated robot: {e}");
             return ExitCode::FAILURE;
         }
     };
-    eprintln!(
-        "world: simulated dVRK streaming to {} and {} every {} ms",
-        config.arm.left_listen, config.arm.right_listen, config.sim_robot.period_ms
+    tracing::info!(
+        "simulated dVRK streaming to {} and {} every {} ms",
+        config.arm.left_listen,
+        config.arm.right_listen,
+        config.sim_robot.period_ms
     );
     platform::shutdown::install();
     let stats = match run_world(
@@ -100,7 +103,7 @@ fn main() -> ExitCode {
     ) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("world: {e}");
+            tracing::error!("{e}");
             return ExitCode::FAILURE;
         }
     };
@@ -117,18 +120,18 @@ fn main() -> ExitCode {
             "not untangled"
         }
     );
-    eprintln!("world: {verdict}");
+    tracing::info!("{verdict}");
     if let Some(path) = std::env::var_os("UNTANGLE_GROUND_TRUTH")
         && let Err(e) = std::fs::write(&path, format!("{verdict}\n"))
     {
-        eprintln!(
-            "world: cannot write {}: {e}",
+        tracing::error!(
+            "cannot write {}: {e}",
             std::path::Path::new(&path).display()
         );
     }
     let s = robot.snapshot();
-    eprintln!(
-        "world: stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",
+    tracing::info!(
+        "stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",
         stats.frames,
         stats.overruns,
         stats.mean_step_ms,
