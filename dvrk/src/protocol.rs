@@ -298,7 +298,8 @@ pub fn encode_jaw_measured_js(
     timestamp_s: f64,
     out: &mut Datagram,
 ) -> core::fmt::Result {
-    let state = JointStateOut::measured(&["jaw"], &[position], None, timestamp_s);
+    let position = [position];
+    let state = JointStateOut::measured(&["jaw"], &position, None, timestamp_s);
     encode(&FromRobotOut::JawMeasuredJs(state), out)
 }
 
