@@ -35,3 +35,11 @@ def test_models_folder_within_budget():
     total = sum(p.stat().st_size for p in MODELS.rglob("*") if p.is_file())
     assert total <= 40 * 2**20, f"models/ holds {total / 2**20:.1f} MB"
     assert (MODELS / "spiderman_ref.png").is_file()
+
+
+@pytest.mark.parametrize("name", sorted(INTERFACES))
+def test_shipped_cards_name_no_machine_paths(name):
+    # A card travels with the repository: its dataset and command name repository paths.
+    for f in (f"{name}.md", f"{name}_metrics.json"):
+        text = (MODELS / f).read_text()
+        assert "/work/" not in text and "/root/" not in text and "/home/" not in text, f

@@ -3,11 +3,27 @@ export and the ONNX evaluation; a failed PyTorch-vs-ONNX check fails the run aft
 
 import math
 import shlex
+from pathlib import Path
 
 from . import cards
 from .common import count_gflops, write_json
 from .data import find_manifest
 from .export import file_info, io_spec, session, timings
+
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def repo_relative(text):
+    """A path inside the repository as the repository names it (shipped cards and metrics name
+    no machine's paths); any other argument or path unchanged."""
+    p = Path(str(text))
+    if not p.is_absolute():
+        return str(text)
+    try:
+        return str(p.resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(text)
 
 
 def target(label, value, op, threshold, unit=""):
@@ -18,7 +34,7 @@ def target(label, value, op, threshold, unit=""):
 
 
 def data_info(data_dir, n_train, n_val):
-    return {"dir": str(data_dir), "train_count": n_train, "val_count": n_val, "manifest": find_manifest(data_dir)}
+    return {"dir": repo_relative(data_dir), "train_count": n_train, "val_count": n_val, "manifest": find_manifest(data_dir)}
 
 
 def finish(name, argv, out_dir, model_cpu, example, data, train, evaluation, check, targets, interface,
@@ -27,7 +43,7 @@ def finish(name, argv, out_dir, model_cpu, example, data, train, evaluation, che
     onnx_path = out_dir / f"{name}.onnx"
     metrics = {
         "model": name,
-        "command": f"python -m untangle_train.{name} " + shlex.join(argv),
+        "command": f"python -m untangle_train.{name} " + shlex.join(repo_relative(a) for a in argv),
         "total_wall_s": total_wall_s,
         "data": data,
         "train": train,
