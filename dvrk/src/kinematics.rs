@@ -484,7 +484,10 @@ mod workcell_tests {
     use stack_config::StackConfig;
 
     #[test]
-    fn default_workcell_reaches_the_whole_table_with_the_tilted_tool() {
+    /// The paper assumes the whole cable within reach: every point of the box's floor (the
+    /// workspace's table area, walls included) is reached by both arms with the 30 degree
+    /// approach at every grasp angle in 15 degree steps, at grasp and at lift height.
+    fn default_workcell_reaches_the_whole_box_with_the_tilted_tool() {
         let config = StackConfig::defaults().unwrap();
         let a = &config.arm;
         let cell = Workcell::new(&WorkcellGeometry {
@@ -501,12 +504,12 @@ mod workcell_tests {
         ];
         let mut checked = 0;
         for side in 0..2 {
-            for ix in 0..=10 {
-                for iy in 0..=6 {
+            for ix in 0..=20 {
+                for iy in 0..=12 {
                     for it in 0..12 {
                         for &z in &heights {
-                            let x = t.x_min + (t.x_max - t.x_min) * ix as f64 / 10.0;
-                            let y = t.y_min + (t.y_max - t.y_min) * iy as f64 / 6.0;
+                            let x = t.x_min + (t.x_max - t.x_min) * ix as f64 / 20.0;
+                            let y = t.y_min + (t.y_max - t.y_min) * iy as f64 / 12.0;
                             let theta = (it as f64 * 15.0).to_radians();
                             let pose = cell.tool_pose(side, x, y, z, theta);
                             let q = cell
@@ -526,8 +529,9 @@ mod workcell_tests {
                 }
             }
         }
-        assert_eq!(checked, 2 * 11 * 7 * 12 * 2);
-        // Home poses lie outside the camera's view (0.24 x 0.18 m).
+        assert_eq!(checked, 2 * 21 * 13 * 12 * 2);
+        // Home tips lie outside the camera's view (0.24 x 0.18 m at the table); that no pixel
+        // of the tools shows there is world/tests/homes.rs, through the renderer.
         for home in &cell.home_poses {
             assert!(home.translation.x.abs() > 0.12);
         }

@@ -13,10 +13,30 @@ use arm_proc::trajectory::DualPose;
 use bus::messages::ArmCommand;
 use dvrk::kinematics::{KinematicsError, PsmMount, Workcell};
 use dvrk::psm_model::PsmModel;
+use sim::cable::CableError;
 use sim::grasp::{JawEvent, ToolPose};
 use sim::world::World;
 use stack_config::StackConfig;
 use world::tool_pose;
+
+/// Why a lock-step simulation cannot be set up.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LockStepError {
+    /// The workcell of the configuration (a home pose unreachable).
+    Workcell(KinematicsError),
+    /// The box of the configuration as the cable's walls.
+    Walls(CableError),
+}
+
+impl std::fmt::Display for LockStepError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Workcell(e) => write!(f, "workcell: {e}"),
+            Self::Walls(e) => write!(f, "the box: {e}"),
+        }
+    }
+}
+impl std::error::Error for LockStepError {}
 
 /// What happened while a primitive ran.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -39,9 +59,14 @@ pub struct LockStep {
 }
 
 impl LockStep {
-    /// Both arms at home with open jaws over `world`.
-    pub fn new(config: &StackConfig, world: World) -> Result<Self, KinematicsError> {
-        let planner = PrimitivePlanner::new(&config.arm, config.workspace.table)?;
+    /// Both arms at home with open jaws over `world`, whose cable is put in the configured box
+    /// (as the world process does).
+    pub fn new(config: &StackConfig, mut world: World) -> Result<Self, LockStepError> {
+        world
+            .set_walls(Some(world::box_walls(config)))
+            .map_err(LockStepError::Walls)?;
+        let planner = PrimitivePlanner::new(&config.arm, config.workspace.table)
+            .map_err(LockStepError::Workcell)?;
         let cell: &Workcell = &planner.workcell;
         let mounts = cell.mounts;
         let home = planner.home();

@@ -89,6 +89,19 @@ impl CableParams {
     }
 }
 
+/// The padded walls of the box the cable lies in (the paper's "boxed, foam-padded surface"):
+/// four vertical planes bounding the sphere surfaces in x and y, as high as the cable can be
+/// lifted, with Coulomb friction like the table. Table frame, metres: the walls' inner faces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxWalls {
+    pub x_min: f64,
+    pub x_max: f64,
+    pub y_min: f64,
+    pub y_max: f64,
+    /// Coulomb friction of the padding (foam on rubber).
+    pub friction: f64,
+}
+
 /// A kinematic sphere for one frame: it moves on a straight line from `from` to `to`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pin {
@@ -113,6 +126,8 @@ pub enum CableError {
     TooFewNodes(usize),
     NotFinite(usize),
     BadParameter(&'static str),
+    /// Walls that are not finite, leave no room for a sphere, or have a negative friction.
+    BadWalls(BoxWalls),
 }
 
 impl std::fmt::Display for CableError {
@@ -121,6 +136,11 @@ impl std::fmt::Display for CableError {
             Self::TooFewNodes(n) => write!(f, "a cable needs at least 4 nodes, got {n}"),
             Self::NotFinite(i) => write!(f, "node {i} is not a finite point"),
             Self::BadParameter(p) => write!(f, "cable parameter {p} out of range"),
+            Self::BadWalls(b) => write!(
+                f,
+                "box walls x [{}, {}] y [{}, {}] friction {}: must be finite, wider than the cable and with friction >= 0",
+                b.x_min, b.x_max, b.y_min, b.y_max, b.friction
+            ),
         }
     }
 }
@@ -151,6 +171,11 @@ pub struct Cable {
     bend_corr: Vec<Point>,
     /// Table normal correction of each sphere in this substep (its friction budget).
     table_push: Vec<f64>,
+    /// None: an open table.
+    walls: Option<BoxWalls>,
+    /// Normal correction of each sphere by each wall (x_min, x_max, y_min, y_max) in this
+    /// substep (its friction budget).
+    wall_push: Vec<[f64; 4]>,
     diag: Vec<f64>,
     off: Vec<f64>,
     rhs: Vec<f64>,
@@ -213,6 +238,8 @@ impl Cable {
             dir: vec![[0.0; 3]; n - 1],
             bend_corr: vec![[0.0; 3]; n],
             table_push: vec![0.0; n],
+            walls: None,
+            wall_push: vec![[0.0; 4]; n],
             diag: vec![0.0; n - 1],
             off: vec![0.0; n - 1],
             rhs: vec![0.0; n - 1],
@@ -271,6 +298,27 @@ impl Cable {
             self.bend_softness = softness;
         }
     }
+    /// Puts the cable in a box (`None`: an open table). The walls act from the next substep;
+    /// spheres already outside are pushed in by them.
+    pub fn set_walls(&mut self, walls: Option<BoxWalls>) -> Result<(), CableError> {
+        if let Some(b) = walls {
+            let all = [b.x_min, b.x_max, b.y_min, b.y_max, b.friction];
+            let room = 2.0 * self.params.radius;
+            let ok = all.iter().all(|v| v.is_finite())
+                && b.x_max - b.x_min > room
+                && b.y_max - b.y_min > room
+                && b.friction >= 0.0;
+            if !ok {
+                return Err(CableError::BadWalls(b));
+            }
+        }
+        self.walls = walls;
+        Ok(())
+    }
+    pub fn walls(&self) -> Option<BoxWalls> {
+        self.walls
+    }
+
     /// Multiplies every velocity by `factor` (settling).
     pub fn damp_velocities(&mut self, factor: f64) {
         for v in &mut self.v {
@@ -347,6 +395,7 @@ impl Cable {
         }
         self.find_contact_pairs();
         self.table_push.fill(0.0);
+        self.wall_push.fill([0.0; 4]);
         self.pair_push.clear();
         self.pair_push.resize(self.pairs.len(), 0.0);
         for l in self.lambda.iter_mut() {
@@ -358,6 +407,7 @@ impl Cable {
             self.solve_bending();
             self.solve_contacts();
             self.solve_table();
+            self.solve_walls();
         }
         // Hard contacts in a jammed knot stretch segments locally (long segments are how a
         // strand tunnels): one more direct stretch pass, then contacts again, so friction also
@@ -365,6 +415,7 @@ impl Cable {
         self.solve_stretch();
         self.solve_contacts();
         self.solve_table();
+        self.solve_walls();
         let inv_h = 1.0 / h;
         let max_speed = self.params.max_speed;
         let inv_h2 = inv_h * inv_h;
@@ -615,6 +666,53 @@ impl Cable {
         }
     }
 
+    /// The box's walls: each sphere's surface stays inside them, with Coulomb friction on the
+    /// substep's sliding in the wall's plane, budgeted by the substep's whole normal correction
+    /// in every pass, as on the table. No static friction here: the table's stiction speed is
+    /// above what gravity adds in a substep, so it would hang a sphere touching a wall in the
+    /// air. Kinematic spheres (in a jaw) go where the jaw takes them.
+    fn solve_walls(&mut self) {
+        let Some(b) = self.walls else {
+            return;
+        };
+        let r = self.params.radius;
+        // (axis, the centre's limit, +1: x[axis] >= limit, -1: x[axis] <= limit)
+        let faces = [
+            (0, b.x_min + r, 1.0),
+            (0, b.x_max - r, -1.0),
+            (1, b.y_min + r, 1.0),
+            (1, b.y_max - r, -1.0),
+        ];
+        for i in 0..self.x.len() {
+            if self.w[i] == 0.0 {
+                continue;
+            }
+            for (k, &(axis, limit, sign)) in faces.iter().enumerate() {
+                let pen = sign * (limit - self.x[i][axis]);
+                if pen > 0.0 {
+                    self.wall_push[i][k] += pen;
+                    self.x[i][axis] = limit;
+                }
+                let push = self.wall_push[i][k];
+                if push == 0.0 || sign * (self.x[i][axis] - limit) > r * 1e-9 {
+                    continue;
+                }
+                let along = 1 - axis;
+                let d_along = self.x[i][along] - self.x0[i][along];
+                let dz = self.x[i][2] - self.x0[i][2];
+                let slide = d_along.hypot(dz);
+                let allowed = b.friction * push;
+                let keep = if slide <= allowed {
+                    0.0
+                } else {
+                    (slide - allowed) / slide
+                };
+                self.x[i][along] = self.x0[i][along] + d_along * keep;
+                self.x[i][2] = self.x0[i][2] + dz * keep;
+            }
+        }
+    }
+
     fn update_stats(&mut self) {
         let r = self.params.radius;
         let mut seg: f64 = 0.0;
@@ -696,5 +794,96 @@ mod tests {
             let seg = dist(cable.positions()[j], cable.positions()[j + 1]);
             assert!((seg / p.spacing() - 1.0).abs() < 0.02, "segment {j}: {seg}");
         }
+    }
+
+    /// The paper's box in small: 20 x 15 cm, foam on rubber.
+    fn walls() -> BoxWalls {
+        BoxWalls {
+            x_min: -0.10,
+            x_max: 0.10,
+            y_min: -0.075,
+            y_max: 0.075,
+            friction: 0.8,
+        }
+    }
+
+    /// A 6.75 cm cable lying along x with its right end 1 cm from the box's right wall, its
+    /// left end held and pushed 4 cm right in 2/3 s: the farthest x any sphere centre reached.
+    fn push_at_the_wall(walls: Option<BoxWalls>) -> (f64, Cable) {
+        let p = CableParams::default();
+        let n = 31;
+        let start: Vec<Point> = (0..n)
+            .map(|i| {
+                [
+                    0.0975 - 0.01 - (n - 1 - i) as f64 * p.spacing(),
+                    0.0,
+                    p.radius,
+                ]
+            })
+            .collect();
+        let mut cable = Cable::new(p.clone(), &start).unwrap();
+        cable.set_walls(walls).unwrap();
+        let frames = 40;
+        let mut far: f64 = f64::MIN;
+        for k in 0..frames + 30 {
+            let at = |k: usize| {
+                let s = (k.min(frames)) as f64 / frames as f64;
+                add(start[0], [0.04 * s, 0.0, 0.0])
+            };
+            cable.step_frame(&[Pin {
+                index: 0,
+                from: at(k),
+                to: at(k + 1),
+            }]);
+            far = cable.positions().iter().map(|x| x[0]).fold(far, f64::max);
+        }
+        (far, cable)
+    }
+
+    #[test]
+    fn a_cable_pushed_at_a_wall_stays_in_the_box() {
+        let b = walls();
+        let r = CableParams::default().radius;
+        let (far, cable) = push_at_the_wall(Some(b));
+        assert!(far <= b.x_max - r + 1e-9, "a sphere reached x {far}");
+        for (i, x) in cable.positions().iter().enumerate() {
+            assert!(
+                x[0] >= b.x_min + r - 1e-9
+                    && x[0] <= b.x_max - r + 1e-9
+                    && x[1] >= b.y_min + r - 1e-9
+                    && x[1] <= b.y_max - r + 1e-9
+                    && x[2] >= r - 1e-9,
+                "sphere {i} at {x:?} left the box"
+            );
+        }
+        // The push is real: without the walls the same push carries the cable out.
+        let (open, _) = push_at_the_wall(None);
+        assert!(open > b.x_max, "the open-table push only reached x {open}");
+    }
+
+    #[test]
+    fn walls_without_room_are_refused() {
+        let p = CableParams::default();
+        let mut cable = Cable::new(p.clone(), &straight(8, p.radius)).unwrap();
+        for bad in [
+            BoxWalls {
+                x_max: -0.10,
+                ..walls()
+            },
+            BoxWalls {
+                y_min: f64::NAN,
+                ..walls()
+            },
+            BoxWalls {
+                friction: -0.1,
+                ..walls()
+            },
+        ] {
+            assert!(
+                matches!(cable.set_walls(Some(bad)), Err(CableError::BadWalls(_))),
+                "{bad:?} accepted"
+            );
+        }
+        assert_eq!(cable.walls(), None);
     }
 }

@@ -3,7 +3,7 @@
 //! the evaluation run it in lock-step.
 
 use crate::Point;
-use crate::cable::{Cable, CableParams, Pin};
+use crate::cable::{BoxWalls, Cable, CableError, CableParams, Pin};
 use crate::grasp::{Jaw, JawEvent, JawParams, ToolPose};
 use crate::knots::{KnotError, KnotLayout, Tier, generate};
 
@@ -58,6 +58,11 @@ impl World {
         self.cable.step_frame(&self.pins);
         self.frame += 1;
         events
+    }
+
+    /// Puts the cable in the box of the workcell (`None`: an open table).
+    pub fn set_walls(&mut self, walls: Option<BoxWalls>) -> Result<(), CableError> {
+        self.cable.set_walls(walls)
     }
 
     pub fn cable(&self) -> &Cable {

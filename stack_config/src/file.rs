@@ -174,6 +174,7 @@ pub struct Workspace {
     pub table_x_max_m: Num,
     pub table_y_min_m: Num,
     pub table_y_max_m: Num,
+    pub wall_friction: Num,
 }
 
 #[derive(Debug, Deserialize)]

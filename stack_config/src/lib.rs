@@ -14,12 +14,13 @@ use serde::Deserialize;
 
 pub mod cli;
 mod file;
+mod reach;
 mod read;
 mod rules;
 
 pub use bus::ipc::IpcConfig;
 
-use bus::messages::{PixelPoint, TableBounds};
+use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH, PixelPoint, TableBounds};
 use calibration::Calibration;
 use read::Document;
 
@@ -203,7 +204,10 @@ pub struct WorkspaceConfig {
     pub w_l: PixelPoint,
     pub w_c: PixelPoint,
     pub w_r: PixelPoint,
+    /// The box the cable lies in: its walls' inner faces, its floor the reachable table area.
     pub table: TableBounds,
+    /// Coulomb friction of the box's padded walls.
+    pub wall_friction: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -441,6 +445,7 @@ impl StackConfig {
                 y_min: check!(s.float(f.table_y_min_m, -1.0, 1.0)),
                 y_max: check!(s.float(f.table_y_max_m, -1.0, 1.0)),
             },
+            wall_friction: check!(s.float(f.wall_friction, 0.0, 2.0)),
         };
         if !(workspace.w_l.x < workspace.w_c.x && workspace.w_c.x < workspace.w_r.x) {
             return Err(s.inconsistent(
@@ -496,6 +501,35 @@ impl StackConfig {
             ));
         }
         doc.finish()?;
+
+        // The box must lie in the camera's view: the planner sees the whole cable only then.
+        let corners = [
+            ("workspace.table_x_min_m", t.x_min, t.y_min),
+            ("workspace.table_x_min_m", t.x_min, t.y_max),
+            ("workspace.table_x_max_m", t.x_max, t.y_min),
+            ("workspace.table_x_max_m", t.x_max, t.y_max),
+        ];
+        for (key, x, y) in corners {
+            let in_view = calibration.table_to_pixel(x, y).is_some_and(|[u, v]| {
+                (0.0..=FRAME_WIDTH as f64).contains(&u) && (0.0..=FRAME_HEIGHT as f64).contains(&v)
+            });
+            if !in_view {
+                return Err(ConfigError::new(
+                    ConfigErrorKind::Inconsistent,
+                    key,
+                    if key.ends_with("min_m") {
+                        t.x_min
+                    } else {
+                        t.x_max
+                    },
+                    format!(
+                        "the box corner ({x}, {y}) m must lie in the camera's {FRAME_WIDTH}x{FRAME_HEIGHT} view through the calibration"
+                    ),
+                ));
+            }
+        }
+        // Every point of the box floor must be reachable by both arms at every grasp angle.
+        reach::check_box(&arm, &t)?;
 
         // The recovery points must be reachable: each w_* maps inside the table workspace.
         for (key, p) in [
@@ -738,6 +772,52 @@ mod tests {
         assert_eq!(
             (e.kind, e.key.as_str()),
             (ConfigErrorKind::Unknown, "arm.rate_hx")
+        );
+    }
+
+    #[test]
+    fn the_box_must_be_in_view_and_reachable() {
+        // Past the camera's 0.12 m half-width: the planner would not see the whole cable.
+        let e = error_of(&edit("table_x_max_m", Some("table_x_max_m = 0.125")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "workspace.table_x_max_m")
+        );
+        assert!(e.to_string().contains("= 0.125"), "{e}");
+        assert!(e.rule.contains("view"), "{e}");
+        // In view, but the left arm's far corner is past its 24 cm insertion.
+        // The error names the wall nearest the first point out of reach (here the box's corner
+        // region, so x_max or y_min).
+        let e = error_of(&edit("table_x_max_m", Some("table_x_max_m = 0.11")));
+        assert_eq!(e.kind, ConfigErrorKind::Inconsistent);
+        assert!(
+            ["workspace.table_x_max_m", "workspace.table_y_min_m"].contains(&e.key.as_str()),
+            "{e}"
+        );
+        assert!(e.rule.contains("left arm cannot reach"), "{e}");
+        assert!(e.rule.contains("joint 3"), "{e}");
+        // Arms moved away from the box: its near wall is out of reach now.
+        let e = error_of(
+            &edit("left_rcm_m", Some("left_rcm_m = [-0.15, 0.0, 0.10]"))
+                .replace("left_home_m = [-0.18,", "left_home_m = [-0.22,"),
+        );
+        assert_eq!(e.kind, ConfigErrorKind::Inconsistent);
+        assert!(e.key.starts_with("workspace.table_"), "{e}");
+        // A home the arm cannot reach.
+        let e = error_of(&edit(
+            "left_home_m",
+            Some("left_home_m = [-0.5, 0.0, 0.04]"),
+        ));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "arm.left_home_m")
+        );
+        assert!(e.rule.contains("home"), "{e}");
+        // The walls' friction is a key like any other.
+        let e = error_of(&edit("wall_friction", Some("wall_friction = -0.1")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "workspace.wall_friction")
         );
     }
 }

@@ -4,11 +4,13 @@
 //! publishing the ground truth `CableState` for the simulated camera. The `lockstep` crate runs
 //! the same world with the arm's real primitive planner and no clock.
 
+pub mod box_walls;
 pub mod cable_state;
 pub mod realtime;
 pub mod sim_robot;
 mod tool_pose;
 
+pub use box_walls::box_walls;
 pub use realtime::{WorldStats, run_world};
 pub use sim_robot::{RobotSnapshot, SimRobot};
 pub use tool_pose::tool_pose;

@@ -64,6 +64,10 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if let Err(e) = world.set_walls(Some(world::box_walls(&config))) {
+        tracing::error!("the box: {e}");
+        return ExitCode::from(2);
+    }
     tracing::info!(
         "tier {} seed {}: {} ({} spheres, {:.1} cm)",
         tier.number(),
