@@ -10,7 +10,7 @@
 
 use bus::messages::{ArmAction, ArmCommand, ArmSide, CommandRejection, PrimitiveKind, TableBounds};
 use dvrk::kinematics::{KinematicsError, Workcell, WorkcellGeometry};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, Vector3};
 use stack_config::ArmConfig;
 
 use crate::trajectory::{DualPose, Segment};
@@ -231,9 +231,22 @@ impl PrimitivePlanner {
             (grasp, grasp, grasp)
         } else {
             let up = Vector3::new(0.0, 0.0, self.lift_height);
-            let turned =
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a.dtheta_rad) * grasp.rotation;
             let release = grasp.translation.vector + Vector3::new(a.dx_m, a.dy_m, 0.0);
+            // The jaws turn by dtheta as seen from above while the tool keeps the lean of its
+            // grasp, away from its RCM: turning the whole grasp pose about the table normal
+            // would lean a tool turned half a turn towards its own RCM, beyond the wrist's
+            // range from RCMs outside the camera's view. With dtheta = 0 this is the grasp's
+            // own orientation (a pull does not twist the held cable).
+            let turned = self
+                .workcell
+                .tool_pose(
+                    side,
+                    grasp.translation.x,
+                    grasp.translation.y,
+                    self.grasp_height,
+                    a.theta_rad + a.dtheta_rad,
+                )
+                .rotation;
             (
                 Isometry3::from_parts(
                     Translation3::from(grasp.translation.vector + up),

@@ -426,8 +426,14 @@ impl Workcell {
         };
         for side in 0..2 {
             let [x, y, z] = arm.home_m[side];
-            // At home the jaws close along the table's y axis.
-            let pose = cell.tool_pose(side, x, y, z, std::f64::consts::FRAC_PI_2);
+            // At home the tool points straight down with the jaws closing along the table's y
+            // axis: seen from the camera above, a vertical tool grows only outwards with height,
+            // so a home just outside the view keeps the whole tool out of it (a tilted tool's
+            // shaft would lean back into the view).
+            let pose = Isometry3::from_parts(
+                Translation3::new(x, y, z),
+                grasp_orientation(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+            );
             cell.home_joints[side] = cell.solve(side, &pose, &[0.0, 0.0, 0.1, 0.0, 0.0, 0.0])?;
             cell.home_poses[side] = pose;
         }

@@ -799,7 +799,7 @@ mod tests {
         // Arms moved away from the box: its near wall is out of reach now.
         let e = error_of(
             &edit("left_rcm_m", Some("left_rcm_m = [-0.15, 0.0, 0.10]"))
-                .replace("left_home_m = [-0.18,", "left_home_m = [-0.22,"),
+                .replace("left_home_m = [-0.13,", "left_home_m = [-0.17,"),
         );
         assert_eq!(e.kind, ConfigErrorKind::Inconsistent);
         assert!(e.key.starts_with("workspace.table_"), "{e}");
