@@ -170,6 +170,24 @@ mod tests {
     }
 
     #[test]
+    fn the_jaws_pixels_are_the_homes_through_the_calibration_outside_the_image() {
+        // g_l, g_r of Eq. 5: at home the tools are out of the camera's view, so their pixels
+        // lie outside the 640x480 frame (the wedge check only measures distances to them).
+        let config = StackConfig::defaults().unwrap();
+        let c = commander();
+        for (side, g) in c.gripper_px.iter().enumerate() {
+            let h = config.arm.home_m[side];
+            let [u, v] = config.calibration.table_to_pixel(h[0], h[1]).unwrap();
+            assert!((g.x as f64 - u).abs() < 1e-3 && (g.y as f64 - v).abs() < 1e-3);
+            assert!(
+                !(0.0..640.0).contains(&g.x),
+                "arm {side}: {g:?} in the image"
+            );
+        }
+        assert!(c.gripper_px[0].x < 0.0 && c.gripper_px[1].x > 640.0);
+    }
+
+    #[test]
     fn pixels_become_table_metres_and_radians() {
         let c = commander();
         let config = StackConfig::defaults().unwrap();
