@@ -861,6 +861,52 @@ mod tests {
         assert!(open > b.x_max, "the open-table push only reached x {open}");
     }
 
+    /// A short cable thrown obliquely at the right wall (held for a frame moving at 0.6 m/s
+    /// towards it and 0.3 m/s along it, then let go 0.5 mm from it) on a slippery table: how
+    /// far it travels along the wall.
+    fn slide_along_the_wall(friction: f64) -> f64 {
+        let p = CableParams {
+            table_friction: 0.2,
+            ..CableParams::default()
+        };
+        let b = BoxWalls {
+            friction,
+            ..walls()
+        };
+        let x = b.x_max - p.radius - 0.0105;
+        let start: Vec<Point> = (0..11)
+            .map(|i| [x, -0.02 + i as f64 * p.spacing(), p.radius])
+            .collect();
+        let mut cable = Cable::new(p.clone(), &start).unwrap();
+        cable.set_walls(Some(b)).unwrap();
+        let throw: Vec<Pin> = start
+            .iter()
+            .enumerate()
+            .map(|(index, &from)| Pin {
+                index,
+                from,
+                to: add(from, [0.01, 0.005, 0.0]),
+            })
+            .collect();
+        cable.step_frame(&throw);
+        let mean_y = |c: &Cable| c.positions().iter().map(|s| s[1]).sum::<f64>() / c.len() as f64;
+        let released = mean_y(&cable);
+        for _ in 0..30 {
+            cable.step_frame(&[]);
+        }
+        mean_y(&cable) - released
+    }
+
+    #[test]
+    fn the_padded_walls_resist_sliding_along_them() {
+        let padded = slide_along_the_wall(0.8);
+        let slick = slide_along_the_wall(0.0);
+        assert!(
+            padded < 0.2 * slick,
+            "along the wall: padded {padded} m, frictionless {slick} m"
+        );
+    }
+
     #[test]
     fn walls_without_room_are_refused() {
         let p = CableParams::default();
