@@ -13,6 +13,9 @@
 //!
 //! Spheres can be kinematic for a frame (held by a jaw): their inverse mass is zero and their
 //! path is prescribed from the frame's start to its end.
+//!
+//! Kinematic bodies (the tools' jaws and shafts) are given per frame as rounded plates moving
+//! from the frame's start to its end: the cable does not know what they are, only where.
 
 use crate::Point;
 use crate::v3::*;
@@ -97,6 +100,90 @@ pub struct Pin {
     pub to: Point,
 }
 
+/// A kinematic collision body at one instant: the points within `radius` of the rectangle
+/// spanned by the segment `a`-`b` and +-`half_width` along `side` (a capsule when `half_width`
+/// is 0). A jaw blade is a thin plate, a tool shaft a capsule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plate {
+    pub a: Point,
+    pub b: Point,
+    /// Unit vector across the plate; made perpendicular to `b - a` before use.
+    pub side: Point,
+    pub half_width: f64,
+    pub radius: f64,
+}
+
+impl Plate {
+    /// The point of the core rectangle nearest `p`, and its coordinates (s along a-b in 0..1,
+    /// u along `side`): the friction of a contact follows that material point as the body moves.
+    pub fn closest(&self, p: Point) -> (Point, f64, f64) {
+        let e = sub(self.b, self.a);
+        let len2 = dot(e, e);
+        let side = self.unit_side();
+        let d = sub(p, self.a);
+        let s = if len2 > 1e-24 {
+            (dot(d, e) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let u = dot(d, side).clamp(-self.half_width, self.half_width);
+        (self.at(s, u), s, u)
+    }
+
+    /// The core point at coordinates (s, u).
+    pub fn at(&self, s: f64, u: f64) -> Point {
+        add(
+            add(self.a, scale(sub(self.b, self.a), s)),
+            scale(self.unit_side(), u),
+        )
+    }
+
+    /// Distance from `p` to the body's surface (negative inside).
+    pub fn distance(&self, p: Point) -> f64 {
+        dist(p, self.closest(p).0) - self.radius
+    }
+
+    fn unit_side(&self) -> Point {
+        let e = sub(self.b, self.a);
+        let len2 = dot(e, e);
+        let along = if len2 > 1e-24 {
+            dot(self.side, e) / len2
+        } else {
+            0.0
+        };
+        normalize_or(sub(self.side, scale(e, along)), [0.0; 3])
+    }
+
+    fn lerp(&self, to: &Plate, t: f64) -> Plate {
+        Plate {
+            a: lerp(self.a, to.a, t),
+            b: lerp(self.b, to.b, t),
+            side: lerp(self.side, to.side, t),
+            half_width: self.half_width + (to.half_width - self.half_width) * t,
+            radius: self.radius + (to.radius - self.radius) * t,
+        }
+    }
+
+    fn is_valid(&self) -> bool {
+        is_finite(self.a)
+            && is_finite(self.b)
+            && is_finite(self.side)
+            && self.half_width.is_finite()
+            && self.half_width >= 0.0
+            && self.radius.is_finite()
+            && self.radius >= 0.0
+    }
+}
+
+/// A kinematic body for one frame: it moves from `from` to `to` (ends interpolated linearly
+/// across the substeps), and pushes the free spheres out of its volume with Coulomb friction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    pub from: Plate,
+    pub to: Plate,
+    pub friction: f64,
+}
+
 /// Worst values seen since the last `reset_stats`; tests use them to tell a knot that slipped
 /// from one that tunnelled (a pass-through needs penetration > 2 r - longest segment).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -164,6 +251,13 @@ pub struct Cable {
     pairs: Vec<(u32, u32)>,
     /// Normal push of each pair in this substep (its friction budget).
     pair_push: Vec<f64>,
+    /// The kinematic bodies of this frame, and where they are at the substep's start and end.
+    bodies: Vec<Body>,
+    body_prev: Vec<Plate>,
+    body_now: Vec<Plate>,
+    /// Candidate (sphere, body) contacts of this substep and the normal push of each.
+    body_pairs: Vec<(u32, u32)>,
+    body_push: Vec<f64>,
     stats: Stats,
     time_s: f64,
 }
@@ -224,6 +318,11 @@ impl Cable {
             seen: vec![u32::MAX; n],
             pairs: Vec::with_capacity(8 * n),
             pair_push: Vec::with_capacity(8 * n),
+            bodies: Vec::new(),
+            body_prev: Vec::new(),
+            body_now: Vec::new(),
+            body_pairs: Vec::new(),
+            body_push: Vec::new(),
             stats: Stats::default(),
             params,
             time_s: 0.0,
@@ -291,6 +390,16 @@ impl Cable {
     /// Advances one frame (1/frame_rate s) with `pins` kinematic for the frame. Pins with an
     /// index out of range or a non-finite point are ignored (the caller validated them).
     pub fn step_frame(&mut self, pins: &[Pin]) {
+        self.step_frame_among(pins, &[]);
+    }
+
+    /// Advances one frame with `pins` kinematic and the kinematic `bodies` moving through the
+    /// frame (the tools). Bodies with a non-finite or negative value are ignored.
+    pub fn step_frame_among(&mut self, pins: &[Pin], bodies: &[Body]) {
+        self.bodies.clear();
+        self.bodies.extend(bodies.iter().copied().filter(|b| {
+            b.from.is_valid() && b.to.is_valid() && b.friction.is_finite() && b.friction >= 0.0
+        }));
         for p in self.pins.iter_mut() {
             *p = None;
         }
@@ -309,6 +418,7 @@ impl Cable {
         let n_sub = self.params.substeps;
         for k in 0..n_sub {
             let t = (k + 1) as f64 / n_sub as f64;
+            self.place_bodies(k as f64 / n_sub as f64, t);
             self.substep(t);
         }
         // A pinned sphere's velocity is that of its path, so it carries on naturally when
@@ -346,6 +456,7 @@ impl Cable {
             self.x[i] = add(self.x[i], dx);
         }
         self.find_contact_pairs();
+        self.find_body_contacts();
         self.table_push.fill(0.0);
         self.pair_push.clear();
         self.pair_push.resize(self.pairs.len(), 0.0);
@@ -358,6 +469,7 @@ impl Cable {
             self.solve_bending();
             self.solve_contacts();
             self.solve_table();
+            self.solve_bodies();
         }
         // Hard contacts in a jammed knot stretch segments locally (long segments are how a
         // strand tunnels): one more direct stretch pass, then contacts again, so friction also
@@ -365,6 +477,7 @@ impl Cable {
         self.solve_stretch();
         self.solve_contacts();
         self.solve_table();
+        self.solve_bodies();
         let inv_h = 1.0 / h;
         let max_speed = self.params.max_speed;
         let inv_h2 = inv_h * inv_h;
@@ -612,6 +725,81 @@ impl Cable {
             };
             self.x[i][0] = self.x0[i][0] + dx * keep;
             self.x[i][1] = self.x0[i][1] + dy * keep;
+        }
+    }
+
+    /// Where each body is at the substep's start (`t0`) and end (`t1`), frame fractions.
+    fn place_bodies(&mut self, t0: f64, t1: f64) {
+        self.body_prev.clear();
+        self.body_now.clear();
+        for b in &self.bodies {
+            self.body_prev.push(b.from.lerp(&b.to, t0));
+            self.body_now.push(b.from.lerp(&b.to, t1));
+        }
+    }
+
+    /// Candidate sphere-body contacts for this substep: spheres within a bounding sphere of a
+    /// body, with a margin of r for the motion within the substep (at most 0.25 r predicted,
+    /// plus the corrections). Pinned spheres are exempt: a jaw's grip holds them where they are.
+    fn find_body_contacts(&mut self) {
+        self.body_pairs.clear();
+        let r = self.params.radius;
+        for (k, plate) in self.body_now.iter().enumerate() {
+            let centre = scale(add(plate.a, plate.b), 0.5);
+            let reach = 0.5 * dist(plate.a, plate.b) + plate.half_width + plate.radius + 2.0 * r;
+            for i in 0..self.x.len() {
+                if self.w[i] != 0.0 && dist(self.x[i], centre) < reach {
+                    self.body_pairs.push((i as u32, k as u32));
+                }
+            }
+        }
+        self.body_push.clear();
+        self.body_push.resize(self.body_pairs.len(), 0.0);
+    }
+
+    /// The tools: a free sphere inside a body's volume is projected out along the line from the
+    /// body's nearest core point, then Coulomb friction removes its sliding relative to that
+    /// point of the body (which moves with the tool) within the cone of this substep's push.
+    /// Applied in every pass after the table, so a body that drives a sphere sideways is not
+    /// undone by the table's static friction: the body is kinematic and always wins.
+    fn solve_bodies(&mut self) {
+        let r = self.params.radius;
+        let stiction = self.params.stiction_speed * self.params.substep_s();
+        for k in 0..self.body_pairs.len() {
+            let (i, b) = (self.body_pairs[k].0 as usize, self.body_pairs[k].1 as usize);
+            let plate = self.body_now[b];
+            let (c, s, u) = plate.closest(self.x[i]);
+            let d = sub(self.x[i], c);
+            let len = norm(d);
+            let reach = plate.radius + r;
+            if len >= reach * (1.0 + 1e-9) && self.body_push[k] == 0.0 {
+                continue;
+            }
+            if len >= reach * (1.0 + 1e-6) {
+                continue;
+            }
+            // A centre on the core itself (only after a jump): out the way the sphere came.
+            let nrm = if len > 1e-12 {
+                scale(d, 1.0 / len)
+            } else {
+                normalize_or(sub(self.x0[i], c), [0.0, 0.0, 1.0])
+            };
+            let pen = (reach - len).max(0.0);
+            self.body_push[k] += pen;
+            self.x[i] = add(self.x[i], scale(nrm, pen));
+            let moved = sub(plate.at(s, u), self.body_prev[b].at(s, u));
+            let rel = sub(sub(self.x[i], self.x0[i]), moved);
+            let tangential = sub(rel, scale(nrm, dot(rel, nrm)));
+            let tlen = norm(tangential);
+            let allowed = self.bodies[b].friction * self.body_push[k];
+            if tlen > 1e-15 {
+                let remove = if tlen <= allowed + stiction {
+                    1.0
+                } else {
+                    allowed / tlen
+                };
+                self.x[i] = sub(self.x[i], scale(tangential, remove));
+            }
         }
     }
 

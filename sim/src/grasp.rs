@@ -21,9 +21,15 @@
 //!   tan(angle / 2) < friction (a self-locking wedge). Such a strand stays caught between the
 //!   jaws (the paper's wedged failure) with only `wedge_hold_force`: the cable pulled harder
 //!   than that (held down elsewhere, dragged) slides out.
+//!
+//! Collision: each tool is also three bodies the cable cannot pass through (`collision_plates`):
+//! the two blades (plates `length` long, `width` wide, `blade_thickness` thick, opening by the jaw
+//! angle about the pivot) and the instrument shaft behind them (a capsule along the approach,
+//! `shaft_radius` thick, `shaft_length` long, its end cap reaching the pivot). The spheres a grip
+//! holds are pinned, so the bodies leave them alone.
 
 use crate::Point;
-use crate::cable::{Cable, Pin};
+use crate::cable::{Cable, Pin, Plate};
 use crate::v3::{Mat3, add, dot, normalize_or, rotate, scale, sub, unrotate};
 
 /// A tool tip: position, orientation (columns: tool x, y = closing axis, z = approach, from
@@ -66,6 +72,12 @@ pub struct JawParams {
     pub wedge_hold_force: f64,
     /// Slip after which a slipping grip has lost the cable, metres.
     pub slip_release: f64,
+    /// Thickness of one blade, metres (the closed jaw is twice as thick).
+    pub blade_thickness: f64,
+    /// Instrument shaft radius, metres (the dVRK's is 8 mm across).
+    pub shaft_radius: f64,
+    /// How much of the shaft collides, metres: only its last centimetres come near the table.
+    pub shaft_length: f64,
 }
 
 impl Default for JawParams {
@@ -77,6 +89,9 @@ impl Default for JawParams {
             hold_force: 6.0,
             wedge_hold_force: 0.3,
             slip_release: 0.003,
+            blade_thickness: 0.001,
+            shaft_radius: 0.004,
+            shaft_length: 0.05,
         }
     }
 }
@@ -141,6 +156,42 @@ impl Jaw {
 
     pub fn is_wedged(&self) -> bool {
         self.grip.as_ref().is_some_and(|g| g.wedged)
+    }
+
+    /// The tool at `pose` as collision bodies: the two blades, then the shaft. A blade's inner
+    /// face runs from the pivot along the jaw opened by half the jaw angle (closed past zero is
+    /// still closed: the faces meet on the axis); the shaft's end cap reaches the pivot.
+    pub fn collision_plates(&self, pose: &ToolPose) -> [Plate; 3] {
+        let p = &self.params;
+        let rho = 0.5 * p.blade_thickness;
+        let half = 0.5 * pose.jaw_angle.clamp(0.0, std::f64::consts::PI);
+        let (sin, cos) = half.sin_cos();
+        let (x, y, z) = (pose.rot[0], pose.rot[1], pose.rot[2]);
+        let pivot = pose.pivot(p.length);
+        let blade = |k: f64| {
+            let along = add(scale(z, cos), scale(y, k * sin));
+            let outward = sub(scale(y, k * cos), scale(z, sin));
+            let a = add(pivot, scale(outward, rho));
+            Plate {
+                a,
+                b: add(a, scale(along, (p.length - rho).max(0.0))),
+                side: x,
+                half_width: (0.5 * p.width - rho).max(0.0),
+                radius: rho,
+            }
+        };
+        let shaft_end = sub(pivot, scale(z, p.shaft_radius));
+        [
+            blade(1.0),
+            blade(-1.0),
+            Plate {
+                a: shaft_end,
+                b: sub(shaft_end, scale(z, p.shaft_length)),
+                side: x,
+                half_width: 0.0,
+                radius: p.shaft_radius,
+            },
+        ]
     }
 
     /// The opening at which the jaw tips are one cable diameter apart.
@@ -327,12 +378,17 @@ fn boundary_tension(members: &[(usize, Point)], cable: &Cable) -> f64 {
     worst
 }
 
-/// Splits sorted indices into runs of consecutive values.
+/// Most spheres missing between two enclosed ones of the same strand: a strand bulging out of
+/// the wedge by a sphere or two (pushed by the jaws) is still one strand, while another strand
+/// looping back through the jaws needs far more cable than that.
+const STRAND_GAP: usize = 2;
+
+/// Splits sorted indices into strands: runs of consecutive values, up to `STRAND_GAP` missing.
 fn runs(indices: &[usize]) -> Vec<&[usize]> {
     let mut out = Vec::new();
     let mut start = 0;
     for k in 1..=indices.len() {
-        if k == indices.len() || indices[k] != indices[k - 1] + 1 {
+        if k == indices.len() || indices[k] > indices[k - 1] + 1 + STRAND_GAP {
             if k > start {
                 out.push(&indices[start..k]);
             }
@@ -472,7 +528,7 @@ mod tests {
         let mut cable = straight_cable();
         let mut jaw = Jaw::new(JawParams::default());
         // The tool pushed down so the cable sits 3 mm from the pivot (tip below the table is
-        // geometry only: the jaws are not collision bodies).
+        // geometry only: this test steps the cable without the tool's collision bodies).
         let tip = [0.0, 0.0, 0.0025 - 0.006 * 30f64.to_radians().cos()];
         assert!(matches!(
             close_at(&mut jaw, &cable, tip, ACROSS),
@@ -525,6 +581,18 @@ mod tests {
         }
         assert_eq!(event, JawEvent::Slipped);
         assert!(!jaw.is_wedged());
+    }
+
+    #[test]
+    fn a_strand_bulging_out_of_the_wedge_by_a_sphere_or_two_is_one_strand() {
+        // Spheres 3-4 and 6-7 (5 pushed out by the jaws) are one strand; 20-21 another.
+        assert_eq!(runs(&[3, 4, 6, 7, 20, 21]).len(), 2);
+        assert_eq!(runs(&[3, 4, 7, 8]).len(), 1, "two missing still one strand");
+        assert_eq!(
+            runs(&[3, 4, 8, 9]).len(),
+            2,
+            "three missing: another strand"
+        );
     }
 
     #[test]

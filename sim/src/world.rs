@@ -3,7 +3,7 @@
 //! the evaluation run it in lock-step.
 
 use crate::Point;
-use crate::cable::{Cable, CableParams, Pin};
+use crate::cable::{Body, Cable, CableParams, Pin};
 use crate::grasp::{Jaw, JawEvent, JawParams, ToolPose};
 use crate::knots::{KnotError, KnotLayout, Tier, generate};
 
@@ -12,6 +12,7 @@ pub struct World {
     jaws: [Jaw; 2],
     tools: [Option<ToolPose>; 2],
     pins: Vec<Pin>,
+    bodies: Vec<Body>,
     seed: u64,
     frame: u64,
 }
@@ -23,6 +24,7 @@ impl World {
             jaws: [Jaw::new(jaw.clone()), Jaw::new(jaw)],
             tools: [None; 2],
             pins: Vec::with_capacity(64),
+            bodies: Vec::with_capacity(6),
             seed,
             frame: 0,
         }
@@ -43,6 +45,7 @@ impl World {
     /// that tool is not in the scene and holds nothing).
     pub fn step(&mut self, tools: [Option<ToolPose>; 2]) -> [JawEvent; 2] {
         self.pins.clear();
+        self.bodies.clear();
         let mut events = [JawEvent::None; 2];
         for side in 0..2 {
             match tools[side] {
@@ -50,14 +53,30 @@ impl World {
                     let before = self.tools[side].unwrap_or(after);
                     events[side] =
                         self.jaws[side].update(&before, &after, &self.cable, &mut self.pins);
+                    self.add_tool_bodies(side, &before, &after);
                 }
                 None => self.jaws[side].release(),
             }
         }
         self.tools = tools;
-        self.cable.step_frame(&self.pins);
+        self.cable.step_frame_among(&self.pins, &self.bodies);
         self.frame += 1;
         events
+    }
+
+    /// The tool of `side` as collision bodies moving from `before` to `after` this frame, with
+    /// the jaw's friction (the cable drops non-finite ones).
+    fn add_tool_bodies(&mut self, side: usize, before: &ToolPose, after: &ToolPose) {
+        let jaw = &self.jaws[side];
+        let friction = jaw.params().friction;
+        let (from, to) = (jaw.collision_plates(before), jaw.collision_plates(after));
+        for k in 0..from.len() {
+            self.bodies.push(Body {
+                from: from[k],
+                to: to[k],
+                friction,
+            });
+        }
     }
 
     pub fn cable(&self) -> &Cable {

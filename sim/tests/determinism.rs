@@ -50,3 +50,36 @@ fn the_same_seed_gives_bit_identical_frames() {
     assert_ne!(a.0, c.0, "another seed gives another cable");
     assert_ne!(a.1, c.1, "another seed gives another frame");
 }
+
+/// The tools' collision bodies keep the world deterministic: a jaw descending into a knot and
+/// sweeping through it gives bit-identical cables twice.
+#[test]
+fn a_tool_pushing_a_knot_is_deterministic() {
+    use sim::grasp::{JawParams, ToolPose};
+    use sim::world::World;
+    let run = || {
+        let params = CableParams::default();
+        let (mut world, _) =
+            World::with_knot(Tier::T1, 11, &params, JawParams::default()).expect("generated");
+        let centre = world.positions()[world.positions().len() / 2];
+        for f in 0..60 {
+            let s = f as f64 / 60.0;
+            let tool = ToolPose {
+                tip: [
+                    centre[0] - 0.02 + 0.04 * s,
+                    centre[1],
+                    0.02 - 0.018 * s.min(0.5) * 2.0,
+                ],
+                rot: [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]],
+                jaw_angle: 1.0,
+            };
+            world.step([Some(tool), None]);
+        }
+        fnv(&world
+            .positions()
+            .iter()
+            .flat_map(|p| p.iter().flat_map(|c| c.to_le_bytes()))
+            .collect::<Vec<u8>>())
+    };
+    assert_eq!(run(), run());
+}
