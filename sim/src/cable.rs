@@ -117,24 +117,32 @@ impl Plate {
     /// The point of the core rectangle nearest `p`, and its coordinates (s along a-b in 0..1,
     /// u along `side`): the friction of a contact follows that material point as the body moves.
     pub fn closest(&self, p: Point) -> (Point, f64, f64) {
+        self.squared().closest_squared(p)
+    }
+
+    /// The core point at coordinates (s, u).
+    pub fn at(&self, s: f64, u: f64) -> Point {
+        self.squared().at_squared(s, u)
+    }
+
+    /// `closest` for a body whose `side` is already unit and perpendicular (`squared`).
+    fn closest_squared(&self, p: Point) -> (Point, f64, f64) {
         let e = sub(self.b, self.a);
         let len2 = dot(e, e);
-        let side = self.unit_side();
         let d = sub(p, self.a);
         let s = if len2 > 1e-24 {
             (dot(d, e) / len2).clamp(0.0, 1.0)
         } else {
             0.0
         };
-        let u = dot(d, side).clamp(-self.half_width, self.half_width);
-        (self.at(s, u), s, u)
+        let u = dot(d, self.side).clamp(-self.half_width, self.half_width);
+        (self.at_squared(s, u), s, u)
     }
 
-    /// The core point at coordinates (s, u).
-    pub fn at(&self, s: f64, u: f64) -> Point {
+    fn at_squared(&self, s: f64, u: f64) -> Point {
         add(
             add(self.a, scale(sub(self.b, self.a), s)),
-            scale(self.unit_side(), u),
+            scale(self.side, u),
         )
     }
 
@@ -152,6 +160,14 @@ impl Plate {
             0.0
         };
         normalize_or(sub(self.side, scale(e, along)), [0.0; 3])
+    }
+
+    /// The same body with `side` unit and perpendicular to the axis.
+    fn squared(self) -> Plate {
+        Plate {
+            side: self.unit_side(),
+            ..self
+        }
     }
 
     fn lerp(&self, to: &Plate, t: f64) -> Plate {
@@ -732,23 +748,28 @@ impl Cable {
     fn place_bodies(&mut self, t0: f64, t1: f64) {
         self.body_prev.clear();
         self.body_now.clear();
+        // `side` made unit and perpendicular once here, not in every nearest-point query.
         for b in &self.bodies {
-            self.body_prev.push(b.from.lerp(&b.to, t0));
-            self.body_now.push(b.from.lerp(&b.to, t1));
+            self.body_prev.push(b.from.lerp(&b.to, t0).squared());
+            self.body_now.push(b.from.lerp(&b.to, t1).squared());
         }
     }
 
-    /// Candidate sphere-body contacts for this substep: spheres within a bounding sphere of a
-    /// body, with a margin of r for the motion within the substep (at most 0.25 r predicted,
+    /// Candidate sphere-body contacts for this substep: spheres near a body, with a margin of r for the motion within the substep (at most 0.25 r predicted,
     /// plus the corrections). Pinned spheres are exempt: a jaw's grip holds them where they are.
     fn find_body_contacts(&mut self) {
         self.body_pairs.clear();
         let r = self.params.radius;
         for (k, plate) in self.body_now.iter().enumerate() {
-            let centre = scale(add(plate.a, plate.b), 0.5);
-            let reach = 0.5 * dist(plate.a, plate.b) + plate.half_width + plate.radius + 2.0 * r;
+            // Near the body's axis segment: its width, thickness and 2 r (a sphere's radius
+            // plus the substep's motion).
+            let reach = plate.half_width + plate.radius + 2.0 * r;
+            let axis = Plate {
+                half_width: 0.0,
+                ..*plate
+            };
             for i in 0..self.x.len() {
-                if self.w[i] != 0.0 && dist(self.x[i], centre) < reach {
+                if self.w[i] != 0.0 && dist(self.x[i], axis.closest_squared(self.x[i]).0) < reach {
                     self.body_pairs.push((i as u32, k as u32));
                 }
             }
@@ -768,7 +789,7 @@ impl Cable {
         for k in 0..self.body_pairs.len() {
             let (i, b) = (self.body_pairs[k].0 as usize, self.body_pairs[k].1 as usize);
             let plate = self.body_now[b];
-            let (c, s, u) = plate.closest(self.x[i]);
+            let (c, s, u) = plate.closest_squared(self.x[i]);
             let d = sub(self.x[i], c);
             let len = norm(d);
             let reach = plate.radius + r;
@@ -787,7 +808,7 @@ impl Cable {
             let pen = (reach - len).max(0.0);
             self.body_push[k] += pen;
             self.x[i] = add(self.x[i], scale(nrm, pen));
-            let moved = sub(plate.at(s, u), self.body_prev[b].at(s, u));
+            let moved = sub(plate.at_squared(s, u), self.body_prev[b].at_squared(s, u));
             let rel = sub(sub(self.x[i], self.x0[i]), moved);
             let tangential = sub(rel, scale(nrm, dot(rel, nrm)));
             let tlen = norm(tangential);
