@@ -4,6 +4,8 @@
 use sim::knots::Tier;
 use stack_config::Policy;
 
+use crate::TrialPolicy;
+
 /// The paper's four policies, in Table I's order.
 pub const POLICIES: [Policy; 4] = [Policy::H, Policy::HL, Policy::HS, Policy::HLS];
 
@@ -16,12 +18,17 @@ pub fn parse_tier(s: &str) -> Result<Tier, String> {
         .ok_or(format!("bad tier {s:?} (1 to 5)"))
 }
 
-/// A policy by its name in the paper: H, H+L, H+S or H+L+S.
-pub fn parse_policy(s: &str) -> Result<Policy, String> {
+/// A policy by its name in the paper (H, H+L, H+S or H+L+S), or O: the same planner with the
+/// simulator's ground truth for perception.
+pub fn parse_policy(s: &str) -> Result<TrialPolicy, String> {
+    if s == TrialPolicy::Oracle.name() {
+        return Ok(TrialPolicy::Oracle);
+    }
     POLICIES
         .into_iter()
         .find(|p| p.name() == s)
-        .ok_or(format!("bad policy {s:?} (H, H+L, H+S or H+L+S)"))
+        .map(TrialPolicy::Learned)
+        .ok_or(format!("bad policy {s:?} (H, H+L, H+S, H+L+S or O)"))
 }
 
 #[cfg(test)]
@@ -35,10 +42,13 @@ mod tests {
         assert!(parse_tier("0").is_err());
         assert!(parse_tier("6").is_err());
         assert!(parse_tier("x").is_err());
-        assert_eq!(parse_policy("H"), Ok(Policy::H));
-        assert_eq!(parse_policy("H+L"), Ok(Policy::HL));
-        assert_eq!(parse_policy("H+S"), Ok(Policy::HS));
-        assert_eq!(parse_policy("H+L+S"), Ok(Policy::HLS));
+        let learned = |p| Ok(TrialPolicy::Learned(p));
+        assert_eq!(parse_policy("H"), learned(Policy::H));
+        assert_eq!(parse_policy("H+L"), learned(Policy::HL));
+        assert_eq!(parse_policy("H+S"), learned(Policy::HS));
+        assert_eq!(parse_policy("H+L+S"), learned(Policy::HLS));
+        assert_eq!(parse_policy("O"), Ok(TrialPolicy::Oracle));
         assert!(parse_policy("HLS").is_err());
+        assert!(parse_policy("o").is_err());
     }
 }

@@ -5,6 +5,7 @@
 //! executor runs each command through `lockstep::LockStep`.
 
 pub mod cli;
+pub mod oracle;
 
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -17,12 +18,13 @@ use bus::messages::{
     PerceptionResponse, PrimitiveKind,
 };
 use lockstep::LockStep;
+use oracle::{OracleParams, oracle_answer};
 use perception_proc::Perception;
 use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
 use planner_proc::episode::{
-    ArmResult, EpisodeEnd, EpisodeSettings, EpisodeSummary, Executor, Perceiver, Refusal,
-    run_episode, workspace_from,
+    ArmResult, EpisodeEnd, EpisodeSettings, Executor, Perceiver, Refusal, run_episode,
+    workspace_from,
 };
 use planner_proc::live::write_png;
 use platform::clock::monotonic_ns;
@@ -40,7 +42,8 @@ pub const TRIAL_WALL_BUDGET: Duration = Duration::from_secs(240);
 /// Simulated seconds the world settles after each primitive before the camera looks.
 pub const SETTLE_S: f64 = 0.75;
 
-/// The paper's failure modes (Sec. VI-D), as they show in simulation.
+/// The paper's failure modes (Sec. VI-D), as they show in simulation, and one the paper does
+/// not have: perception gave no usable answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum FailureMode {
     /// A: the arm faulted or could not execute a grasp (collision, unreachable target).
@@ -53,15 +56,27 @@ pub enum FailureMode {
     NoProgress,
     /// E: the cable left the reachable workspace.
     LeftWorkspace,
+    /// P (not the paper's): perception failed, the episode ended without its answer.
+    PerceptionFailure,
 }
 
 impl FailureMode {
-    pub const ALL: [FailureMode; 5] = [
+    /// The paper's five, in its order.
+    pub const PAPER: [FailureMode; 5] = [
         FailureMode::ArmFailure,
         FailureMode::Wedged,
         FailureMode::PrematureTermination,
         FailureMode::NoProgress,
         FailureMode::LeftWorkspace,
+    ];
+
+    pub const ALL: [FailureMode; 6] = [
+        FailureMode::ArmFailure,
+        FailureMode::Wedged,
+        FailureMode::PrematureTermination,
+        FailureMode::NoProgress,
+        FailureMode::LeftWorkspace,
+        FailureMode::PerceptionFailure,
     ];
 
     pub fn letter(&self) -> char {
@@ -71,6 +86,97 @@ impl FailureMode {
             FailureMode::PrematureTermination => 'C',
             FailureMode::NoProgress => 'D',
             FailureMode::LeftWorkspace => 'E',
+            FailureMode::PerceptionFailure => 'P',
+        }
+    }
+}
+
+/// What ended an episode, by kind (the episode's typed end, without its words).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Ending {
+    /// Eq. 4: I_ref is denser than I_t' (for O: the ground-truth success predicate).
+    Untangled,
+    /// Eq. 4: I_t' is as dense as I_t'-5.
+    NoProgress,
+    /// `planner.max_actions` reached.
+    ActionCap,
+    /// A grasp outside the workspace that Re-Posing could not bring back.
+    OutOfReach,
+    /// The arm failed in a way the planner cannot act on (a timeout).
+    ArmFailed,
+    /// Perception gave no usable answer, several times in a row.
+    PerceptionFailed,
+    /// Nothing was driven: the journal said the episode was over.
+    AlreadyEnded,
+}
+
+impl Ending {
+    pub const ALL: [Ending; 7] = [
+        Ending::Untangled,
+        Ending::NoProgress,
+        Ending::ActionCap,
+        Ending::OutOfReach,
+        Ending::ArmFailed,
+        Ending::PerceptionFailed,
+        Ending::AlreadyEnded,
+    ];
+
+    pub fn of(end: &EpisodeEnd) -> Self {
+        match end {
+            EpisodeEnd::Algorithm(EndReason::Untangled) => Ending::Untangled,
+            EpisodeEnd::Algorithm(EndReason::NoProgress) => Ending::NoProgress,
+            EpisodeEnd::Algorithm(EndReason::ActionCap) => Ending::ActionCap,
+            EpisodeEnd::Algorithm(EndReason::OutOfReach) => Ending::OutOfReach,
+            EpisodeEnd::ArmFailed(_) => Ending::ArmFailed,
+            EpisodeEnd::PerceptionFailed(_) => Ending::PerceptionFailed,
+            EpisodeEnd::AlreadyEnded => Ending::AlreadyEnded,
+        }
+    }
+
+    /// The name in trials.csv and the table's columns.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Ending::Untangled => "untangled",
+            Ending::NoProgress => "no_progress",
+            Ending::ActionCap => "action_cap",
+            Ending::OutOfReach => "out_of_reach",
+            Ending::ArmFailed => "arm_failed",
+            Ending::PerceptionFailed => "perception_failed",
+            Ending::AlreadyEnded => "already_ended",
+        }
+    }
+}
+
+/// Who perceives in a trial: the learned models with one of the paper's policies, or the
+/// simulator's ground truth (O) with the full planner (H+L+S).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrialPolicy {
+    Learned(Policy),
+    Oracle,
+}
+
+impl TrialPolicy {
+    pub fn name(&self) -> &'static str {
+        match self {
+            TrialPolicy::Learned(p) => p.name(),
+            TrialPolicy::Oracle => "O",
+        }
+    }
+
+    /// The planner's policy: O runs Algorithm 1 with every flag, as H+L+S does, so the two
+    /// differ only in perception.
+    pub fn planner_policy(&self) -> Policy {
+        match self {
+            TrialPolicy::Learned(p) => *p,
+            TrialPolicy::Oracle => Policy::HLS,
+        }
+    }
+
+    /// A digit for the episode id (unique per policy).
+    fn code(&self) -> u64 {
+        match self {
+            TrialPolicy::Learned(p) => *p as u64,
+            TrialPolicy::Oracle => 9,
         }
     }
 }
@@ -79,20 +185,30 @@ impl FailureMode {
 pub struct TrialSpec {
     pub tier: Tier,
     pub seed: u64,
-    pub policy: Policy,
+    pub policy: TrialPolicy,
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrialResult {
     pub spec: TrialSpec,
-    /// The paper's success: at most one crossing and no knot, at the end.
+    /// The paper's success: at most one crossing and no knot, at the end (the simulator).
     pub success: bool,
+    /// Ended by Eq. 4 "untangled" and the simulator agrees (see [`clean_success`]).
+    pub clean_success: bool,
+    pub ending: Ending,
+    /// The ending in words, with its details.
     pub end: String,
     pub actions: u32,
     pub node_deletions: u32,
     pub recoveries: u32,
+    /// What ended an unsuccessful trial (see [`classify`]).
     pub failure: Option<FailureMode>,
+    /// Jaws that opened and stayed caught in the cable, over the episode.
     pub wedge_events: u32,
+    /// A jaw still wedged when the episode ended.
+    pub wedged_at_end: bool,
+    /// Grasps refused as outside the workspace (by the planner or the arm).
+    pub refusals: u32,
     pub faults: u32,
     /// Simulated seconds of arm motion.
     pub arm_s: f64,
@@ -157,6 +273,34 @@ impl Perceiver for SimPerceiver<'_> {
         let mut response = PerceptionResponse::default();
         self.perception.answer(request, &w.frame, &mut response);
         Ok(response)
+    }
+
+    fn save_frame(&mut self, seq: u64, path: &Path) -> bool {
+        let w = self.world.borrow();
+        w.frame.seq == seq && write_png(&w.frame.pixels[..FRAME_BYTES], path).is_ok()
+    }
+}
+
+/// Policy O's perception: the frame is rendered as for the models (for the journal's frames),
+/// the answer comes from the simulated cable itself.
+struct OraclePerceiver {
+    world: Rc<RefCell<SimWorld>>,
+    params: OracleParams,
+}
+
+impl Perceiver for OraclePerceiver {
+    fn perceive(&mut self, request: &PerceptionRequest) -> Result<PerceptionResponse, String> {
+        let mut w = self.world.borrow_mut();
+        w.render()?;
+        Ok(oracle_answer(
+            request,
+            w.lockstep.world.positions(),
+            w.radius,
+            &w.camera,
+            &self.params,
+            w.frame.seq,
+            monotonic_ns(),
+        ))
     }
 
     fn save_frame(&mut self, seq: u64, path: &Path) -> bool {
@@ -233,10 +377,11 @@ fn refusal(e: &PlanError) -> Refusal {
 }
 
 /// Runs one trial: the seeded knot of `spec.tier`, Algorithm 1 with `spec.policy`, to the end.
-/// With `run_dir`, the journal and frames go there (as the live planner writes them).
+/// With `run_dir`, the journal and frames go there (as the live planner writes them). A learned
+/// policy needs `perception` (the models); O needs none.
 pub fn run_trial(
     config: &StackConfig,
-    perception: &mut Perception,
+    perception: Option<&mut Perception>,
     spec: TrialSpec,
     run_dir: Option<PathBuf>,
     verbose: bool,
@@ -262,11 +407,12 @@ pub fn run_trial(
         arm_s: 0.0,
     }));
     let mut config = config.clone();
-    config.planner.policy = spec.policy;
+    let policy = spec.policy.planner_policy();
+    config.planner.policy = policy;
     let settings = EpisodeSettings {
         // Unique per trial: perception keeps keyframes per episode.
-        episode_id: spec.tier.number() as u64 * 1_000_000 + spec.seed * 10 + spec.policy as u64,
-        policy: spec.policy,
+        episode_id: spec.tier.number() as u64 * 1_000_000 + spec.seed * 10 + spec.policy.code(),
+        policy,
         workspace: workspace_from(&config),
         run_dir,
         scenario: format!("tier {} seed {}", spec.tier.number(), spec.seed),
@@ -275,65 +421,184 @@ pub fn run_trial(
         max_perception_failures: 3,
     };
     let commander = Commander::new(&config);
-    let mut perceiver = SimPerceiver {
-        world: shared_world.clone(),
-        perception,
-    };
     let mut executor = SimExecutor {
         world: shared_world.clone(),
         deadline: started + TRIAL_WALL_BUDGET,
     };
-    let summary = run_episode(&settings, &commander, &mut perceiver, &mut executor)
-        .map_err(|e| e.to_string())?;
+    let summary = match (spec.policy, perception) {
+        (TrialPolicy::Oracle, _) => {
+            let mut perceiver = OraclePerceiver {
+                world: shared_world.clone(),
+                params: OracleParams::from_config(&config),
+            };
+            run_episode(&settings, &commander, &mut perceiver, &mut executor)
+        }
+        (TrialPolicy::Learned(_), Some(perception)) => {
+            let mut perceiver = SimPerceiver {
+                world: shared_world.clone(),
+                perception,
+            };
+            run_episode(&settings, &commander, &mut perceiver, &mut executor)
+        }
+        (TrialPolicy::Learned(p), None) => {
+            return Err(format!("policy {} needs the perception models", p.name()));
+        }
+    }
+    .map_err(|e| e.to_string())?;
     let w = shared_world.borrow();
     let points = w.lockstep.world.positions();
     let success = is_untangled(points, w.radius);
     let bounds = config.workspace.table;
     let outside = points.iter().any(|p| !bounds.contains(p[0], p[1]));
-    let failure = classify(&summary, success, outside, w.wedge_events, w.faults);
+    let wedged_at_end = (0..2).any(|side| w.lockstep.world.jaw(side).is_wedged());
+    let ending = Ending::of(&summary.end);
+    let refusals = summary
+        .steps
+        .iter()
+        .filter(|s| s.result.refused_outside_workspace())
+        .count() as u32;
     Ok(TrialResult {
         spec,
         success,
+        clean_success: clean_success(ending, success),
+        ending,
         end: summary.end.describe(),
         actions: summary.actions,
         node_deletions: summary.node_deletions,
         recoveries: summary.recoveries,
-        failure,
+        failure: classify(ending, success, outside, wedged_at_end),
         wedge_events: w.wedge_events,
+        wedged_at_end,
+        refusals,
         faults: w.faults,
         arm_s: w.arm_s,
         wall_s: started.elapsed().as_secs_f64(),
     })
 }
 
-/// Which of the paper's failure modes ended an unsuccessful trial, in order of what a person
-/// watching would name first.
+/// A clean success: the episode ended itself by Eq. 4 "untangled" (for O, its ground-truth
+/// check) and the simulator agrees. Success alone also counts episodes that stopped for another
+/// reason (out of reach, say) with the cable happening to be untangled.
+pub fn clean_success(ending: Ending, success: bool) -> bool {
+    ending == Ending::Untangled && success
+}
+
+/// The failure mode of an unsuccessful trial: what ended it. Eq. 4 "untangled" on a tangled
+/// cable is C; a grasp out of reach is E; an arm failure A; perception failing P. A stall (no
+/// progress, the action cap) is D unless the world at the end says why it stalled: a jaw still
+/// wedged in the cable (B) or the cable off the table (E). Wedges, refusals and faults that did
+/// not end the trial are counted in columns of their own, not here.
 pub fn classify(
-    summary: &EpisodeSummary,
+    ending: Ending,
     success: bool,
     cable_outside: bool,
-    wedge_events: u32,
-    faults: u32,
+    wedged_at_end: bool,
 ) -> Option<FailureMode> {
     if success {
         return None;
     }
-    let refused_outside = summary
-        .steps
-        .iter()
-        .any(|s| s.result.refused_outside_workspace());
-    Some(if cable_outside || refused_outside {
-        FailureMode::LeftWorkspace
-    } else if wedge_events > 0 {
+    Some(match ending {
+        Ending::Untangled => FailureMode::PrematureTermination,
+        Ending::OutOfReach => FailureMode::LeftWorkspace,
+        Ending::ArmFailed => FailureMode::ArmFailure,
+        Ending::NoProgress | Ending::ActionCap => stall_mode(cable_outside, wedged_at_end),
+        Ending::PerceptionFailed | Ending::AlreadyEnded => FailureMode::PerceptionFailure,
+    })
+}
+
+/// Why a trial that ended for lack of progress stalled.
+fn stall_mode(cable_outside: bool, wedged_at_end: bool) -> FailureMode {
+    if wedged_at_end {
         FailureMode::Wedged
-    } else if faults > 0
-        || matches!(summary.end, EpisodeEnd::ArmFailed(_))
-        || summary.failed_actions > 0
-    {
-        FailureMode::ArmFailure
-    } else if summary.end == EpisodeEnd::Algorithm(EndReason::Untangled) {
-        FailureMode::PrematureTermination
+    } else if cable_outside {
+        FailureMode::LeftWorkspace
     } else {
         FailureMode::NoProgress
-    })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_success_has_no_failure_mode_whatever_ended_it() {
+        for ending in Ending::ALL {
+            assert_eq!(classify(ending, true, true, true), None, "{ending:?}");
+        }
+    }
+
+    #[test]
+    fn untangled_by_eq_4_on_a_tangled_cable_is_c() {
+        assert_eq!(
+            classify(Ending::Untangled, false, false, false),
+            Some(FailureMode::PrematureTermination)
+        );
+        // C even after refusals, a wedge or the cable off the table: Eq. 4 ended it.
+        assert_eq!(
+            classify(Ending::Untangled, false, true, true),
+            Some(FailureMode::PrematureTermination)
+        );
+    }
+
+    #[test]
+    fn a_stall_is_d_unless_a_jaw_is_wedged_or_the_cable_is_off_the_table() {
+        for ending in [Ending::NoProgress, Ending::ActionCap] {
+            assert_eq!(
+                classify(ending, false, false, false),
+                Some(FailureMode::NoProgress)
+            );
+            assert_eq!(
+                classify(ending, false, false, true),
+                Some(FailureMode::Wedged)
+            );
+            assert_eq!(
+                classify(ending, false, true, false),
+                Some(FailureMode::LeftWorkspace)
+            );
+            assert_eq!(
+                classify(ending, false, true, true),
+                Some(FailureMode::Wedged)
+            );
+        }
+    }
+
+    #[test]
+    fn out_of_reach_is_e_arm_failure_a_perception_p() {
+        assert_eq!(
+            classify(Ending::OutOfReach, false, false, true),
+            Some(FailureMode::LeftWorkspace)
+        );
+        assert_eq!(
+            classify(Ending::ArmFailed, false, false, false),
+            Some(FailureMode::ArmFailure)
+        );
+        assert_eq!(
+            classify(Ending::PerceptionFailed, false, false, false),
+            Some(FailureMode::PerceptionFailure)
+        );
+    }
+
+    #[test]
+    fn only_an_eq_4_untangled_the_simulator_agrees_with_is_clean() {
+        assert!(clean_success(Ending::Untangled, true));
+        assert!(!clean_success(Ending::Untangled, false));
+        for ending in Ending::ALL.into_iter().filter(|e| *e != Ending::Untangled) {
+            assert!(!clean_success(ending, true), "{ending:?}");
+        }
+    }
+
+    #[test]
+    fn endings_follow_the_episode_end() {
+        assert_eq!(
+            Ending::of(&EpisodeEnd::Algorithm(EndReason::OutOfReach)),
+            Ending::OutOfReach
+        );
+        assert_eq!(
+            Ending::of(&EpisodeEnd::ArmFailed("timeout".into())),
+            Ending::ArmFailed
+        );
+        let names: std::collections::BTreeSet<_> = Ending::ALL.iter().map(|e| e.name()).collect();
+        assert_eq!(names.len(), Ending::ALL.len());
+    }
 }

@@ -1,7 +1,7 @@
 //! One lock-step trial end to end: the seeded tier-1 knot of the main job, H+L+S, with its run
 //! folder (journal, frames) and the report written from it.
 
-use evaluation::{FailureMode, TrialSpec, run_trial};
+use evaluation::{FailureMode, TrialPolicy, TrialSpec, run_trial};
 use journal::{Record, read};
 use perception_proc::Perception;
 use sim::knots::Tier;
@@ -17,9 +17,16 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
     let spec = TrialSpec {
         tier: Tier::T1,
         seed: 1,
-        policy: Policy::HLS,
+        policy: TrialPolicy::Learned(Policy::HLS),
     };
-    let r = run_trial(&config, &mut perception, spec, Some(run_dir.clone()), false).unwrap();
+    let r = run_trial(
+        &config,
+        Some(&mut perception),
+        spec,
+        Some(run_dir.clone()),
+        false,
+    )
+    .unwrap();
     assert!(r.success, "{r:?}");
     assert_eq!(r.failure, None);
     assert!(r.actions >= 1 && r.actions <= config.planner.max_actions);
@@ -60,6 +67,6 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
     assert!(run_dir.join("figures/episode.png").is_file());
     let _ = std::fs::remove_dir_all(&run_dir);
     // The failure letters match the paper's.
-    let letters: String = FailureMode::ALL.iter().map(|m| m.letter()).collect();
+    let letters: String = FailureMode::PAPER.iter().map(|m| m.letter()).collect();
     assert_eq!(letters, "ABCDE");
 }

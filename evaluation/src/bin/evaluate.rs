@@ -1,19 +1,20 @@
 //! The paper's experiment in lock-step simulation: tiers x policies x trials, success by the
-//! paper's definition, Table I's medians per success, failure modes A-E. Writes `trials.csv`,
-//! `table.md` and `success.svg` to the output folder.
+//! paper's definition and clean success, Table I's medians per success, endings by kind,
+//! failure modes A-E, the learned-minus-oracle gap, the paper's Table I beside ours. Writes
+//! `trials.csv`, `table.md` and `success.svg` to the output folder.
 //!
 //! `cargo run --release -p evaluation --bin evaluate -- [--trials 12] [--threads 2]
-//!  [--out evaluation/results] [--tiers 1,2,3,4,5] [--first-seed 2001]`
+//!  [--out evaluation/results] [--tiers 1,2,3,4,5] [--first-seed 2001]
+//!  [--policies H,H+L,H+S,H+L+S,O]`
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::Instant;
 
 use clap::Parser;
-use evaluation::cli::{POLICIES, parse_tier};
-use evaluation::{FailureMode, TrialResult, TrialSpec, run_trial};
+use evaluation::cli::{POLICIES, parse_policy, parse_tier};
+use evaluation::{Ending, FailureMode, TrialPolicy, TrialResult, TrialSpec, run_trial};
 use perception_proc::Perception;
 use plotters::prelude::*;
 use sim::knots::Tier;
@@ -38,18 +39,26 @@ struct Args {
     /// Seed of each tier's first trial; trial k uses first-seed + k.
     #[arg(long, default_value_t = 2001)]
     first_seed: u64,
+    /// Policies to run, comma separated: H, H+L, H+S, H+L+S, O (ground-truth perception).
+    #[arg(long, value_delimiter = ',', value_parser = parse_policy, default_value = "H,H+L,H+S,H+L+S,O")]
+    policies: Vec<TrialPolicy>,
 }
 
 fn main() -> ExitCode {
     platform::log::init("evaluate");
     let args = Args::parse();
-    let (trials, threads, out, tiers, first_seed) = (
+    let (trials, threads, out, tiers, first_seed, policies) = (
         args.trials,
         args.threads.max(1),
         args.out,
         args.tiers,
         args.first_seed,
+        args.policies,
     );
+    // The models load only where a learned policy runs (O needs none).
+    let needs_models = policies
+        .iter()
+        .any(|p| matches!(p, TrialPolicy::Learned(_)));
     let config = match StackConfig::defaults() {
         Ok(c) => c,
         Err(e) => {
@@ -66,7 +75,7 @@ fn main() -> ExitCode {
     let mut specs = Vec::new();
     for &tier in &tiers {
         for k in 0..trials {
-            for policy in POLICIES {
+            for &policy in &policies {
                 specs.push(TrialSpec {
                     tier,
                     seed: first_seed + k,
@@ -86,9 +95,10 @@ fn main() -> ExitCode {
         let tx = tx.clone();
         let config = config.clone();
         workers.push(std::thread::spawn(move || {
-            let mut perception = match Perception::start(&config) {
-                Ok(p) => p,
-                Err(e) => {
+            let mut perception = match needs_models.then(|| Perception::start(&config)) {
+                None => None,
+                Some(Ok(p)) => Some(p),
+                Some(Err(e)) => {
                     let _ = tx.send(Err(format!("cannot start perception: {e}")));
                     return;
                 }
@@ -97,7 +107,7 @@ fn main() -> ExitCode {
                 let Some(spec) = queue.lock().ok().and_then(|mut q| q.pop()) else {
                     return;
                 };
-                let r = run_trial(&config, &mut perception, spec, None, false)
+                let r = run_trial(&config, perception.as_mut(), spec, None, false)
                     .map_err(|e| format!("{spec:?}: {e}"));
                 if tx.send(r).is_err() {
                     return;
@@ -131,7 +141,13 @@ fn main() -> ExitCode {
                     t.spec.tier.number(),
                     t.spec.seed,
                     t.spec.policy.name(),
-                    if t.success { "success" } else { "failure" },
+                    if t.clean_success {
+                        "clean success"
+                    } else if t.success {
+                        "success"
+                    } else {
+                        "failure"
+                    },
                     t.end,
                     t.actions
                 );
@@ -147,9 +163,16 @@ fn main() -> ExitCode {
         let _ = w.join();
     }
     let elapsed = started.elapsed().as_secs_f64();
-    let table = table(
-        &results, &tiers, trials, elapsed, threads, first_seed, errors,
-    );
+    let run = Run {
+        tiers: &tiers,
+        policies: &policies,
+        trials,
+        elapsed_s: elapsed,
+        threads,
+        first_seed,
+        errors,
+    };
+    let table = table(&results, &run);
     let write = |name: &str, text: &str| {
         let p = out.join(name);
         if let Err(e) = std::fs::write(&p, text) {
@@ -157,7 +180,7 @@ fn main() -> ExitCode {
         }
     };
     write("table.md", &table);
-    match success_plot(&results, &tiers, trials) {
+    match success_plot(&results, &tiers, &policies, trials) {
         Ok(svg) => write("success.svg", &svg),
         Err(e) => tracing::error!("success.svg: {e}"),
     }
@@ -171,17 +194,21 @@ fn main() -> ExitCode {
 }
 
 /// trials.csv's columns, one row per trial.
-const CSV_COLUMNS: [&str; 13] = [
+const CSV_COLUMNS: [&str; 17] = [
     "tier",
     "seed",
     "policy",
     "success",
+    "clean_success",
+    "ending",
     "end",
     "actions",
     "node_deletions",
     "recoveries",
     "failure",
     "wedge_events",
+    "wedged_at_end",
+    "refusals",
     "faults",
     "arm_s",
     "wall_s",
@@ -202,14 +229,16 @@ fn write_row(w: &mut csv::Writer<std::fs::File>, t: &TrialResult) -> Result<(), 
     Ok(())
 }
 
-/// One trial's row of trials.csv: the failure as its letter (empty for a success), the
-/// seconds to a tenth.
-fn csv_row(t: &TrialResult) -> [String; 13] {
+/// One trial's row of trials.csv: the ending by its kind's name and in words, the failure as its
+/// letter (empty for a success), the seconds to a tenth.
+fn csv_row(t: &TrialResult) -> [String; 17] {
     [
         t.spec.tier.number().to_string(),
         t.spec.seed.to_string(),
         t.spec.policy.name().to_string(),
         t.success.to_string(),
+        t.clean_success.to_string(),
+        t.ending.name().to_string(),
         t.end.clone(),
         t.actions.to_string(),
         t.node_deletions.to_string(),
@@ -218,6 +247,8 @@ fn csv_row(t: &TrialResult) -> [String; 13] {
             .map(|f| f.letter().to_string())
             .unwrap_or_default(),
         t.wedge_events.to_string(),
+        t.wedged_at_end.to_string(),
+        t.refusals.to_string(),
         t.faults.to_string(),
         format!("{:.1}", t.arm_s),
         format!("{:.1}", t.wall_s),
@@ -229,80 +260,299 @@ fn fmt(v: Option<f64>) -> String {
         .unwrap_or("-".into())
 }
 
-fn table(
-    results: &[TrialResult],
-    tiers: &[Tier],
+/// What was run, for the table's header.
+struct Run<'a> {
+    tiers: &'a [Tier],
+    policies: &'a [TrialPolicy],
     trials: u64,
     elapsed_s: f64,
     threads: usize,
     first_seed: u64,
     errors: usize,
-) -> String {
-    let mut s = String::new();
-    s.push_str(&format!(
-        "# Lock-step evaluation: {} tiers x {} policies x {trials} trials\n\n",
-        tiers.len(),
-        POLICIES.len()
-    ));
-    s.push_str(&format!(
-        "Command: `cargo run --release -p evaluation --bin evaluate -- --trials {trials} --threads {threads}`\n\
-         (seeds {first_seed}-{}, the same knots for every policy). Took {:.1} min of wall time with {threads} worker threads on this machine; {errors} trials failed to run.\n\n",
-        first_seed + trials - 1,
-        elapsed_s / 60.0
-    ));
-    s.push_str("Success: at most one crossing and no knot at the end (the paper's definition), from the simulator's ground truth. Medians per success. Failure modes as in Sec. VI-D: A arm fault or unexecutable grasp, B jaw wedged in the cable, C premature termination (Eq. 4 said untangled), D no progress (Eq. 4) or the action cap, E cable out of the reachable workspace.\n\n");
-    s.push_str("| tier | policy | success | node deletions | recoveries | total actions | A | B | C | D | E |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
-    let mut by: BTreeMap<(u32, &str), Vec<&TrialResult>> = BTreeMap::new();
-    for r in results {
-        by.entry((r.spec.tier.number(), r.spec.policy.name()))
-            .or_default()
-            .push(r);
+}
+
+/// One row of the paper's Table I: success out of 12 and the failure modes A-E.
+struct PaperRow {
+    tier: u32,
+    policy: Policy,
+    successes: u32,
+    failures: [u32; 5],
+}
+
+const fn paper(tier: u32, policy: Policy, successes: u32, failures: [u32; 5]) -> PaperRow {
+    PaperRow {
+        tier,
+        policy,
+        successes,
+        failures,
     }
-    for tier in tiers {
-        for p in POLICIES {
-            let Some(rs) = by.get(&(tier.number(), p.name())) else {
-                continue;
-            };
-            let ok: Vec<&&TrialResult> = rs.iter().filter(|r| r.success).collect();
-            let med = |f: &dyn Fn(&TrialResult) -> u32| {
-                stats::median(&stats::sorted(ok.iter().map(|r| f(r) as f64).collect()))
-            };
-            let count = |m: FailureMode| rs.iter().filter(|r| r.failure == Some(m)).count();
-            s.push_str(&format!(
-                "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                tier.number(),
-                p.name(),
-                ok.len(),
-                rs.len(),
-                fmt(med(&|r| r.node_deletions)),
-                if matches!(p, Policy::H | Policy::HL) {
-                    "-".into()
-                } else {
-                    fmt(med(&|r| r.recoveries))
-                },
-                fmt(med(&|r| r.actions)),
-                count(FailureMode::ArmFailure),
-                count(FailureMode::Wedged),
-                count(FailureMode::PrematureTermination),
-                count(FailureMode::NoProgress),
-                count(FailureMode::LeftWorkspace),
-            ));
+}
+
+/// Table I of the paper ("Untangling Dense Non-Planar Knots", physical results on the dVRK,
+/// 12 trials per tier and policy): success and failure modes A-E, copied as printed.
+const PAPER_TABLE_I: [PaperRow; 20] = [
+    paper(1, Policy::H, 6, [1, 3, 0, 2, 0]),
+    paper(1, Policy::HL, 6, [2, 2, 0, 2, 0]),
+    paper(1, Policy::HS, 6, [0, 0, 0, 6, 0]),
+    paper(1, Policy::HLS, 8, [1, 1, 2, 0, 0]),
+    paper(2, Policy::H, 4, [1, 6, 0, 1, 0]),
+    paper(2, Policy::HL, 7, [0, 4, 0, 1, 0]),
+    paper(2, Policy::HS, 8, [2, 0, 0, 1, 1]),
+    paper(2, Policy::HLS, 9, [1, 0, 1, 0, 1]),
+    paper(3, Policy::H, 0, [0, 7, 0, 3, 2]),
+    paper(3, Policy::HL, 6, [1, 5, 0, 0, 0]),
+    paper(3, Policy::HS, 4, [3, 0, 1, 3, 1]),
+    paper(3, Policy::HLS, 8, [1, 0, 1, 2, 0]),
+    paper(4, Policy::H, 1, [3, 6, 0, 1, 1]),
+    paper(4, Policy::HL, 5, [3, 4, 0, 0, 0]),
+    paper(4, Policy::HS, 4, [4, 0, 0, 3, 1]),
+    paper(4, Policy::HLS, 10, [2, 0, 0, 0, 0]),
+    paper(5, Policy::H, 0, [1, 10, 0, 1, 0]),
+    paper(5, Policy::HL, 0, [1, 9, 0, 1, 1]),
+    paper(5, Policy::HS, 3, [1, 0, 2, 6, 0]),
+    paper(5, Policy::HLS, 6, [2, 0, 0, 4, 0]),
+];
+
+/// The paper's Table I row for `tier` and `policy` (none for O: the paper has no oracle).
+fn paper_row(tier: Tier, policy: TrialPolicy) -> Option<&'static PaperRow> {
+    let TrialPolicy::Learned(p) = policy else {
+        return None;
+    };
+    PAPER_TABLE_I
+        .iter()
+        .find(|r| r.tier == tier.number() && r.policy == p)
+}
+
+/// The trials of each (tier, policy), in the run's order.
+fn group<'r>(
+    results: &'r [TrialResult],
+    run: &Run,
+) -> Vec<(Tier, TrialPolicy, Vec<&'r TrialResult>)> {
+    let mut out = Vec::new();
+    for &tier in run.tiers {
+        for &policy in run.policies {
+            let rs: Vec<&TrialResult> = results
+                .iter()
+                .filter(|r| r.spec.tier == tier && r.spec.policy == policy)
+                .collect();
+            if !rs.is_empty() {
+                out.push((tier, policy, rs));
+            }
         }
     }
-    let _ = trials;
+    out
+}
+
+fn fraction(k: usize, n: usize) -> String {
+    format!("{k}/{n}")
+}
+
+/// Percentage points, signed.
+fn points(k: usize, n: usize) -> f64 {
+    if n == 0 {
+        0.0
+    } else {
+        100.0 * k as f64 / n as f64
+    }
+}
+
+fn table(results: &[TrialResult], run: &Run) -> String {
+    let mut s = String::new();
+    let names: Vec<&str> = run.policies.iter().map(|p| p.name()).collect();
+    s.push_str(&format!(
+        "# Lock-step evaluation: {} tiers x {} policies x {} trials\n\n",
+        run.tiers.len(),
+        run.policies.len(),
+        run.trials
+    ));
+    s.push_str(&format!(
+        "Command: `cargo run --release -p evaluation --bin evaluate -- --trials {} --threads {} --policies {}`\n\
+         (seeds {}-{}, the same knots for every policy). Took {:.1} min of wall time with {} worker threads on this machine; {} trials failed to run.\n\n",
+        run.trials,
+        run.threads,
+        names.join(","),
+        run.first_seed,
+        run.first_seed + run.trials - 1,
+        run.elapsed_s / 60.0,
+        run.threads,
+        run.errors
+    ));
+    s.push_str("Success: at most one crossing and no knot at the end (the paper's definition), from the simulator's ground truth. Clean: the episode was ended by Eq. 4 \"untangled\" (for O, its ground-truth check) and the simulator agrees; an episode that ended any other way (out of reach, say) is never clean, whatever the cable's state. O: the same planner (H+L+S), commander, primitives and world, with the simulator's ground truth for perception. Medians per success.\n\n");
+    s.push_str("Failure modes (Sec. VI-D), by what ended the episode: C Eq. 4 said untangled and the simulator disagrees; D no progress (Eq. 4) or the action cap, unless at the end a jaw is wedged (B) or the cable is off the table (E); E a grasp out of reach; A the arm failed; P (not the paper's) perception failed. Wedges, refusals and faults along the way are counted separately below.\n\n");
+    s.push_str("| tier | policy | success | clean | node deletions | recoveries | total actions | A | B | C | D | E | P |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let groups = group(results, run);
+    for (tier, policy, rs) in &groups {
+        let ok: Vec<&&TrialResult> = rs.iter().filter(|r| r.success).collect();
+        let clean = rs.iter().filter(|r| r.clean_success).count();
+        let med = |f: &dyn Fn(&TrialResult) -> u32| {
+            stats::median(&stats::sorted(ok.iter().map(|r| f(r) as f64).collect()))
+        };
+        let count = |m: FailureMode| rs.iter().filter(|r| r.failure == Some(m)).count();
+        let uses_recoveries = policy.planner_policy().uses_spiderman();
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            tier.number(),
+            policy.name(),
+            fraction(ok.len(), rs.len()),
+            fraction(clean, rs.len()),
+            fmt(med(&|r| r.node_deletions)),
+            if uses_recoveries {
+                fmt(med(&|r| r.recoveries))
+            } else {
+                "-".into()
+            },
+            fmt(med(&|r| r.actions)),
+        ));
+        for m in FailureMode::ALL {
+            s.push_str(&format!(" {} |", count(m)));
+        }
+        s.push('\n');
+    }
+
+    s.push_str("\n## Endings and events\n\nWhat ended each episode, by kind; then trials with a wedge (a jaw opened and stayed caught) at some point, trials with a jaw still wedged at the end, grasps refused outside the workspace, arm faults.\n\n| tier | policy |");
+    for e in Ending::ALL {
+        s.push_str(&format!(" {} |", e.name()));
+    }
+    s.push_str(" wedged trials | wedged at end | refusals | faults |\n|---|---|");
+    for _ in 0..Ending::ALL.len() + 4 {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    for (tier, policy, rs) in &groups {
+        s.push_str(&format!("| {} | {} |", tier.number(), policy.name()));
+        for e in Ending::ALL {
+            s.push_str(&format!(
+                " {} |",
+                rs.iter().filter(|r| r.ending == e).count()
+            ));
+        }
+        s.push_str(&format!(
+            " {} | {} | {} | {} |\n",
+            rs.iter().filter(|r| r.wedge_events > 0).count(),
+            rs.iter().filter(|r| r.wedged_at_end).count(),
+            rs.iter().map(|r| r.refusals).sum::<u32>(),
+            rs.iter().map(|r| r.faults).sum::<u32>(),
+        ));
+    }
+
+    if run.policies.contains(&TrialPolicy::Oracle) {
+        s.push_str(&oracle_gap(&groups, run));
+    }
+    s.push_str(&beside_the_paper(&groups));
     s
 }
 
-/// The bars' colours, by policy in [`POLICIES`] order.
-const COLOURS: [RGBColor; 4] = [
+/// The learned policies' success minus O's, per tier, in percentage points (success, and clean
+/// success in brackets): how much of the shortfall is perception's.
+fn oracle_gap(groups: &[(Tier, TrialPolicy, Vec<&TrialResult>)], run: &Run) -> String {
+    let learned: Vec<TrialPolicy> = run
+        .policies
+        .iter()
+        .copied()
+        .filter(|p| *p != TrialPolicy::Oracle)
+        .collect();
+    let mut s = String::from(
+        "\n## Learned minus oracle\n\nSuccess rate of each learned policy minus O's on the same knots, percentage points (clean success in brackets); negative: perception costs that much.\n\n| tier | O success | O clean |",
+    );
+    for p in &learned {
+        s.push_str(&format!(" {} - O |", p.name()));
+    }
+    s.push_str("\n|---|---|---|");
+    for _ in &learned {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    let rate = |tier: Tier, policy: TrialPolicy| {
+        groups
+            .iter()
+            .find(|(t, p, _)| *t == tier && *p == policy)
+            .map(|(_, _, rs)| {
+                let ok = rs.iter().filter(|r| r.success).count();
+                let clean = rs.iter().filter(|r| r.clean_success).count();
+                (
+                    points(ok, rs.len()),
+                    points(clean, rs.len()),
+                    ok,
+                    clean,
+                    rs.len(),
+                )
+            })
+    };
+    for &tier in run.tiers {
+        let Some((o, oc, ok, clean, n)) = rate(tier, TrialPolicy::Oracle) else {
+            continue;
+        };
+        s.push_str(&format!(
+            "| {} | {} | {} |",
+            tier.number(),
+            fraction(ok, n),
+            fraction(clean, n)
+        ));
+        for &p in &learned {
+            match rate(tier, p) {
+                Some((l, lc, ..)) => s.push_str(&format!(" {:+.0} ({:+.0}) |", l - o, lc - oc)),
+                None => s.push_str(" - |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Our success beside the paper's Table I, row for row.
+fn beside_the_paper(groups: &[(Tier, TrialPolicy, Vec<&TrialResult>)]) -> String {
+    let mut s = String::from(
+        "\n## Beside the paper's Table I\n\nThe paper's physical results on the dVRK (Table I, 12 trials per row; failure modes A-E as printed) beside this simulation's. The paper has no oracle policy.\n\n| tier | policy | paper success | paper A/B/C/D/E | our success | our clean | our A/B/C/D/E |\n|---|---|---|---|---|---|---|\n",
+    );
+    for (tier, policy, rs) in groups {
+        let Some(row) = paper_row(*tier, *policy) else {
+            continue;
+        };
+        let ok = rs.iter().filter(|r| r.success).count();
+        let clean = rs.iter().filter(|r| r.clean_success).count();
+        let ours: Vec<String> = FailureMode::PAPER
+            .iter()
+            .map(|m| {
+                rs.iter()
+                    .filter(|r| r.failure == Some(*m))
+                    .count()
+                    .to_string()
+            })
+            .collect();
+        let theirs: Vec<String> = row.failures.iter().map(|n| n.to_string()).collect();
+        s.push_str(&format!(
+            "| {} | {} | {}/12 | {} | {} | {} | {} |\n",
+            tier.number(),
+            policy.name(),
+            row.successes,
+            theirs.join("/"),
+            fraction(ok, rs.len()),
+            fraction(clean, rs.len()),
+            ours.join("/"),
+        ));
+    }
+    s
+}
+
+/// The bars' colours: the learned policies in [`POLICIES`] order, then O.
+const COLOURS: [RGBColor; 5] = [
     RGBColor(0x7f, 0x7f, 0x7f),
     RGBColor(0x1f, 0x77, 0xb4),
     RGBColor(0xff, 0x7f, 0x0e),
     RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0x94, 0x67, 0xbd),
 ];
 
+/// `policy`'s bar colour, the same whichever policies a run has.
+fn colour(policy: TrialPolicy) -> RGBColor {
+    match policy {
+        TrialPolicy::Learned(p) => COLOURS[POLICIES.iter().position(|q| *q == p).unwrap_or(0)],
+        TrialPolicy::Oracle => COLOURS[4],
+    }
+}
+
 /// The fraction of `policy`'s trials of `tier` that succeeded (0 without trials).
-fn success_rate(results: &[TrialResult], tier: Tier, policy: Policy) -> f64 {
+fn success_rate(results: &[TrialResult], tier: Tier, policy: TrialPolicy) -> f64 {
     let (ok, n) = results
         .iter()
         .filter(|r| r.spec.tier == tier && r.spec.policy == policy)
@@ -323,6 +573,7 @@ fn tier_label(tiers: &[Tier], x: f64) -> String {
 fn success_plot(
     results: &[TrialResult],
     tiers: &[Tier],
+    policies: &[TrialPolicy],
     trials: u64,
 ) -> Result<String, DrawingAreaErrorKind<std::io::Error>> {
     let mut svg = String::new();
@@ -349,11 +600,14 @@ fn success_plot(
             .y_labels(6)
             .y_label_formatter(&|y| format!("{y:.0}%"))
             .draw()?;
-        for (j, (policy, colour)) in POLICIES.iter().zip(COLOURS).enumerate() {
-            let bars = tiers.iter().enumerate().map(|(i, tier)| {
-                let x = i as f64 - 0.4 + 0.2 * j as f64;
+        // The group's 0.8 of width shared among the policies.
+        let width = 0.8 / policies.len().max(1) as f64;
+        for (j, policy) in policies.iter().enumerate() {
+            let colour = colour(*policy);
+            let bars = tiers.iter().enumerate().map(move |(i, tier)| {
+                let x = i as f64 - 0.4 + width * j as f64;
                 let rate = 100.0 * success_rate(results, *tier, *policy);
-                Rectangle::new([(x, 0.0), (x + 0.18, rate)], colour.filled())
+                Rectangle::new([(x, 0.0), (x + 0.9 * width, rate)], colour.filled())
             });
             chart
                 .draw_series(bars)?
@@ -378,18 +632,49 @@ mod tests {
     use super::*;
 
     fn trial(tier: Tier, seed: u64, policy: Policy, success: bool, actions: u32) -> TrialResult {
+        trial_of(tier, seed, TrialPolicy::Learned(policy), success, actions)
+    }
+
+    /// A trial that ended by Eq. 4 "untangled" when it succeeded, else by no progress.
+    fn trial_of(
+        tier: Tier,
+        seed: u64,
+        policy: TrialPolicy,
+        success: bool,
+        actions: u32,
+    ) -> TrialResult {
         TrialResult {
             spec: TrialSpec { tier, seed, policy },
             success,
+            clean_success: success,
+            ending: if success {
+                Ending::Untangled
+            } else {
+                Ending::NoProgress
+            },
             end: "perception failed: refused query 1001: status 2: \"no frame\", after 2 s".into(),
             actions,
             node_deletions: actions / 2,
             recoveries: 0,
             failure: (!success).then_some(FailureMode::NoProgress),
             wedge_events: 0,
+            wedged_at_end: false,
+            refusals: 0,
             faults: 0,
             arm_s: 12.34,
             wall_s: 5.06,
+        }
+    }
+
+    fn run<'a>(tiers: &'a [Tier], policies: &'a [TrialPolicy], trials: u64) -> Run<'a> {
+        Run {
+            tiers,
+            policies,
+            trials,
+            elapsed_s: 60.0,
+            threads: 2,
+            first_seed: 1,
+            errors: 0,
         }
     }
 
@@ -407,32 +692,40 @@ mod tests {
         assert_eq!(
             lines.next(),
             Some(
-                "2,2001,H+L+S,false,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,0,12.3,5.1"
+                "2,2001,H+L+S,false,false,no_progress,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,false,0,0,12.3,5.1"
             )
         );
         // Read back, the quoted end is one field again.
         let mut reader = csv::Reader::from_path(&path).unwrap();
         let row = reader.records().next().unwrap().unwrap();
         assert_eq!(row.len(), CSV_COLUMNS.len());
-        assert_eq!(&row[4], trial(Tier::T2, 1, Policy::H, false, 0).end);
+        assert_eq!(&row[6], trial(Tier::T2, 1, Policy::H, false, 0).end);
         let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn the_plot_has_a_bar_per_tier_and_policy() {
         let tiers = [Tier::T1, Tier::T3];
+        let policies: Vec<TrialPolicy> = POLICIES
+            .into_iter()
+            .map(TrialPolicy::Learned)
+            .chain([TrialPolicy::Oracle])
+            .collect();
         let results = [
             trial(Tier::T1, 1, Policy::H, true, 3),
             trial(Tier::T1, 2, Policy::H, false, 3),
             trial(Tier::T3, 1, Policy::HLS, true, 3),
+            trial_of(Tier::T3, 1, TrialPolicy::Oracle, true, 3),
         ];
-        assert_eq!(success_rate(&results, Tier::T1, Policy::H), 0.5);
-        assert_eq!(success_rate(&results, Tier::T3, Policy::HLS), 1.0);
-        assert_eq!(success_rate(&results, Tier::T3, Policy::HL), 0.0);
-        let svg = success_plot(&results, &tiers, 2).unwrap();
+        let learned = TrialPolicy::Learned;
+        assert_eq!(success_rate(&results, Tier::T1, learned(Policy::H)), 0.5);
+        assert_eq!(success_rate(&results, Tier::T3, learned(Policy::HLS)), 1.0);
+        assert_eq!(success_rate(&results, Tier::T3, learned(Policy::HL)), 0.0);
+        assert_eq!(success_rate(&results, Tier::T3, TrialPolicy::Oracle), 1.0);
+        let svg = success_plot(&results, &tiers, &policies, 2).unwrap();
         assert!(svg.starts_with("<svg"), "{svg}");
         assert!(svg.contains("Lock-step success rate per tier (2 trials each)"));
-        for label in ["tier 1", "tier 3", "H+L+S", "0%", "20%", "100%"] {
+        for label in ["tier 1", "tier 3", "H+L+S", "O", "0%", "20%", "100%"] {
             assert!(
                 svg.contains(&format!("\n{label}\n")),
                 "{label} missing: {svg}"
@@ -451,11 +744,73 @@ mod tests {
             trial(Tier::T1, 2, Policy::H, true, 6),
             trial(Tier::T1, 3, Policy::H, false, 30),
         ];
-        let md = table(&results, &[Tier::T1], 3, 60.0, 2, 1, 0);
+        let policies = [TrialPolicy::Learned(Policy::H)];
+        let md = table(&results, &run(&[Tier::T1], &policies, 3));
         // Two successes: median actions (3 + 6) / 2, node deletions (1 + 3) / 2; one D.
         assert!(
-            md.contains("| 1 | H | 2/3 | 2 | - | 4.5 | 0 | 0 | 0 | 1 | 0 |"),
+            md.contains("| 1 | H | 2/3 | 2/3 | 2 | - | 4.5 | 0 | 0 | 0 | 1 | 0 | 0 |"),
             "{md}"
         );
+        // Endings by kind: two untangled, one no progress.
+        assert!(
+            md.contains("| 1 | H | 2 | 1 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 |"),
+            "{md}"
+        );
+        // Beside the paper's Table I (tier 1, H: 6/12, A-E 1/3/0/2/0); no oracle, no gap.
+        assert!(
+            md.contains("| 1 | H | 6/12 | 1/3/0/2/0 | 2/3 | 2/3 | 0/0/0/1/0 |"),
+            "{md}"
+        );
+        assert!(!md.contains("Learned minus oracle"), "{md}");
+    }
+
+    #[test]
+    fn a_success_out_of_reach_is_not_clean() {
+        let mut lucky = trial(Tier::T1, 1, Policy::H, true, 3);
+        lucky.ending = Ending::OutOfReach;
+        lucky.clean_success = false;
+        let policies = [TrialPolicy::Learned(Policy::H)];
+        let md = table(&[lucky], &run(&[Tier::T1], &policies, 1));
+        assert!(md.contains("| 1 | H | 1/1 | 0/1 |"), "{md}");
+    }
+
+    #[test]
+    fn the_gap_is_learned_minus_oracle_per_tier() {
+        let results = [
+            trial(Tier::T2, 1, Policy::HLS, true, 3),
+            trial(Tier::T2, 2, Policy::HLS, false, 3),
+            trial_of(Tier::T2, 1, TrialPolicy::Oracle, true, 3),
+            trial_of(Tier::T2, 2, TrialPolicy::Oracle, true, 3),
+        ];
+        let policies = [TrialPolicy::Learned(Policy::HLS), TrialPolicy::Oracle];
+        let md = table(&results, &run(&[Tier::T2], &policies, 2));
+        assert!(
+            md.contains("| tier | O success | O clean | H+L+S - O |"),
+            "{md}"
+        );
+        assert!(md.contains("| 2 | 2/2 | 2/2 | -50 (-50) |"), "{md}");
+        // O has no row beside the paper's.
+        assert!(
+            md.contains("| 2 | H+L+S | 9/12 | 1/0/1/0/1 | 1/2 | 1/2 | 0/0/0/1/0 |"),
+            "{md}"
+        );
+        let (_, paper) = md.split_once("## Beside the paper").unwrap();
+        assert!(!paper.contains("| 2 | O | "), "{md}");
+    }
+
+    #[test]
+    fn the_paper_table_has_every_tier_and_policy_once() {
+        for tier in [Tier::T1, Tier::T2, Tier::T3, Tier::T4, Tier::T5] {
+            for p in POLICIES {
+                let row = paper_row(tier, TrialPolicy::Learned(p)).unwrap();
+                // Twelve trials: successes plus failures.
+                assert_eq!(
+                    row.successes + row.failures.iter().sum::<u32>(),
+                    12,
+                    "{tier:?} {p:?}"
+                );
+            }
+            assert!(paper_row(tier, TrialPolicy::Oracle).is_none());
+        }
     }
 }

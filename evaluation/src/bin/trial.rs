@@ -1,15 +1,16 @@
 //! One lock-step trial with a line per action:
-//! `cargo run --release -p evaluation --bin trial -- TIER SEED POLICY [RUN_DIR]`.
+//! `cargo run --release -p evaluation --bin trial -- TIER SEED POLICY [RUN_DIR]`
+//! (POLICY: H, H+L, H+S, H+L+S, or O for the simulator's ground truth as perception).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
 use evaluation::cli::{parse_policy, parse_tier};
-use evaluation::{TrialSpec, run_trial};
+use evaluation::{TrialPolicy, TrialSpec, run_trial};
 use perception_proc::Perception;
 use sim::knots::Tier;
-use stack_config::{Policy, StackConfig};
+use stack_config::StackConfig;
 
 /// One lock-step trial, printed action by action; with RUN_DIR, journaled there with its
 /// frames, as the live planner writes them.
@@ -21,9 +22,9 @@ struct Args {
     tier: Tier,
     /// Knot seed.
     seed: u64,
-    /// H, H+L, H+S or H+L+S.
+    /// H, H+L, H+S, H+L+S or O (ground-truth perception).
     #[arg(value_parser = parse_policy)]
-    policy: Policy,
+    policy: TrialPolicy,
     /// Folder for the journal and frames.
     run_dir: Option<PathBuf>,
 }
@@ -38,19 +39,23 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let mut perception = match Perception::start(&config) {
-        Ok(p) => p,
-        Err(e) => {
-            tracing::error!("cannot start perception: {e}");
-            return ExitCode::FAILURE;
-        }
+    // O perceives from the simulator: no models to load.
+    let mut perception = match args.policy {
+        TrialPolicy::Oracle => None,
+        TrialPolicy::Learned(_) => match Perception::start(&config) {
+            Ok(p) => Some(p),
+            Err(e) => {
+                tracing::error!("cannot start perception: {e}");
+                return ExitCode::FAILURE;
+            }
+        },
     };
     let spec = TrialSpec {
         tier: args.tier,
         seed: args.seed,
         policy: args.policy,
     };
-    match run_trial(&config, &mut perception, spec, args.run_dir, true) {
+    match run_trial(&config, perception.as_mut(), spec, args.run_dir, true) {
         Ok(r) => {
             // Not a log line: the trial's result is the binary's output, on stdout, after the
             // planner's per-action lines.

@@ -1,0 +1,52 @@
+//! Policy O end to end: the real planner, commander, primitives and simulated world, with the
+//! simulator's ground truth answering every perception query. Tier 1 seed 8 (a training-range
+//! seed, not one of the held-out 2001-2012) is one where O ends the episode itself by its
+//! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, in the test
+//! profile and in release alike (seeds 2 and 3 do in release but end out of reach in the test
+//! profile, seed 7 needs no Node Deletion in release: the physics is sensitive to the float
+//! rounding that the two profiles' code does).
+
+use evaluation::{Ending, TrialPolicy, TrialSpec, run_trial};
+use journal::{Record, read};
+use sim::knots::Tier;
+use stack_config::StackConfig;
+
+#[test]
+fn oracle_tier_1_seed_8_ends_untangled_and_the_simulator_agrees() {
+    let config = StackConfig::defaults().unwrap();
+    let run_dir = std::env::temp_dir().join(format!("oracle_trial_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let spec = TrialSpec {
+        tier: Tier::T1,
+        seed: 8,
+        policy: TrialPolicy::Oracle,
+    };
+    // No perception models: O must not need them.
+    let r = run_trial(&config, None, spec, Some(run_dir.clone()), false).unwrap();
+    assert_eq!(r.ending, Ending::Untangled, "{r:?}");
+    assert!(r.success, "the simulator disagrees: {r:?}");
+    assert!(r.clean_success, "{r:?}");
+    assert_eq!(r.failure, None);
+    assert!(r.node_deletions >= 1, "{r:?}");
+
+    // The planner journaled it as it journals a learned policy's episode: the Reidemeister move
+    // first, planned from the oracle's endpoints, and the end.
+    let records = read(&run_dir.join("journal.jsonl")).unwrap();
+    match &records[1] {
+        Record::Sent { command, .. } => assert_eq!(command.primitive, "Reidemeister"),
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(records.last(), Some(Record::End { .. })));
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
+#[test]
+fn a_learned_policy_without_models_is_refused() {
+    let config = StackConfig::defaults().unwrap();
+    let spec = TrialSpec {
+        tier: Tier::T1,
+        seed: 2,
+        policy: TrialPolicy::Learned(stack_config::Policy::H),
+    };
+    assert!(run_trial(&config, None, spec, None, false).is_err());
+}
