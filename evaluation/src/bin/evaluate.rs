@@ -435,10 +435,17 @@ fn table(results: &[TrialResult], run: &Run) -> String {
         ));
     }
 
-    if run.policies.contains(&TrialPolicy::Oracle) {
+    let learned = run
+        .policies
+        .iter()
+        .any(|p| matches!(p, TrialPolicy::Learned(_)));
+    // The gap needs both sides; the paper has rows for the learned policies only.
+    if learned && run.policies.contains(&TrialPolicy::Oracle) {
         s.push_str(&oracle_gap(&groups, run));
     }
-    s.push_str(&beside_the_paper(&groups));
+    if learned {
+        s.push_str(&beside_the_paper(&groups));
+    }
     s
 }
 
@@ -762,6 +769,16 @@ mod tests {
             "{md}"
         );
         assert!(!md.contains("Learned minus oracle"), "{md}");
+    }
+
+    #[test]
+    fn an_oracle_only_run_has_neither_gap_nor_paper_rows() {
+        let results = [trial_of(Tier::T1, 1, TrialPolicy::Oracle, true, 2)];
+        let policies = [TrialPolicy::Oracle];
+        let md = table(&results, &run(&[Tier::T1], &policies, 1));
+        assert!(md.contains("| 1 | O | 1/1 | 1/1 |"), "{md}");
+        assert!(!md.contains("Learned minus oracle"), "{md}");
+        assert!(!md.contains("Beside the paper"), "{md}");
     }
 
     #[test]
