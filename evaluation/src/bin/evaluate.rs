@@ -347,8 +347,8 @@ fn fraction(k: usize, n: usize) -> String {
     format!("{k}/{n}")
 }
 
-/// Percentage points, signed.
-fn points(k: usize, n: usize) -> f64 {
+/// k of n as a percentage (0 without trials).
+fn percent(k: usize, n: usize) -> f64 {
     if n == 0 {
         0.0
     } else {
@@ -477,8 +477,8 @@ fn oracle_gap(groups: &[(Tier, TrialPolicy, Vec<&TrialResult>)], run: &Run) -> S
                 let ok = rs.iter().filter(|r| r.success).count();
                 let clean = rs.iter().filter(|r| r.clean_success).count();
                 (
-                    points(ok, rs.len()),
-                    points(clean, rs.len()),
+                    percent(ok, rs.len()),
+                    percent(clean, rs.len()),
                     ok,
                     clean,
                     rs.len(),
