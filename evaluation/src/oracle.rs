@@ -411,6 +411,64 @@ mod tests {
         assert_eq!(a.contour.far_right, kr.point);
     }
 
+    /// One loop (a prolate cycloid, 1 cm scale) crossing itself once, rising along its length so
+    /// the later pass lies over the earlier one.
+    fn single_loop() -> Vec<Point> {
+        let n = 400;
+        (0..=n)
+            .map(|i| {
+                // Crosses itself at t = +-1.895, where t - 2 sin t = 0.
+                let t = -3.0 + 6.0 * i as f64 / n as f64;
+                let s = 0.01;
+                [
+                    s * (t - 2.0 * t.sin()),
+                    -s * 2.0 * t.cos(),
+                    R * (1.0 + 3.0 * i as f64 / n as f64),
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn pull_and_hold_are_bruce_s_on_the_true_cable() {
+        let cam = camera();
+        let points = single_loop();
+        assert_eq!(CableGraph::from_cable(&points, R).crossing_count(), 1);
+        let request = PerceptionRequest {
+            refine_mask: (1 << KeypointKind::Pull.code()) | (1 << KeypointKind::Hold.code()),
+            ..Default::default()
+        };
+        let a = oracle_answer(&request, &points, R, &cam, &params(), 1, 1);
+        assert_eq!(
+            a.status,
+            PerceptionStatus::Ok.code(),
+            "{}",
+            a.error.as_str()
+        );
+        let b = sim::oracle::bruce(&points, R).unwrap();
+        let nd = b.node_deletion.expect("an under-crossing");
+        for (kind, truth) in [(KeypointKind::Pull, nd.pull), (KeypointKind::Hold, nd.hold)] {
+            let k = a.keypoints[kind.code() as usize];
+            let p = cam.project(truth);
+            assert!(
+                (k.point.x as f64 - p[0]).abs() < 1e-3 && (k.point.y as f64 - p[1]).abs() < 1e-3,
+                "{kind:?}: {k:?} against {p:?}"
+            );
+            assert_eq!(k.confidence, 1.0);
+            // LOKI's answer there: the same point, the jaws across the cable's axis.
+            let r = a
+                .refinements
+                .iter()
+                .find(|r| r.kind == kind.code())
+                .unwrap();
+            assert_eq!((r.coarse, r.offset), (k.point, PixelPoint::new(0.0, 0.0)));
+            let across = (r.angle_deg - k.axis_deg).rem_euclid(180.0);
+            assert!((across - 90.0).abs() < 1e-3, "{r:?} {k:?}");
+        }
+        // Only what was asked is refined.
+        assert_eq!(a.refinements.len(), 2);
+    }
+
     #[test]
     fn eq_5_and_eq_6_from_the_true_centre() {
         let cam = camera();
