@@ -18,7 +18,7 @@ use bus::messages::{
     PerceptionResponse, PrimitiveKind,
 };
 use lockstep::LockStep;
-use oracle::{OracleParams, oracle_answer};
+use oracle::{KeyframeCounts, OracleParams, oracle_answer};
 use perception_proc::Perception;
 use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
@@ -286,6 +286,8 @@ impl Perceiver for SimPerceiver<'_> {
 struct OraclePerceiver {
     world: Rc<RefCell<SimWorld>>,
     params: OracleParams,
+    /// This episode's keyframes (one perceiver per trial).
+    keyframes: KeyframeCounts,
 }
 
 impl Perceiver for OraclePerceiver {
@@ -294,6 +296,7 @@ impl Perceiver for OraclePerceiver {
         w.render()?;
         Ok(oracle_answer(
             request,
+            &mut self.keyframes,
             w.lockstep.world.positions(),
             w.radius,
             &w.camera,
@@ -430,6 +433,7 @@ pub fn run_trial(
             let mut perceiver = OraclePerceiver {
                 world: shared_world.clone(),
                 params: OracleParams::from_config(&config),
+                keyframes: KeyframeCounts::default(),
             };
             run_episode(&settings, &commander, &mut perceiver, &mut executor)
         }

@@ -13,6 +13,8 @@
 //! - contour: p_c, far-left and far-right on the true cable's projection, Eq. 5 and Eq. 6 from
 //!   them with the stack's thresholds.
 
+use std::collections::BTreeMap;
+
 use bus::fixed::FixedStr;
 use bus::messages::{
     ContourAnalysis, DensityDescriptor, DensityResult, ImageRef, ImageRefKind, Keypoint,
@@ -76,12 +78,33 @@ fn first_denser(first: TrueDensity, second: TrueDensity) -> bool {
     }
 }
 
-/// The image a comparison names, as the oracle knows it; None for a keyframe the request
-/// neither carries nor stores now (perception answers UnknownKeyframe to that too).
+/// The crossing counts of the keyframes t' the oracle knows, per episode: those the planner
+/// asked it to store and those the planner carries in its requests (its copy wins), as
+/// perception's keyframe store keeps them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct KeyframeCounts {
+    crossings: BTreeMap<u32, u32>,
+}
+
+impl KeyframeCounts {
+    /// Takes in the planner's copy (its descriptors carry the crossing counts the oracle gave).
+    fn absorb(&mut self, request: &PerceptionRequest) {
+        for d in request.known_keyframes.iter() {
+            if d.valid == 1 && d.values[0].is_finite() {
+                self.crossings
+                    .insert(d.keyframe, d.values[0].max(0.0).round() as u32);
+            }
+        }
+    }
+}
+
+/// The image a comparison names, as the oracle knows it; None for a keyframe neither stored nor
+/// carried (perception answers UnknownKeyframe to that too).
 fn true_density(
     image: ImageRef,
     request: &PerceptionRequest,
     current: TrueDensity,
+    keyframes: &KeyframeCounts,
 ) -> Option<TrueDensity> {
     match ImageRefKind::try_from(image.kind).ok()? {
         ImageRefKind::Current => Some(current),
@@ -90,16 +113,12 @@ fn true_density(
             if request.store_keyframe == 1 && request.store_as_keyframe == image.keyframe {
                 return Some(current);
             }
-            request
-                .known_keyframes
-                .iter()
-                .find(|d| d.valid == 1 && d.keyframe == image.keyframe)
-                .map(|d| {
-                    let crossings = d.values[0].max(0.0).round() as u32;
-                    TrueDensity::State {
-                        crossings,
-                        untangled: crossings <= 1,
-                    }
+            keyframes
+                .crossings
+                .get(&image.keyframe)
+                .map(|&crossings| TrueDensity::State {
+                    crossings,
+                    untangled: crossings <= 1,
                 })
         }
     }
@@ -176,9 +195,12 @@ fn true_contour(
 }
 
 /// The ground-truth answer to `request` for the cable `points` (sphere radius `radius`) as
-/// `camera` sees it. `frame_seq` and `capture_ns` name the frame rendered for it.
+/// `camera` sees it. `frame_seq` and `capture_ns` name the frame rendered for it; `keyframes` is
+/// the episode's store, updated as the request says.
+#[allow(clippy::too_many_arguments)]
 pub fn oracle_answer(
     request: &PerceptionRequest,
+    keyframes: &mut KeyframeCounts,
     points: &[Point],
     radius: f64,
     camera: &CameraModel,
@@ -269,10 +291,11 @@ pub fn oracle_answer(
         ..Default::default()
     };
     r.descriptor.values[0] = crossings as f32;
+    keyframes.absorb(request);
     for c in request.comparisons.iter() {
         let (Some(first), Some(second)) = (
-            true_density(c.first, request, current),
-            true_density(c.second, request, current),
+            true_density(c.first, request, current, keyframes),
+            true_density(c.second, request, current, keyframes),
         ) else {
             r.status = PerceptionStatus::UnknownKeyframe.code();
             r.error = FixedStr::truncated("a comparison names a keyframe the oracle does not know");
@@ -284,6 +307,11 @@ pub fn oracle_answer(
             probability_first_denser: if denser { 1.0 } else { 0.0 },
             first_denser: u32::from(denser),
         });
+    }
+    if request.store_keyframe == 1 {
+        keyframes
+            .crossings
+            .insert(request.store_as_keyframe, crossings);
     }
     r.status = PerceptionStatus::Ok.code();
     r
@@ -368,7 +396,16 @@ mod tests {
             },
         ];
         request.comparisons = FixedVec::from_slice(&comparisons).unwrap();
-        let a = oracle_answer(&request, &points, R, &cam, &params(), 11, 22);
+        let a = oracle_answer(
+            &request,
+            &mut KeyframeCounts::default(),
+            &points,
+            R,
+            &cam,
+            &params(),
+            11,
+            22,
+        );
         assert_eq!(
             a.status,
             PerceptionStatus::Ok.code(),
@@ -438,7 +475,16 @@ mod tests {
             refine_mask: (1 << KeypointKind::Pull.code()) | (1 << KeypointKind::Hold.code()),
             ..Default::default()
         };
-        let a = oracle_answer(&request, &points, R, &cam, &params(), 1, 1);
+        let a = oracle_answer(
+            &request,
+            &mut KeyframeCounts::default(),
+            &points,
+            R,
+            &cam,
+            &params(),
+            1,
+            1,
+        );
         assert_eq!(
             a.status,
             PerceptionStatus::Ok.code(),
@@ -480,13 +526,31 @@ mod tests {
             gripper_right_px: PixelPoint::new(centre.x + 500.0, centre.y),
             ..Default::default()
         };
-        let a = oracle_answer(&request, &points, R, &cam, &p, 1, 1);
+        let a = oracle_answer(
+            &request,
+            &mut KeyframeCounts::default(),
+            &points,
+            R,
+            &cam,
+            &p,
+            1,
+            1,
+        );
         assert_eq!((a.contour.wedged_left, a.contour.wedged_right), (1, 0));
         let near_wc = a.contour.dist_workspace_centre_px < p.leaving_workspace_px;
         assert_eq!(a.contour.leaving_workspace, u32::from(!near_wc));
         // The same cable moved far from w_c is leaving the workspace.
         let far: Vec<Point> = points.iter().map(|q| [q[0] + 1.0, q[1], q[2]]).collect();
-        let a = oracle_answer(&request, &far, R, &cam, &p, 1, 1);
+        let a = oracle_answer(
+            &request,
+            &mut KeyframeCounts::default(),
+            &far,
+            R,
+            &cam,
+            &p,
+            1,
+            1,
+        );
         assert_eq!(a.contour.leaving_workspace, 1);
     }
 
@@ -501,9 +565,47 @@ mod tests {
             .unwrap(),
             ..Default::default()
         };
-        let a = oracle_answer(&request, &straight(-0.05, 0.05), R, &cam, &params(), 1, 1);
+        let a = oracle_answer(
+            &request,
+            &mut KeyframeCounts::default(),
+            &straight(-0.05, 0.05),
+            R,
+            &cam,
+            &params(),
+            1,
+            1,
+        );
         assert_eq!(a.status, PerceptionStatus::UnknownKeyframe.code());
-        let a = oracle_answer(&request, &[[0.0; 3]], R, &cam, &params(), 1, 1);
+        // Once stored, keyframe 4 is known to later requests of the episode, carried or not
+        // (the planner's copy can miss it: perception keeps its own store too).
+        let mut store = KeyframeCounts::default();
+        let stored = PerceptionRequest {
+            store_keyframe: 1,
+            store_as_keyframe: 4,
+            ..Default::default()
+        };
+        let cable = straight(-0.05, 0.05);
+        let a = oracle_answer(&stored, &mut store, &cable, R, &cam, &params(), 1, 1);
+        assert_eq!(a.status, PerceptionStatus::Ok.code());
+        let a = oracle_answer(&request, &mut store, &cable, R, &cam, &params(), 2, 2);
+        assert_eq!(
+            a.status,
+            PerceptionStatus::Ok.code(),
+            "{}",
+            a.error.as_str()
+        );
+        // 0 crossings now, 0 then: equally dense.
+        assert_eq!(a.density.as_slice()[0].first_denser, 1);
+        let a = oracle_answer(
+            &request,
+            &mut KeyframeCounts::default(),
+            &[[0.0; 3]],
+            R,
+            &cam,
+            &params(),
+            1,
+            1,
+        );
         assert_eq!(a.status, PerceptionStatus::BadFrame.code());
     }
 }

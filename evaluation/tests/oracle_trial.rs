@@ -1,10 +1,8 @@
 //! Policy O end to end: the real planner, commander, primitives and simulated world, with the
 //! simulator's ground truth answering every perception query. Tier 1 seed 8 (a training-range
 //! seed, not one of the held-out 2001-2012) is one where O ends the episode itself by its
-//! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, in the test
-//! profile and in release alike (seeds 2 and 3 do in release but end out of reach in the test
-//! profile, seed 7 needs no Node Deletion in release: the physics is sensitive to the float
-//! rounding that the two profiles' code does).
+//! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, with this
+//! branch's simulator (seeds 2 and 3 end out of reach).
 
 use evaluation::{Ending, TrialPolicy, TrialSpec, run_trial};
 use journal::{Record, read};
