@@ -263,10 +263,14 @@ impl Algorithm {
         }
     }
 
-    /// I_t' is stored at the first Termination check after the Reidemeister move and after
-    /// each Node Deletion: whenever it is not stored yet (a failed move changes nothing).
+    /// I_t' is stored at the first query after the Reidemeister move and after each Node
+    /// Deletion (the Termination check), whenever it is not stored yet (a failed move changes
+    /// nothing). When the Reidemeister move itself was refused, the first query after the
+    /// refusal is I_0 (the re-pose's, not a Termination check): without it the next keyframe
+    /// would be filed as I_0 and every later one labelled one too low.
     fn keyframe_due(&self) -> bool {
-        self.keyframe_scores.len() <= self.t_prime as usize && self.cursor == Cursor::Termination
+        self.keyframe_scores.len() <= self.t_prime as usize
+            && !matches!(self.cursor, Cursor::Reidemeister | Cursor::Finished)
     }
 
     pub fn is_finished(&self) -> bool {
@@ -319,11 +323,11 @@ impl Algorithm {
                         plan.comparisons
                             .push(compare(keyframe(t - 1), keyframe(t - 2)));
                     }
-                    if self.keyframe_due() {
-                        plan.store_keyframe = Some(t);
-                    }
                 }
             }
+        }
+        if self.keyframe_due() {
+            plan.store_keyframe = Some(self.t_prime);
         }
         plan
     }
@@ -341,6 +345,7 @@ impl Algorithm {
                 return Err(DecideError::NotFinite("a HULK keypoint"));
             }
         }
+        self.store_keyframe(answer)?;
         // The last guard, whatever the loop is doing (recoveries included).
         if self.actions >= self.workspace.max_actions {
             return Ok(self.finish(EndReason::ActionCap));
@@ -369,14 +374,6 @@ impl Algorithm {
                     ));
                 }
                 Cursor::Termination => {
-                    if self.keyframe_due() {
-                        let score = answer.descriptor.values[0];
-                        if !score.is_finite() || answer.descriptor.valid != 1 {
-                            return Err(DecideError::NotFinite("the keyframe descriptor"));
-                        }
-                        self.keyframe_scores.truncate(self.t_prime as usize);
-                        self.keyframe_scores.push(score);
-                    }
                     let t = self.t_prime;
                     if density(answer, compare(reference(), current()))? {
                         return Ok(self.finish(EndReason::Untangled));
@@ -530,6 +527,20 @@ impl Algorithm {
                 Cursor::Finished => return Err(DecideError::Finished),
             }
         }
+    }
+
+    /// Keeps the score of I_t' that [`Self::query`] asked perception to store, under index t'.
+    fn store_keyframe(&mut self, answer: &PerceptionResponse) -> Result<(), DecideError> {
+        if !self.keyframe_due() {
+            return Ok(());
+        }
+        let score = answer.descriptor.values[0];
+        if !score.is_finite() || answer.descriptor.valid != 1 {
+            return Err(DecideError::NotFinite("the keyframe descriptor"));
+        }
+        self.keyframe_scores.truncate(self.t_prime as usize);
+        self.keyframe_scores.push(score);
+        Ok(())
     }
 
     /// The arm finished the decided primitive (`done`), or failed it.

@@ -547,6 +547,31 @@ fn bad_answers_are_errors_not_actions() {
 }
 
 #[test]
+fn a_refused_reidemeister_move_still_files_i0_under_keyframe_0() {
+    let mut a = Algorithm::new(HS, WS);
+    let plan = a.query();
+    assert_eq!(
+        act(a.decide(&answer(&plan, Scene::default())).unwrap()).0,
+        PrimitiveKind::Reidemeister
+    );
+    a.refused_outside();
+    // The first query after the refusal (the re-pose's) stores I_0.
+    let plan = a.query();
+    assert_eq!(plan.store_keyframe, Some(0));
+    let d = a.decide(&answer(&plan, Scene::default())).unwrap();
+    assert_eq!(act(d).0, PrimitiveKind::RePoseTranslation);
+    a.completed(true);
+    assert_eq!(a.keyframe_scores.len(), 1);
+    // The Node Deletion after the re-pose; its result is I_1, filed under 1.
+    assert_eq!(a.query().store_keyframe, None, "I_0 is already stored");
+    step(&mut a, Scene::default());
+    assert_eq!(a.t_prime, 1);
+    assert_eq!(a.query().store_keyframe, Some(1));
+    step(&mut a, Scene::default());
+    assert_eq!(a.keyframe_scores.len(), 2);
+}
+
+#[test]
 fn a_grasp_outside_the_workspace_re_poses_once_then_ends() {
     // Without SPiDERMan there is no recovery: the episode ends (failure mode E).
     let mut a = after_node_deletions(HL, 1);
