@@ -101,14 +101,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             )?;
         }
         let title = format!(
-            "T{} {}: det {}, {} crossing nodes, {:.0} cm cable",
+            "T{} {}: det {}, {} crossing nodes",
             tier.number(),
             knot.layout.name(),
             knot_determinant(x),
             graph.crossing_count(),
-            knot.cable.params().length() * 100.0
         );
         put(&mut img, &title, Point::new(8, 20), 0.55)?;
+        let figures = format!(
+            "cable {:.1} cm (target <= {:.1} cm), crossing hull {:.2} cm2",
+            knot.length_m() * 100.0,
+            knot.target_length_m() * 100.0,
+            graph.crossing_hull_area() * 1e4,
+        );
+        put(&mut img, &figures, Point::new(8, 44), 0.55)?;
         tiles.push(img);
     }
     // 3 x 2 grid; the sixth tile is the legend.

@@ -135,6 +135,22 @@ impl KnotKind {
         }
     }
 
+    /// The ideal ropelength of this knot tied tight, in cable diameters (length per
+    /// diameter): a tight knot needs about this much cable. The approximated knots take their
+    /// stand-in's figure (5_2, 5_1, 6_2, 7_2); the square and granny take two trefoils'.
+    pub fn ropelength(self) -> f64 {
+        match self {
+            KnotKind::Overhand => 16.4,
+            KnotKind::FigureEight => 21.0,
+            KnotKind::DoubleOverhand => 24.7,
+            KnotKind::Square | KnotKind::Granny => 33.0,
+            KnotKind::Stevedore => 28.9,
+            KnotKind::Bowline => 29.4,
+            KnotKind::AshleyStopper => 23.6,
+            KnotKind::HeavingLine => 30.6,
+        }
+    }
+
     /// The knot determinant of the closed-up cable (|Alexander polynomial at -1|).
     pub fn determinant(self) -> u64 {
         match self {
@@ -170,6 +186,19 @@ impl KnotKind {
             _ => None,
         }
     }
+}
+
+/// The shortest cable of the target, metres: the paper's hair tie is 15 cm.
+pub const MIN_CABLE_M: f64 = 0.15;
+/// Cable beyond the knots' ropelength, metres: some slack and two tails to grasp.
+pub const TAIL_ALLOWANCE_M: f64 = 0.06;
+
+/// The longest cable that ties `kinds` in series densely, metres: max(15 cm, ropelength x
+/// diameter + 6 cm). A longer cable spreads its knots over the table, unlike the paper's (the
+/// generator does not meet it yet: README, the simulated world's shortfalls).
+pub fn target_length_m(kinds: &[KnotKind], diameter_m: f64) -> f64 {
+    let ropelength: f64 = kinds.iter().map(|k| k.ropelength()).sum();
+    (ropelength * diameter_m + TAIL_ALLOWANCE_M).max(MIN_CABLE_M)
 }
 
 /// The determinant of several knots in series (the determinant is multiplicative).
@@ -559,6 +588,22 @@ pub struct KnottedCable {
     pub attempts: u64,
 }
 
+impl KnottedCable {
+    /// The cable's length, metres.
+    pub fn length_m(&self) -> f64 {
+        self.cable.params().length()
+    }
+    /// The length its knots should take at most ([`target_length_m`]), metres.
+    pub fn target_length_m(&self) -> f64 {
+        target_length_m(&self.layout.kinds, 2.0 * self.cable.params().radius)
+    }
+    /// Area of the convex hull of its crossings, m²: how dense the knots lie.
+    pub fn crossing_hull_area_m2(&self) -> f64 {
+        crate::topology::CableGraph::from_cable(self.cable.positions(), self.cable.params().radius)
+            .crossing_hull_area()
+    }
+}
+
 /// Builds and settles the seeded configuration of `tier`. A settled cable is checked against
 /// its knot's determinant (with the ends outside the knot it is reliable); a draw whose knot
 /// sprang open while settling is replaced by the next draw of the same seed, so a seed always
@@ -660,4 +705,31 @@ pub fn build_observed(
     }
     cable.damp_velocities(0.0);
     Cable::new(params.clone(), cable.positions()).map_err(KnotError::Cable)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The figures at 5 mm: a tight overhand takes about 8 cm, a stevedore 14.5 cm;
+    /// with 6 cm for slack and tails T1 is 15-16.5 cm, T4 and T5 18-22.5 cm, T2/T3 22.4-27 cm.
+    #[test]
+    fn target_lengths_follow_the_ideal_ropelengths() {
+        let d = 0.005;
+        let cm = |kinds: &[KnotKind]| (target_length_m(kinds, d) * 1000.0).round() / 10.0;
+        use KnotKind::*;
+        assert_eq!(cm(&[Overhand]), 15.0, "a 15 cm cable at least");
+        assert_eq!(cm(&[FigureEight]), 16.5);
+        assert_eq!(cm(&[DoubleOverhand]), 18.4);
+        assert_eq!(cm(&[Stevedore]), 20.5);
+        assert_eq!(cm(&[Square]), 22.5);
+        assert_eq!(cm(&[Overhand, Overhand]), 22.4);
+        assert_eq!(cm(&[FigureEight, FigureEight]), 27.0);
+        for tier in Tier::ALL {
+            for kinds in tier.choices() {
+                let m = target_length_m(kinds, d);
+                assert!((0.15..=0.27).contains(&m), "{tier:?} {kinds:?}: {m}");
+            }
+        }
+    }
 }

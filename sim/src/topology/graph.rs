@@ -193,6 +193,13 @@ impl CableGraph {
         self.nodes.len()
     }
 
+    /// Area of the convex hull of the crossing nodes, m² (0 with fewer than three): how
+    /// dense a configuration is, the measure that tells the paper's tier 3 from tier 2.
+    pub fn crossing_hull_area(&self) -> f64 {
+        let xy: Vec<[f64; 2]> = self.nodes.iter().map(|n| n.xy).collect();
+        convex_hull_area(&xy)
+    }
+
     /// |V|: the two endpoints plus the crossing nodes.
     pub fn vertex_count(&self) -> usize {
         self.nodes.len() + 2
@@ -465,6 +472,21 @@ pub(crate) mod tests {
     use crate::topology::testcurves::*;
 
     #[test]
+    fn hull_area_of_a_square_ignores_inner_points() {
+        let square = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 2.0],
+            [0.0, 2.0],
+            [1.0, 1.0],
+            [0.5, 1.5],
+        ];
+        assert!((convex_hull_area(&square) - 4.0).abs() < 1e-12);
+        assert_eq!(convex_hull_area(&square[..2]), 0.0);
+        assert_eq!(convex_hull_area(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]), 0.0);
+    }
+
+    #[test]
     fn straight_cable_has_one_edge() {
         let p = straight(70);
         let g = CableGraph::from_cable(&p, R);
@@ -613,4 +635,48 @@ pub(crate) mod tests {
         assert_eq!(xs, vec![1, -1, 1, -1, 1, -1]);
         assert_eq!(g.edges().len(), 7);
     }
+}
+
+/// Area of the convex hull of `points` (Andrew's monotone chain; 0 for fewer than three
+/// points or collinear ones).
+pub fn convex_hull_area(points: &[[f64; 2]]) -> f64 {
+    let mut p: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|q| q[0].is_finite() && q[1].is_finite())
+        .collect();
+    if p.len() < 3 {
+        return 0.0;
+    }
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let points: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
+        for &q in points {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    let n = hull.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        .abs()
+        / 2.0
 }

@@ -8,7 +8,7 @@ pub mod invariant;
 pub(crate) mod testcurves;
 
 pub use crossings::{Crossing, find_crossings};
-pub use graph::{CableGraph, Edge, EdgeEnd, Node, Strand, Vertex};
+pub use graph::{CableGraph, Edge, EdgeEnd, Node, Strand, Vertex, convex_hull_area};
 pub use invariant::{alexander_polynomial, knot_determinant};
 
 use crate::Point;
