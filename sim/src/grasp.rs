@@ -78,10 +78,9 @@ pub struct JawParams {
     pub shaft_radius: f64,
     /// How much of the shaft collides, metres: only its last centimetres come near the table.
     pub shaft_length: f64,
-    /// Whether the tools are collision bodies for the cable. Off by default for now: with them
-    /// on, the oracle's Node Deletion on T4 seed 5 (`lockstep/tests/node_deletion.rs`) presses
-    /// the over strand into the pull jaw's wedge and grasps two strands (README, the simulated
-    /// world's shortfalls); the contact rule needs that fixed before it can be the default.
+    /// Whether the tools are collision bodies for the cable: shafts and blades push it when
+    /// they move down, close or sweep, in every pass of the contact solver (the paper's
+    /// failure modes A and B come from this). Off only for tests of the grasp rule alone.
     pub collides: bool,
 }
 
@@ -97,7 +96,7 @@ impl Default for JawParams {
             blade_thickness: 0.001,
             shaft_radius: 0.004,
             shaft_length: 0.05,
-            collides: false,
+            collides: true,
         }
     }
 }

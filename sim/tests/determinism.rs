@@ -59,16 +59,8 @@ fn a_tool_pushing_a_knot_is_deterministic() {
     use sim::world::World;
     let run = || {
         let params = CableParams::default();
-        let (mut world, _) = World::with_knot(
-            Tier::T1,
-            11,
-            &params,
-            JawParams {
-                collides: true,
-                ..JawParams::default()
-            },
-        )
-        .expect("generated");
+        let (mut world, _) =
+            World::with_knot(Tier::T1, 11, &params, JawParams::default()).expect("generated");
         let centre = world.positions()[world.positions().len() / 2];
         for f in 0..60 {
             let s = f as f64 / 60.0;

@@ -157,10 +157,12 @@ fn a_jaw_lowered_open_around_the_cable_grasps_and_lifts_it() {
     );
 }
 
-/// The jaws as collision bodies (off by default, see `JawParams::collides`).
+/// The jaws as collision bodies (the default, see `JawParams::collides`).
 fn colliding() -> JawParams {
-    JawParams {
-        collides: true,
-        ..JawParams::default()
-    }
+    JawParams::default()
+}
+
+#[test]
+fn the_default_jaws_are_collision_bodies() {
+    assert!(JawParams::default().collides);
 }
