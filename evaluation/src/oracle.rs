@@ -328,6 +328,24 @@ mod tests {
         calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap()
     }
 
+    /// The oracle's answer to `request` with no keyframe stored, on frame 1.
+    fn answer_once(
+        request: &PerceptionRequest,
+        points: &[Point],
+        params: &OracleParams,
+    ) -> PerceptionResponse {
+        oracle_answer(
+            request,
+            &mut KeyframeCounts::default(),
+            points,
+            R,
+            &camera(),
+            params,
+            1,
+            1,
+        )
+    }
+
     fn params() -> OracleParams {
         OracleParams::from_config(&StackConfig::defaults().unwrap())
     }
@@ -475,16 +493,7 @@ mod tests {
             refine_mask: (1 << KeypointKind::Pull.code()) | (1 << KeypointKind::Hold.code()),
             ..Default::default()
         };
-        let a = oracle_answer(
-            &request,
-            &mut KeyframeCounts::default(),
-            &points,
-            R,
-            &cam,
-            &params(),
-            1,
-            1,
-        );
+        let a = answer_once(&request, &points, &params());
         assert_eq!(
             a.status,
             PerceptionStatus::Ok.code(),
@@ -526,31 +535,13 @@ mod tests {
             gripper_right_px: PixelPoint::new(centre.x + 500.0, centre.y),
             ..Default::default()
         };
-        let a = oracle_answer(
-            &request,
-            &mut KeyframeCounts::default(),
-            &points,
-            R,
-            &cam,
-            &p,
-            1,
-            1,
-        );
+        let a = answer_once(&request, &points, &p);
         assert_eq!((a.contour.wedged_left, a.contour.wedged_right), (1, 0));
         let near_wc = a.contour.dist_workspace_centre_px < p.leaving_workspace_px;
         assert_eq!(a.contour.leaving_workspace, u32::from(!near_wc));
         // The same cable moved far from w_c is leaving the workspace.
         let far: Vec<Point> = points.iter().map(|q| [q[0] + 1.0, q[1], q[2]]).collect();
-        let a = oracle_answer(
-            &request,
-            &mut KeyframeCounts::default(),
-            &far,
-            R,
-            &cam,
-            &p,
-            1,
-            1,
-        );
+        let a = answer_once(&request, &far, &p);
         assert_eq!(a.contour.leaving_workspace, 1);
     }
 
@@ -565,16 +556,7 @@ mod tests {
             .unwrap(),
             ..Default::default()
         };
-        let a = oracle_answer(
-            &request,
-            &mut KeyframeCounts::default(),
-            &straight(-0.05, 0.05),
-            R,
-            &cam,
-            &params(),
-            1,
-            1,
-        );
+        let a = answer_once(&request, &straight(-0.05, 0.05), &params());
         assert_eq!(a.status, PerceptionStatus::UnknownKeyframe.code());
         // Once stored, keyframe 4 is known to later requests of the episode, carried or not
         // (the planner's copy can miss it: perception keeps its own store too).
@@ -596,16 +578,7 @@ mod tests {
         );
         // 0 crossings now, 0 then: equally dense.
         assert_eq!(a.density.as_slice()[0].first_denser, 1);
-        let a = oracle_answer(
-            &request,
-            &mut KeyframeCounts::default(),
-            &[[0.0; 3]],
-            R,
-            &cam,
-            &params(),
-            1,
-            1,
-        );
+        let a = answer_once(&request, &[[0.0; 3]], &params());
         assert_eq!(a.status, PerceptionStatus::BadFrame.code());
     }
 }
