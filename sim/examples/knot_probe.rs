@@ -11,11 +11,7 @@ fn main() {
         .unwrap_or(4);
     let params = CableParams::default();
     let tiers: Vec<Tier> = match std::env::args().nth(2) {
-        Some(list) => list
-            .split(',')
-            .filter_map(|t| t.parse().ok())
-            .filter_map(Tier::from_number)
-            .collect(),
+        Some(list) => list.split(',').filter_map(|t| t.parse().ok()).filter_map(Tier::from_number).collect(),
         None => Tier::ALL.to_vec(),
     };
     let first: u64 = std::env::args()
@@ -30,7 +26,7 @@ fn main() {
                     let x = k.cable.positions();
                     let g = CableGraph::from_cable(x, params.radius);
                     println!(
-                        "T{} seed {seed}: {:<28} det {:>3}/{:<3} nodes {:>3} ({:.1} cm, target {:.1}) crossings {:>2} hull {:.2} cm2 attempts {} in {:?}",
+                        "T{} seed {seed}: {:<28} det {:>3}/{:<3} nodes {:>3} ({:.1} cm, target {:.1}) crossings {:>2} hull {:.2} cm2 slack {:.2} attempts {} in {:?}",
                         tier.number(),
                         k.layout.name(),
                         knot_determinant(x),
@@ -40,6 +36,7 @@ fn main() {
                         k.target_length_m() * 100.0,
                         g.crossing_count(),
                         g.crossing_hull_area() * 1e4,
+                        k.layout.slack,
                         k.attempts,
                         t0.elapsed()
                     );

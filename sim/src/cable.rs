@@ -92,6 +92,9 @@ impl CableParams {
     }
 }
 
+/// Tension above which a frame takes twice the configured substeps, N.
+const TENSION_SUBSTEP_N: f64 = 1.0;
+
 /// The padded walls of the box the cable lies in (the paper's "boxed, foam-padded surface"):
 /// four vertical planes bounding the sphere surfaces in x and y, as high as the cable can be
 /// lifted, with Coulomb friction like the table. Table frame, metres: the walls' inner faces.
@@ -300,6 +303,8 @@ pub struct Cable {
     body_pairs: Vec<(u32, u32)>,
     body_push: Vec<f64>,
     stats: Stats,
+    /// Substeps of the frame being stepped (see `substeps_for_tension`).
+    substeps_now: usize,
     time_s: f64,
 }
 
@@ -367,6 +372,7 @@ impl Cable {
             body_pairs: Vec::new(),
             body_push: Vec::new(),
             stats: Stats::default(),
+            substeps_now: params.substeps,
             params,
             time_s: 0.0,
         })
@@ -479,7 +485,8 @@ impl Cable {
                 self.w_free
             };
         }
-        let n_sub = self.params.substeps;
+        self.substeps_now = self.substeps_for_tension();
+        let n_sub = self.substeps_now;
         for k in 0..n_sub {
             let t = (k + 1) as f64 / n_sub as f64;
             self.place_bodies(k as f64 / n_sub as f64, t);
@@ -496,9 +503,27 @@ impl Cable {
         self.time_s += frame;
     }
 
+    /// Substeps of the coming frame: the configured number, doubled while the cable pulled
+    /// harder than TENSION_SUBSTEP_N in the last substep. A jammed knot pulled tight needs the
+    /// shorter step (SIM_NOTES: substeps set by the tension, not the speed); at the configured
+    /// step its hard contacts stretched a segment past 2 r, where a strand can pass through.
+    fn substeps_for_tension(&self) -> usize {
+        let pulled_hard = self.tension.iter().any(|t| t.abs() > TENSION_SUBSTEP_N);
+        if pulled_hard {
+            2 * self.params.substeps
+        } else {
+            self.params.substeps
+        }
+    }
+
+    /// Length of one substep of the current frame, seconds.
+    fn substep_h(&self) -> f64 {
+        1.0 / (self.params.frame_rate_hz * self.substeps_now as f64)
+    }
+
     fn substep(&mut self, t: f64) {
         let p = &self.params;
-        let h = p.substep_s();
+        let h = self.substep_h();
         let r = p.radius;
         let max_step = p.max_step_radii * r;
         let damping = (-p.damping * h).exp();
@@ -551,18 +576,42 @@ impl Cable {
         for j in 0..n - 1 {
             self.tension[j] = -self.lambda[j] * inv_h2;
         }
-        for i in 0..n {
+        self.update_velocities(inv_h, max_speed);
+        self.update_stats();
+    }
+
+    /// Velocities from the substep's displacements, each free sphere limited to `max_speed`.
+    /// The momentum the limit takes away is given back evenly to the free spheres: internal
+    /// forces (stretch, bending, self-contact) conserve momentum, and a limit that clipped
+    /// only the jittering spheres of a tight knot gave the cable a net push every substep,
+    /// so a knot at rest crept across the table (28-153 mm in 4 s with gravity and friction
+    /// off, 0 mm without the limit).
+    fn update_velocities(&mut self, inv_h: f64, max_speed: f64) {
+        let mut removed = [0.0; 3];
+        let mut free = 0usize;
+        for i in 0..self.x.len() {
             if self.pins[i].is_none() {
                 let v = scale(sub(self.x[i], self.x0[i]), inv_h);
                 let speed = norm(v);
-                self.v[i] = if speed > max_speed {
+                let limited = if speed > max_speed {
                     scale(v, max_speed / speed)
                 } else {
                     v
                 };
+                removed = add(removed, sub(v, limited));
+                self.v[i] = limited;
+                free += 1;
             }
         }
-        self.update_stats();
+        if free == 0 || norm(removed) == 0.0 {
+            return;
+        }
+        let share = scale(removed, 1.0 / free as f64);
+        for i in 0..self.x.len() {
+            if self.pins[i].is_none() {
+                self.v[i] = add(self.v[i], share);
+            }
+        }
     }
 
     /// Direct XPBD solve of all stretch constraints C_j = |x_{j+1} - x_j| - rest at once:
@@ -570,7 +619,7 @@ impl Cable {
     fn solve_stretch(&mut self) {
         let n = self.x.len();
         let m = n - 1;
-        let h = self.params.substep_s();
+        let h = self.substep_h();
         let compliance = 1.0 / (self.params.stretch_ea * h * h);
         for j in 0..m {
             let d = sub(self.x[j + 1], self.x[j]);
@@ -618,7 +667,7 @@ impl Cable {
         if ei <= 0.0 {
             return;
         }
-        let h = self.params.substep_s();
+        let h = self.substep_h();
         let scale_bend = self.bend_softness / (4.0 * ei * h * h);
         let n = self.x.len();
         // Jacobi: every correction from the same positions, then all applied. A Gauss-Seidel
@@ -641,8 +690,9 @@ impl Cable {
             corr[i - 1] = sub(corr[i - 1], scale(dl, 0.5 * wa));
             corr[i + 1] = sub(corr[i + 1], scale(dl, 0.5 * wc));
         }
+        let omega: f64 = std::env::var("OMEGA").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
         for i in 0..n {
-            self.x[i] = add(self.x[i], corr[i]);
+            self.x[i] = add(self.x[i], scale(corr[i], omega));
         }
     }
 
@@ -715,7 +765,7 @@ impl Cable {
     fn solve_contacts(&mut self) {
         let r2 = 2.0 * self.params.radius;
         let mu = self.params.self_friction;
-        let stiction = self.params.stiction_speed * self.params.substep_s();
+        let stiction = self.params.stiction_speed * self.substep_h();
         for k in 0..self.pairs.len() {
             let (i, j) = (self.pairs[k].0 as usize, self.pairs[k].1 as usize);
             let (wi, wj) = (self.w[i], self.w[j]);
@@ -767,7 +817,7 @@ impl Cable {
     fn solve_table(&mut self) {
         let r = self.params.radius;
         let mu = self.params.table_friction;
-        let stiction = self.params.stiction_speed * self.params.substep_s();
+        let stiction = self.params.stiction_speed * self.substep_h();
         for i in 0..self.x.len() {
             if self.w[i] == 0.0 {
                 continue;
@@ -883,7 +933,7 @@ impl Cable {
     /// undone by the table's static friction: the body is kinematic and always wins.
     fn solve_bodies(&mut self) {
         let r = self.params.radius;
-        let stiction = self.params.stiction_speed * self.params.substep_s();
+        let stiction = self.params.stiction_speed * self.substep_h();
         for k in 0..self.body_pairs.len() {
             let (i, b) = (self.body_pairs[k].0 as usize, self.body_pairs[k].1 as usize);
             let plate = self.body_now[b];

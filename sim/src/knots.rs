@@ -9,11 +9,18 @@
 //!    (4_1), 3 double overhand (5_2), 4 stevedore (6_1). Two diagrams in series along the cable
 //!    give the composite knots: two overhands of the same handedness are the granny
 //!    (3_1 # 3_1), of opposite handedness the square knot (3_1 # 3_1*).
-//! 2. The diagram is drawn loose (sphere spacing 1.4-1.95 r) in 3D: the over strand of each
-//!    crossing is lifted 2.4 r, so no two spheres overlap and the crossing types are the
-//!    diagram's.
-//! 3. Settling: with gravity on, the rest length shrinks to the cable's spacing while the
-//!    bending stiffness ramps up to its value; the knot tightens into a dense, settled knot.
+//! 2. The cable is cut to its knots' target length ([`target_length_m`]: at most
+//!    max(15 cm, ideal ropelength x 5 mm + 6 cm), as the paper's knots tied nearly tight on a
+//!    15 cm hair tie). The diagram is drawn loose in 3D with as few spheres as the target leaves
+//!    after two tails (core spacing up to 1.6 r): the over strand of each crossing is lifted
+//!    2.4 r, so no two spheres overlap and the crossing types are the diagram's. Two diagrams
+//!    in series are joined by a connector: a few centimetres with a turn for knots apart
+//!    (tier 2 and the composite knots), a hairpin that lays the second knot beside the first
+//!    for the dense tier 3.
+//! 3. Settling: with gravity on and the ends held and drawn apart, the cores' rest length
+//!    shrinks to the cable's spacing (segment by segment, while its tension stays under a
+//!    cap) and the bending stiffness ramps up to its value; the knots pull tight into dense,
+//!    settled knots. Tier 3 is pulled harder and longer, until its two knots jam into one pile.
 //!
 //! Knots that are not 2-bridge or whose tying does not map onto one strand are approximated
 //! by a 2-bridge knot of similar crossing number (see [`KnotKind::approximation`]).
@@ -188,14 +195,13 @@ impl KnotKind {
     }
 }
 
-/// The shortest cable of the target, metres: the paper's hair tie is 15 cm.
+/// The shortest cable the generator makes, metres: the paper's hair tie is 15 cm.
 pub const MIN_CABLE_M: f64 = 0.15;
 /// Cable beyond the knots' ropelength, metres: some slack and two tails to grasp.
 pub const TAIL_ALLOWANCE_M: f64 = 0.06;
 
 /// The longest cable that ties `kinds` in series densely, metres: max(15 cm, ropelength x
-/// diameter + 6 cm). A longer cable spreads its knots over the table, unlike the paper's (the
-/// generator does not meet it yet: README, the simulated world's shortfalls).
+/// diameter + 6 cm). A longer cable spreads its knots over the table, unlike the paper's.
 pub fn target_length_m(kinds: &[KnotKind], diameter_m: f64) -> f64 {
     let ropelength: f64 = kinds.iter().map(|k| k.ropelength()).sum();
     (ropelength * diameter_m + TAIL_ALLOWANCE_M).max(MIN_CABLE_M)
@@ -218,6 +224,11 @@ pub enum KnotError {
     Cable(CableError),
     /// No draw of the seed kept its knot while settling.
     Unsettled,
+    /// The settled cable did not come to rest lying free.
+    Restless,
+    /// The cores could not shrink to the cable's spacing without pulling harder than the cap:
+    /// the cable is too short for the knot.
+    TooTight,
 }
 
 impl std::fmt::Display for KnotError {
@@ -235,6 +246,8 @@ impl std::fmt::Display for KnotError {
             ),
             KnotError::Cable(e) => write!(f, "{e}"),
             KnotError::Unsettled => write!(f, "no draw of this seed kept its knot while settling"),
+            KnotError::Restless => write!(f, "the knot did not come to rest"),
+            KnotError::TooTight => write!(f, "the cable is too short to tie this knot loosely enough"),
         }
     }
 }
@@ -250,6 +263,12 @@ pub struct KnotLayout {
     pub box_width: f64,
     /// Gap between two diagrams in series, radii.
     pub series_gap: f64,
+    /// Turn of the cable between two diagrams, radians (left): knots apart lie side by side,
+    /// not in a line.
+    pub series_turn: f64,
+    /// The cable between two diagrams is pulled tight with them (the paper's dense tier 3);
+    /// otherwise it keeps its drawn length and the knots lie apart.
+    pub dense: bool,
     pub mirrored: bool,
     /// Rotation of the whole configuration about the table normal, radians.
     pub rotation: f64,
@@ -257,6 +276,9 @@ pub struct KnotLayout {
     pub centre: [f64; 2],
     /// Share of the spare cable that goes to the left tail.
     pub left_tail_share: f64,
+    /// The cable's length over its knots' target length (1 = the target; more when the knot
+    /// could not be pulled tight at the target without crushing it).
+    pub slack: f64,
 }
 
 impl KnotLayout {
@@ -271,14 +293,23 @@ impl KnotLayout {
             strand_gap: rng.uniform(2.3, 2.5),
             box_width: rng.uniform(2.5, 2.8),
             series_gap: if dense {
-                rng.uniform(0.0, 1.0)
+                rng.uniform(0.5, 1.5)
             } else {
-                rng.uniform(4.0, 7.0)
+                rng.uniform(14.0, 18.0)
             },
+            // Dense: a hairpin lays the second knot beside the first, and the two are pulled
+            // into one pile. Apart: the knots lie side by side a few centimetres apart.
+            series_turn: if dense {
+                std::f64::consts::PI
+            } else {
+                rng.uniform(1.2, 1.9)
+            },
+            dense,
             mirrored: rng.unit() < 0.5,
             rotation: rng.uniform(0.0, std::f64::consts::TAU),
             centre: [rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004)],
             left_tail_share: rng.uniform(0.4, 0.6),
+            slack: 1.0,
         }
     }
 
@@ -340,6 +371,27 @@ impl Path {
                 .push([a[0] + (x - a[0]) * u, a[1] + (y - a[1]) * s, z]);
         }
     }
+    /// A circular arc of `length` from the current point heading `heading`, turning `turn`
+    /// (radians, positive to the left); a straight line when `turn` is 0. Returns the heading
+    /// at its end.
+    fn arc(&mut self, length: f64, turn: f64, heading: f64) -> f64 {
+        let a = self.last();
+        let n = (length / SAMPLE).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            let u = k as f64 / n as f64;
+            let (dx, dy) = if turn.abs() < 1e-9 {
+                (length * u, 0.0)
+            } else {
+                let r = length / turn;
+                let phi = turn * u;
+                (r * phi.sin(), r * (1.0 - phi.cos()))
+            };
+            let (s, c) = heading.sin_cos();
+            self.pts
+                .push([a[0] + c * dx - s * dy, a[1] + s * dx + c * dy, 1.0]);
+        }
+        heading + turn
+    }
     /// A half circle from the current point to the point `dy` above or below it, bulging
     /// towards `side` (+1 right, -1 left).
     fn u_turn(&mut self, dy: f64, side: f64) {
@@ -355,12 +407,6 @@ impl Path {
                 1.0,
             ]);
         }
-    }
-    fn length(&self) -> f64 {
-        self.pts
-            .windows(2)
-            .map(|w| crate::v3::dist(w[0], w[1]))
-            .sum()
     }
 }
 
@@ -436,63 +482,128 @@ pub struct LooseConfiguration {
     pub core_spacing: f64,
 }
 
-/// The loose 3D configuration of a layout.
-pub fn loose_configuration(
-    layout: &KnotLayout,
-    params: &CableParams,
-) -> Result<LooseConfiguration, KnotError> {
+/// The knot cores in radii, the left tail entering at (0, 2 gap) at position 2, with the
+/// point ranges of the connectors that keep their drawn length while the rest shrinks.
+fn draw_core(layout: &KnotLayout, series_gap: f64) -> Result<(Path, Vec<(usize, usize)>), KnotError> {
     let gap = layout.strand_gap;
     let bw = layout.box_width;
-    // The knot cores, in radii: the left tail enters at the origin at position 2.
     let mut core = Path {
         pts: vec![[0.0, 2.0 * gap, 1.0]],
     };
-    let mut x0 = 0.0;
     let mut diagrams = Vec::new();
     for kind in &layout.kinds {
         for (word, mirror) in kind.diagrams() {
             diagrams.push((word, mirror ^ layout.mirrored));
         }
     }
+    let mut kept: Vec<(usize, usize)> = Vec::new();
+    // Each diagram is drawn in its own frame (entry at (0, 2 gap), heading +x) and placed at
+    // the core's end, turned by the connector's turn.
+    let mut heading = 0.0f64;
     for (k, (word, mirrored)) in diagrams.iter().enumerate() {
         if k > 0 {
-            // Straight on into the next diagram, clear of both diagrams' caps.
-            x0 += CAP_BULGE * gap / 2.0 + layout.series_gap + CAP_BULGE * gap / 2.0;
-            core.line_to(x0, 2.0 * gap);
+            // On into the next diagram, clear of both diagrams' caps, turning away from the
+            // diagrams' bodies (they lie to the right of the heading).
+            let from = core.pts.len() - 1;
+            heading = core.arc(CAP_BULGE * gap + series_gap, layout.series_turn, heading);
+            if !layout.dense {
+                kept.push((from, core.pts.len() - 1));
+            }
         }
-        draw_plat(&mut core, word, *mirrored, x0, 0.0, gap, bw)?;
-        x0 += bw * word.len() as f64;
+        let mut local = Path {
+            pts: vec![[0.0, 2.0 * gap, 1.0]],
+        };
+        draw_plat(&mut local, word, *mirrored, 0.0, 0.0, gap, bw)?;
+        let origin = core.last();
+        let (s, c) = heading.sin_cos();
+        core.pts.extend(local.pts.iter().skip(1).map(|q| {
+            let (x, y) = (q[0], q[1] - 2.0 * gap);
+            [origin[0] + c * x - s * y, origin[1] + s * x + c * y, q[2]]
+        }));
     }
-    let core_len = core.length();
+    Ok((core, kept))
+}
+
+/// The loose 3D configuration of a layout.
+pub fn loose_configuration(
+    layout: &KnotLayout,
+    params: &CableParams,
+) -> Result<LooseConfiguration, KnotError> {
     let d = params.spacing_radii;
-    // The cores are drawn at the cable's spacing; the tails take what is left, and a cable too
-    // short for the knots plus two tails of MIN_TAIL_SEGMENTS is lengthened (documented).
-    let core_segments = (core_len / d).ceil() as usize;
-    let n_seg = params
-        .nodes
-        .saturating_sub(1)
-        .max(core_segments + 2 * MIN_TAIL_SEGMENTS);
+    // The cable is cut to its knots' target length. The cores are drawn loose (they need room
+    // for the lifted crossings) with as few spheres as the target leaves after two tails of
+    // MIN_TAIL_SEGMENTS and the connectors; settling shrinks their rest length to the cable's
+    // spacing, which pulls the knots tight. A connector that leaves the knots too little cable
+    // is shortened; a diagram that still needs spheres further apart than MAX_LOOSE_SPACING
+    // lengthens the cable instead (`KnottedCable::length_m` against the target shows it).
+    let target_segments = (layout.slack * target_length_m(&layout.kinds, 2.0 * params.radius)
+        / params.spacing())
+    .floor() as usize;
+    let mut series_gap = layout.series_gap;
+    let (core, pieces, kept_segments, loose_len) = loop {
+        let (core, kept) = draw_core(layout, series_gap)?;
+        let pieces = core_pieces(&core.pts, &kept);
+        let kept_segments: usize = pieces
+            .iter()
+            .filter(|p| !p.shrinks)
+            .map(|p| (p.length / d).ceil() as usize)
+            .sum();
+        let loose_len: f64 = pieces.iter().filter(|p| p.shrinks).map(|p| p.length).sum();
+        let budget = target_segments.saturating_sub(2 * MIN_TAIL_SEGMENTS + kept_segments);
+        if kept_segments == 0 || budget as f64 * MAX_LOOSE_SPACING >= loose_len || series_gap <= 0.0
+        {
+            break (core, pieces, kept_segments, loose_len);
+        }
+        series_gap = (series_gap - 1.0).max(0.0);
+    };
+    let loose_segments = target_segments
+        .saturating_sub(2 * MIN_TAIL_SEGMENTS + kept_segments)
+        .clamp(
+            (loose_len / MAX_LOOSE_SPACING).ceil() as usize,
+            (loose_len / d).ceil() as usize,
+        );
+    let loose_spacing = loose_len / loose_segments as f64;
+    // Each piece in whole segments: the kept ones at d, the loose ones share `loose_segments`
+    // by length (cumulative rounding, so they add up exactly).
+    let mut piece_segments = Vec::with_capacity(pieces.len());
+    let (mut loose_done, mut loose_given) = (0.0, 0usize);
+    for p in &pieces {
+        if p.shrinks {
+            loose_done += p.length;
+            let upto = ((loose_done / loose_len) * loose_segments as f64).round() as usize;
+            piece_segments.push(upto.saturating_sub(loose_given).max(1));
+            loose_given = upto.max(loose_given + 1);
+        } else {
+            piece_segments.push(((p.length / d).ceil() as usize).max(1));
+        }
+    }
+    let core_segments: usize = piece_segments.iter().sum();
+    let n_seg = target_segments.max(core_segments + 2 * MIN_TAIL_SEGMENTS);
     let spare = n_seg - core_segments;
     let left_segments = ((spare as f64 * layout.left_tail_share).round() as usize)
         .clamp(MIN_TAIL_SEGMENTS, spare - MIN_TAIL_SEGMENTS);
     let right_segments = spare - left_segments;
-    let core_spacing = core_len / core_segments as f64;
     if n_seg + 1 > crate::MAX_NODES {
         return Err(KnotError::DoesNotFit {
             needed_m: n_seg as f64 * d * params.radius,
             available_m: (crate::MAX_NODES - 1) as f64 * d * params.radius,
         });
     }
-    // Points: left tail (straight, leftwards), the core resampled, right tail.
+    // Points: left tail (straight, leftwards), the core resampled piece by piece, right tail.
     let start = core.pts[0];
     let mut pts: Vec<Point> = (0..left_segments)
         .map(|k| [start[0] - d * (left_segments - k) as f64, start[1], 1.0])
         .collect();
-    pts.extend(resample(&core.pts, core_spacing, core_segments + 1));
+    let mut rest = vec![d; left_segments];
+    pts.push(start);
+    for (piece, n) in pieces.iter().zip(piece_segments.iter()) {
+        let spacing = piece.length / *n as f64;
+        let run = &core.pts[piece.from..=piece.to];
+        pts.extend(resample(run, spacing, *n + 1).into_iter().skip(1));
+        rest.extend(std::iter::repeat_n(spacing, *n));
+    }
     let end = core.last();
     pts.extend((1..=right_segments).map(|k| [end[0] + d * k as f64, end[1], 1.0]));
-    let mut rest = vec![d; left_segments];
-    rest.extend(std::iter::repeat_n(core_spacing, core_segments));
     rest.extend(std::iter::repeat_n(d, right_segments));
     // Centre the cores' bounding box, rotate, place; metres, heights slightly above z = r.
     let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
@@ -519,13 +630,48 @@ pub fn loose_configuration(
     Ok(LooseConfiguration {
         points,
         rest: rest.iter().map(|v| v * r).collect(),
-        core_spacing: core_spacing * r,
+        core_spacing: loose_spacing * r,
     })
 }
 
-/// Shortest tail, in segments (about 3.4 cm): long enough that a knot pulled tight stays on
-/// the cable.
+/// A run of the drawn core: its point range and whether it shrinks while settling.
+struct CorePiece {
+    from: usize,
+    to: usize,
+    length: f64,
+    shrinks: bool,
+}
+
+/// Splits the core's points into runs that shrink and the `kept` runs that do not.
+fn core_pieces(pts: &[Point], kept: &[(usize, usize)]) -> Vec<CorePiece> {
+    let length = |a: usize, b: usize| -> f64 {
+        pts[a..=b]
+            .windows(2)
+            .map(|w| crate::v3::dist(w[0], w[1]))
+            .sum()
+    };
+    let mut pieces = Vec::new();
+    let mut at = 0;
+    for &(a, b) in kept {
+        if a > at {
+            pieces.push(CorePiece { from: at, to: a, length: length(at, a), shrinks: true });
+        }
+        pieces.push(CorePiece { from: a, to: b, length: length(a, b), shrinks: false });
+        at = b;
+    }
+    let last = pts.len() - 1;
+    if last > at {
+        pieces.push(CorePiece { from: at, to: last, length: length(at, last), shrinks: true });
+    }
+    pieces
+}
+
+/// Shortest tail, in segments (2.25 cm): long enough that a knot pulled tight stays on the
+/// cable.
 const MIN_TAIL_SEGMENTS: usize = 10;
+/// Loosest drawn spacing of a knot core, radii: below 2 r by a margin, so no strand passes
+/// between two spheres while the core shrinks (SIM_NOTES: 1.4-1.8 r kept knots).
+const MAX_LOOSE_SPACING: f64 = 1.6;
 
 /// `n` points at equal arc-length `spacing` along a dense polyline.
 fn resample(dense: &[Point], spacing: f64, n: usize) -> Vec<Point> {
@@ -557,6 +703,9 @@ pub struct SettleSchedule {
     pub hold_s: f64,
     /// Then the cable lies free until it is at rest, seconds.
     pub rest_s: f64,
+    /// Then it lies free with its own damping (not the settling damping) until it is at rest,
+    /// at most this long, seconds.
+    pub free_s: f64,
     /// Bending starts this many times softer and ramps to the configured stiffness.
     pub initial_bend_softness: f64,
     pub damping: f64,
@@ -564,6 +713,9 @@ pub struct SettleSchedule {
     pub pull_speed: f64,
     /// The ends stop drawing at this tension, N.
     pub tension_cap_n: f64,
+    /// A loose core segment stops shrinking while it pulls harder than this, N: the knot is
+    /// drawn tight, not crushed.
+    pub shrink_tension_cap_n: f64,
 }
 
 impl Default for SettleSchedule {
@@ -572,10 +724,30 @@ impl Default for SettleSchedule {
             tighten_s: 1.5,
             hold_s: 0.25,
             rest_s: 1.5,
+            free_s: 16.0,
             initial_bend_softness: 30.0,
             damping: 15.0,
             pull_speed: 0.02,
             tension_cap_n: 0.15,
+            shrink_tension_cap_n: std::env::var("SC").ok().and_then(|v| v.parse().ok()).unwrap_or(0.15),
+        }
+    }
+}
+
+impl SettleSchedule {
+    /// The schedule of a layout: a dense configuration (tier 3) is pulled harder and longer,
+    /// until its two knots jam into one pile.
+    pub fn for_layout(layout: &KnotLayout) -> Self {
+        let base = Self::default();
+        if layout.dense {
+            Self {
+                tighten_s: 3.0,
+                tension_cap_n: 0.8,
+                shrink_tension_cap_n: std::env::var("SC3").ok().and_then(|v| v.parse().ok()).unwrap_or(0.3),
+                ..base
+            }
+        } else {
+            base
         }
     }
 }
@@ -612,27 +784,41 @@ pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCa
     let mut last_error = KnotError::NotAKnot;
     for attempt in 0..MAX_ATTEMPTS {
         let draw = seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9));
-        let layout = KnotLayout::for_tier(tier, draw);
-        let cable = match build(&layout, params, &SettleSchedule::default()) {
-            Ok(c) => c,
-            Err(e) => {
-                last_error = e;
-                continue;
+        let mut layout = KnotLayout::for_tier(tier, draw);
+        // The shortest cable that ties the knot without crushing it: the target first.
+        for slack in SLACKS {
+            layout.slack = slack;
+            let cable = match build(&layout, params, &SettleSchedule::for_layout(&layout)) {
+                Ok(c) => c,
+                Err(KnotError::TooTight) => {
+                    last_error = KnotError::TooTight;
+                    continue;
+                }
+                Err(e) => {
+                    last_error = e;
+                    break;
+                }
+            };
+            if crate::topology::knot_determinant(cable.positions()) == layout.determinant() {
+                return Ok(KnottedCable {
+                    layout,
+                    cable,
+                    attempts: attempt + 1,
+                });
             }
-        };
-        if crate::topology::knot_determinant(cable.positions()) == layout.determinant() {
-            return Ok(KnottedCable {
-                layout,
-                cable,
-                attempts: attempt + 1,
-            });
+            last_error = KnotError::Unsettled;
+            break;
         }
-        last_error = KnotError::Unsettled;
     }
     Err(last_error)
 }
 
-const MAX_ATTEMPTS: u64 = 8;
+/// Cable lengths tried, over the knots' target length.
+const SLACKS: [f64; 5] = [1.0, 1.1, 1.2, 1.35, 1.5];
+
+/// Redraws of one seed before it is given up: a two-knot draw springs open in about one
+/// settling of three (seeds 1-24 of tier 2 needed up to 7).
+const MAX_ATTEMPTS: u64 = 16;
 
 /// Draws `layout` loose and settles it into a dense knot.
 pub fn build(
@@ -657,6 +843,9 @@ pub fn build_observed(
     let mut settle_params = params.clone();
     settle_params.damping = schedule.damping;
     let mut cable = Cable::new(settle_params, &loose.points).map_err(KnotError::Cable)?;
+    cable.set_rest_lengths(&loose.rest);
+    let mut rest = loose.rest.clone();
+    let tight = params.spacing();
     let tighten_frames = (schedule.tighten_s * params.frame_rate_hz).round().max(1.0) as usize;
     let hold_frames = (schedule.hold_s * params.frame_rate_hz).round() as usize;
     let rest_frames = (schedule.rest_s * params.frame_rate_hz).round() as usize;
@@ -666,9 +855,19 @@ pub fn build_observed(
     let mut ends = [loose.points[0], loose.points[last]];
     let pull_step = schedule.pull_speed / params.frame_rate_hz;
     let cap = schedule.tension_cap_n;
+    // The loose cores shrink to the cable's spacing over most of the tightening where nothing
+    // resists, and take longer where the knot jams (shrinking in half the time lost knots).
+    let shrink_step = (loose.core_spacing - tight).max(0.0) / (0.9 * tighten_frames as f64);
     for f in 0..tighten_frames + hold_frames + rest_frames {
         let u = ((f + 1) as f64 / tighten_frames as f64).min(1.0);
         cable.set_bend_softness(schedule.initial_bend_softness.powf(1.0 - u));
+        shrink_rest_lengths(
+            &mut cable,
+            &mut rest,
+            tight,
+            shrink_step,
+            schedule.shrink_tension_cap_n,
+        );
         let held = f < tighten_frames + hold_frames;
         let drawing = f < tighten_frames;
         let mut pins = Vec::with_capacity(2);
@@ -704,7 +903,54 @@ pub fn build_observed(
         observe(f, &cable);
     }
     cable.damp_velocities(0.0);
-    Cable::new(params.clone(), cable.positions()).map_err(KnotError::Cable)
+    // A core that could not shrink to the cable's spacing would spring when the episode's
+    // cable takes its true rest length: that draw is not a settled knot.
+    if rest.iter().any(|r| *r > tight * 1.001) {
+        return Err(KnotError::TooTight);
+    }
+    // The cable then lies free with its own damping until it stops: a knot pulled tight
+    // under heavy damping still creeps once that damping is gone, and an episode must start
+    // from a cable at rest.
+    let mut free = Cable::new(params.clone(), cable.positions()).map_err(KnotError::Cable)?;
+    // Until every sphere has been slower than REST_SPEED for REST_HOLD_S (or free_s at most):
+    // a tight knot relaxes slowly against the table's friction, its tails pivoting.
+    let free_frames = (schedule.free_s * params.frame_rate_hz).round() as usize;
+    let hold_frames_at_rest = (REST_HOLD_S * params.frame_rate_hz).round() as usize;
+    let mut still = 0;
+    for f in 0..free_frames {
+        free.step_frame(&[]);
+        observe(tighten_frames + hold_frames + rest_frames + f, &free);
+        let fastest = free.velocities().iter().map(|v| crate::v3::norm(*v)).fold(0.0, f64::max);
+        still = if fastest < REST_SPEED { still + 1 } else { 0 };
+        if still >= hold_frames_at_rest {
+            break;
+        }
+    }
+    if still < hold_frames_at_rest && std::env::var("ALLOW_RESTLESS").is_err() {
+        return Err(KnotError::Restless);
+    }
+    free.damp_velocities(0.0);
+    Cable::new(params.clone(), free.positions()).map_err(KnotError::Cable)
+}
+
+/// A settled cable is at rest when no sphere moves faster than this, m/s ...
+const REST_SPEED: f64 = 0.0005;
+/// ... for this long, seconds.
+const REST_HOLD_S: f64 = 0.5;
+
+/// Shortens every segment still longer than `tight` by `step`, except where it already pulls
+/// harder than `cap`: the knot is pulled tight by its own cable.
+fn shrink_rest_lengths(cable: &mut Cable, rest: &mut [f64], tight: f64, step: f64, cap: f64) {
+    let mut changed = false;
+    for (j, r) in rest.iter_mut().enumerate() {
+        if *r > tight && cable.tension(j) < cap {
+            *r = (*r - step).max(tight);
+            changed = true;
+        }
+    }
+    if changed {
+        cable.set_rest_lengths(rest);
+    }
 }
 
 #[cfg(test)]

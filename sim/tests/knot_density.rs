@@ -1,0 +1,69 @@
+//! Dense knots, as the paper ties them nearly tight on a 5 mm x 15 cm hair tie: every cable is
+//! at most its knots' target length, and the dense tier 3 piles its two knots into a smaller
+//! area than tier 2 spreads the same knot types over.
+
+use std::collections::BTreeMap;
+
+use sim::cable::CableParams;
+use sim::knots::{KnottedCable, Tier, generate};
+
+fn knot(tier: Tier, seed: u64) -> KnottedCable {
+    generate(tier, seed, &CableParams::default())
+        .unwrap_or_else(|e| panic!("{tier:?} seed {seed}: {e}"))
+}
+
+#[test]
+fn every_cable_is_at_most_its_knots_target_length() {
+    for tier in Tier::ALL {
+        for seed in 1..=4 {
+            let k = knot(tier, seed);
+            assert!(
+                k.length_m() <= k.target_length_m() + 1e-9,
+                "{tier:?} seed {seed} ({}): {:.1} cm of cable, target {:.1} cm",
+                k.layout.name(),
+                k.length_m() * 100.0,
+                k.target_length_m() * 100.0
+            );
+            assert!(k.length_m() >= 0.14, "{tier:?} seed {seed}: a 15 cm cable at least");
+        }
+    }
+}
+
+/// The knot types of a two-knot configuration, order ignored.
+fn types(k: &KnottedCable) -> String {
+    let mut names: Vec<&str> = k.layout.kinds.iter().map(|k| k.name()).collect();
+    names.sort();
+    names.join(" + ")
+}
+
+/// Tier 3's crossing hull is at least 30% smaller than tier 2's for the same knot types: each
+/// tier-3 seed is weighed against the mean of tier-2 seeds with its types (seeds 1-24 of each).
+#[test]
+fn tier_3_piles_its_knots_denser_than_tier_2() {
+    const SEEDS: u64 = 24;
+    let mut t2: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for seed in 1..=SEEDS {
+        let k = knot(Tier::T2, seed);
+        t2.entry(types(&k))
+            .or_default()
+            .push(k.crossing_hull_area_m2());
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (mut dense, mut apart) = (0.0, 0.0);
+    for seed in 1..=SEEDS {
+        let k = knot(Tier::T3, seed);
+        let Some(same) = t2.get(&types(&k)) else {
+            continue;
+        };
+        dense += k.crossing_hull_area_m2();
+        apart += mean(same);
+    }
+    assert!(apart > 0.0, "tier 2 and tier 3 share knot types");
+    assert!(
+        dense <= 0.7 * apart,
+        "tier 3's crossing hulls add up to {:.1} cm2, tier 2's for the same types to {:.1} cm2 \
+         (at most 70% wanted)",
+        dense * 1e4,
+        apart * 1e4
+    );
+}
