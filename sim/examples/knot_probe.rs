@@ -11,7 +11,11 @@ fn main() {
         .unwrap_or(4);
     let params = CableParams::default();
     let tiers: Vec<Tier> = match std::env::args().nth(2) {
-        Some(list) => list.split(',').filter_map(|t| t.parse().ok()).filter_map(Tier::from_number).collect(),
+        Some(list) => list
+            .split(',')
+            .filter_map(|t| t.parse().ok())
+            .filter_map(Tier::from_number)
+            .collect(),
         None => Tier::ALL.to_vec(),
     };
     let first: u64 = std::env::args()

@@ -7,7 +7,9 @@ use sim::pull::EndPull;
 use sim::topology::knot_determinant;
 
 fn main() {
-    let mut args = std::env::args().skip(1).map(|s| s.parse::<u64>().unwrap_or(1));
+    let mut args = std::env::args()
+        .skip(1)
+        .map(|s| s.parse::<u64>().unwrap_or(1));
     let tier = Tier::from_number(args.next().unwrap_or(1) as u32).unwrap_or(Tier::T1);
     let seed = args.next().unwrap_or(1);
     let mut knot = generate(tier, seed, &CableParams::default()).expect("generated");
@@ -23,9 +25,16 @@ fn main() {
     let n = cable.len();
     let seg = |c: &sim::cable::Cable| {
         let x = c.positions();
-        (0..n - 1).map(|j| sim::v3::dist(x[j], x[j + 1])).fold(0.0, f64::max) / c.params().radius
+        (0..n - 1)
+            .map(|j| sim::v3::dist(x[j], x[j + 1]))
+            .fold(0.0, f64::max)
+            / c.params().radius
     };
-    println!("start: max segment {:.2} r det {}", seg(cable), knot_determinant(cable.positions()));
+    println!(
+        "start: max segment {:.2} r det {}",
+        seg(cable),
+        knot_determinant(cable.positions())
+    );
     let mut pull = EndPull::new(cable, 0.02, 2.0);
     for f in 0..180 {
         cable.reset_stats();
@@ -36,7 +45,11 @@ fn main() {
             .map(|j| (j, sim::v3::dist(x[j], x[j + 1])))
             .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
         if lmax / cable.params().radius > 1.3 {
-            println!("frame {f}: segment {jmax} of {} at {:.2} r", n - 1, lmax / cable.params().radius);
+            println!(
+                "frame {f}: segment {jmax} of {} at {:.2} r",
+                n - 1,
+                lmax / cable.params().radius
+            );
         }
         if f % 10 == 0 || s.max_penetration_radii > 0.3 {
             println!(

@@ -690,7 +690,10 @@ impl Cable {
             corr[i - 1] = sub(corr[i - 1], scale(dl, 0.5 * wa));
             corr[i + 1] = sub(corr[i + 1], scale(dl, 0.5 * wc));
         }
-        let omega: f64 = std::env::var("OMEGA").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+        let omega: f64 = std::env::var("OMEGA")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1.0);
         for i in 0..n {
             self.x[i] = add(self.x[i], scale(corr[i], omega));
         }

@@ -247,7 +247,9 @@ impl std::fmt::Display for KnotError {
             KnotError::Cable(e) => write!(f, "{e}"),
             KnotError::Unsettled => write!(f, "no draw of this seed kept its knot while settling"),
             KnotError::Restless => write!(f, "the knot did not come to rest"),
-            KnotError::TooTight => write!(f, "the cable is too short to tie this knot loosely enough"),
+            KnotError::TooTight => {
+                write!(f, "the cable is too short to tie this knot loosely enough")
+            }
         }
     }
 }
@@ -484,7 +486,10 @@ pub struct LooseConfiguration {
 
 /// The knot cores in radii, the left tail entering at (0, 2 gap) at position 2, with the
 /// point ranges of the connectors that keep their drawn length while the rest shrinks.
-fn draw_core(layout: &KnotLayout, series_gap: f64) -> Result<(Path, Vec<(usize, usize)>), KnotError> {
+fn draw_core(
+    layout: &KnotLayout,
+    series_gap: f64,
+) -> Result<(Path, Vec<(usize, usize)>), KnotError> {
     let gap = layout.strand_gap;
     let bw = layout.box_width;
     let mut core = Path {
@@ -654,14 +659,29 @@ fn core_pieces(pts: &[Point], kept: &[(usize, usize)]) -> Vec<CorePiece> {
     let mut at = 0;
     for &(a, b) in kept {
         if a > at {
-            pieces.push(CorePiece { from: at, to: a, length: length(at, a), shrinks: true });
+            pieces.push(CorePiece {
+                from: at,
+                to: a,
+                length: length(at, a),
+                shrinks: true,
+            });
         }
-        pieces.push(CorePiece { from: a, to: b, length: length(a, b), shrinks: false });
+        pieces.push(CorePiece {
+            from: a,
+            to: b,
+            length: length(a, b),
+            shrinks: false,
+        });
         at = b;
     }
     let last = pts.len() - 1;
     if last > at {
-        pieces.push(CorePiece { from: at, to: last, length: length(at, last), shrinks: true });
+        pieces.push(CorePiece {
+            from: at,
+            to: last,
+            length: length(at, last),
+            shrinks: true,
+        });
     }
     pieces
 }
@@ -729,7 +749,10 @@ impl Default for SettleSchedule {
             damping: 15.0,
             pull_speed: 0.02,
             tension_cap_n: 0.15,
-            shrink_tension_cap_n: std::env::var("SC").ok().and_then(|v| v.parse().ok()).unwrap_or(0.15),
+            shrink_tension_cap_n: std::env::var("SC")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0.15),
         }
     }
 }
@@ -743,7 +766,10 @@ impl SettleSchedule {
             Self {
                 tighten_s: 3.0,
                 tension_cap_n: 0.8,
-                shrink_tension_cap_n: std::env::var("SC3").ok().and_then(|v| v.parse().ok()).unwrap_or(0.3),
+                shrink_tension_cap_n: std::env::var("SC3")
+                    .ok()
+                    .and_then(|v| v.parse().ok())
+                    .unwrap_or(0.3),
                 ..base
             }
         } else {
@@ -920,7 +946,11 @@ pub fn build_observed(
     for f in 0..free_frames {
         free.step_frame(&[]);
         observe(tighten_frames + hold_frames + rest_frames + f, &free);
-        let fastest = free.velocities().iter().map(|v| crate::v3::norm(*v)).fold(0.0, f64::max);
+        let fastest = free
+            .velocities()
+            .iter()
+            .map(|v| crate::v3::norm(*v))
+            .fold(0.0, f64::max);
         still = if fastest < REST_SPEED { still + 1 } else { 0 };
         if still >= hold_frames_at_rest {
             break;

@@ -24,7 +24,10 @@ fn every_cable_is_at_most_its_knots_target_length() {
                 k.length_m() * 100.0,
                 k.target_length_m() * 100.0
             );
-            assert!(k.length_m() >= 0.14, "{tier:?} seed {seed}: a 15 cm cable at least");
+            assert!(
+                k.length_m() >= 0.14,
+                "{tier:?} seed {seed}: a 15 cm cable at least"
+            );
         }
     }
 }
