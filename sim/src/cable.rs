@@ -690,12 +690,8 @@ impl Cable {
             corr[i - 1] = sub(corr[i - 1], scale(dl, 0.5 * wa));
             corr[i + 1] = sub(corr[i + 1], scale(dl, 0.5 * wc));
         }
-        let omega: f64 = std::env::var("OMEGA")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(1.0);
         for i in 0..n {
-            self.x[i] = add(self.x[i], scale(corr[i], omega));
+            self.x[i] = add(self.x[i], corr[i]);
         }
     }
 
@@ -1056,6 +1052,44 @@ mod tests {
             let seg = dist(cable.positions()[j], cable.positions()[j + 1]);
             assert!((seg / p.spacing() - 1.0).abs() < 0.02, "segment {j}: {seg}");
         }
+    }
+
+    /// A kinked cable floating free (no gravity, no table contact): bending is an internal
+    /// force, so however fast the kink springs open under the speed limit, the centre of
+    /// mass stays where it was.
+    #[test]
+    fn the_speed_limit_keeps_the_centre_of_mass_still() {
+        let p = CableParams {
+            gravity: 0.0,
+            damping: 0.0,
+            // Low enough that the springing kink runs into it.
+            max_speed: 0.02,
+            ..CableParams::default()
+        };
+        let n = 21;
+        let s = p.spacing();
+        // A right-angled kink at node 6: the sides are unequal, so the limit clips the
+        // spheres on one side more than the other.
+        let pts: Vec<Point> = (0..n)
+            .map(|i| {
+                if i <= 6 {
+                    [i as f64 * s, 0.0, 0.05]
+                } else {
+                    [6.0 * s, (i - 6) as f64 * s, 0.05]
+                }
+            })
+            .collect();
+        let centroid = |x: &[Point]| {
+            let sum = x.iter().fold([0.0; 3], |a, q| add(a, *q));
+            scale(sum, 1.0 / x.len() as f64)
+        };
+        let mut cable = Cable::new(p, &pts).unwrap();
+        let before = centroid(cable.positions());
+        for _ in 0..30 {
+            cable.step_frame(&[]);
+        }
+        let moved = dist(before, centroid(cable.positions()));
+        assert!(moved < 1e-6, "the centre of mass moved {:.3} mm", moved * 1000.0);
     }
 
     /// The paper's box in small: 20 x 15 cm, foam on rubber.

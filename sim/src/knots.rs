@@ -749,10 +749,7 @@ impl Default for SettleSchedule {
             damping: 15.0,
             pull_speed: 0.02,
             tension_cap_n: 0.15,
-            shrink_tension_cap_n: std::env::var("SC")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(0.15),
+            shrink_tension_cap_n: 0.15,
         }
     }
 }
@@ -766,10 +763,7 @@ impl SettleSchedule {
             Self {
                 tighten_s: 3.0,
                 tension_cap_n: 0.8,
-                shrink_tension_cap_n: std::env::var("SC3")
-                    .ok()
-                    .and_then(|v| v.parse().ok())
-                    .unwrap_or(0.3),
+                shrink_tension_cap_n: 0.3,
                 ..base
             }
         } else {
@@ -956,7 +950,7 @@ pub fn build_observed(
             break;
         }
     }
-    if still < hold_frames_at_rest && std::env::var("ALLOW_RESTLESS").is_err() {
+    if still < hold_frames_at_rest {
         return Err(KnotError::Restless);
     }
     free.damp_velocities(0.0);
