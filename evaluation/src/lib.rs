@@ -8,8 +8,10 @@ pub mod cli;
 pub mod oracle;
 
 use std::cell::RefCell;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use arm_proc::primitives::PlanError;
@@ -28,9 +30,11 @@ use planner_proc::episode::{
 };
 use planner_proc::live::write_png;
 use platform::clock::monotonic_ns;
+use sim::Point;
+use sim::cable::Cable;
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
-use sim::knots::Tier;
+use sim::knots::{Tier, generate};
 use sim::topology::is_untangled;
 use sim::world::World;
 use sim::{Appearance, CameraModel, GripperView, Scene};
@@ -379,20 +383,60 @@ fn refusal(e: &PlanError) -> Refusal {
     }
 }
 
-/// Runs one trial: the seeded knot of `spec.tier`, Algorithm 1 with `spec.policy`, to the end.
-/// With `run_dir`, the journal and frames go there (as the live planner writes them). A learned
-/// policy needs `perception` (the models); O needs none.
+/// The settled knots of an evaluation by tier and seed, each generated once and shared by the
+/// trials that meet it: every policy meets the same knot, and a dense knot takes seconds to
+/// pull tight and settle (up to a minute for a seed that needs redraws).
+#[derive(Default)]
+pub struct KnotCache {
+    knots: Mutex<HashMap<(Tier, u64), Arc<OnceLock<Result<SettledKnot, String>>>>>,
+}
+
+/// A generated cable at rest: its parameters and sphere centres.
+struct SettledKnot {
+    params: CableParams,
+    positions: Vec<Point>,
+}
+
+impl KnotCache {
+    /// The world of `tier`'s knot for `seed`, generating it on first use. A second thread that
+    /// asks for a knot being generated waits for it instead of generating it again.
+    pub fn world(&self, tier: Tier, seed: u64) -> Result<World, String> {
+        let cell = {
+            let mut knots = self
+                .knots
+                .lock()
+                .map_err(|_| "the knot cache was poisoned".to_string())?;
+            knots.entry((tier, seed)).or_default().clone()
+        };
+        let knot = cell.get_or_init(|| {
+            generate(tier, seed, &CableParams::default())
+                .map(|k| SettledKnot {
+                    params: k.cable.params().clone(),
+                    positions: k.cable.positions().to_vec(),
+                })
+                .map_err(|e| format!("tier {} seed {seed}: {e}", tier.number()))
+        });
+        let knot = knot.as_ref().map_err(Clone::clone)?;
+        // A fresh cable from the settled centres is the generated cable: it too starts at rest.
+        let cable = Cable::new(knot.params.clone(), &knot.positions).map_err(|e| e.to_string())?;
+        Ok(World::new(cable, JawParams::default(), seed))
+    }
+}
+
+/// Runs one trial: the seeded knot of `spec.tier` (from `knots`), Algorithm 1 with
+/// `spec.policy`, to the end. With `run_dir`, the journal and frames go there (as the live
+/// planner writes them). A learned policy needs `perception` (the models); O needs none.
 pub fn run_trial(
     config: &StackConfig,
     perception: Option<&mut Perception>,
+    knots: &KnotCache,
     spec: TrialSpec,
     run_dir: Option<PathBuf>,
     verbose: bool,
 ) -> Result<TrialResult, String> {
     let started = Instant::now();
     let params = CableParams::default();
-    let (world, _layout) = World::with_knot(spec.tier, spec.seed, &params, JawParams::default())
-        .map_err(|e| format!("tier {} seed {}: {e}", spec.tier.number(), spec.seed))?;
+    let world = knots.world(spec.tier, spec.seed)?;
     let lockstep = LockStep::new(config, world).map_err(|e| e.to_string())?;
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)
         .map_err(|e| e.to_string())?;

@@ -1,7 +1,7 @@
 //! One lock-step trial end to end: the seeded tier-1 knot of the main job, H+L+S, with its run
 //! folder (journal, frames) and the report written from it.
 
-use evaluation::{FailureMode, TrialPolicy, TrialSpec, run_trial};
+use evaluation::{FailureMode, KnotCache, TrialPolicy, TrialSpec, run_trial};
 use journal::{Record, read};
 use perception_proc::Perception;
 use sim::knots::Tier;
@@ -22,6 +22,7 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
     let r = run_trial(
         &config,
         Some(&mut perception),
+        &KnotCache::default(),
         spec,
         Some(run_dir.clone()),
         false,

@@ -4,7 +4,7 @@
 //! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, with this
 //! branch's simulator (seeds 2 and 3 end out of reach).
 
-use evaluation::{Ending, TrialPolicy, TrialSpec, run_trial};
+use evaluation::{Ending, KnotCache, TrialPolicy, TrialSpec, run_trial};
 use journal::{Record, read};
 use sim::knots::Tier;
 use stack_config::StackConfig;
@@ -20,7 +20,15 @@ fn oracle_tier_1_seed_8_ends_untangled_and_the_simulator_agrees() {
         policy: TrialPolicy::Oracle,
     };
     // No perception models: O must not need them.
-    let r = run_trial(&config, None, spec, Some(run_dir.clone()), false).unwrap();
+    let r = run_trial(
+        &config,
+        None,
+        &KnotCache::default(),
+        spec,
+        Some(run_dir.clone()),
+        false,
+    )
+    .unwrap();
     assert_eq!(r.ending, Ending::Untangled, "{r:?}");
     assert!(r.success, "the simulator disagrees: {r:?}");
     assert!(r.clean_success, "{r:?}");
@@ -46,5 +54,5 @@ fn a_learned_policy_without_models_is_refused() {
         seed: 2,
         policy: TrialPolicy::Learned(stack_config::Policy::H),
     };
-    assert!(run_trial(&config, None, spec, None, false).is_err());
+    assert!(run_trial(&config, None, &KnotCache::default(), spec, None, false).is_err());
 }

@@ -1089,7 +1089,11 @@ mod tests {
             cable.step_frame(&[]);
         }
         let moved = dist(before, centroid(cable.positions()));
-        assert!(moved < 1e-6, "the centre of mass moved {:.3} mm", moved * 1000.0);
+        assert!(
+            moved < 1e-6,
+            "the centre of mass moved {:.3} mm",
+            moved * 1000.0
+        );
     }
 
     /// The paper's box in small: 20 x 15 cm, foam on rubber.

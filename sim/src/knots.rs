@@ -802,43 +802,38 @@ impl KnottedCable {
 /// gives the same knot.
 pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCable, KnotError> {
     let mut last_error = KnotError::NotAKnot;
-    for attempt in 0..MAX_ATTEMPTS {
-        let draw = seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9));
-        let mut layout = KnotLayout::for_tier(tier, draw);
-        // The shortest cable that ties the knot without crushing it: the target first.
-        for slack in SLACKS {
+    // The shortest cable that holds a knot: every draw at the target first, then longer. At
+    // the target a knot pulled tight can spring open once released, its short tails pulling
+    // out of it; a longer cable gives it longer tails.
+    for slack in SLACKS {
+        for attempt in 0..DRAWS_PER_LENGTH {
+            let draw = seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9));
+            let mut layout = KnotLayout::for_tier(tier, draw);
             layout.slack = slack;
-            let cable = match build(&layout, params, &SettleSchedule::for_layout(&layout)) {
-                Ok(c) => c,
-                Err(KnotError::TooTight) => {
-                    last_error = KnotError::TooTight;
-                    continue;
+            match build(&layout, params, &SettleSchedule::for_layout(&layout)) {
+                Ok(cable) => {
+                    if crate::topology::knot_determinant(cable.positions()) == layout.determinant()
+                    {
+                        return Ok(KnottedCable {
+                            layout,
+                            cable,
+                            attempts: attempt + 1,
+                        });
+                    }
+                    last_error = KnotError::Unsettled;
                 }
-                Err(e) => {
-                    last_error = e;
-                    break;
-                }
-            };
-            if crate::topology::knot_determinant(cable.positions()) == layout.determinant() {
-                return Ok(KnottedCable {
-                    layout,
-                    cable,
-                    attempts: attempt + 1,
-                });
+                Err(e) => last_error = e,
             }
-            last_error = KnotError::Unsettled;
-            break;
         }
     }
     Err(last_error)
 }
 
-/// Cable lengths tried, over the knots' target length.
-const SLACKS: [f64; 5] = [1.0, 1.1, 1.2, 1.35, 1.5];
+/// Cable lengths tried, over the knots' target length: the shortest that holds the knot is used.
+pub const SLACKS: [f64; 7] = [1.0, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0];
 
-/// Redraws of one seed before it is given up: a two-knot draw springs open in about one
-/// settling of three (seeds 1-24 of tier 2 needed up to 7).
-const MAX_ATTEMPTS: u64 = 16;
+/// Draws of one seed tried at each length.
+const DRAWS_PER_LENGTH: u64 = 4;
 
 /// Draws `layout` loose and settles it into a dense knot.
 pub fn build(
@@ -932,34 +927,46 @@ pub fn build_observed(
     // under heavy damping still creeps once that damping is gone, and an episode must start
     // from a cable at rest.
     let mut free = Cable::new(params.clone(), cable.positions()).map_err(KnotError::Cable)?;
-    // Until every sphere has been slower than REST_SPEED for REST_HOLD_S (or free_s at most):
+    // Until no sphere has moved REST_DRIFT_M in REST_HOLD_S (or free_s at most):
     // a tight knot relaxes slowly against the table's friction, its tails pivoting.
     let free_frames = (schedule.free_s * params.frame_rate_hz).round() as usize;
     let hold_frames_at_rest = (REST_HOLD_S * params.frame_rate_hz).round() as usize;
-    let mut still = 0;
+    let mut at_rest = false;
+    let mut anchor = free.positions().to_vec();
+    let mut since_anchor = 0;
     for f in 0..free_frames {
         free.step_frame(&[]);
         observe(tighten_frames + hold_frames + rest_frames + f, &free);
-        let fastest = free
-            .velocities()
-            .iter()
-            .map(|v| crate::v3::norm(*v))
-            .fold(0.0, f64::max);
-        still = if fastest < REST_SPEED { still + 1 } else { 0 };
-        if still >= hold_frames_at_rest {
-            break;
+        since_anchor += 1;
+        if since_anchor == hold_frames_at_rest {
+            if moved_less_than(&anchor, free.positions(), REST_DRIFT_M) {
+                at_rest = true;
+                break;
+            }
+            anchor.copy_from_slice(free.positions());
+            since_anchor = 0;
         }
     }
-    if still < hold_frames_at_rest {
+    if !at_rest {
         return Err(KnotError::Restless);
     }
     free.damp_velocities(0.0);
     Cable::new(params.clone(), free.positions()).map_err(KnotError::Cable)
 }
 
-/// A settled cable is at rest when no sphere moves faster than this, m/s ...
-const REST_SPEED: f64 = 0.0005;
-/// ... for this long, seconds.
+/// Whether no sphere ended farther than `limit` from where it was in `before`. Rest is judged
+/// by the net displacement over a while, not by velocity: a tail standing up out of a tight
+/// knot keeps a jitter of a few mm/s and a few tenths of a millimetre that goes nowhere.
+fn moved_less_than(before: &[Point], after: &[Point], limit: f64) -> bool {
+    before
+        .iter()
+        .zip(after)
+        .all(|(a, b)| crate::v3::dist(*a, *b) < limit)
+}
+
+/// A settled cable is at rest when no sphere ends farther than this from where it was ...
+const REST_DRIFT_M: f64 = 0.000_25;
+/// ... this long before, seconds.
 const REST_HOLD_S: f64 = 0.5;
 
 /// Shortens every segment still longer than `tight` by `step`, except where it already pulls

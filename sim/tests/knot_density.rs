@@ -1,35 +1,56 @@
-//! Dense knots, as the paper ties them nearly tight on a 5 mm x 15 cm hair tie: every cable is
-//! at most its knots' target length, and the dense tier 3 piles its two knots into a smaller
+//! Dense knots, as the paper ties them nearly tight on a 5 mm x 15 cm hair tie: most cables are
+//! at their knots' target length, and the dense tier 3 piles its two knots into a smaller
 //! area than tier 2 spreads the same knot types over.
 
 use std::collections::BTreeMap;
 
 use sim::cable::CableParams;
-use sim::knots::{KnottedCable, Tier, generate};
+use sim::knots::{KnottedCable, SLACKS, Tier, generate};
 
 fn knot(tier: Tier, seed: u64) -> KnottedCable {
     generate(tier, seed, &CableParams::default())
         .unwrap_or_else(|e| panic!("{tier:?} seed {seed}: {e}"))
 }
 
+/// The generator uses the shortest cable that holds the knot, the target length first. Some
+/// tight knots spring open at the target once released (their short tails pull out), so not
+/// every cable is at its target: most are, and none is longer than the longest length tried.
 #[test]
-fn every_cable_is_at_most_its_knots_target_length() {
+fn most_cables_are_at_their_knots_target_length() {
+    let longest = SLACKS[SLACKS.len() - 1];
+    let (mut at_target, mut all) = (0, 0);
+    let mut lengths = Vec::new();
     for tier in Tier::ALL {
         for seed in 1..=4 {
             let k = knot(tier, seed);
+            let (length, target) = (k.length_m(), k.target_length_m());
             assert!(
-                k.length_m() <= k.target_length_m() + 1e-9,
+                length <= longest * target + 1e-9,
                 "{tier:?} seed {seed} ({}): {:.1} cm of cable, target {:.1} cm",
                 k.layout.name(),
-                k.length_m() * 100.0,
-                k.target_length_m() * 100.0
+                length * 100.0,
+                target * 100.0
             );
             assert!(
-                k.length_m() >= 0.14,
+                length >= 0.14,
                 "{tier:?} seed {seed}: a 15 cm cable at least"
             );
+            all += 1;
+            if length <= target + 1e-9 {
+                at_target += 1;
+            }
+            lengths.push(format!(
+                "T{} {:.1}/{:.1}",
+                tier.number(),
+                length * 100.0,
+                target * 100.0
+            ));
         }
     }
+    assert!(
+        2 * at_target >= all,
+        "{at_target} of {all} cables at their target length (cm): {lengths:?}"
+    );
 }
 
 /// The knot types of a two-knot configuration, order ignored.

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use clap::Parser;
 use evaluation::cli::{POLICIES, parse_policy, parse_tier};
-use evaluation::{Ending, FailureMode, TrialPolicy, TrialResult, TrialSpec, run_trial};
+use evaluation::{Ending, FailureMode, KnotCache, TrialPolicy, TrialResult, TrialSpec, run_trial};
 use perception_proc::Perception;
 use plotters::prelude::*;
 use sim::knots::Tier;
@@ -89,9 +89,12 @@ fn main() -> ExitCode {
     let queue = Arc::new(Mutex::new(specs));
     let (tx, rx) = mpsc::channel::<Result<TrialResult, String>>();
     let started = Instant::now();
+    // Every policy meets the same knots: each is generated once.
+    let knots = Arc::new(KnotCache::default());
     let mut workers = Vec::new();
     for _ in 0..threads {
         let queue = queue.clone();
+        let knots = knots.clone();
         let tx = tx.clone();
         let config = config.clone();
         workers.push(std::thread::spawn(move || {
@@ -107,7 +110,7 @@ fn main() -> ExitCode {
                 let Some(spec) = queue.lock().ok().and_then(|mut q| q.pop()) else {
                     return;
                 };
-                let r = run_trial(&config, perception.as_mut(), spec, None, false)
+                let r = run_trial(&config, perception.as_mut(), &knots, spec, None, false)
                     .map_err(|e| format!("{spec:?}: {e}"));
                 if tx.send(r).is_err() {
                     return;

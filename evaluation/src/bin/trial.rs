@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use evaluation::cli::{parse_policy, parse_tier};
-use evaluation::{TrialPolicy, TrialSpec, run_trial};
+use evaluation::{KnotCache, TrialPolicy, TrialSpec, run_trial};
 use perception_proc::Perception;
 use sim::knots::Tier;
 use stack_config::StackConfig;
@@ -55,7 +55,14 @@ fn main() -> ExitCode {
         seed: args.seed,
         policy: args.policy,
     };
-    match run_trial(&config, perception.as_mut(), spec, args.run_dir, true) {
+    match run_trial(
+        &config,
+        perception.as_mut(),
+        &KnotCache::default(),
+        spec,
+        args.run_dir,
+        true,
+    ) {
         Ok(r) => {
             // Not a log line: the trial's result is the binary's output, on stdout, after the
             // planner's per-action lines.
