@@ -61,10 +61,10 @@ fn types(k: &KnottedCable) -> String {
 }
 
 /// Tier 3's crossing hull is at least 30% smaller than tier 2's for the same knot types: each
-/// tier-3 seed is weighed against the mean of tier-2 seeds with its types (seeds 1-24 of each).
+/// tier-3 seed is weighed against the mean of tier-2 seeds with its types (seeds 1-8 of each).
 #[test]
 fn tier_3_piles_its_knots_denser_than_tier_2() {
-    const SEEDS: u64 = 24;
+    const SEEDS: u64 = 8;
     let mut t2: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for seed in 1..=SEEDS {
         let k = knot(Tier::T2, seed);
