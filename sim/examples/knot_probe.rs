@@ -29,8 +29,11 @@ fn main() {
                 Ok(k) => {
                     let x = k.cable.positions();
                     let g = CableGraph::from_cable(x, params.radius);
+                    let (lo, hi) = x.iter().fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| {
+                        ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
+                    });
                     println!(
-                        "T{} seed {seed}: {:<28} det {:>3}/{:<3} nodes {:>3} ({:.1} cm, target {:.1}) crossings {:>2} hull {:.2} cm2 slack {:.2} attempts {} in {:?}",
+                        "T{} seed {seed}: {:<28} det {:>3}/{:<3} nodes {:>3} ({:.1} cm, target {:.1}) crossings {:>2} hull {:.2} cm2 slack {:.2} attempts {} in {:?}; x {:.1}..{:.1} y {:.1}..{:.1} cm",
                         tier.number(),
                         k.layout.name(),
                         knot_determinant(x),
@@ -42,7 +45,11 @@ fn main() {
                         g.crossing_hull_area() * 1e4,
                         k.layout.slack,
                         k.attempts,
-                        t0.elapsed()
+                        t0.elapsed(),
+                        lo[0] * 100.0,
+                        hi[0] * 100.0,
+                        lo[1] * 100.0,
+                        hi[1] * 100.0
                     );
                 }
                 Err(e) => println!("T{} seed {seed}: {e}", tier.number()),

@@ -21,6 +21,10 @@
 //!    shrinks to the cable's spacing (segment by segment, while its tension stays under a
 //!    cap) and the bending stiffness ramps up to its value; the knots pull tight into dense,
 //!    settled knots. Tier 3 is pulled harder and longer, until its two knots jam into one pile.
+//!    Then the cable lies free with its own damping until it is at rest.
+//! 4. The shortest cable that holds: a knot pulled tight at its target length can spring open
+//!    once released (its short tails pull out of it) or keep moving; every draw of the seed is
+//!    tried at the target first, then at 1.1 to 2 times it ([`SLACKS`]).
 //!
 //! Knots that are not 2-bridge or whose tying does not map onto one strand are approximated
 //! by a 2-bridge knot of similar crossing number (see [`KnotKind::approximation`]).
@@ -951,7 +955,32 @@ pub fn build_observed(
         return Err(KnotError::Restless);
     }
     free.damp_velocities(0.0);
-    Cable::new(params.clone(), free.positions()).map_err(KnotError::Cable)
+    let placed = centred_on(free.positions(), layout.centre);
+    Cable::new(params.clone(), &placed).map_err(KnotError::Cable)
+}
+
+/// `points` moved in the table plane so that the middle of their extent lies at `centre`. A
+/// knot drawn tight slides while its ends are drawn apart and its tails spring (measured: up to
+/// 10 cm on tier 4 seed 1); it is laid back where the seed placed it, as a person puts a tied
+/// cable down in the middle of the box. On a flat table the move leaves it at rest.
+fn centred_on(points: &[Point], centre: [f64; 2]) -> Vec<Point> {
+    let (lo, hi) = points.iter().fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1])],
+                [hi[0].max(p[0]), hi[1].max(p[1])],
+            )
+        },
+    );
+    let shift = [
+        centre[0] - 0.5 * (lo[0] + hi[0]),
+        centre[1] - 0.5 * (lo[1] + hi[1]),
+    ];
+    points
+        .iter()
+        .map(|p| [p[0] + shift[0], p[1] + shift[1], p[2]])
+        .collect()
 }
 
 /// Whether no sphere ended farther than `limit` from where it was in `before`. Rest is judged
@@ -990,6 +1019,18 @@ mod tests {
 
     /// The figures at 5 mm: a tight overhand takes about 8 cm, a stevedore 14.5 cm;
     /// with 6 cm for slack and tails T1 is 15-16.5 cm, T4 and T5 18-22.5 cm, T2/T3 22.4-27 cm.
+    #[test]
+    fn a_settled_knot_is_laid_back_at_its_centre() {
+        let points = [[0.05, 0.08, 0.0025], [0.09, 0.10, 0.0025], [0.07, 0.12, 0.005]];
+        let placed = centred_on(&points, [0.001, -0.002]);
+        let xs: Vec<f64> = placed.iter().map(|p| p[0]).collect();
+        let ys: Vec<f64> = placed.iter().map(|p| p[1]).collect();
+        assert!((0.5 * (xs[0] + xs[1]) - 0.001).abs() < 1e-12, "{xs:?}");
+        assert!((0.5 * (ys[0] + ys[2]) + 0.002).abs() < 1e-12, "{ys:?}");
+        assert_eq!(placed[2][2], 0.005, "heights are kept");
+        assert!((placed[1][0] - placed[0][0] - 0.04).abs() < 1e-12, "the shape is kept");
+    }
+
     #[test]
     fn target_lengths_follow_the_ideal_ropelengths() {
         let d = 0.005;
