@@ -83,6 +83,12 @@ fn tier_3_piles_its_knots_denser_than_tier_2() {
         apart += mean(same);
     }
     assert!(apart > 0.0, "tier 2 and tier 3 share knot types");
+    eprintln!(
+        "tier 3 crossing hulls {:.1} cm2, tier 2 for the same types {:.1} cm2: {:.0} %",
+        dense * 1e4,
+        apart * 1e4,
+        100.0 * dense / apart
+    );
     assert!(
         dense <= 0.7 * apart,
         "tier 3's crossing hulls add up to {:.1} cm2, tier 2's for the same types to {:.1} cm2 \
