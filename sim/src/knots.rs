@@ -780,7 +780,7 @@ impl SettleSchedule {
 pub struct KnottedCable {
     pub layout: KnotLayout,
     pub cable: Cable,
-    /// Draws it took (1 when the first settled with its knot).
+    /// Draws it took at its length (1 when the seed's first draw held its knot there).
     pub attempts: u64,
 }
 
