@@ -388,8 +388,11 @@ fn refusal(e: &PlanError) -> Refusal {
 /// pull tight and settle (up to a minute for a seed that needs redraws).
 #[derive(Default)]
 pub struct KnotCache {
-    knots: Mutex<HashMap<(Tier, u64), Arc<OnceLock<Result<SettledKnot, String>>>>>,
+    knots: Mutex<HashMap<(Tier, u64), Arc<KnotSlot>>>,
 }
+
+/// One knot of the cache: empty until its first trial has generated it (or failed to).
+type KnotSlot = OnceLock<Result<SettledKnot, String>>;
 
 /// A generated cable at rest: its parameters and sphere centres.
 struct SettledKnot {

@@ -46,7 +46,7 @@ fn main() {
         if let Some(v) = env("SUBS") {
             p.substeps = v as usize;
         }
-        k.cable = sim::cable::Cable::new(p, &k.cable.positions().to_vec()).unwrap();
+        k.cable = sim::cable::Cable::new(p, k.cable.positions()).unwrap();
         let start = k.cable.positions().to_vec();
         let n = start.len();
         let mut trace = Vec::new();

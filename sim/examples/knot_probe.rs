@@ -29,9 +29,14 @@ fn main() {
                 Ok(k) => {
                     let x = k.cable.positions();
                     let g = CableGraph::from_cable(x, params.radius);
-                    let (lo, hi) = x.iter().fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| {
-                        ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
-                    });
+                    let (lo, hi) = x
+                        .iter()
+                        .fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| {
+                            (
+                                [lo[0].min(p[0]), lo[1].min(p[1])],
+                                [hi[0].max(p[0]), hi[1].max(p[1])],
+                            )
+                        });
                     println!(
                         "T{} seed {seed}: {:<28} det {:>3}/{:<3} nodes {:>3} ({:.1} cm, target {:.1}) crossings {:>2} hull {:.2} cm2 slack {:.2} attempts {} in {:?}; x {:.1}..{:.1} y {:.1}..{:.1} cm",
                         tier.number(),

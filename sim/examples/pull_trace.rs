@@ -19,7 +19,7 @@ fn main() {
         if let Some(ss) = std::env::var("SUB").ok().and_then(|v| v.parse().ok()) {
             p.substeps = ss;
         }
-        knot.cable = sim::cable::Cable::new(p, &knot.cable.positions().to_vec()).unwrap();
+        knot.cable = sim::cable::Cable::new(p, knot.cable.positions()).unwrap();
     }
     let cable = &mut knot.cable;
     let n = cable.len();

@@ -1017,20 +1017,27 @@ fn shrink_rest_lengths(cable: &mut Cable, rest: &mut [f64], tight: f64, step: f6
 mod tests {
     use super::*;
 
-    /// The figures at 5 mm: a tight overhand takes about 8 cm, a stevedore 14.5 cm;
-    /// with 6 cm for slack and tails T1 is 15-16.5 cm, T4 and T5 18-22.5 cm, T2/T3 22.4-27 cm.
     #[test]
     fn a_settled_knot_is_laid_back_at_its_centre() {
-        let points = [[0.05, 0.08, 0.0025], [0.09, 0.10, 0.0025], [0.07, 0.12, 0.005]];
+        let points = [
+            [0.05, 0.08, 0.0025],
+            [0.09, 0.10, 0.0025],
+            [0.07, 0.12, 0.005],
+        ];
         let placed = centred_on(&points, [0.001, -0.002]);
         let xs: Vec<f64> = placed.iter().map(|p| p[0]).collect();
         let ys: Vec<f64> = placed.iter().map(|p| p[1]).collect();
         assert!((0.5 * (xs[0] + xs[1]) - 0.001).abs() < 1e-12, "{xs:?}");
         assert!((0.5 * (ys[0] + ys[2]) + 0.002).abs() < 1e-12, "{ys:?}");
         assert_eq!(placed[2][2], 0.005, "heights are kept");
-        assert!((placed[1][0] - placed[0][0] - 0.04).abs() < 1e-12, "the shape is kept");
+        assert!(
+            (placed[1][0] - placed[0][0] - 0.04).abs() < 1e-12,
+            "the shape is kept"
+        );
     }
 
+    /// The figures at 5 mm: a tight overhand takes about 8 cm, a stevedore 14.5 cm;
+    /// with 6 cm for slack and tails T1 is 15-16.5 cm, T4 and T5 18-22.5 cm, T2/T3 22.4-27 cm.
     #[test]
     fn target_lengths_follow_the_ideal_ropelengths() {
         let d = 0.005;
