@@ -9,6 +9,20 @@ use sim::rng::Rng;
 use sim::{Scene, render_labels};
 use stack_config::StackConfig;
 
+/// Segments either side of a keypoint's that belong to its own strand: the 1.6 cable widths
+/// checked along the closing direction span about 3.6 segments.
+const OWN_SEGMENTS: u16 = 6;
+
+/// The segment label (index + 1, 0 for none) at pixel `p`.
+fn segment_at(segment: &[u16], p: [f64; 2]) -> u16 {
+    let (i, j) = (p[0].floor() as usize, p[1].floor() as usize);
+    if i < 640 && j < 480 {
+        segment[j * 640 + i]
+    } else {
+        0
+    }
+}
+
 #[test]
 fn keypoints_lie_on_the_rendered_cable() {
     let config = StackConfig::defaults().unwrap();
@@ -49,15 +63,26 @@ fn keypoints_lie_on_the_rendered_cable() {
                         // Pull and hold lie near crossings: another strand may be right there.
                         continue;
                     }
-                    // At an end, closing along the cable would land on it on the inward side.
-                    across += off.iter().all(|&q| !on_cable(q)) as usize;
+                    // At an end, closing along the cable would land on its own strand on the
+                    // inward side. Another strand there is not the end's (a tight knot's short
+                    // tail can lie against the knot, or under a strand of it): only the end's
+                    // own segments count, the first (label 1) or the last.
+                    let own = if k == 0 {
+                        1
+                    } else {
+                        (kp.ordered.len() - 1) as u16
+                    };
+                    let on_own_strand = |q: [f64; 2]| {
+                        on_cable(q) && segment_at(&segment, q).abs_diff(own) <= OWN_SEGMENTS
+                    };
+                    across += off.iter().all(|&q| !on_own_strand(q)) as usize;
                     checked += 1;
                 }
             }
         }
     }
     assert!(checked >= 12, "checked {checked} end angles");
-    // Another strand can lie next to an end; most ends are free.
+    // An end's tail can curl back along the closing direction; most do not.
     assert!(
         across * 10 >= checked * 8,
         "the jaws close across the cable at {across} of {checked} ends"
