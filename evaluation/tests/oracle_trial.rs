@@ -1,8 +1,8 @@
 //! Policy O end to end: the real planner, commander, primitives and simulated world, with the
-//! simulator's ground truth answering every perception query. Tier 1 seed 8 (a training-range
+//! simulator's ground truth answering every perception query. Tier 1 seed 2 (a training-range
 //! seed, not one of the held-out 2001-2012) is one where O ends the episode itself by its
-//! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, with this
-//! branch's simulator (seeds 2 and 3 end out of reach).
+//! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, on the
+//! dense knots (seeds 1, 5 and 7 are untangled by the Reidemeister move alone).
 
 use evaluation::{Ending, KnotCache, TrialPolicy, TrialSpec, run_trial};
 use journal::{Record, read};
@@ -10,13 +10,13 @@ use sim::knots::Tier;
 use stack_config::StackConfig;
 
 #[test]
-fn oracle_tier_1_seed_8_ends_untangled_and_the_simulator_agrees() {
+fn oracle_tier_1_seed_2_ends_untangled_and_the_simulator_agrees() {
     let config = StackConfig::defaults().unwrap();
     let run_dir = std::env::temp_dir().join(format!("oracle_trial_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
     let spec = TrialSpec {
         tier: Tier::T1,
-        seed: 8,
+        seed: 2,
         policy: TrialPolicy::Oracle,
     };
     // No perception models: O must not need them.
