@@ -4,6 +4,22 @@
 use sim::cable::CableParams;
 use sim::knots::{Tier, generate};
 
+/// Cable parameters a run may override through the environment, to see which one moves a knot
+/// (e.g. `GRAV=0 TF=0` leaves only the cable's internal forces).
+type Override = (&'static str, fn(&mut CableParams, f64));
+const OVERRIDES: [Override; 10] = [
+    ("TF", |p, v| p.table_friction = v),
+    ("SFR", |p, v| p.self_friction = v),
+    ("EI", |p, v| p.bending_ei = v),
+    ("DAMP", |p, v| p.damping = v),
+    ("ITS", |p, v| p.iterations = v as usize),
+    ("STI", |p, v| p.stiction_speed = v),
+    ("GRAV", |p, v| p.gravity = v),
+    ("MAXV", |p, v| p.max_speed = v),
+    ("MAXS", |p, v| p.max_step_radii = v),
+    ("SUBS", |p, v| p.substeps = v as usize),
+];
+
 fn main() {
     let seed: u64 = std::env::args()
         .nth(1)
@@ -16,35 +32,10 @@ fn main() {
         };
         let mut p = k.cable.params().clone();
         let env = |n: &str| std::env::var(n).ok().and_then(|v| v.parse::<f64>().ok());
-        if let Some(v) = env("TF") {
-            p.table_friction = v;
-        }
-        if let Some(v) = env("SFR") {
-            p.self_friction = v;
-        }
-        if let Some(v) = env("EI") {
-            p.bending_ei = v;
-        }
-        if let Some(v) = env("DAMP") {
-            p.damping = v;
-        }
-        if let Some(v) = env("ITS") {
-            p.iterations = v as usize;
-        }
-        if let Some(v) = env("STI") {
-            p.stiction_speed = v;
-        }
-        if let Some(v) = env("GRAV") {
-            p.gravity = v;
-        }
-        if let Some(v) = env("MAXV") {
-            p.max_speed = v;
-        }
-        if let Some(v) = env("MAXS") {
-            p.max_step_radii = v;
-        }
-        if let Some(v) = env("SUBS") {
-            p.substeps = v as usize;
+        for (name, set) in OVERRIDES {
+            if let Some(v) = env(name) {
+                set(&mut p, v);
+            }
         }
         k.cable = sim::cable::Cable::new(p, k.cable.positions()).unwrap();
         let start = k.cable.positions().to_vec();
