@@ -110,18 +110,21 @@ pub enum Ending {
     ArmFailed,
     /// Perception gave no usable answer, several times in a row.
     PerceptionFailed,
+    /// Perception saw no cable to act on, several frames in a row.
+    NoCableInView,
     /// Nothing was driven: the journal said the episode was over.
     AlreadyEnded,
 }
 
 impl Ending {
-    pub const ALL: [Ending; 7] = [
+    pub const ALL: [Ending; 8] = [
         Ending::Untangled,
         Ending::NoProgress,
         Ending::ActionCap,
         Ending::OutOfReach,
         Ending::ArmFailed,
         Ending::PerceptionFailed,
+        Ending::NoCableInView,
         Ending::AlreadyEnded,
     ];
 
@@ -133,6 +136,7 @@ impl Ending {
             EpisodeEnd::Algorithm(EndReason::OutOfReach) => Ending::OutOfReach,
             EpisodeEnd::ArmFailed(_) => Ending::ArmFailed,
             EpisodeEnd::PerceptionFailed(_) => Ending::PerceptionFailed,
+            EpisodeEnd::NoCableInView(_) => Ending::NoCableInView,
             EpisodeEnd::AlreadyEnded => Ending::AlreadyEnded,
         }
     }
@@ -146,6 +150,7 @@ impl Ending {
             Ending::OutOfReach => "out_of_reach",
             Ending::ArmFailed => "arm_failed",
             Ending::PerceptionFailed => "perception_failed",
+            Ending::NoCableInView => "no_cable",
             Ending::AlreadyEnded => "already_ended",
         }
     }
@@ -469,6 +474,9 @@ pub fn run_trial(
         verbose,
         frame_wait: Duration::from_millis(100),
         max_perception_failures: 3,
+        // Lock-step: without motion the next frame shows the same cable, so one look again
+        // is enough to be sure.
+        no_cable_frames: 2,
     };
     let commander = Commander::new(&config);
     let mut executor = SimExecutor {
@@ -554,6 +562,9 @@ pub fn classify(
         Ending::ArmFailed => FailureMode::ArmFailure,
         Ending::NoProgress | Ending::ActionCap => stall_mode(cable_outside, wedged_at_end),
         Ending::PerceptionFailed | Ending::AlreadyEnded => FailureMode::PerceptionFailure,
+        // Perception was right when the cable had left the table, and missed it otherwise.
+        Ending::NoCableInView if cable_outside => FailureMode::LeftWorkspace,
+        Ending::NoCableInView => FailureMode::PerceptionFailure,
     })
 }
 
@@ -626,6 +637,18 @@ mod tests {
         );
         assert_eq!(
             classify(Ending::PerceptionFailed, false, false, false),
+            Some(FailureMode::PerceptionFailure)
+        );
+    }
+
+    #[test]
+    fn no_cable_in_view_is_e_when_the_cable_left_the_table_and_p_when_it_did_not() {
+        assert_eq!(
+            classify(Ending::NoCableInView, false, true, false),
+            Some(FailureMode::LeftWorkspace)
+        );
+        assert_eq!(
+            classify(Ending::NoCableInView, false, false, false),
             Some(FailureMode::PerceptionFailure)
         );
     }

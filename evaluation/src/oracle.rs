@@ -175,10 +175,12 @@ fn true_contour(
     let dist_left = centre.distance(&grippers[0]);
     let dist_right = centre.distance(&grippers[1]);
     let dist_centre = centre.distance(&params.w_c);
+    // The cable's silhouette: its projected length times its diameter in pixels.
+    let area_px = length_px * 2.0 * radius * camera.pixels_per_metre_at_table();
     let contour = ContourAnalysis {
         found: 1,
-        // The cable's silhouette: its projected length times its diameter in pixels.
-        area_px: (length_px * 2.0 * radius * camera.pixels_per_metre_at_table()) as f32,
+        area_px: area_px as f32,
+        bright_px: area_px as u32,
         centre,
         far_left,
         far_right,

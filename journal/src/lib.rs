@@ -152,6 +152,11 @@ pub enum Record {
         /// The planner's state after this outcome: where a restarted planner resumes.
         #[serde(default)]
         state: Option<StateRecord>,
+        /// Decision latency: from the capture of the frame the command is based on to the
+        /// command leaving the planner, ms (its clock is the frames'). None for a command that
+        /// was never sent (refused, or sent by a planner before a restart).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        decision_ms: Option<f64>,
     },
     /// The episode is over.
     End {
@@ -296,6 +301,7 @@ mod tests {
             outcome: "done".into(),
             arm_s: 10.0,
             state: Some(StateRecord::default()),
+            decision_ms: Some(31.5),
         };
         j.append(&start).unwrap();
         j.append(&outcome).unwrap();

@@ -5,12 +5,10 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::path::PathBuf;
+use std::time::Duration;
 
+use common::stack::{pid_of, start};
 use common::{built_binaries, repo_root};
 use journal::{Record, read};
 use stack_config::DEFAULT_TOML;
@@ -34,87 +32,6 @@ fn write_config() -> PathBuf {
     let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// The launcher, stopped (SIGTERM, then SIGKILL) when the test ends however it ends.
-struct Stack {
-    child: Child,
-    lines: Arc<Mutex<Vec<String>>>,
-}
-
-impl Stack {
-    fn lines(&self) -> Vec<String> {
-        self.lines.lock().unwrap().clone()
-    }
-
-    /// Waits for an output line satisfying `want` (searching all output so far).
-    fn wait_for(&self, what: &str, timeout: Duration, want: impl Fn(&str) -> bool) -> String {
-        let end = Instant::now() + timeout;
-        loop {
-            if let Some(l) = self.lines().into_iter().find(|l| want(l)) {
-                return l;
-            }
-            assert!(
-                Instant::now() < end,
-                "no {what} within {timeout:?}; output:\n{}",
-                self.lines().join("\n")
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Stack {
-    fn drop(&mut self) {
-        if self.child.try_wait().ok().flatten().is_none() {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
-            let end = Instant::now() + Duration::from_secs(30);
-            while Instant::now() < end && self.child.try_wait().ok().flatten().is_none() {
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            let _ = self.child.kill();
-        }
-        let _ = self.child.wait();
-    }
-}
-
-fn start(bin_dir: &Path, config: &Path, run_dir: &Path) -> Stack {
-    let ort = std::env::var_os("ORT_DYLIB_PATH")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join(".deps/onnxruntime/libonnxruntime.so"));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_launcher"))
-        .arg("--config")
-        .arg(config)
-        .arg("--bin-dir")
-        .arg(bin_dir)
-        .arg("--")
-        .arg("--run-dir")
-        .arg(run_dir)
-        .env("ORT_DYLIB_PATH", ort)
-        .env_remove("NOTIFY_SOCKET")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start the launcher");
-    let lines = Arc::new(Mutex::new(Vec::new()));
-    for stream in [
-        Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
-        Box::new(child.stderr.take().unwrap()),
-    ] {
-        let lines = lines.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stream).lines().map_while(Result::ok) {
-                lines.lock().unwrap().push(line);
-            }
-        });
-    }
-    Stack { child, lines }
-}
-
-fn pid_of(line: &str) -> i32 {
-    let rest = line.split_once("(pid ").expect("a pid").1;
-    rest[..rest.find(')').unwrap()].parse().unwrap()
 }
 
 #[test]
@@ -151,20 +68,7 @@ fn planner_resumes_from_its_journal_after_sigkill() {
     let resumed = stack.wait_for("the resume", Duration::from_secs(60), |l| {
         l.starts_with("planner: resumed; step 0")
     });
-    let status = {
-        let end = Instant::now() + Duration::from_secs(240);
-        loop {
-            if let Some(s) = stack.child.try_wait().unwrap() {
-                break s;
-            }
-            assert!(
-                Instant::now() < end,
-                "the episode did not finish; output:\n{}",
-                stack.lines().join("\n")
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    };
+    let status = stack.exit_status(Duration::from_secs(240));
     std::thread::sleep(Duration::from_millis(200));
     let output = stack.lines().join("\n");
     assert!(

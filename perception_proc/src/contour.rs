@@ -93,6 +93,11 @@ pub struct ContourAnalyzer {
 
 impl ContourAnalyzer {
     pub fn new(params: ContourParams) -> Self {
+        // OpenCV's pool splits each call over every core, where physics, rendering and ONNX
+        // Runtime run too: a split call waits for its slowest share, and live the stage took
+        // 3 to 10 times its idle time. On one thread its time is its own. (Process-wide: the
+        // analyser is OpenCV's only user in the perception loop.)
+        let _ = opencv::core::set_num_threads(1);
         Self {
             params,
             gray: Mat::default(),
@@ -149,35 +154,60 @@ impl ContourAnalyzer {
                 imgproc::THRESH_BINARY,
             ),
         )?;
+        // Not a cost worth a budget line: one pass over a binary image.
+        let bright_px = cv("count_non_zero", opencv::core::count_non_zero(&self.binary))? as u32;
+        let nothing_found = ContourAnalysis {
+            bright_px,
+            ..Default::default()
+        };
+        if bright_px == 0 {
+            return Ok(nothing_found);
+        }
+        // The closing and the contour search run only where there is something bright, plus the
+        // kernel's reach: these two steps cost the most, and a cable covers a small part of the
+        // frame. Outside that box the closed image is zero, as a full-frame closing leaves it.
+        let bright = cv("bounding_rect", imgproc::bounding_rect(&self.binary))?;
+        let roi = grown_within(bright, CLOSE_PX, cols, rows);
+        self.clear_closed(rows, cols)?;
         // Closing: the cable's shaded flank and dark texture marks fall under the threshold in
         // places and would cut its outline into pieces; a closing narrower than the cable joins
         // them again without merging strands further apart than CLOSE_PX.
         let border = cv("morphology_ex", imgproc::morphology_default_border_value())?;
-        cv(
-            "morphology_ex",
-            imgproc::morphology_ex(
-                &self.binary,
-                &mut self.closed,
-                imgproc::MORPH_CLOSE,
-                &self.close_kernel,
-                Point::new(-1, -1),
-                1,
-                opencv::core::BORDER_CONSTANT,
-                border,
-            ),
-        )?;
+        {
+            let binary_roi = cv("roi", Mat::roi(&self.binary, roi))?;
+            let mut closed_roi = cv("roi", Mat::roi_mut(&mut self.closed, roi))?;
+            cv(
+                "morphology_ex",
+                imgproc::morphology_ex(
+                    &binary_roi,
+                    &mut closed_roi,
+                    imgproc::MORPH_CLOSE,
+                    &self.close_kernel,
+                    Point::new(-1, -1),
+                    1,
+                    // Isolated: the box is the whole image to the closing, and its outside is
+                    // zero (nothing bright lies there), as the full frame's border is.
+                    opencv::core::BORDER_CONSTANT | opencv::core::BORDER_ISOLATED,
+                    border,
+                ),
+            )?;
+        }
         // RETR_EXTERNAL: the cable's outline only, not the holes between its strands;
         // CHAIN_APPROX_NONE: every boundary pixel, so p_c and the far points lie on the cable.
-        cv(
-            "find_contours",
-            imgproc::find_contours(
-                &self.closed,
-                &mut self.contours,
-                imgproc::RETR_EXTERNAL,
-                imgproc::CHAIN_APPROX_NONE,
-                Point::new(0, 0),
-            ),
-        )?;
+        // The offset puts the box's contours back in frame coordinates.
+        {
+            let closed_roi = cv("roi", Mat::roi(&self.closed, roi))?;
+            cv(
+                "find_contours",
+                imgproc::find_contours(
+                    &closed_roi,
+                    &mut self.contours,
+                    imgproc::RETR_EXTERNAL,
+                    imgproc::CHAIN_APPROX_NONE,
+                    Point::new(roi.x, roi.y),
+                ),
+            )?;
+        }
 
         // The largest contour passing the area filter is the cable P.
         let mut best: Option<(usize, f64)> = None;
@@ -189,13 +219,13 @@ impl ContourAnalyzer {
             }
         }
         let Some((index, area)) = best else {
-            return Ok(ContourAnalysis::default());
+            return Ok(nothing_found);
         };
         let contour = cv("reading a contour", self.contours.get(index))?;
         let points = cv("reading a contour", contour.data_typed::<Point>())?;
         if points.is_empty() {
             // find_contours emits no empty contour; checked so nothing below divides by zero.
-            return Ok(ContourAnalysis::default());
+            return Ok(nothing_found);
         }
 
         let centre_of = |p: &Point| PixelPoint::new(p.x as f32 + 0.5, p.y as f32 + 0.5);
@@ -225,6 +255,7 @@ impl ContourAnalyzer {
         Ok(ContourAnalysis {
             found: 1,
             area_px: area as f32,
+            bright_px,
             centre: p_c,
             far_left,
             far_right,
@@ -239,6 +270,27 @@ impl ContourAnalyzer {
             axis_deg,
             axis_valid,
         })
+    }
+
+    /// Sets the closed image to `rows` x `cols` of zeros, reusing its buffer.
+    fn clear_closed(&mut self, rows: i32, cols: i32) -> Result<(), ContourError> {
+        if self.closed.rows() != rows
+            || self.closed.cols() != cols
+            || self.closed.typ() != opencv::core::CV_8UC1
+        {
+            self.closed = cv(
+                "zeros",
+                Mat::zeros(rows, cols, opencv::core::CV_8UC1).and_then(|m| m.to_mat()),
+            )?;
+        } else {
+            cv(
+                "set_to",
+                self.closed
+                    .set_to_def(&opencv::core::Scalar::all(0.0))
+                    .map(|_| ()),
+            )?;
+        }
+        Ok(())
     }
 
     /// Orientation in degrees [0, 180) of the cable pixels (thresholded and closed, from the last
@@ -276,6 +328,15 @@ impl ContourAnalyzer {
             .rem_euclid(180.0);
         Some(deg as f32)
     }
+}
+
+/// `r` grown by `margin` on every side, clipped to the `cols` x `rows` image.
+fn grown_within(r: opencv::core::Rect, margin: i32, cols: i32, rows: i32) -> opencv::core::Rect {
+    let x0 = (r.x - margin).max(0);
+    let y0 = (r.y - margin).max(0);
+    let x1 = (r.x + r.width + margin).min(cols);
+    let y1 = (r.y + r.height + margin).min(rows);
+    opencv::core::Rect::new(x0, y0, x1 - x0, y1 - y0)
 }
 
 /// Side of the window of [`ContourAnalyzer::cable_axis_deg`], pixels (LOKI's crop).
@@ -489,7 +550,18 @@ mod tests {
         // A blob of about 200 px^2 is under the 400 px^2 filter; one of about 700 passes.
         let mut small = table(W, H);
         circle(&mut small, 300, 200, 8, imgproc::FILLED);
-        assert_eq!(run(&small, AWAY, AWAY), ContourAnalysis::default());
+        let a = run(&small, AWAY, AWAY);
+        assert_eq!(a.found, 0);
+        // Its pixels are still counted: the frame's brightness is measured whether or not a
+        // contour passes.
+        assert!(a.bright_px > 150 && a.bright_px < 250, "{a:?}");
+        assert_eq!(
+            a,
+            ContourAnalysis {
+                bright_px: a.bright_px,
+                ..Default::default()
+            }
+        );
         let mut larger = table(W, H);
         circle(&mut larger, 300, 200, 15, imgproc::FILLED);
         assert_eq!(run(&larger, AWAY, AWAY).found, 1);

@@ -48,6 +48,74 @@ pub enum QueryError {
     UnknownKeyframe(u32),
     ModelOutputInvalid(&'static str),
     Internal(String),
+    NoCable(NoCable),
+}
+
+/// Why a frame shows nothing to act on (the answer's status is then
+/// [`PerceptionStatus::NoCable`] and the planner commands no motion from it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NoCable {
+    /// No contour passed the area filter: nothing bright on the table.
+    NoContour,
+    /// More of the frame is over the threshold than any cable covers: not a cable on a dark
+    /// table (a test pattern, a lit or bright table), so the contour is not the cable's.
+    TooBright { bright_px: u32, max_px: u32 },
+    /// Neither endpoint heatmap has a confident peak.
+    NoEndpoint { confidence: f32, min: f32 },
+}
+
+impl std::fmt::Display for NoCable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NoCable::NoContour => write!(f, "no cable in view: no contour on the table"),
+            NoCable::TooBright { bright_px, max_px } => write!(
+                f,
+                "no cable in view: {bright_px} px over the threshold (a cable covers at most {max_px}): not a cable on a dark table"
+            ),
+            NoCable::NoEndpoint { confidence, min } => write!(
+                f,
+                "no cable in view: HULK's best endpoint confidence {confidence:.3} is under {min:.3}"
+            ),
+        }
+    }
+}
+
+/// The limits [`cable_in_view`] checks a frame against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PresenceLimits {
+    pub max_bright_px: u32,
+    pub min_end_confidence: f32,
+}
+
+/// Whether the frame shows a cable to act on, from the contour analysis and HULK's endpoint
+/// confidences. HULK always answers with its best guess, so its points alone cannot say that
+/// nothing is there; the contour alone is fooled by any bright scene.
+pub fn cable_in_view(
+    keypoints: &[bus::messages::Keypoint; 4],
+    contour: &bus::messages::ContourAnalysis,
+    limits: PresenceLimits,
+) -> Result<(), NoCable> {
+    if contour.bright_px > limits.max_bright_px {
+        return Err(NoCable::TooBright {
+            bright_px: contour.bright_px,
+            max_px: limits.max_bright_px,
+        });
+    }
+    if contour.found == 0 {
+        return Err(NoCable::NoContour);
+    }
+    let ends = [KeypointKind::Left, KeypointKind::Right];
+    let best = ends
+        .iter()
+        .map(|k| keypoints[k.code() as usize].confidence)
+        .fold(0.0f32, f32::max);
+    if best < limits.min_end_confidence {
+        return Err(NoCable::NoEndpoint {
+            confidence: best,
+            min: limits.min_end_confidence,
+        });
+    }
+    Ok(())
 }
 
 impl QueryError {
@@ -59,6 +127,7 @@ impl QueryError {
             QueryError::UnknownKeyframe(_) => PerceptionStatus::UnknownKeyframe,
             QueryError::ModelOutputInvalid(_) => PerceptionStatus::ModelOutputInvalid,
             QueryError::Internal(_) => PerceptionStatus::InternalError,
+            QueryError::NoCable(_) => PerceptionStatus::NoCable,
         }
     }
 }
@@ -74,6 +143,7 @@ impl std::fmt::Display for QueryError {
             ),
             QueryError::ModelOutputInvalid(model) => write!(f, "{model} gave NaN or infinity"),
             QueryError::Internal(m) => write!(f, "internal error: {m}"),
+            QueryError::NoCable(why) => write!(f, "{why}"),
         }
     }
 }
@@ -109,6 +179,7 @@ pub struct Perception {
     reference_score: f32,
     budgets_ns: [u64; 4],
     density_threshold: f64,
+    presence: PresenceLimits,
     max_frame_age_ns: u64,
     pub stats: PipelineStats,
 }
@@ -151,6 +222,10 @@ impl Perception {
                 ms(p.budget_contour_ms),
             ],
             density_threshold: p.density_threshold,
+            presence: PresenceLimits {
+                max_bright_px: p.max_bright_px,
+                min_end_confidence: p.min_end_confidence as f32,
+            },
             max_frame_age_ns: ms(config.ipc.max_frame_age_ms),
             stats: PipelineStats::default(),
         })
@@ -186,16 +261,16 @@ impl Perception {
             Ok(()) => self.stats.answered += 1,
             Err(e) => {
                 self.stats.errors += 1;
-                let (id, seq, capture, timings) = (
-                    response.request_id,
-                    response.frame_seq,
-                    response.frame_capture_ns,
-                    response.timings,
-                );
-                *response = error_response(id, &e);
-                response.frame_seq = seq;
-                response.frame_capture_ns = capture;
-                response.timings = timings;
+                let seen = *response;
+                *response = error_response(seen.request_id, &e);
+                response.frame_seq = seen.frame_seq;
+                response.frame_capture_ns = seen.frame_capture_ns;
+                response.timings = seen.timings;
+                // What was looked at, for the journal: complete when the frame was read.
+                if matches!(e, QueryError::NoCable(_)) {
+                    response.keypoints = seen.keypoints;
+                    response.contour = seen.contour;
+                }
             }
         }
         response.timings.total_ns = monotonic_ns().saturating_sub(frame.capture_time_ns);
@@ -263,6 +338,9 @@ impl Perception {
             }
         }
         self.finish_stage(Stage::Contour, t, response);
+        // Nothing to act on: no LOKI or SPiDERMan, and an answer the planner cannot move on.
+        cable_in_view(&response.keypoints, &response.contour, self.presence)
+            .map_err(QueryError::NoCable)?;
 
         // LOKI (Sec. V-A): every requested point's crop in one batch.
         if request.refine_mask != 0 {

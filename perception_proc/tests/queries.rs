@@ -171,6 +171,80 @@ fn one_step_of_algorithm_1_and_the_keyframe_store() {
     assert_eq!(restarted.keyframes().len(), 2);
 }
 
+/// Colour bars over the whole frame, as the camera's `pattern` backend draws them.
+fn colour_bars() -> Box<bus::messages::Frame> {
+    const BARS: [[u8; 3]; 8] = [
+        [235, 235, 235],
+        [235, 235, 16],
+        [16, 235, 235],
+        [16, 235, 16],
+        [235, 16, 235],
+        [235, 16, 16],
+        [16, 16, 235],
+        [16, 16, 16],
+    ];
+    let mut frame = common::blank_frame();
+    let w = bus::messages::FRAME_WIDTH as usize;
+    for (i, px) in frame.pixels.chunks_exact_mut(3).enumerate() {
+        px.copy_from_slice(&BARS[(i % w) * BARS.len() / w]);
+    }
+    frame.set_header(1, monotonic_ns(), bus::messages::FrameOrigin::Pattern);
+    frame
+}
+
+#[test]
+fn a_frame_without_a_cable_is_answered_no_cable_and_says_why() {
+    let config = common::config("t_no_cable");
+    let mut p = Perception::start(&config).unwrap();
+    let ask_all = PerceptionRequest {
+        request_id: 3,
+        refine_mask: (1 << 7) - 1,
+        comparisons: FixedVec::from_slice(&[compare(reference(), current())]).unwrap(),
+        ..Default::default()
+    };
+
+    // The test pattern: bright everywhere, so its contour is no cable's.
+    let r = ask(&mut p, &ask_all, &mut colour_bars());
+    assert_eq!(r.status, PerceptionStatus::NoCable.code(), "{r:?}");
+    assert!(
+        r.error.as_str().contains("not a cable on a dark table"),
+        "{}",
+        r.error.as_str()
+    );
+    assert!(r.contour.bright_px > config.perception.max_bright_px);
+    // Nothing was refined or compared; what HULK saw is kept for the journal.
+    assert!(r.refinements.is_empty() && r.density.is_empty());
+    assert!(r.keypoints.iter().all(|k| k.point.is_finite()));
+
+    // An empty table: no contour.
+    let mut empty = common::blank_frame();
+    empty.set_header(2, monotonic_ns(), bus::messages::FrameOrigin::Simulated);
+    let r = ask(&mut p, &ask_all, &mut empty);
+    assert_eq!(r.status, PerceptionStatus::NoCable.code());
+    assert_eq!(
+        r.error.as_str(),
+        "no cable in view: no contour on the table"
+    );
+
+    // A cable on the table, of two tiers: answered, and far inside the brightness limit.
+    for (tier, seed) in [(Tier::T1, 1005), (Tier::T3, 1003)] {
+        let mut frame = common::knot_frame(tier, seed, &config);
+        let r = ask(&mut p, &ask_all, &mut frame);
+        assert_eq!(
+            r.status,
+            PerceptionStatus::Ok.code(),
+            "{}",
+            r.error.as_str()
+        );
+        assert!(
+            r.contour.bright_px < config.perception.max_bright_px / 2,
+            "{:?} seed {seed}: {} bright px",
+            tier,
+            r.contour.bright_px
+        );
+    }
+}
+
 #[test]
 fn bad_input_gets_an_error_answer() {
     let config = common::config("t_bad_input");

@@ -110,6 +110,8 @@ pub struct EpisodeSettings {
     pub frame_wait: Duration,
     /// Perception failures in a row before the episode gives up.
     pub max_perception_failures: u32,
+    /// Answers in a row with no cable in view before the episode ends.
+    pub no_cable_frames: u32,
 }
 
 /// One executed (or refused) action.
@@ -121,6 +123,8 @@ pub struct StepSummary {
     /// Per [`Stage`] code, ms.
     pub stage_ms: [f64; 4],
     pub perception_total_ms: f64,
+    /// Frame capture to the command leaving the planner, ms; None when it was not sent.
+    pub decision_ms: Option<f64>,
     pub arm_s: f64,
 }
 
@@ -130,6 +134,9 @@ pub enum EpisodeEnd {
     /// The arm failed in a way the planner cannot act on (timeouts).
     ArmFailed(String),
     PerceptionFailed(String),
+    /// Perception saw no cable to act on in `no_cable_frames` frames in a row (the last one's
+    /// words); no motion was commanded from any of them.
+    NoCableInView(String),
     /// The journal says the episode ended before this run: nothing was driven.
     AlreadyEnded,
 }
@@ -140,6 +147,7 @@ impl EpisodeEnd {
             EpisodeEnd::Algorithm(r) => r.describe().into(),
             EpisodeEnd::ArmFailed(r) => format!("arm failed: {r}"),
             EpisodeEnd::PerceptionFailed(r) => format!("perception failed: {r}"),
+            EpisodeEnd::NoCableInView(r) => format!("nothing to act on: {r}"),
             EpisodeEnd::AlreadyEnded => {
                 "journal: the journal says this episode already ended".into()
             }
@@ -576,7 +584,7 @@ impl Driver<'_> {
             step,
             command_id,
             &result,
-            0.0,
+            (0.0, None),
             &self.algorithm,
         ))?;
         Ok(if done {
@@ -647,10 +655,12 @@ impl Driver<'_> {
     }
 
     /// Perception's answer for the algorithm's next decision, asked again while it fails (it
-    /// may be restarting), up to `max_perception_failures` times in a row; with its round trip,
-    /// ms. Break: perception gave out.
+    /// may be restarting), up to `max_perception_failures` times in a row, and while it sees no
+    /// cable, up to `no_cable_frames` frames in a row, each a newer frame than the last; with
+    /// its round trip, ms. Break: perception gave out, or there is nothing to act on.
     fn perceive_with_retries(&mut self) -> ControlFlow<EpisodeEnd, (PerceptionResponse, f64)> {
         let mut failures = 0;
+        let mut no_cable = 0;
         loop {
             self.request_id += 1;
             let request = request_for(
@@ -666,7 +676,23 @@ impl Driver<'_> {
                 Ok(answer) => {
                     return ControlFlow::Continue((answer, asked.elapsed().as_secs_f64() * 1e3));
                 }
-                Err(why) => {
+                Err(NoAnswer::NoCable(why)) => {
+                    failures = 0;
+                    no_cable += 1;
+                    if no_cable >= self.settings.no_cable_frames {
+                        self.console.no_cable(&why, None);
+                        return ControlFlow::Break(EpisodeEnd::NoCableInView(format!(
+                            "{why} ({no_cable} frames in a row)"
+                        )));
+                    }
+                    if no_cable == 1 {
+                        self.console
+                            .no_cable(&why, Some(self.settings.no_cable_frames));
+                    }
+                    // The next query is about a frame taken after this answer.
+                    self.last_motion_ns = self.executor.now_ns();
+                }
+                Err(NoAnswer::Failed(why)) => {
                     failures += 1;
                     self.console.perception_failed(&why);
                     if failures >= self.settings.max_perception_failures {
@@ -703,7 +729,7 @@ impl Driver<'_> {
             answer.frame_seq,
             self.executor.now_ns(),
         );
-        let (result, arm_s) = match command {
+        let (result, arm_s, decision_ms) = match command {
             Err(refusal) => {
                 let refused = ArmResult::Rejected(Refusal::Planner(refusal));
                 let record = refused_command_record(id, primitive, answer.frame_seq);
@@ -711,7 +737,7 @@ impl Driver<'_> {
                 self.record(&sent_record(
                     step, &reason, perception, record, frame_png, &after,
                 ))?;
-                (refused, 0.0)
+                (refused, 0.0, None)
             }
             Ok(command) => {
                 let record = command_record(&command, &arms);
@@ -719,18 +745,26 @@ impl Driver<'_> {
                 self.record(&sent_record(
                     step, &reason, perception, record, frame_png, &after,
                 ))?;
+                // The command leaves now: the frame's age is the decision latency.
                 let started = self.executor.now_ns();
+                let decision_ms = started.saturating_sub(answer.frame_capture_ns) as f64 / 1e6;
                 let result = self
                     .executor
                     .execute(&command)
                     .unwrap_or_else(ArmResult::Fault);
                 let arm_s = self.executor.now_ns().saturating_sub(started) as f64 / 1e9;
-                (result, arm_s)
+                (result, arm_s, Some(decision_ms))
             }
         };
         learn_outcome(&mut self.algorithm, &result);
         self.last_motion_ns = self.executor.now_ns();
-        self.record(&outcome_record(step, id, &result, arm_s, &self.algorithm))?;
+        self.record(&outcome_record(
+            step,
+            id,
+            &result,
+            (arm_s, decision_ms),
+            &self.algorithm,
+        ))?;
         self.console.step_outcome(step, primitive, &result, arm_s);
         self.summary.steps.push(StepSummary {
             primitive,
@@ -738,6 +772,7 @@ impl Driver<'_> {
             result: result.clone(),
             stage_ms,
             perception_total_ms: answer.timings.total_ns as f64 / 1e6,
+            decision_ms,
             arm_s,
         });
         self.step += 1;
@@ -781,21 +816,36 @@ impl Driver<'_> {
     }
 }
 
-/// Perception's answer to `request`, or why there is none: no answer, or one that is not Ok
-/// or not for this request.
+/// Why a query gave nothing to decide on.
+#[derive(Debug, Clone, PartialEq)]
+enum NoAnswer {
+    /// Perception read the frame and saw no cable in it (its words).
+    NoCable(String),
+    /// No answer, or one that is not Ok or not for this request.
+    Failed(String),
+}
+
+/// Perception's answer to `request`, or why there is none.
 fn answer_to(
     perceiver: &mut dyn Perceiver,
     request: &PerceptionRequest,
-) -> Result<PerceptionResponse, String> {
+) -> Result<PerceptionResponse, NoAnswer> {
     let id = request.request_id;
     match perceiver.perceive(request) {
-        Ok(a) if a.status == PerceptionStatus::Ok.code() && a.request_id == id => Ok(a),
-        Ok(a) => Err(format!(
+        Ok(a) if a.request_id != id => Err(NoAnswer::Failed(format!(
+            "query {id} got the answer to query {}",
+            a.request_id
+        ))),
+        Ok(a) if a.status == PerceptionStatus::Ok.code() => Ok(a),
+        Ok(a) if a.status == PerceptionStatus::NoCable.code() => {
+            Err(NoAnswer::NoCable(a.error.as_str().to_string()))
+        }
+        Ok(a) => Err(NoAnswer::Failed(format!(
             "refused query {id}: status {}: {}",
             a.status,
             a.error.as_str()
-        )),
-        Err(e) => Err(format!("no answer to query {id}: {e}")),
+        ))),
+        Err(e) => Err(NoAnswer::Failed(format!("no answer to query {id}: {e}"))),
     }
 }
 
@@ -847,12 +897,13 @@ fn sent_record(
     }
 }
 
-/// A primitive's outcome and the state after it.
+/// A primitive's outcome and the state after it, with the arm's seconds and the decision
+/// latency (None when this planner did not send it).
 fn outcome_record(
     step: u32,
     command_id: u64,
     result: &ArmResult,
-    arm_s: f64,
+    (arm_s, decision_ms): (f64, Option<f64>),
     algorithm: &Algorithm,
 ) -> Record {
     Record::Outcome {
@@ -861,6 +912,7 @@ fn outcome_record(
         outcome: result.describe(),
         arm_s,
         state: Some(state_record(algorithm)),
+        decision_ms,
     }
 }
 
@@ -914,6 +966,19 @@ impl Console {
         }
     }
 
+    /// No cable in view: once when the wait starts (with how many frames it lasts at most),
+    /// and once when it ends the episode.
+    fn no_cable(&self, why: &str, waiting_for: Option<u32>) {
+        if self.verbose {
+            match waiting_for {
+                Some(n) => println!(
+                    "planner: {why}; commanding no motion, waiting up to {n} frames for a cable"
+                ),
+                None => println!("planner: {why}; still nothing to act on, ending the episode"),
+            }
+        }
+    }
+
     fn decision(&self, step: u32, decision: &Decision, answer: &PerceptionResponse) {
         if self.verbose {
             println!("planner: {}", console_line(step, decision, answer));
@@ -962,6 +1027,8 @@ mod tests {
         Down,
         /// An answer that is not Ok.
         Refused,
+        /// Perception read the frame and saw no cable (HULK's guesses still in the answer).
+        NoCable,
     }
 
     struct Camera {
@@ -989,13 +1056,14 @@ mod tests {
                 frame_seq: request.request_id,
                 ..Default::default()
             };
-            match self.script.pop_front().unwrap_or(Answer::Good) {
+            let answer = self.script.pop_front().unwrap_or(Answer::Good);
+            match answer {
                 Answer::Down => return Err("perception is down".into()),
                 Answer::Refused => {
                     r.status = PerceptionStatus::NoFrame.code();
                     return Ok(r);
                 }
-                Answer::Good => {}
+                Answer::NoCable | Answer::Good => {}
             }
             let points = [
                 self.left,
@@ -1030,6 +1098,11 @@ mod tests {
             }
             r.descriptor.valid = 1;
             r.descriptor.values[0] = 1.0;
+            if matches!(answer, Answer::NoCable) {
+                // Everything a good answer has, but the status: the planner must not act on it.
+                r.status = PerceptionStatus::NoCable.code();
+                r.error = bus::fixed::FixedStr::truncated("no cable in view: no contour");
+            }
             Ok(r)
         }
     }
@@ -1087,6 +1160,7 @@ mod tests {
             verbose: false,
             frame_wait: Duration::ZERO,
             max_perception_failures: 3,
+            no_cable_frames: 4,
         }
     }
 
@@ -1172,6 +1246,47 @@ mod tests {
             Some("perception failed: no answer to query 1006: perception is down")
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn no_cable_in_view_moves_nothing_and_ends_the_episode_after_enough_frames() {
+        use Answer::*;
+        let dir = run_dir("no_cable");
+        let mut camera = Camera::new(&[NoCable, NoCable, NoCable, NoCable, Good]);
+        let mut arm = Arm::default();
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert!(
+            arm.executed.is_empty(),
+            "no motion from a frame without a cable"
+        );
+        assert!(arm.recovered_from.is_empty());
+        assert_eq!(camera.asked.len(), 4, "no_cable_frames is 4");
+        assert_eq!(
+            s.end,
+            EpisodeEnd::NoCableInView("no cable in view: no contour (4 frames in a row)".into())
+        );
+        assert_eq!(
+            end_reason(&journal(&dir)),
+            Some("nothing to act on: no cable in view: no contour (4 frames in a row)")
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_planner_waits_through_frames_without_a_cable_and_acts_on_the_next_usable_one() {
+        use Answer::*;
+        // Three without a cable, a perception failure between (it does not reset the wait's
+        // purpose, only its own count), then a cable.
+        let mut camera = Camera::new(&[NoCable, NoCable, Down, NoCable, Good]);
+        let mut arm = Arm::default();
+        let s = run(None, &mut camera, &mut arm);
+        assert_eq!(
+            arm.executed,
+            [1],
+            "the Reidemeister move, on the usable frame"
+        );
+        assert_eq!(camera.asked[..5], [1001, 1002, 1003, 1004, 1005]);
+        assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::Untangled));
     }
 
     #[test]

@@ -23,6 +23,7 @@ pub struct LivePerceiver {
     kept: Option<(u64, Box<[u8]>)>,
     /// How long to wait for an answer beyond the frame wait.
     answer_margin: Duration,
+    writer: FrameWriter,
 }
 
 impl LivePerceiver {
@@ -33,6 +34,7 @@ impl LivePerceiver {
             frames: node.subscriber(services::CAMERA_FRAMES)?,
             kept: None,
             answer_margin: Duration::from_secs(3),
+            writer: FrameWriter::default(),
         })
     }
 
@@ -76,12 +78,67 @@ impl Perceiver for LivePerceiver {
         Ok(answer)
     }
 
+    /// Copies the frame and writes it in the background: the PNG is for the report, and its
+    /// encoding must not sit between perception's answer and the command.
     fn save_frame(&mut self, seq: u64, path: &Path) -> bool {
         self.look_for(seq);
         match &self.kept {
-            Some((s, pixels)) if *s >= seq => write_png(pixels, path).is_ok(),
+            Some((s, pixels)) if *s >= seq => {
+                self.writer.write(pixels.clone(), path.to_path_buf());
+                true
+            }
             _ => false,
         }
+    }
+}
+
+/// Writes frames as PNGs on a thread of its own, one at a time: each write waits for the one
+/// before it, and dropping the writer waits for the last, so every frame the journal names is on
+/// disk before the planner exits.
+#[derive(Default)]
+struct FrameWriter {
+    pending: Option<std::thread::JoinHandle<()>>,
+}
+
+impl FrameWriter {
+    fn write(&mut self, pixels: Box<[u8]>, path: PathBuf) {
+        self.finish();
+        let job = move || {
+            if let Err(e) = write_png(&pixels, &path) {
+                tracing::warn!("frame for the report not written: {e}");
+            }
+        };
+        // No thread to be had: written here, late rather than never.
+        let (tx, rx) = std::sync::mpsc::channel::<Box<dyn FnOnce() + Send>>();
+        match std::thread::Builder::new()
+            .name("frame-writer".into())
+            .spawn(move || {
+                if let Ok(job) = rx.recv() {
+                    job();
+                }
+            }) {
+            Ok(handle) => {
+                let _ = tx.send(Box::new(job));
+                self.pending = Some(handle);
+            }
+            Err(e) => {
+                tracing::warn!("no thread for the frame writer ({e}); writing in line");
+                job();
+            }
+        }
+    }
+
+    /// Waits for the frame being written, if any.
+    fn finish(&mut self) {
+        if let Some(handle) = self.pending.take() {
+            let _ = handle.join();
+        }
+    }
+}
+
+impl Drop for FrameWriter {
+    fn drop(&mut self) {
+        self.finish();
     }
 }
 

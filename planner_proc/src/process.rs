@@ -78,6 +78,7 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         frame_wait: Duration::from_secs(2),
         // Perception may be (re)starting: keep asking for about a minute.
         max_perception_failures: 20,
+        no_cable_frames: config.planner.no_cable_frames,
     };
     let commander = Commander::new(config);
     let summary = run_episode(&settings, &commander, &mut perceiver, &mut executor)
@@ -100,6 +101,7 @@ fn is_over(end: &EpisodeEnd) -> bool {
         EpisodeEnd::Algorithm(_)
         | EpisodeEnd::ArmFailed(_)
         | EpisodeEnd::PerceptionFailed(_)
+        | EpisodeEnd::NoCableInView(_)
         | EpisodeEnd::AlreadyEnded => true,
     }
 }

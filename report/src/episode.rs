@@ -29,6 +29,8 @@ pub(crate) struct Step {
     pub(crate) frame_png: Option<String>,
     /// (outcome, arm seconds) once its `Outcome` record is read.
     pub(crate) outcome: Option<(String, f64)>,
+    /// Frame capture to the command leaving the planner, ms, from its `Outcome` record.
+    pub(crate) decision_ms: Option<f64>,
     pub(crate) frame: Frame,
     /// The figure's path relative to the run folder, once written.
     pub(crate) figure: Option<String>,
@@ -151,6 +153,7 @@ impl Episode {
                     command,
                     frame_png,
                     outcome: None,
+                    decision_ms: None,
                     frame: Frame::NotSaved,
                     figure: None,
                 }),
@@ -159,13 +162,17 @@ impl Episode {
                     command_id,
                     outcome,
                     arm_s,
+                    decision_ms,
                     ..
                 } => {
                     let sent = episode.steps.iter_mut().rev().find(|s| {
                         s.step == step && s.command.command_id == command_id && s.outcome.is_none()
                     });
                     match sent {
-                        Some(s) => s.outcome = Some((outcome, arm_s)),
+                        Some(s) => {
+                            s.outcome = Some((outcome, arm_s));
+                            s.decision_ms = decision_ms.filter(|v| v.is_finite());
+                        }
                         None => episode.notes.push(format!(
                             "an outcome for step {step} (command {command_id}, \"{outcome}\") \
                              has no sent record before it; ignored"

@@ -61,6 +61,7 @@ impl Episode {
                 opt_ms(stats.map(|s| s.max)),
             )?;
         }
+        self.write_decision_latency(md)?;
         let mut flags = BTreeMap::<&str, usize>::new();
         for s in &self.steps {
             for b in &s.perception.over_budget {
@@ -113,6 +114,31 @@ impl Episode {
             all.iter().sum::<f64>()
         )?;
         Ok(())
+    }
+}
+
+impl Episode {
+    /// Decision latency: from the capture of the frame a command is based on to the command
+    /// leaving the planner (perception, the decision, the journal's Sent record), over the
+    /// commands this episode sent.
+    fn write_decision_latency(&self, md: &mut String) -> std::fmt::Result {
+        let samples = stats::sorted(self.steps.iter().filter_map(|s| s.decision_ms).collect());
+        match (
+            stats::median(&samples),
+            stats::nearest_rank(&samples, 0.99),
+            samples.last(),
+        ) {
+            (Some(p50), Some(p99), Some(max)) => writeln!(
+                md,
+                "\nDecision latency (frame capture to the command leaving the planner), over {} \
+                 commands sent: **p50 {p50:.1} ms, p99 {p99:.1} ms** (max {max:.1} ms).",
+                samples.len()
+            ),
+            _ => writeln!(
+                md,
+                "\nDecision latency: no command was sent in this run (none measured)."
+            ),
+        }
     }
 }
 

@@ -268,6 +268,7 @@ mod tests {
                     "done".into()
                 },
                 arm_s: 10.0 + i as f64,
+                decision_ms: Some(40.0 + i as f64),
             })
             .unwrap();
         }
@@ -343,6 +344,11 @@ mod tests {
         assert_eq!(hulk, "| HULK | 3 | 314.0 | 352.0 | 352.0 | 1 |");
         let arm_all = md.lines().find(|l| l.starts_with("| **all** |")).unwrap();
         assert_eq!(arm_all, "| **all** | 3 | 11.0 | 12.0 | 33.0 |");
+        // Decisions 40, 41, 42 ms: p50 41, p99 (nearest rank) 42.
+        assert!(
+            md.contains("over 3 commands sent: **p50 41.0 ms, p99 42.0 ms** (max 42.0 ms)"),
+            "{md}"
+        );
         assert!(md.contains("fault: lost grip"), "{md}");
         assert!(md.contains("figures/episode.png"), "{md}");
         assert!(md.contains("figures/step_002.png"), "{md}");

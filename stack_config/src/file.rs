@@ -102,6 +102,8 @@ pub struct Perception {
     pub crop_px: Int,
     pub binary_threshold: Int,
     pub min_contour_area_px: Num,
+    pub max_bright_px: Int,
+    pub min_end_confidence: Num,
     pub density_threshold: Num,
 }
 
@@ -114,6 +116,7 @@ pub struct Planner {
     pub leaving_workspace_px: Num,
     pub progress_horizon: Int,
     pub pull_distance_px: Num,
+    pub no_cable_frames: Int,
     pub journal_dir: String,
 }
 

@@ -141,6 +141,10 @@ pub struct PerceptionConfig {
     pub crop_px: u32,
     pub binary_threshold: u32,
     pub min_contour_area_px: f64,
+    /// More thresholded pixels than this in a frame: not a cable on a dark table.
+    pub max_bright_px: u32,
+    /// Neither endpoint heatmap holds this much mass at its peak: HULK sees no cable end.
+    pub min_end_confidence: f64,
     pub density_threshold: f64,
 }
 
@@ -152,6 +156,8 @@ pub struct PlannerConfig {
     pub leaving_workspace_px: f64,
     pub progress_horizon: u32,
     pub pull_distance_px: f64,
+    /// Frames in a row without a cable in view before the episode ends (none moves the arm).
+    pub no_cable_frames: u32,
     pub journal_dir: String,
 }
 
@@ -315,6 +321,8 @@ impl StackConfig {
             crop_px: check!(s.int(f.crop_px, 8, 480)),
             binary_threshold: check!(s.int(f.binary_threshold, 0, 255)),
             min_contour_area_px: check!(s.float(f.min_contour_area_px, 0.0, 307_200.0)),
+            max_bright_px: check!(s.int(f.max_bright_px, 1, 307_200)),
+            min_end_confidence: check!(s.float(f.min_end_confidence, 0.0, 1.0)),
             density_threshold: check!(s.float(f.density_threshold, 0.0, 1.0)),
         };
 
@@ -327,6 +335,7 @@ impl StackConfig {
             leaving_workspace_px: check!(s.float(f.leaving_workspace_px, 0.0, 800.0)),
             progress_horizon: check!(s.int(f.progress_horizon, 1, 6)),
             pull_distance_px: check!(s.float(f.pull_distance_px, 1.0, 640.0)),
+            no_cable_frames: check!(s.int(f.no_cable_frames, 1, 10_000)),
             journal_dir: f.journal_dir,
         };
 

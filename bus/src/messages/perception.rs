@@ -67,6 +67,10 @@ wire_enum! {
         UnknownKeyframe = 5,
         BadRequest = 6,
         InternalError = 7,
+        /// The frame shows nothing to act on: no cable contour, a scene the contour analysis
+        /// cannot read as a cable on a dark table, or no endpoint HULK is confident of. The
+        /// answer still carries the keypoints and the contour, for the journal.
+        NoCable = 8,
     }
 }
 
@@ -171,6 +175,9 @@ pub struct ContourAnalysis {
     /// 1 when a cable contour passed the area filter.
     pub found: u32,
     pub area_px: f32,
+    /// Pixels of the whole frame above the threshold (before the closing): a cable covers a
+    /// small part of the frame; a bright scene (a test pattern, a lit table) covers much more.
+    pub bright_px: u32,
     pub centre: PixelPoint,
     pub far_left: PixelPoint,
     pub far_right: PixelPoint,
