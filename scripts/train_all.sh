@@ -2,9 +2,15 @@
 # Regenerates every dataset from the simulator and retrains, exports, checks and documents
 # every model (HULK, LOKI, SPiDERMan), on the CPU (a GPU is used when PyTorch sees one).
 #
-#   bash scripts/train_all.sh                    # full: data/ and models/ (under 2 h on 2 cores)
+# The datasets: a DAgger round first (the learned H+L+S with the models now in models/ runs
+# lock-step trials on the training seeds; `evaluation --bin dagger`), then `datagen`: the
+# oracle's episodes with frames of each primitive's approach (tools in view), the policy's
+# states, all labelled by the oracle. Both keep what they finished in the cache folder
+# (data_cache/ for a full run), so a stopped run resumes and a rerun only renders and trains.
+#
+#   bash scripts/train_all.sh                    # full: data/ and models/
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
-#   bash scripts/train_all.sh --data DIR --models DIR [--smoke]
+#   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--smoke]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -12,12 +18,14 @@ cd "$ROOT"
 SMOKE=0
 DATA=""
 MODELS=""
+CACHE=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --smoke) SMOKE=1 ;;
     --data) DATA="$2"; shift ;;
     --models) MODELS="$2"; shift ;;
-    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR]" >&2; exit 2 ;;
+    --cache) CACHE="$2"; shift ;;
+    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR]" >&2; exit 2 ;;
   esac
   shift
 done
@@ -26,23 +34,35 @@ if [ "$SMOKE" -eq 1 ]; then
   if [ -z "$DATA" ] || [ -z "$MODELS" ]; then TMP="$(mktemp -d)"; fi
   DATA="${DATA:-$TMP/data}"
   MODELS="${MODELS:-$TMP/models}"
+  # A smoke run never reuses states: its cache lives and dies with its data.
+  CACHE="${CACHE:-$DATA.cache}"
+  rm -rf "$CACHE"
   PRESET=smoke
+  DAGGER=(--seeds 1-1 --tiers 1 --threads 1)
 else
   DATA="${DATA:-$ROOT/data}"
   MODELS="${MODELS:-$ROOT/models}"
+  CACHE="${CACHE:-$ROOT/data_cache}"
   PRESET=full
+  DAGGER=(--seeds 1-30 --threads 2)
 fi
 
 bash scripts/setup.sh --training
 source scripts/env.sh
 START=$(date +%s)
 
-echo "[train_all] datasets ($PRESET) -> $DATA"
+echo "[train_all] datasets ($PRESET) -> $DATA (cache $CACHE)"
 # The smoke run reuses the test build (the generator and the simulator are optimised in it).
-if [ "$SMOKE" -eq 1 ]; then PROFILE=debug; cargo build --quiet -p datagen
-else PROFILE=release; cargo build --release --quiet -p datagen; fi
+if [ "$SMOKE" -eq 1 ]; then PROFILE=debug; cargo build --quiet -p datagen -p evaluation --bins
+else PROFILE=release; cargo build --release --quiet -p datagen -p evaluation --bins; fi
+T=$(date +%s)
+"./target/$PROFILE/dagger" --out "$CACHE/dagger" "${DAGGER[@]}"
+echo "[train_all] DAgger states in $(( $(date +%s) - T )) s"
+T=$(date +%s)
 rm -rf "$DATA"
-"./target/$PROFILE/datagen" --out "$DATA" --preset "$PRESET"
+"./target/$PROFILE/datagen" --out "$DATA" --preset "$PRESET" --cache "$CACHE/episodes" \
+  --policy-states "$CACHE/dagger"
+echo "[train_all] datagen in $(( $(date +%s) - T )) s"
 
 echo "[train_all] training -> $MODELS"
 SMOKE_FLAG=()

@@ -18,10 +18,11 @@ use sim::topology::CableGraph;
 use stack_config::StackConfig;
 
 use crate::cylinders::{CROP_PX, cylinder_crop};
-use crate::episodes::{CableSample, episode};
+use crate::episodes::{CableSample, Phase, episode, knot_world};
 use crate::loops::looped_cable;
 use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan};
-use crate::views::{keypoints, place, render_cable};
+use crate::states::{read_states, state_files, write_states};
+use crate::views::{keypoints, place, place_with_tools, render_cable, render_scene};
 use crate::write;
 
 const W: usize = 640;
@@ -37,6 +38,10 @@ const LOOP_STREAM: u64 = 4 << 40;
 #[derive(Debug, Default, Clone)]
 pub struct Counts {
     pub states: usize,
+    /// Of `states`: taken during a primitive's approach (tools in view).
+    pub approach_states: usize,
+    /// Of `states`: visited by the learned policy.
+    pub policy_states: usize,
     pub hulk_frames: usize,
     pub hulk_with_node_deletion: usize,
     pub loki_crops: usize,
@@ -113,6 +118,26 @@ pub struct Generator {
     pub camera: CameraModel,
     pub config: StackConfig,
     pub threads: usize,
+    /// Finished episodes' states, kept between runs: a run that is stopped resumes, and a
+    /// rerun renders again without simulating again (see [`Generator::with_cache`]).
+    pub cache: Option<std::path::PathBuf>,
+    /// States a learned policy visited (`evaluation`'s `dagger` binary), added to the train
+    /// split and labelled by the oracle like every other state.
+    pub policy_states: Option<std::path::PathBuf>,
+}
+
+/// What a cache's states depend on besides its episode's tier, seed and plan: the generator
+/// and the configuration. A cache stamped otherwise is emptied first.
+fn cache_stamp(config: &StackConfig) -> String {
+    // FNV-1a of the configuration's every value (its Debug form lists them all).
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in format!("{config:?}").bytes() {
+        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    format!(
+        "datagen {} episodes v2\nconfig {h:016x}\n",
+        env!("CARGO_PKG_VERSION")
+    )
 }
 
 impl Generator {
@@ -123,7 +148,62 @@ impl Generator {
             camera,
             config,
             threads,
+            cache: None,
+            policy_states: None,
         })
+    }
+
+    /// Keeps finished episodes in `dir`, emptied first when it holds another generator's or
+    /// configuration's states. (The simulator's code is not in the stamp: after changing it,
+    /// delete the folder.)
+    pub fn with_cache(mut self, dir: &Path) -> Result<Self, String> {
+        fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let stamp_path = dir.join("stamp.txt");
+        let stamp = cache_stamp(&self.config);
+        if fs::read_to_string(&stamp_path).ok().as_deref() != Some(stamp.as_str()) {
+            for f in state_files(dir)? {
+                fs::remove_file(&f).map_err(|e| format!("{}: {e}", f.display()))?;
+            }
+            io(&stamp_path, fs::write(&stamp_path, &stamp))?;
+        }
+        self.cache = Some(dir.to_path_buf());
+        Ok(self)
+    }
+
+    /// One episode's states: from the cache when it has them, else simulated (and cached).
+    fn episode_states(
+        &self,
+        plan: &SplitPlan,
+        tier: Tier,
+        seed: u64,
+    ) -> Result<Vec<CableSample>, String> {
+        let cached = self.cache.as_ref().map(|dir| {
+            dir.join(format!(
+                "{}_t{}_s{seed}_m{}{}.jsonl",
+                plan.name,
+                tier.number(),
+                plan.moves,
+                if plan.approach_frames { "a" } else { "" }
+            ))
+        });
+        if let Some(path) = &cached
+            && path.is_file()
+        {
+            return read_states(path);
+        }
+        let world = knot_world(tier, seed)?;
+        let states = episode(
+            &self.config,
+            world,
+            tier,
+            seed,
+            plan.moves,
+            plan.approach_frames,
+        )?;
+        if let Some(path) = &cached {
+            write_states(path, &states)?;
+        }
+        Ok(states)
     }
 
     /// Writes the preset's dataset under `out` and returns what each split holds.
@@ -156,14 +236,30 @@ impl Generator {
         let finished = AtomicUsize::new(0);
         let per_episode = par_map(episodes.len(), self.threads, |i| {
             let (tier, seed) = episodes[i];
-            let states = episode(&self.config, tier, seed, plan.moves);
+            let states = self.episode_states(plan, tier, seed);
             let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
             if n.is_multiple_of(25) || n == episodes.len() {
                 tracing::info!("{}: {n}/{} episodes", plan.name, episodes.len());
             }
             states
         })?;
-        Ok(per_episode.into_iter().flatten().collect())
+        let mut states: Vec<CableSample> = per_episode.into_iter().flatten().collect();
+        // The policy's states train; the held-out split stays the oracle's episodes.
+        if plan.name == "train"
+            && let Some(dir) = &self.policy_states
+        {
+            let before = states.len();
+            for f in state_files(dir)? {
+                states.extend(read_states(&f)?);
+            }
+            tracing::info!(
+                "{}: {} states the policy visited, from {}",
+                plan.name,
+                states.len() - before,
+                dir.display()
+            );
+        }
+        Ok(states)
     }
 
     fn split(&self, plan: &SplitPlan, salt: u64, out: &Path) -> Result<Counts, String> {
@@ -181,12 +277,15 @@ impl Generator {
         let hulk = par_map(hulk_jobs, self.threads, |j| {
             let state = &states[j / plan.hulk_views];
             let mut rng = root.fork(HULK_STREAM + j as u64);
-            let placed = place(&state.points, &self.camera, &mut rng);
+            let tools = state.tools.map(|t| t.map(|t| t.gripper()));
+            let (placed, placed_tools) =
+                place_with_tools(&state.points, tools, &self.camera, &mut rng);
             let kp = keypoints(&placed, state.radius, &self.camera);
             let mut rgb = vec![0u8; W * H * 3];
-            render_cable(
+            render_scene(
                 &kp.ordered,
                 state.radius,
+                placed_tools,
                 &self.camera,
                 rng.next_u64(),
                 &mut rgb,
@@ -220,17 +319,24 @@ impl Generator {
                 });
             }
             let row = format!(
-                "{j},{},{},{},{},{}",
+                "{j},{},{},{},{},{},{},{}",
                 state.tier,
                 state.seed,
                 state.step,
                 j % plan.hulk_views,
-                state.crossings
+                state.crossings,
+                state.source.name(),
+                state.phase.name()
             );
             Ok((row, kp.pixels[2].is_some(), crops))
         })?;
         let mut counts = Counts {
             states: states.len(),
+            approach_states: states.iter().filter(|s| s.phase == Phase::Approach).count(),
+            policy_states: states
+                .iter()
+                .filter(|s| s.source == crate::episodes::Source::Policy)
+                .count(),
             hulk_frames: hulk.len(),
             ..Default::default()
         };
@@ -259,7 +365,11 @@ impl Generator {
         let path = hulk_dir.join("meta.csv");
         io(
             &path,
-            write::csv(&path, "index,tier,seed,step,view,crossings", &hulk_rows),
+            write::csv(
+                &path,
+                "index,tier,seed,step,view,crossings,source,phase",
+                &hulk_rows,
+            ),
         )?;
 
         // LOKI crops of synthetic cylinders.
@@ -289,11 +399,13 @@ impl Generator {
             ),
         )?;
 
-        // SPiDERMan frames: the episodes' states in new placements, and looped knot-free cables.
-        let state_jobs = states.len() * plan.density_views;
+        // SPiDERMan frames: the episodes' states at rest in new placements (perception scores
+        // frames with the tools at home), and looped knot-free cables.
+        let resting: Vec<&CableSample> = states.iter().filter(|s| s.phase == Phase::Rest).collect();
+        let state_jobs = resting.len() * plan.density_views;
         let density = par_map(state_jobs + plan.looped_cables, self.threads, |j| {
             let (points, radius, tier, seed, step, crossings, mut rng) = if j < state_jobs {
-                let s = &states[j / plan.density_views];
+                let s = resting[j / plan.density_views];
                 let rng = root.fork(DENSITY_STREAM + j as u64);
                 (
                     s.points.clone(),
@@ -355,11 +467,13 @@ fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads:
     );
     for (k, ((name, c), plan)) in splits.iter().zip(&preset.splits).enumerate() {
         s.push_str(&format!(
-            "    \"{name}\": {{\"seeds\": [{}, {}], \"tiers\": [1, 2, 3, 4, 5], \"oracle_moves\": {}, \"states\": {}, \"hulk_frames\": {}, \"hulk_with_node_deletion\": {}, \"loki_crops\": {}, \"density_frames\": {}}}{}\n",
+            "    \"{name}\": {{\"seeds\": [{}, {}], \"tiers\": [1, 2, 3, 4, 5], \"oracle_moves\": {}, \"states\": {}, \"approach_states\": {}, \"policy_states\": {}, \"hulk_frames\": {}, \"hulk_with_node_deletion\": {}, \"loki_crops\": {}, \"density_frames\": {}}}{}\n",
             plan.seeds.start(),
             plan.seeds.end(),
             plan.moves,
             c.states,
+            c.approach_states,
+            c.policy_states,
             c.hulk_frames,
             c.hulk_with_node_deletion,
             c.loki_crops,
@@ -369,4 +483,42 @@ fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads:
     }
     s.push_str("  }\n}\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cache_of_another_configuration_is_emptied_and_restamped() {
+        let dir = std::env::temp_dir().join(format!("datagen_cache_{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let config = StackConfig::defaults().unwrap();
+        let g = Generator::new(config.clone(), 1)
+            .unwrap()
+            .with_cache(&dir)
+            .unwrap();
+        assert_eq!(g.cache.as_deref(), Some(dir.as_path()));
+        let kept = dir.join("train_t1_s1_m4a.jsonl");
+        fs::write(&kept, "").unwrap();
+        // The same configuration keeps its episodes.
+        Generator::new(config.clone(), 1)
+            .unwrap()
+            .with_cache(&dir)
+            .unwrap();
+        assert!(kept.is_file());
+        // Another empties the cache first.
+        let mut other = config;
+        other.arm.grasp_height_m += 0.001;
+        Generator::new(other.clone(), 1)
+            .unwrap()
+            .with_cache(&dir)
+            .unwrap();
+        assert!(!kept.exists());
+        assert_eq!(
+            fs::read_to_string(dir.join("stamp.txt")).unwrap(),
+            cache_stamp(&other)
+        );
+        let _ = fs::remove_dir_all(&dir);
+    }
 }

@@ -8,6 +8,7 @@ pub mod episodes;
 pub mod generate;
 pub mod loops;
 pub mod preset;
+pub mod states;
 pub mod views;
 pub mod write;
 

@@ -26,6 +26,13 @@ struct Args {
     /// The stack's configuration file (default: the built-in defaults).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Keep finished episodes here: a stopped run resumes, a rerun only renders.
+    #[arg(long)]
+    cache: Option<PathBuf>,
+    /// States a learned policy visited (`cargo run -p evaluation --bin dagger`), for the
+    /// train split.
+    #[arg(long)]
+    policy_states: Option<PathBuf>,
 }
 
 fn parse_preset(name: &str) -> Result<Preset, String> {
@@ -48,14 +55,24 @@ fn run(args: Args) -> Result<(), String> {
         Some(p) => StackConfig::load(p).map_err(|e| e.to_string())?,
         None => StackConfig::defaults().map_err(|e| e.to_string())?,
     };
-    let generator = Generator::new(config, args.threads)?;
+    let mut generator = Generator::new(config, args.threads)?;
+    if let Some(dir) = &args.cache {
+        generator = generator.with_cache(dir)?;
+    }
+    generator.policy_states = args.policy_states.clone();
     let counts = generator.run(&args.preset, &args.out)?;
     // Not log lines: what was written (each split, then the folder) is the binary's result, on
     // stdout; its progress is logged.
     for (split, c) in counts {
         println!(
-            "{split}: {} states, {} HULK frames ({} with a Node Deletion), {} LOKI crops, {} density frames",
-            c.states, c.hulk_frames, c.hulk_with_node_deletion, c.loki_crops, c.density_frames
+            "{split}: {} states ({} with the tools in view, {} the policy's), {} HULK frames ({} with a Node Deletion), {} LOKI crops, {} density frames",
+            c.states,
+            c.approach_states,
+            c.policy_states,
+            c.hulk_frames,
+            c.hulk_with_node_deletion,
+            c.loki_crops,
+            c.density_frames
         );
     }
     println!("wrote {}", args.out.display());

@@ -9,6 +9,8 @@ pub struct SplitPlan {
     pub seeds: std::ops::RangeInclusive<u64>,
     /// Oracle Node Deletions executed per episode after the generated knot.
     pub moves: u32,
+    /// Frames of each primitive's approach, the tools in view (see `episodes`).
+    pub approach_frames: bool,
     /// HULK frames rendered per cable state, each with its own placement and appearance.
     pub hulk_views: usize,
     /// LOKI crops of Fig. 3's overlapping cylinders.
@@ -38,16 +40,18 @@ impl Preset {
                     SplitPlan {
                         name: "train",
                         seeds: 1..=30,
-                        moves: 2,
-                        hulk_views: 8,
+                        moves: 4,
+                        approach_frames: true,
+                        hulk_views: 4,
                         cylinder_crops: 8000,
-                        density_views: 8,
+                        density_views: 6,
                         looped_cables: 600,
                     },
                     SplitPlan {
                         name: "val",
                         seeds: 1001..=1006,
-                        moves: 2,
+                        moves: 4,
+                        approach_frames: true,
                         hulk_views: 2,
                         cylinder_crops: 600,
                         density_views: 4,
@@ -62,6 +66,7 @@ impl Preset {
                         name: "train",
                         seeds: 1..=1,
                         moves: 1,
+                        approach_frames: true,
                         hulk_views: 2,
                         cylinder_crops: 40,
                         density_views: 2,
@@ -71,6 +76,7 @@ impl Preset {
                         name: "val",
                         seeds: 1001..=1001,
                         moves: 0,
+                        approach_frames: false,
                         hulk_views: 1,
                         cylinder_crops: 10,
                         density_views: 1,

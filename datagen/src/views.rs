@@ -5,7 +5,7 @@
 
 use sim::oracle::bruce;
 use sim::rng::Rng;
-use sim::{Appearance, CameraModel, Point, Scene, render};
+use sim::{Appearance, CameraModel, GripperView, Point, Scene, render};
 
 /// Pixels kept free between the cable and the image border.
 const MARGIN_PX: f64 = 14.0;
@@ -14,6 +14,17 @@ const PLACEMENT_TRIES: usize = 24;
 
 /// The cable as placed for one view.
 pub fn place(points: &[Point], camera: &CameraModel, rng: &mut Rng) -> Vec<Point> {
+    place_with_tools(points, [None, None], camera, rng).0
+}
+
+/// The cable and the tools as placed for one view: the same rigid motion for both, so a tool
+/// stays where it was over the cable.
+pub fn place_with_tools(
+    points: &[Point],
+    tools: [Option<GripperView>; 2],
+    camera: &CameraModel,
+    rng: &mut Rng,
+) -> (Vec<Point>, [Option<GripperView>; 2]) {
     let n = points.len() as f64;
     let cx = points.iter().map(|p| p[0]).sum::<f64>() / n;
     let cy = points.iter().map(|p| p[1]).sum::<f64>() / n;
@@ -21,14 +32,17 @@ pub fn place(points: &[Point], camera: &CameraModel, rng: &mut Rng) -> Vec<Point
         let angle = rng.uniform(0.0, std::f64::consts::TAU);
         let mirror = rng.unit() < 0.5;
         let (s, c) = angle.sin_cos();
-        let local: Vec<Point> = points
-            .iter()
-            .map(|p| {
-                let x = if mirror { cx - p[0] } else { p[0] - cx };
-                let y = p[1] - cy;
-                [c * x - s * y, s * x + c * y, p[2]]
-            })
-            .collect();
+        // Points move about the cable's centre; directions (a tool's axes) only turn.
+        let turn = |v: Point, about: [f64; 2]| {
+            let x = if mirror {
+                about[0] - v[0]
+            } else {
+                v[0] - about[0]
+            };
+            let y = v[1] - about[1];
+            [c * x - s * y, s * x + c * y, v[2]]
+        };
+        let local: Vec<Point> = points.iter().map(|p| turn(*p, [cx, cy])).collect();
         let (lo, hi) = pixel_bounds(&local, camera);
         let (w, h) = (camera.width as f64, camera.height as f64);
         let free = [
@@ -45,12 +59,18 @@ pub fn place(points: &[Point], camera: &CameraModel, rng: &mut Rng) -> Vec<Point
         ];
         let scale = camera.pixels_per_metre_at_table();
         let shift = [(target[0] - lo[0]) / scale, -(target[1] - lo[1]) / scale];
-        return local
-            .iter()
-            .map(|p| [p[0] + shift[0], p[1] + shift[1], p[2]])
-            .collect();
+        let moved = |p: Point| [p[0] + shift[0], p[1] + shift[1], p[2]];
+        let placed_tools = tools.map(|t| {
+            t.map(|t| GripperView {
+                tip: moved(turn(t.tip, [cx, cy])),
+                approach: turn(t.approach, [0.0, 0.0]),
+                closing: turn(t.closing, [0.0, 0.0]),
+                jaw_angle_rad: t.jaw_angle_rad,
+            })
+        });
+        return (local.into_iter().map(moved).collect(), placed_tools);
     }
-    points.to_vec()
+    (points.to_vec(), tools)
 }
 
 /// Smallest and largest pixel (u, v) of the cable's sphere centres.
@@ -124,10 +144,22 @@ pub fn render_cable(
     appearance_seed: u64,
     rgb: &mut [u8],
 ) -> Result<(), String> {
+    render_scene(points, radius, [None, None], camera, appearance_seed, rgb)
+}
+
+/// Renders the cable and the tools given (None: that tool is not drawn).
+pub fn render_scene(
+    points: &[Point],
+    radius: f64,
+    grippers: [Option<GripperView>; 2],
+    camera: &CameraModel,
+    appearance_seed: u64,
+    rgb: &mut [u8],
+) -> Result<(), String> {
     let scene = Scene {
         nodes: points,
         radius,
-        grippers: [None, None],
+        grippers,
     };
     render(
         &scene,

@@ -2,7 +2,7 @@
 //! cable as the renderer's own label image sees it, and the grasp angle at it is across the
 //! cable there.
 
-use datagen::episodes::episode;
+use datagen::episodes::{Phase, episode, knot_world};
 use datagen::views::{keypoints, place};
 use sim::knots::Tier;
 use sim::rng::Rng;
@@ -30,7 +30,7 @@ fn keypoints_lie_on_the_rendered_cable() {
     let mut rng = Rng::new(7);
     let (mut checked, mut across) = (0, 0);
     for tier in [Tier::T1, Tier::T4] {
-        let states = episode(&config, tier, 2, 0).unwrap();
+        let states = episode(&config, knot_world(tier, 2).unwrap(), tier, 2, 0, false).unwrap();
         for state in &states {
             for _ in 0..3 {
                 let placed = place(&state.points, &camera, &mut rng);
@@ -87,4 +87,53 @@ fn keypoints_lie_on_the_rendered_cable() {
         across * 10 >= checked * 8,
         "the jaws close across the cable at {across} of {checked} ends"
     );
+}
+
+#[test]
+fn a_move_gives_approach_frames_with_both_tools_open_over_the_cable() {
+    let config = StackConfig::defaults().unwrap();
+    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
+    let tier = Tier::T1;
+    let states = episode(&config, knot_world(tier, 2).unwrap(), tier, 2, 1, true).unwrap();
+    let rest: Vec<_> = states.iter().filter(|s| s.phase == Phase::Rest).collect();
+    let approach: Vec<_> = states
+        .iter()
+        .filter(|s| s.phase == Phase::Approach)
+        .collect();
+    assert_eq!(
+        rest.len(),
+        2,
+        "the knot and the state after its Node Deletion"
+    );
+    assert_eq!(approach.len(), 2, "two frames of the move's approach");
+    assert!(rest.iter().all(|s| s.tools == [None, None]));
+    for s in &approach {
+        assert_eq!(s.step, 0, "taken before the move's first jaw closed");
+        for t in s.tools.iter() {
+            let t = t.expect("both tools in the frame");
+            assert!(
+                t.jaw_angle_rad > 0.0,
+                "jaws open during the approach: {t:?}"
+            );
+        }
+        // At least one tool tip is in the camera's view, near the cable.
+        let in_view = s.tools.iter().flatten().any(|t| {
+            let [u, v] = camera.project(t.tip);
+            (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v)
+        });
+        assert!(in_view, "no tool tip in view: {:?}", s.tools);
+        // The state is the world's at that frame, so it differs from the rest state before it
+        // by at most a nudge.
+        let before = rest[0];
+        let moved = s
+            .points
+            .iter()
+            .zip(&before.points)
+            .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt())
+            .fold(0.0f64, f64::max);
+        assert!(
+            moved < 0.02,
+            "the cable moved {moved} m before a jaw closed"
+        );
+    }
 }

@@ -235,6 +235,8 @@ struct SimWorld {
     wedge_events: u32,
     faults: u32,
     arm_s: f64,
+    /// The cable as the learned policy looked at it, query by query (DAgger's on-policy states).
+    looked_at: Vec<Vec<Point>>,
 }
 
 impl SimWorld {
@@ -279,6 +281,8 @@ impl Perceiver for SimPerceiver<'_> {
         let mut w = self.world.borrow_mut();
         // Every frame rendered now is after the last motion, as the request's selector asks.
         w.render()?;
+        let seen = w.lockstep.world.positions().to_vec();
+        w.looked_at.push(seen);
         let mut response = PerceptionResponse::default();
         self.perception.answer(request, &w.frame, &mut response);
         Ok(response)
@@ -442,6 +446,19 @@ pub fn run_trial(
     run_dir: Option<PathBuf>,
     verbose: bool,
 ) -> Result<TrialResult, String> {
+    run_trial_looking(config, perception, knots, spec, run_dir, verbose).map(|(r, _)| r)
+}
+
+/// [`run_trial`], with the cable's sphere centres at every query a learned policy made: the
+/// states it visits, for a DAgger round (empty for O).
+pub fn run_trial_looking(
+    config: &StackConfig,
+    perception: Option<&mut Perception>,
+    knots: &KnotCache,
+    spec: TrialSpec,
+    run_dir: Option<PathBuf>,
+    verbose: bool,
+) -> Result<(TrialResult, Vec<Vec<Point>>), String> {
     let started = Instant::now();
     let params = CableParams::default();
     let world = knots.world(spec.tier, spec.seed)?;
@@ -460,6 +477,7 @@ pub fn run_trial(
         wedge_events: 0,
         faults: 0,
         arm_s: 0.0,
+        looked_at: Vec::new(),
     }));
     let mut config = config.clone();
     let policy = spec.policy.planner_policy();
@@ -504,7 +522,8 @@ pub fn run_trial(
         }
     }
     .map_err(|e| e.to_string())?;
-    let w = shared_world.borrow();
+    let mut w = shared_world.borrow_mut();
+    let looked_at = std::mem::take(&mut w.looked_at);
     let points = w.lockstep.world.positions();
     let success = is_untangled(points, w.radius);
     let bounds = config.workspace.table;
@@ -516,7 +535,7 @@ pub fn run_trial(
         .iter()
         .filter(|s| s.result.refused_outside_workspace())
         .count() as u32;
-    Ok(TrialResult {
+    let result = TrialResult {
         spec,
         success,
         clean_success: clean_success(ending, success),
@@ -532,7 +551,8 @@ pub fn run_trial(
         faults: w.faults,
         arm_s: w.arm_s,
         wall_s: started.elapsed().as_secs_f64(),
-    })
+    };
+    Ok((result, looked_at))
 }
 
 /// A clean success: the episode ended itself by Eq. 4 "untangled" (for O, its ground-truth

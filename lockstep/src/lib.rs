@@ -95,6 +95,17 @@ impl LockStep {
     /// Runs one primitive to its end (planned exactly as arm_proc plans it), then lets the
     /// world settle for `settle_s`.
     pub fn execute(&mut self, command: &ArmCommand, settle_s: f64) -> Result<Outcome, PlanError> {
+        self.execute_observed(command, settle_s, |_, _, _, _| {})
+    }
+
+    /// [`Self::execute`], calling `observe` after every world frame with the time into the
+    /// primitive (s), the world and the tools as they stand then, and the frame's jaw events.
+    pub fn execute_observed(
+        &mut self,
+        command: &ArmCommand,
+        settle_s: f64,
+        mut observe: impl FnMut(f64, &World, &[ToolPose; 2], &[JawEvent; 2]),
+    ) -> Result<Outcome, PlanError> {
         let plan = self.planner.plan(command, &self.pose)?;
         let mut outcome = Outcome {
             duration_s: plan.duration_s(),
@@ -117,13 +128,14 @@ impl LockStep {
             t += self.servo_dt;
             if t >= next_frame {
                 next_frame += frame_s;
-                let tools = self.tools().map(Some);
-                let events = self.world.step(tools);
+                let tools = self.tools();
+                let events = self.world.step(tools.map(Some));
                 for (side, e) in events.into_iter().enumerate() {
                     if e != JawEvent::None {
                         outcome.events.push((self.world.frame(), side, e));
                     }
                 }
+                observe(t, &self.world, &tools, &events);
             }
         }
         Ok(outcome)

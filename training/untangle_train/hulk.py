@@ -28,13 +28,28 @@ from .layers import Residual, conv_bn, up2
 
 KEYPOINTS = ("left_end", "right_end", "pull", "hold")
 SIGMA_LOW = 2.0  # the paper's 8 px Gaussian, at 1/4 resolution
-CHANNELS = (16, 24, 48, 64)
+# The sizes of the network (`--size`): encoder channels per stride and the dilations of the
+# residual blocks at the coarsest level, where pull and hold, global properties of the knot,
+# are decided. "s" is the round-one model; the larger ones spend the budget there.
+SIZES = {
+    "s": ((16, 24, 48, 64), (1, 2, 4)),
+    "m": ((16, 32, 64, 96), (1, 2, 4, 8, 1, 2)),
+    "l": ((24, 32, 64, 128), (1, 2, 4, 8, 1, 2, 4, 8)),
+}
+
+
+def architecture(size):
+    """The model card's words for the network of `size`."""
+    (c1, c2, c3, c4), dilations = SIZES[size]
+    return (f"size {size}: AvgPool 2x2 to 320 x 240; U-Net of conv-BN-ReLU: encoder {c1}, {c2}, {c3}, "
+            f"{c4} channels at strides 2-16 of the pooled frame, {len(dilations)} residual blocks "
+            f"(dilations {', '.join(map(str, dilations))}) at 20 x 15, decoder with additive skips to "
+            "160 x 120, 1x1 conv to 4 logits maps, bilinear x4 upsampling to 640 x 480 inside the model.")
 
 INTERFACE = {
     "inputs": "`image` float32 [N, 3, 480, 640]: RGB frame, value = (pixel / 255 - 0.5) / 0.25.",
     "outputs": "`heatmaps` float32 [N, 4, 480, 640]: spatial-softmax logits per channel, "
                "channels left end, right end, pull, hold.",
-    "architecture": "AvgPool 2x2 to 320 x 240; U-Net of conv-BN-ReLU: encoder 16, 24, 48, 64 channels at strides 2-16 of the pooled frame, 3 residual blocks (dilation 1, 2, 4) at 20 x 15, decoder with additive skips to 160 x 120, 1x1 conv to 4 logits maps, bilinear x4 upsampling to 640 x 480 inside the model.",
     "decoding": "Per channel: argmax over the 640 x 480 map (first maximum in row-major order), "
                 "then a parabola through the logits 4 px either side per axis for the sub-pixel "
                 "shift, at pixel centres (i + 0.5, j + 0.5); confidence = softmax mass in the "
@@ -45,13 +60,14 @@ INTERFACE = {
 class HulkBody(nn.Module):
     """Pooled, normalised frame [N, 3, 240, 320] -> four logits maps [N, 4, 120, 160]."""
 
-    def __init__(self):
+    def __init__(self, size="s"):
         super().__init__()
-        c1, c2, c3, c4 = CHANNELS
+        channels, dilations = SIZES[size]
+        c1, c2, c3, c4 = channels
         self.e1 = conv_bn(3, c1, 2)
         self.e2 = nn.Sequential(conv_bn(c1, c2, 2), conv_bn(c2, c2))
         self.e3 = nn.Sequential(conv_bn(c2, c3, 2), conv_bn(c3, c3))
-        self.e4 = nn.Sequential(conv_bn(c3, c4, 2), Residual(c4, 1), Residual(c4, 2), Residual(c4, 4))
+        self.e4 = nn.Sequential(conv_bn(c3, c4, 2), *(Residual(c4, d) for d in dilations))
         self.lateral = nn.Conv2d(c4, c3, 1)
         self.d3 = conv_bn(c3, c2)
         self.d2 = conv_bn(c2, c1)
@@ -70,10 +86,10 @@ class HulkBody(nn.Module):
 class Hulk(nn.Module):
     """The shipped model: preprocessed full frame in, full-resolution logits out."""
 
-    def __init__(self):
+    def __init__(self, size="s"):
         super().__init__()
         self.pool = nn.AvgPool2d(2)
-        self.body = HulkBody()
+        self.body = HulkBody(size)
 
     def forward(self, image):
         return F.interpolate(self.body(self.pool(image)), scale_factor=4, mode="bilinear", align_corners=False)
@@ -142,6 +158,8 @@ def targets(ev):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     p = trainer.parser("Train, export and evaluate HULK.", epochs=40, batch_size=16, lr=2e-3)
+    p.add_argument("--size", choices=sorted(SIZES), default="s",
+                   help="network size (SIZES): encoder widths and coarse-level residual blocks")
     p.add_argument("--keypoint-order", default="0,1,2,3",
                    help="row of the keypoint files holding our left end, right end, pull, hold")
     args = p.parse_args(argv)
@@ -157,7 +175,7 @@ def main(argv=None):
     va_x, va_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(val_items, order))
     trainer.log(f"HULK: {len(train_items)} train, {len(val_items)} val frames on {device}")
 
-    model = trainer.new_model(Hulk, args, device)
+    model = trainer.new_model(lambda: Hulk(args.size), args, device)
 
     def loss_fn(idx):
         i = torch.from_numpy(idx).to(device)
@@ -179,7 +197,8 @@ def main(argv=None):
     evaluation, check = evaluate(model_cpu, out / "hulk.onnx", val_items, order, threads)
     return report.finish("hulk", argv, out, model_cpu, example,
                          report.data_info(args.data, len(train_items), len(val_items)), train, evaluation,
-                         check, targets(evaluation), INTERFACE, total.seconds())
+                         check, targets(evaluation), {**INTERFACE, "architecture": architecture(args.size)},
+                         total.seconds())
 
 
 if __name__ == "__main__":
