@@ -63,6 +63,9 @@ rm -rf "$DATA"
 "./target/$PROFILE/datagen" --out "$DATA" --preset "$PRESET" --cache "$CACHE/episodes" \
   --policy-states "$CACHE/dagger"
 echo "[train_all] datagen in $(( $(date +%s) - T )) s"
+# The held-out states travel with the models: the suite checks HULK's accuracy on them.
+mkdir -p "$MODELS"
+cp "$DATA/heldout_states.jsonl" "$MODELS/heldout_states.jsonl"
 
 echo "[train_all] training -> $MODELS"
 SMOKE_FLAG=()

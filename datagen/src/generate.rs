@@ -28,6 +28,9 @@ use crate::write;
 const W: usize = 640;
 const H: usize = 480;
 
+/// The held-out split's states at rest, one JSON object per line (see `states`).
+pub const HELDOUT_STATES: &str = "heldout_states.jsonl";
+
 /// Streams of random numbers, one per kind of item.
 const HULK_STREAM: u64 = 1 << 40;
 const CYLINDER_STREAM: u64 = 2 << 40;
@@ -264,6 +267,16 @@ impl Generator {
 
     fn split(&self, plan: &SplitPlan, salt: u64, out: &Path) -> Result<Counts, String> {
         let states = self.states(plan)?;
+        if plan.name == "val" {
+            // The held-out states a decision sees (tools at home), small enough to ship with
+            // the models: their test renders them again and checks HULK's accuracy on them.
+            let rest: Vec<CableSample> = states
+                .iter()
+                .filter(|s| s.phase == Phase::Rest)
+                .cloned()
+                .collect();
+            write_states(&out.join(HELDOUT_STATES), &rest)?;
+        }
         let root = Rng::new(0x5eed_da7a ^ salt);
         let hulk_dir = out.join("hulk").join(plan.name);
         let loki_dir = out.join("loki").join(plan.name);

@@ -28,25 +28,37 @@ from .data import load_rgb, load_spiderman_pooled, spiderman_items
 from .export import OutputDiff, export_onnx, run_both, session
 from .layers import conv_bn
 
-POOL = 4
 AUX_WEIGHT = 0.05
+# Input resolutions (`--size`): the frame's average pooling, and the first convolution's stride
+# that brings it back to 160 x 120. "s" is round one's; "hr" sees the frame at 320 x 240, where
+# a crossing hidden in a tight knot is still a few pixels wide, for about the same compute.
+SIZES = {"s": (4, 1), "hr": (2, 2)}
 
 INTERFACE = {
     "inputs": "`image` float32 [N, 3, 480, 640]: RGB frame, value = (pixel / 255 - 0.5) / 0.25.",
     "outputs": "`score` float32 [N]: density score, larger = denser.",
-    "architecture": "siamese: one score per image, so past keyframes' scores are cached; AvgPool 4x4 to 160 x 120, a conv-BN-ReLU at 160 x 120 then three at stride 2 (8, 16, 32, 48 channels), global average pooling, a linear layer to the score.",
     "decoding": "d(I1, I2) = sigmoid(score(I1) - score(I2)); I1 is denser when d > 0.5, i.e. "
                 "score(I1) > score(I2). Untangled test: compare with the score of "
                 "spiderman_ref.png (a knot-free cable with one crossing), recorded in the metrics.",
 }
 
 
-class SpidermanBody(nn.Module):
-    """Pooled, normalised frame [N, 3, 120, 160] -> score [N]."""
+def architecture(size):
+    """The model card's words for the network of `size`."""
+    pool, stride = SIZES[size]
+    return (f"size {size}: siamese: one score per image, so past keyframes' scores are cached; AvgPool "
+            f"{pool}x{pool} to {640 // pool} x {480 // pool}, a conv-BN-ReLU of stride {stride} to 160 x 120 "
+            "then three at stride 2 (8, 16, 32, 48 channels), global average pooling, a linear layer to "
+            "the score.")
 
-    def __init__(self):
+
+class SpidermanBody(nn.Module):
+    """Pooled, normalised frame [N, 3, 480 / pool, 640 / pool] -> score [N]."""
+
+    def __init__(self, size="s"):
         super().__init__()
-        self.features = nn.Sequential(conv_bn(3, 8), conv_bn(8, 16, 2), conv_bn(16, 32, 2), conv_bn(32, 48, 2))
+        stride = SIZES[size][1]
+        self.features = nn.Sequential(conv_bn(3, 8, stride), conv_bn(8, 16, 2), conv_bn(16, 32, 2), conv_bn(32, 48, 2))
         self.fc = nn.Linear(48, 1)
 
     def forward(self, x):
@@ -56,10 +68,10 @@ class SpidermanBody(nn.Module):
 class Spiderman(nn.Module):
     """The shipped model: preprocessed full frame in, score out."""
 
-    def __init__(self):
+    def __init__(self, size="s"):
         super().__init__()
-        self.pool = nn.AvgPool2d(POOL)
-        self.body = SpidermanBody()
+        self.pool = nn.AvgPool2d(SIZES[size][0])
+        self.body = SpidermanBody(size)
 
     def forward(self, image):
         return self.body(self.pool(image))
@@ -76,8 +88,8 @@ def rank_loss(scores, crossings):
     return rank + AUX_WEIGHT * F.smooth_l1_loss(scores, crossings.float())
 
 
-def spiderman_loss(body, pooled_sum, crossings, augment):
-    x = pooled_sum.float() / (POOL * POOL * 255.0)
+def spiderman_loss(body, pooled_sum, crossings, augment, pool):
+    x = pooled_sum.float() / (pool * pool * 255.0)
     if augment:
         x = photometric(x)
     return rank_loss(body(normalise(x)), crossings)
@@ -147,7 +159,10 @@ def targets(ev):
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
-    args = trainer.parser("Train, export and evaluate SPiDERMan.", epochs=40, batch_size=32, lr=2e-3).parse_args(argv)
+    p = trainer.parser("Train, export and evaluate SPiDERMan.", epochs=40, batch_size=32, lr=2e-3)
+    p.add_argument("--size", choices=sorted(SIZES), default="s", help="input resolution (SIZES)")
+    args = p.parse_args(argv)
+    pool = SIZES[args.size][0]
     total, threads, device, out = trainer.start(args)
     ref_path = Path(args.data) / "ref.png"
     if not ref_path.is_file():
@@ -155,19 +170,19 @@ def main(argv=None):
 
     tr_paths, tr_c = spiderman_items(Path(args.data) / "train", args.limit)
     va_paths, va_c = spiderman_items(Path(args.data) / "val", args.limit)
-    tr_x = torch.from_numpy(load_spiderman_pooled(tr_paths, POOL)).to(device)
-    va_x = torch.from_numpy(load_spiderman_pooled(va_paths, POOL)).to(device)
+    tr_x = torch.from_numpy(load_spiderman_pooled(tr_paths, pool)).to(device)
+    va_x = torch.from_numpy(load_spiderman_pooled(va_paths, pool)).to(device)
     tr_ct, va_ct = torch.from_numpy(tr_c).to(device), torch.from_numpy(va_c).to(device)
     trainer.log(f"SPiDERMan: {len(tr_paths)} train, {len(va_paths)} val frames on {device}")
 
-    model = trainer.new_model(Spiderman, args, device)
+    model = trainer.new_model(lambda: Spiderman(args.size), args, device)
 
     def loss_fn(idx):
         i = torch.from_numpy(idx).to(device)
-        return spiderman_loss(model.body, tr_x[i], tr_ct[i], augment=True)
+        return spiderman_loss(model.body, tr_x[i], tr_ct[i], augment=True, pool=pool)
 
     def val_fn():
-        scores = torch.cat([model.body(normalise(va_x[s:s + 64].float() / (POOL * POOL * 255.0)))
+        scores = torch.cat([model.body(normalise(va_x[s:s + 64].float() / (pool * pool * 255.0)))
                             for s in range(0, len(va_x), 64)])
         acc = pair_accuracy(scores.cpu().numpy(), va_c)["overall"]["accuracy"]
         return {"val_loss": rank_loss(scores, va_ct).item(), "val_pair_accuracy": acc}
@@ -183,7 +198,8 @@ def main(argv=None):
     evaluation, check = evaluate(model_cpu, out / "spiderman.onnx", va_paths, va_c, ref_path, threads)
     return report.finish("spiderman", argv, out, model_cpu, example,
                          report.data_info(args.data, len(tr_paths), len(va_paths)), info, evaluation, check,
-                         targets(evaluation), INTERFACE, total.seconds())
+                         targets(evaluation), {**INTERFACE, "architecture": architecture(args.size)},
+                         total.seconds())
 
 
 if __name__ == "__main__":

@@ -27,6 +27,8 @@ def main(argv=None):
     p.add_argument("--hulk-minutes", type=float, default=50.0)
     p.add_argument("--loki-minutes", type=float, default=8.0)
     p.add_argument("--spiderman-minutes", type=float, default=10.0)
+    p.add_argument("--hulk-size", default="s", help="hulk.SIZES")
+    p.add_argument("--spiderman-size", default="s", help="spiderman.SIZES")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--smoke", action="store_true")
@@ -37,9 +39,10 @@ def main(argv=None):
     if args.threads:
         common += ["--threads", str(args.threads)]
     results = {}
+    sizes = {"hulk": ["--size", args.hulk_size], "loki": [], "spiderman": ["--size", args.spiderman_size]}
     for module, minutes in ((hulk, args.hulk_minutes), (loki, args.loki_minutes), (spiderman, args.spiderman_minutes)):
         name = module.__name__.rsplit(".", 1)[1]
-        extra = SMOKE if args.smoke else ["--max-minutes", str(minutes)]
+        extra = (SMOKE if args.smoke else ["--max-minutes", str(minutes)]) + sizes[name]
         timer = Timer()
         log(f"== {name} ==")
         results[name] = module.main(["--data", str(data / name), *common, *extra])
