@@ -183,7 +183,7 @@ def main(argv=None):
 
     def val_fn():
         scores = torch.cat([model.body(normalise(va_x[s:s + 64].float() / (pool * pool * 255.0)))
-                            for s in range(0, len(va_x), 64)])
+                            for s in range(0, len(va_x), 64)]).float()
         acc = pair_accuracy(scores.cpu().numpy(), va_c)["overall"]["accuracy"]
         return {"val_loss": rank_loss(scores, va_ct).item(), "val_pair_accuracy": acc}
 

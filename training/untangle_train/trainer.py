@@ -3,7 +3,14 @@
 The learning rate follows a cosine from --lr to 0 over the run's progress, where progress is
 the larger of steps done / (epochs x steps per epoch) and training time / --max-minutes: a run
 cut short by its time limit still ends annealed instead of at a high learning rate.
+
+Precision: on a CPU with bfloat16 support (AVX-512 BF16 or AMX, as this project's machine has)
+the forward and backward passes run under bfloat16 autocast with channels-last weights, about 3x
+the float32 speed measured here for HULK; the weights, the optimiser and the exported model
+stay float32, and the losses' softmax and log run in float32 under autocast's own rules.
 """
+
+import contextlib
 
 import argparse
 import math
@@ -30,7 +37,26 @@ def parser(description, epochs, batch_size, lr):
     p.add_argument("--weight-decay", type=float, default=1e-4)
     p.add_argument("--threads", type=int, default=None, help="torch / ORT threads (default $UNTANGLE_TRAIN_THREADS or 2)")
     p.add_argument("--limit", type=int, default=0, help="use only the first N examples of each split (0: all)")
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+                   help="training arithmetic; auto: bf16 autocast on a CPU that supports it, else fp32")
     return p
+
+
+def uses_bf16(args, device):
+    """Whether training runs under bfloat16 autocast (see the module's docstring)."""
+    if args.precision == "fp32" or device.type != "cpu":
+        return False
+    supported = torch.ops.mkldnn._is_mkldnn_bf16_supported()
+    if args.precision == "bf16" and not supported:
+        raise SystemExit("--precision bf16: this CPU has no bfloat16 support")
+    return supported
+
+
+def autocast(args, device):
+    """The context the forward and backward passes run in."""
+    if uses_bf16(args, device):
+        return torch.autocast("cpu", dtype=torch.bfloat16)
+    return contextlib.nullcontext()
 
 
 def start(args):
@@ -50,7 +76,10 @@ def new_model(cls, args, device):
     model = cls()
     if args.init:
         load_init(model, args.init)
-    return model.to(device)
+    model = model.to(device)
+    if uses_bf16(args, device):
+        model = model.to(memory_format=torch.channels_last)
+    return model
 
 
 def log(msg):
@@ -61,6 +90,7 @@ def fit(model, n_train, loss_fn, val_fn, args):
     """Train `model` with AdamW; loss_fn(indices) -> loss on those training examples, val_fn() ->
     dict of validation numbers (called in eval mode after every epoch, partial or not)."""
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    device = next(model.parameters()).device
     bs = min(args.batch_size, n_train)
     steps_per_epoch = max(1, n_train // bs)
     total = args.epochs * steps_per_epoch
@@ -80,7 +110,8 @@ def fit(model, n_train, loss_fn, val_fn, args):
             lr_now = args.lr * 0.5 * (1.0 + math.cos(math.pi * progress))
             for g in opt.param_groups:
                 g["lr"] = lr_now
-            loss = loss_fn(perm[k * bs:(k + 1) * bs])
+            with autocast(args, device):
+                loss = loss_fn(perm[k * bs:(k + 1) * bs])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
@@ -90,7 +121,7 @@ def fit(model, n_train, loss_fn, val_fn, args):
         if not losses:
             break
         model.eval()
-        with torch.no_grad():
+        with torch.no_grad(), autocast(args, device):
             val = val_fn()
         row = {"epoch": epoch + 1, "steps": len(losses), "train_loss": float(np.mean(losses)),
                "lr_end": lr_now, "seconds": timer.seconds(), **val}
@@ -99,7 +130,8 @@ def fit(model, n_train, loss_fn, val_fn, args):
         if stopped_by == "time":
             break
     return {"epochs_run": len(history), "steps": step, "wall_s": timer.seconds(),
-            "stopped_by": stopped_by, "batch_size": bs, "history": history}
+            "stopped_by": stopped_by, "batch_size": bs,
+            "precision": "bf16 autocast" if uses_bf16(args, device) else "fp32", "history": history}
 
 
 def save_checkpoint(path, model, args, train_info):
