@@ -15,7 +15,7 @@ use sim::GripperView;
 use sim::Point;
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams, ToolPose};
-use sim::knots::Tier;
+use sim::knots::{KnotError, Tier};
 use sim::topology::CableGraph;
 use sim::world::World;
 use stack_config::StackConfig;
@@ -235,9 +235,28 @@ impl ApproachFrames {
     }
 }
 
-/// The seeded knot of `tier` as a world (for callers without a cache).
-pub fn knot_world(tier: Tier, seed: u64) -> Result<World, String> {
+/// A seed whose knot cannot be tied: every draw and every slack of the generator tried (the
+/// generator's words). Such a seed gives no states; a dataset goes on without it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Untieable {
+    pub tier: u32,
+    pub seed: u64,
+    pub why: KnotError,
+}
+
+impl std::fmt::Display for Untieable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "tier {} seed {}: {}", self.tier, self.seed, self.why)
+    }
+}
+
+/// The seeded knot of `tier` as a world.
+pub fn knot_world(tier: Tier, seed: u64) -> Result<World, Untieable> {
     World::with_knot(tier, seed, &CableParams::default(), JawParams::default())
         .map(|(w, _)| w)
-        .map_err(|e| format!("tier {} seed {seed}: {e}", tier.number()))
+        .map_err(|why| Untieable {
+            tier: tier.number(),
+            seed,
+            why,
+        })
 }

@@ -194,7 +194,17 @@ impl Generator {
         {
             return read_states(path);
         }
-        let world = knot_world(tier, seed)?;
+        let world = match knot_world(tier, seed) {
+            Ok(w) => w,
+            Err(untieable) => {
+                // Seeded, so it stays so: cached as an episode without states.
+                tracing::warn!("no states from {untieable}");
+                if let Some(path) = &cached {
+                    write_states(path, &[])?;
+                }
+                return Ok(Vec::new());
+            }
+        };
         let states = episode(
             &self.config,
             world,
@@ -246,6 +256,14 @@ impl Generator {
             }
             states
         })?;
+        let untieable = per_episode.iter().filter(|s| s.is_empty()).count();
+        if untieable > 0 {
+            tracing::warn!(
+                "{}: {untieable} of {} episodes without states (their knots cannot be tied)",
+                plan.name,
+                episodes.len()
+            );
+        }
         let mut states: Vec<CableSample> = per_episode.into_iter().flatten().collect();
         // The policy's states train; the held-out split stays the oracle's episodes.
         if plan.name == "train"
@@ -501,6 +519,24 @@ fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads:
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_seed_whose_knot_cannot_be_tied_gives_no_states_and_stays_cached_so() {
+        // Tier 2 seed 13: every draw at every slack is too short for its knot (it stopped the
+        // whole dataset once).
+        let dir = std::env::temp_dir().join(format!("datagen_untie_{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let config = StackConfig::defaults().unwrap();
+        let g = Generator::new(config, 1).unwrap().with_cache(&dir).unwrap();
+        let plan = Preset::named("full").unwrap().splits[0].clone();
+        let states = g.episode_states(&plan, Tier::T2, 13).unwrap();
+        assert!(states.is_empty());
+        let cached = dir.join("train_t2_s13_m4a.jsonl");
+        assert_eq!(read_states(&cached).unwrap(), vec![]);
+        // The second time it is read, not tried again.
+        assert!(g.episode_states(&plan, Tier::T2, 13).unwrap().is_empty());
+        let _ = fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn a_cache_of_another_configuration_is_emptied_and_restamped() {

@@ -34,7 +34,7 @@ use sim::Point;
 use sim::cable::Cable;
 use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
-use sim::knots::{Tier, generate};
+use sim::knots::{KnotError, Tier, generate};
 use sim::topology::is_untangled;
 use sim::world::World;
 use sim::{Appearance, CameraModel, GripperView, Scene};
@@ -401,7 +401,34 @@ pub struct KnotCache {
 }
 
 /// One knot of the cache: empty until its first trial has generated it (or failed to).
-type KnotSlot = OnceLock<Result<SettledKnot, String>>;
+type KnotSlot = OnceLock<Result<SettledKnot, KnotError>>;
+
+/// Why the cache has no world for a knot.
+#[derive(Debug, Clone, PartialEq)]
+pub enum KnotCacheError {
+    /// The generator could not tie this seed's knot (every draw and slack tried).
+    Untieable {
+        tier: u32,
+        seed: u64,
+        why: KnotError,
+    },
+    /// The settled cable could not be made again (its parameters refused).
+    Cable(String),
+    /// A thread died holding the cache.
+    Poisoned,
+}
+
+impl std::fmt::Display for KnotCacheError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            KnotCacheError::Untieable { tier, seed, why } => {
+                write!(f, "tier {tier} seed {seed}: {why}")
+            }
+            KnotCacheError::Cable(e) => write!(f, "the settled cable: {e}"),
+            KnotCacheError::Poisoned => write!(f, "the knot cache was poisoned"),
+        }
+    }
+}
 
 /// A generated cable at rest: its parameters and sphere centres.
 struct SettledKnot {
@@ -412,25 +439,25 @@ struct SettledKnot {
 impl KnotCache {
     /// The world of `tier`'s knot for `seed`, generating it on first use. A second thread that
     /// asks for a knot being generated waits for it instead of generating it again.
-    pub fn world(&self, tier: Tier, seed: u64) -> Result<World, String> {
+    pub fn world(&self, tier: Tier, seed: u64) -> Result<World, KnotCacheError> {
         let cell = {
-            let mut knots = self
-                .knots
-                .lock()
-                .map_err(|_| "the knot cache was poisoned".to_string())?;
+            let mut knots = self.knots.lock().map_err(|_| KnotCacheError::Poisoned)?;
             knots.entry((tier, seed)).or_default().clone()
         };
         let knot = cell.get_or_init(|| {
-            generate(tier, seed, &CableParams::default())
-                .map(|k| SettledKnot {
-                    params: k.cable.params().clone(),
-                    positions: k.cable.positions().to_vec(),
-                })
-                .map_err(|e| format!("tier {} seed {seed}: {e}", tier.number()))
+            generate(tier, seed, &CableParams::default()).map(|k| SettledKnot {
+                params: k.cable.params().clone(),
+                positions: k.cable.positions().to_vec(),
+            })
         });
-        let knot = knot.as_ref().map_err(Clone::clone)?;
+        let knot = knot.as_ref().map_err(|why| KnotCacheError::Untieable {
+            tier: tier.number(),
+            seed,
+            why: why.clone(),
+        })?;
         // A fresh cable from the settled centres is the generated cable: it too starts at rest.
-        let cable = Cable::new(knot.params.clone(), &knot.positions).map_err(|e| e.to_string())?;
+        let cable = Cable::new(knot.params.clone(), &knot.positions)
+            .map_err(|e| KnotCacheError::Cable(e.to_string()))?;
         Ok(World::new(cable, JawParams::default(), seed))
     }
 }
@@ -461,7 +488,9 @@ pub fn run_trial_looking(
 ) -> Result<(TrialResult, Vec<Vec<Point>>), String> {
     let started = Instant::now();
     let params = CableParams::default();
-    let world = knots.world(spec.tier, spec.seed)?;
+    let world = knots
+        .world(spec.tier, spec.seed)
+        .map_err(|e| e.to_string())?;
     let lockstep = LockStep::new(config, world).map_err(|e| e.to_string())?;
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)
         .map_err(|e| e.to_string())?;

@@ -18,7 +18,7 @@ use clap::Parser;
 use datagen::episodes::{CableSample, Source};
 use datagen::states::write_states;
 use evaluation::cli::{parse_policy, parse_tier};
-use evaluation::{KnotCache, TrialPolicy, TrialSpec, run_trial_looking};
+use evaluation::{KnotCache, KnotCacheError, TrialPolicy, TrialSpec, run_trial_looking};
 use perception_proc::Perception;
 use sim::knots::Tier;
 use stack_config::StackConfig;
@@ -120,6 +120,15 @@ fn main() -> ExitCode {
                     }
                 };
                 while let Some((tier, seed, path)) = queue.lock().ok().and_then(|mut q| q.pop()) {
+                    // A seed whose knot cannot be tied gives no states (and is not tried again).
+                    if let Err(e @ KnotCacheError::Untieable { .. }) = knots.world(tier, seed) {
+                        tracing::warn!("no states from {e}");
+                        if let Err(e) = write_states(&path, &[]) {
+                            tracing::error!("{e}");
+                            *failed.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+                        }
+                        continue;
+                    }
                     let spec = TrialSpec { tier, seed, policy };
                     let r = run_trial_looking(
                         &config,
