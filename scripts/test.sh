@@ -19,9 +19,12 @@ echo "[test] training: smoke retrain (datagen smoke preset -> train, export, che
 SMOKE_DIR="$(mktemp -d)"
 trap 'rm -rf "$SMOKE_DIR"' EXIT
 bash scripts/train_all.sh --smoke --data "$SMOKE_DIR/data" --models "$SMOKE_DIR/models"
-for f in hulk.onnx loki.onnx spiderman.onnx hulk.md loki.md spiderman.md spiderman_ref.png; do
+for f in hulk.onnx loki.onnx spiderman.onnx hulk.md loki.md spiderman.md spiderman_ref.png heldout_states.jsonl; do
   [ -s "$SMOKE_DIR/models/$f" ] || { echo "[test] smoke retrain did not write $f" >&2; exit 1; }
 done
+# The DAgger round's states reached the training split, and the approach frames (tools in view).
+grep -Eq '"train": \{[^}]*"approach_states": [1-9][0-9]*, "policy_states": [1-9]' "$SMOKE_DIR/data/manifest.json" \
+  || { echo "[test] the smoke dataset lacks the policy's or the approach states:" >&2; cat "$SMOKE_DIR/data/manifest.json" >&2; exit 1; }
 echo "[test] training: pytest"
 (cd training && "$ROOT/.deps/venv/bin/python" -m pytest -q -p no:cacheprovider)
 echo "[test] cargo test"
