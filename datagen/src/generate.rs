@@ -28,6 +28,29 @@ use crate::write;
 const W: usize = 640;
 const H: usize = 480;
 
+/// Spheres closer than this to where they were count as not moved, m: a state that moved no
+/// sphere further is the one before it again.
+const SAME_STATE_M: f64 = 0.0005;
+
+/// `states` without those that repeat the one kept before them: a policy asks again without
+/// moving after a refused command, and sees the same cable.
+fn distinct_in_turn(states: Vec<CableSample>) -> Vec<CableSample> {
+    let mut kept: Vec<CableSample> = Vec::with_capacity(states.len());
+    for s in states {
+        let repeat = kept.last().is_some_and(|k| {
+            k.points.len() == s.points.len()
+                && k.points.iter().zip(&s.points).all(|(a, b)| {
+                    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+                    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() < SAME_STATE_M
+                })
+        });
+        if !repeat {
+            kept.push(s);
+        }
+    }
+    kept
+}
+
 /// The held-out split's states at rest, one JSON object per line (see `states`).
 pub const HELDOUT_STATES: &str = "heldout_states.jsonl";
 
@@ -271,7 +294,7 @@ impl Generator {
         {
             let before = states.len();
             for f in state_files(dir)? {
-                states.extend(read_states(&f)?);
+                states.extend(distinct_in_turn(read_states(&f)?));
             }
             tracing::info!(
                 "{}: {} states the policy visited, from {}",
@@ -519,6 +542,24 @@ fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads:
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_state_that_repeats_the_one_before_is_dropped() {
+        use crate::episodes::Source;
+        let at = |x: f64| {
+            CableSample::at_rest(
+                1,
+                1,
+                0,
+                Source::Policy,
+                vec![[x, 0.0, 0.0], [x + 0.01, 0.0, 0.0]],
+            )
+        };
+        let kept = distinct_in_turn(vec![at(0.0), at(0.0001), at(0.003), at(0.0)]);
+        let xs: Vec<f64> = kept.iter().map(|s| s.points[0][0]).collect();
+        // The second moved 0.1 mm: the same state; the last came back, after another.
+        assert_eq!(xs, [0.0, 0.003, 0.0]);
+    }
 
     #[test]
     fn a_seed_whose_knot_cannot_be_tied_gives_no_states_and_stays_cached_so() {
