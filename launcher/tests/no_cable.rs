@@ -4,41 +4,13 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::time::Duration;
 
-use common::stack::start;
-use common::{built_binaries, repo_root};
+use common::built_binaries;
+use common::stack::{start, write_config};
 use journal::{Record, read};
-use stack_config::DEFAULT_TOML;
 
 const NAMESPACE: &str = "t_no_cable";
-
-fn write_config() -> PathBuf {
-    let models = repo_root().join("models");
-    let text = DEFAULT_TOML
-        .replace(
-            "namespace = \"untangle\"",
-            &format!("namespace = \"{NAMESPACE}\""),
-        )
-        .replace("127.0.0.1:48051", "127.0.0.1:48271")
-        .replace("127.0.0.1:48052", "127.0.0.1:48272")
-        .replacen("backend = \"sim\"", "backend = \"pattern\"", 1)
-        // No simulated world without its camera: the arm simulates its own PSMs in-process.
-        .replace("backend = \"socket\"", "backend = \"sim\"")
-        .replace("no_cable_frames = 40", "no_cable_frames = 8")
-        .replace(
-            "models_dir = \"models\"",
-            &format!("models_dir = {:?}", models.to_string_lossy()),
-        );
-    assert!(
-        text.contains("backend = \"pattern\"") && !text.contains("backend = \"socket\""),
-        "the backend keys moved"
-    );
-    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 #[test]
 fn the_test_pattern_moves_nothing_and_the_episode_ends_saying_why() {
@@ -49,7 +21,17 @@ fn the_test_pattern_moves_nothing_and_the_episode_ends_saying_why() {
         "perception_proc",
         "planner_proc",
     ]);
-    let config = write_config();
+    let config = write_config(
+        NAMESPACE,
+        [48271, 48272],
+        &[
+            // The camera (the only backend set to sim): the test pattern.
+            ("backend = \"sim\"", "backend = \"pattern\""),
+            // No simulated world without its camera: the arm simulates its PSMs in-process.
+            ("backend = \"socket\"", "backend = \"sim\""),
+            ("no_cable_frames = 40", "no_cable_frames = 8"),
+        ],
+    );
     let run_dir = std::env::temp_dir().join(format!("{NAMESPACE}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
     let mut stack = start(&bin_dir, &config, &run_dir);

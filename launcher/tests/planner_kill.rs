@@ -5,34 +5,13 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::time::Duration;
 
-use common::stack::{pid_of, start};
-use common::{built_binaries, repo_root};
+use common::built_binaries;
+use common::stack::{pid_of, start, write_config};
 use journal::{Record, read};
-use stack_config::DEFAULT_TOML;
 
 const NAMESPACE: &str = "t_planner_kill";
-
-fn write_config() -> PathBuf {
-    let models = repo_root().join("models");
-    let text = DEFAULT_TOML
-        .replace(
-            "namespace = \"untangle\"",
-            &format!("namespace = \"{NAMESPACE}\""),
-        )
-        .replace("127.0.0.1:48051", "127.0.0.1:48261")
-        .replace("127.0.0.1:48052", "127.0.0.1:48262")
-        .replace("max_actions = 30", "max_actions = 6")
-        .replace(
-            "models_dir = \"models\"",
-            &format!("models_dir = {:?}", models.to_string_lossy()),
-        );
-    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 #[test]
 fn planner_resumes_from_its_journal_after_sigkill() {
@@ -43,7 +22,11 @@ fn planner_resumes_from_its_journal_after_sigkill() {
         "perception_proc",
         "planner_proc",
     ]);
-    let config = write_config();
+    let config = write_config(
+        NAMESPACE,
+        [48261, 48262],
+        &[("max_actions = 30", "max_actions = 6")],
+    );
     let run_dir = std::env::temp_dir().join(format!("{NAMESPACE}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
     let mut stack = start(&bin_dir, &config, &run_dir);

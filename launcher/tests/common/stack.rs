@@ -7,7 +7,35 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use stack_config::DEFAULT_TOML;
+
 use super::repo_root;
+
+/// The default configuration for a whole-stack test: its own iceoryx2 `namespace`, the PSMs'
+/// streamer ports `ports` (tests run side by side), the shipped models by absolute path, then
+/// each of `edits` (text, replacement) applied; written to the temp folder. An edit whose text
+/// is not in the configuration fails the test: the key it meant has moved.
+pub fn write_config(namespace: &str, ports: [u16; 2], edits: &[(&str, &str)]) -> PathBuf {
+    let models = repo_root().join("models");
+    let mut text = DEFAULT_TOML
+        .replace(
+            "namespace = \"untangle\"",
+            &format!("namespace = \"{namespace}\""),
+        )
+        .replace("127.0.0.1:48051", &format!("127.0.0.1:{}", ports[0]))
+        .replace("127.0.0.1:48052", &format!("127.0.0.1:{}", ports[1]))
+        .replace(
+            "models_dir = \"models\"",
+            &format!("models_dir = {:?}", models.to_string_lossy()),
+        );
+    for (from, to) in edits {
+        assert!(text.contains(from), "the configuration has no {from:?}");
+        text = text.replace(from, to);
+    }
+    let path = std::env::temp_dir().join(format!("{namespace}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
 
 /// The launcher, stopped (SIGTERM, then SIGKILL) when the test ends however it ends.
 pub struct Stack {
