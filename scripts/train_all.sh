@@ -11,6 +11,11 @@
 #   bash scripts/train_all.sh                    # full: data/ and models/
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
 #   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--smoke]
+#   bash scripts/train_all.sh --seeds 1-12 --hulk-minutes 30   # a smaller retrain
+# --seeds picks the training knot seeds of both the DAgger round and datagen (default 1-30);
+# --hulk-minutes, --loki-minutes, --spiderman-minutes, --hulk-size, --spiderman-size and
+# --init-from DIR (fine-tune from DIR's checkpoints) go to
+# the training (python -m untangle_train.train_all --help).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -19,13 +24,20 @@ SMOKE=0
 DATA=""
 MODELS=""
 CACHE=""
+SEEDS=""
+TRAIN_ARGS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --smoke) SMOKE=1 ;;
     --data) DATA="$2"; shift ;;
     --models) MODELS="$2"; shift ;;
     --cache) CACHE="$2"; shift ;;
-    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR]" >&2; exit 2 ;;
+    --seeds) SEEDS="$2"; shift ;;
+    --hulk-minutes|--loki-minutes|--spiderman-minutes|--hulk-size|--spiderman-size|--init-from)
+      TRAIN_ARGS+=("$1" "$2"); shift ;;
+    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B]" \
+         "[--hulk-minutes M] [--loki-minutes M] [--spiderman-minutes M] [--hulk-size S] [--spiderman-size S] [--init-from DIR]" >&2
+       exit 2 ;;
   esac
   shift
 done
@@ -44,8 +56,10 @@ else
   MODELS="${MODELS:-$ROOT/models}"
   CACHE="${CACHE:-$ROOT/data_cache}"
   PRESET=full
-  DAGGER=(--seeds 1-30 --threads 2)
+  DAGGER=(--seeds "${SEEDS:-1-30}" --threads 2)
 fi
+DATAGEN_SEEDS=()
+[ -n "$SEEDS" ] && DATAGEN_SEEDS=(--train-seeds "$SEEDS")
 
 bash scripts/setup.sh --training
 source scripts/env.sh
@@ -61,7 +75,7 @@ echo "[train_all] DAgger states in $(( $(date +%s) - T )) s"
 T=$(date +%s)
 rm -rf "$DATA"
 "./target/$PROFILE/datagen" --out "$DATA" --preset "$PRESET" --cache "$CACHE/episodes" \
-  --policy-states "$CACHE/dagger"
+  --policy-states "$CACHE/dagger" "${DATAGEN_SEEDS[@]}"
 echo "[train_all] datagen in $(( $(date +%s) - T )) s"
 # The held-out states travel with the models: the suite checks HULK's accuracy on them.
 mkdir -p "$MODELS"
@@ -71,6 +85,6 @@ echo "[train_all] training -> $MODELS"
 SMOKE_FLAG=()
 [ "$SMOKE" -eq 1 ] && SMOKE_FLAG=(--smoke)
 PYTHONPATH="$ROOT/training" "$ROOT/.deps/venv/bin/python" -m untangle_train.train_all \
-  --data "$DATA" --out "$MODELS" "${SMOKE_FLAG[@]}"
+  --data "$DATA" --out "$MODELS" "${SMOKE_FLAG[@]}" "${TRAIN_ARGS[@]}"
 
 echo "[train_all] done in $(( $(date +%s) - START )) s: $MODELS"

@@ -1,6 +1,7 @@
 //! datagen: writes the training datasets from the simulator.
 //!
-//! cargo run --release -p datagen -- --out data [--preset full|smoke] [--threads N] [--config FILE]
+//! cargo run --release -p datagen -- --out data [--preset full|smoke] [--train-seeds 1-30]
+//!     [--threads N] [--config FILE] [--cache DIR] [--policy-states DIR]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -33,6 +34,10 @@ struct Args {
     /// train split.
     #[arg(long)]
     policy_states: Option<PathBuf>,
+    /// The train split's knot seeds, first-last, instead of the preset's (never a held-out
+    /// seed): a smaller retrain that fits the time at hand.
+    #[arg(long, value_parser = datagen::preset::parse_train_seeds)]
+    train_seeds: Option<std::ops::RangeInclusive<u64>>,
 }
 
 fn parse_preset(name: &str) -> Result<Preset, String> {
@@ -60,7 +65,11 @@ fn run(args: Args) -> Result<(), String> {
         generator = generator.with_cache(dir)?;
     }
     generator.policy_states = args.policy_states.clone();
-    let counts = generator.run(&args.preset, &args.out)?;
+    let preset = match args.train_seeds.clone() {
+        Some(seeds) => args.preset.clone().with_train_seeds(seeds),
+        None => args.preset.clone(),
+    };
+    let counts = generator.run(&preset, &args.out)?;
     // Not log lines: what was written (each split, then the folder) is the binary's result, on
     // stdout; its progress is logged.
     for (split, c) in counts {

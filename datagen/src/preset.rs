@@ -31,7 +31,56 @@ pub struct Preset {
 /// HULK's keypoints that LOKI has to correct.
 pub const CROP_JITTER_PX: f64 = 12.0;
 
+/// Why a range of training seeds was refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SeedsError {
+    /// Not `first-last` with two unsigned integers.
+    Malformed(String),
+    /// The first seed is after the last.
+    Reversed(String),
+    /// The range overlaps the held-out seeds of the model cards (1001-1006) or of the table
+    /// (2001-2012), which never train.
+    HeldOut(String),
+}
+
+impl std::fmt::Display for SeedsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SeedsError::Malformed(s) => write!(f, "seeds {s}: expected first-last, e.g. 1-30"),
+            SeedsError::Reversed(s) => write!(f, "seeds {s}: the first is after the last"),
+            SeedsError::HeldOut(s) => write!(
+                f,
+                "seeds {s} overlap the held-out seeds (1001-1006, 2001-2012)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SeedsError {}
+
+/// Parses a range of training seeds, `first-last`, refusing any held-out seed.
+pub fn parse_train_seeds(s: &str) -> Result<std::ops::RangeInclusive<u64>, SeedsError> {
+    let malformed = || SeedsError::Malformed(s.to_string());
+    let (a, b) = s.split_once('-').ok_or_else(malformed)?;
+    let a = a.trim().parse::<u64>().map_err(|_| malformed())?;
+    let b = b.trim().parse::<u64>().map_err(|_| malformed())?;
+    if a > b {
+        return Err(SeedsError::Reversed(s.to_string()));
+    }
+    if a <= 2012 && b >= 1001 {
+        return Err(SeedsError::HeldOut(s.to_string()));
+    }
+    Ok(a..=b)
+}
+
 impl Preset {
+    /// The same preset on other training seeds: a smaller (or larger) retrain, recorded in the
+    /// manifest. The validation split keeps its held-out seeds.
+    pub fn with_train_seeds(mut self, seeds: std::ops::RangeInclusive<u64>) -> Preset {
+        self.splits[0].seeds = seeds;
+        self
+    }
+
     pub fn named(name: &str) -> Option<Preset> {
         match name {
             "full" => Some(Preset {
@@ -86,5 +135,30 @@ impl Preset {
             }),
             _ => None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn train_seeds_parse_and_refuse_held_out_ones() {
+        assert_eq!(parse_train_seeds("1-12"), Ok(1..=12));
+        assert_eq!(parse_train_seeds(" 3 - 3"), Ok(3..=3));
+        assert!(matches!(parse_train_seeds("12"), Err(SeedsError::Malformed(_))));
+        assert!(matches!(parse_train_seeds("a-3"), Err(SeedsError::Malformed(_))));
+        assert!(matches!(parse_train_seeds("5-2"), Err(SeedsError::Reversed(_))));
+        assert!(matches!(parse_train_seeds("900-1001"), Err(SeedsError::HeldOut(_))));
+        assert!(matches!(parse_train_seeds("2012-2013"), Err(SeedsError::HeldOut(_))));
+        assert_eq!(parse_train_seeds("2013-2020"), Ok(2013..=2020));
+    }
+
+    #[test]
+    fn other_train_seeds_leave_the_validation_split_alone() {
+        let full = Preset::named("full").unwrap();
+        let small = full.clone().with_train_seeds(1..=12);
+        assert_eq!(small.splits[0].seeds, 1..=12);
+        assert_eq!(small.splits[1], full.splits[1]);
     }
 }

@@ -13,3 +13,14 @@ def test_other_arguments_are_unchanged():
     assert repo_relative("/somewhere/else/data") == "/somewhere/else/data"
     assert repo_relative("--seed") == "--seed"
     assert repo_relative("data/hulk") == "data/hulk"
+
+
+def test_checkpoint_arguments_name_no_machine_path():
+    import argparse
+
+    from untangle_train.trainer import portable_args
+
+    args = argparse.Namespace(data=str(REPO_ROOT / "data" / "hulk"), out="/tmp/xyz/models",
+                              init=None, seed=3, max_minutes=5.0)
+    assert portable_args(args) == {"data": "data/hulk", "out": "models", "init": None,
+                                   "seed": 3, "max_minutes": 5.0}

@@ -43,3 +43,13 @@ def test_shipped_cards_name_no_machine_paths(name):
     for f in (f"{name}.md", f"{name}_metrics.json"):
         text = (MODELS / f).read_text()
         assert "/work/" not in text and "/root/" not in text and "/home/" not in text, f
+
+
+@pytest.mark.parametrize("name", sorted(INTERFACES))
+def test_shipped_checkpoint_names_no_machine_path(name):
+    import torch
+
+    args = torch.load(MODELS / f"{name}.pt", map_location="cpu")["args"]
+    for key in ("data", "out", "init"):
+        value = args.get(key)
+        assert value is None or not Path(value).is_absolute(), f"{name}.pt {key}={value}"

@@ -29,6 +29,8 @@ def main(argv=None):
     p.add_argument("--spiderman-minutes", type=float, default=10.0)
     p.add_argument("--hulk-size", default="s", help="hulk.SIZES")
     p.add_argument("--spiderman-size", default="s", help="spiderman.SIZES")
+    p.add_argument("--init-from", default=None,
+                   help="models dir whose <model>.pt each trainer fine-tunes from (--init), where present")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--smoke", action="store_true")
@@ -43,6 +45,10 @@ def main(argv=None):
     for module, minutes in ((hulk, args.hulk_minutes), (loki, args.loki_minutes), (spiderman, args.spiderman_minutes)):
         name = module.__name__.rsplit(".", 1)[1]
         extra = (SMOKE if args.smoke else ["--max-minutes", str(minutes)]) + sizes[name]
+        # Fine-tuning keeps what the last models learned; a missing checkpoint trains afresh.
+        init = Path(args.init_from) / f"{name}.pt" if args.init_from else None
+        if init is not None and init.is_file():
+            extra += ["--init", str(init)]
         timer = Timer()
         log(f"== {name} ==")
         results[name] = module.main(["--data", str(data / name), *common, *extra])

@@ -134,8 +134,22 @@ def fit(model, n_train, loss_fn, val_fn, args):
             "precision": "bf16 autocast" if uses_bf16(args, device) else "fp32", "history": history}
 
 
+def portable_args(args):
+    """The run's options as a shipped checkpoint may carry them: a path inside the repository as
+    the repository names it, a path outside it by its last component only (no machine's paths)."""
+    from .report import repo_relative
+    out = {}
+    for key, value in vars(args).items():
+        if key in ("data", "out", "init") and value is not None:
+            value = repo_relative(value)
+            if Path(value).is_absolute():
+                value = Path(value).name
+        out[key] = value
+    return out
+
+
 def save_checkpoint(path, model, args, train_info):
-    torch.save({"model": model.state_dict(), "args": vars(args), "train": train_info}, path)
+    torch.save({"model": model.state_dict(), "args": portable_args(args), "train": train_info}, path)
 
 
 def load_init(model, path):

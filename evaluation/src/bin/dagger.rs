@@ -30,8 +30,8 @@ struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Training seeds, first-last (never the held-out 1001-1006 or 2001-2012).
-    #[arg(long, default_value = "1-30", value_parser = parse_seeds)]
-    seeds: (u64, u64),
+    #[arg(long, default_value = "1-30", value_parser = datagen::preset::parse_train_seeds)]
+    seeds: std::ops::RangeInclusive<u64>,
     #[arg(long, value_delimiter = ',', value_parser = parse_tier, default_value = "1,2,3,4,5")]
     tiers: Vec<Tier>,
     /// Worker threads, each with its own perception.
@@ -40,30 +40,6 @@ struct Args {
     /// The learned policy whose states are collected.
     #[arg(long, value_parser = parse_policy, default_value = "H+L+S")]
     policy: TrialPolicy,
-}
-
-fn parse_seeds(s: &str) -> Result<(u64, u64), String> {
-    let (a, b) = s
-        .split_once('-')
-        .ok_or(format!("seeds {s}: expected first-last, e.g. 1-30"))?;
-    let (a, b) = (
-        a.trim()
-            .parse::<u64>()
-            .map_err(|e| format!("seeds {s}: {e}"))?,
-        b.trim()
-            .parse::<u64>()
-            .map_err(|e| format!("seeds {s}: {e}"))?,
-    );
-    if a > b {
-        return Err(format!("seeds {s}: the first is after the last"));
-    }
-    // The held-out seeds of the model cards and of the table never train.
-    if a <= 2012 && b >= 1001 {
-        return Err(format!(
-            "seeds {s} overlap the held-out seeds (1001-1006, 2001-2012)"
-        ));
-    }
-    Ok((a, b))
 }
 
 fn main() -> ExitCode {
@@ -86,7 +62,7 @@ fn main() -> ExitCode {
     }
     let mut todo = Vec::new();
     for &tier in &args.tiers {
-        for seed in args.seeds.0..=args.seeds.1 {
+        for seed in args.seeds.clone() {
             let path = args.out.join(format!("t{}_s{seed}.jsonl", tier.number()));
             if !path.is_file() {
                 todo.push((tier, seed, path));
@@ -97,7 +73,7 @@ fn main() -> ExitCode {
     tracing::info!(
         "{total} trials of {} to run ({} done before)",
         args.policy.name(),
-        args.tiers.len() as u64 * (args.seeds.1 - args.seeds.0 + 1) - total as u64
+        args.tiers.len() as u64 * (args.seeds.end() - args.seeds.start() + 1) - total as u64
     );
     todo.reverse();
     let queue = Arc::new(Mutex::new(todo));
