@@ -146,11 +146,26 @@ mod tests {
     fn train_seeds_parse_and_refuse_held_out_ones() {
         assert_eq!(parse_train_seeds("1-12"), Ok(1..=12));
         assert_eq!(parse_train_seeds(" 3 - 3"), Ok(3..=3));
-        assert!(matches!(parse_train_seeds("12"), Err(SeedsError::Malformed(_))));
-        assert!(matches!(parse_train_seeds("a-3"), Err(SeedsError::Malformed(_))));
-        assert!(matches!(parse_train_seeds("5-2"), Err(SeedsError::Reversed(_))));
-        assert!(matches!(parse_train_seeds("900-1001"), Err(SeedsError::HeldOut(_))));
-        assert!(matches!(parse_train_seeds("2012-2013"), Err(SeedsError::HeldOut(_))));
+        assert!(matches!(
+            parse_train_seeds("12"),
+            Err(SeedsError::Malformed(_))
+        ));
+        assert!(matches!(
+            parse_train_seeds("a-3"),
+            Err(SeedsError::Malformed(_))
+        ));
+        assert!(matches!(
+            parse_train_seeds("5-2"),
+            Err(SeedsError::Reversed(_))
+        ));
+        assert!(matches!(
+            parse_train_seeds("900-1001"),
+            Err(SeedsError::HeldOut(_))
+        ));
+        assert!(matches!(
+            parse_train_seeds("2012-2013"),
+            Err(SeedsError::HeldOut(_))
+        ));
         assert_eq!(parse_train_seeds("2013-2020"), Ok(2013..=2020));
     }
 
