@@ -28,7 +28,13 @@ grep -Eq '"train": \{[^}]*"approach_states": [1-9][0-9]*, "policy_states": [1-9]
 echo "[test] training: pytest"
 (cd training && "$ROOT/.deps/venv/bin/python" -m pytest -q -p no:cacheprovider)
 echo "[test] cargo test"
+# Test namespaces are named t_*: what an earlier, interrupted run left is not this run's.
+test_namespace_files() { find /dev/shm /tmp/iceoryx2 -name 't_*' 2>/dev/null || true; }
+test_namespace_files | xargs -r rm -f
 cargo test --workspace --all-targets
+echo "[test] no iceoryx2 file of a test namespace left behind"
+LEFT="$(test_namespace_files)"
+[ -z "$LEFT" ] || { echo "[test] the tests left iceoryx2 files behind:" >&2; echo "$LEFT" >&2; exit 1; }
 # The dependency cuts of docs/ARCHITECTURE.md: CRATE [cargo tree flags] must not link DEP.
 refuse_dependency() {
   local dep="$1" crate="$2"; shift 2

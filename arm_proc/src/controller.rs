@@ -7,8 +7,13 @@
 //! - measurements older than the timeout (and not renewed over that many loop ticks: a loop
 //!   that was itself stalled, e.g. by the host of a VM, has not seen the robot fall silent), a
 //!   tracking error beyond the dVRK's tolerances, a
-//!   non-finite setpoint or a fault reported from outside latch a fault: the setpoint then stays
-//!   where it is (hold) until an explicit reset, which restarts from the measured pose;
+//!   non-finite setpoint, measurements refused as implausible [`IMPLAUSIBLE_FAULT_AFTER`] times
+//!   in a row, or a fault reported from outside latch a fault: the setpoint then stays where it
+//!   is (hold) until an explicit reset, which restarts from the measured pose;
+//! - a reset asks the backend to judge measurements afresh (and, after a silence, to hear the
+//!   streamer anew: it may have restarted); after a silence or refused measurements the reset
+//!   completes only on a measurement received after it, so it never restarts from a stale
+//!   pose;
 //! - every setpoint moves at most one tick's worth of each joint's velocity limit.
 
 use core::fmt::Write;
@@ -22,6 +27,16 @@ use crate::primitives::Plan;
 use crate::trajectory::DualPose;
 
 pub type Reason = FixedStr<128>;
+
+/// Implausible measurements of one arm in a row that fault it.
+pub const IMPLAUSIBLE_FAULT_AFTER: u32 = 3;
+
+/// What a reset asks of the backend (`ArmBackend::resync`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Resync {
+    /// Hear the next matching streamer: the fault was a silence.
+    pub release_peers: bool,
+}
 
 /// What the rest of arm_proc hands the loop.
 #[derive(Debug)]
@@ -74,6 +89,10 @@ pub struct Controller {
     step_limit: DualPose,
     /// Plans the loop is done with, handed back for dropping outside the loop.
     retired: Option<Box<Plan>>,
+    /// A reset waiting for a measurement received after `after_ns`: (command id, after_ns).
+    pending_reset: Option<(u64, u64)>,
+    /// What the last reset asks of the backend, not yet handed over.
+    resync: Option<Resync>,
 }
 
 impl Controller {
@@ -105,7 +124,14 @@ impl Controller {
             last_stamp_ns: 0,
             step_limit,
             retired: None,
+            pending_reset: None,
+            resync: None,
         }
+    }
+
+    /// What a reset asks of the backend, once (the loop hands it over in its write step).
+    pub fn take_resync(&mut self) -> Option<Resync> {
+        self.resync.take()
     }
 
     pub fn report(&self) -> &Report {
@@ -172,19 +198,66 @@ impl Controller {
                 self.report.primitive = PrimitiveKind::Hold.code();
             }
             Input::Reset(id) => {
-                if matches!(self.mode, Mode::Faulted) && measured.oldest_ns() > 0 {
-                    // Start again from where the arms are, not from the held setpoint.
-                    self.setpoint = measured.pose;
-                    self.mode = Mode::Idle;
-                    self.report.status = ArmStatus::Done;
-                    self.report.command_id = id;
-                    self.report.primitive = PrimitiveKind::ResetFault.code();
-                    self.report.fault = Reason::default();
-                    self.report.fault_kind = FaultKind::NoFault;
+                if !matches!(self.mode, Mode::Faulted) || measured.oldest_ns() == 0 {
+                    return;
+                }
+                let kind = self.report.fault_kind;
+                self.resync = Some(Resync {
+                    release_peers: kind == FaultKind::MeasurementGap,
+                });
+                if matches!(
+                    kind,
+                    FaultKind::MeasurementGap | FaultKind::ImplausibleMeasurement
+                ) {
+                    // What the backend holds may be stale or refused: wait for the robot.
+                    self.pending_reset = Some((id, now_ns));
+                } else {
+                    self.clear_fault(id, measured);
                 }
             }
             Input::Fault(reason) => {
                 self.fault(FaultKind::External, format_args!("{}", reason.as_str()));
+            }
+        }
+    }
+
+    /// Ends a fault: start again from where the arms are, not from the held setpoint.
+    fn clear_fault(&mut self, id: u64, measured: &Measurement) {
+        self.pending_reset = None;
+        self.setpoint = measured.pose;
+        self.mode = Mode::Idle;
+        self.report.status = ArmStatus::Done;
+        self.report.command_id = id;
+        self.report.primitive = PrimitiveKind::ResetFault.code();
+        self.report.fault = Reason::default();
+        self.report.fault_kind = FaultKind::NoFault;
+        // The silence is over: count it afresh.
+        self.silent_ticks = 0;
+        self.last_stamp_ns = measured.oldest_ns();
+    }
+
+    /// A pending reset completes on the first measurement of both arms received after it.
+    fn complete_pending_reset(&mut self, measured: &Measurement) {
+        if let Some((id, after_ns)) = self.pending_reset
+            && measured.oldest_ns() > after_ns
+            && measured.implausible_streak == [0, 0]
+        {
+            self.clear_fault(id, measured);
+        }
+    }
+
+    /// Faults when an arm's measurements were refused too often in a row.
+    fn check_plausibility(&mut self, measured: &Measurement) {
+        for a in 0..2 {
+            let streak = measured.implausible_streak[a];
+            if streak >= IMPLAUSIBLE_FAULT_AFTER {
+                self.fault(
+                    FaultKind::ImplausibleMeasurement,
+                    format_args!(
+                        "PSM{} sent {streak} implausible measurements in a row: holding",
+                        a + 1
+                    ),
+                );
             }
         }
     }
@@ -199,6 +272,9 @@ impl Controller {
             }
             self.setpoint = measured.pose;
             self.mode = Mode::Idle;
+        }
+        if matches!(self.mode, Mode::Faulted) {
+            self.complete_pending_reset(measured);
         }
         if oldest != self.last_stamp_ns {
             self.last_stamp_ns = oldest;
@@ -216,6 +292,7 @@ impl Controller {
                 age as f64 / 1e6,
             ));
         }
+        self.check_plausibility(measured);
         for a in 0..2 {
             for j in 0..6 {
                 let error = self.setpoint.joints[a][j] - measured.pose.joints[a][j];
@@ -284,5 +361,120 @@ impl Controller {
             out.jaws[a] += (target.jaws[a] - out.jaws[a]).clamp(-limit, limit);
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn measured_at(ns: u64) -> Measurement {
+        Measurement {
+            received_ns: [ns; 2],
+            ..Default::default()
+        }
+    }
+
+    /// A controller that has started on a measurement at t = 1 ms (1 kHz loop, 30 ms timeout).
+    fn started() -> Controller {
+        let mut c = Controller::new(1e-3, 0.030);
+        assert!(c.tick(MS, &measured_at(MS)).is_some());
+        c
+    }
+
+    #[test]
+    fn repeated_implausible_measurements_fault_and_hold() {
+        let mut c = started();
+        let mut m = measured_at(2 * MS);
+        m.implausible_streak = [0, IMPLAUSIBLE_FAULT_AFTER - 1];
+        c.tick(2 * MS, &m);
+        assert_eq!(
+            c.report().status,
+            ArmStatus::Idle,
+            "two refusals are tolerated"
+        );
+        m.implausible_streak = [0, IMPLAUSIBLE_FAULT_AFTER];
+        let held = c.tick(3 * MS, &m).unwrap();
+        assert_eq!(c.report().fault_kind, FaultKind::ImplausibleMeasurement);
+        assert!(
+            c.report()
+                .fault
+                .as_str()
+                .starts_with("PSM2 sent 3 implausible")
+        );
+        assert_eq!(held, DualPose::default(), "the setpoint holds");
+    }
+
+    #[test]
+    fn a_reset_after_refused_measurements_waits_for_a_fresh_plausible_one() {
+        let mut c = started();
+        let mut m = measured_at(2 * MS);
+        m.implausible_streak = [IMPLAUSIBLE_FAULT_AFTER, 0];
+        c.tick(2 * MS, &m);
+        c.apply(Input::Reset(7), 3 * MS, &m);
+        assert_eq!(
+            c.take_resync(),
+            Some(Resync {
+                release_peers: false
+            })
+        );
+        assert_eq!(c.take_resync(), None, "handed over once");
+        c.tick(3 * MS, &m);
+        assert_eq!(c.report().status, ArmStatus::Fault, "nothing newer yet");
+        // A measurement after the reset, plausible again: the reset completes from it.
+        let mut fresh = measured_at(4 * MS);
+        fresh.pose.joints[0][0] = 0.2;
+        c.tick(4 * MS, &fresh);
+        assert_eq!(c.report().status, ArmStatus::Done);
+        assert_eq!(c.report().command_id, 7);
+        assert_eq!(c.tick(5 * MS, &fresh).unwrap().joints[0][0], 0.2);
+    }
+
+    #[test]
+    fn a_reset_after_a_silence_releases_the_peers_and_waits_for_the_robot() {
+        let mut c = started();
+        let stale = measured_at(MS);
+        for t in 2..40 {
+            c.tick(t * MS, &stale);
+        }
+        assert_eq!(c.report().fault_kind, FaultKind::MeasurementGap);
+        c.apply(Input::Reset(9), 40 * MS, &stale);
+        assert_eq!(
+            c.take_resync(),
+            Some(Resync {
+                release_peers: true
+            })
+        );
+        c.tick(41 * MS, &stale);
+        assert_eq!(c.report().status, ArmStatus::Fault, "still silent");
+        c.tick(42 * MS, &measured_at(42 * MS));
+        assert_eq!(
+            (c.report().status, c.report().command_id),
+            (ArmStatus::Done, 9)
+        );
+        // The silence is counted afresh: no fault on the next ticks.
+        c.tick(43 * MS, &measured_at(43 * MS));
+        assert_eq!(c.report().fault_kind, FaultKind::NoFault);
+    }
+
+    #[test]
+    fn other_faults_reset_at_once_and_keep_the_peers() {
+        let mut c = started();
+        c.apply(
+            Input::Fault(Reason::truncated("planner died")),
+            2 * MS,
+            &measured_at(2 * MS),
+        );
+        c.tick(2 * MS, &measured_at(2 * MS));
+        c.apply(Input::Reset(3), 3 * MS, &measured_at(2 * MS));
+        assert_eq!(c.report().status, ArmStatus::Done);
+        assert_eq!(
+            c.take_resync(),
+            Some(Resync {
+                release_peers: false
+            })
+        );
     }
 }

@@ -154,6 +154,9 @@ impl<B: ArmBackend> LoopCore<B> {
         if let Some(setpoint) = self.controller.tick(now_ns, &measured) {
             self.backend.command(&setpoint, now_ns);
         }
+        if let Some(resync) = self.controller.take_resync() {
+            self.backend.resync(resync.release_peers);
+        }
         if let Some(plan) = self.controller.take_retired() {
             // A full queue would mean dropping (freeing) here; it holds 16 and is drained at
             // 100 Hz, so keep the plan in the controller for the next tick instead.

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
-use bus::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
+use bus::messages::{ArmCommand, ArmState, ArmStatus, LinkCounters, PrimitiveKind};
 use bus::services;
 use platform::clock::monotonic_ns;
 use platform::sd_notify::{self, Watchdog};
@@ -43,8 +43,16 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
         BackendChoice::Socket => {
             let backend = SocketBackend::start(
                 [config.arm.left_listen, config.arm.right_listen],
+                config.arm.streamers,
                 Duration::from_secs_f64(config.arm.stream_period_ms / 1e3),
             )?;
+            tracing::info!(
+                "hearing PSM1's streamer at {} only (on {}), PSM2's at {} (on {})",
+                config.arm.streamers[0],
+                config.arm.left_listen,
+                config.arm.streamers[1],
+                config.arm.right_listen
+            );
             spawn_loop(config, controller, backend, shared.clone())?
         }
         BackendChoice::Sim => {
@@ -227,6 +235,20 @@ fn handle(
         .map_err(|_| format!("command {}: loop input queue full", command.command_id))
 }
 
+/// The backend's counters as `ArmState` carries them.
+fn link_counters(h: &crate::backend::BackendHealth) -> LinkCounters {
+    LinkCounters {
+        datagrams_received: h.datagrams_received,
+        from_unknown: h.from_unknown,
+        implausible: h.implausible,
+        malformed: h.malformed,
+        oversized: h.oversized,
+        unexpected: h.unexpected,
+        commands_sent: h.commands_sent,
+        send_errors: h.send_errors,
+    }
+}
+
 /// The published state: the loop's report plus tip poses (forward kinematics) and refusals.
 fn arm_state(
     seq: u64,
@@ -245,6 +267,7 @@ fn arm_state(
         fault_reason: report.fault,
         fault_kind: report.fault_kind.code(),
         timing: shared.timing.load(),
+        link: link_counters(&shared.health.load()),
         ..Default::default()
     };
     if let Some((id, reason)) = rejection {

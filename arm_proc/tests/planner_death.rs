@@ -37,6 +37,8 @@ fn helper_planner_process() {
 
 #[test]
 fn arm_holds_when_the_planner_dies_mid_primitive() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_planner_death".into());
     let path = write_config(
         "t_arm_planner_death",
         &[

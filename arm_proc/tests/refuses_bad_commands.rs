@@ -15,6 +15,8 @@ use stack_config::StackConfig;
 
 #[test]
 fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_refusal".into());
     let path = write_config(
         "t_arm_refusal",
         &[

@@ -25,6 +25,8 @@ fn resident_kib(pid: u32) -> Option<u64> {
 
 #[test]
 fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_kill".into());
     let path = write_config(
         "t_arm_kill",
         &[
@@ -42,6 +44,7 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     let jaw_open = config.arm.jaw_open_deg.to_radians();
     let period = Duration::from_secs_f64(config.sim_robot.period_ms / 1e3);
     let robot = SimRobot::start(
+        config.arm.streamers.map(|s| s.bind_address()),
         clients,
         (cell.home_joints, [jaw_open; 2]),
         period,

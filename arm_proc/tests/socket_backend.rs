@@ -2,11 +2,16 @@
 //! format (a PSM joint model answering servo_jp with measured_js): commands arrive in the format
 //! at the configured rate; thousands of random and malformed datagrams change nothing; when the
 //! peer falls silent the arm faults after 30 ms of loop-observed silence and holds.
+//!
+//! And the link lets no one else in: a forger sending measured_js from another port gets no
+//! goal and changes no measurement; measurements that jump beyond the velocity limits are
+//! refused, and repeated ones fault the arm without motion; a streamer that restarts on another
+//! port is heard only after the silence faulted the arm and a ResetFault followed.
 
 #![allow(clippy::needless_range_loop)]
 
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -17,6 +22,7 @@ use arm_proc::controller::{Controller, Input};
 use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{self, LoopCore, LoopShared};
 use bus::messages::{ArmStatus, FaultKind};
+use dvrk::link::StreamerAddr;
 use dvrk::protocol::{self, Command, Datagram};
 use dvrk::psm_model::PsmModel;
 use platform::clock::monotonic_ns;
@@ -27,6 +33,12 @@ type Log = Arc<Mutex<Vec<(u64, usize, Command)>>>;
 
 struct Peer {
     silent: Arc<AtomicBool>,
+    /// Added to PSM1's joint 2 in every measurement sent (f32 bits): a lying robot.
+    offset: Arc<AtomicU32>,
+    /// The peer's own sockets (clones), to send from its addresses.
+    sockets: [UdpSocket; 2],
+    /// The addresses it sends from.
+    addrs: [SocketAddr; 2],
     /// When the last measurement went out.
     last_sent_ns: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
@@ -35,27 +47,34 @@ struct Peer {
 }
 
 impl Peer {
-    /// A streamer for both arms sending measured_js every 2 ms to `arm` addresses.
+    /// A streamer for both arms sending measured_js every 2 ms to `arm` addresses, from a port
+    /// the kernel picks.
     fn start(arm: [SocketAddr; 2], start: [[f64; 6]; 2]) -> Self {
-        let sockets = [
-            UdpSocket::bind("127.0.0.1:0").unwrap(),
-            UdpSocket::bind("127.0.0.1:0").unwrap(),
-        ];
+        Self::start_from(["127.0.0.1:0".parse().unwrap(); 2], arm, start)
+    }
+
+    /// Likewise, sending from `from`.
+    fn start_from(from: [SocketAddr; 2], arm: [SocketAddr; 2], start: [[f64; 6]; 2]) -> Self {
+        let sockets = from.map(|a| UdpSocket::bind(a).unwrap());
         for s in &sockets {
             s.set_nonblocking(true).unwrap();
         }
+        let addrs = [0, 1].map(|i| sockets[i].local_addr().unwrap());
+        let clones = [0, 1].map(|i| sockets[i].try_clone().unwrap());
         let (silent, stop, log) = (
             Arc::new(AtomicBool::new(false)),
             Arc::new(AtomicBool::new(false)),
             Log::default(),
         );
+        let offset = Arc::new(AtomicU32::new(0f32.to_bits()));
         let last_sent_ns = Arc::new(AtomicU64::new(0));
         let thread = {
-            let (silent, stop, log, last_sent) = (
+            let (silent, stop, log, last_sent, offset) = (
                 silent.clone(),
                 stop.clone(),
                 log.clone(),
                 last_sent_ns.clone(),
+                offset.clone(),
             );
             std::thread::spawn(move || {
                 let mut models = start.map(|q| PsmModel::new(q, 1.0, 0.005));
@@ -75,7 +94,12 @@ impl Peer {
                         models[side].step(0.002);
                         if !silent.load(Ordering::Relaxed) {
                             let m = &models[side];
-                            protocol::encode_measured_js(&m.position, &m.velocity, 0.0, &mut out)
+                            let mut position = m.position;
+                            if side == 0 {
+                                position[1] +=
+                                    f32::from_bits(offset.load(Ordering::Relaxed)) as f64;
+                            }
+                            protocol::encode_measured_js(&position, &m.velocity, 0.0, &mut out)
                                 .unwrap();
                             let _ = s.send_to(out.as_bytes(), arm[side]);
                             protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
@@ -88,11 +112,30 @@ impl Peer {
         };
         Self {
             silent,
+            offset,
+            sockets: clones,
+            addrs,
             last_sent_ns,
             stop,
             log,
             thread: Some(thread),
         }
+    }
+}
+
+impl Peer {
+    /// Sends `bytes` to the arm from the peer's own address of `side`.
+    fn send_raw(&self, side: usize, bytes: &[u8], to: SocketAddr) {
+        let _ = self.sockets[side].send_to(bytes, to);
+    }
+
+    fn goals_to(&self, side: usize) -> usize {
+        self.log
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|(_, s, c)| *s == side && matches!(c, Command::ServoJp(_)))
+            .count()
     }
 }
 
@@ -124,6 +167,11 @@ fn recover_from_stall(shared: &LoopShared) -> bool {
     true
 }
 
+/// The default configuration's streamer: this host, any port.
+fn any_port() -> StreamerAddr {
+    "127.0.0.1".parse().unwrap()
+}
+
 fn wait_until(limit: Duration, mut f: impl FnMut() -> bool) -> bool {
     let end = Instant::now() + limit;
     while Instant::now() < end {
@@ -144,7 +192,7 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
         "127.0.0.1:48162".parse().unwrap(),
     ];
     let stream_period = Duration::from_millis(10);
-    let backend = SocketBackend::start(listen, stream_period).unwrap();
+    let backend = SocketBackend::start(listen, [any_port(); 2], stream_period).unwrap();
     let controller = Controller::new(1e-3, 0.030);
     let shared = Arc::new(LoopShared::new(*controller.report()));
     let loop_thread = {
@@ -203,8 +251,8 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
         );
     }
 
-    // 2. Thousands of random, malformed, oversized and unexpected datagrams.
-    let attacker = UdpSocket::bind("127.0.0.1:0").unwrap();
+    // 2. Thousands of random, malformed, oversized and unexpected datagrams, from the pinned
+    // streamer's own address (from anyone else they would not even be read).
     let mut seed = 0x9e3779b97f4a7c15u64;
     let mut next = || {
         seed ^= seed << 13;
@@ -231,7 +279,8 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
         if i % 17 == 0 {
             d = vec![b' '; 1500];
         }
-        let _ = attacker.send_to(&d, listen[(i % 2) as usize]);
+        let side = (i % 2) as usize;
+        peer.send_raw(side, &d, listen[side]);
         if i % 50 == 0 {
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -336,4 +385,256 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
     shared.stop.store(true, Ordering::Relaxed);
     loop_thread.join().unwrap();
     drop(peer);
+}
+
+/// The loop on a socket backend hearing `streamers`, with a measurement timeout of `timeout_s`.
+fn start_loop(
+    listen: [SocketAddr; 2],
+    streamers: [StreamerAddr; 2],
+    timeout_s: f64,
+) -> (Arc<LoopShared>, std::thread::JoinHandle<()>) {
+    let backend = SocketBackend::start(listen, streamers, Duration::from_millis(10)).unwrap();
+    let controller = Controller::new(1e-3, timeout_s);
+    let shared = Arc::new(LoopShared::new(*controller.report()));
+    let thread = {
+        let shared = shared.clone();
+        std::thread::spawn(move || {
+            let mut core = LoopCore {
+                controller,
+                backend,
+                lateness: Default::default(),
+            };
+            rt::run(&mut core, &shared, 1_000_000, 0);
+        })
+    };
+    (shared, thread)
+}
+
+fn stop_loop(shared: &LoopShared, thread: std::thread::JoinHandle<()>) {
+    shared.stop.store(true, Ordering::Relaxed);
+    thread.join().unwrap();
+}
+
+/// A local process that binds a port of its own and sends measured_js claiming `joints` to
+/// both arms every 10 ms for `for_ms`; returns how many it sent and how many datagrams it got.
+fn forge(to: [SocketAddr; 2], joints: [f64; 6], for_ms: u64) -> (u64, u64) {
+    let forger = UdpSocket::bind("127.0.0.1:0").unwrap();
+    forger.set_nonblocking(true).unwrap();
+    let mut out = Datagram::new();
+    let mut buf = [0u8; 4096];
+    let (mut sent, mut received) = (0, 0);
+    let end = Instant::now() + Duration::from_millis(for_ms);
+    let drain = |received: &mut u64, buf: &mut [u8]| {
+        while forger.recv_from(buf).is_ok() {
+            *received += 1;
+        }
+    };
+    while Instant::now() < end {
+        for addr in to {
+            protocol::encode_measured_js(&joints, &[0.0; 6], 0.0, &mut out).unwrap();
+            if forger.send_to(out.as_bytes(), addr).is_ok() {
+                sent += 1;
+            }
+        }
+        drain(&mut received, &mut buf);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Goals are streamed every 10 ms: any meant for the forger would have come by now.
+    std::thread::sleep(Duration::from_millis(100));
+    drain(&mut received, &mut buf);
+    (sent, received)
+}
+
+fn assert_measured_is(shared: &LoopShared, want: [[f64; 6]; 2], what: &str) {
+    let m = shared.report.load().measured;
+    for side in 0..2 {
+        for j in 0..6 {
+            assert!(
+                (m.joints[side][j] - want[side][j]).abs() < 1e-3,
+                "{what}: PSM{} joint {} measured {} (the streamer's {})",
+                side + 1,
+                j + 1,
+                m.joints[side][j],
+                want[side][j]
+            );
+        }
+    }
+}
+
+#[test]
+fn a_forger_on_another_port_gets_no_goal_and_changes_no_measurement() {
+    let config = StackConfig::defaults().unwrap();
+    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
+        .unwrap()
+        .workcell
+        .home_joints;
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48163".parse().unwrap(),
+        "127.0.0.1:48164".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, [any_port(); 2], 0.150);
+    let peer = Peer::start(listen, home);
+    assert!(wait_until(Duration::from_secs(5), || shared
+        .report
+        .load()
+        .commanding));
+    let before = shared.health.load();
+    let goals_before = peer.goals_to(0);
+
+    // In-limit joints, far from the robot's: taken, they would make the controller's tracking
+    // and every later plan start from a false pose.
+    let (forged, received) = forge(listen, [0.0; 6], 2000);
+    assert!(forged >= 200, "{forged} forged");
+    assert_eq!(received, 0, "goals delivered to the forger");
+    let after = shared.health.load();
+    assert_eq!(after.from_unknown - before.from_unknown, forged);
+    assert_measured_is(&shared, home, "after the forgery");
+    assert!(
+        peer.goals_to(0) - goals_before >= 100,
+        "the streamer kept its goals"
+    );
+    stop_loop(&shared, thread);
+}
+
+#[test]
+fn a_fixed_streamer_port_is_heard_alone_even_before_the_streamer_starts() {
+    let config = StackConfig::defaults().unwrap();
+    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
+        .unwrap()
+        .workcell
+        .home_joints;
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48165".parse().unwrap(),
+        "127.0.0.1:48166".parse().unwrap(),
+    ];
+    let streamers: [StreamerAddr; 2] = [
+        "127.0.0.1:48175".parse().unwrap(),
+        "127.0.0.1:48176".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, streamers, 0.150);
+    // The forger is first: with a kernel-picked streamer port it would have been pinned.
+    let (forged, received) = forge(listen, home[0], 300);
+    assert_eq!(received, 0);
+    assert_eq!(shared.health.load().from_unknown, forged);
+    assert!(!shared.report.load().commanding, "moved on a forged pose");
+    let _peer = Peer::start_from(streamers.map(|s| s.bind_address()), listen, home);
+    assert!(wait_until(Duration::from_secs(5), || shared
+        .report
+        .load()
+        .commanding));
+    assert_measured_is(&shared, home, "from the streamer");
+    stop_loop(&shared, thread);
+}
+
+#[test]
+fn jumps_beyond_the_velocity_limits_are_refused_and_fault_without_motion() {
+    let config = StackConfig::defaults().unwrap();
+    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
+        .unwrap()
+        .workcell
+        .home_joints;
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48167".parse().unwrap(),
+        "127.0.0.1:48168".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, [any_port(); 2], 0.150);
+    let peer = Peer::start(listen, home);
+    assert!(wait_until(Duration::from_secs(5), || shared
+        .report
+        .load()
+        .commanding));
+    let held_setpoint = shared.report.load().setpoint;
+
+    // The streamer now says PSM1's pitch is 0.5 rad away, from one 2 ms datagram to the next.
+    peer.offset.store(0.5f32.to_bits(), Ordering::Relaxed);
+    assert!(wait_until(Duration::from_secs(2), || shared
+        .report
+        .load()
+        .status
+        == ArmStatus::Fault));
+    let report = shared.report.load();
+    assert_eq!(
+        report.fault_kind,
+        FaultKind::ImplausibleMeasurement,
+        "{}",
+        report.fault.as_str()
+    );
+    let reason = report.fault.as_str();
+    assert!(
+        reason.starts_with("PSM1 sent ") && reason.contains("implausible"),
+        "{reason}"
+    );
+    assert!(shared.health.load().implausible >= 3);
+    assert_measured_is(&shared, home, "after the jumps");
+    // Holding: the goals streamed stay the setpoint of before.
+    peer.log.lock().unwrap().clear();
+    std::thread::sleep(Duration::from_millis(300));
+    let goals: Vec<[f64; 6]> = peer
+        .log
+        .lock()
+        .unwrap()
+        .iter()
+        .filter_map(|(_, side, c)| match c {
+            Command::ServoJp(g) if *side == 0 => Some(*g),
+            _ => None,
+        })
+        .collect();
+    assert!(goals.len() >= 10, "{} goals while holding", goals.len());
+    assert!(goals.iter().all(|g| *g == held_setpoint.joints[0]), "moved");
+
+    // The robot tells the truth again; the fault stays latched until a reset, which completes
+    // from a fresh measurement.
+    peer.offset.store(0f32.to_bits(), Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(50));
+    assert_eq!(shared.report.load().status, ArmStatus::Fault);
+    shared.inputs.push(Input::Reset(11)).unwrap();
+    assert!(wait_until(Duration::from_secs(2), || {
+        let r = shared.report.load();
+        r.status == ArmStatus::Done && r.command_id == 11
+    }));
+    assert_measured_is(&shared, home, "after the reset");
+    stop_loop(&shared, thread);
+}
+
+#[test]
+fn a_restarted_streamer_is_heard_only_after_the_silence_faulted_and_a_reset() {
+    let config = StackConfig::defaults().unwrap();
+    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
+        .unwrap()
+        .workcell
+        .home_joints;
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48169".parse().unwrap(),
+        "127.0.0.1:48170".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, [any_port(); 2], 0.030);
+    let first = Peer::start(listen, home);
+    assert!(wait_until(Duration::from_secs(5), || shared
+        .report
+        .load()
+        .commanding));
+    first.silent.store(true, Ordering::Relaxed);
+    assert!(wait_until(Duration::from_secs(2), || shared
+        .report
+        .load()
+        .fault_kind
+        == FaultKind::MeasurementGap));
+    // The streamer comes back on other ports: refused while the fault stands.
+    let second = Peer::start(listen, home);
+    assert_ne!(second.addrs, first.addrs);
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(second.goals_to(0), 0);
+    assert!(shared.health.load().from_unknown > 0);
+    assert_eq!(shared.report.load().status, ArmStatus::Fault);
+    // A ResetFault re-pins: the new streamer is heard and gets the goals.
+    let first_goals = first.goals_to(0);
+    shared.inputs.push(Input::Reset(5)).unwrap();
+    assert!(wait_until(Duration::from_secs(2), || {
+        let r = shared.report.load();
+        r.status == ArmStatus::Done && r.command_id == 5
+    }));
+    assert!(wait_until(Duration::from_secs(2), || second.goals_to(0) >= 10));
+    // (A goal already on its way when the pin moved may still reach the old address.)
+    assert!(first.goals_to(0) <= first_goals + 1);
+    stop_loop(&shared, thread);
 }

@@ -101,6 +101,70 @@ impl StreamSettings {
     }
 }
 
+/// iceoryx2's configuration for the resources of `namespace`.
+fn namespace_config(namespace: &str) -> Result<Config, IpcError> {
+    let mut config = Config::global_config().clone();
+    config.global.prefix = FileName::new(format!("{namespace}_").as_bytes())
+        .map_err(|e| err("namespace", namespace, e))?;
+    Ok(config)
+}
+
+/// Why a namespace's files were kept.
+#[derive(Debug, thiserror::Error)]
+pub enum NamespaceCleanupError {
+    #[error("namespace {namespace}: {alive} node(s) still alive; nothing removed")]
+    InUse { namespace: String, alive: usize },
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+/// Removes what `namespace` leaves on the machine once none of its processes is alive: the
+/// resources of its dead nodes (processes that were killed) and iceoryx2's node-counter segment
+/// (`/dev/shm/<namespace>_…global_mgmt`), which iceoryx2 keeps by design. For the namespaces of
+/// tests (see [`NamespaceCleanup`]); the stack's own namespace keeps its segment between runs.
+pub fn remove_namespace(namespace: &str) -> Result<(), NamespaceCleanupError> {
+    let config = namespace_config(namespace)?;
+    let mut alive = 0;
+    let mut dead = Vec::new();
+    Node::<Svc>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) => alive += 1,
+            NodeState::Dead(view) => dead.push(view),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => alive += 1,
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err("list nodes", namespace, e))?;
+    if alive > 0 {
+        return Err(NamespaceCleanupError::InUse {
+            namespace: namespace.to_string(),
+            alive,
+        });
+    }
+    for view in dead {
+        view.blocking_remove_stale_resources(Duration::from_secs(1))
+            .map_err(|e| err("remove a dead node", namespace, e))?;
+    }
+    // SAFETY: no process of the namespace is alive (checked above), which is the condition
+    // iceoryx2 states for removing the segment.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(&config) }
+        .map_err(|e| err("remove the node-counter segment", namespace, e))?;
+    Ok(())
+}
+
+/// Removes a test namespace's files when dropped ([`remove_namespace`]). Declare it first in a
+/// test, so it is dropped after every node and child process of the namespace; a namespace
+/// still in use is reported on stderr and kept.
+pub struct NamespaceCleanup(pub String);
+
+impl Drop for NamespaceCleanup {
+    fn drop(&mut self) {
+        if let Err(e) = remove_namespace(&self.0) {
+            eprintln!("leaving iceoryx2 files behind: {e}");
+        }
+    }
+}
+
 /// A process's node: the handle through which it opens every stream.
 pub struct IpcNode {
     node: Node<Svc>,
@@ -115,9 +179,7 @@ impl IpcNode {
         // output for what matters, unless IOX2_LOG_LEVEL says otherwise.
         set_log_level_from_env_or(LogLevel::Error);
         let node_name: NodeName = name.try_into().map_err(|e| err("node name", name, e))?;
-        let mut config = Config::global_config().clone();
-        config.global.prefix = FileName::new(format!("{}_", settings.namespace).as_bytes())
-            .map_err(|e| err("namespace", &settings.namespace, e))?;
+        let config = namespace_config(&settings.namespace)?;
         let node = NodeBuilder::new()
             .config(&config)
             .name(&node_name)

@@ -54,6 +54,8 @@ enum Phase {
 
 #[test]
 fn subscriber_survives_sigkill_and_restart_of_its_publisher() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup("t_restart".into());
     let namespace = "t_restart".to_string();
     let config_path = write_config(&namespace);
     let config = StackConfig::load(&config_path).unwrap();

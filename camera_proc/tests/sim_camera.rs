@@ -55,6 +55,8 @@ fn luma(p: [u8; 3]) -> f64 {
 
 #[test]
 fn sim_camera_waits_for_the_world_then_shows_the_cable() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
     let config_path = write_config();
     let config = StackConfig::load(&config_path).unwrap();
     let node = IpcNode::new("camsim_world", StreamSettings::from_config(&config.ipc)).unwrap();

@@ -273,6 +273,8 @@ fn pid_in(line: &str) -> i32 {
 
 #[test]
 fn real_stack_restart_watchdog_and_shutdown() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup("t_launcher_real".into());
     let bin_dir = built_binaries(&REAL_BINARIES);
     let namespace = "t_launcher_real";
     let config_path = write_config(namespace);
@@ -422,6 +424,8 @@ fn fake_bin_dir(tag: &str, scripts: &[(&str, &str)]) -> PathBuf {
 
 #[test]
 fn the_planners_exit_0_ends_the_episode() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup("t_launcher_episode".into());
     let dir = fake_bin_dir(
         "episode",
         &[
@@ -474,6 +478,8 @@ fn the_planners_exit_0_ends_the_episode() {
 
 #[test]
 fn a_process_failing_5_times_in_60_s_stops_the_stack() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup("t_launcher_give_up".into());
     let dir = fake_bin_dir(
         "give_up",
         &[

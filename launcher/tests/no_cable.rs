@@ -14,6 +14,8 @@ const NAMESPACE: &str = "t_no_cable";
 
 #[test]
 fn the_test_pattern_moves_nothing_and_the_episode_ends_saying_why() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
     let bin_dir = built_binaries(&[
         "world",
         "arm_proc",

@@ -15,6 +15,8 @@ const NAMESPACE: &str = "t_planner_kill";
 
 #[test]
 fn planner_resumes_from_its_journal_after_sigkill() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
     let bin_dir = built_binaries(&[
         "world",
         "arm_proc",

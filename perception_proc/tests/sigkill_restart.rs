@@ -102,6 +102,8 @@ fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
 
 #[test]
 fn answers_correctly_after_sigkill_and_restart() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
     let config_path = write_config();
     let config = stack_config::StackConfig::load(&config_path).unwrap();
     let node = IpcNode::new(

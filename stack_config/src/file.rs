@@ -131,6 +131,10 @@ pub struct Arm {
     /// "ip:port", parsed with the ranges so a bad address reads as out of range, not a type.
     pub left_listen: String,
     pub right_listen: String,
+    /// "ip" or "ip:port": the one sender each listen address hears.
+    pub left_streamer: String,
+    pub right_streamer: String,
+    pub listen_beyond_loopback: bool,
     pub realtime_priority: Int,
     pub cpu: Int,
     pub spin_us: Num,

@@ -170,6 +170,10 @@ pub struct ArmConfig {
     pub command_timeout_ms: f64,
     pub left_listen: std::net::SocketAddr,
     pub right_listen: std::net::SocketAddr,
+    /// The streamer each listen address hears (left, right); nothing else is heard.
+    pub streamers: [dvrk::link::StreamerAddr; 2],
+    /// In robot mode, whether a wildcard or non-loopback listen address is meant.
+    pub listen_beyond_loopback: bool,
     pub realtime_priority: u32,
     pub cpu: u32,
     pub spin_us: f64,
@@ -349,6 +353,11 @@ impl StackConfig {
             command_timeout_ms: check!(s.float(f.command_timeout_ms, 1.0, 600_000.0)),
             left_listen: check!(s.socket_addr(f.left_listen)),
             right_listen: check!(s.socket_addr(f.right_listen)),
+            streamers: [
+                check!(s.streamer_addr(f.left_streamer)),
+                check!(s.streamer_addr(f.right_streamer)),
+            ],
+            listen_beyond_loopback: f.listen_beyond_loopback,
             realtime_priority: check!(s.int(f.realtime_priority, 1, 99)),
             cpu: check!(s.int(f.cpu, 0, 1023)),
             spin_us: check!(s.float(f.spin_us, 0.0, 1_000.0)),
@@ -417,6 +426,7 @@ impl StackConfig {
                 "must differ from arm.left_listen",
             ));
         }
+        check_robot_link(&arm, mode, &s)?;
 
         let f: file::World = doc.section("world")?;
         let s = doc.rules("world");
@@ -580,6 +590,38 @@ impl StackConfig {
     }
 }
 
+/// The robot link's addresses agree: a loopback listen address hears only this host, and in
+/// robot mode a listen address other hosts can reach is an explicit choice.
+fn check_robot_link(arm: &ArmConfig, mode: Mode, s: &rules::Rules<'_>) -> Result<(), ConfigError> {
+    let keys = [
+        ("left_listen", "left_streamer"),
+        ("right_listen", "right_streamer"),
+    ];
+    let listens = [arm.left_listen, arm.right_listen];
+    for ((listen_key, streamer_key), (listen, streamer)) in
+        keys.into_iter().zip(listens.into_iter().zip(arm.streamers))
+    {
+        let loopback = listen.ip().is_loopback();
+        if mode == Mode::Robot && !loopback && !arm.listen_beyond_loopback {
+            return Err(s.inconsistent(
+                listen_key,
+                listen,
+                "in robot mode a wildcard or non-loopback listen address lets other hosts reach \
+                 the arm: set arm.listen_beyond_loopback = true to mean it, and firewall the \
+                 port to the streamer's host (deploy/dvrk/README.md)",
+            ));
+        }
+        if loopback && !streamer.ip.is_loopback() {
+            return Err(s.inconsistent(
+                streamer_key,
+                streamer,
+                format!("a streamer on another host cannot reach the loopback address {listen}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn fmt_point(p: PixelPoint) -> String {
     format!("[{}, {}]", p.x, p.y)
 }
@@ -726,6 +768,83 @@ mod tests {
             Some("right_listen = \"127.0.0.1:48051\""),
         ));
         assert_eq!(e.key, "arm.right_listen");
+    }
+
+    #[test]
+    fn the_robot_link_keys_are_checked() {
+        let e = error_of(&edit("left_streamer", None));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Missing, "arm.left_streamer")
+        );
+        let e = error_of(&edit(
+            "right_streamer",
+            Some("right_streamer = \"robot-pc\""),
+        ));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "arm.right_streamer")
+        );
+        assert!(e.rule.contains("\"ip:port\""), "{e}");
+        let e = error_of(&edit("left_streamer", Some("left_streamer = \"0.0.0.0\"")));
+        assert_eq!(e.key, "arm.left_streamer");
+        assert!(e.rule.contains("wildcard"), "{e}");
+        let e = error_of(&edit(
+            "listen_beyond_loopback",
+            Some("listen_beyond_loopback = 1"),
+        ));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::WrongType, "arm.listen_beyond_loopback")
+        );
+        // A streamer on another host can never reach a loopback listen address.
+        let e = error_of(&edit(
+            "left_streamer",
+            Some("left_streamer = \"10.0.0.5:48061\""),
+        ));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "arm.left_streamer")
+        );
+        let c = StackConfig::from_toml_str(&edit(
+            "right_streamer",
+            Some("right_streamer = \"127.0.0.1:48062\""),
+        ))
+        .unwrap();
+        assert_eq!(c.arm.streamers[1].port, Some(48062));
+        assert_eq!(c.arm.streamers[0].port, None);
+    }
+
+    #[test]
+    fn robot_mode_listens_on_loopback_unless_told_otherwise() {
+        let robot = DEFAULT_TOML.replace("mode = \"sim\"", "mode = \"robot\"");
+        assert_eq!(
+            StackConfig::from_toml_str(&robot).unwrap().mode,
+            Mode::Robot
+        );
+        for listen in ["0.0.0.0:48052", "10.0.0.2:48052", "[::]:48052"] {
+            let wide = robot.replace("127.0.0.1:48052", listen);
+            let e = error_of(&wide);
+            assert_eq!(
+                (e.kind, e.key.as_str()),
+                (ConfigErrorKind::Inconsistent, "arm.right_listen"),
+                "{listen}"
+            );
+            assert!(e.rule.contains("arm.listen_beyond_loopback = true"), "{e}");
+            let meant = wide.replace(
+                "listen_beyond_loopback = false",
+                "listen_beyond_loopback = true",
+            );
+            StackConfig::from_toml_str(&meant).unwrap();
+        }
+        // The simulated stack may listen where its tests like.
+        let sim = DEFAULT_TOML.replace("127.0.0.1:48052", "0.0.0.0:48052");
+        assert!(
+            !StackConfig::from_toml_str(&sim)
+                .unwrap()
+                .arm
+                .listen_beyond_loopback
+        );
     }
 
     #[test]

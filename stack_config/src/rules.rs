@@ -3,6 +3,8 @@
 
 use std::net::SocketAddr;
 
+use dvrk::link::StreamerAddr;
+
 use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 
 use crate::file::{Int, Num};
@@ -98,6 +100,16 @@ impl Rules<'_> {
                 ConfigErrorKind::OutOfRange,
                 name,
                 "must be an address \"ip:port\"",
+            )
+        })
+    }
+
+    pub fn streamer_addr(&self, name: &str, text: String) -> Result<StreamerAddr, ConfigError> {
+        text.parse().map_err(|e: dvrk::link::StreamerAddrError| {
+            self.error(
+                ConfigErrorKind::OutOfRange,
+                name,
+                format!("must be the streamer's address \"ip\" or \"ip:port\" ({e})"),
             )
         })
     }

@@ -78,6 +78,7 @@ fn main() -> ExitCode {
     );
     let jaw_open = config.arm.jaw_open_deg.to_radians();
     let robot = match SimRobot::start(
+        config.arm.streamers.map(|s| s.bind_address()),
         [config.arm.left_listen, config.arm.right_listen],
         (cell.home_joints, [jaw_open; 2]),
         Duration::from_secs_f64(config.sim_robot.period_ms / 1e3),

@@ -35,18 +35,25 @@ pub struct SimRobot {
 
 impl SimRobot {
     /// Starts the robot with both arms at `start` (joints and jaws), sending its measurements
-    /// every `period` to `clients` (the arm's listen addresses).
+    /// from `from` (each PSM's streamer address) every `period` to `clients` (the arm's listen
+    /// addresses).
     pub fn start(
+        from: [SocketAddr; 2],
         clients: [SocketAddr; 2],
         start: ([Joints; 2], [f64; 2]),
         period: Duration,
         lag: Duration,
         record_goals: bool,
     ) -> std::io::Result<Self> {
-        let sockets = [
-            UdpSocket::bind("127.0.0.1:0")?,
-            UdpSocket::bind("127.0.0.1:0")?,
-        ];
+        let bind = |a: SocketAddr| {
+            UdpSocket::bind(a).map_err(|e| {
+                std::io::Error::new(
+                    e.kind(),
+                    format!("cannot bind the streamer address {a}: {e}"),
+                )
+            })
+        };
+        let sockets = [bind(from[0])?, bind(from[1])?];
         for s in &sockets {
             s.set_nonblocking(true)?;
         }

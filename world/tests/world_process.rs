@@ -25,6 +25,8 @@ impl Drop for WorldProc {
 
 #[test]
 fn the_world_publishes_the_seeded_knot_at_the_frame_rate() {
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
     let text = DEFAULT_TOML
         .replace(
             "namespace = \"untangle\"",

@@ -12,6 +12,8 @@ pub struct Measurement {
     pub pose: DualPose,
     /// CLOCK_MONOTONIC ns at which each arm's joints were last received; 0 = never.
     pub received_ns: [u64; 2],
+    /// Measurements of each arm refused in a row as implausible (0 after one is taken).
+    pub implausible_streak: [u32; 2],
 }
 
 impl Measurement {
@@ -25,6 +27,10 @@ impl Measurement {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct BackendHealth {
     pub datagrams_received: u64,
+    /// Datagrams from a sender other than the pinned streamer.
+    pub from_unknown: u64,
+    /// Measurements refused as no robot could produce them.
+    pub implausible: u64,
     pub malformed: u64,
     pub oversized: u64,
     pub unexpected: u64,
@@ -38,4 +44,7 @@ pub trait ArmBackend: Send {
     /// Hands over the setpoints to stream.
     fn command(&mut self, setpoint: &DualPose, now_ns: u64);
     fn health(&self) -> BackendHealth;
+    /// After a ResetFault: judge the next measurement afresh, and where `release_peers`, hear
+    /// the next sender that matches the configured streamer (the robot side restarted).
+    fn resync(&mut self, release_peers: bool);
 }

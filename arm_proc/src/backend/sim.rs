@@ -56,4 +56,7 @@ impl ArmBackend for SimBackend {
             ..Default::default()
         }
     }
+
+    /// The models are in process: there is no link to re-pin and nothing to refuse.
+    fn resync(&mut self, _release_peers: bool) {}
 }

@@ -1,8 +1,13 @@
 //! The dVRK's sawSocketStreamer over UDP, one socket per PSM. The streamer sends its read
 //! commands (measured_js, jaw/measured_js, ...) to our listen address every period; we answer
-//! the sender with servo_jp and jaw/servo_jp goals at `stream_period`. The socket work runs on
-//! its own thread per arm; the control loop only reads and writes lock-free cells.
-//! Malformed, oversized or unexpected datagrams are counted and ignored.
+//! it with servo_jp and jaw/servo_jp goals at `stream_period`. The socket work runs on its own
+//! thread per arm; the control loop only reads and writes lock-free cells.
+//!
+//! Only the configured streamer is heard: the first sender that matches its address is pinned
+//! (`dvrk::link::Pin`), and goals go to that peer only. Datagrams from anyone else are counted
+//! (`from_unknown`) and never read. Measurements no robot could produce (`dvrk::link::
+//! Plausibility`) are counted and refused; the controller faults when they repeat. Malformed,
+//! oversized or unexpected datagrams are counted and ignored.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
@@ -12,6 +17,7 @@ use std::time::Duration;
 
 use crossbeam::atomic::AtomicCell;
 use dvrk::kinematics::Joints;
+use dvrk::link::{Pin, Plausibility, StreamerAddr};
 use dvrk::protocol::{self, Datagram, Measured, ProtocolError};
 use platform::clock::monotonic_ns;
 
@@ -23,6 +29,10 @@ struct ArmMeasured {
     joints: Joints,
     jaw: f64,
     joints_ns: u64,
+    /// Joint and jaw measurements refused in a row, each reset only by its own kind (the
+    /// streamer sends both every period).
+    joints_refused: u32,
+    jaw_refused: u32,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -35,6 +45,8 @@ struct ArmSetpoint {
 #[derive(Default)]
 struct Counters {
     received: AtomicU64,
+    from_unknown: AtomicU64,
+    implausible: AtomicU64,
     malformed: AtomicU64,
     oversized: AtomicU64,
     unexpected: AtomicU64,
@@ -47,6 +59,10 @@ struct ArmChannel {
     measured: AtomicCell<ArmMeasured>,
     setpoint: AtomicCell<ArmSetpoint>,
     counters: Counters,
+    /// Set by the loop after a ResetFault: forget the plausibility reference.
+    forget_reference: AtomicBool,
+    /// Likewise, after a silence faulted the arm: release the pinned peer.
+    release_peer: AtomicBool,
 }
 
 pub struct SocketBackend {
@@ -56,8 +72,13 @@ pub struct SocketBackend {
 }
 
 impl SocketBackend {
-    /// Binds both listen addresses and starts the socket threads.
-    pub fn start(listen: [SocketAddr; 2], stream_period: Duration) -> std::io::Result<Self> {
+    /// Binds both listen addresses and starts the socket threads; each hears only its
+    /// streamer.
+    pub fn start(
+        listen: [SocketAddr; 2],
+        streamers: [StreamerAddr; 2],
+        stream_period: Duration,
+    ) -> std::io::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let arms = [
             Arc::new(ArmChannel::default()),
@@ -79,7 +100,9 @@ impl SocketBackend {
                     .name(format!("psm{}-udp", side + 1))
                     // Locked memory (mlockall) holds every stack whole: keep them small.
                     .stack_size(256 * 1024)
-                    .spawn(move || serve(socket, &channel, &stop, stream_period))?,
+                    .spawn(move || {
+                        serve(socket, streamers[side], &channel, &stop, stream_period)
+                    })?,
             );
         }
         Ok(Self {
@@ -107,6 +130,7 @@ impl ArmBackend for SocketBackend {
             m.pose.joints[i] = a.joints;
             m.pose.jaws[i] = a.jaw;
             m.received_ns[i] = a.joints_ns;
+            m.implausible_streak[i] = a.joints_refused.max(a.jaw_refused);
         }
         m
     }
@@ -126,6 +150,8 @@ impl ArmBackend for SocketBackend {
         for arm in &self.arms {
             let c = &arm.counters;
             h.datagrams_received += c.received.load(Ordering::Relaxed);
+            h.from_unknown += c.from_unknown.load(Ordering::Relaxed);
+            h.implausible += c.implausible.load(Ordering::Relaxed);
             h.malformed += c.malformed.load(Ordering::Relaxed);
             h.oversized += c.oversized.load(Ordering::Relaxed);
             h.unexpected += c.unexpected.load(Ordering::Relaxed);
@@ -134,41 +160,40 @@ impl ArmBackend for SocketBackend {
         }
         h
     }
+
+    fn resync(&mut self, release_peers: bool) {
+        for arm in &self.arms {
+            arm.forget_reference.store(true, Ordering::Relaxed);
+            if release_peers {
+                arm.release_peer.store(true, Ordering::Relaxed);
+            }
+        }
+    }
 }
 
-/// The socket thread of one arm: receive whatever comes, send the goals every period.
-fn serve(socket: UdpSocket, channel: &ArmChannel, stop: &AtomicBool, period: Duration) {
+/// The socket thread of one arm: hear the pinned streamer, send it the goals every period.
+fn serve(
+    socket: UdpSocket,
+    streamer: StreamerAddr,
+    channel: &ArmChannel,
+    stop: &AtomicBool,
+    period: Duration,
+) {
     let period_ns = period.as_nanos() as u64;
     let mut buf = [0u8; 4096];
     let mut out = Datagram::new();
-    let mut peer: Option<SocketAddr> = None;
+    let mut pin = Pin::new(streamer);
+    let mut plausibility = Plausibility::default();
     let mut next_send = monotonic_ns();
     let c = &channel.counters;
     while !stop.load(Ordering::Relaxed) {
+        apply_resync(channel, &mut pin, &mut plausibility);
         if let Ok((n, from)) = socket.recv_from(&mut buf) {
             c.received.fetch_add(1, Ordering::Relaxed);
-            match protocol::decode_measured(&buf[..n]) {
-                Ok(Measured::Joints { position, .. }) => {
-                    let mut m = channel.measured.load();
-                    m.joints = position;
-                    m.joints_ns = monotonic_ns();
-                    channel.measured.store(m);
-                    peer = Some(from);
-                }
-                Ok(Measured::Jaw { position, .. }) => {
-                    let mut m = channel.measured.load();
-                    m.jaw = position;
-                    channel.measured.store(m);
-                }
-                Err(ProtocolError::Oversized(_)) => {
-                    c.oversized.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(ProtocolError::Unexpected(_)) => {
-                    c.unexpected.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(_) => {
-                    c.malformed.fetch_add(1, Ordering::Relaxed);
-                }
+            if pin.admit(from) {
+                take_datagram(&buf[..n], channel, &mut plausibility);
+            } else {
+                c.from_unknown.fetch_add(1, Ordering::Relaxed);
             }
         }
         let now = monotonic_ns();
@@ -181,7 +206,7 @@ fn serve(socket: UdpSocket, channel: &ArmChannel, stop: &AtomicBool, period: Dur
             next_send + period_ns
         };
         let setpoint = channel.setpoint.load();
-        let Some(peer) = peer.filter(|_| setpoint.valid) else {
+        let Some(peer) = pin.peer().filter(|_| setpoint.valid) else {
             continue;
         };
         for encoded in [
@@ -197,4 +222,54 @@ fn serve(socket: UdpSocket, channel: &ArmChannel, stop: &AtomicBool, period: Dur
             };
         }
     }
+}
+
+/// What the loop asked for after a ResetFault, done on this thread, which owns the pin.
+fn apply_resync(channel: &ArmChannel, pin: &mut Pin, plausibility: &mut Plausibility) {
+    if channel.release_peer.swap(false, Ordering::Relaxed) {
+        pin.release();
+    }
+    if channel.forget_reference.swap(false, Ordering::Relaxed) {
+        plausibility.forget();
+        let mut m = channel.measured.load();
+        (m.joints_refused, m.jaw_refused) = (0, 0);
+        channel.measured.store(m);
+    }
+}
+
+/// One datagram from the pinned streamer: a plausible measurement replaces the last one.
+fn take_datagram(bytes: &[u8], channel: &ArmChannel, plausibility: &mut Plausibility) {
+    let c = &channel.counters;
+    let now = monotonic_ns();
+    let mut m = channel.measured.load();
+    let (verdict, refused) = match protocol::decode_measured(bytes) {
+        Ok(Measured::Joints { position, .. }) => (
+            plausibility.joints(&position, now).map(|()| {
+                m.joints = position;
+                m.joints_ns = now;
+            }),
+            &mut m.joints_refused,
+        ),
+        Ok(Measured::Jaw { position, .. }) => (
+            plausibility.jaw(position, now).map(|()| m.jaw = position),
+            &mut m.jaw_refused,
+        ),
+        Err(e) => {
+            match e {
+                ProtocolError::Oversized(_) => &c.oversized,
+                ProtocolError::Unexpected(_) => &c.unexpected,
+                _ => &c.malformed,
+            }
+            .fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+    };
+    match verdict {
+        Ok(()) => *refused = 0,
+        Err(_) => {
+            c.implausible.fetch_add(1, Ordering::Relaxed);
+            *refused = refused.saturating_add(1);
+        }
+    }
+    channel.measured.store(m);
 }

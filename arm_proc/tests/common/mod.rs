@@ -36,12 +36,25 @@ pub fn node_deletion(command_id: u64, y: f64, theta: f64, dx: f64) -> ArmCommand
     }
 }
 
-/// The arm_proc child, killed when the test ends however it ends (a panicking test must not
+/// The arm_proc child, stopped when the test ends however it ends (a panicking test must not
 /// leave a process streaming to the robot).
 pub struct ArmProc(pub Child);
 
 impl Drop for ArmProc {
+    /// SIGTERM first, so arm_proc removes its iceoryx2 files as a service stop would; SIGKILL
+    /// only if it has not exited within 3 s (or was killed already by the test).
     fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            // SAFETY: a plain syscall on our own child's pid.
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let end = std::time::Instant::now() + std::time::Duration::from_secs(3);
+            while std::time::Instant::now() < end {
+                if let Ok(Some(_)) = self.0.try_wait() {
+                    return;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+        }
         let _ = self.0.kill();
         let _ = self.0.wait();
     }

@@ -207,6 +207,9 @@ wire_enum! {
         NonFiniteSetpoint = 3,
         /// Reported from outside the loop (the planner died during a primitive).
         External = 4,
+        /// The robot link's measurements were refused, several in a row, as no robot could
+        /// produce them (a jump beyond the velocity limits, a joint past its limits).
+        ImplausibleMeasurement = 5,
     }
 }
 
@@ -239,6 +242,22 @@ pub struct LoopTiming {
     pub lateness_histogram_us: [u64; 16],
 }
 
+/// What the robot link heard and refused since arm_proc started (summed over both PSMs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct LinkCounters {
+    pub datagrams_received: u64,
+    /// Datagrams from a sender other than the pinned streamer: refused unread.
+    pub from_unknown: u64,
+    /// Measurements refused as no robot could produce them.
+    pub implausible: u64,
+    pub malformed: u64,
+    pub oversized: u64,
+    pub unexpected: u64,
+    pub commands_sent: u64,
+    pub send_errors: u64,
+}
+
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct ArmState {
@@ -261,6 +280,7 @@ pub struct ArmState {
     pub rejected_command_id: u64,
     pub rejection_reason: FixedStr<128>,
     pub timing: LoopTiming,
+    pub link: LinkCounters,
 }
 
 #[cfg(test)]
