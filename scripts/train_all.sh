@@ -13,6 +13,7 @@
 #   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--smoke]
 #   bash scripts/train_all.sh --seeds 1-12 --hulk-minutes 30   # a smaller retrain
 # --seeds picks the training knot seeds of both the DAgger round and datagen (default 1-30);
+# --dagger-seeds, where given, those of the DAgger round alone (its trials take longest);
 # --hulk-minutes, --loki-minutes, --spiderman-minutes, --hulk-size, --spiderman-size and
 # --init-from DIR (fine-tune from DIR's checkpoints) go to
 # the training (python -m untangle_train.train_all --help).
@@ -25,6 +26,7 @@ DATA=""
 MODELS=""
 CACHE=""
 SEEDS=""
+DAGGER_SEEDS=""
 TRAIN_ARGS=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -33,9 +35,10 @@ while [ $# -gt 0 ]; do
     --models) MODELS="$2"; shift ;;
     --cache) CACHE="$2"; shift ;;
     --seeds) SEEDS="$2"; shift ;;
+    --dagger-seeds) DAGGER_SEEDS="$2"; shift ;;
     --hulk-minutes|--loki-minutes|--spiderman-minutes|--hulk-size|--spiderman-size|--init-from)
       TRAIN_ARGS+=("$1" "$2"); shift ;;
-    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B]" \
+    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B] [--dagger-seeds A-B]" \
          "[--hulk-minutes M] [--loki-minutes M] [--spiderman-minutes M] [--hulk-size S] [--spiderman-size S] [--init-from DIR]" >&2
        exit 2 ;;
   esac
@@ -56,7 +59,7 @@ else
   MODELS="${MODELS:-$ROOT/models}"
   CACHE="${CACHE:-$ROOT/data_cache}"
   PRESET=full
-  DAGGER=(--seeds "${SEEDS:-1-30}" --threads 2)
+  DAGGER=(--seeds "${DAGGER_SEEDS:-${SEEDS:-1-30}}" --threads 2)
 fi
 DATAGEN_SEEDS=()
 [ -n "$SEEDS" ] && DATAGEN_SEEDS=(--train-seeds "$SEEDS")
