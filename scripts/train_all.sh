@@ -11,12 +11,17 @@
 #   bash scripts/train_all.sh                    # full: data/ and models/
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
 #   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--smoke]
-#   bash scripts/train_all.sh --seeds 1-12 --hulk-minutes 30   # a smaller retrain
-# --seeds picks the training knot seeds of both the DAgger round and datagen (default 1-30);
-# --dagger-seeds, where given, those of the DAgger round alone (its trials take longest);
+#   bash scripts/train_all.sh --seeds 1-30 --dagger-seeds 1-30 --hulk-minutes 50   # a larger one
+#
+# The defaults are what made the shipped models, and fit in 2 hours on a 2-core machine: datagen
+# on its preset's training seeds (1-18), the DAgger round on seeds 1-8, and each model fine-tuned
+# from its checkpoint in the models folder (a DAgger round builds on the policy that visited its
+# states; --from-scratch trains afresh).
+# --seeds picks the training knot seeds of both the DAgger round and datagen;
+# --dagger-seeds those of the DAgger round alone (its trials take longest);
 # --hulk-minutes, --loki-minutes, --spiderman-minutes, --hulk-size, --spiderman-size and
-# --init-from DIR (fine-tune from DIR's checkpoints) go to
-# the training (python -m untangle_train.train_all --help).
+# --init-from DIR (fine-tune from DIR's checkpoints instead) go to the training
+# (python -m untangle_train.train_all --help).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -27,6 +32,8 @@ MODELS=""
 CACHE=""
 SEEDS=""
 DAGGER_SEEDS=""
+FROM_SCRATCH=0
+INIT_FROM=""
 TRAIN_ARGS=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -36,9 +43,11 @@ while [ $# -gt 0 ]; do
     --cache) CACHE="$2"; shift ;;
     --seeds) SEEDS="$2"; shift ;;
     --dagger-seeds) DAGGER_SEEDS="$2"; shift ;;
-    --hulk-minutes|--loki-minutes|--spiderman-minutes|--hulk-size|--spiderman-size|--init-from)
+    --from-scratch) FROM_SCRATCH=1 ;;
+    --init-from) INIT_FROM="$2"; shift ;;
+    --hulk-minutes|--loki-minutes|--spiderman-minutes|--hulk-size|--spiderman-size)
       TRAIN_ARGS+=("$1" "$2"); shift ;;
-    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B] [--dagger-seeds A-B]" \
+    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B] [--dagger-seeds A-B] [--from-scratch]" \
          "[--hulk-minutes M] [--loki-minutes M] [--spiderman-minutes M] [--hulk-size S] [--spiderman-size S] [--init-from DIR]" >&2
        exit 2 ;;
   esac
@@ -59,7 +68,7 @@ else
   MODELS="${MODELS:-$ROOT/models}"
   CACHE="${CACHE:-$ROOT/data_cache}"
   PRESET=full
-  DAGGER=(--seeds "${DAGGER_SEEDS:-${SEEDS:-1-30}}" --threads 2)
+  DAGGER=(--seeds "${DAGGER_SEEDS:-${SEEDS:-1-8}}" --threads 2)
 fi
 DATAGEN_SEEDS=()
 [ -n "$SEEDS" ] && DATAGEN_SEEDS=(--train-seeds "$SEEDS")
@@ -87,6 +96,8 @@ cp "$DATA/heldout_states.jsonl" "$MODELS/heldout_states.jsonl"
 echo "[train_all] training -> $MODELS"
 SMOKE_FLAG=()
 [ "$SMOKE" -eq 1 ] && SMOKE_FLAG=(--smoke)
+# The checkpoints to fine-tune from: the models folder's own unless told otherwise.
+[ "$FROM_SCRATCH" -eq 0 ] && TRAIN_ARGS+=(--init-from "${INIT_FROM:-$MODELS}")
 PYTHONPATH="$ROOT/training" "$ROOT/.deps/venv/bin/python" -m untangle_train.train_all \
   --data "$DATA" --out "$MODELS" "${SMOKE_FLAG[@]}" "${TRAIN_ARGS[@]}"
 

@@ -88,7 +88,8 @@ impl Preset {
                 splits: [
                     SplitPlan {
                         name: "train",
-                        seeds: 1..=30,
+                        // With the DAgger round and the training, a retrain in 2 hours on 2 cores.
+                        seeds: 1..=18,
                         moves: 4,
                         approach_frames: true,
                         hulk_views: 4,

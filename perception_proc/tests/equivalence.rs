@@ -19,7 +19,7 @@ use sim::knots::Tier;
 
 use perception_proc::Perception;
 
-/// Held-out seeds (training used 1-30): one frame per tier, then more tier-1 knots.
+/// Held-out seeds (training used 1-18): one frame per tier, then more tier-1 knots.
 const FRAMES: [(Tier, u64); 6] = [
     (Tier::T1, 1001),
     (Tier::T2, 1001),

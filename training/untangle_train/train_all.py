@@ -1,8 +1,8 @@
 """Train, export, check and evaluate HULK, LOKI and SPiDERMan in turn, each writing its .onnx,
 .pt, metrics JSON and model card into the models dir.
 
-    python -m untangle_train.train_all --data data --out models \
-        [--hulk-minutes 50 --loki-minutes 8 --spiderman-minutes 10]
+    python -m untangle_train.train_all --data data --out models [--init-from models] \
+        [--hulk-minutes 25 --loki-minutes 5 --spiderman-minutes 6]
     python -m untangle_train.train_all --data DIR --out DIR --smoke   # the whole pipeline, fast
 
 --smoke: one epoch on at most 64 examples per split, training capped at 1 minute per model;
@@ -20,13 +20,32 @@ from .trainer import log
 SMOKE = ["--epochs", "1", "--max-minutes", "1", "--limit", "64"]
 
 
+def init_checkpoint(models_dir, name, size):
+    """The checkpoint to fine-tune `name` from: `<models_dir>/<name>.pt` where it exists and was
+    trained at the size asked for (`size`: [] or [SIZE]); None trains afresh. Fine-tuning keeps
+    what the last models learned, as a DAgger round builds on the policy that visited its states."""
+    if not models_dir:
+        return None
+    path = Path(models_dir) / f"{name}.pt"
+    if not path.is_file():
+        return None
+    import torch
+    trained = torch.load(path, map_location="cpu").get("args", {}).get("size", "s")
+    if size and size[0] != trained:
+        log(f"{name}: {path} is size {trained}, not {size[0]}: training afresh")
+        return None
+    return path
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", required=True, help="dataset root with hulk/, loki/, spiderman/")
     p.add_argument("--out", required=True, help="models dir")
-    p.add_argument("--hulk-minutes", type=float, default=50.0)
-    p.add_argument("--loki-minutes", type=float, default=8.0)
-    p.add_argument("--spiderman-minutes", type=float, default=10.0)
+    # Fine-tuning from the last models (--init-from), these fit the whole retrain, datasets
+    # included, in 2 hours on a 2-core machine.
+    p.add_argument("--hulk-minutes", type=float, default=25.0)
+    p.add_argument("--loki-minutes", type=float, default=5.0)
+    p.add_argument("--spiderman-minutes", type=float, default=6.0)
     p.add_argument("--hulk-size", default="s", help="hulk.SIZES")
     p.add_argument("--spiderman-size", default="s", help="spiderman.SIZES")
     p.add_argument("--init-from", default=None,
@@ -45,9 +64,8 @@ def main(argv=None):
     for module, minutes in ((hulk, args.hulk_minutes), (loki, args.loki_minutes), (spiderman, args.spiderman_minutes)):
         name = module.__name__.rsplit(".", 1)[1]
         extra = (SMOKE if args.smoke else ["--max-minutes", str(minutes)]) + sizes[name]
-        # Fine-tuning keeps what the last models learned; a missing checkpoint trains afresh.
-        init = Path(args.init_from) / f"{name}.pt" if args.init_from else None
-        if init is not None and init.is_file():
+        init = init_checkpoint(args.init_from, name, sizes[name][1:])
+        if init is not None:
             extra += ["--init", str(init)]
         timer = Timer()
         log(f"== {name} ==")
