@@ -53,6 +53,11 @@ def render(m):
             f"- {tr['epochs_run']} epochs run ({tr['steps']} steps, stopped by {tr['stopped_by']}), "
             f"training {tr['wall_s'] / 60:.1f} min, whole run {m['total_wall_s'] / 60:.1f} min",
             f"- last epoch: " + ", ".join(f"{k} {_fmt(v)}" for k, v in last.items() if k.endswith("loss"))]
+    if tr.get("best_epoch") is not None:
+        kept = next((h for h in tr["history"] if h["epoch"] == tr["best_epoch"]), {})
+        out.append(f"- kept: epoch {tr['best_epoch']} (0: the checkpoint fine-tuned from), best by "
+                   f"{tr.get('selected_by')}: " + ", ".join(f"{k} {_fmt(v)}" for k, v in kept.items()
+                                                            if k.startswith("val") or k == "select"))
 
     out += ["", "## Held-out metrics (val split, through the exported ONNX model in ONNX Runtime)", ""]
     out += _table(["metric", "value", "target", "met"],

@@ -108,6 +108,21 @@ def hulk_loss(body, pooled_sum, keypoints, augment):
     return heatmap_cross_entropy(logits, target, valid)
 
 
+def pull_hold_hits(body, pooled_sum, keypoints):
+    """Pull and hold peaks of the 120 x 160 logits within 10 px of the labels: (hits, labelled),
+    each [2] for pull and hold. What the model is selected by (the decode's sub-pixel refinement
+    moves a peak by under a cell, 4 px)."""
+    logits = body(normalise(pooled_sum.float() / (4 * 255.0)))[:, 2:4].float()
+    n, c, h, w = logits.shape
+    idx = logits.reshape(n, c, h * w).argmax(dim=-1)
+    peak = torch.stack(((idx % w).float() + 0.5, (idx // w).float() + 0.5), dim=-1) * 4.0
+    truth = keypoints[:, 2:4]
+    labelled = torch.isfinite(truth).all(dim=-1)
+    error = torch.linalg.vector_norm(peak - torch.nan_to_num(truth), dim=-1)
+    hits = (labelled & (error <= 10.0)).sum(dim=0)
+    return hits, labelled.sum(dim=0)
+
+
 def evaluate(model_cpu, onnx_path, items, order, threads, batch=4):
     """One pass over the val frames through ORT and PyTorch: the ORT decodes give the metrics,
     the pair gives the export check."""
@@ -183,9 +198,17 @@ def main(argv=None):
 
     def val_fn():
         b = args.batch_size
-        losses = [hulk_loss(model.body, va_x[s:s + b], va_kp[s:s + b], False).item() * len(va_x[s:s + b])
-                  for s in range(0, len(va_x), b)]
-        return {"val_loss": sum(losses) / len(va_x)}
+        losses, hits, labelled = [], torch.zeros(2), torch.zeros(2)
+        for s in range(0, len(va_x), b):
+            x, kp = va_x[s:s + b], va_kp[s:s + b]
+            losses.append(hulk_loss(model.body, x, kp, False).item() * len(x))
+            h, n = pull_hold_hits(model.body, x, kp)
+            hits, labelled = hits + h.cpu(), labelled + n.cpu()
+        rates = hits / labelled.clamp(min=1)
+        # Selected by the targets' measure, not the loss: the cross-entropy rises as soon as
+        # the model grows confident, well before pull and hold stop improving.
+        return {"val_loss": sum(losses) / len(va_x), "val_pull_10px": float(rates[0]),
+                "val_hold_10px": float(rates[1]), "select": float(rates.mean())}
 
     train = trainer.fit(model, len(tr_x), loss_fn, val_fn, args)
     train.update(device=str(device), seed=args.seed, threads=threads)

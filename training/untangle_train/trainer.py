@@ -33,7 +33,9 @@ def parser(description, epochs, batch_size, lr):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--init", default=None, help="checkpoint .pt to fine-tune from")
     p.add_argument("--batch-size", type=int, default=batch_size)
-    p.add_argument("--lr", type=float, default=lr)
+    p.add_argument("--lr", type=float, default=None,
+                   help=f"peak learning rate (default {lr}; a quarter of it when fine-tuning with --init)")
+    p.set_defaults(base_lr=lr)
     p.add_argument("--weight-decay", type=float, default=1e-4)
     p.add_argument("--threads", type=int, default=None, help="torch / ORT threads (default $UNTANGLE_TRAIN_THREADS or 2)")
     p.add_argument("--limit", type=int, default=0, help="use only the first N examples of each split (0: all)")
@@ -63,6 +65,9 @@ def start(args):
     """The start of every trainer's run: (whole-run timer, threads, device, output dir), with
     threads set, every generator seeded and the output dir made."""
     total = Timer()
+    if args.lr is None:
+        # A fine-tuned model starts near a minimum: the full rate would first undo it.
+        args.lr = args.base_lr / 4 if args.init else args.base_lr
     threads = setup_threads(args.threads)
     seed_all(args.seed)
     device = pick_device()
@@ -88,7 +93,10 @@ def log(msg):
 
 def fit(model, n_train, loss_fn, val_fn, args):
     """Train `model` with AdamW; loss_fn(indices) -> loss on those training examples, val_fn() ->
-    dict of validation numbers (called in eval mode after every epoch, partial or not)."""
+    dict of validation numbers (called in eval mode after every epoch, partial or not).
+
+    The model returned is the epoch's with the best validation: the largest `select` where
+    val_fn gives one, else the smallest `val_loss` (small datasets overfit within a run)."""
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     device = next(model.parameters()).device
     bs = min(args.batch_size, n_train)
@@ -98,6 +106,22 @@ def fit(model, n_train, loss_fn, val_fn, args):
     rng = np.random.default_rng(args.seed)
     timer = Timer()
     history, step, stopped_by = [], 0, "epochs"
+    best = None  # (score, epoch, weights)
+
+    def consider(val, epoch):
+        nonlocal best
+        score = val["select"] if "select" in val else -val.get("val_loss", float("nan"))
+        if math.isfinite(score) and (best is None or score > best[0]):
+            best = (score, epoch, {k: v.detach().clone() for k, v in model.state_dict().items()})
+
+    if getattr(args, "init", None):
+        # Fine-tuning: the checkpoint itself is epoch 0, kept if no epoch beats it.
+        model.eval()
+        with torch.no_grad(), autocast(args, device):
+            val = val_fn()
+        history.append({"epoch": 0, "steps": 0, "seconds": timer.seconds(), **val})
+        log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in history[-1].items()))
+        consider(val, 0)
     for epoch in range(args.epochs):
         perm = rng.permutation(n_train)
         model.train()
@@ -127,9 +151,14 @@ def fit(model, n_train, loss_fn, val_fn, args):
                "lr_end": lr_now, "seconds": timer.seconds(), **val}
         history.append(row)
         log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
+        consider(val, epoch + 1)
         if stopped_by == "time":
             break
-    return {"epochs_run": len(history), "steps": step, "wall_s": timer.seconds(),
+    if best is not None:
+        model.load_state_dict(best[2])
+    return {"epochs_run": sum(1 for h in history if h["epoch"] > 0), "steps": step, "wall_s": timer.seconds(),
+            "best_epoch": best[1] if best else None,
+            "selected_by": "select" if history and "select" in history[-1] else "val_loss",
             "stopped_by": stopped_by, "batch_size": bs,
             "precision": "bf16 autocast" if uses_bf16(args, device) else "fp32", "history": history}
 
