@@ -153,7 +153,7 @@ def evaluate(model_cpu, onnx_path, paths, crossings, ref_path, threads, batch=8)
 
 def targets(ev):
     t = report.target
-    return [t("pair accuracy, crossings differ by >= 2", ev["pairs"]["delta_ge_2"]["accuracy"], ">=", 0.95),
+    return [t("pair accuracy, crossings differ by >= 2", ev["pairs"]["delta_ge_2"]["accuracy"], ">=", 0.97),
             t("pair accuracy, crossings differ by 1", ev["pairs"]["delta_1"]["accuracy"], ">=", 0.85)]
 
 
