@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
-use bus::messages::{ArmCommand, ArmState, ArmStatus, LinkCounters, PrimitiveKind};
+use bus::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
 use bus::services;
 use platform::clock::monotonic_ns;
 use platform::sd_notify::{self, Watchdog};
@@ -235,20 +235,6 @@ fn handle(
         .map_err(|_| format!("command {}: loop input queue full", command.command_id))
 }
 
-/// The backend's counters as `ArmState` carries them.
-fn link_counters(h: &crate::backend::BackendHealth) -> LinkCounters {
-    LinkCounters {
-        datagrams_received: h.datagrams_received,
-        from_unknown: h.from_unknown,
-        implausible: h.implausible,
-        malformed: h.malformed,
-        oversized: h.oversized,
-        unexpected: h.unexpected,
-        commands_sent: h.commands_sent,
-        send_errors: h.send_errors,
-    }
-}
-
 /// The published state: the loop's report plus tip poses (forward kinematics) and refusals.
 fn arm_state(
     seq: u64,
@@ -267,7 +253,7 @@ fn arm_state(
         fault_reason: report.fault,
         fault_kind: report.fault_kind.code(),
         timing: shared.timing.load(),
-        link: link_counters(&shared.health.load()),
+        link: shared.health.load(),
         ..Default::default()
     };
     if let Some((id, reason)) = rejection {

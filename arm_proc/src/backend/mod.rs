@@ -23,20 +23,8 @@ impl Measurement {
     }
 }
 
-/// Counters of what a backend refused or lost.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct BackendHealth {
-    pub datagrams_received: u64,
-    /// Datagrams from a sender other than the pinned streamer.
-    pub from_unknown: u64,
-    /// Measurements refused as no robot could produce them.
-    pub implausible: u64,
-    pub malformed: u64,
-    pub oversized: u64,
-    pub unexpected: u64,
-    pub commands_sent: u64,
-    pub send_errors: u64,
-}
+/// Counters of what a backend heard, refused or lost: what `ArmState.link` publishes.
+pub type BackendHealth = bus::messages::LinkCounters;
 
 pub trait ArmBackend: Send {
     /// The newest measurement; `received_ns` says how fresh it is.
