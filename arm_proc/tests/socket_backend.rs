@@ -209,10 +209,7 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
     let peer = Peer::start(listen, planner.workcell.home_joints);
 
     // 1. The loop starts from the measured joints and streams goals at the configured rate.
-    assert!(wait_until(Duration::from_secs(5), || shared
-        .report
-        .load()
-        .commanding));
+    wait_commanding(&shared);
     peer.log.lock().unwrap().clear();
     std::thread::sleep(Duration::from_millis(2000));
     let goals: Vec<_> = peer
@@ -387,6 +384,23 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
     drop(peer);
 }
 
+/// Both PSMs' home joints in the default workcell.
+fn home_joints() -> [[f64; 6]; 2] {
+    let config = StackConfig::defaults().unwrap();
+    PrimitivePlanner::new(&config.arm, config.workspace.table)
+        .unwrap()
+        .workcell
+        .home_joints
+}
+
+/// Waits (up to 5 s) until the loop commands from a first measurement.
+fn wait_commanding(shared: &LoopShared) {
+    assert!(
+        wait_until(Duration::from_secs(5), || shared.report.load().commanding),
+        "no measurement taken in 5 s"
+    );
+}
+
 /// The loop on a socket backend hearing `streamers`, with a measurement timeout of `timeout_s`.
 fn start_loop(
     listen: [SocketAddr; 2],
@@ -463,21 +477,14 @@ fn assert_measured_is(shared: &LoopShared, want: [[f64; 6]; 2], what: &str) {
 
 #[test]
 fn a_forger_on_another_port_gets_no_goal_and_changes_no_measurement() {
-    let config = StackConfig::defaults().unwrap();
-    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
-        .unwrap()
-        .workcell
-        .home_joints;
+    let home = home_joints();
     let listen: [SocketAddr; 2] = [
         "127.0.0.1:48163".parse().unwrap(),
         "127.0.0.1:48164".parse().unwrap(),
     ];
     let (shared, thread) = start_loop(listen, [any_port(); 2], 0.150);
     let peer = Peer::start(listen, home);
-    assert!(wait_until(Duration::from_secs(5), || shared
-        .report
-        .load()
-        .commanding));
+    wait_commanding(&shared);
     let before = shared.health.load();
     let goals_before = peer.goals_to(0);
 
@@ -498,11 +505,7 @@ fn a_forger_on_another_port_gets_no_goal_and_changes_no_measurement() {
 
 #[test]
 fn a_fixed_streamer_port_is_heard_alone_even_before_the_streamer_starts() {
-    let config = StackConfig::defaults().unwrap();
-    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
-        .unwrap()
-        .workcell
-        .home_joints;
+    let home = home_joints();
     let listen: [SocketAddr; 2] = [
         "127.0.0.1:48165".parse().unwrap(),
         "127.0.0.1:48166".parse().unwrap(),
@@ -518,31 +521,21 @@ fn a_fixed_streamer_port_is_heard_alone_even_before_the_streamer_starts() {
     assert_eq!(shared.health.load().from_unknown, forged);
     assert!(!shared.report.load().commanding, "moved on a forged pose");
     let _peer = Peer::start_from(streamers.map(|s| s.bind_address()), listen, home);
-    assert!(wait_until(Duration::from_secs(5), || shared
-        .report
-        .load()
-        .commanding));
+    wait_commanding(&shared);
     assert_measured_is(&shared, home, "from the streamer");
     stop_loop(&shared, thread);
 }
 
 #[test]
 fn jumps_beyond_the_velocity_limits_are_refused_and_fault_without_motion() {
-    let config = StackConfig::defaults().unwrap();
-    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
-        .unwrap()
-        .workcell
-        .home_joints;
+    let home = home_joints();
     let listen: [SocketAddr; 2] = [
         "127.0.0.1:48167".parse().unwrap(),
         "127.0.0.1:48168".parse().unwrap(),
     ];
     let (shared, thread) = start_loop(listen, [any_port(); 2], 0.150);
     let peer = Peer::start(listen, home);
-    assert!(wait_until(Duration::from_secs(5), || shared
-        .report
-        .load()
-        .commanding));
+    wait_commanding(&shared);
     let held_setpoint = shared.report.load().setpoint;
 
     // The streamer now says PSM1's pitch is 0.5 rad away, from one 2 ms datagram to the next.
@@ -598,21 +591,14 @@ fn jumps_beyond_the_velocity_limits_are_refused_and_fault_without_motion() {
 
 #[test]
 fn a_restarted_streamer_is_heard_only_after_the_silence_faulted_and_a_reset() {
-    let config = StackConfig::defaults().unwrap();
-    let home = PrimitivePlanner::new(&config.arm, config.workspace.table)
-        .unwrap()
-        .workcell
-        .home_joints;
+    let home = home_joints();
     let listen: [SocketAddr; 2] = [
         "127.0.0.1:48169".parse().unwrap(),
         "127.0.0.1:48170".parse().unwrap(),
     ];
     let (shared, thread) = start_loop(listen, [any_port(); 2], 0.030);
     let first = Peer::start(listen, home);
-    assert!(wait_until(Duration::from_secs(5), || shared
-        .report
-        .load()
-        .commanding));
+    wait_commanding(&shared);
     first.silent.store(true, Ordering::Relaxed);
     assert!(wait_until(Duration::from_secs(2), || shared
         .report
