@@ -9,7 +9,9 @@
 //!   tracking error beyond the dVRK's tolerances, a
 //!   non-finite setpoint, measurements refused as implausible [`IMPLAUSIBLE_FAULT_AFTER`] times
 //!   in a row, or a fault reported from outside latch a fault: the setpoint then stays where it
-//!   is (hold) until an explicit reset, which restarts from the measured pose;
+//!   is (hold) until an explicit reset, which restarts from the measured pose; after a silence
+//!   or refused measurements nothing is streamed at all until then (the robot may have
+//!   restarted elsewhere);
 //! - a reset asks the backend to judge measurements afresh (and, after a silence, to hear the
 //!   streamer anew: it may have restarted); after a silence or refused measurements the reset
 //!   completes only on a measurement received after it, so it never restarts from a stale
@@ -198,7 +200,11 @@ impl Controller {
                 self.report.primitive = PrimitiveKind::Hold.code();
             }
             Input::Reset(id) => {
-                if !matches!(self.mode, Mode::Faulted) || measured.oldest_ns() == 0 {
+                if measured.oldest_ns() == 0 || matches!(self.mode, Mode::Starting) {
+                    return;
+                }
+                if !matches!(self.mode, Mode::Faulted) {
+                    self.reset_without_fault(id);
                     return;
                 }
                 let kind = self.report.fault_kind;
@@ -219,6 +225,29 @@ impl Controller {
                 self.fault(FaultKind::External, format_args!("{}", reason.as_str()));
             }
         }
+    }
+
+    /// A reset with no fault latched (a planner that lost track of a restarted arm_proc, which
+    /// starts unfaulted): done at once, so the planner's recovery goes on to Home. A motion
+    /// under way stops where it is.
+    fn reset_without_fault(&mut self, id: u64) {
+        if let Mode::Executing { plan, .. } = core::mem::replace(&mut self.mode, Mode::Idle) {
+            self.retired = Some(plan);
+        }
+        self.report.status = ArmStatus::Done;
+        self.report.command_id = id;
+        self.report.primitive = PrimitiveKind::ResetFault.code();
+    }
+
+    /// After a silence or refused measurements the robot's pose is unknown: it may have
+    /// restarted, at its home. Streaming the held setpoint would make it jump there, so nothing
+    /// is sent (the dVRK holds its last goal) until a reset restarts from a fresh measurement.
+    fn commands_nothing(&self) -> bool {
+        matches!(self.mode, Mode::Faulted)
+            && matches!(
+                self.report.fault_kind,
+                FaultKind::MeasurementGap | FaultKind::ImplausibleMeasurement
+            )
     }
 
     /// Ends a fault: start again from where the arms are, not from the held setpoint.
@@ -344,6 +373,9 @@ impl Controller {
             self.setpoint = self.limited_step(&target);
         }
         self.report.setpoint = self.setpoint;
+        if self.commands_nothing() {
+            return None;
+        }
         self.report.commanding = true;
         Some(self.setpoint)
     }
@@ -396,7 +428,7 @@ mod tests {
             "two refusals are tolerated"
         );
         m.implausible_streak = [0, IMPLAUSIBLE_FAULT_AFTER];
-        let held = c.tick(3 * MS, &m).unwrap();
+        assert_eq!(c.tick(3 * MS, &m), None, "nothing is streamed");
         assert_eq!(c.report().fault_kind, FaultKind::ImplausibleMeasurement);
         assert!(
             c.report()
@@ -404,7 +436,11 @@ mod tests {
                 .as_str()
                 .starts_with("PSM2 sent 3 implausible")
         );
-        assert_eq!(held, DualPose::default(), "the setpoint holds");
+        assert_eq!(
+            c.report().setpoint,
+            DualPose::default(),
+            "the setpoint holds"
+        );
     }
 
     #[test]
@@ -457,6 +493,43 @@ mod tests {
         // The silence is counted afresh: no fault on the next ticks.
         c.tick(43 * MS, &measured_at(43 * MS));
         assert_eq!(c.report().fault_kind, FaultKind::NoFault);
+    }
+
+    #[test]
+    fn after_a_silence_nothing_is_streamed_until_a_reset_resyncs_to_the_robot() {
+        let mut c = started();
+        let stale = measured_at(MS);
+        let mut streamed = 0;
+        for t in 2..40 {
+            streamed += c.tick(t * MS, &stale).is_some() as u32;
+        }
+        assert_eq!(c.report().fault_kind, FaultKind::MeasurementGap);
+        // The robot comes back elsewhere (restarted at its home): still nothing goes out, so
+        // the held setpoint never reaches it as a jump.
+        let mut home = measured_at(40 * MS);
+        home.pose.joints[0][1] = 0.4;
+        assert_eq!(c.tick(40 * MS, &home), None, "faulted by the silence");
+        assert!(streamed < 38, "the gap stopped the stream");
+        c.apply(Input::Reset(5), 41 * MS, &home);
+        let mut fresh = measured_at(42 * MS);
+        fresh.pose.joints[0][1] = 0.4;
+        let first = c
+            .tick(42 * MS, &fresh)
+            .expect("streams again after the reset");
+        assert_eq!(first.joints[0][1], 0.4, "from the measured pose");
+        assert_eq!(c.report().status, ArmStatus::Done);
+    }
+
+    #[test]
+    fn a_reset_with_no_fault_is_done_at_once_and_stops_a_motion() {
+        let mut c = started();
+        c.apply(Input::Reset(2), 2 * MS, &measured_at(2 * MS));
+        assert_eq!(
+            (c.report().status, c.report().command_id),
+            (ArmStatus::Done, 2)
+        );
+        assert!(c.is_idle());
+        assert_eq!(c.take_resync(), None, "nothing to resync");
     }
 
     #[test]

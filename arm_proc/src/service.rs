@@ -38,6 +38,7 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     let node = IpcNode::new("arm_proc", StreamSettings::from_config(&config.ipc))?;
     let commands = node.subscriber::<ArmCommand>(services::ARM_COMMANDS)?;
     let mut states = node.publisher::<ArmState>(services::ARM_STATE)?;
+    let boot_ns = monotonic_ns();
 
     let loop_thread = match config.arm.backend {
         BackendChoice::Socket => {
@@ -117,7 +118,7 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
         }
         while shared.retired.pop().is_some() {}
         seq += 1;
-        let state = arm_state(seq, &shared, &planner, rejection);
+        let state = arm_state(seq, boot_ns, &shared, &planner, rejection);
         if state.timing.ticks != loop_ticks {
             loop_ticks = state.timing.ticks;
             watchdog.tick();
@@ -238,6 +239,7 @@ fn handle(
 /// The published state: the loop's report plus tip poses (forward kinematics) and refusals.
 fn arm_state(
     seq: u64,
+    boot_ns: u64,
     shared: &LoopShared,
     planner: &PrimitivePlanner,
     rejection: Option<(u64, Reason)>,
@@ -246,6 +248,7 @@ fn arm_state(
     let mut state = ArmState {
         seq,
         time_ns: monotonic_ns(),
+        boot_ns,
         command_id: report.command_id,
         primitive: report.primitive,
         phase: report.phase,

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use arm_proc::primitives::PlanError;
 use bus::messages::{
-    ArmAction, ArmCommand, CommandRejection, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest,
+    ArmCommand, CommandRejection, FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest,
     PerceptionResponse, PrimitiveKind,
 };
 use lockstep::LockStep;
@@ -134,7 +134,7 @@ impl Ending {
             EpisodeEnd::Algorithm(EndReason::NoProgress) => Ending::NoProgress,
             EpisodeEnd::Algorithm(EndReason::ActionCap) => Ending::ActionCap,
             EpisodeEnd::Algorithm(EndReason::OutOfReach) => Ending::OutOfReach,
-            EpisodeEnd::ArmFailed(_) => Ending::ArmFailed,
+            EpisodeEnd::ArmFailed(_) | EpisodeEnd::NeedsOperator(_) => Ending::ArmFailed,
             EpisodeEnd::PerceptionFailed(_) => Ending::PerceptionFailed,
             EpisodeEnd::NoCableInView(_) => Ending::NoCableInView,
             EpisodeEnd::AlreadyEnded => Ending::AlreadyEnded,
@@ -359,22 +359,13 @@ impl Executor for SimExecutor {
         }
     }
 
-    fn await_sent(&mut self, _command_id: u64) -> Result<ArmResult, String> {
+    fn await_sent(&mut self, _command_id: u64, _issued_ns: u64) -> Result<ArmResult, String> {
         Err("a lock-step episode is never resumed".into())
     }
 
-    fn recover(&mut self, next_id: u64) -> Result<u64, String> {
-        let home = ArmCommand {
-            command_id: next_id,
-            primitive: PrimitiveKind::Home.code(),
-            actions: [ArmAction::default(); 2],
-            ..Default::default()
-        };
-        let mut w = self.world.borrow_mut();
-        w.lockstep
-            .execute(&home, SETTLE_S)
-            .map(|_| 1)
-            .map_err(|e| e.to_string())
+    /// The lock-step arm latches no fault to reset: Home is the recovery.
+    fn recovery_primitives(&self) -> &'static [PrimitiveKind] {
+        &[PrimitiveKind::Home]
     }
 
     fn now_ns(&self) -> u64 {

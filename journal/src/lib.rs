@@ -93,6 +93,10 @@ pub struct ArmRecord {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CommandRecord {
     pub command_id: u64,
+    /// When the command was issued (CLOCK_MONOTONIC, ns): an arm_proc started after it never
+    /// heard of it. 0 in journals written before this field.
+    #[serde(default)]
+    pub issued_ns: u64,
     /// A `PrimitiveKind` name: "Reidemeister", "NodeDeletion", "RePoseRotation",
     /// "RePoseTranslation", "WedgedRecoveryRelease", "WedgedRecoveryRetreat".
     pub primitive: String,
@@ -158,6 +162,17 @@ pub enum Record {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         decision_ms: Option<f64>,
     },
+    /// A recovery command (ResetFault, Home) after a fault, written before it goes out: its
+    /// id is used, whatever happens next.
+    RecoverySent {
+        command_id: u64,
+        /// A `PrimitiveKind` name.
+        primitive: String,
+        /// Which recovery attempt of this fault (from 1).
+        attempt: u32,
+    },
+    /// The arm's answer to a recovery command: "done", "fault: ...", ...
+    RecoveryOutcome { command_id: u64, outcome: String },
     /// The episode is over.
     End {
         /// "untangled (Eq. 4: as dense as I_ref)", "no progress (Eq. 4: I_t' vs I_t'-5)",

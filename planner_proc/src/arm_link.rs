@@ -20,6 +20,12 @@ pub enum Outcome {
     Rejected(String),
     /// No outcome within the timeout: no arm, or it is stuck.
     Timeout,
+    /// A new arm_proc (started `after_ms` after the command was issued) answers, and it never
+    /// heard of the command: what the old one did of it is unknown, and the arm holds wherever
+    /// that one left it.
+    ArmRestarted {
+        after_ms: f64,
+    },
 }
 
 pub struct ArmLink {
@@ -29,6 +35,8 @@ pub struct ArmLink {
     last_state: Option<ArmState>,
     episode_id: u64,
     next_id: u64,
+    /// The last command sent: (id, issued_ns), what tells a restarted arm_proc.
+    last_sent: Option<(u64, u64)>,
 }
 
 impl ArmLink {
@@ -39,6 +47,7 @@ impl ArmLink {
             last_state: None,
             episode_id,
             next_id: 1,
+            last_sent: None,
         })
     }
 
@@ -50,8 +59,7 @@ impl ArmLink {
         based_on_frame_seq: u64,
     ) -> Result<u64, IpcError> {
         let id = self.next_id;
-        self.next_id += 1;
-        self.commands.publish_copy(ArmCommand {
+        self.send_raw(ArmCommand {
             command_id: id,
             episode_id: self.episode_id,
             issued_ns: monotonic_ns(),
@@ -70,6 +78,7 @@ impl ArmLink {
     /// Sends a raw command as given (ids and all): for checks of the arm's refusals.
     pub fn send_raw(&mut self, command: ArmCommand) -> Result<(), IpcError> {
         self.next_id = self.next_id.max(command.command_id + 1);
+        self.last_sent = Some((command.command_id, command.issued_ns));
         self.commands.publish_copy(command)
     }
 
@@ -106,17 +115,55 @@ impl ArmLink {
         self.episode_id
     }
 
-    /// Reads arm states until one settles command `id`, or `timeout` passes.
+    /// Reads arm states until one settles command `id`, sent through this link, or an
+    /// arm_proc started after it answers without knowing it, or `timeout` passes.
     pub fn await_outcome(&mut self, id: u64, timeout: Duration) -> Result<Outcome, IpcError> {
-        let end = Instant::now() + timeout;
+        // A command this link did not send: no restart can be told from its issue time.
+        let issued_ns = match self.last_sent {
+            Some((sent, issued_ns)) if sent == id => issued_ns,
+            _ => u64::MAX,
+        };
+        self.await_issued(id, issued_ns, timeout)
+    }
+
+    /// Reads arm states until one settles command `id` (issued at `issued_ns`, by this planner
+    /// or the one before it), or an arm_proc started after it answers without knowing it, or
+    /// `timeout` passes. A silent arm is said once, after [`SILENT_ARM`].
+    pub fn await_issued(
+        &mut self,
+        id: u64,
+        issued_ns: u64,
+        timeout: Duration,
+    ) -> Result<Outcome, IpcError> {
+        let start = Instant::now();
+        let end = start + timeout;
+        let (mut last_heard, mut said_silent) = (start, false);
         loop {
             while let Some(state) = self.states.receive()? {
                 self.last_state = Some(*state);
+                last_heard = Instant::now();
                 if let Some(outcome) = outcome_of(&state, id) {
                     return Ok(outcome);
                 }
+                if let Some(restarted) = restarted_since(&state, id, issued_ns) {
+                    tracing::warn!(
+                        "arm_proc restarted {:.1} s after command {id} was issued; it never heard of it",
+                        restarted / 1e3
+                    );
+                    return Ok(Outcome::ArmRestarted {
+                        after_ms: restarted,
+                    });
+                }
             }
-            let left = end.saturating_duration_since(Instant::now());
+            let now = Instant::now();
+            if !said_silent && now.duration_since(last_heard) >= SILENT_ARM {
+                said_silent = true;
+                tracing::warn!(
+                    "no arm state for {:.1} s while command {id} runs: is arm_proc running?",
+                    now.duration_since(last_heard).as_secs_f64()
+                );
+            }
+            let left = end.saturating_duration_since(now);
             if left.is_zero() {
                 return Ok(Outcome::Timeout);
             }
@@ -124,6 +171,16 @@ impl ArmLink {
                 .wait_events(left.min(Duration::from_millis(50)))?;
         }
     }
+}
+
+/// How long the arm may be silent during a command before the planner says so.
+pub const SILENT_ARM: Duration = Duration::from_secs(1);
+
+/// Whether `state` comes from an arm_proc started after command `id` was issued (at
+/// `issued_ns`) that is not working on it: how long after, ms.
+pub fn restarted_since(state: &ArmState, id: u64, issued_ns: u64) -> Option<f64> {
+    (state.boot_ns > issued_ns && state.command_id != id)
+        .then(|| (state.boot_ns - issued_ns) as f64 / 1e6)
 }
 
 /// What one arm state says about command `id`, if anything.
@@ -154,6 +211,25 @@ pub fn outcome_of(state: &ArmState, id: u64) -> Option<Outcome> {
 mod tests {
     use super::*;
     use bus::fixed::FixedStr;
+
+    #[test]
+    fn an_arm_proc_started_after_the_command_that_never_heard_of_it_is_a_restart() {
+        let state = ArmState {
+            boot_ns: 5_000_000_000,
+            command_id: 0,
+            status: ArmStatus::Idle.code(),
+            ..Default::default()
+        };
+        assert_eq!(restarted_since(&state, 3, 4_500_000_000), Some(500.0));
+        // The arm_proc that took the command, or a new one working on it: no restart.
+        assert_eq!(restarted_since(&state, 3, 6_000_000_000), None);
+        let busy = ArmState {
+            command_id: 3,
+            status: ArmStatus::Busy.code(),
+            ..state
+        };
+        assert_eq!(restarted_since(&busy, 3, 4_500_000_000), None);
+    }
 
     #[test]
     fn outcomes_are_read_for_the_right_command_only() {

@@ -86,11 +86,17 @@ pub trait Perceiver {
 pub trait Executor {
     /// Runs `command` to its outcome.
     fn execute(&mut self, command: &ArmCommand) -> Result<ArmResult, String>;
-    /// Waits for the outcome of a command that was sent before a restart (never sends it).
-    fn await_sent(&mut self, command_id: u64) -> Result<ArmResult, String>;
-    /// After a fault: clear it and bring the arms home (command ids from `next_id`); returns the
-    /// ids used.
-    fn recover(&mut self, next_id: u64) -> Result<u64, String>;
+    /// Waits for the outcome of a command that was sent (issued at `issued_ns`) before a
+    /// restart; never sends it.
+    fn await_sent(&mut self, command_id: u64, issued_ns: u64) -> Result<ArmResult, String>;
+    /// What clears a fault and brings the arms home, in order: the driver sends (and journals)
+    /// each. A robot's arm resets its latched fault first; the lock-step arm needs only Home.
+    fn recovery_primitives(&self) -> &'static [PrimitiveKind] {
+        &[PrimitiveKind::ResetFault, PrimitiveKind::Home]
+    }
+    /// Between two recovery attempts: time for a fault that clears by itself (a measurement
+    /// gap: the robot restarting) to clear.
+    fn pause_before_retry(&mut self) {}
     /// The clock frames are stamped with (CLOCK_MONOTONIC, or the simulation's).
     fn now_ns(&self) -> u64;
 }
@@ -133,6 +139,9 @@ pub enum EpisodeEnd {
     Algorithm(EndReason),
     /// The arm failed in a way the planner cannot act on (timeouts).
     ArmFailed(String),
+    /// The arm faulted again and again after resets, or could not be recovered: it holds,
+    /// faulted, for a person to look at the robot.
+    NeedsOperator(String),
     PerceptionFailed(String),
     /// Perception saw no cable to act on in `no_cable_frames` frames in a row (the last one's
     /// words); no motion was commanded from any of them.
@@ -146,6 +155,7 @@ impl EpisodeEnd {
         match self {
             EpisodeEnd::Algorithm(r) => r.describe().into(),
             EpisodeEnd::ArmFailed(r) => format!("arm failed: {r}"),
+            EpisodeEnd::NeedsOperator(r) => format!("robot needs an operator: {r}"),
             EpisodeEnd::PerceptionFailed(r) => format!("perception failed: {r}"),
             EpisodeEnd::NoCableInView(r) => format!("nothing to act on: {r}"),
             EpisodeEnd::AlreadyEnded => {
@@ -168,6 +178,15 @@ pub struct EpisodeSummary {
     pub last_answer: Option<PerceptionResponse>,
 }
 
+/// A command the journal says was sent and not answered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unanswered {
+    pub step: u32,
+    pub command_id: u64,
+    pub issued_ns: u64,
+    pub primitive: PrimitiveKind,
+}
+
 /// Where an episode stands, from a journal.
 #[derive(Debug, Clone)]
 pub struct ResumePoint {
@@ -175,7 +194,7 @@ pub struct ResumePoint {
     pub next_step: u32,
     pub next_command_id: u64,
     /// A command sent and not answered in the journal: (step, command id, primitive).
-    pub unanswered: Option<(u32, u64, PrimitiveKind)>,
+    pub unanswered: Option<Unanswered>,
     /// The journal says the episode is over.
     pub finished: bool,
 }
@@ -224,7 +243,12 @@ pub fn resume_point(records: &[Record], flags: PolicyFlags, ws: Workspace) -> Re
                     .copied()
                     .find(|k| format!("{k:?}") == command.primitive)
                     .unwrap_or(PrimitiveKind::Hold);
-                point.unanswered = Some((*step, command.command_id, kind));
+                point.unanswered = Some(Unanswered {
+                    step: *step,
+                    command_id: command.command_id,
+                    issued_ns: command.issued_ns,
+                    primitive: kind,
+                });
             }
             Record::Outcome {
                 step,
@@ -232,7 +256,7 @@ pub fn resume_point(records: &[Record], flags: PolicyFlags, ws: Workspace) -> Re
                 state,
                 ..
             } => {
-                if point.unanswered.is_some_and(|(s, _, _)| s == *step) {
+                if point.unanswered.is_some_and(|u| u.step == *step) {
                     point.unanswered = None;
                 }
                 point.next_command_id = point.next_command_id.max(command_id + 1);
@@ -240,6 +264,10 @@ pub fn resume_point(records: &[Record], flags: PolicyFlags, ws: Workspace) -> Re
                     point.algorithm = algorithm_from(flags, ws, s);
                 }
             }
+            Record::RecoverySent { command_id, .. } => {
+                point.next_command_id = point.next_command_id.max(command_id + 1);
+            }
+            Record::RecoveryOutcome { .. } => {}
             Record::End { .. } => point.finished = true,
         }
     }
@@ -356,6 +384,7 @@ fn command_record(command: &ArmCommand, arms: &[Option<PixelAction>; 2]) -> Comm
             .map(|k| format!("{k:?}"))
             .unwrap_or_default(),
         based_on_frame_seq: command.based_on_frame_seq,
+        issued_ns: command.issued_ns,
         arms: out,
     }
 }
@@ -370,6 +399,7 @@ fn refused_command_record(
         command_id,
         primitive: format!("{primitive:?}"),
         based_on_frame_seq,
+        issued_ns: 0,
         arms: Vec::new(),
     }
 }
@@ -478,6 +508,7 @@ pub fn run_episode(
         next_id: point.next_command_id,
         request_id: 0,
         last_motion_ns: 0,
+        faults_in_a_row: 0,
         summary: EpisodeSummary {
             end: EpisodeEnd::Algorithm(EndReason::ActionCap),
             steps: Vec::new(),
@@ -498,7 +529,7 @@ pub fn run_episode(
     if let Some(unanswered) = point.unanswered
         && let ControlFlow::Break(end) = driver.resume_unanswered(unanswered, &records)?
     {
-        // No end record: the next planner to start resumes and tries the recovery again.
+        let end = driver.end_episode(end, None)?;
         return Ok(driver.summary_of(end));
     }
     let end = driver.drive_to_end()?;
@@ -535,8 +566,17 @@ struct Driver<'a> {
     request_id: u64,
     /// Frames stamped before this do not show the cable as the last motion left it.
     last_motion_ns: u64,
+    /// Primitives in a row that ended in a fault (each after a reset): a fault that keeps
+    /// coming back needs a person, not another reset.
+    faults_in_a_row: u32,
     summary: EpisodeSummary,
 }
+
+/// Faults in a row (each after a reset) that end the episode for an operator.
+pub const FAULTS_BEFORE_OPERATOR: u32 = 3;
+
+/// ResetFault + Home tries after a fault.
+pub const RECOVERY_ATTEMPTS: u32 = 5;
 
 impl Driver<'_> {
     /// Appends `r` to the journal, if the episode has one.
@@ -558,12 +598,18 @@ impl Driver<'_> {
     /// second time), the state it led to, and a recovery unless it completed.
     fn resume_unanswered(
         &mut self,
-        (step, command_id, primitive): (u32, u64, PrimitiveKind),
+        unanswered: Unanswered,
         records: &[Record],
     ) -> Result<ControlFlow<EpisodeEnd>, JournalError> {
+        let Unanswered {
+            step,
+            command_id,
+            primitive,
+            issued_ns,
+        } = unanswered;
         let result = self
             .executor
-            .await_sent(command_id)
+            .await_sent(command_id, issued_ns)
             .unwrap_or_else(ArmResult::Fault);
         let done = result == ArmResult::Done;
         // The state it leads to is in its Sent record.
@@ -587,11 +633,13 @@ impl Driver<'_> {
             (0.0, None),
             &self.algorithm,
         ))?;
-        Ok(if done {
-            ControlFlow::Continue(())
-        } else {
-            self.recover_after_fault()
-        })
+        if done {
+            return Ok(ControlFlow::Continue(()));
+        }
+        if let ArmResult::Fault(_) = result {
+            self.faults_in_a_row += 1;
+        }
+        self.recover_after_fault()
     }
 
     /// Algorithm 1's loop: look, decide, act, until the algorithm, the arm or perception ends
@@ -635,19 +683,26 @@ impl Driver<'_> {
                 return self.end_episode(EpisodeEnd::Algorithm(reason), None);
             }
             match result {
-                ArmResult::Done => {}
+                ArmResult::Done => self.faults_in_a_row = 0,
                 ArmResult::Timeout => {
                     let end = EpisodeEnd::ArmFailed("no outcome from the arm in time".into());
                     return self.end_episode(end, None);
                 }
-                ArmResult::Fault(_) | ArmResult::Rejected(_) => {
-                    // Counted, and the cable looked at again; a fault is cleared first.
+                ArmResult::Fault(reason) => {
+                    // Counted, cleared, and the cable looked at again; unless it keeps coming
+                    // back.
                     self.summary.failed_actions += 1;
-                    if matches!(result, ArmResult::Fault(_))
-                        && let ControlFlow::Break(end) = self.recover_after_fault()
-                    {
+                    self.faults_in_a_row += 1;
+                    if let Some(end) = self.fault_needs_operator(&reason) {
                         return self.end_episode(end, None);
                     }
+                    if let ControlFlow::Break(end) = self.recover_after_fault()? {
+                        return self.end_episode(end, None);
+                    }
+                    self.last_motion_ns = self.executor.now_ns();
+                }
+                ArmResult::Rejected(_) => {
+                    self.summary.failed_actions += 1;
                     self.last_motion_ns = self.executor.now_ns();
                 }
             }
@@ -779,18 +834,67 @@ impl Driver<'_> {
         Ok(result)
     }
 
-    /// Clears a fault and brings the arms home (the executor's ResetFault + Home tries), with
-    /// command ids from the next free one. Break: the arm could not be recovered.
-    fn recover_after_fault(&mut self) -> ControlFlow<EpisodeEnd> {
-        match self.executor.recover(self.next_id) {
-            Ok(used) => {
-                self.next_id += used;
-                ControlFlow::Continue(())
+    /// The end for a fault that came back [`FAULTS_BEFORE_OPERATOR`] times in a row, each
+    /// after a reset: the arm holds, faulted, and no further reset is tried.
+    fn fault_needs_operator(&self, reason: &str) -> Option<EpisodeEnd> {
+        (self.faults_in_a_row >= FAULTS_BEFORE_OPERATOR).then(|| {
+            EpisodeEnd::NeedsOperator(format!(
+                "the arm faulted {} times in a row, each after a reset (last: {reason}); it holds",
+                self.faults_in_a_row
+            ))
+        })
+    }
+
+    /// Clears a fault and brings the arms home: the executor's recovery primitives, each
+    /// journaled before it goes out and when answered, with the next free command ids; up to
+    /// [`RECOVERY_ATTEMPTS`] tries. Break: the arm could not be recovered.
+    fn recover_after_fault(&mut self) -> Result<ControlFlow<EpisodeEnd>, JournalError> {
+        let mut last = String::new();
+        for attempt in 1..=RECOVERY_ATTEMPTS {
+            if attempt > 1 {
+                self.executor.pause_before_retry();
             }
-            Err(e) => ControlFlow::Break(EpisodeEnd::ArmFailed(format!(
-                "recovery after a fault failed: {e}"
-            ))),
+            match self.try_recovery(attempt)? {
+                Ok(()) => return Ok(ControlFlow::Continue(())),
+                Err(why) => last = why,
+            }
         }
+        Ok(ControlFlow::Break(EpisodeEnd::NeedsOperator(format!(
+            "recovery after a fault failed {RECOVERY_ATTEMPTS} times (last: {last})"
+        ))))
+    }
+
+    /// One recovery attempt; Err: the recovery primitive that did not succeed, and its outcome.
+    fn try_recovery(&mut self, attempt: u32) -> Result<Result<(), String>, JournalError> {
+        for &primitive in self.executor.recovery_primitives() {
+            let command = ArmCommand {
+                command_id: self.next_id,
+                episode_id: self.settings.episode_id,
+                issued_ns: self.executor.now_ns(),
+                primitive: primitive.code(),
+                ..Default::default()
+            };
+            self.next_id += 1;
+            self.record(&Record::RecoverySent {
+                command_id: command.command_id,
+                primitive: format!("{primitive:?}"),
+                attempt,
+            })?;
+            let result = self
+                .executor
+                .execute(&command)
+                .unwrap_or_else(ArmResult::Fault);
+            self.record(&Record::RecoveryOutcome {
+                command_id: command.command_id,
+                outcome: result.describe(),
+            })?;
+            self.console
+                .recovery(attempt, primitive, command.command_id, &result);
+            if result != ArmResult::Done {
+                return Ok(Err(format!("{primitive:?}: {}", result.describe())));
+            }
+        }
+        Ok(Ok(()))
     }
 
     /// Journals why the episode ended (with the frame it ended on, when saved) and returns it.
@@ -985,6 +1089,21 @@ impl Console {
         }
     }
 
+    fn recovery(
+        &self,
+        attempt: u32,
+        primitive: PrimitiveKind,
+        command_id: u64,
+        result: &ArmResult,
+    ) {
+        if self.verbose {
+            println!(
+                "planner: recovery {attempt}: {primitive:?} (command {command_id}) -> {}",
+                result.describe()
+            );
+        }
+    }
+
     fn step_outcome(&self, step: u32, primitive: PrimitiveKind, result: &ArmResult, arm_s: f64) {
         if self.verbose {
             println!(
@@ -1018,7 +1137,7 @@ mod tests {
     use super::*;
 
     /// What the scripted perception does with one query.
-    #[derive(Debug, Clone, Copy)]
+    #[derive(Debug, Clone, Copy, PartialEq)]
     enum Answer {
         /// A quiet cable, denser than I_ref by every comparison: Reidemeister first, then
         /// untangled at the first termination check.
@@ -1029,6 +1148,8 @@ mod tests {
         Refused,
         /// Perception read the frame and saw no cable (HULK's guesses still in the answer).
         NoCable,
+        /// As Good, but no image is denser than another: never untangled.
+        Knotted,
     }
 
     struct Camera {
@@ -1063,7 +1184,7 @@ mod tests {
                     r.status = PerceptionStatus::NoFrame.code();
                     return Ok(r);
                 }
-                Answer::NoCable | Answer::Good => {}
+                Answer::NoCable | Answer::Good | Answer::Knotted => {}
             }
             let points = [
                 self.left,
@@ -1089,11 +1210,12 @@ mod tests {
                 dist_workspace_centre_px: 10.0,
                 ..Default::default()
             };
+            let denser = answer != Answer::Knotted;
             for c in request.comparisons.iter() {
                 let _ = r.density.push(DensityResult {
                     comparison: *c,
-                    probability_first_denser: 0.8,
-                    first_denser: 1,
+                    probability_first_denser: if denser { 0.8 } else { 0.2 },
+                    first_denser: denser as u32,
                 });
             }
             r.descriptor.valid = 1;
@@ -1122,22 +1244,24 @@ mod tests {
 
     impl Executor for Arm {
         fn execute(&mut self, command: &ArmCommand) -> Result<ArmResult, String> {
+            if command.primitive == PrimitiveKind::ResetFault.code() {
+                self.recovered_from.push(command.command_id);
+                if self.recovery_fails {
+                    return Ok(ArmResult::Timeout);
+                }
+            }
+            if command.primitive == PrimitiveKind::ResetFault.code()
+                || command.primitive == PrimitiveKind::Home.code()
+            {
+                return Ok(ArmResult::Done);
+            }
             self.executed.push(command.command_id);
             Ok(self.results.pop_front().unwrap_or(ArmResult::Done))
         }
 
-        fn await_sent(&mut self, command_id: u64) -> Result<ArmResult, String> {
+        fn await_sent(&mut self, command_id: u64, _issued_ns: u64) -> Result<ArmResult, String> {
             self.awaited.push(command_id);
             Ok(self.sent_result.clone().unwrap_or(ArmResult::Done))
-        }
-
-        fn recover(&mut self, next_id: u64) -> Result<u64, String> {
-            self.recovered_from.push(next_id);
-            if self.recovery_fails {
-                Err("ResetFault: Timeout".into())
-            } else {
-                Ok(2)
-            }
         }
 
         fn now_ns(&self) -> u64 {
@@ -1306,6 +1430,65 @@ mod tests {
     }
 
     #[test]
+    fn recovery_commands_are_journaled_before_they_go_out_and_when_answered() {
+        let dir = run_dir("recovery_journal");
+        let mut arm = Arm {
+            results: [ArmResult::Fault("lost grip".into())].into(),
+            ..Default::default()
+        };
+        run(Some(dir.clone()), &mut Camera::new(&[]), &mut arm);
+        let recovery: Vec<(u64, String)> = journal(&dir)
+            .into_iter()
+            .filter_map(|r| match r {
+                Record::RecoverySent {
+                    command_id,
+                    primitive,
+                    attempt: 1,
+                } => Some((command_id, primitive)),
+                Record::RecoveryOutcome {
+                    command_id,
+                    outcome,
+                } => Some((command_id, outcome)),
+                _ => None,
+            })
+            .collect();
+        let expected = [(2, "ResetFault"), (2, "done"), (3, "Home"), (3, "done")]
+            .map(|(id, s)| (id, s.to_string()));
+        assert_eq!(recovery, expected);
+        // A resumed planner continues after the recovery's ids.
+        let point = resume_point(
+            &journal(&dir),
+            PolicyFlags::from(config().planner.policy),
+            workspace_from(&config()),
+        );
+        assert!(point.next_command_id >= 4);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_fault_that_comes_back_after_each_reset_ends_for_an_operator_and_holds() {
+        let dir = run_dir("operator");
+        let fault = || ArmResult::Fault("PSM1 joint 1 tracking error".into());
+        let mut arm = Arm {
+            results: [fault(), fault(), fault(), fault()].into(),
+            ..Default::default()
+        };
+        let mut camera = Camera::new(&[Answer::Knotted; 8]);
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert!(
+            matches!(&s.end, EpisodeEnd::NeedsOperator(r) if r.contains("3 times in a row")),
+            "{:?}",
+            s.end
+        );
+        assert!(s.end.describe().starts_with("robot needs an operator"));
+        // Two resets (after the first and second faults), none after the third: it holds.
+        assert_eq!(arm.recovered_from.len(), 2);
+        assert_eq!(arm.executed.len(), 3, "no fourth primitive");
+        assert_eq!(end_reason(&journal(&dir)), Some(s.end.describe().as_str()));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn a_failed_recovery_or_a_timeout_ends_the_episode() {
         let dir = run_dir("recovery");
         let mut arm = Arm {
@@ -1314,9 +1497,11 @@ mod tests {
             ..Default::default()
         };
         let s = run(Some(dir.clone()), &mut Camera::new(&[]), &mut arm);
-        let end =
-            EpisodeEnd::ArmFailed("recovery after a fault failed: ResetFault: Timeout".into());
+        let end = EpisodeEnd::NeedsOperator(
+            "recovery after a fault failed 5 times (last: ResetFault: timeout)".into(),
+        );
         assert_eq!(s.end, end);
+        assert_eq!(arm.recovered_from, [2, 3, 4, 5, 6], "one id per try");
         assert_eq!(end_reason(&journal(&dir)), Some(end.describe().as_str()));
         let _ = std::fs::remove_dir_all(&dir);
 
@@ -1433,15 +1618,16 @@ mod tests {
             ..Default::default()
         };
         let s = run(Some(dir.clone()), &mut Camera::new(&[]), &mut arm);
-        assert_eq!(arm.recovered_from, [2]);
-        assert!(matches!(s.end, EpisodeEnd::ArmFailed(_)));
-        // No end record: the next planner resumes and tries the recovery again.
+        assert_eq!(arm.recovered_from[0], 2);
+        assert!(matches!(s.end, EpisodeEnd::NeedsOperator(_)));
+        // The resumed outcome, the recovery tries, and the End: the episode is over.
         let records = journal(&dir);
-        assert!(matches!(
-            records.last(),
-            Some(Record::Outcome { outcome, state: Some(state), .. })
+        assert!(records.iter().any(|r| matches!(
+            r,
+            Record::Outcome { outcome, state: Some(state), .. }
                 if outcome == "fault: lost grip" && state.cursor == "Termination"
-        ));
+        )));
+        assert!(matches!(records.last(), Some(Record::End { .. })));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use bus::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
 use bus::messages::{
-    ArmAction, ArmCommand, FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, Frame, PerceptionRequest,
-    PerceptionResponse, PrimitiveKind,
+    ArmCommand, FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, Frame, PerceptionRequest,
+    PerceptionResponse,
 };
 use bus::services;
 use platform::clock::monotonic_ns;
@@ -192,9 +192,6 @@ pub fn write_png(rgb: &[u8], path: &Path) -> Result<(), FrameWriteError> {
     })
 }
 
-/// ResetFault + Home tries after a fault.
-const RECOVERY_ATTEMPTS: u32 = 5;
-
 pub struct LiveExecutor {
     pub heartbeat: Option<crate::notify::Heartbeat>,
     arm: ArmLink,
@@ -217,6 +214,10 @@ impl LiveExecutor {
             Outcome::Fault { reason, .. } => ArmResult::Fault(reason),
             Outcome::Rejected(r) => ArmResult::Rejected(Refusal::Arm(r)),
             Outcome::Timeout => ArmResult::Timeout,
+            Outcome::ArmRestarted { after_ms } => ArmResult::Fault(format!(
+                "arm_proc restarted {:.1} s after the command was issued and never heard of it: its outcome is lost",
+                after_ms / 1e3
+            )),
         }
     }
 }
@@ -229,53 +230,24 @@ impl Executor for LiveExecutor {
         self.arm.send_raw(*command).map_err(|e| e.to_string())?;
         let outcome = self
             .arm
-            .await_outcome(command.command_id, self.timeout)
+            .await_issued(command.command_id, command.issued_ns, self.timeout)
             .map_err(|e| e.to_string())?;
         Ok(Self::result(outcome))
     }
 
-    fn await_sent(&mut self, command_id: u64) -> Result<ArmResult, String> {
+    fn await_sent(&mut self, command_id: u64, issued_ns: u64) -> Result<ArmResult, String> {
         self.arm.set_next_id(command_id + 1);
         let outcome = self
             .arm
-            .await_outcome(command_id, self.timeout)
+            .await_issued(command_id, issued_ns, self.timeout)
             .map_err(|e| e.to_string())?;
         Ok(Self::result(outcome))
     }
 
-    /// ResetFault then Home; a fault that comes back at once (a measurement gap that has not
-    /// closed yet) gets a few more tries, a second apart, before the episode gives up.
-    fn recover(&mut self, next_id: u64) -> Result<u64, String> {
-        self.arm.set_next_id(next_id);
-        let mut used = 0;
-        let mut last = String::new();
-        for attempt in 0..RECOVERY_ATTEMPTS {
-            if attempt > 0 {
-                std::thread::sleep(Duration::from_secs(1));
-            }
-            let mut ok = true;
-            for primitive in [PrimitiveKind::ResetFault, PrimitiveKind::Home] {
-                let id = self
-                    .arm
-                    .send(primitive, [ArmAction::default(); 2], 0)
-                    .map_err(|e| e.to_string())?;
-                used += 1;
-                let outcome = self
-                    .arm
-                    .await_outcome(id, self.timeout)
-                    .map_err(|e| e.to_string())?;
-                if outcome != Outcome::Done {
-                    last = format!("{primitive:?}: {outcome:?}");
-                    tracing::warn!("recovery attempt {}: {last}", attempt + 1);
-                    ok = false;
-                    break;
-                }
-            }
-            if ok {
-                return Ok(used);
-            }
-        }
-        Err(last)
+    /// A fault that comes back at once (a measurement gap that has not closed yet: the robot
+    /// restarting) gets a second before the next try.
+    fn pause_before_retry(&mut self) {
+        std::thread::sleep(Duration::from_secs(1));
     }
 
     fn now_ns(&self) -> u64 {

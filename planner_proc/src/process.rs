@@ -100,6 +100,7 @@ fn is_over(end: &EpisodeEnd) -> bool {
     match end {
         EpisodeEnd::Algorithm(_)
         | EpisodeEnd::ArmFailed(_)
+        | EpisodeEnd::NeedsOperator(_)
         | EpisodeEnd::PerceptionFailed(_)
         | EpisodeEnd::NoCableInView(_)
         | EpisodeEnd::AlreadyEnded => true,

@@ -36,6 +36,15 @@ pub(crate) struct Step {
     pub(crate) figure: Option<String>,
 }
 
+/// A recovery command after a fault (ResetFault, Home), from its `RecoverySent` record and,
+/// once answered, its `RecoveryOutcome`.
+pub(crate) struct RecoveryCommand {
+    pub(crate) command_id: u64,
+    pub(crate) primitive: String,
+    pub(crate) attempt: u32,
+    pub(crate) outcome: Option<String>,
+}
+
 /// What became of a frame the journal names.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Frame {
@@ -100,6 +109,8 @@ impl Step {
 pub(crate) struct Episode {
     pub(crate) start: Option<StartInfo>,
     pub(crate) steps: Vec<Step>,
+    /// Commands sent to clear faults, in the order sent.
+    pub(crate) recovery: Vec<RecoveryCommand>,
     pub(crate) end: Option<EndInfo>,
     /// Anything a reader should know that is not in the tables: missing frames, records out of
     /// place.
@@ -108,6 +119,9 @@ pub(crate) struct Episode {
     /// The simulated world's verdict on the final cable, from the run folder's ground-truth
     /// file: the planner cannot see it, so the journal's end record never holds it.
     pub(crate) simulator_ground_truth: Option<String>,
+    /// How often the simulated world started during the episode (its run-folder file); 0 on a
+    /// robot.
+    pub(crate) world_starts: usize,
 }
 
 impl Episode {
@@ -115,10 +129,12 @@ impl Episode {
         let mut episode = Episode {
             start: None,
             steps: Vec::new(),
+            recovery: Vec::new(),
             end: None,
             notes: Vec::new(),
             contact_sheet: false,
             simulator_ground_truth: None,
+            world_starts: 0,
         };
         let mut starts = 0;
         for record in records {
@@ -176,6 +192,33 @@ impl Episode {
                         None => episode.notes.push(format!(
                             "an outcome for step {step} (command {command_id}, \"{outcome}\") \
                              has no sent record before it; ignored"
+                        )),
+                    }
+                }
+                Record::RecoverySent {
+                    command_id,
+                    primitive,
+                    attempt,
+                } => episode.recovery.push(RecoveryCommand {
+                    command_id,
+                    primitive,
+                    attempt,
+                    outcome: None,
+                }),
+                Record::RecoveryOutcome {
+                    command_id,
+                    outcome,
+                } => {
+                    let sent = episode
+                        .recovery
+                        .iter_mut()
+                        .rev()
+                        .find(|r| r.command_id == command_id && r.outcome.is_none());
+                    match sent {
+                        Some(r) => r.outcome = Some(outcome),
+                        None => episode.notes.push(format!(
+                            "a recovery outcome for command {command_id} (\"{outcome}\") has no \
+                             sent record before it; ignored"
                         )),
                     }
                 }

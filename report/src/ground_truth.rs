@@ -8,6 +8,17 @@ use std::path::Path;
 /// at it).
 pub(crate) const GROUND_TRUTH_FILE: &str = "ground_truth.txt";
 
+/// The simulated world's start log in the run folder, beside the ground truth: one line per
+/// start. More than one: the world restarted and regenerated its cable.
+pub const WORLD_STARTS_FILE: &str = "world_starts.txt";
+
+/// How many times the simulated world started, from `run_dir`'s start log (0: none written).
+pub(crate) fn read_world_starts(run_dir: &Path) -> usize {
+    std::fs::read_to_string(run_dir.join(WORLD_STARTS_FILE))
+        .map(|t| t.lines().filter(|l| !l.trim().is_empty()).count())
+        .unwrap_or(0)
+}
+
 /// What the run folder says about the simulator's verdict.
 #[derive(Debug, PartialEq)]
 pub(crate) enum GroundTruth {

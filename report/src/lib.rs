@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use journal::JournalError;
 
 use crate::episode::Episode;
-use crate::ground_truth::{GroundTruth, read_ground_truth};
+use crate::ground_truth::{GroundTruth, read_ground_truth, read_world_starts};
 
 /// What [`write_report`] wrote.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,6 +69,7 @@ pub fn write_report(run_dir: &Path) -> Result<ReportSummary, ReportError> {
         GroundTruth::Found(truth) => episode.simulator_ground_truth = Some(truth),
         GroundTruth::Unusable(why) => episode.notes.push(why),
     }
+    episode.world_starts = read_world_starts(run_dir);
     let figures_written = figures::draw_figures(run_dir, &mut episode)?;
 
     let report_path = run_dir.join("report.md");
@@ -249,6 +250,7 @@ mod tests {
                     command_id: 100 + step as u64,
                     primitive: PRIMITIVES[i].into(),
                     based_on_frame_seq: 10,
+                    issued_ns: 0,
                     arms,
                 },
                 frame_png: frames[i].map(String::from),
@@ -424,6 +426,7 @@ mod tests {
                 command_id: 1,
                 primitive: "Reidemeister".into(),
                 based_on_frame_seq: 1,
+                issued_ns: 0,
                 arms: vec![arm("left", GRASP0, 0.0, [-50.0, 0.0], 0.0)],
             },
             frame_png: None,

@@ -145,6 +145,7 @@ impl Episode {
             writeln!(md)?;
         }
 
+        self.write_recovery(md)?;
         self.write_latency(md)?;
         self.write_details(md)?;
 
@@ -179,6 +180,14 @@ impl Episode {
     /// The simulator's verdict when the world wrote one (the one a person judges the episode
     /// by), else what the end record holds.
     fn write_ground_truth(&self, md: &mut String) -> std::fmt::Result {
+        if self.world_starts > 1 {
+            writeln!(
+                md,
+                "- **The simulated world restarted {} times:** each time it generated the knot \
+                 afresh, so the planner went on with state from a cable that no longer existed",
+                self.world_starts - 1
+            )?;
+        }
         match (&self.simulator_ground_truth, &self.end) {
             (Some(truth), _) => writeln!(md, "- **Ground truth (simulator):** {truth}"),
             (None, Some(end)) => writeln!(
@@ -190,6 +199,32 @@ impl Episode {
             ),
             (None, None) => Ok(()),
         }
+    }
+
+    /// Every command sent to clear a fault: the journal holds them as it holds the steps, so a
+    /// gap in the command ids is never the only trace of them.
+    fn write_recovery(&self, md: &mut String) -> std::fmt::Result {
+        if self.recovery.is_empty() {
+            return Ok(());
+        }
+        writeln!(
+            md,
+            "## Recovery commands
+"
+        )?;
+        writeln!(md, "| command | primitive | attempt | outcome |")?;
+        writeln!(md, "|---|---|---|---|")?;
+        for r in &self.recovery {
+            writeln!(
+                md,
+                "| {} | {} | {} | {} |",
+                r.command_id,
+                r.primitive,
+                r.attempt,
+                r.outcome.as_deref().unwrap_or("no outcome journaled")
+            )?;
+        }
+        writeln!(md)
     }
 
     fn write_details(&self, md: &mut String) -> std::fmt::Result {

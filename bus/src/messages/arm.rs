@@ -263,6 +263,9 @@ pub struct LinkCounters {
 pub struct ArmState {
     pub seq: u64,
     pub time_ns: u64,
+    /// When this arm_proc started (CLOCK_MONOTONIC, ns). A new value is a restarted arm_proc,
+    /// which knows nothing of the commands sent to the one before it: their outcome is lost.
+    pub boot_ns: u64,
     /// Indexed by [`ArmSide`] code.
     pub arms: [PsmState; 2],
     /// The command executing or last finished; 0 for none.
