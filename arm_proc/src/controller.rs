@@ -30,6 +30,14 @@ use crate::trajectory::DualPose;
 
 pub type Reason = FixedStr<128>;
 
+/// How much faster than planned trajectories run: 1, except in the deliberately broken build
+/// the fault campaign checks its safety monitor with (feature `broken-step-clamp`).
+const BROKEN_SPEEDUP: f64 = if cfg!(feature = "broken-step-clamp") {
+    20.0
+} else {
+    1.0
+};
+
 /// Implausible measurements of one arm in a row that fault it.
 pub const IMPLAUSIBLE_FAULT_AFTER: u32 = 3;
 
@@ -342,7 +350,7 @@ impl Controller {
 
         let target = match &self.mode {
             Mode::Executing { plan, start_ns } => {
-                let t = now_ns.saturating_sub(*start_ns) as f64 * 1e-9;
+                let t = now_ns.saturating_sub(*start_ns) as f64 * 1e-9 * BROKEN_SPEEDUP;
                 match plan.at(t) {
                     Some((pose, phase)) if phase < plan.segments.len() => {
                         self.report.phase = phase as u32;
@@ -381,6 +389,13 @@ impl Controller {
     }
 
     /// Moves from the current setpoint towards `target` by at most the per-tick step limit.
+    #[cfg(feature = "broken-step-clamp")]
+    fn limited_step(&self, target: &DualPose) -> DualPose {
+        *target
+    }
+
+    /// Moves from the current setpoint towards `target` by at most the per-tick step limit.
+    #[cfg(not(feature = "broken-step-clamp"))]
     fn limited_step(&self, target: &DualPose) -> DualPose {
         let mut out = self.setpoint;
         for a in 0..2 {

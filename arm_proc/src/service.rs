@@ -233,7 +233,11 @@ fn handle(
     shared
         .inputs
         .push(input)
-        .map_err(|_| format!("command {}: loop input queue full", command.command_id))
+        .map_err(|_| format!("command {}: loop input queue full", command.command_id))?;
+    // One line per command handed to the loop: what a fault campaign counts executions by
+    // (each id at most once, across restarts of this process too).
+    tracing::info!("executing command {} ({kind:?})", command.command_id);
+    Ok(())
 }
 
 /// The published state: the loop's report plus tip poses (forward kinematics) and refusals.

@@ -9,7 +9,7 @@ use bus::ipc::{IpcNode, StreamSettings};
 use dvrk::protocol::{self, Datagram};
 use planner_proc::ArmLink;
 use stack_config::StackConfig;
-use world::SimRobot;
+use world::{RobotOptions, SimRobot};
 
 mod common;
 use common::{start_arm, write_config};
@@ -43,13 +43,16 @@ fn a_forger_on_the_robot_pc_gets_no_goal_and_is_counted() {
         dvrk::kinematics::Workcell::new(&arm_proc::primitives::workcell_geometry(&config.arm))
             .unwrap();
     let listen = [config.arm.left_listen, config.arm.right_listen];
-    let _robot = SimRobot::start(
+    let robot = SimRobot::start(
         config.arm.streamers.map(|s| s.bind_address()),
         listen,
         (cell.home_joints, [config.arm.jaw_open_deg.to_radians(); 2]),
-        Duration::from_secs_f64(config.sim_robot.period_ms / 1e3),
-        Duration::from_millis(5),
-        false,
+        RobotOptions {
+            period: Duration::from_secs_f64(config.sim_robot.period_ms / 1e3),
+            lag: Duration::from_millis(5),
+            record_goals: false,
+            monitor_file: None,
+        },
     )
     .unwrap();
     let node = IpcNode::new("arm_forger_probe", StreamSettings::from_config(&config.ipc)).unwrap();
@@ -106,5 +109,8 @@ fn a_forger_on_the_robot_pc_gets_no_goal_and_is_counted() {
             );
         }
     }
+    let monitor = robot.snapshot().monitor;
+    assert!(monitor.goals > 0);
+    assert_eq!(monitor.total_violations(), 0, "{}", monitor.summary_line());
     let _ = std::fs::remove_file(&path);
 }

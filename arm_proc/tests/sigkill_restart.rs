@@ -12,7 +12,7 @@ use bus::messages::{ArmAction, ArmStatus, PrimitiveKind};
 use dvrk::kinematics::VELOCITY_LIMITS;
 use planner_proc::ArmLink;
 use stack_config::StackConfig;
-use world::SimRobot;
+use world::{RobotOptions, SimRobot};
 
 mod common;
 use common::{start_arm, write_config};
@@ -47,9 +47,12 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
         config.arm.streamers.map(|s| s.bind_address()),
         clients,
         (cell.home_joints, [jaw_open; 2]),
-        period,
-        Duration::from_millis(5),
-        true,
+        RobotOptions {
+            period,
+            lag: Duration::from_millis(5),
+            record_goals: true,
+            monitor_file: None,
+        },
     )
     .unwrap();
 
@@ -192,6 +195,10 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     // It does not resume the interrupted primitive: idle, no command of its own.
     assert_eq!(restarted.status, ArmStatus::Idle.code());
     assert_eq!(restarted.command_id, 0);
+    // The robot's safety monitor judged every goal, the kill and the restart included.
+    let monitor = robot.snapshot().monitor;
+    assert!(monitor.goals > 100, "{monitor:?}");
+    assert_eq!(monitor.total_violations(), 0, "{}", monitor.summary_line());
 
     let _ = std::fs::remove_file(&path);
     let rss = rss_kib.expect("arm_proc's resident size");

@@ -32,6 +32,8 @@ pub struct SimSource {
     latest: Option<Latest>,
     appearance: Option<Appearance>,
     frame_index: u64,
+    /// The iceoryx2 namespace the cable stream is opened in, for the messages.
+    namespace: String,
 }
 
 impl SimSource {
@@ -49,6 +51,7 @@ impl SimSource {
             latest: None,
             appearance: None,
             frame_index: 0,
+            namespace: config.ipc.namespace.clone(),
         })
     }
 
@@ -109,8 +112,9 @@ impl FrameSource for SimSource {
         self.update()?;
         let (Some(state), Some(appearance)) = (&self.latest, &self.appearance) else {
             return Err(SourceError::Waiting(format!(
-                "no cable state on {} yet; publishing nothing until the world sends one",
-                services::WORLD_CABLE
+                "no cable state on {} (namespace {}) yet; publishing nothing until the world sends one",
+                services::WORLD_CABLE,
+                self.namespace
             )));
         };
         let capture = monotonic_ns();

@@ -78,7 +78,7 @@ pub fn run_service(
         if let Wake::Ready { events, .. } = &wake
             && events.publisher_died
         {
-            tracing::warn!("the camera process died; waiting for a new one");
+            say_whether_the_camera_died(&node);
         }
         if let Wake::Tick = wake {
             let s = perception.stats;
@@ -176,4 +176,19 @@ pub fn run_service(
         tracing::info!("termination requested");
     }
     Ok(())
+}
+
+/// The node name camera_proc's publisher lives on.
+const CAMERA_NODE: &str = "camera_proc";
+
+/// A "publisher died" event on the frame stream follows the cleanup of any dead node that had
+/// a port on it (a killed planner too): the camera died only if its node is gone.
+fn say_whether_the_camera_died(node: &IpcNode) {
+    match node.node_alive(CAMERA_NODE) {
+        Ok(true) => tracing::debug!(
+            "a process on the frame stream died (not the camera: {CAMERA_NODE} is alive)"
+        ),
+        Ok(false) => tracing::warn!("the camera process died; waiting for a new one"),
+        Err(e) => tracing::warn!("a process on the frame stream died; the node list: {e}"),
+    }
 }

@@ -57,23 +57,63 @@ impl LivePerceiver {
     }
 }
 
+/// How often a query in flight is checked for a server that still holds it.
+const QUERY_CHECK: Duration = Duration::from_millis(100);
+
+impl LivePerceiver {
+    /// Sends `request` and waits up to `wait` for its answer. A request no server holds (the
+    /// one that took it died, or none was up) is sent again, so perception's replacement
+    /// answers it instead of the planner waiting out the timeout.
+    fn ask(
+        &self,
+        request: &PerceptionRequest,
+        wait: Duration,
+    ) -> Result<Option<PerceptionResponse>, String> {
+        let end = std::time::Instant::now() + wait;
+        let mut pending = self.client.send(*request).map_err(|e| e.to_string())?;
+        let mut unheld = 0;
+        loop {
+            let left = end.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            if let Some(answer) = self
+                .client
+                .await_response(&pending, left.min(QUERY_CHECK))
+                .map_err(|e| e.to_string())?
+            {
+                return Ok(Some(answer));
+            }
+            // Twice in a row, so a request between two hands is not sent twice.
+            unheld = if pending.is_connected() {
+                0
+            } else {
+                unheld + 1
+            };
+            if unheld >= 2 {
+                tracing::warn!(
+                    "query {}: no perception server holds it (restarting?); asking again",
+                    request.request_id
+                );
+                pending = self.client.send(*request).map_err(|e| e.to_string())?;
+                unheld = 0;
+            }
+        }
+    }
+}
+
 impl Perceiver for LivePerceiver {
     fn perceive(&mut self, request: &PerceptionRequest) -> Result<PerceptionResponse, String> {
         if let Some(h) = &self.heartbeat {
             h.beat();
         }
-        let pending = self.client.send(*request).map_err(|e| e.to_string())?;
         let wait = Duration::from_millis(request.frame_wait_ms as u64) + self.answer_margin;
-        let answer = self
-            .client
-            .await_response(&pending, wait)
-            .map_err(|e| e.to_string())?
-            .ok_or_else(|| {
-                format!(
-                    "no answer within {} ms (is perception_proc running?)",
-                    wait.as_millis()
-                )
-            })?;
+        let answer = self.ask(request, wait)?.ok_or_else(|| {
+            format!(
+                "no answer within {} ms (is perception_proc running?)",
+                wait.as_millis()
+            )
+        })?;
         self.look_for(answer.frame_seq);
         Ok(answer)
     }

@@ -169,6 +169,16 @@ pub struct World {
 pub struct SimRobot {
     pub period_ms: Num,
     pub lag_ms: Num,
+    /// "ip:port" the simulated streamers bind (default: the arm's streamer addresses).
+    #[serde(default)]
+    pub left_bind: Option<String>,
+    #[serde(default)]
+    pub right_bind: Option<String>,
+    /// "ip:port" the simulated streamers send to (default: the arm's listen addresses).
+    #[serde(default)]
+    pub left_stream_to: Option<String>,
+    #[serde(default)]
+    pub right_stream_to: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]

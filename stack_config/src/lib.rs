@@ -207,6 +207,13 @@ pub struct WorldConfig {
 pub struct SimRobotConfig {
     pub period_ms: f64,
     pub lag_ms: f64,
+    /// Where each simulated PSM's streamer binds. By default the arm's streamer addresses, so
+    /// arm_proc hears the simulated dVRK directly; something between them (the fault
+    /// campaign's datagram proxy) sets these and the two below.
+    pub bind: [std::net::SocketAddr; 2],
+    /// Where each simulated streamer sends its measurements; by default the arm's listen
+    /// addresses.
+    pub stream_to: [std::net::SocketAddr; 2],
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -437,9 +444,21 @@ impl StackConfig {
 
         let f: file::SimRobot = doc.section("sim_robot")?;
         let s = doc.rules("sim_robot");
+        let or = |key: &str, text: Option<String>, default: std::net::SocketAddr| match text {
+            Some(t) => s.socket_addr(key, t),
+            None => Ok(default),
+        };
         let sim_robot = SimRobotConfig {
             period_ms: check!(s.float(f.period_ms, 0.1, 100.0)),
             lag_ms: check!(s.float(f.lag_ms, 0.1, 1_000.0)),
+            bind: [
+                or("left_bind", f.left_bind, arm.streamers[0].bind_address())?,
+                or("right_bind", f.right_bind, arm.streamers[1].bind_address())?,
+            ],
+            stream_to: [
+                or("left_stream_to", f.left_stream_to, arm.left_listen)?,
+                or("right_stream_to", f.right_stream_to, arm.right_listen)?,
+            ],
         };
         if sim_robot.period_ms >= arm.measurement_timeout_ms {
             return Err(s.inconsistent(

@@ -7,10 +7,12 @@
 pub mod box_walls;
 pub mod cable_state;
 pub mod realtime;
+pub mod safety_monitor;
 pub mod sim_robot;
 mod tool_pose;
 
 pub use box_walls::box_walls;
 pub use realtime::{WorldStats, run_world};
-pub use sim_robot::{RobotSnapshot, SimRobot};
+pub use safety_monitor::{MonitorCounts, SafetyMonitor, Violation};
+pub use sim_robot::{RobotOptions, RobotSnapshot, SimRobot};
 pub use tool_pose::tool_pose;

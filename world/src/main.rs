@@ -12,7 +12,7 @@ use sim::grasp::JawParams;
 use sim::knots::Tier;
 use sim::world::World;
 use stack_config::cli::ConfigArgs;
-use world::{SimRobot, run_world};
+use world::{RobotOptions, SimRobot, run_world};
 
 /// The simulated world: the simulated dVRK over UDP and the simulated cable, in real time.
 #[derive(Parser)]
@@ -76,14 +76,21 @@ fn main() -> ExitCode {
         world.positions().len(),
         world.cable().params().length() * 100.0
     );
+    note_this_start(tier.number(), config.world.seed);
     let jaw_open = config.arm.jaw_open_deg.to_radians();
     let robot = match SimRobot::start(
-        config.arm.streamers.map(|s| s.bind_address()),
-        [config.arm.left_listen, config.arm.right_listen],
+        config.sim_robot.bind,
+        config.sim_robot.stream_to,
         (cell.home_joints, [jaw_open; 2]),
-        Duration::from_secs_f64(config.sim_robot.period_ms / 1e3),
-        Duration::from_secs_f64(config.sim_robot.lag_ms / 1e3),
-        false,
+        RobotOptions {
+            period: Duration::from_secs_f64(config.sim_robot.period_ms / 1e3),
+            lag: Duration::from_secs_f64(config.sim_robot.lag_ms / 1e3),
+            record_goals: false,
+            monitor_file: std::env::var_os("UNTANGLE_SAFETY_MONITOR_DIR").map(|d| {
+                std::path::PathBuf::from(d)
+                    .join(format!("safety_monitor.{}.json", std::process::id()))
+            }),
+        },
     ) {
         Ok(r) => r,
         Err(e) => {
@@ -93,8 +100,8 @@ fn main() -> ExitCode {
     };
     tracing::info!(
         "simulated dVRK streaming to {} and {} every {} ms",
-        config.arm.left_listen,
-        config.arm.right_listen,
+        config.sim_robot.stream_to[0],
+        config.sim_robot.stream_to[1],
         config.sim_robot.period_ms
     );
     platform::shutdown::install();
@@ -135,6 +142,10 @@ fn main() -> ExitCode {
         );
     }
     let s = robot.snapshot();
+    // The monitor's verdict, machine-readable, on stdout (and in the log).
+    let monitor = s.monitor.summary_line();
+    println!("{monitor}");
+    tracing::info!("{monitor}");
     tracing::info!(
         "stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",
         stats.frames,
@@ -146,4 +157,35 @@ fn main() -> ExitCode {
         s.faulted
     );
     ExitCode::SUCCESS
+}
+
+/// Appends this start to the run folder's start log (`UNTANGLE_WORLD_STARTS`, when set) and
+/// says when it is not the first: a restarted world generates its knot afresh, and the planner
+/// goes on with state from the cable before.
+fn note_this_start(tier: u32, seed: u64) {
+    let Some(path) = std::env::var_os("UNTANGLE_WORLD_STARTS").map(std::path::PathBuf::from) else {
+        return;
+    };
+    let before = std::fs::read_to_string(&path)
+        .map(|t| t.lines().filter(|l| !l.trim().is_empty()).count())
+        .unwrap_or(0);
+    if before > 0 {
+        tracing::warn!(
+            "the simulated world restarted (start {} of this run): the tier-{tier} knot of seed {seed} was generated afresh, so the cable is not the one the planner last saw",
+            before + 1
+        );
+    }
+    let line = format!(
+        "start {}: tier {tier} seed {seed} pid {}\n",
+        before + 1,
+        std::process::id()
+    );
+    let appended = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, line.as_bytes()));
+    if let Err(e) = appended {
+        tracing::error!("cannot append to {}: {e}", path.display());
+    }
 }

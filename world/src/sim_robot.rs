@@ -8,11 +8,19 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use std::path::PathBuf;
+
 use dvrk::kinematics::Joints;
-use dvrk::protocol::{self, Command, Datagram};
+use dvrk::protocol::{self, Command, Datagram, ProtocolError};
 use dvrk::psm_model::PsmModel;
 use platform::clock::monotonic_ns;
 use platform::periodic::{LatePolicy, Periodic, Wake};
+
+use crate::safety_monitor::{Finding, MonitorCounts, SafetyMonitor};
+
+/// How often the monitor's counts are written to its file, when it has one (a world killed
+/// outright leaves counts at most this old).
+const MONITOR_WRITE_NS: u64 = 500_000_000;
 
 /// What the robot did, for logs and tests.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -25,6 +33,21 @@ pub struct RobotSnapshot {
     pub refused_datagrams: u64,
     /// Every servo_jp goal received, with its arrival time, when recording is on.
     pub goals: Vec<(u64, usize, Joints)>,
+    /// The safety monitor's judgement of every goal so far.
+    pub monitor: MonitorCounts,
+}
+
+/// How the simulated robot runs, beyond its addresses and start pose.
+#[derive(Debug, Clone, Default)]
+pub struct RobotOptions {
+    pub period: Duration,
+    /// The joints' first-order lag.
+    pub lag: Duration,
+    /// Keep every servo_jp goal in the snapshot (tests).
+    pub record_goals: bool,
+    /// Where the safety monitor's summary line is kept up to date (twice a second and at
+    /// stop), so a world that is killed still leaves its counts.
+    pub monitor_file: Option<PathBuf>,
 }
 
 pub struct SimRobot {
@@ -35,15 +58,13 @@ pub struct SimRobot {
 
 impl SimRobot {
     /// Starts the robot with both arms at `start` (joints and jaws), sending its measurements
-    /// from `from` (each PSM's streamer address) every `period` to `clients` (the arm's listen
-    /// addresses).
+    /// from `from` (each PSM's streamer address) every `options.period` to `clients` (the
+    /// arm's listen addresses).
     pub fn start(
         from: [SocketAddr; 2],
         clients: [SocketAddr; 2],
         start: ([Joints; 2], [f64; 2]),
-        period: Duration,
-        lag: Duration,
-        record_goals: bool,
+        options: RobotOptions,
     ) -> std::io::Result<Self> {
         let bind = |a: SocketAddr| {
             UdpSocket::bind(a).map_err(|e| {
@@ -57,24 +78,15 @@ impl SimRobot {
         for s in &sockets {
             s.set_nonblocking(true)?;
         }
-        let models = [0, 1].map(|i| PsmModel::new(start.0[i], start.1[i], lag.as_secs_f64()));
+        let models =
+            [0, 1].map(|i| PsmModel::new(start.0[i], start.1[i], options.lag.as_secs_f64()));
         let stop = Arc::new(AtomicBool::new(false));
         let state = Arc::new(Mutex::new(RobotSnapshot::default()));
         let thread = {
             let (stop, state) = (stop.clone(), state.clone());
             std::thread::Builder::new()
                 .name("sim-robot".into())
-                .spawn(move || {
-                    serve(
-                        sockets,
-                        clients,
-                        models,
-                        period,
-                        record_goals,
-                        &stop,
-                        &state,
-                    )
-                })?
+                .spawn(move || serve(sockets, clients, models, &options, &stop, &state))?
         };
         Ok(Self {
             stop,
@@ -109,11 +121,11 @@ fn serve(
     sockets: [UdpSocket; 2],
     clients: [SocketAddr; 2],
     mut models: [PsmModel; 2],
-    period: Duration,
-    record_goals: bool,
+    options: &RobotOptions,
     stop: &AtomicBool,
     state: &Mutex<RobotSnapshot>,
 ) {
+    let (period, record_goals) = (options.period, options.record_goals);
     let period_ns = period.as_nanos() as u64;
     let start = monotonic_ns();
     // Late ticks: `CatchUp`. Each tick advances the joint models by one period, so ticks run
@@ -126,26 +138,46 @@ fn serve(
     let mut out = Datagram::new();
     let (mut commands, mut refused) = (0u64, 0u64);
     let mut goals = Vec::new();
+    let mut monitor = SafetyMonitor::default();
+    let mut monitor_written_ns = 0;
     while !stop.load(Ordering::Relaxed) {
         let Wake::Tick(_) = schedule.wait() else {
             continue; // a signal: look at the stop flag, then wait for the same deadline
         };
         for (side, socket) in sockets.iter().enumerate() {
             while let Ok((n, _)) = socket.recv_from(&mut buf) {
+                let arrived_ns = monotonic_ns();
                 match protocol::decode_command(&buf[..n]) {
                     Ok(Command::ServoJp(goal)) => {
+                        let measured = models[side].position;
+                        if let Some(f) = monitor.check_goal(side, &goal, arrived_ns, &measured) {
+                            report_violation(side, &f, &monitor.counts());
+                        }
                         models[side].servo(&goal);
                         if record_goals {
                             goals.push((monotonic_ns(), side, goal));
                         }
                         commands += 1;
                     }
-                    Ok(Command::JawServoJp(jaw)) => models[side].servo_jaw(jaw),
+                    Ok(Command::JawServoJp(jaw)) => {
+                        let measured = models[side].jaw;
+                        if let Some(f) = monitor.check_jaw(side, jaw, arrived_ns, measured) {
+                            report_violation(side, &f, &monitor.counts());
+                        }
+                        models[side].servo_jaw(jaw)
+                    }
                     Ok(Command::Hold) => {
                         let here = models[side].position;
                         models[side].servo(&here);
                     }
-                    Err(_) => refused += 1,
+                    Err(e) => {
+                        if e == ProtocolError::NotFinite
+                            && let Some(f) = monitor.not_finite()
+                        {
+                            report_violation(side, &f, &monitor.counts());
+                        }
+                        refused += 1
+                    }
                 }
             }
         }
@@ -171,6 +203,44 @@ fn serve(
             s.commands = commands;
             s.refused_datagrams = refused;
             s.goals.append(&mut goals);
+            s.monitor = monitor.counts();
         }
+        if let Some(path) = &options.monitor_file
+            && now.saturating_sub(monitor_written_ns) >= MONITOR_WRITE_NS
+        {
+            monitor_written_ns = now;
+            write_monitor(path, &monitor.counts());
+        }
+    }
+    if let Some(path) = &options.monitor_file {
+        write_monitor(path, &monitor.counts());
+    }
+}
+
+/// Logs a violation: each of the first few of a kind, then every thousandth (a controller that
+/// breaks a rule usually breaks it every tick).
+fn report_violation(side: usize, f: &Finding, counts: &MonitorCounts) {
+    let n = counts.of(f.kind);
+    if n <= 10 || n.is_multiple_of(1000) {
+        tracing::warn!(
+            "safety violation: PSM{} {} joint {}: {:.6} against {:.6} allowed, {:.2} ms after the goal before (number {n} of its kind)",
+            side + 1,
+            f.kind.name(),
+            f.joint + 1,
+            f.value,
+            f.allowed,
+            f.dt_s * 1e3
+        );
+    }
+}
+
+/// Replaces `path` with the monitor's summary line (written aside, then renamed: a reader
+/// never sees half a line).
+fn write_monitor(path: &std::path::Path, counts: &MonitorCounts) {
+    let aside = path.with_extension("tmp");
+    let written = std::fs::write(&aside, counts.summary_line() + "\n")
+        .and_then(|()| std::fs::rename(&aside, path));
+    if let Err(e) = written {
+        tracing::warn!("safety monitor file {}: {e}", path.display());
     }
 }

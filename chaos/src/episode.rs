@@ -1,0 +1,758 @@
+//! One episode of the campaign: the whole stack started by the launcher in its own namespace,
+//! ports and run folder; faults done to its processes as the schedule says, each once the stack
+//! is up again after the one before; then what the journal, arm_proc's lines, the safety
+//! monitor and the shared memory say about it.
+
+use std::collections::{HashMap, VecDeque};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::{Duration, Instant};
+
+use journal::Record;
+
+use crate::plan::{Fault, FaultKind, LinkFaults, Target};
+use crate::proxy::{DatagramProxy, ProxySide};
+
+/// How long a faulted process may take to be ready again before it counts as not restarted.
+const RESTART_WAIT: Duration = Duration::from_secs(30);
+
+/// A SIGSTOP lasts this much longer than the target's watchdog interval.
+const STOP_BEYOND_WATCHDOG: Duration = Duration::from_millis(700);
+
+/// The prefix of arm_proc's line for each command it hands to its loop.
+pub const EXECUTING_PREFIX: &str = "arm_proc: executing command ";
+
+/// The prefix of the simulated robot's safety monitor summary (as `world` writes it).
+const MONITOR_PREFIX: &str = "safety monitor: ";
+
+#[derive(Debug, Clone)]
+pub struct EpisodeSetup {
+    pub index: usize,
+    /// The episode's folder: config, output, run folder, monitor files.
+    pub dir: PathBuf,
+    pub bin_dir: PathBuf,
+    pub models_dir: PathBuf,
+    /// First of the six UDP ports the episode uses.
+    pub base_port: u16,
+    pub tier: u32,
+    pub knot_seed: u64,
+    /// The robot link through the faulty proxy.
+    pub link: Option<LinkFaults>,
+    /// Process faults are done in this episode (a UDP run has none).
+    pub process_faults: bool,
+    pub seed: u64,
+    /// The longest an episode may run before the launcher is stopped.
+    pub timeout: Duration,
+}
+
+impl EpisodeSetup {
+    pub fn namespace(&self) -> String {
+        format!("chaos_{}_{}", std::process::id(), self.index)
+    }
+
+    fn run_dir(&self) -> PathBuf {
+        self.dir.join("run")
+    }
+
+    fn monitor_dir(&self) -> PathBuf {
+        self.dir.join("monitor")
+    }
+}
+
+/// One fault done, and what followed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultRecord {
+    pub episode: usize,
+    pub target: Target,
+    pub kind: FaultKind,
+    /// Seconds into the episode (from the launcher's start).
+    pub at_s: f64,
+    pub pid: i32,
+    /// How long the process was stopped (SIGSTOP), seconds.
+    pub stopped_s: Option<f64>,
+    /// A new instance reported READY=1.
+    pub restarted: bool,
+    /// From the fault to the new instance's READY=1, seconds.
+    pub ready_after_s: Option<f64>,
+}
+
+/// What one episode came to.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EpisodeResult {
+    pub index: usize,
+    pub link: Option<LinkFaults>,
+    pub faults: Vec<FaultRecord>,
+    pub duration_s: f64,
+    /// The launcher did not end within the timeout (it was stopped).
+    pub timed_out: bool,
+    pub launcher_status: Option<i32>,
+    /// The journal's End reason, if it has one.
+    pub end_reason: Option<String>,
+    /// Journal lines that do not parse, other than the last.
+    pub torn_records: u64,
+    /// The last line does not parse (a planner killed while writing it).
+    pub torn_last_line: bool,
+    /// Command ids arm_proc handed to its loop more than once.
+    pub executed_twice: u64,
+    /// Command ids arm_proc executed that no journal record names.
+    pub lost_records: u64,
+    pub commands_executed: u64,
+    pub arm_faults: u64,
+    pub resets: u64,
+    pub monitor_goals: u64,
+    pub monitor_violations: u64,
+    /// World instances that left no monitor file (its counts unknown).
+    pub monitor_missing: u64,
+    pub world_starts: u64,
+    pub shm_clean: bool,
+    pub proxy: Option<String>,
+}
+
+impl EpisodeResult {
+    /// The episode ended for want of an arm outcome (the planner waited out its timeout).
+    pub fn ended_without_arm_outcome(&self) -> bool {
+        self.end_reason
+            .as_deref()
+            .is_some_and(|r| r.contains("no outcome from the arm"))
+    }
+
+    pub fn needs_operator(&self) -> bool {
+        self.end_reason
+            .as_deref()
+            .is_some_and(|r| r.starts_with("robot needs an operator"))
+    }
+}
+
+/// Why an episode could not be run at all.
+#[derive(Debug, thiserror::Error)]
+pub enum EpisodeError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot start the launcher {path}: {source}")]
+    Launcher {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("the datagram proxy: {0}")]
+    Proxy(std::io::Error),
+}
+
+fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> EpisodeError + '_ {
+    move |source| EpisodeError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The episode's configuration: the shipped defaults in its own namespace and ports, the
+/// models by absolute path, the knot asked for, and the proxy's addresses when it has one.
+pub fn episode_config(setup: &EpisodeSetup) -> String {
+    let p = setup.base_port;
+    let addr = |port: u16| format!("\"127.0.0.1:{port}\"");
+    let mut out = String::new();
+    let mut section = String::new();
+    for line in stack_config::DEFAULT_TOML.lines() {
+        let key = line.split('=').next().unwrap_or("").trim();
+        if line.starts_with('[') {
+            section = line.trim().to_string();
+        }
+        let replaced = match (section.as_str(), key) {
+            ("[ipc]", "namespace") => format!("namespace = \"{}\"", setup.namespace()),
+            ("[arm]", "left_listen") => format!("left_listen = {}", addr(p)),
+            ("[arm]", "right_listen") => format!("right_listen = {}", addr(p + 1)),
+            ("[arm]", "left_streamer") if setup.link.is_some() => {
+                format!("left_streamer = {}", addr(p + 2))
+            }
+            ("[arm]", "right_streamer") if setup.link.is_some() => {
+                format!("right_streamer = {}", addr(p + 3))
+            }
+            ("[world]", "tier") => format!("tier = {}", setup.tier),
+            ("[world]", "seed") => format!("seed = {}", setup.knot_seed),
+            ("[perception]", "models_dir") => {
+                format!("models_dir = {:?}", setup.models_dir.to_string_lossy())
+            }
+            _ => line.to_string(),
+        };
+        out.push_str(&replaced);
+        out.push('\n');
+        if section == "[sim_robot]" && key == "lag_ms" && setup.link.is_some() {
+            out.push_str(&format!(
+                "left_stream_to = {}\nright_stream_to = {}\n",
+                addr(p + 4),
+                addr(p + 5)
+            ));
+        }
+    }
+    out
+}
+
+fn proxy_sides(p: u16) -> [ProxySide; 2] {
+    let a = |port: u16| std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    [0, 1].map(|i| ProxySide {
+        arm_facing: a(p + 2 + i),
+        robot_facing: a(p + 4 + i),
+        arm_listen: a(p + i),
+    })
+}
+
+/// Where each process stands, from the launcher's lines.
+#[derive(Default)]
+struct Processes {
+    pid: HashMap<Target, i32>,
+    /// The pid that last reported READY=1, and when.
+    ready: HashMap<Target, (i32, Instant)>,
+    planner_exited: bool,
+}
+
+impl Processes {
+    fn read(&mut self, line: &str, at: Instant) {
+        let Some(rest) = line.strip_prefix("launcher: ") else {
+            return;
+        };
+        for verb in ["started ", "restarted "] {
+            if let Some(r) = rest.strip_prefix(verb)
+                && let Some((name, pid)) = name_and_pid(r)
+                && let Some(t) = Target::from_binary(name)
+            {
+                self.pid.insert(t, pid);
+            }
+        }
+        if let Some((name, pid)) = name_and_pid(rest)
+            && rest.contains(" ready (pid ")
+            && let Some(t) = Target::from_binary(name)
+        {
+            self.ready.insert(t, (pid, at));
+        }
+        if rest.starts_with("planner_proc (pid ") && rest.contains("exited with status 0") {
+            self.planner_exited = true;
+        }
+    }
+
+    /// Every process of the set runs and its current instance is ready.
+    fn all_up(&self) -> bool {
+        Target::ALL.iter().all(
+            |t| matches!((self.pid.get(t), self.ready.get(t)), (Some(p), Some((r, _))) if p == r),
+        )
+    }
+}
+
+/// "name (pid N)..." -> (name, N).
+fn name_and_pid(text: &str) -> Option<(&str, i32)> {
+    let (name, rest) = text.split_once(" (pid ")?;
+    let name = name.split_whitespace().next()?;
+    let pid = rest.split(')').next()?.parse().ok()?;
+    Some((name, pid))
+}
+
+fn watchdog_of(target: Target) -> Duration {
+    process_graph::by_binary(target.binary())
+        .map_or(Duration::from_secs(5), |p| p.watchdog.interval)
+}
+
+/// What the episode loop is waiting for.
+enum Phase {
+    /// The stack to be up (all ready) before the next fault is scheduled.
+    WaitingUp,
+    /// The next fault's moment.
+    Scheduled { at: Instant, fault: Fault },
+    /// A stopped process's SIGCONT.
+    Stopped { until: Instant, record: usize },
+    /// The faulted process's replacement.
+    Restarting { record: usize, since: Instant },
+}
+
+fn send_signal(pid: i32, signal: i32) {
+    // SAFETY: kill(2) on a process the launcher started for this episode.
+    unsafe {
+        libc::kill(pid, signal);
+    }
+}
+
+/// Runs one episode, taking faults from the front of `faults` while it lasts; a fault not
+/// done (the episode ended first) stays at the front for the next episode.
+pub fn run_episode(
+    setup: &EpisodeSetup,
+    faults: &mut VecDeque<Fault>,
+    say: &dyn Fn(&str),
+) -> Result<EpisodeResult, EpisodeError> {
+    let dir = &setup.dir;
+    std::fs::create_dir_all(setup.run_dir()).map_err(io_at(dir))?;
+    std::fs::create_dir_all(setup.monitor_dir()).map_err(io_at(dir))?;
+    let config_path = dir.join("stack.toml");
+    std::fs::write(&config_path, episode_config(setup)).map_err(io_at(&config_path))?;
+    let proxy = match setup.link {
+        Some(link) => Some(
+            DatagramProxy::start(proxy_sides(setup.base_port), link, setup.seed)
+                .map_err(EpisodeError::Proxy)?,
+        ),
+        None => None,
+    };
+    let launcher = setup.bin_dir.join("launcher");
+    let run_dir = setup.run_dir();
+    let mut child = Command::new(&launcher)
+        .arg("--config")
+        .arg(&config_path)
+        .arg("--bin-dir")
+        .arg(&setup.bin_dir)
+        .arg("--")
+        .arg("--run-dir")
+        .arg(&run_dir)
+        .env("UNTANGLE_GROUND_TRUTH", run_dir.join("ground_truth.txt"))
+        .env("UNTANGLE_WORLD_STARTS", run_dir.join("world_starts.txt"))
+        .env("UNTANGLE_SAFETY_MONITOR_DIR", setup.monitor_dir())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| EpisodeError::Launcher {
+            path: launcher.clone(),
+            source,
+        })?;
+    let lines = read_lines(&mut child);
+    let output_path = dir.join("output.log");
+    let mut output = std::fs::File::create(&output_path).map_err(io_at(&output_path))?;
+
+    let start = Instant::now();
+    let mut result = EpisodeResult {
+        index: setup.index,
+        link: setup.link,
+        ..Default::default()
+    };
+    let mut all_lines = vec![];
+    let mut procs = Processes::default();
+    let mut phase = Phase::WaitingUp;
+    let mut link_timed = false;
+    let status = loop {
+        match lines.recv_timeout(Duration::from_millis(20)) {
+            Ok((at, line)) => {
+                let _ = writeln!(
+                    output,
+                    "{:9.3} {line}",
+                    at.duration_since(start).as_secs_f64()
+                );
+                procs.read(&line, at);
+                all_lines.push(line);
+                continue; // drain what is there before acting on it
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => {}
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            break Some(status);
+        }
+        let now = Instant::now();
+        if now.duration_since(start) > setup.timeout {
+            say(&format!(
+                "episode {}: still running after {:.0} s: stopping the launcher",
+                setup.index,
+                setup.timeout.as_secs_f64()
+            ));
+            result.timed_out = true;
+            send_signal(child.id() as i32, libc::SIGTERM);
+            break wait_or_kill(&mut child, Duration::from_secs(40));
+        }
+        if !link_timed && procs.all_up() {
+            link_timed = true;
+            if let Some(p) = &proxy {
+                p.set_origin(start.elapsed());
+            }
+        }
+        if !setup.process_faults || procs.planner_exited {
+            continue;
+        }
+        phase = step(phase, &procs, faults, &mut result, start, now, say);
+    };
+    // What is still in the pipes after the exit.
+    while let Ok((at, line)) = lines.recv_timeout(Duration::from_millis(200)) {
+        let _ = writeln!(
+            output,
+            "{:9.3} {line}",
+            at.duration_since(start).as_secs_f64()
+        );
+        all_lines.push(line);
+    }
+    // A fault under way when the episode ended is given back only if it was never done.
+    if let Phase::Scheduled { fault, .. } = phase {
+        faults.push_front(fault);
+    }
+    result.duration_s = start.elapsed().as_secs_f64();
+    result.launcher_status = status.and_then(|s| s.code());
+    result.proxy = proxy.as_ref().map(|p| p.counters.describe());
+    drop(proxy);
+    measure(setup, &all_lines, &mut result);
+    Ok(result)
+}
+
+/// One turn of the fault loop: schedule, do, and follow the next fault.
+fn step(
+    phase: Phase,
+    procs: &Processes,
+    faults: &mut VecDeque<Fault>,
+    result: &mut EpisodeResult,
+    start: Instant,
+    now: Instant,
+    say: &dyn Fn(&str),
+) -> Phase {
+    match phase {
+        Phase::WaitingUp => match (procs.all_up(), faults.pop_front()) {
+            (true, Some(fault)) => Phase::Scheduled {
+                at: now + Duration::from_secs_f64(fault.delay_s),
+                fault,
+            },
+            (_, Some(fault)) => {
+                faults.push_front(fault);
+                Phase::WaitingUp
+            }
+            (_, None) => Phase::WaitingUp,
+        },
+        Phase::Scheduled { at, fault } if now >= at => {
+            let Some(&pid) = procs.pid.get(&fault.target) else {
+                faults.push_front(fault);
+                return Phase::WaitingUp;
+            };
+            let signal = match fault.kind {
+                FaultKind::Kill => libc::SIGKILL,
+                FaultKind::Stop => libc::SIGSTOP,
+            };
+            send_signal(pid, signal);
+            say(&format!(
+                "episode {}: {} {} (pid {pid}) at {:.1} s",
+                result.index,
+                fault.kind.name(),
+                fault.target.binary(),
+                now.duration_since(start).as_secs_f64()
+            ));
+            result.faults.push(FaultRecord {
+                episode: result.index,
+                target: fault.target,
+                kind: fault.kind,
+                at_s: now.duration_since(start).as_secs_f64(),
+                pid,
+                stopped_s: None,
+                restarted: false,
+                ready_after_s: None,
+            });
+            let record = result.faults.len() - 1;
+            match fault.kind {
+                FaultKind::Kill => Phase::Restarting { record, since: now },
+                FaultKind::Stop => Phase::Stopped {
+                    until: now + watchdog_of(fault.target) + STOP_BEYOND_WATCHDOG,
+                    record,
+                },
+            }
+        }
+        Phase::Stopped { until, record } if now >= until => {
+            let r = &mut result.faults[record];
+            send_signal(r.pid, libc::SIGCONT);
+            r.stopped_s = Some(now.duration_since(start).as_secs_f64() - r.at_s);
+            let since = start + Duration::from_secs_f64(r.at_s);
+            Phase::Restarting { record, since }
+        }
+        Phase::Restarting { record, since } => {
+            let r = &mut result.faults[record];
+            match procs.ready.get(&r.target) {
+                Some(&(pid, at)) if pid != r.pid && at >= since => {
+                    r.restarted = true;
+                    r.ready_after_s = Some(at.duration_since(since).as_secs_f64());
+                    Phase::WaitingUp
+                }
+                _ if now.duration_since(since) > RESTART_WAIT => {
+                    say(&format!(
+                        "episode {}: {} not ready again {:.0} s after its {}",
+                        r.episode,
+                        r.target.binary(),
+                        RESTART_WAIT.as_secs_f64(),
+                        r.kind.name()
+                    ));
+                    Phase::WaitingUp
+                }
+                _ => Phase::Restarting { record, since },
+            }
+        }
+        other => other,
+    }
+}
+
+/// The launcher's stdout and stderr, line by line with the time each was read.
+fn read_lines(child: &mut Child) -> Receiver<(Instant, String)> {
+    let (tx, rx) = channel();
+    let out = child
+        .stdout
+        .take()
+        .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>);
+    let err = child
+        .stderr
+        .take()
+        .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>);
+    for stream in [out, err].into_iter().flatten() {
+        let tx = tx.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stream).lines() {
+                let Ok(line) = line else { break };
+                if tx.send((Instant::now(), line)).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    rx
+}
+
+fn wait_or_kill(child: &mut Child, grace: Duration) -> Option<std::process::ExitStatus> {
+    let end = Instant::now() + grace;
+    while Instant::now() < end {
+        if let Ok(Some(s)) = child.try_wait() {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = child.kill();
+    child.wait().ok()
+}
+
+/// Fills in what the journal, arm_proc's lines, the monitor files and the shared memory say.
+fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
+    let run_dir = setup.run_dir();
+    let (records, torn, torn_last) = read_journal(&run_dir.join("journal.jsonl"));
+    r.torn_records = torn;
+    r.torn_last_line = torn_last;
+    r.end_reason = records.iter().rev().find_map(|rec| match rec {
+        Record::End { reason, .. } => Some(reason.clone()),
+        _ => None,
+    });
+    let mut journaled = std::collections::HashSet::new();
+    let mut recovery_kind = HashMap::new();
+    for rec in &records {
+        match rec {
+            Record::Sent { command, .. } => {
+                journaled.insert(command.command_id);
+            }
+            Record::RecoverySent {
+                command_id,
+                primitive,
+                ..
+            } => {
+                journaled.insert(*command_id);
+                recovery_kind.insert(*command_id, primitive.clone());
+            }
+            Record::Outcome { outcome, .. } if outcome.starts_with("fault") => r.arm_faults += 1,
+            Record::RecoveryOutcome {
+                command_id,
+                outcome,
+            } => {
+                if outcome.starts_with("fault") {
+                    r.arm_faults += 1;
+                }
+                if outcome == "done"
+                    && recovery_kind.get(command_id).map(String::as_str) == Some("ResetFault")
+                {
+                    r.resets += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut executed: HashMap<u64, u32> = HashMap::new();
+    for id in lines.iter().filter_map(|l| executed_id(l)) {
+        *executed.entry(id).or_default() += 1;
+    }
+    r.commands_executed = executed.len() as u64;
+    r.executed_twice = executed.values().filter(|&&n| n > 1).count() as u64;
+    r.lost_records = executed.keys().filter(|id| !journaled.contains(id)).count() as u64;
+
+    r.world_starts = std::fs::read_to_string(run_dir.join("world_starts.txt"))
+        .map(|t| t.lines().filter(|l| !l.trim().is_empty()).count() as u64)
+        .unwrap_or(0);
+    let (goals, violations, files) = read_monitor(&setup.monitor_dir());
+    r.monitor_goals = goals;
+    r.monitor_violations = violations;
+    r.monitor_missing = r.world_starts.saturating_sub(files);
+
+    let said_clean = lines
+        .iter()
+        .any(|l| l.starts_with("launcher: shared memory clean"));
+    let leftovers = shm_leftovers(&setup.namespace());
+    r.shm_clean = said_clean && leftovers.is_empty() && r.launcher_status == Some(0);
+    // Whatever the verdict, the next episodes start from a clean machine.
+    let _ = bus_cleanup(&setup.namespace());
+}
+
+/// The id in arm_proc's "executing command N (...)" line.
+pub fn executed_id(line: &str) -> Option<u64> {
+    line.strip_prefix(EXECUTING_PREFIX)?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// The journal's records, the lines that do not parse other than the last, and whether the
+/// last does not.
+pub fn read_journal(path: &Path) -> (Vec<Record>, u64, bool) {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return (vec![], 0, false);
+    };
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    let mut records = vec![];
+    let (mut torn, mut torn_last) = (0, false);
+    for (i, line) in lines.iter().enumerate() {
+        match serde_json::from_str::<Record>(line) {
+            Ok(r) => records.push(r),
+            Err(_) if i + 1 == lines.len() => torn_last = true,
+            Err(_) => torn += 1,
+        }
+    }
+    (records, torn, torn_last)
+}
+
+/// The monitor files of every world instance: goals, violations, and how many files.
+fn read_monitor(dir: &Path) -> (u64, u64, u64) {
+    let (mut goals, mut violations, mut files) = (0, 0, 0);
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return (0, 0, 0);
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        if path.extension().and_then(|x| x.to_str()) != Some("json") {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            continue;
+        };
+        let Some(json) = text.trim().strip_prefix(MONITOR_PREFIX) else {
+            continue;
+        };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(json) else {
+            continue;
+        };
+        files += 1;
+        goals += v["goals"].as_u64().unwrap_or(0);
+        violations += v["violations"].as_u64().unwrap_or(0);
+    }
+    (goals, violations, files)
+}
+
+/// Files of the namespace left in iceoryx2's folders.
+fn shm_leftovers(namespace: &str) -> Vec<PathBuf> {
+    let mut left = vec![];
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let Ok(entries) = walk(Path::new(dir)) else {
+            continue;
+        };
+        // The node-counter segment stays by design (see `bus::ipc::remove_namespace`).
+        left.extend(entries.into_iter().filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.starts_with(namespace) && !name.ends_with("global_mgmt")
+        }));
+    }
+    left
+}
+
+fn walk(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut out = vec![];
+    for e in std::fs::read_dir(dir)?.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p).unwrap_or_default());
+        } else {
+            out.push(p);
+        }
+    }
+    Ok(out)
+}
+
+fn bus_cleanup(namespace: &str) -> Result<(), bus::ipc::NamespaceCleanupError> {
+    bus::ipc::remove_namespace(namespace)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup(link: bool) -> EpisodeSetup {
+        EpisodeSetup {
+            index: 3,
+            dir: PathBuf::from("/tmp/x"),
+            bin_dir: PathBuf::from("/tmp/bin"),
+            models_dir: PathBuf::from("/repo/models"),
+            base_port: 41000,
+            tier: 2,
+            knot_seed: 9,
+            link: link.then(LinkFaults::default),
+            process_faults: true,
+            seed: 1,
+            timeout: Duration::from_secs(60),
+        }
+    }
+
+    #[test]
+    fn the_episode_config_is_valid_and_routes_the_link_through_the_proxy() {
+        let plain = stack_config::StackConfig::from_toml_str(&episode_config(&setup(false)))
+            .expect("a valid configuration");
+        assert_eq!(plain.world.tier, 2);
+        assert_eq!(plain.world.seed, 9);
+        assert!(plain.ipc.namespace.starts_with("chaos_"));
+        assert_eq!(plain.arm.left_listen.port(), 41000);
+        assert_eq!(
+            plain.sim_robot.stream_to[0].port(),
+            41000,
+            "straight to arm_proc"
+        );
+
+        let proxied = stack_config::StackConfig::from_toml_str(&episode_config(&setup(true)))
+            .expect("a valid configuration");
+        let sides = proxy_sides(41000);
+        assert_eq!(proxied.arm.streamers[0].bind_address(), sides[0].arm_facing);
+        assert_eq!(proxied.sim_robot.stream_to[1], sides[1].robot_facing);
+        assert_eq!(sides[1].arm_listen, proxied.arm.right_listen);
+    }
+
+    #[test]
+    fn launcher_lines_tell_pids_readiness_and_the_end() {
+        let mut p = Processes::default();
+        let t = Instant::now();
+        for b in Target::ALL.map(Target::binary) {
+            p.read(&format!("launcher: started {b} (pid 10)"), t);
+            assert!(!p.all_up());
+            p.read(
+                &format!("launcher: {b} ready (pid 10) 0.5 s after start"),
+                t,
+            );
+        }
+        assert!(p.all_up());
+        p.read("launcher: restarted arm_proc (pid 11)", t);
+        assert!(!p.all_up(), "the new arm_proc is not ready yet");
+        p.read("launcher: arm_proc ready (pid 11) 0.6 s after start", t);
+        assert!(p.all_up());
+        assert_eq!(p.pid[&Target::Arm], 11);
+        p.read(
+            "launcher: planner_proc (pid 10) exited with status 0 after 20.0 s",
+            t,
+        );
+        assert!(p.planner_exited);
+        assert_eq!(
+            executed_id("arm_proc: executing command 12 (Home)"),
+            Some(12)
+        );
+        assert_eq!(executed_id("arm_proc: command 12 refused"), None);
+    }
+
+    #[test]
+    fn journal_lines_that_do_not_parse_are_counted_apart_from_a_torn_last_one() {
+        let path = std::env::temp_dir().join(format!("chaos_journal_{}", std::process::id()));
+        let end = r#"{"kind":"end","reason":"x","actions":1,"node_deletions":0,"recoveries":0,"ground_truth":null,"frame_png":null}"#;
+        std::fs::write(
+            &path,
+            format!("{end}\n{{\"kind\":\"bad\"}}\n{end}\n{{\"kind\":"),
+        )
+        .unwrap();
+        let (records, torn, torn_last) = read_journal(&path);
+        assert_eq!((records.len(), torn, torn_last), (2, 1, true));
+        let _ = std::fs::remove_file(&path);
+    }
+}

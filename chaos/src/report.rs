@@ -1,0 +1,371 @@
+//! The campaign's account: a table per fault kind and target, the episodes' counts, the
+//! required zeros checked, a CSV of every fault, and the markdown for `faults/results/`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use crate::episode::{EpisodeResult, FaultRecord};
+use crate::plan::{FaultKind, Target};
+
+/// Per (kind, target): faults, restarted, ready-after p50 and max.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultRow {
+    pub kind: FaultKind,
+    pub target: Target,
+    pub injected: usize,
+    pub restarted: usize,
+    pub ready_p50_s: Option<f64>,
+    pub ready_max_s: Option<f64>,
+}
+
+pub fn fault_rows(episodes: &[EpisodeResult]) -> Vec<FaultRow> {
+    let mut by: BTreeMap<(FaultKind, Target), Vec<&FaultRecord>> = BTreeMap::new();
+    for f in episodes.iter().flat_map(|e| &e.faults) {
+        by.entry((f.kind, f.target)).or_default().push(f);
+    }
+    by.into_iter()
+        .map(|((kind, target), fs)| {
+            let ready = stats::sorted(fs.iter().filter_map(|f| f.ready_after_s).collect());
+            FaultRow {
+                kind,
+                target,
+                injected: fs.len(),
+                restarted: fs.iter().filter(|f| f.restarted).count(),
+                ready_p50_s: stats::median(&ready),
+                ready_max_s: ready.last().copied(),
+            }
+        })
+        .collect()
+}
+
+/// The episode-level counts summed over the campaign.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Totals {
+    pub episodes: usize,
+    pub with_end: usize,
+    pub timed_out: usize,
+    pub executed_twice: u64,
+    pub lost_records: u64,
+    pub torn_records: u64,
+    pub torn_last_lines: u64,
+    pub monitor_violations: u64,
+    pub monitor_goals: u64,
+    pub monitor_missing: u64,
+    pub arm_faults: u64,
+    pub resets: u64,
+    pub shm_clean: usize,
+    pub no_arm_outcome: usize,
+    pub needs_operator: usize,
+    pub world_restarts: u64,
+    pub commands_executed: u64,
+}
+
+pub fn totals(episodes: &[EpisodeResult]) -> Totals {
+    let mut t = Totals {
+        episodes: episodes.len(),
+        ..Default::default()
+    };
+    for e in episodes {
+        t.with_end += e.end_reason.is_some() as usize;
+        t.timed_out += e.timed_out as usize;
+        t.executed_twice += e.executed_twice;
+        t.lost_records += e.lost_records;
+        t.torn_records += e.torn_records;
+        t.torn_last_lines += e.torn_last_line as u64;
+        t.monitor_violations += e.monitor_violations;
+        t.monitor_goals += e.monitor_goals;
+        t.monitor_missing += e.monitor_missing;
+        t.arm_faults += e.arm_faults;
+        t.resets += e.resets;
+        t.shm_clean += e.shm_clean as usize;
+        t.no_arm_outcome += e.ended_without_arm_outcome() as usize;
+        t.needs_operator += e.needs_operator() as usize;
+        t.world_restarts += e.world_starts.saturating_sub(1);
+        t.commands_executed += e.commands_executed;
+    }
+    t
+}
+
+/// A required result that does not hold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Failure(pub String);
+
+/// The campaign's required results; each one that fails, said.
+pub fn check(rows: &[FaultRow], t: &Totals) -> Vec<Failure> {
+    let mut f = vec![];
+    let mut need = |ok: bool, what: String| {
+        if !ok {
+            f.push(Failure(what));
+        }
+    };
+    need(
+        t.monitor_violations == 0,
+        format!("{} safety violations", t.monitor_violations),
+    );
+    need(
+        t.executed_twice == 0,
+        format!("{} commands executed twice", t.executed_twice),
+    );
+    need(
+        t.lost_records == 0 && t.torn_records == 0,
+        format!(
+            "{} journal records lost, {} torn before the last line",
+            t.lost_records, t.torn_records
+        ),
+    );
+    need(
+        t.with_end == t.episodes,
+        format!(
+            "{} of {} episodes without an End record",
+            t.episodes - t.with_end,
+            t.episodes
+        ),
+    );
+    need(
+        t.no_arm_outcome == 0,
+        format!(
+            "{} episodes ended for want of an arm outcome",
+            t.no_arm_outcome
+        ),
+    );
+    need(
+        t.shm_clean == t.episodes,
+        format!(
+            "shared memory not clean after {} episodes",
+            t.episodes - t.shm_clean
+        ),
+    );
+    for r in rows {
+        need(
+            r.restarted == r.injected,
+            format!(
+                "{} of {} {} of {} not restarted",
+                r.injected - r.restarted,
+                r.injected,
+                r.kind.name(),
+                r.target.binary()
+            ),
+        );
+        if r.kind == FaultKind::Kill {
+            need(
+                r.ready_p50_s.is_some_and(|p| p < 1.0),
+                format!(
+                    "{} restart p50 {} (goal under 1 s)",
+                    r.target.binary(),
+                    seconds(r.ready_p50_s)
+                ),
+            );
+        }
+    }
+    f
+}
+
+fn seconds(v: Option<f64>) -> String {
+    v.map_or("-".into(), |s| format!("{s:.2} s"))
+}
+
+/// The table of faults and the totals, as markdown.
+pub fn table(rows: &[FaultRow], t: &Totals) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "| fault | target | injected | restarted | to READY p50 | to READY max |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for r in rows {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} |",
+            r.kind.name(),
+            r.target.binary(),
+            r.injected,
+            r.restarted,
+            seconds(r.ready_p50_s),
+            seconds(r.ready_max_s)
+        );
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "| over all episodes | count |");
+    let _ = writeln!(md, "|---|---|");
+    for (what, v) in [
+        ("episodes", t.episodes.to_string()),
+        ("ended with a journaled End record", t.with_end.to_string()),
+        ("stopped at the episode timeout", t.timed_out.to_string()),
+        (
+            "ended for want of an arm outcome",
+            t.no_arm_outcome.to_string(),
+        ),
+        (
+            "ended \"robot needs an operator\"",
+            t.needs_operator.to_string(),
+        ),
+        (
+            "commands executed by arm_proc",
+            t.commands_executed.to_string(),
+        ),
+        ("commands executed twice", t.executed_twice.to_string()),
+        (
+            "journal records lost (executed, not journaled)",
+            t.lost_records.to_string(),
+        ),
+        (
+            "journal lines torn before the last",
+            t.torn_records.to_string(),
+        ),
+        (
+            "journals with a torn last line (tolerated)",
+            t.torn_last_lines.to_string(),
+        ),
+        ("safety monitor: goals judged", t.monitor_goals.to_string()),
+        (
+            "safety monitor: violations",
+            t.monitor_violations.to_string(),
+        ),
+        (
+            "safety monitor: world instances without a count file",
+            t.monitor_missing.to_string(),
+        ),
+        ("arm faults raised", t.arm_faults.to_string()),
+        ("arm faults reset (ResetFault done)", t.resets.to_string()),
+        (
+            "world restarts (knot regenerated)",
+            t.world_restarts.to_string(),
+        ),
+        (
+            "shared memory clean at the end",
+            format!("{} of {}", t.shm_clean, t.episodes),
+        ),
+    ] {
+        let _ = writeln!(md, "| {what} | {v} |");
+    }
+    md
+}
+
+/// One line per episode: its faults, link, end and counts.
+pub fn episode_lines(episodes: &[EpisodeResult]) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "| episode | faults | link | end | s | executed | faults raised / reset | violations |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for e in episodes {
+        let faults: Vec<String> = e
+            .faults
+            .iter()
+            .map(|f| format!("{} {} @{:.1}s", f.kind.name(), f.target.binary(), f.at_s))
+            .collect();
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {:.0} | {} | {} / {} | {} |",
+            e.index,
+            if faults.is_empty() {
+                "-".into()
+            } else {
+                faults.join(", ")
+            },
+            e.link.map_or("direct".into(), |l| l.describe()),
+            e.end_reason.as_deref().unwrap_or("NO END RECORD"),
+            e.duration_s,
+            e.commands_executed,
+            e.arm_faults,
+            e.resets,
+            e.monitor_violations
+        );
+    }
+    md
+}
+
+/// Every fault, one CSV row.
+pub fn csv(episodes: &[EpisodeResult]) -> String {
+    let mut out = String::from("episode,kind,target,at_s,pid,stopped_s,restarted,ready_after_s\n");
+    for f in episodes.iter().flat_map(|e| &e.faults) {
+        let opt = |v: Option<f64>| v.map_or(String::new(), |s| format!("{s:.3}"));
+        let _ = writeln!(
+            out,
+            "{},{},{},{:.3},{},{},{},{}",
+            f.episode,
+            f.kind.name(),
+            f.target.binary(),
+            f.at_s,
+            f.pid,
+            opt(f.stopped_s),
+            f.restarted,
+            opt(f.ready_after_s)
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fault(target: Target, kind: FaultKind, ready: Option<f64>) -> FaultRecord {
+        FaultRecord {
+            episode: 0,
+            target,
+            kind,
+            at_s: 5.0,
+            pid: 100,
+            stopped_s: None,
+            restarted: ready.is_some(),
+            ready_after_s: ready,
+        }
+    }
+
+    fn episode(faults: Vec<FaultRecord>) -> EpisodeResult {
+        EpisodeResult {
+            faults,
+            end_reason: Some("untangled".into()),
+            shm_clean: true,
+            world_starts: 1,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_clean_campaign_passes_and_each_broken_zero_is_said() {
+        let good = vec![episode(vec![
+            fault(Target::Arm, FaultKind::Kill, Some(0.5)),
+            fault(Target::Arm, FaultKind::Kill, Some(0.7)),
+            fault(Target::World, FaultKind::Stop, Some(6.0)),
+        ])];
+        let rows = fault_rows(&good);
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0].ready_p50_s, Some(0.6), "the median of 0.5 and 0.7");
+        assert!(check(&rows, &totals(&good)).is_empty());
+
+        let mut bad = good.clone();
+        bad[0].monitor_violations = 3;
+        bad[0].executed_twice = 1;
+        bad[0].end_reason = Some("arm failed: no outcome from the arm in time".into());
+        bad[0]
+            .faults
+            .push(fault(Target::Planner, FaultKind::Kill, None));
+        let failures = check(&fault_rows(&bad), &totals(&bad));
+        let text: Vec<&str> = failures.iter().map(|f| f.0.as_str()).collect();
+        assert!(text.contains(&"3 safety violations"), "{text:?}");
+        assert!(text.contains(&"1 commands executed twice"));
+        assert!(text.iter().any(|t| t.contains("want of an arm outcome")));
+        assert!(
+            text.iter()
+                .any(|t| t.contains("planner_proc not restarted"))
+        );
+    }
+
+    #[test]
+    fn the_csv_has_a_row_per_fault() {
+        let e = vec![episode(vec![fault(
+            Target::Camera,
+            FaultKind::Kill,
+            Some(0.7),
+        )])];
+        let csv = csv(&e);
+        assert_eq!(csv.lines().count(), 2);
+        assert_eq!(
+            csv.lines().nth(1),
+            Some("0,SIGKILL,camera_proc,5.000,100,,true,0.700")
+        );
+    }
+}

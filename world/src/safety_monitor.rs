@@ -1,0 +1,332 @@
+//! The simulated dVRK's safety monitor: it judges every goal the arm's controller streams, as
+//! the real dVRK does not (its PID follows whatever it is sent), so that a test or a fault
+//! campaign can count what a controller bug or a restart would have done to a robot.
+//!
+//! Rules, per PSM:
+//! - a joint or jaw goal beyond the dVRK's limits;
+//! - a step from the previous goal larger than the velocity limits allow in the time between the
+//!   two goals (plus [`TIMING_SLACK_S`]: goals sent a tick apart may reach the robot's socket in
+//!   one batch);
+//! - a goal holding NaN or an infinite value (the decoder refuses it; the monitor counts it);
+//! - after a silence of [`SILENCE_NS`] or more (a client that restarted, or stalled), the first
+//!   goal against the measured joints: it must start where the arm is.
+//!
+//! Pure logic, no I/O and no clock of its own: the robot's loop hands it each goal with its
+//! arrival time and the arm's measured position.
+
+use dvrk::kinematics::{JAW_LIMITS, JAW_VELOCITY_LIMIT, JOINT_LIMITS, Joints, VELOCITY_LIMITS};
+
+/// The jaw's index in a [`Finding`].
+pub const JAW: usize = 6;
+
+/// A gap between two goals this long is a silence: the next goal is judged against the arm.
+pub const SILENCE_NS: u64 = 100_000_000;
+
+/// Arrival jitter allowed on top of the time between two goals, seconds.
+pub const TIMING_SLACK_S: f64 = 0.002;
+
+/// Tolerance of the first goal after a silence against the measured joints, beyond one slack of
+/// motion: measurements and goals cross on the wire.
+const RESYNC_EPSILON: f64 = 1e-6;
+
+/// What a goal broke.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Violation {
+    JointLimits,
+    JawLimits,
+    /// A joint moved more than its velocity limit allows since the previous goal.
+    Step,
+    JawStep,
+    NotFinite,
+    /// The first goal after a silence is not where the arm is.
+    JumpAfterSilence,
+}
+
+impl Violation {
+    pub const ALL: [Violation; 6] = [
+        Violation::JointLimits,
+        Violation::JawLimits,
+        Violation::Step,
+        Violation::JawStep,
+        Violation::NotFinite,
+        Violation::JumpAfterSilence,
+    ];
+
+    /// The name in the monitor's summary line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Violation::JointLimits => "joint_limits",
+            Violation::JawLimits => "jaw_limits",
+            Violation::Step => "step",
+            Violation::JawStep => "jaw_step",
+            Violation::NotFinite => "not_finite",
+            Violation::JumpAfterSilence => "jump_after_silence",
+        }
+    }
+}
+
+/// A broken rule, with what broke it: which joint (0..6; 6 is the jaw), by how much, against
+/// what was allowed, and the time since the previous goal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Finding {
+    pub kind: Violation,
+    pub joint: usize,
+    /// The step (or the value, for a limit).
+    pub value: f64,
+    pub allowed: f64,
+    pub dt_s: f64,
+}
+
+/// Counts of goals judged and of violations, by kind.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MonitorCounts {
+    pub goals: u64,
+    pub jaw_goals: u64,
+    /// Indexed as [`Violation::ALL`].
+    pub violations: [u64; 6],
+}
+
+impl MonitorCounts {
+    pub fn total_violations(&self) -> u64 {
+        self.violations.iter().sum()
+    }
+
+    pub fn of(&self, kind: Violation) -> u64 {
+        self.violations[kind as usize]
+    }
+
+    /// One machine-readable line, JSON after a fixed prefix:
+    /// `safety monitor: {"goals":N,"jaw_goals":N,"violations":N,"joint_limits":N,...}`.
+    pub fn summary_line(&self) -> String {
+        let mut line = format!(
+            "{SUMMARY_PREFIX}{{\"goals\":{},\"jaw_goals\":{},\"violations\":{}",
+            self.goals,
+            self.jaw_goals,
+            self.total_violations()
+        );
+        for kind in Violation::ALL {
+            line.push_str(&format!(",\"{}\":{}", kind.name(), self.of(kind)));
+        }
+        line.push('}');
+        line
+    }
+}
+
+/// What the summary line starts with (what a campaign greps the world's output for).
+pub const SUMMARY_PREFIX: &str = "safety monitor: ";
+
+#[derive(Debug, Clone, Default)]
+pub struct SafetyMonitor {
+    /// Per PSM: the previous joint goal and its arrival time.
+    last_goal: [Option<(u64, Joints)>; 2],
+    last_jaw: [Option<(u64, f64)>; 2],
+    counts: MonitorCounts,
+}
+
+impl SafetyMonitor {
+    pub fn counts(&self) -> MonitorCounts {
+        self.counts
+    }
+
+    fn count(
+        &mut self,
+        kind: Violation,
+        joint: usize,
+        value: f64,
+        allowed: f64,
+        dt_s: f64,
+    ) -> Option<Finding> {
+        self.counts.violations[kind as usize] += 1;
+        Some(Finding {
+            kind,
+            joint,
+            value,
+            allowed,
+            dt_s,
+        })
+    }
+
+    /// Judges a servo_jp goal of PSM `side` that arrived at `now_ns`, with the arm at
+    /// `measured`. Returns the first rule it broke.
+    pub fn check_goal(
+        &mut self,
+        side: usize,
+        goal: &Joints,
+        now_ns: u64,
+        measured: &Joints,
+    ) -> Option<Finding> {
+        self.counts.goals += 1;
+        let previous = self.last_goal[side].replace((now_ns, *goal));
+        if let Some(j) = goal.iter().position(|v| !v.is_finite()) {
+            return self.count(Violation::NotFinite, j, goal[j], 0.0, 0.0);
+        }
+        if let Some(j) =
+            (0..6).find(|&j| goal[j] < JOINT_LIMITS[j].0 || goal[j] > JOINT_LIMITS[j].1)
+        {
+            return self.count(Violation::JointLimits, j, goal[j], JOINT_LIMITS[j].1, 0.0);
+        }
+        let (reference, dt_s, after_silence) = reference(previous, now_ns, *measured);
+        let allowed = |j: usize| VELOCITY_LIMITS[j] * (dt_s + TIMING_SLACK_S) + RESYNC_EPSILON;
+        if let Some(j) = (0..6).find(|&j| (goal[j] - reference[j]).abs() > allowed(j)) {
+            let kind = if after_silence {
+                Violation::JumpAfterSilence
+            } else {
+                Violation::Step
+            };
+            return self.count(kind, j, goal[j] - reference[j], allowed(j), dt_s);
+        }
+        None
+    }
+
+    /// Judges a jaw/servo_jp goal, as [`Self::check_goal`] does a joint goal.
+    pub fn check_jaw(
+        &mut self,
+        side: usize,
+        jaw: f64,
+        now_ns: u64,
+        measured: f64,
+    ) -> Option<Finding> {
+        self.counts.jaw_goals += 1;
+        let previous = self.last_jaw[side].replace((now_ns, jaw));
+        if !jaw.is_finite() {
+            return self.count(Violation::NotFinite, JAW, jaw, 0.0, 0.0);
+        }
+        if jaw < JAW_LIMITS.0 || jaw > JAW_LIMITS.1 {
+            return self.count(Violation::JawLimits, JAW, jaw, JAW_LIMITS.1, 0.0);
+        }
+        let (reference, dt_s, after_silence) = reference(previous, now_ns, measured);
+        let allowed = JAW_VELOCITY_LIMIT * (dt_s + TIMING_SLACK_S) + RESYNC_EPSILON;
+        if (jaw - reference).abs() > allowed {
+            let kind = if after_silence {
+                Violation::JumpAfterSilence
+            } else {
+                Violation::JawStep
+            };
+            return self.count(kind, JAW, jaw - reference, allowed, dt_s);
+        }
+        None
+    }
+
+    /// A goal the decoder refused for a NaN or infinite value.
+    pub fn not_finite(&mut self) -> Option<Finding> {
+        self.counts.goals += 1;
+        self.count(Violation::NotFinite, 0, f64::NAN, 0.0, 0.0)
+    }
+}
+
+/// What a goal is judged against: the previous goal and the time since it, or after a silence
+/// (or with no goal before) the measured position, with no time to move in.
+fn reference<T: Copy>(previous: Option<(u64, T)>, now_ns: u64, measured: T) -> (T, f64, bool) {
+    match previous {
+        Some((at, goal)) if now_ns.saturating_sub(at) < SILENCE_NS => {
+            (goal, now_ns.saturating_sub(at) as f64 * 1e-9, false)
+        }
+        _ => (measured, 0.0, true),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+    const HOME: Joints = [0.0, 0.0, 0.12, 0.0, 0.0, 0.0];
+
+    fn along(j: usize, by: f64) -> Joints {
+        let mut q = HOME;
+        q[j] += by;
+        q
+    }
+
+    #[test]
+    fn a_controller_stepping_within_its_velocity_limits_breaks_nothing() {
+        let mut m = SafetyMonitor::default();
+        let mut q = HOME;
+        for t in 1..=1000 {
+            q[0] += VELOCITY_LIMITS[0] * 1e-3; // exactly the limit, every millisecond
+            assert_eq!(
+                m.check_goal(0, &q, t * MS, &HOME).map(|f| f.kind),
+                None,
+                "tick {t}"
+            );
+        }
+        // Two goals a tick apart arriving together are still within the slack.
+        q[0] += VELOCITY_LIMITS[0] * 1e-3;
+        assert_eq!(m.check_goal(0, &q, 1000 * MS, &HOME).map(|f| f.kind), None);
+        assert_eq!(m.counts().total_violations(), 0);
+        assert_eq!(m.counts().goals, 1001);
+    }
+
+    #[test]
+    fn a_step_beyond_the_velocity_limit_is_a_violation() {
+        let mut m = SafetyMonitor::default();
+        assert_eq!(m.check_goal(1, &HOME, MS, &HOME).map(|f| f.kind), None);
+        // 0.05 rad in 1 ms: 50 rad/s against pi/2.
+        let jump = along(0, 0.05);
+        assert_eq!(
+            m.check_goal(1, &jump, 2 * MS, &HOME).map(|f| f.kind),
+            Some(Violation::Step)
+        );
+        assert_eq!(m.counts().of(Violation::Step), 1);
+        // The other arm has its own history.
+        assert_eq!(m.check_goal(0, &HOME, 2 * MS, &HOME).map(|f| f.kind), None);
+    }
+
+    #[test]
+    fn limits_and_non_finite_goals_are_violations() {
+        let mut m = SafetyMonitor::default();
+        let beyond = along(2, 1.0); // insertion far past its limit
+        assert_eq!(
+            m.check_goal(0, &beyond, MS, &beyond).map(|f| f.kind),
+            Some(Violation::JointLimits)
+        );
+        let nan = along(3, f64::NAN);
+        assert_eq!(
+            m.check_goal(0, &nan, 2 * MS, &HOME).map(|f| f.kind),
+            Some(Violation::NotFinite)
+        );
+        let _ = m.not_finite();
+        assert_eq!(
+            m.check_jaw(0, 5.0, MS, 0.0).map(|f| f.kind),
+            Some(Violation::JawLimits)
+        );
+        assert_eq!(m.counts().of(Violation::NotFinite), 2);
+        assert_eq!(m.counts().total_violations(), 4);
+    }
+
+    #[test]
+    fn after_a_silence_the_first_goal_must_start_where_the_arm_is() {
+        let mut m = SafetyMonitor::default();
+        let away = along(1, 0.3);
+        assert_eq!(m.check_goal(0, &away, MS, &away).map(|f| f.kind), None);
+        // The robot restarted at its home; the client comes back with its old setpoint.
+        let later = MS + SILENCE_NS;
+        assert_eq!(
+            m.check_goal(0, &away, later, &HOME).map(|f| f.kind),
+            Some(Violation::JumpAfterSilence)
+        );
+        // A client that resyncs first is fine.
+        let mut m = SafetyMonitor::default();
+        assert_eq!(m.check_goal(0, &away, MS, &away).map(|f| f.kind), None);
+        assert_eq!(m.check_goal(0, &HOME, later, &HOME).map(|f| f.kind), None);
+        assert_eq!(
+            m.check_jaw(0, 0.8, later, 0.0).map(|f| f.kind),
+            Some(Violation::JumpAfterSilence)
+        );
+    }
+
+    #[test]
+    fn the_summary_is_one_json_line_after_its_prefix() {
+        let mut m = SafetyMonitor::default();
+        m.check_goal(0, &HOME, MS, &HOME);
+        let _ = m.not_finite();
+        let line = m.counts().summary_line();
+        assert!(!line.contains('\n'));
+        let json = line.strip_prefix(SUMMARY_PREFIX).unwrap();
+        assert_eq!(
+            json,
+            "{\"goals\":2,\"jaw_goals\":0,\"violations\":1,\"joint_limits\":0,\"jaw_limits\":0,\
+             \"step\":0,\"jaw_step\":0,\"not_finite\":1,\"jump_after_silence\":0}"
+        );
+    }
+}
