@@ -248,26 +248,40 @@ pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
             });
         }
     };
-    let lines: Vec<String> = BufReader::new(file)
-        .lines()
-        .collect::<Result<_, _>>()
-        .map_err(|source| JournalError::Io {
+    read_from(BufReader::new(file), path)
+}
+
+/// Every record of a journal's text, read from `reader` (`path` names it in errors), by the
+/// rules of [`read`]. A line that is not UTF-8 is a bad line like any other: a kill mid-write
+/// can cut a character in two.
+pub fn read_from(reader: impl BufRead, path: &Path) -> Result<Vec<Record>, JournalError> {
+    let mut lines = Vec::new();
+    for line in reader.split(b'\n') {
+        let mut line = line.map_err(|source| JournalError::Io {
             path: path.to_path_buf(),
             source,
         })?;
+        // As `BufRead::lines` reads them: a CRLF ends a line too.
+        if line.last() == Some(&b'\r') {
+            line.pop();
+        }
+        lines.push(line);
+    }
     let mut records = Vec::with_capacity(lines.len());
     for (i, line) in lines.iter().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str(line) {
+        let parsed = match std::str::from_utf8(line) {
+            Ok(text) if text.trim().is_empty() => continue,
+            Ok(text) => serde_json::from_str(text).map_err(|e| e.to_string()),
+            Err(e) => Err(format!("not UTF-8: {e}")),
+        };
+        match parsed {
             Ok(r) => records.push(r),
             Err(_) if i + 1 == lines.len() => break,
-            Err(e) => {
+            Err(detail) => {
                 return Err(JournalError::Corrupt {
                     path: path.to_path_buf(),
                     line: i + 1,
-                    detail: e.to_string(),
+                    detail,
                 });
             }
         }
@@ -317,5 +331,35 @@ mod tests {
         let e = read(&bad).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
         assert!(read(&temp("absent")).unwrap().is_empty());
+    }
+
+    /// Found by `tests/fuzz_decoders.rs`: a line torn inside a multi-byte character was an I/O
+    /// error ("stream did not contain valid UTF-8") that stopped every resume, not a torn line.
+    #[test]
+    fn a_line_torn_inside_a_character_is_a_torn_line() {
+        let end = Record::End {
+            reason: "untangled".into(),
+            actions: 3,
+            node_deletions: 1,
+            recoveries: 0,
+            ground_truth: None,
+            frame_png: Some("\u{e9}t\u{e9}.png".into()),
+        };
+        let line = serde_json::to_string(&end).unwrap();
+        let cut = line.find('\u{e9}').unwrap() + 1;
+        let mut text = format!("{line}\n").into_bytes();
+        text.extend(&line.as_bytes()[..cut]);
+        assert_eq!(
+            read_from(&text[..], Path::new("j")).unwrap(),
+            vec![end.clone()]
+        );
+        // Not UTF-8 before the last line: a bad line, named.
+        let mut text = line.as_bytes()[..cut].to_vec();
+        text.push(b'\n');
+        text.extend(line.as_bytes());
+        assert!(matches!(
+            read_from(&text[..], Path::new("j")),
+            Err(JournalError::Corrupt { line: 1, .. })
+        ));
     }
 }

@@ -288,7 +288,7 @@ impl Perception {
             self.keyframes = KeyframeStore::default();
             self.episode_id = Some(request.episode_id);
         }
-        self.check_request(request)?;
+        check_request(request, &self.keyframes)?;
         self.keyframes.absorb(request.known_keyframes.as_slice());
         let pixels = &frame.pixels[..];
 
@@ -489,47 +489,6 @@ impl Perception {
         }
     }
 
-    /// Everything about the request that can be checked before any model runs.
-    fn check_request(&self, r: &PerceptionRequest) -> Result<(), QueryError> {
-        let bad = |m: String| Err(QueryError::BadRequest(m));
-        if r.comparisons.length_is_corrupt() || r.known_keyframes.length_is_corrupt() {
-            return bad("a list length exceeds its capacity".into());
-        }
-        if r.refine_mask & !KNOWN_KEYPOINTS_MASK != 0 {
-            return bad(format!(
-                "refine mask {:#x} names unknown keypoints",
-                r.refine_mask
-            ));
-        }
-        if r.store_keyframe > 1 {
-            return bad(format!(
-                "store_keyframe is {}, must be 0 or 1",
-                r.store_keyframe
-            ));
-        }
-        if !(r.gripper_left_px.is_finite() && r.gripper_right_px.is_finite()) {
-            return bad("gripper jaw pixels hold NaN or infinity".into());
-        }
-        for c in r.comparisons.iter() {
-            for side in [c.first, c.second] {
-                match ImageRefKind::try_from(side.kind) {
-                    Err(e) => return bad(e.to_string()),
-                    Ok(ImageRefKind::Keyframe) => {
-                        let known = self.keyframes.get(side.keyframe).is_some()
-                            || r.known_keyframes
-                                .iter()
-                                .any(|d| d.valid == 1 && d.keyframe == side.keyframe);
-                        if !known {
-                            return Err(QueryError::UnknownKeyframe(side.keyframe));
-                        }
-                    }
-                    Ok(_) => {}
-                }
-            }
-        }
-        Ok(())
-    }
-
     fn finish_stage(&mut self, stage: Stage, started: Instant, response: &mut PerceptionResponse) {
         let ns = started.elapsed().as_nanos() as u64;
         let i = stage.code() as usize;
@@ -539,6 +498,48 @@ impl Perception {
             self.stats.over_budget[i] += 1;
         }
     }
+}
+
+/// Everything about the request that can be checked before any model runs, against the
+/// keyframes stored so far (public so that it can be fuzzed on its own: `tests/fuzz_decoders.rs`).
+pub fn check_request(r: &PerceptionRequest, keyframes: &KeyframeStore) -> Result<(), QueryError> {
+    let bad = |m: String| Err(QueryError::BadRequest(m));
+    if r.comparisons.length_is_corrupt() || r.known_keyframes.length_is_corrupt() {
+        return bad("a list length exceeds its capacity".into());
+    }
+    if r.refine_mask & !KNOWN_KEYPOINTS_MASK != 0 {
+        return bad(format!(
+            "refine mask {:#x} names unknown keypoints",
+            r.refine_mask
+        ));
+    }
+    if r.store_keyframe > 1 {
+        return bad(format!(
+            "store_keyframe is {}, must be 0 or 1",
+            r.store_keyframe
+        ));
+    }
+    if !(r.gripper_left_px.is_finite() && r.gripper_right_px.is_finite()) {
+        return bad("gripper jaw pixels hold NaN or infinity".into());
+    }
+    for c in r.comparisons.iter() {
+        for side in [c.first, c.second] {
+            match ImageRefKind::try_from(side.kind) {
+                Err(e) => return bad(e.to_string()),
+                Ok(ImageRefKind::Keyframe) => {
+                    let known = keyframes.get(side.keyframe).is_some()
+                        || r.known_keyframes
+                            .iter()
+                            .any(|d| d.valid == 1 && d.keyframe == side.keyframe);
+                    if !known {
+                        return Err(QueryError::UnknownKeyframe(side.keyframe));
+                    }
+                }
+                Ok(_) => {}
+            }
+        }
+    }
+    Ok(())
 }
 
 fn model_failure(e: ModelError) -> QueryError {
