@@ -9,7 +9,7 @@
 //! drawing.
 
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -203,11 +203,13 @@ impl Journal {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
-        let file = OpenOptions::new()
+        let mut file = OpenOptions::new()
             .create(true)
+            .read(true)
             .append(true)
             .open(path)
             .map_err(io)?;
+        end_at_a_line(&mut file).map_err(io)?;
         Ok(Self {
             path: path.to_path_buf(),
             file,
@@ -233,6 +235,32 @@ impl Journal {
         self.file.write_all(line.as_bytes()).map_err(io)?;
         self.file.sync_data().map_err(io)
     }
+}
+
+/// Makes a journal whose last line is unterminated (its writer was killed mid-line) end at a
+/// line before anything is appended, as [`read`] saw it: a torn line is cut off (`read` drops
+/// it), a whole record that lacks only its newline gets it. Otherwise the next record would be
+/// glued to the torn one, and the joined line, no longer the last, would make every later
+/// `read` of the journal fail.
+fn end_at_a_line(file: &mut File) -> std::io::Result<()> {
+    let mut bytes = Vec::new();
+    file.seek(SeekFrom::Start(0))?;
+    file.read_to_end(&mut bytes)?;
+    if bytes.is_empty() || bytes.ends_with(b"\n") {
+        return Ok(());
+    }
+    let start = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let tail = bytes[start..]
+        .strip_suffix(b"\r")
+        .unwrap_or(&bytes[start..]);
+    let kept = std::str::from_utf8(tail)
+        .is_ok_and(|t| t.trim().is_empty() || serde_json::from_str::<Record>(t).is_ok());
+    if kept {
+        file.write_all(b"\n")?;
+    } else {
+        file.set_len(start as u64)?;
+    }
+    file.sync_data()
 }
 
 /// Every record of the journal at `path` (none when it does not exist). A torn last line (the
@@ -331,6 +359,44 @@ mod tests {
         let e = read(&bad).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
         assert!(read(&temp("absent")).unwrap().is_empty());
+    }
+
+    /// A planner restarted after a kill mid-write appends after the torn line, not onto it.
+    #[test]
+    fn appending_after_a_torn_line_keeps_the_journal_readable() {
+        let start = Record::Start {
+            episode_id: 1,
+            policy: "H".into(),
+            scenario: String::new(),
+            started_unix_s: 0.0,
+        };
+        let end = Record::End {
+            reason: "action cap".into(),
+            actions: 1,
+            node_deletions: 0,
+            recoveries: 0,
+            ground_truth: None,
+            frame_png: None,
+        };
+        let whole = serde_json::to_string(&end).unwrap();
+        // Torn mid-record: cut off; whole but for its newline: kept.
+        for (tail, kept) in [
+            (&whole[..whole.len() / 2], vec![]),
+            (&whole[..], vec![end.clone()]),
+        ] {
+            let path = temp("append_torn");
+            Journal::open(&path).unwrap().append(&start).unwrap();
+            let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+            f.write_all(tail.as_bytes()).unwrap();
+            drop(f);
+            let before = read(&path).unwrap();
+            Journal::open(&path).unwrap().append(&start).unwrap();
+            let mut want = vec![start.clone()];
+            want.extend(kept);
+            assert_eq!(before, want);
+            want.push(start.clone());
+            assert_eq!(read(&path).unwrap(), want);
+        }
     }
 
     /// Found by `tests/fuzz_decoders.rs`: a line torn inside a multi-byte character was an I/O
