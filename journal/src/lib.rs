@@ -9,7 +9,7 @@
 //! drawing.
 
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -218,11 +218,13 @@ impl Journal {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
-        let file = OpenOptions::new()
+        let mut file = OpenOptions::new()
             .create(true)
+            .read(true)
             .append(true)
             .open(path)
             .map_err(io)?;
+        end_at_a_line(&mut file).map_err(io)?;
         Ok(Self {
             path: path.to_path_buf(),
             file,
@@ -250,6 +252,32 @@ impl Journal {
     }
 }
 
+/// Makes a journal whose last line is unterminated (its writer was killed mid-line) end at a
+/// line before anything is appended, as [`read`] saw it: a torn line is cut off (`read` drops
+/// it), a whole record that lacks only its newline gets it. Otherwise the next record would be
+/// glued to the torn one, and the joined line, no longer the last, would make every later
+/// `read` of the journal fail.
+fn end_at_a_line(file: &mut File) -> std::io::Result<()> {
+    let mut bytes = Vec::new();
+    file.seek(SeekFrom::Start(0))?;
+    file.read_to_end(&mut bytes)?;
+    if bytes.is_empty() || bytes.ends_with(b"\n") {
+        return Ok(());
+    }
+    let start = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let tail = bytes[start..]
+        .strip_suffix(b"\r")
+        .unwrap_or(&bytes[start..]);
+    let kept = std::str::from_utf8(tail)
+        .is_ok_and(|t| t.trim().is_empty() || serde_json::from_str::<Record>(t).is_ok());
+    if kept {
+        file.write_all(b"\n")?;
+    } else {
+        file.set_len(start as u64)?;
+    }
+    file.sync_data()
+}
+
 /// Every record of the journal at `path` (none when it does not exist). A torn last line (the
 /// process died while writing it) is dropped; a bad line elsewhere is an error.
 pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
@@ -263,26 +291,40 @@ pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
             });
         }
     };
-    let lines: Vec<String> = BufReader::new(file)
-        .lines()
-        .collect::<Result<_, _>>()
-        .map_err(|source| JournalError::Io {
+    read_from(BufReader::new(file), path)
+}
+
+/// Every record of a journal's text, read from `reader` (`path` names it in errors), by the
+/// rules of [`read`]. A line that is not UTF-8 is a bad line like any other: a kill mid-write
+/// can cut a character in two.
+pub fn read_from(reader: impl BufRead, path: &Path) -> Result<Vec<Record>, JournalError> {
+    let mut lines = Vec::new();
+    for line in reader.split(b'\n') {
+        let mut line = line.map_err(|source| JournalError::Io {
             path: path.to_path_buf(),
             source,
         })?;
+        // As `BufRead::lines` reads them: a CRLF ends a line too.
+        if line.last() == Some(&b'\r') {
+            line.pop();
+        }
+        lines.push(line);
+    }
     let mut records = Vec::with_capacity(lines.len());
     for (i, line) in lines.iter().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str(line) {
+        let parsed = match std::str::from_utf8(line) {
+            Ok(text) if text.trim().is_empty() => continue,
+            Ok(text) => serde_json::from_str(text).map_err(|e| e.to_string()),
+            Err(e) => Err(format!("not UTF-8: {e}")),
+        };
+        match parsed {
             Ok(r) => records.push(r),
             Err(_) if i + 1 == lines.len() => break,
-            Err(e) => {
+            Err(detail) => {
                 return Err(JournalError::Corrupt {
                     path: path.to_path_buf(),
                     line: i + 1,
-                    detail: e.to_string(),
+                    detail,
                 });
             }
         }
@@ -332,5 +374,73 @@ mod tests {
         let e = read(&bad).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
         assert!(read(&temp("absent")).unwrap().is_empty());
+    }
+
+    /// A planner restarted after a kill mid-write appends after the torn line, not onto it.
+    #[test]
+    fn appending_after_a_torn_line_keeps_the_journal_readable() {
+        let start = Record::Start {
+            episode_id: 1,
+            policy: "H".into(),
+            scenario: String::new(),
+            started_unix_s: 0.0,
+        };
+        let end = Record::End {
+            reason: "action cap".into(),
+            actions: 1,
+            node_deletions: 0,
+            recoveries: 0,
+            ground_truth: None,
+            frame_png: None,
+        };
+        let whole = serde_json::to_string(&end).unwrap();
+        // Torn mid-record: cut off; whole but for its newline: kept.
+        for (tail, kept) in [
+            (&whole[..whole.len() / 2], vec![]),
+            (&whole[..], vec![end.clone()]),
+        ] {
+            let path = temp("append_torn");
+            Journal::open(&path).unwrap().append(&start).unwrap();
+            let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+            f.write_all(tail.as_bytes()).unwrap();
+            drop(f);
+            let before = read(&path).unwrap();
+            Journal::open(&path).unwrap().append(&start).unwrap();
+            let mut want = vec![start.clone()];
+            want.extend(kept);
+            assert_eq!(before, want);
+            want.push(start.clone());
+            assert_eq!(read(&path).unwrap(), want);
+        }
+    }
+
+    /// Found by `tests/fuzz_decoders.rs`: a line torn inside a multi-byte character was an I/O
+    /// error ("stream did not contain valid UTF-8") that stopped every resume, not a torn line.
+    #[test]
+    fn a_line_torn_inside_a_character_is_a_torn_line() {
+        let end = Record::End {
+            reason: "untangled".into(),
+            actions: 3,
+            node_deletions: 1,
+            recoveries: 0,
+            ground_truth: None,
+            frame_png: Some("\u{e9}t\u{e9}.png".into()),
+        };
+        let line = serde_json::to_string(&end).unwrap();
+        let cut = line.find('\u{e9}').unwrap() + 1;
+        let mut text = format!("{line}\n").into_bytes();
+        text.extend(&line.as_bytes()[..cut]);
+        assert_eq!(
+            read_from(&text[..], Path::new("j")).unwrap(),
+            vec![end.clone()]
+        );
+        // Not UTF-8 before the last line: a bad line, named.
+        let mut text = line.as_bytes()[..cut].to_vec();
+        text.push(b'\n');
+        text.extend(line.as_bytes());
+        assert!(matches!(
+            read_from(&text[..], Path::new("j")),
+            Err(JournalError::Corrupt { line: 1, .. })
+        ));
     }
 }
