@@ -151,8 +151,9 @@ impl<B: ArmBackend> LoopCore<B> {
         while let Some(input) = shared.inputs.pop() {
             self.controller.apply(input, now_ns, &measured);
         }
-        if let Some(setpoint) = self.controller.tick(now_ns, &measured) {
-            self.backend.command(&setpoint, now_ns);
+        match self.controller.tick(now_ns, &measured) {
+            Some(setpoint) => self.backend.command(&setpoint, now_ns),
+            None => self.backend.withhold(),
         }
         if let Some(resync) = self.controller.take_resync() {
             self.backend.resync(resync.release_peers);

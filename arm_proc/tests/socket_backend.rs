@@ -349,35 +349,23 @@ fn streams_goals_survives_garbage_and_faults_when_the_robot_falls_silent() {
         "fault {took_ms:.1} ms after the last measurement (loop worst lateness {worst_late_ms:.1} ms, watcher poll gap {poll_gap_ms:.1} ms)"
     );
 
-    // 4. Holding: every goal streamed after the fault is the same.
+    // 4. Holding: nothing is streamed after a silence (the robot holds its last goal; it may
+    // come back restarted elsewhere, and the held setpoint would be a jump to it).
     std::thread::sleep(Duration::from_millis(50));
     peer.log.lock().unwrap().clear();
     std::thread::sleep(Duration::from_millis(500));
-    let held: Vec<_> = peer
+    let streamed = peer
         .log
         .lock()
         .unwrap()
         .iter()
-        .filter_map(|(_, side, c)| match c {
-            Command::ServoJp(g) if *side == 0 => Some(*g),
-            _ => None,
-        })
-        .collect();
-    assert!(
-        held.len() >= 10,
-        "goals keep coming while holding: {}",
-        held.len()
-    );
-    assert!(
-        held.windows(2).all(|w| w[0] == w[1]),
-        "the arm moved after the fault"
-    );
+        .filter(|(_, _, c)| matches!(c, Command::ServoJp(_)))
+        .count();
     assert_eq!(
-        held[0],
-        report.setpoint.joints[0],
-        "{reason}; now {}",
-        shared.report.load().fault.as_str()
+        streamed, 0,
+        "goals streamed while faulted by the silence ({reason})"
     );
+    assert_eq!(shared.report.load().status, ArmStatus::Fault);
 
     shared.stop.store(true, Ordering::Relaxed);
     loop_thread.join().unwrap();
@@ -572,8 +560,10 @@ fn jumps_beyond_the_velocity_limits_are_refused_and_fault_without_motion() {
             _ => None,
         })
         .collect();
-    assert!(goals.len() >= 10, "{} goals while holding", goals.len());
-    assert!(goals.iter().all(|g| *g == held_setpoint.joints[0]), "moved");
+    // Holding: nothing is streamed while the measurements are not to be trusted (the robot
+    // holds its last goal, the setpoint of before).
+    assert!(goals.is_empty(), "{} goals while holding", goals.len());
+    assert_eq!(shared.report.load().setpoint, held_setpoint, "moved");
 
     // The robot tells the truth again; the fault stays latched until a reset, which completes
     // from a fresh measurement.

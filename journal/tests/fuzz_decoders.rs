@@ -157,13 +157,15 @@ fn command() -> impl Strategy<Value = CommandRecord> {
         any::<u64>(),
         text(),
         any::<u64>(),
+        any::<u64>(),
         prop::collection::vec(arm, 0..3),
     )
         .prop_map(
-            |(command_id, primitive, based_on_frame_seq, arms)| CommandRecord {
+            |(command_id, primitive, based_on_frame_seq, issued_ns, arms)| CommandRecord {
                 command_id,
                 primitive,
                 based_on_frame_seq,
+                issued_ns,
                 arms,
             },
         )
@@ -227,7 +229,20 @@ fn record() -> impl Strategy<Value = Record> {
             ground_truth,
             frame_png,
         });
-    prop_oneof![1 => start, 3 => sent, 3 => outcome, 1 => end]
+    let recovery_sent =
+        (any::<u64>(), text(), any::<u32>()).prop_map(|(command_id, primitive, attempt)| {
+            Record::RecoverySent {
+                command_id,
+                primitive,
+                attempt,
+            }
+        });
+    let recovery_outcome =
+        (any::<u64>(), text()).prop_map(|(command_id, outcome)| Record::RecoveryOutcome {
+            command_id,
+            outcome,
+        });
+    prop_oneof![1 => start, 3 => sent, 3 => outcome, 1 => recovery_sent, 1 => recovery_outcome, 1 => end]
 }
 
 /// The lines the writer writes: one JSON object each.

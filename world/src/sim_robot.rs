@@ -77,6 +77,7 @@ impl SimRobot {
         let sockets = [bind(from[0])?, bind(from[1])?];
         for s in &sockets {
             s.set_nonblocking(true)?;
+            enlarge_receive_buffer(s);
         }
         let models =
             [0, 1].map(|i| PsmModel::new(start.0[i], start.1[i], options.lag.as_secs_f64()));
@@ -242,5 +243,25 @@ fn write_monitor(path: &std::path::Path, counts: &MonitorCounts) {
         .and_then(|()| std::fs::rename(&aside, path));
     if let Err(e) = written {
         tracing::warn!("safety monitor file {}: {e}", path.display());
+    }
+}
+
+/// Room for a second of goals (two datagrams a millisecond): a robot thread starved by a busy
+/// host (this simulator shares its machine with the stack) would otherwise lose the goals that
+/// came meanwhile, and the next one would look to the safety monitor like a jump the arm never
+/// commanded. The kernel caps the size at `net.core.rmem_max`; a smaller buffer is not an error.
+fn enlarge_receive_buffer(socket: &UdpSocket) {
+    use std::os::fd::AsRawFd;
+    let bytes: libc::c_int = 4 << 20;
+    // SAFETY: setsockopt(2) on a socket this function borrows, with a pointer to an int and
+    // its size.
+    unsafe {
+        libc::setsockopt(
+            socket.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            (&bytes as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        );
     }
 }

@@ -31,6 +31,9 @@ pub trait ArmBackend: Send {
     fn measured(&mut self, now_ns: u64) -> Measurement;
     /// Hands over the setpoints to stream.
     fn command(&mut self, setpoint: &DualPose, now_ns: u64);
+    /// Stops streaming: the loop has nothing it may command (no measurement yet, or none to
+    /// trust). The robot holds its last goal.
+    fn withhold(&mut self);
     fn health(&self) -> BackendHealth;
     /// After a ResetFault: judge the next measurement afresh, and where `release_peers`, hear
     /// the next sender that matches the configured streamer (the robot side restarted).

@@ -50,6 +50,9 @@ impl ArmBackend for SimBackend {
         self.commands += 1;
     }
 
+    /// The models hold their setpoints by themselves.
+    fn withhold(&mut self) {}
+
     fn health(&self) -> BackendHealth {
         BackendHealth {
             commands_sent: self.commands,

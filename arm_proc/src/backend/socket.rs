@@ -145,6 +145,15 @@ impl ArmBackend for SocketBackend {
         }
     }
 
+    /// The socket threads send nothing until the next `command`.
+    fn withhold(&mut self) {
+        for arm in &self.arms {
+            let mut held = arm.setpoint.load();
+            held.valid = false;
+            arm.setpoint.store(held);
+        }
+    }
+
     fn health(&self) -> BackendHealth {
         let mut h = BackendHealth::default();
         for arm in &self.arms {
