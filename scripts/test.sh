@@ -50,11 +50,12 @@ cargo test -p camera_proc --no-default-features --lib
 # The fault campaign, short: a kill of every process at seeded random times while the robot link
 # loses 1 % of its datagrams; chaos fails on any required zero broken (safety violations,
 # commands executed twice, journal records lost, an episode without its End record, a missing
-# arm outcome, a process not restarted, shared memory left). Then the same campaign catches an arm
+# arm outcome, a process not restarted, shared memory left). Restart times are the full
+# campaign's to judge (release, README: fault injection), not a debug build's. Then the same campaign catches an arm
 # built on purpose without its step clamp (arm_proc's feature broken-step-clamp, built aside).
 echo "[test] fault campaign, short (a SIGKILL of every process, 1 % datagram loss)"
 CHAOS=(--link-always --drop-pct 1 --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0
-  --min-delay-s 0.5 --max-delay-s 3 --episode-timeout-s 150 --seed 7)
+  --min-delay-s 0.5 --max-delay-s 3 --episode-timeout-s 150 --seed 7 --no-restart-goal)
 "$ROOT/target/debug/chaos" --bin-dir "$ROOT/target/debug" --kills-per-target 1 "${CHAOS[@]}" \
   --work "$SMOKE_DIR/chaos"
 echo "[test] fault campaign: the safety monitor catches an arm without its step clamp"

@@ -96,6 +96,7 @@ pub struct Controller {
     silent_ticks: u64,
     last_stamp_ns: u64,
     /// Largest change per tick of each coordinate (joints of both arms, then jaws).
+    #[cfg_attr(feature = "broken-step-clamp", allow(dead_code))]
     step_limit: DualPose,
     /// Plans the loop is done with, handed back for dropping outside the loop.
     retired: Option<Box<Plan>>,

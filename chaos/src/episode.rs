@@ -181,8 +181,11 @@ pub fn episode_config(setup: &EpisodeSetup) -> String {
         out.push_str(&replaced);
         out.push('\n');
         if section == "[sim_robot]" && key == "lag_ms" && setup.link.is_some() {
+            // The simulated streamers bind ports of their own (the proxy holds the ones arm_proc
+            // takes for the streamers) and send to the proxy.
             out.push_str(&format!(
-                "left_stream_to = {}\nright_stream_to = {}\n",
+                "left_bind = \"127.0.0.1:0\"\nright_bind = \"127.0.0.1:0\"\n\
+                 left_stream_to = {}\nright_stream_to = {}\n",
                 addr(p + 4),
                 addr(p + 5)
             ));
@@ -709,6 +712,7 @@ mod tests {
         let sides = proxy_sides(41000);
         assert_eq!(proxied.arm.streamers[0].bind_address(), sides[0].arm_facing);
         assert_eq!(proxied.sim_robot.stream_to[1], sides[1].robot_facing);
+        assert_eq!(proxied.sim_robot.bind[0].port(), 0, "not the proxy's port");
         assert_eq!(sides[1].arm_listen, proxied.arm.right_listen);
     }
 

@@ -13,7 +13,8 @@ use clap::Parser;
 /// A fault campaign: episodes of the whole stack in simulation, with processes killed and
 /// stopped at seeded random times and the robot link's datagrams lost and corrupted.
 #[derive(Parser, Debug)]
-#[command(name = "chaos")]
+// A flag given twice: the last one counts (the suite's second run overrides one of a shared set).
+#[command(name = "chaos", args_override_self = true)]
 struct Args {
     /// Seed of the schedule (targets' order, pauses, silences): the same seed replays it
     #[arg(long, default_value_t = 1)]
@@ -87,6 +88,10 @@ struct Args {
     /// The arm under test is broken on purpose: succeed only if the monitor saw violations
     #[arg(long)]
     expect_violations: bool,
+    /// Do not judge the restart times (a debug build, or a loaded machine: the zeros are still
+    /// judged)
+    #[arg(long)]
+    no_restart_goal: bool,
 }
 
 fn main() -> ExitCode {
@@ -187,7 +192,8 @@ fn main() -> ExitCode {
     }
     let rows = report::fault_rows(&episodes);
     let totals = report::totals(&episodes);
-    let mut failures = report::check(&rows, &totals);
+    let restart_goal = (!args.no_restart_goal).then_some(RESTART_GOAL_S);
+    let mut failures = report::check(&rows, &totals, restart_goal);
     if !faults.is_empty() || !udp.is_empty() {
         failures.push(report::Failure(format!(
             "{} faults and {} UDP runs not done within {} episodes",
@@ -227,6 +233,9 @@ fn main() -> ExitCode {
         ExitCode::FAILURE
     }
 }
+
+/// A killed process's replacement is ready within this, at the median.
+const RESTART_GOAL_S: f64 = 1.0;
 
 fn own_dir() -> Result<PathBuf, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;

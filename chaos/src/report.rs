@@ -90,8 +90,10 @@ pub fn totals(episodes: &[EpisodeResult]) -> Totals {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Failure(pub String);
 
-/// The campaign's required results; each one that fails, said.
-pub fn check(rows: &[FaultRow], t: &Totals) -> Vec<Failure> {
+/// The campaign's required results; each one that fails, said. `restart_goal_s`: the p50 a
+/// killed process's replacement must be ready within (None: not judged, as in the suite's
+/// short run on a debug build, where timing is no test).
+pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<Failure> {
     let mut f = vec![];
     let mut need = |ok: bool, what: String| {
         if !ok {
@@ -146,11 +148,11 @@ pub fn check(rows: &[FaultRow], t: &Totals) -> Vec<Failure> {
                 r.target.binary()
             ),
         );
-        if r.kind == FaultKind::Kill {
+        if let Some(goal) = restart_goal_s.filter(|_| r.kind == FaultKind::Kill) {
             need(
-                r.ready_p50_s.is_some_and(|p| p < 1.0),
+                r.ready_p50_s.is_some_and(|p| p < goal),
                 format!(
-                    "{} restart p50 {} (goal under 1 s)",
+                    "{} restart p50 {} (goal under {goal} s)",
                     r.target.binary(),
                     seconds(r.ready_p50_s)
                 ),
@@ -334,7 +336,7 @@ mod tests {
         let rows = fault_rows(&good);
         assert_eq!(rows.len(), 2);
         assert_eq!(rows[0].ready_p50_s, Some(0.6), "the median of 0.5 and 0.7");
-        assert!(check(&rows, &totals(&good)).is_empty());
+        assert!(check(&rows, &totals(&good), Some(1.0)).is_empty());
 
         let mut bad = good.clone();
         bad[0].monitor_violations = 3;
@@ -343,7 +345,7 @@ mod tests {
         bad[0]
             .faults
             .push(fault(Target::Planner, FaultKind::Kill, None));
-        let failures = check(&fault_rows(&bad), &totals(&bad));
+        let failures = check(&fault_rows(&bad), &totals(&bad), Some(1.0));
         let text: Vec<&str> = failures.iter().map(|f| f.0.as_str()).collect();
         assert!(text.contains(&"3 safety violations"), "{text:?}");
         assert!(text.contains(&"1 commands executed twice"));
