@@ -21,6 +21,11 @@ cargo build --release --quiet --workspace --bins
 RUN_DIR="$ROOT/runs/main-$(date -u +%Y%m%dT%H%M%SZ)"
 mkdir -p "$RUN_DIR"
 export UNTANGLE_GROUND_TRUTH="$RUN_DIR/ground_truth.txt"
+# A restarted world says so here, and resumes the cable it keeps in world_state.txt; the
+# simulated dVRK's safety monitor leaves its counts beside them.
+export UNTANGLE_WORLD_STARTS="$RUN_DIR/world_starts.txt"
+export UNTANGLE_WORLD_STATE="$RUN_DIR/world_state.txt"
+export UNTANGLE_SAFETY_MONITOR_DIR="$RUN_DIR"
 echo "[main] run folder: $RUN_DIR"
 rc=0
 "$ROOT/target/release/launcher" "$@" -- --run-dir "$RUN_DIR" || rc=$?

@@ -307,6 +307,7 @@ pub fn run_episode(
         .arg(&run_dir)
         .env("UNTANGLE_GROUND_TRUTH", run_dir.join("ground_truth.txt"))
         .env("UNTANGLE_WORLD_STARTS", run_dir.join("world_starts.txt"))
+        .env("UNTANGLE_WORLD_STATE", run_dir.join("world_state.txt"))
         .env("UNTANGLE_SAFETY_MONITOR_DIR", setup.monitor_dir())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

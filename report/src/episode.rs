@@ -119,9 +119,9 @@ pub(crate) struct Episode {
     /// The simulated world's verdict on the final cable, from the run folder's ground-truth
     /// file: the planner cannot see it, so the journal's end record never holds it.
     pub(crate) simulator_ground_truth: Option<String>,
-    /// How often the simulated world started during the episode (its run-folder file); 0 on a
+    /// Each start of the simulated world during the episode (its run-folder file); none on a
     /// robot.
-    pub(crate) world_starts: usize,
+    pub(crate) world_starts: Vec<String>,
 }
 
 impl Episode {
@@ -134,7 +134,7 @@ impl Episode {
             notes: Vec::new(),
             contact_sheet: false,
             simulator_ground_truth: None,
-            world_starts: 0,
+            world_starts: Vec::new(),
         };
         let mut starts = 0;
         for record in records {

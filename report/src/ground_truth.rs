@@ -12,11 +12,18 @@ pub(crate) const GROUND_TRUTH_FILE: &str = "ground_truth.txt";
 /// start. More than one: the world restarted and regenerated its cable.
 pub const WORLD_STARTS_FILE: &str = "world_starts.txt";
 
-/// How many times the simulated world started, from `run_dir`'s start log (0: none written).
-pub(crate) fn read_world_starts(run_dir: &Path) -> usize {
+/// Each start of the simulated world, from `run_dir`'s start log (none written: empty), as
+/// the world wrote it ("start 2: tier 1 seed 1 pid 77: resumed the cable …").
+pub(crate) fn read_world_starts(run_dir: &Path) -> Vec<String> {
     std::fs::read_to_string(run_dir.join(WORLD_STARTS_FILE))
-        .map(|t| t.lines().filter(|l| !l.trim().is_empty()).count())
-        .unwrap_or(0)
+        .map(|t| {
+            t.lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .map(String::from)
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 /// What the run folder says about the simulator's verdict.

@@ -180,12 +180,15 @@ impl Episode {
     /// The simulator's verdict when the world wrote one (the one a person judges the episode
     /// by), else what the end record holds.
     fn write_ground_truth(&self, md: &mut String) -> std::fmt::Result {
-        if self.world_starts > 1 {
+        if self.world_starts.len() > 1 {
+            // Each restart says how its cable came: resumed from the state the world before it
+            // kept (the tools let go), or generated afresh (the planner's state then belongs to
+            // a cable that no longer exists).
             writeln!(
                 md,
-                "- **The simulated world restarted {} times:** each time it generated the knot \
-                 afresh, so the planner went on with state from a cable that no longer existed",
-                self.world_starts - 1
+                "- **The simulated world restarted {} times:** {}",
+                self.world_starts.len() - 1,
+                self.world_starts[1..].join("; ")
             )?;
         }
         match (&self.simulator_ground_truth, &self.end) {

@@ -8,6 +8,7 @@ pub mod box_walls;
 pub mod cable_state;
 pub mod realtime;
 pub mod safety_monitor;
+pub mod saved_state;
 pub mod sim_robot;
 mod tool_pose;
 

@@ -48,18 +48,14 @@ fn main() -> ExitCode {
     };
     // The config parser keeps the tier in 1..=5.
     let tier = Tier::from_number(config.world.tier).unwrap_or(Tier::T1);
-    let (mut world, layout) = match World::with_knot(
-        tier,
-        config.world.seed,
-        &CableParams::default(),
-        JawParams::default(),
-    ) {
+    let seed = config.world.seed;
+    let saved = std::env::var_os("UNTANGLE_WORLD_STATE").map(std::path::PathBuf::from);
+    let (mut world, how) = match resume_or_generate(tier, seed, saved.as_deref()) {
         Ok(w) => w,
         Err(e) => {
             tracing::error!(
-                "cannot generate the tier-{} knot of seed {}: {e}",
-                tier.number(),
-                config.world.seed
+                "cannot generate the tier-{} knot of seed {seed}: {e}",
+                tier.number()
             );
             return ExitCode::from(2);
         }
@@ -69,14 +65,12 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     tracing::info!(
-        "tier {} seed {}: {} ({} spheres, {:.1} cm)",
+        "tier {} seed {seed}: {how} ({} spheres, {:.1} cm)",
         tier.number(),
-        config.world.seed,
-        layout.name(),
         world.positions().len(),
         world.cable().params().length() * 100.0
     );
-    note_this_start(tier.number(), config.world.seed);
+    note_this_start(tier.number(), seed, &how);
     let jaw_open = config.arm.jaw_open_deg.to_radians();
     let robot = match SimRobot::start(
         config.sim_robot.bind,
@@ -112,6 +106,7 @@ fn main() -> ExitCode {
         &cell.mounts,
         config.world.seed,
         &platform::shutdown::requested,
+        &mut |w| keep_state(w, tier.number(), seed, saved.as_deref()),
     ) {
         Ok(s) => s,
         Err(e) => {
@@ -159,10 +154,55 @@ fn main() -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// The world to start from: the cable saved by the world before this one (a restart), else the
+/// seeded knot generated afresh; with how it came, for the log.
+fn resume_or_generate(
+    tier: Tier,
+    seed: u64,
+    saved: Option<&std::path::Path>,
+) -> Result<(World, String), sim::knots::KnotError> {
+    let params = CableParams::default();
+    if let Some(path) = saved {
+        match world::saved_state::restore(path, tier.number(), seed, &params, JawParams::default())
+        {
+            Ok(w) => {
+                let age = std::fs::metadata(path)
+                    .and_then(|m| m.modified())
+                    .ok()
+                    .and_then(|t| t.elapsed().ok())
+                    .map_or(String::new(), |a| {
+                        format!(", saved {:.1} s before", a.as_secs_f64())
+                    });
+                return Ok((
+                    w,
+                    format!("resumed the cable of the world before this one{age}"),
+                ));
+            }
+            Err(world::saved_state::RestoreError::Absent) => {}
+            Err(e) => tracing::warn!(
+                "saved world state {}: {e}; generating the knot",
+                path.display()
+            ),
+        }
+    }
+    let (w, layout) = World::with_knot(tier, seed, &params, JawParams::default())?;
+    Ok((w, format!("{} generated", layout.name())))
+}
+
+/// Keeps the cable's state where a restarted world finds it.
+fn keep_state(world: &World, tier: u32, seed: u64, path: Option<&std::path::Path>) {
+    if let Some(path) = path
+        && let Err(e) = world::saved_state::save(world, tier, seed, path)
+    {
+        tracing::warn!("cannot keep the world state in {}: {e}", path.display());
+    }
+}
+
 /// Appends this start to the run folder's start log (`UNTANGLE_WORLD_STARTS`, when set) and
-/// says when it is not the first: a restarted world generates its knot afresh, and the planner
-/// goes on with state from the cable before.
-fn note_this_start(tier: u32, seed: u64) {
+/// says when it is not the first: a restarted world resumed the cable saved before it (tools
+/// let go), or, with none saved, generated its knot afresh while the planner goes on with state
+/// from the cable before.
+fn note_this_start(tier: u32, seed: u64, how: &str) {
     let Some(path) = std::env::var_os("UNTANGLE_WORLD_STARTS").map(std::path::PathBuf::from) else {
         return;
     };
@@ -171,12 +211,12 @@ fn note_this_start(tier: u32, seed: u64) {
         .unwrap_or(0);
     if before > 0 {
         tracing::warn!(
-            "the simulated world restarted (start {} of this run): the tier-{tier} knot of seed {seed} was generated afresh, so the cable is not the one the planner last saw",
+            "the simulated world restarted (start {} of this run): {how}; the tools let go of the cable",
             before + 1
         );
     }
     let line = format!(
-        "start {}: tier {tier} seed {seed} pid {}\n",
+        "start {}: tier {tier} seed {seed} pid {}: {how}\n",
         before + 1,
         std::process::id()
     );

@@ -26,7 +26,8 @@ pub struct WorldStats {
     pub mean_step_ms: f64,
 }
 
-/// Runs `world` against `robot` in real time until `stop()` says so.
+/// Runs `world` against `robot` in real time until `stop()` says so; `each_second` sees the
+/// world once a second of frames (the caller keeps its state).
 pub fn run_world(
     config: &StackConfig,
     world: &mut World,
@@ -34,6 +35,7 @@ pub fn run_world(
     mounts: &[PsmMount; 2],
     episode_id: u64,
     stop: &dyn Fn() -> bool,
+    each_second: &mut dyn FnMut(&World),
 ) -> Result<WorldStats, IpcError> {
     lower_this_threads_priority();
     let node = IpcNode::new("world", StreamSettings::from_config(&config.ipc))?;
@@ -42,6 +44,7 @@ pub fn run_world(
     sd_notify::ready_or_log();
     let mut watchdog = Watchdog::from_env();
     let period_ns = (world.frame_s() * 1e9) as u64;
+    let frames_per_second = (1.0 / world.frame_s()).round().max(1.0) as u64;
     let mut stats = WorldStats::default();
     let mut total_ms = 0.0;
     // Late frames: `Restart`. A whole period or more behind, the frames owed are dropped and
@@ -72,6 +75,9 @@ pub fn run_world(
         })?;
         let step_ms = (monotonic_ns() - started) as f64 / 1e6;
         stats.frames += 1;
+        if stats.frames.is_multiple_of(frames_per_second) {
+            each_second(world);
+        }
         total_ms += step_ms;
         stats.worst_step_ms = stats.worst_step_ms.max(step_ms);
         stats.mean_step_ms = total_ms / stats.frames as f64;
