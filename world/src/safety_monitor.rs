@@ -4,9 +4,10 @@
 //!
 //! Rules, per PSM:
 //! - a joint or jaw goal beyond the dVRK's limits;
-//! - a step from the previous goal larger than the velocity limits allow in the time between the
-//!   two goals (plus [`TIMING_SLACK_S`]: goals sent a tick apart may reach the robot's socket in
-//!   one batch);
+//! - a step larger than the velocity limits allow in the time since the goal it follows (plus
+//!   [`TIMING_SLACK_S`]). The robot reads its sockets in batches, once a period: a goal is
+//!   judged against the last goal of an earlier batch, over the time between the two reads, so
+//!   goals that queued up while the robot's thread waited are not taken for a jump;
 //! - a goal holding NaN or an infinite value (the decoder refuses it; the monitor counts it);
 //! - after a silence of [`SILENCE_NS`] or more (a client that restarted, or stalled), the first
 //!   goal against the measured joints: it must start where the arm is.
@@ -22,8 +23,10 @@ pub const JAW: usize = 6;
 /// A gap between two goals this long is a silence: the next goal is judged against the arm.
 pub const SILENCE_NS: u64 = 100_000_000;
 
-/// Arrival jitter allowed on top of the time between two goals, seconds.
-pub const TIMING_SLACK_S: f64 = 0.002;
+/// Allowed on top of the time between the reads of two goals, seconds: one stream period of
+/// arm_proc's socket threads (10 ms), by which a busy host may delay one goal's read against
+/// the next one's. A controller without its step clamp moves many times further.
+pub const TIMING_SLACK_S: f64 = 0.010;
 
 /// Tolerance of the first goal after a silence against the measured joints, beyond one slack of
 /// motion: measurements and goals cross on the wire.
@@ -115,11 +118,29 @@ impl MonitorCounts {
 /// What the summary line starts with (what a campaign greps the world's output for).
 pub const SUMMARY_PREFIX: &str = "safety monitor: ";
 
+/// One PSM's goals of one kind: the last goal with the time it was read, and what goals of the
+/// batch being read are judged against (the last goal of an earlier batch).
+#[derive(Debug, Clone, Copy, Default)]
+struct History<T: Copy> {
+    last: Option<(u64, T)>,
+    reference: Option<(u64, T)>,
+}
+
+impl<T: Copy> History<T> {
+    /// Takes a goal read at `now_ns`; returns the reference it is judged against.
+    fn take(&mut self, now_ns: u64, goal: T) -> Option<(u64, T)> {
+        if self.last.is_some_and(|(at, _)| at != now_ns) {
+            self.reference = self.last;
+        }
+        self.last = Some((now_ns, goal));
+        self.reference
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 pub struct SafetyMonitor {
-    /// Per PSM: the previous joint goal and its arrival time.
-    last_goal: [Option<(u64, Joints)>; 2],
-    last_jaw: [Option<(u64, f64)>; 2],
+    goals: [History<Joints>; 2],
+    jaws: [History<f64>; 2],
     counts: MonitorCounts,
 }
 
@@ -146,8 +167,8 @@ impl SafetyMonitor {
         })
     }
 
-    /// Judges a servo_jp goal of PSM `side` that arrived at `now_ns`, with the arm at
-    /// `measured`. Returns the first rule it broke.
+    /// Judges a servo_jp goal of PSM `side` read at `now_ns` (the same time for every goal of
+    /// one read of the socket), with the arm at `measured`. Returns the first rule it broke.
     pub fn check_goal(
         &mut self,
         side: usize,
@@ -156,7 +177,7 @@ impl SafetyMonitor {
         measured: &Joints,
     ) -> Option<Finding> {
         self.counts.goals += 1;
-        let previous = self.last_goal[side].replace((now_ns, *goal));
+        let previous = self.goals[side].take(now_ns, *goal);
         if let Some(j) = goal.iter().position(|v| !v.is_finite()) {
             return self.count(Violation::NotFinite, j, goal[j], 0.0, 0.0);
         }
@@ -187,7 +208,7 @@ impl SafetyMonitor {
         measured: f64,
     ) -> Option<Finding> {
         self.counts.jaw_goals += 1;
-        let previous = self.last_jaw[side].replace((now_ns, jaw));
+        let previous = self.jaws[side].take(now_ns, jaw);
         if !jaw.is_finite() {
             return self.count(Violation::NotFinite, JAW, jaw, 0.0, 0.0);
         }
@@ -242,7 +263,7 @@ mod tests {
     fn a_controller_stepping_within_its_velocity_limits_breaks_nothing() {
         let mut m = SafetyMonitor::default();
         let mut q = HOME;
-        for t in 1..=1000 {
+        for t in 1..=500 {
             q[0] += VELOCITY_LIMITS[0] * 1e-3; // exactly the limit, every millisecond
             assert_eq!(
                 m.check_goal(0, &q, t * MS, &HOME).map(|f| f.kind),
@@ -250,18 +271,21 @@ mod tests {
                 "tick {t}"
             );
         }
-        // Two goals a tick apart arriving together are still within the slack.
-        q[0] += VELOCITY_LIMITS[0] * 1e-3;
-        assert_eq!(m.check_goal(0, &q, 1000 * MS, &HOME).map(|f| f.kind), None);
+        // Goals that queued up while the robot's thread waited, read in one batch: judged against
+        // the batch before, over the time between the reads.
+        for _ in 0..20 {
+            q[0] += VELOCITY_LIMITS[0] * 1e-3;
+            assert_eq!(m.check_goal(0, &q, 520 * MS, &HOME).map(|f| f.kind), None);
+        }
         assert_eq!(m.counts().total_violations(), 0);
-        assert_eq!(m.counts().goals, 1001);
+        assert_eq!(m.counts().goals, 520);
     }
 
     #[test]
     fn a_step_beyond_the_velocity_limit_is_a_violation() {
         let mut m = SafetyMonitor::default();
         assert_eq!(m.check_goal(1, &HOME, MS, &HOME).map(|f| f.kind), None);
-        // 0.05 rad in 1 ms: 50 rad/s against pi/2.
+        // 0.05 rad in 1 ms: 50 rad/s against pi/2, beyond even the slack.
         let jump = along(0, 0.05);
         assert_eq!(
             m.check_goal(1, &jump, 2 * MS, &HOME).map(|f| f.kind),

@@ -145,9 +145,11 @@ fn serve(
         let Wake::Tick(_) = schedule.wait() else {
             continue; // a signal: look at the stop flag, then wait for the same deadline
         };
+        // One read time for all that this tick reads: the monitor judges a batch against the
+        // one before it.
+        let arrived_ns = monotonic_ns();
         for (side, socket) in sockets.iter().enumerate() {
             while let Ok((n, _)) = socket.recv_from(&mut buf) {
-                let arrived_ns = monotonic_ns();
                 match protocol::decode_command(&buf[..n]) {
                     Ok(Command::ServoJp(goal)) => {
                         let measured = models[side].position;
