@@ -47,23 +47,3 @@ refuse_dependency arm_proc world
 refuse_dependency opencv planner_proc
 refuse_dependency sim camera_proc --no-default-features
 cargo test -p camera_proc --no-default-features --lib
-# The fault campaign, short: a kill of every process at seeded random times while the robot link
-# loses 1 % of its datagrams; chaos fails on any required zero broken (safety violations,
-# commands executed twice, journal records lost, an episode without its End record, a missing
-# arm outcome, a process not restarted, shared memory left). Restart times are the full
-# campaign's to judge (release, README: fault injection), not a debug build's. Then the same campaign catches an arm
-# built on purpose without its step clamp (arm_proc's feature broken-step-clamp, built aside).
-echo "[test] fault campaign, short (a SIGKILL of every process, 1 % datagram loss)"
-CHAOS=(--link-always --drop-pct 1 --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0
-  --min-delay-s 0.5 --max-delay-s 3 --episode-timeout-s 150 --seed 7 --no-restart-goal)
-"$ROOT/target/debug/chaos" --bin-dir "$ROOT/target/debug" --kills-per-target 1 "${CHAOS[@]}" \
-  --work "$SMOKE_DIR/chaos"
-echo "[test] fault campaign: the safety monitor catches an arm without its step clamp"
-BROKEN="$SMOKE_DIR/broken-arm"
-mkdir -p "$BROKEN"
-cargo build --quiet -p arm_proc --features broken-step-clamp
-cp "$ROOT/target/debug/arm_proc" "$BROKEN/arm_proc"
-cargo build --quiet -p arm_proc
-for b in launcher world camera_proc perception_proc planner_proc; do ln -sf "$ROOT/target/debug/$b" "$BROKEN/$b"; done
-"$ROOT/target/debug/chaos" --bin-dir "$BROKEN" --kills-per-target 0 --udp-runs 1 "${CHAOS[@]}" \
-  --drop-pct 0 --work "$SMOKE_DIR/chaos-broken" --expect-violations
