@@ -187,6 +187,10 @@ impl IpcNode {
             .map_err(|e| err("create node", name, e))?;
         // Node creation already removes dead nodes; count what is left to report it.
         let cleaned_at_start = node.try_cleanup_dead_nodes().cleanups;
+        // iceoryx2 installs its signal handler on the first wait: install it now, then give
+        // the watchdog's SIGABRT back its default, so that it ends a hung process.
+        let _ = node.wait(Duration::ZERO);
+        platform::shutdown::let_abort_end_the_process();
         Ok(Self {
             node,
             settings,
@@ -469,10 +473,13 @@ impl IpcNode {
                 return Err(e);
             }
             match result.map_err(|e| err("wait", "(reactor)", e))? {
-                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
-                    return Ok(Exit::Signal);
-                }
                 _ if stop => return Ok(Exit::Stopped),
+                WaitSetRunResult::TerminationRequest => return Ok(Exit::Signal),
+                // Any other signal cut the wait short (SIGCONT after a SIGSTOP, SIGCHLD, ...):
+                // not a request to end, so wait again. SIGINT and SIGTERM come back as
+                // termination requests.
+                WaitSetRunResult::Interrupt if !self.termination_requested() => {}
+                WaitSetRunResult::Interrupt => return Ok(Exit::Signal),
                 _ => {}
             }
         }

@@ -304,7 +304,7 @@ mod tests {
             ),
             "{text}"
         );
-        assert!(text.contains("after 0.5 s, doubling to 8 s, at most 5 starts in 60 s"));
+        assert!(text.contains("after 0.1 s, doubling to 8 s, at most 5 starts in 60 s"));
         assert!(text.contains("SIGKILL after 5 s) when planner_proc exits with status 0"));
     }
 }

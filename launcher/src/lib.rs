@@ -7,7 +7,7 @@
 //!   sd_notify socket the launcher gives it (or after `--ready-timeout`).
 //! - Watchdog: each process gets `WATCHDOG_USEC` (the units' `WatchdogSec=`); one silent for
 //!   that long gets SIGABRT, like under systemd.
-//! - `Restart=on-failure`: a non-zero exit or a signal restarts the process after 0.5 s,
+//! - `Restart=on-failure`: a non-zero exit or a signal restarts the process after 0.1 s,
 //!   doubling to 8 s; at most 5 starts in 60 s (`StartLimitBurst=5`), then the launcher stops
 //!   the stack and exits 1.
 //! - planner_proc exiting with status 0 ends the episode: the stack is stopped, exit 0.

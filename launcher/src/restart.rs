@@ -1,6 +1,6 @@
 //! When to restart a failed process, and when to give up: systemd's `Restart=on-failure` with
 //! the graph's start limit (`StartLimitIntervalSec=60` / `StartLimitBurst=5`: at most 5 starts,
-//! the first one included, in any 60 s), and a backoff that doubles from 0.5 s to 8 s with the
+//! the first one included, in any 60 s), and a backoff that doubles from 0.1 s to 8 s with the
 //! failures in that window (`process_graph::RestartPolicy`).
 
 use std::collections::VecDeque;
@@ -119,7 +119,7 @@ mod tests {
     fn backoff_doubles_and_five_starts_in_a_minute_is_the_limit() {
         let p = RestartPolicy::default();
         let (delays, verdict) = crash_loop(ms(10), &p);
-        assert_eq!(delays, [ms(500), ms(1000), ms(2000), ms(4000)]);
+        assert_eq!(delays, [ms(100), ms(200), ms(400), ms(800)]);
         assert_eq!(verdict, Verdict::GiveUp { failures: 5 });
     }
 
@@ -131,7 +131,10 @@ mod tests {
             ..RestartPolicy::default()
         };
         let (delays, _) = crash_loop(ms(10), &p);
-        assert_eq!(&delays[..6], [500, 1000, 2000, 4000, 8000, 8000].map(ms));
+        assert_eq!(
+            &delays[..8],
+            [100, 200, 400, 800, 1600, 3200, 6400, 8000].map(ms)
+        );
     }
 
     #[test]
@@ -142,8 +145,8 @@ mod tests {
         h.record_start(t0);
         for i in 1..20u32 {
             let now = t0 + Duration::from_secs(61) * i;
-            assert_eq!(h.on_failure(now, &p), Verdict::RestartAfter(ms(500)));
-            h.record_start(now + ms(500));
+            assert_eq!(h.on_failure(now, &p), Verdict::RestartAfter(ms(100)));
+            h.record_start(now + ms(100));
             assert_eq!(h.recent_failures(now, &p), 1);
         }
     }

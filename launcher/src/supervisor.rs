@@ -359,6 +359,12 @@ fn on_exit(c: &mut Child, exit: ExitKind, now: Instant) -> Option<Outcome> {
     };
     let (pid, ran) = (r.pid, secs(now.duration_since(r.started)));
     let name = c.spec.name();
+    // systemd's Restart=on-failure restarts a unit whose watchdog fired whatever its exit
+    // status: a process that caught the SIGABRT and exited 0 was still hung.
+    if r.aborted.is_some() {
+        tracing::warn!("{name} (pid {pid}) ended after its watchdog fired, {ran:.1} s in: {exit}");
+        return after_failure(c, now);
+    }
     if exit.is_success() {
         c.state = State::Ended;
         if c.spec.process.ends_episode {
@@ -426,6 +432,8 @@ fn stop_all(children: &mut [Child]) {
         let (pid, name, t0) = (r.pid, c.spec.name(), Instant::now());
         let timeout = c.spec.process.stop_timeout;
         child::send_signal(pid, libc::SIGTERM);
+        // As systemd does: a stopped process could not act on the SIGTERM.
+        child::send_signal(pid, libc::SIGCONT);
         let exit = wait_for(pid, timeout).or_else(|| {
             tracing::warn!(
                 "{name} (pid {pid}) still running {} s after SIGTERM: SIGKILL",

@@ -5,7 +5,8 @@
 //! hand, so they are never stale) on their own iceoryx2 namespace and UDP ports. Each reports
 //! READY=1 and keeps its watchdog alive through the launcher's notification socket; then
 //! (a) perception_proc killed with SIGKILL is restarted and the new one serves;
-//! (b) arm_proc stopped with SIGSTOP misses its watchdog and is replaced;
+//! (b) arm_proc stopped with SIGSTOP misses its watchdog, ends by its SIGABRT once continued,
+//!     and is replaced;
 //! (c) SIGTERM to the launcher stops every child within seconds, the launcher exits 0 and no
 //!     dead iceoryx2 node is left.
 //! The other tests use shell scripts as the processes: the end of an episode (planner exit 0),
@@ -351,10 +352,11 @@ fn real_stack_restart_watchdog_and_shutdown() {
             "launcher: warning: arm_proc (pid {arm}) watchdog timeout"
         ))
     });
-    // A stopped process cannot act on SIGABRT: SIGKILL follows 5 s later.
-    launcher.expect("arm_proc's death", long, |l| {
-        l.starts_with(&format!("launcher: warning: arm_proc (pid {arm}) died"))
-            && l.contains("SIGKILL")
+    // Woken again (SIGCONT, as after a debugger), it does not carry on: the pending SIGABRT
+    // ends it (not iceoryx2's handler, nor an interrupted wait taken for a stop request).
+    signal(arm, libc::SIGCONT);
+    launcher.expect("arm_proc's death by its SIGABRT", long, |l| {
+        l.starts_with(&format!("launcher: warning: arm_proc (pid {arm}) ")) && l.contains("SIGABRT")
     });
     let line = launcher.expect("arm_proc's restart", long, |l| {
         l.starts_with("launcher: restarted arm_proc (pid ")
@@ -511,15 +513,15 @@ fn a_process_failing_5_times_in_60_s_stops_the_stack() {
         .filter_map(|l| l.strip_prefix("launcher: restarting perception_proc in "))
         .map(|l| l.split(' ').next().unwrap())
         .collect();
-    assert_eq!(delays, ["0.5", "1.0", "2.0", "4.0"], "{output}");
+    assert_eq!(delays, ["0.1", "0.2", "0.4", "0.8"], "{output}");
     assert_eq!(
         output.matches("died after").count(),
         5,
         "every death is reported; output:\n{output}"
     );
     assert!(output.contains("exited with status 3"), "{output}");
-    // 0.5 + 1 + 2 + 4 s of backoff.
-    assert!(t0.elapsed() >= Duration::from_millis(7400), "{output}");
+    // 0.1 + 0.2 + 0.4 + 0.8 s of backoff.
+    assert!(t0.elapsed() >= Duration::from_millis(1400), "{output}");
     assert!(output.contains("stopped camera_proc"), "{output}");
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_file(&config);

@@ -61,6 +61,12 @@ fn planner_resumes_from_its_journal_after_sigkill() {
         "launcher exit {status:?}; output:\n{output}"
     );
     assert!(output.contains("shared memory clean"), "{output}");
+    // Bug 4 of step 4: the planner's death (it has a port on the frame stream too) is not taken
+    // by perception for the camera's.
+    assert!(
+        !output.contains("the camera process died"),
+        "perception said the camera died, but only the planner was killed:\n{output}"
+    );
 
     let records = read(&run_dir.join("journal.jsonl")).unwrap();
     let starts = records

@@ -20,3 +20,29 @@ pub fn install() {
 pub fn requested() -> bool {
     REQUESTED.load(Ordering::SeqCst)
 }
+
+/// Gives SIGABRT back its default action: the process ends (dumping core where that is on).
+///
+/// The watchdog (systemd's, or the launcher's) sends SIGABRT to a process that stopped keeping
+/// it alive, and expects it to end. iceoryx2's signal handler catches SIGABRT among others, so
+/// without this a hung process that wakes up again (a SIGSTOP, then SIGCONT) carries on as if
+/// nothing happened, and is only killed after its stop timeout.
+pub fn let_abort_end_the_process() {
+    // SAFETY: restoring a default disposition has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGABRT, libc::SIG_DFL);
+    }
+}
+
+/// Gives SIGINT and SIGTERM back their default action: the process ends at once.
+///
+/// For a process whose state survives a kill at any moment (the planner's journal, resumed by
+/// its next instance): waiting for a point to stop at would hold `systemctl stop` for up to the
+/// stop timeout, and end in SIGKILL anyway.
+pub fn let_termination_end_the_process() {
+    // SAFETY: restoring default dispositions has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGINT, libc::SIG_DFL);
+        libc::signal(libc::SIGTERM, libc::SIG_DFL);
+    }
+}

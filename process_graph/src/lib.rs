@@ -112,7 +112,7 @@ pub struct RestartPolicy {
 /// The one restart policy of every process.
 pub const RESTART: RestartPolicy = RestartPolicy {
     restart_sec: Duration::from_secs(1),
-    backoff_first: Duration::from_millis(500),
+    backoff_first: Duration::from_millis(100),
     backoff_max: Duration::from_secs(8),
     start_limit_interval: Duration::from_secs(60),
     start_limit_burst: 5,
