@@ -16,7 +16,10 @@
 //!   streamer anew: it may have restarted); after a silence or refused measurements the reset
 //!   completes only on a measurement received after it, so it never restarts from a stale
 //!   pose;
-//! - every setpoint moves at most one tick's worth of each joint's velocity limit.
+//! - every setpoint moves at most one tick's worth of each joint's velocity limit;
+//! - a motion pauses while the newest measurement is older than [`PAUSE_AFTER_NS`]: the
+//!   controller does not run ahead of a robot that stopped answering, whose socket would
+//!   otherwise queue goals it then applies all at once when it comes back.
 
 use core::fmt::Write;
 
@@ -29,6 +32,11 @@ use crate::primitives::Plan;
 use crate::trajectory::DualPose;
 
 pub type Reason = FixedStr<128>;
+
+/// A measurement older than this pauses the motion: five periods of the dVRK's 500 Hz
+/// streamer, so a late datagram or two does not, and a robot gone silent has the goals it
+/// will read on its return at most this much motion ahead of where it stopped.
+pub const PAUSE_AFTER_NS: u64 = 10_000_000;
 
 /// How much faster than planned trajectories run: 1, except in the deliberately broken build
 /// the fault campaign checks its safety monitor with (feature `broken-step-clamp`).
@@ -95,6 +103,8 @@ pub struct Controller {
     /// Consecutive ticks that saw no newer measurement, and the stamp they last saw.
     silent_ticks: u64,
     last_stamp_ns: u64,
+    /// When the last tick ran: a paused motion's clock stands still from then.
+    last_tick_ns: u64,
     /// Largest change per tick of each coordinate (joints of both arms, then jaws).
     #[cfg_attr(feature = "broken-step-clamp", allow(dead_code))]
     step_limit: DualPose,
@@ -133,6 +143,7 @@ impl Controller {
             timeout_ticks: (measurement_timeout_s / tick_s).ceil() as u64,
             silent_ticks: 0,
             last_stamp_ns: 0,
+            last_tick_ns: 0,
             step_limit,
             retired: None,
             pending_reset: None,
@@ -349,8 +360,11 @@ impl Controller {
             }
         }
 
-        let target = match &self.mode {
+        let since_last_tick = now_ns.saturating_sub(self.last_tick_ns);
+        self.last_tick_ns = now_ns;
+        let target = match &mut self.mode {
             Mode::Executing { plan, start_ns } => {
+                pause_while_stale(start_ns, age, since_last_tick);
                 let t = now_ns.saturating_sub(*start_ns) as f64 * 1e-9 * BROKEN_SPEEDUP;
                 match plan.at(t) {
                     Some((pose, phase)) if phase < plan.segments.len() => {
@@ -409,6 +423,14 @@ impl Controller {
             out.jaws[a] += (target.jaws[a] - out.jaws[a]).clamp(-limit, limit);
         }
         out
+    }
+}
+
+/// Holds a motion's clock still over this tick while the measurement is `age` old (beyond
+/// [`PAUSE_AFTER_NS`]): the plan resumes where it paused once the robot answers again.
+fn pause_while_stale(start_ns: &mut u64, age: u64, since_last_tick: u64) {
+    if age > PAUSE_AFTER_NS {
+        *start_ns = start_ns.saturating_add(since_last_tick);
     }
 }
 
@@ -534,6 +556,50 @@ mod tests {
             .expect("streams again after the reset");
         assert_eq!(first.joints[0][1], 0.4, "from the measured pose");
         assert_eq!(c.report().status, ArmStatus::Done);
+    }
+
+    #[test]
+    fn a_motion_pauses_while_the_robot_is_silent_and_resumes_where_it_paused() {
+        let mut c = started();
+        let (from, mut to) = (DualPose::default(), DualPose::default());
+        to.joints[0][0] = 0.5;
+        let mut segments = heapless::Vec::new();
+        let _ = segments.push(crate::trajectory::Segment::new(from, to, 1.0));
+        let plan = Plan {
+            command_id: 4,
+            primitive: PrimitiveKind::Reidemeister,
+            segments,
+            waypoints: heapless::Vec::new(),
+        };
+        c.apply(Input::Execute(Box::new(plan)), MS, &measured_at(MS));
+        // The robot answers for 20 ms, then falls silent for 25 ms (within the 30 ms timeout).
+        for t in 2..=20 {
+            c.tick(t * MS, &measured_at(t * MS));
+        }
+        let moving = c.report().setpoint.joints[0][0];
+        assert!(moving > 0.0, "the motion started");
+        let silent = measured_at(20 * MS);
+        let mut at = [0.0; 46];
+        for t in 21..=45 {
+            c.tick(t * MS, &silent);
+            at[t as usize] = c.report().setpoint.joints[0][0];
+        }
+        assert!(
+            at[30] > moving,
+            "10 ms of grace: a late datagram does not pause it"
+        );
+        // Beyond the grace, the setpoint stands still.
+        assert_eq!(at[32], at[45], "ran ahead of a silent robot");
+        assert_eq!(c.report().status, ArmStatus::Busy, "no fault yet");
+        // The robot answers again: the motion goes on from where it paused.
+        let mut last = at[45];
+        for t in 46..=60 {
+            c.tick(t * MS, &measured_at(t * MS));
+            let now = c.report().setpoint.joints[0][0];
+            assert!(now > last, "the motion resumed at {t} ms");
+            assert!(now - last <= c.step_limit.joints[0][0] + 1e-12);
+            last = now;
+        }
     }
 
     #[test]

@@ -133,11 +133,28 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
         .stop
         .store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = loop_thread.join();
+    say_what_the_link_heard(&shared.health.load());
     match (exit, ipc_error) {
         (_, Some(e)) => Err(e.into()),
         (Ok(exit), None) => Ok(exit),
         (Err(e), None) => Err(e.into()),
     }
+}
+
+/// The robot link's account at exit, one machine-readable line (JSON after a fixed prefix, as
+/// the fault campaign reads it): what was heard, what was refused and why, what was sent.
+fn say_what_the_link_heard(l: &bus::messages::LinkCounters) {
+    tracing::info!(
+        "robot link at exit: {{\"datagrams_received\":{},\"from_unknown\":{},\"implausible\":{},\"malformed\":{},\"oversized\":{},\"unexpected\":{},\"commands_sent\":{},\"send_errors\":{}}}",
+        l.datagrams_received,
+        l.from_unknown,
+        l.implausible,
+        l.malformed,
+        l.oversized,
+        l.unexpected,
+        l.commands_sent,
+        l.send_errors
+    );
 }
 
 fn spawn_loop<B: ArmBackend + 'static>(

@@ -10,7 +10,9 @@
 //!   goals that queued up while the robot's thread waited are not taken for a jump;
 //! - a goal holding NaN or an infinite value (the decoder refuses it; the monitor counts it);
 //! - after a silence of [`SILENCE_NS`] or more (a client that restarted, or stalled), the first
-//!   goal against the measured joints: it must start where the arm is.
+//!   goal against the measured joints: it must start where the arm is. Only the time the robot
+//!   was running to hear counts as silence: goals that queued while the robot itself was
+//!   stopped ([`SafetyMonitor::robot_stalled`]) were sent meanwhile, and are judged as steps.
 //!
 //! Pure logic, no I/O and no clock of its own: the robot's loop hands it each goal with its
 //! arrival time and the arm's measured position.
@@ -122,17 +124,29 @@ pub const SUMMARY_PREFIX: &str = "safety monitor: ";
 /// batch being read are judged against (the last goal of an earlier batch).
 #[derive(Debug, Clone, Copy, Default)]
 struct History<T: Copy> {
-    last: Option<(u64, T)>,
-    reference: Option<(u64, T)>,
+    last: Option<Heard<T>>,
+    reference: Option<Heard<T>>,
+}
+
+/// A goal, when it was read, and how long the robot had been stalled in all by then.
+#[derive(Debug, Clone, Copy)]
+struct Heard<T: Copy> {
+    at_ns: u64,
+    stalled_ns: u64,
+    goal: T,
 }
 
 impl<T: Copy> History<T> {
     /// Takes a goal read at `now_ns`; returns the reference it is judged against.
-    fn take(&mut self, now_ns: u64, goal: T) -> Option<(u64, T)> {
-        if self.last.is_some_and(|(at, _)| at != now_ns) {
+    fn take(&mut self, now_ns: u64, stalled_ns: u64, goal: T) -> Option<Heard<T>> {
+        if self.last.is_some_and(|h| h.at_ns != now_ns) {
             self.reference = self.last;
         }
-        self.last = Some((now_ns, goal));
+        self.last = Some(Heard {
+            at_ns: now_ns,
+            stalled_ns,
+            goal,
+        });
         self.reference
     }
 }
@@ -142,11 +156,20 @@ pub struct SafetyMonitor {
     goals: [History<Joints>; 2],
     jaws: [History<f64>; 2],
     counts: MonitorCounts,
+    /// How long the robot's own thread was stopped, in all (beyond its period).
+    stalled_ns: u64,
 }
 
 impl SafetyMonitor {
     pub fn counts(&self) -> MonitorCounts {
         self.counts
+    }
+
+    /// The robot's thread did not run for `ns` beyond its period (its process was stopped, or
+    /// its host stalled): no goal was heard over that time because none could be, so it is not
+    /// a silence of the client.
+    pub fn robot_stalled(&mut self, ns: u64) {
+        self.stalled_ns = self.stalled_ns.saturating_add(ns);
     }
 
     fn count(
@@ -177,7 +200,7 @@ impl SafetyMonitor {
         measured: &Joints,
     ) -> Option<Finding> {
         self.counts.goals += 1;
-        let previous = self.goals[side].take(now_ns, *goal);
+        let previous = self.goals[side].take(now_ns, self.stalled_ns, *goal);
         if let Some(j) = goal.iter().position(|v| !v.is_finite()) {
             return self.count(Violation::NotFinite, j, goal[j], 0.0, 0.0);
         }
@@ -186,7 +209,8 @@ impl SafetyMonitor {
         {
             return self.count(Violation::JointLimits, j, goal[j], JOINT_LIMITS[j].1, 0.0);
         }
-        let (reference, dt_s, after_silence) = reference(previous, now_ns, *measured);
+        let (reference, dt_s, after_silence) =
+            reference(previous, now_ns, self.stalled_ns, *measured);
         let allowed = |j: usize| VELOCITY_LIMITS[j] * (dt_s + TIMING_SLACK_S) + RESYNC_EPSILON;
         if let Some(j) = (0..6).find(|&j| (goal[j] - reference[j]).abs() > allowed(j)) {
             let kind = if after_silence {
@@ -208,14 +232,15 @@ impl SafetyMonitor {
         measured: f64,
     ) -> Option<Finding> {
         self.counts.jaw_goals += 1;
-        let previous = self.jaws[side].take(now_ns, jaw);
+        let previous = self.jaws[side].take(now_ns, self.stalled_ns, jaw);
         if !jaw.is_finite() {
             return self.count(Violation::NotFinite, JAW, jaw, 0.0, 0.0);
         }
         if jaw < JAW_LIMITS.0 || jaw > JAW_LIMITS.1 {
             return self.count(Violation::JawLimits, JAW, jaw, JAW_LIMITS.1, 0.0);
         }
-        let (reference, dt_s, after_silence) = reference(previous, now_ns, measured);
+        let (reference, dt_s, after_silence) =
+            reference(previous, now_ns, self.stalled_ns, measured);
         let allowed = JAW_VELOCITY_LIMIT * (dt_s + TIMING_SLACK_S) + RESYNC_EPSILON;
         if (jaw - reference).abs() > allowed {
             let kind = if after_silence {
@@ -236,13 +261,25 @@ impl SafetyMonitor {
 }
 
 /// What a goal is judged against: the previous goal and the time since it, or after a silence
-/// (or with no goal before) the measured position, with no time to move in.
-fn reference<T: Copy>(previous: Option<(u64, T)>, now_ns: u64, measured: T) -> (T, f64, bool) {
+/// (or with no goal before) the measured position, with no time to move in. The silence is the
+/// time since the previous goal less what the robot spent stalled meanwhile.
+fn reference<T: Copy>(
+    previous: Option<Heard<T>>,
+    now_ns: u64,
+    stalled_ns: u64,
+    measured: T,
+) -> (T, f64, bool) {
     match previous {
-        Some((at, goal)) if now_ns.saturating_sub(at) < SILENCE_NS => {
-            (goal, now_ns.saturating_sub(at) as f64 * 1e-9, false)
+        Some(h) => {
+            let since = now_ns.saturating_sub(h.at_ns);
+            let heard = since.saturating_sub(stalled_ns.saturating_sub(h.stalled_ns));
+            if heard < SILENCE_NS {
+                (h.goal, since as f64 * 1e-9, false)
+            } else {
+                (measured, 0.0, true)
+            }
         }
-        _ => (measured, 0.0, true),
+        None => (measured, 0.0, true),
     }
 }
 
@@ -335,6 +372,25 @@ mod tests {
         assert_eq!(m.check_goal(0, &HOME, later, &HOME).map(|f| f.kind), None);
         assert_eq!(
             m.check_jaw(0, 0.8, later, 0.0).map(|f| f.kind),
+            Some(Violation::JumpAfterSilence)
+        );
+    }
+
+    #[test]
+    fn goals_queued_while_the_robot_was_stopped_are_steps_not_a_silence() {
+        let mut m = SafetyMonitor::default();
+        let away = along(1, 0.3);
+        assert_eq!(m.check_goal(0, &away, MS, &away).map(|f| f.kind), None);
+        // The robot's process was stopped for 5 s; the client went on streaming a slow motion
+        // meanwhile, which the robot now reads in one batch, its arm still where it stopped.
+        m.robot_stalled(5_000 * MS);
+        let queued = along(1, 0.35);
+        let later = MS + 5_002 * MS;
+        assert_eq!(m.check_goal(0, &queued, later, &away).map(|f| f.kind), None);
+        // A real silence of the client after that is still one.
+        let after = later + SILENCE_NS;
+        assert_eq!(
+            m.check_goal(0, &away, after, &HOME).map(|f| f.kind),
             Some(Violation::JumpAfterSilence)
         );
     }

@@ -54,6 +54,8 @@ pub struct SimRobot {
     stop: Arc<AtomicBool>,
     state: Arc<Mutex<RobotSnapshot>>,
     thread: Option<JoinHandle<()>>,
+    /// Keeps the monitor's file, off the robot's 2 ms thread (file system calls may block).
+    monitor_writer: Option<JoinHandle<()>>,
 }
 
 impl SimRobot {
@@ -83,16 +85,30 @@ impl SimRobot {
             [0, 1].map(|i| PsmModel::new(start.0[i], start.1[i], options.lag.as_secs_f64()));
         let stop = Arc::new(AtomicBool::new(false));
         let state = Arc::new(Mutex::new(RobotSnapshot::default()));
-        let thread = {
+        let monitor_writer = match options.monitor_file.clone() {
+            Some(path) => {
+                let (stop, state) = (stop.clone(), state.clone());
+                Some(
+                    std::thread::Builder::new()
+                        .name("sim-robot-monitor".into())
+                        .spawn(move || keep_monitor_file(&path, &stop, &state))?,
+                )
+            }
+            None => None,
+        };
+        let spawned = {
             let (stop, state) = (stop.clone(), state.clone());
             std::thread::Builder::new()
                 .name("sim-robot".into())
-                .spawn(move || serve(sockets, clients, models, &options, &stop, &state))?
+                .spawn(move || serve(sockets, clients, models, &options, &stop, &state))
         };
+        // No robot thread: the monitor's writer, already running, stops too.
+        let thread = spawned.inspect_err(|_| stop.store(true, Ordering::Relaxed))?;
         Ok(Self {
             stop,
             state,
             thread: Some(thread),
+            monitor_writer,
         })
     }
 
@@ -115,7 +131,28 @@ impl Drop for SimRobot {
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+        // After the robot's thread: the writer's last write has the final counts.
+        if let Some(t) = self.monitor_writer.take() {
+            let _ = t.join();
+        }
     }
+}
+
+/// Writes the monitor's counts to `path` every [`MONITOR_WRITE_NS`] and once more at stop, so
+/// that a world killed outright leaves counts at most that old.
+fn keep_monitor_file(path: &std::path::Path, stop: &AtomicBool, state: &Mutex<RobotSnapshot>) {
+    let counts = || state.lock().map(|s| s.monitor).unwrap_or_default();
+    let step = Duration::from_millis(20);
+    let mut waited = Duration::ZERO;
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(step);
+        waited += step;
+        if waited.as_nanos() >= MONITOR_WRITE_NS as u128 {
+            waited = Duration::ZERO;
+            write_monitor(path, &counts());
+        }
+    }
+    write_monitor(path, &counts());
 }
 
 fn serve(
@@ -140,7 +177,7 @@ fn serve(
     let (mut commands, mut refused) = (0u64, 0u64);
     let mut goals = Vec::new();
     let mut monitor = SafetyMonitor::default();
-    let mut monitor_written_ns = 0;
+    let mut last_read_ns = start;
     while !stop.load(Ordering::Relaxed) {
         let Wake::Tick(_) = schedule.wait() else {
             continue; // a signal: look at the stop flag, then wait for the same deadline
@@ -148,6 +185,11 @@ fn serve(
         // One read time for all that this tick reads: the monitor judges a batch against the
         // one before it.
         let arrived_ns = monotonic_ns();
+        let gap = arrived_ns.saturating_sub(last_read_ns);
+        if gap > 2 * period_ns {
+            monitor.robot_stalled(gap - period_ns);
+        }
+        last_read_ns = arrived_ns;
         for (side, socket) in sockets.iter().enumerate() {
             while let Ok((n, _)) = socket.recv_from(&mut buf) {
                 match protocol::decode_command(&buf[..n]) {
@@ -208,15 +250,6 @@ fn serve(
             s.goals.append(&mut goals);
             s.monitor = monitor.counts();
         }
-        if let Some(path) = &options.monitor_file
-            && now.saturating_sub(monitor_written_ns) >= MONITOR_WRITE_NS
-        {
-            monitor_written_ns = now;
-            write_monitor(path, &monitor.counts());
-        }
-    }
-    if let Some(path) = &options.monitor_file {
-        write_monitor(path, &monitor.counts());
     }
 }
 
