@@ -135,6 +135,13 @@ fn sim_camera_waits_for_the_world_then_shows_the_cable() {
     assert!(received >= 5, "{received} frames; camera log:\n{log}");
     assert!(checked, "no frame showed the cable");
     assert_eq!(log.matches("no cable state").count(), 1, "{log}");
+    // Bug 6 of step 4: the waiting message says which namespace it waits on.
+    assert!(
+        log.contains(&format!(
+            "no cable state on untangle/world/cable (namespace {NAMESPACE}) yet"
+        )),
+        "{log}"
+    );
 }
 
 /// Along the cable the image is brighter than 2 cm beside it (the appearance keeps the cable's

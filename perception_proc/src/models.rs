@@ -159,13 +159,16 @@ pub fn runtime(threads: usize) -> Result<&'static Environment, ModelError> {
     let path = find_runtime_library()?;
     ENV.get_or_init(|| {
         let fail = |e: &dyn std::fmt::Display| (path.clone(), e.to_string());
+        // The library first: ort loads it on its first call, and the pool options are one; made
+        // before `init_from`, they would make it look for `libonnxruntime.so` by name alone
+        // (and panic where ORT_DYLIB_PATH is unset).
+        let builder = ort::init_from(&path).map_err(|e| fail(&e))?;
         let pool = GlobalThreadPoolOptions::default()
             .with_intra_threads(threads)
             .and_then(|p| p.with_inter_threads(1))
             .and_then(|p| p.with_spin_control(true))
             .map_err(|e| fail(&e))?;
-        ort::init_from(&path)
-            .map_err(|e| fail(&e))?
+        builder
             .with_name("perception_proc")
             .with_global_thread_pool(pool)
             .build()

@@ -7,6 +7,8 @@ mod common;
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use bus::fixed::FixedVec;
@@ -17,10 +19,77 @@ use bus::messages::{
     PerceptionStatus,
 };
 use bus::services;
+use planner_proc::episode::Perceiver;
 use platform::clock::monotonic_ns;
 use sim::knots::Tier;
 
 const NAMESPACE: &str = "t_perception_kill";
+
+/// Bug 5 of step 4: a query sent while perception_proc restarts went to the dead server, and
+/// the planner waited out its whole timeout. The planner's `LivePerceiver` now sends it again
+/// once no server holds it (the replacement's node cleans the dead one away), and the
+/// replacement answers it.
+#[test]
+fn a_query_sent_while_perception_restarts_is_answered_by_the_replacement() {
+    const NS: &str = "t_perception_resend";
+    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
+    let _cleanup = bus::ipc::NamespaceCleanup(NS.into());
+    let config_path = write_config(NS);
+    let config = stack_config::StackConfig::load(&config_path).unwrap();
+    // The camera: a frame every 50 ms, from a thread (and node) of its own.
+    let stop = Arc::new(AtomicBool::new(false));
+    let camera = {
+        let (stop, ipc) = (stop.clone(), config.ipc.clone());
+        let frame = common::knot_frame(Tier::T1, 1002, &config);
+        std::thread::spawn(move || {
+            let node = IpcNode::new("resend_camera", StreamSettings::from_config(&ipc)).unwrap();
+            let mut camera = node.publisher::<Frame>(services::CAMERA_FRAMES).unwrap();
+            let mut seq = 0;
+            while !stop.load(Ordering::Relaxed) {
+                seq += 1;
+                camera
+                    .publish_in_place(|f| {
+                        f.set_header(seq, monotonic_ns(), FrameOrigin::Simulated);
+                        f.pixels[..FRAME_BYTES].copy_from_slice(&frame.pixels[..FRAME_BYTES]);
+                    })
+                    .unwrap();
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        })
+    };
+    let node = IpcNode::new("resend_planner", StreamSettings::from_config(&config.ipc)).unwrap();
+    let mut perceiver = planner_proc::live::LivePerceiver::open(&node).unwrap();
+    let query = |id: u64| {
+        let mut r = request(id, 0, &[]);
+        // The planner's wait: this plus its 3 s margin.
+        r.frame_wait_ms = 5000;
+        r
+    };
+
+    // A first perception_proc, answering, then killed.
+    let mut first = start(&config_path);
+    let begun = Instant::now();
+    while perceiver.perceive(&query(1)).is_err() {
+        assert!(begun.elapsed() < Duration::from_secs(60), "never answered");
+    }
+    // SAFETY: plain kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(first.0.id() as i32, libc::SIGKILL) }, 0);
+    first.0.wait().unwrap();
+
+    // Its replacement starts; the planner asks at once, while the dead server is still the one
+    // registered: the request lands there.
+    let _second = start(&config_path);
+    let asked = Instant::now();
+    let answer = perceiver.perceive(&query(2));
+    stop.store(true, Ordering::Relaxed);
+    camera.join().unwrap();
+    let answer = answer.expect("the replacement answers the query sent during the restart");
+    assert_eq!(answer.request_id, 2);
+    eprintln!(
+        "answered {:.2} s after it was asked, during the restart",
+        asked.elapsed().as_secs_f64()
+    );
+}
 
 /// perception_proc, killed when the test ends however it ends.
 struct PerceptionProc(Child);
@@ -51,18 +120,18 @@ fn resident_mib(pid: u32) -> Option<f64> {
     Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? / 1024.0)
 }
 
-fn write_config() -> PathBuf {
+fn write_config(namespace: &str) -> PathBuf {
     let models = common::root().join("models");
     let text = stack_config::DEFAULT_TOML
         .replace(
             "namespace = \"untangle\"",
-            &format!("namespace = \"{NAMESPACE}\""),
+            &format!("namespace = \"{namespace}\""),
         )
         .replace(
             "models_dir = \"models\"",
             &format!("models_dir = {:?}", models.to_string_lossy()),
         );
-    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
+    let path = std::env::temp_dir().join(format!("{namespace}.toml"));
     std::fs::write(&path, text).unwrap();
     path
 }
@@ -104,7 +173,7 @@ fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
 fn answers_correctly_after_sigkill_and_restart() {
     // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
     let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
-    let config_path = write_config();
+    let config_path = write_config(NAMESPACE);
     let config = stack_config::StackConfig::load(&config_path).unwrap();
     let node = IpcNode::new(
         "perception_kill_probe",

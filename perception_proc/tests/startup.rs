@@ -95,6 +95,28 @@ fn the_binary_stops_at_start_with_the_message() {
     );
 }
 
+/// Without ORT_DYLIB_PATH (a shell that did not source scripts/env.sh) the library is found where
+/// setup puts it, and loaded from there: it used to panic in ort, which looked for
+/// `libonnxruntime.so` by name alone before the path was given.
+#[test]
+fn without_ort_dylib_path_the_runtime_is_found_and_loaded() {
+    let dir = models_copy("no_dylib_path");
+    std::fs::remove_file(dir.join("hulk.onnx")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_perception_proc"))
+        .env_remove("ORT_DYLIB_PATH")
+        .arg("--models")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Past the runtime, to the first model: the missing HULK is what stops it, with its message.
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("cannot start") && stderr.contains("hulk.onnx"),
+        "{stderr}"
+    );
+}
+
 /// A HULK of the right interface whose heatmaps are NaN: sqrt(-1 - |x|), built with the
 /// training venv's onnx package.
 #[test]

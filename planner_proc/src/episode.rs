@@ -27,6 +27,10 @@ use journal::{
 pub enum ArmResult {
     Done,
     Fault(String),
+    /// The arm_proc that took the command restarted and never heard of it: whatever the
+    /// motion came to is lost. Recovered from as a fault, but not a fault that came back: the
+    /// launcher's start limit (5 in 60 s) is what bounds restarts.
+    Lost(String),
     /// Refused without motion.
     Rejected(Refusal),
     Timeout,
@@ -49,7 +53,7 @@ impl ArmResult {
     pub fn describe(&self) -> String {
         match self {
             ArmResult::Done => "done".into(),
-            ArmResult::Fault(r) => format!("fault: {r}"),
+            ArmResult::Fault(r) | ArmResult::Lost(r) => format!("fault: {r}"),
             ArmResult::Rejected(Refusal::Planner(e)) => {
                 format!("rejected: refused by the planner: {e}")
             }
@@ -687,6 +691,15 @@ impl Driver<'_> {
                 ArmResult::Timeout => {
                     let end = EpisodeEnd::ArmFailed("no outcome from the arm in time".into());
                     return self.end_episode(end, None);
+                }
+                ArmResult::Lost(_) => {
+                    // Cleared and looked at again like a fault, not counted as one that came
+                    // back.
+                    self.summary.failed_actions += 1;
+                    if let ControlFlow::Break(end) = self.recover_after_fault()? {
+                        return self.end_episode(end, None);
+                    }
+                    self.last_motion_ns = self.executor.now_ns();
                 }
                 ArmResult::Fault(reason) => {
                     // Counted, cleared, and the cable looked at again; unless it keeps coming
@@ -1486,6 +1499,25 @@ mod tests {
         assert_eq!(arm.executed.len(), 3, "no fourth primitive");
         assert_eq!(end_reason(&journal(&dir)), Some(s.end.describe().as_str()));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_arm_proc_restart_between_faults_is_recovered_from_but_not_counted_as_one_back() {
+        let fault = || ArmResult::Fault("no measurement for 150 ms".into());
+        let lost = || ArmResult::Lost("arm_proc restarted: its outcome is lost".into());
+        let mut arm = Arm {
+            results: [lost(), fault(), lost(), fault(), lost()].into(),
+            ..Default::default()
+        };
+        let mut camera = Camera::new(&[Answer::Knotted; 8]);
+        let s = run(None, &mut camera, &mut arm);
+        assert!(
+            !matches!(s.end, EpisodeEnd::NeedsOperator(_)),
+            "two faults and three restarts are not a fault that keeps coming back: {:?}",
+            s.end
+        );
+        assert_eq!(arm.recovered_from.len(), 5, "each one recovered from");
+        assert!(arm.executed.len() > 5, "the episode went on");
     }
 
     #[test]

@@ -254,7 +254,7 @@ impl LiveExecutor {
             Outcome::Fault { reason, .. } => ArmResult::Fault(reason),
             Outcome::Rejected(r) => ArmResult::Rejected(Refusal::Arm(r)),
             Outcome::Timeout => ArmResult::Timeout,
-            Outcome::ArmRestarted { after_ms } => ArmResult::Fault(format!(
+            Outcome::ArmRestarted { after_ms } => ArmResult::Lost(format!(
                 "arm_proc restarted {:.1} s after the command was issued and never heard of it: its outcome is lost",
                 after_ms / 1e3
             )),

@@ -58,6 +58,9 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         }
     }
     crate::notify::ready();
+    // From here on the journal carries the episode through any end of this process (a resumed
+    // planner continues it): SIGTERM ends it at once instead of at the episode's end.
+    platform::shutdown::let_termination_end_the_process();
     let heartbeat = crate::notify::start_watchdog(PRIMITIVE_TIMEOUT + Duration::from_secs(30));
     perceiver.heartbeat = Some(heartbeat.clone());
     let mut executor = LiveExecutor::new(arm, PRIMITIVE_TIMEOUT);
