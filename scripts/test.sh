@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The test command: sets up the machine (idempotent, including the training packages), then
 # checks formatting and lints, runs every test of the workspace (unit, integration,
-# multi-process, and each benchmark once), the training package's tests, and the smoke version
+# multi-process, and each benchmark once), a short fault campaign (and its broken-arm check),
+# the training package's tests, and the smoke version
 # of the full retrain (tiny simulator datasets, one short epoch per model, ONNX export, load
 # and comparison against PyTorch).
 set -euo pipefail
@@ -32,6 +33,22 @@ echo "[test] cargo test"
 test_namespace_files() { find /dev/shm /tmp/iceoryx2 -name 't_*' 2>/dev/null || true; }
 test_namespace_files | xargs -r rm -f
 cargo test --workspace --all-targets
+echo "[test] fault campaign, short: each process killed once at a seeded random time, 1% datagram loss; a forger run"
+# cargo test builds no chaos binary, and the campaign runs the stack's binaries.
+cargo build --quiet --bins
+CHAOS=(target/debug/chaos --seed 7 --episode-timeout-s 150 --no-restart-goal
+  --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0)
+"${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --link-always --drop-pct 1 \
+  --min-delay-s 0.5 --max-delay-s 3 --forger-runs 1 --work "$SMOKE_DIR/chaos"
+echo "[test] fault campaign: an arm_proc built without its step clamp is caught by the safety monitor"
+BROKEN="$SMOKE_DIR/broken_arm"
+mkdir -p "$BROKEN"
+cargo build --quiet -p arm_proc --features broken-step-clamp
+cp target/debug/arm_proc "$BROKEN/arm_proc"
+for b in world camera_proc perception_proc planner_proc launcher; do ln -sf "$ROOT/target/debug/$b" "$BROKEN/$b"; done
+cargo build --quiet -p arm_proc # the real one back in place
+"${CHAOS[@]}" --bin-dir "$BROKEN" --kills-per-target 0 --udp-runs 1 --drop-pct 0 \
+  --expect-violations --work "$SMOKE_DIR/chaos_broken"
 echo "[test] no iceoryx2 file of a test namespace left behind"
 LEFT="$(test_namespace_files)"
 [ -z "$LEFT" ] || { echo "[test] the tests left iceoryx2 files behind:" >&2; echo "$LEFT" >&2; exit 1; }

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use journal::Record;
 
+use crate::forger::{Forger, ForgerCounts};
 use crate::plan::{Fault, FaultKind, LinkFaults, Target};
 use crate::proxy::{DatagramProxy, ProxySide};
 
@@ -26,6 +27,9 @@ pub const EXECUTING_PREFIX: &str = "arm_proc: executing command ";
 
 /// The prefix of the simulated robot's safety monitor summary (as `world` writes it).
 const MONITOR_PREFIX: &str = "safety monitor: ";
+
+/// The prefix of arm_proc's account of its robot link at exit (`arm_proc::service`).
+pub const LINK_PREFIX: &str = "arm_proc: robot link at exit: ";
 
 #[derive(Debug, Clone)]
 pub struct EpisodeSetup {
@@ -42,6 +46,8 @@ pub struct EpisodeSetup {
     pub link: Option<LinkFaults>,
     /// Process faults are done in this episode (a UDP run has none).
     pub process_faults: bool,
+    /// A forger sends measured_js to arm_proc's listen addresses while the stack is up.
+    pub forger: bool,
     pub seed: u64,
     /// The longest an episode may run before the launcher is stopped.
     pub timeout: Duration,
@@ -74,6 +80,9 @@ pub struct FaultRecord {
     pub stopped_s: Option<f64>,
     /// A new instance reported READY=1.
     pub restarted: bool,
+    /// The episode ended before a new instance did, with the process still stopped or not yet
+    /// restarted: nothing left to restart into.
+    pub ended_first: bool,
     /// From the fault to the new instance's READY=1, seconds.
     pub ready_after_s: Option<f64>,
 }
@@ -106,8 +115,17 @@ pub struct EpisodeResult {
     /// World instances that left no monitor file (its counts unknown).
     pub monitor_missing: u64,
     pub world_starts: u64,
+    /// Of the world's restarts, those that resumed the saved cable (the others generated the
+    /// knot afresh).
+    pub world_resumed: u64,
     pub shm_clean: bool,
     pub proxy: Option<String>,
+    /// What the forger sent and got, in a forger run.
+    pub forger: Option<ForgerCounts>,
+    /// Datagrams from unknown senders that arm_proc refused, summed over the instances that
+    /// said so at exit (none for one killed), and how many instances said it.
+    pub refused_unknown: u64,
+    pub link_accounts: u64,
 }
 
 impl EpisodeResult {
@@ -201,6 +219,11 @@ fn proxy_sides(p: u16) -> [ProxySide; 2] {
         robot_facing: a(p + 4 + i),
         arm_listen: a(p + i),
     })
+}
+
+/// arm_proc's listen addresses in an episode (`episode_config`: the first two ports).
+fn arm_listen(p: u16) -> [std::net::SocketAddr; 2] {
+    [p, p + 1].map(|port| std::net::SocketAddr::from(([127, 0, 0, 1], port)))
 }
 
 /// Where each process stands, from the launcher's lines.
@@ -331,6 +354,7 @@ pub fn run_episode(
     let mut procs = Processes::default();
     let mut phase = Phase::WaitingUp;
     let mut link_timed = false;
+    let mut forger: Option<Forger> = None;
     let status = loop {
         match lines.recv_timeout(Duration::from_millis(20)) {
             Ok((at, line)) => {
@@ -365,6 +389,15 @@ pub fn run_episode(
             if let Some(p) = &proxy {
                 p.set_origin(start.elapsed());
             }
+            if setup.forger {
+                forger = Some(Forger::start(arm_listen(setup.base_port)).map_err(io_at(dir))?);
+            }
+        }
+        // Stopped while arm_proc still runs, so that it has counted every forged datagram.
+        if procs.planner_exited
+            && let Some(f) = forger.take()
+        {
+            result.forger = Some(f.stop());
         }
         if !setup.process_faults || procs.planner_exited {
             continue;
@@ -381,8 +414,15 @@ pub fn run_episode(
         all_lines.push(line);
     }
     // A fault under way when the episode ended is given back only if it was never done.
-    if let Phase::Scheduled { fault, .. } = phase {
-        faults.push_front(fault);
+    match phase {
+        Phase::Scheduled { fault, .. } => faults.push_front(fault),
+        Phase::Stopped { record, .. } | Phase::Restarting { record, .. } => {
+            result.faults[record].ended_first = true;
+        }
+        Phase::WaitingUp => {}
+    }
+    if let Some(f) = forger {
+        result.forger = Some(f.stop());
     }
     result.duration_s = start.elapsed().as_secs_f64();
     result.launcher_status = status.and_then(|s| s.code());
@@ -403,17 +443,15 @@ fn step(
     say: &dyn Fn(&str),
 ) -> Phase {
     match phase {
-        Phase::WaitingUp => match (procs.all_up(), faults.pop_front()) {
-            (true, Some(fault)) => Phase::Scheduled {
-                at: now + Duration::from_secs_f64(fault.delay_s),
-                fault,
-            },
-            (_, Some(fault)) => {
-                faults.push_front(fault);
-                Phase::WaitingUp
+        Phase::WaitingUp if procs.all_up() => {
+            match take_next_within_start_limit(faults, &result.faults, now, start) {
+                Some(fault) => Phase::Scheduled {
+                    at: now + Duration::from_secs_f64(fault.delay_s),
+                    fault,
+                },
+                None => Phase::WaitingUp,
             }
-            (_, None) => Phase::WaitingUp,
-        },
+        }
         Phase::Scheduled { at, fault } if now >= at => {
             let Some(&pid) = procs.pid.get(&fault.target) else {
                 faults.push_front(fault);
@@ -439,6 +477,7 @@ fn step(
                 pid,
                 stopped_s: None,
                 restarted: false,
+                ended_first: false,
                 ready_after_s: None,
             });
             let record = result.faults.len() - 1;
@@ -480,6 +519,29 @@ fn step(
         }
         other => other,
     }
+}
+
+/// Takes the first fault of the queue whose target can take it within the start limit
+/// (`process_graph::RESTART`: 5 starts in 60 s, the first included): a fifth failure of one
+/// process within 60 s makes the launcher give up and stop the stack, as systemd leaves the
+/// unit failed, which is that limit working, not a fault survived. A fault that would pass it
+/// waits (for this episode's window to move on, or for the next episode's fresh launcher).
+fn take_next_within_start_limit(
+    faults: &mut VecDeque<Fault>,
+    done: &[FaultRecord],
+    now: Instant,
+    start: Instant,
+) -> Option<Fault> {
+    let window = process_graph::RESTART.start_limit_interval.as_secs_f64();
+    let allowed = process_graph::RESTART.start_limit_burst as usize - 1;
+    let at_s = now.duration_since(start).as_secs_f64();
+    let recent = |t: Target| {
+        done.iter()
+            .filter(|f| f.target == t && at_s - f.at_s < window)
+            .count()
+    };
+    let index = faults.iter().position(|f| recent(f.target) < allowed)?;
+    faults.remove(index)
 }
 
 /// The launcher's stdout and stderr, line by line with the time each was read.
@@ -569,9 +631,16 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
     r.executed_twice = executed.values().filter(|&&n| n > 1).count() as u64;
     r.lost_records = executed.keys().filter(|id| !journaled.contains(id)).count() as u64;
 
-    r.world_starts = std::fs::read_to_string(run_dir.join("world_starts.txt"))
-        .map(|t| t.lines().filter(|l| !l.trim().is_empty()).count() as u64)
-        .unwrap_or(0);
+    for account in lines.iter().filter_map(|l| l.strip_prefix(LINK_PREFIX)) {
+        let counts: serde_json::Value = serde_json::from_str(account).unwrap_or_default();
+        r.refused_unknown += counts["from_unknown"].as_u64().unwrap_or(0);
+        r.link_accounts += 1;
+    }
+
+    let starts = std::fs::read_to_string(run_dir.join("world_starts.txt")).unwrap_or_default();
+    r.world_starts = starts.lines().filter(|l| !l.trim().is_empty()).count() as u64;
+    // The world's start log says "resumed the cable" where a restart kept it (world/main.rs).
+    r.world_resumed = starts.lines().filter(|l| l.contains(": resumed ")).count() as u64;
     let (goals, violations, files) = read_monitor(&setup.monitor_dir());
     r.monitor_goals = goals;
     r.monitor_violations = violations;
@@ -683,6 +752,7 @@ mod tests {
             index: 3,
             dir: PathBuf::from("/tmp/x"),
             bin_dir: PathBuf::from("/tmp/bin"),
+            forger: false,
             models_dir: PathBuf::from("/repo/models"),
             base_port: 41000,
             tier: 2,
@@ -715,6 +785,42 @@ mod tests {
         assert_eq!(proxied.sim_robot.stream_to[1], sides[1].robot_facing);
         assert_eq!(proxied.sim_robot.bind[0].port(), 0, "not the proxy's port");
         assert_eq!(sides[1].arm_listen, proxied.arm.right_listen);
+    }
+
+    #[test]
+    fn a_fault_that_would_pass_the_start_limit_waits_its_turn() {
+        let fault = |target| Fault {
+            target,
+            kind: FaultKind::Kill,
+            delay_s: 1.0,
+        };
+        let done = |at_s| FaultRecord {
+            episode: 0,
+            target: Target::Arm,
+            kind: FaultKind::Kill,
+            at_s,
+            pid: 1,
+            stopped_s: None,
+            restarted: true,
+            ended_first: false,
+            ready_after_s: Some(0.2),
+        };
+        let start = Instant::now();
+        let now = start + Duration::from_secs(50);
+        // Four arm_proc failures in the last 60 s: a fifth would make the launcher give up.
+        let four = [5.0, 10.0, 20.0, 40.0].map(done);
+        let mut queue: VecDeque<_> = [fault(Target::Arm), fault(Target::World)].into();
+        let next = take_next_within_start_limit(&mut queue, &four, now, start);
+        assert_eq!(next.map(|f| f.target), Some(Target::World));
+        assert_eq!(queue.len(), 1, "the arm's fault stays queued");
+        assert_eq!(
+            take_next_within_start_limit(&mut queue, &four, now, start),
+            None
+        );
+        // Once the first of them is more than 60 s old, its turn comes.
+        let later = start + Duration::from_secs(66);
+        let next = take_next_within_start_limit(&mut queue, &four, later, start);
+        assert_eq!(next.map(|f| f.target), Some(Target::Arm));
     }
 
     #[test]

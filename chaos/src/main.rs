@@ -35,6 +35,10 @@ struct Args {
     /// Episodes with the robot link through the faulty proxy and no process fault
     #[arg(long, default_value_t = 0)]
     udp_runs: u32,
+    /// Episodes with a forger on the robot PC sending measured_js to arm_proc from a port of its
+    /// own (no other fault): it must get no goal, and arm_proc must refuse every datagram
+    #[arg(long, default_value_t = 0)]
+    forger_runs: u32,
     /// Datagrams dropped, percent (each direction)
     #[arg(long, default_value_t = 1.0)]
     drop_pct: f64,
@@ -44,7 +48,8 @@ struct Args {
     /// Datagrams held back behind the next, percent
     #[arg(long, default_value_t = 1.0)]
     reorder_pct: f64,
-    /// Datagrams with one bit flipped, percent
+    /// Datagrams to arm_proc with one bit flipped, percent (goals to the robot are not: the dVRK
+    /// checks nothing, see `chaos::proxy`)
     #[arg(long, default_value_t = 0.5)]
     bitflip_pct: f64,
     /// A silent robot in each UDP run for this long, seconds (0: none)
@@ -146,26 +151,38 @@ fn main() -> ExitCode {
     let started = Instant::now();
     let mut faults: VecDeque<_> = plan.faults.iter().copied().collect();
     let mut udp: VecDeque<_> = plan.udp_runs.iter().copied().collect();
+    let mut forger_runs = args.forger_runs;
     let mut episodes = vec![];
     let _ = std::fs::remove_dir_all(&work);
     for index in 0..args.episodes {
-        let (link, process_faults) = if !faults.is_empty() {
-            (args.link_always.then_some(link), true)
+        let (link, process_faults, forger) = if !faults.is_empty() {
+            (args.link_always.then_some(link), true, false)
         } else if let Some(l) = udp.pop_front() {
-            (Some(l), false)
+            (Some(l), false, false)
+        } else if forger_runs > 0 {
+            forger_runs -= 1;
+            (None, false, true)
         } else {
             break;
+        };
+        let Some(base_port) = episode_ports(args.base_port, index) else {
+            say(&format!(
+                "episode {index}: its six UDP ports from {} would pass 65535: a lower --base-port",
+                args.base_port
+            ));
+            return ExitCode::from(2);
         };
         let setup = EpisodeSetup {
             index,
             dir: work.join(format!("ep{index:03}")),
             bin_dir: bin_dir.clone(),
             models_dir: models_dir.clone(),
-            base_port: args.base_port + 6 * (index as u16 % 1000),
+            base_port,
             tier: args.tier,
             knot_seed: args.knot_seed + index as u64,
             link,
             process_faults,
+            forger,
             seed: args.seed.wrapping_mul(1000).wrapping_add(index as u64),
             timeout: Duration::from_secs_f64(args.episode_timeout_s),
         };
@@ -234,6 +251,15 @@ fn main() -> ExitCode {
     }
 }
 
+/// The first of an episode's six UDP ports: episodes take turns over 1000 blocks of six from
+/// `base`; None when a block would pass the last port.
+fn episode_ports(base: u16, index: usize) -> Option<u16> {
+    let offset = u16::try_from(6 * (index % 1000)).ok()?;
+    base.checked_add(offset)?
+        .checked_add(5)
+        .map(|last| last - 5)
+}
+
 /// A killed process's replacement is ready within this, at the median.
 const RESTART_GOAL_S: f64 = 1.0;
 
@@ -281,4 +307,23 @@ fn write_results(
     );
     std::fs::write(out.join(format!("{stem}.md")), md)?;
     std::fs::write(out.join(format!("{stem}.csv")), report::csv(episodes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn episode_ports_take_turns_and_never_pass_the_last_port() {
+        assert_eq!(episode_ports(43000, 0), Some(43000));
+        assert_eq!(episode_ports(43000, 2), Some(43012));
+        assert_eq!(
+            episode_ports(43000, 1001),
+            Some(43006),
+            "blocks are reused after 1000"
+        );
+        assert_eq!(episode_ports(65530, 0), Some(65530), "65530..=65535");
+        assert_eq!(episode_ports(65531, 0), None);
+        assert_eq!(episode_ports(60000, 999), None);
+    }
 }

@@ -1,5 +1,6 @@
 //! A datagram proxy between arm_proc and the simulated dVRK that loses, repeats, reorders and
-//! corrupts their UDP datagrams, or stops them all for a while (a silent robot). arm_proc is
+//! corrupts their UDP datagrams (corrupts only those to arm_proc: see [`TO_ROBOT`]), or stops
+//! them all for a while (a silent robot). arm_proc is
 //! configured to take the proxy's arm-facing socket as its PSM's streamer; the simulated
 //! streamers send to the proxy's robot-facing socket. Each PSM has its own pair and thread.
 
@@ -14,6 +15,15 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::plan::LinkFaults;
+
+/// The goals' direction, arm_proc to the dVRK. Its datagrams are lost, repeated and reordered
+/// but never corrupted: the dVRK checks nothing on `servo_jp` (DVRK.md), so a goal whose flipped
+/// bit still parses is followed, whatever arm_proc does; on a real link the UDP checksum and
+/// the Ethernet CRC are what stop those. What the campaign tests is the stack's own decoding.
+const TO_ROBOT: usize = 0;
+/// The measurements' direction, the dVRK to arm_proc: every fault, bit flips included, which
+/// arm_proc's decoder and plausibility check must refuse or survive.
+const TO_ARM: usize = 1;
 
 /// What the proxy did, over both PSMs and directions.
 #[derive(Debug, Default)]
@@ -138,13 +148,13 @@ impl Pump<'_> {
             let silent = self.silent(origin, epoch);
             while let Ok((n, _)) = arm.recv_from(&mut buf) {
                 if let Some(to) = robot_addr {
-                    self.pass(0, &buf[..n], silent, |d| robot.send_to(d, to));
+                    self.pass(TO_ROBOT, &buf[..n], silent, |d| robot.send_to(d, to));
                 }
             }
             while let Ok((n, from)) = robot.recv_from(&mut buf) {
                 // A restarted simulated streamer sends from a new port: follow it.
                 robot_addr = Some(from);
-                self.pass(1, &buf[..n], silent, |d| arm.send_to(d, arm_listen));
+                self.pass(TO_ARM, &buf[..n], silent, |d| arm.send_to(d, arm_listen));
             }
         }
     }
@@ -180,7 +190,7 @@ impl Pump<'_> {
             return;
         }
         let mut d = datagram.to_vec();
-        if !d.is_empty() && self.rng.random_bool(f.bitflip.clamp(0.0, 1.0)) {
+        if dir != TO_ROBOT && !d.is_empty() && self.rng.random_bool(f.bitflip.clamp(0.0, 1.0)) {
             let bit = self.rng.random_range(0..d.len() * 8);
             d[bit / 8] ^= 1 << (bit % 8);
             c.corrupted.fetch_add(1, Ordering::Relaxed);

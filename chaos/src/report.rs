@@ -14,6 +14,9 @@ pub struct FaultRow {
     pub target: Target,
     pub injected: usize,
     pub restarted: usize,
+    /// The episode ended (for its own reasons) before a new instance was due: nothing to
+    /// restart into. Not counted as a failure to restart.
+    pub ended_first: usize,
     pub ready_p50_s: Option<f64>,
     pub ready_max_s: Option<f64>,
 }
@@ -31,6 +34,7 @@ pub fn fault_rows(episodes: &[EpisodeResult]) -> Vec<FaultRow> {
                 target,
                 injected: fs.len(),
                 restarted: fs.iter().filter(|f| f.restarted).count(),
+                ended_first: fs.iter().filter(|f| f.ended_first).count(),
                 ready_p50_s: stats::median(&ready),
                 ready_max_s: ready.last().copied(),
             }
@@ -57,6 +61,14 @@ pub struct Totals {
     pub no_arm_outcome: usize,
     pub needs_operator: usize,
     pub world_restarts: u64,
+    pub world_resumed: u64,
+    /// Forger runs, the datagrams forged in them, the goals the forger got (must be 0), and
+    /// what arm_proc said it refused from unknown senders meanwhile (must be all of them).
+    pub forger_runs: usize,
+    pub forged: u64,
+    pub goals_to_forger: u64,
+    pub refused_unknown_in_forger_runs: u64,
+    pub forger_runs_without_link_account: usize,
     pub commands_executed: u64,
 }
 
@@ -81,7 +93,15 @@ pub fn totals(episodes: &[EpisodeResult]) -> Totals {
         t.no_arm_outcome += e.ended_without_arm_outcome() as usize;
         t.needs_operator += e.needs_operator() as usize;
         t.world_restarts += e.world_starts.saturating_sub(1);
+        t.world_resumed += e.world_resumed;
         t.commands_executed += e.commands_executed;
+        if let Some(forger) = e.forger {
+            t.forger_runs += 1;
+            t.forged += forger.forged;
+            t.goals_to_forger += forger.goals_received;
+            t.refused_unknown_in_forger_runs += e.refused_unknown;
+            t.forger_runs_without_link_account += (e.link_accounts == 0) as usize;
+        }
     }
     t
 }
@@ -100,6 +120,17 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
             f.push(Failure(what));
         }
     };
+    need(
+        t.goals_to_forger == 0,
+        format!("{} goals delivered to the forger", t.goals_to_forger),
+    );
+    need(
+        t.refused_unknown_in_forger_runs == t.forged && t.forger_runs_without_link_account == 0,
+        format!(
+            "arm_proc said it refused {} of {} forged datagrams ({} forger runs without its account)",
+            t.refused_unknown_in_forger_runs, t.forged, t.forger_runs_without_link_account
+        ),
+    );
     need(
         t.monitor_violations == 0,
         format!("{} safety violations", t.monitor_violations),
@@ -139,10 +170,10 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
     );
     for r in rows {
         need(
-            r.restarted == r.injected,
+            r.restarted + r.ended_first == r.injected,
             format!(
                 "{} of {} {} of {} not restarted",
-                r.injected - r.restarted,
+                r.injected - r.restarted - r.ended_first,
                 r.injected,
                 r.kind.name(),
                 r.target.binary()
@@ -171,17 +202,18 @@ pub fn table(rows: &[FaultRow], t: &Totals) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "| fault | target | injected | restarted | to READY p50 | to READY max |"
+        "| fault | target | injected | restarted | episode ended first | to READY p50 | to READY max |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
     for r in rows {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} |",
             r.kind.name(),
             r.target.binary(),
             r.injected,
             r.restarted,
+            r.ended_first,
             seconds(r.ready_p50_s),
             seconds(r.ready_max_s)
         );
@@ -230,8 +262,17 @@ pub fn table(rows: &[FaultRow], t: &Totals) -> String {
         ("arm faults raised", t.arm_faults.to_string()),
         ("arm faults reset (ResetFault done)", t.resets.to_string()),
         (
-            "world restarts (knot regenerated)",
-            t.world_restarts.to_string(),
+            "world restarts (of them, resumed the saved cable)",
+            format!("{} ({})", t.world_restarts, t.world_resumed),
+        ),
+        ("forger runs", t.forger_runs.to_string()),
+        (
+            "forged measured_js datagrams (refused by arm_proc as from an unknown sender)",
+            format!("{} ({})", t.forged, t.refused_unknown_in_forger_runs),
+        ),
+        (
+            "goals delivered to the forger",
+            t.goals_to_forger.to_string(),
         ),
         (
             "shared memory clean at the end",
@@ -280,12 +321,14 @@ pub fn episode_lines(episodes: &[EpisodeResult]) -> String {
 
 /// Every fault, one CSV row.
 pub fn csv(episodes: &[EpisodeResult]) -> String {
-    let mut out = String::from("episode,kind,target,at_s,pid,stopped_s,restarted,ready_after_s\n");
+    let mut out = String::from(
+        "episode,kind,target,at_s,pid,stopped_s,restarted,ended_first,ready_after_s\n",
+    );
     for f in episodes.iter().flat_map(|e| &e.faults) {
         let opt = |v: Option<f64>| v.map_or(String::new(), |s| format!("{s:.3}"));
         let _ = writeln!(
             out,
-            "{},{},{},{:.3},{},{},{},{}",
+            "{},{},{},{:.3},{},{},{},{},{}",
             f.episode,
             f.kind.name(),
             f.target.binary(),
@@ -293,6 +336,7 @@ pub fn csv(episodes: &[EpisodeResult]) -> String {
             f.pid,
             opt(f.stopped_s),
             f.restarted,
+            f.ended_first,
             opt(f.ready_after_s)
         );
     }
@@ -312,6 +356,7 @@ mod tests {
             pid: 100,
             stopped_s: None,
             restarted: ready.is_some(),
+            ended_first: false,
             ready_after_s: ready,
         }
     }
@@ -354,6 +399,15 @@ mod tests {
             text.iter()
                 .any(|t| t.contains("planner_proc not restarted"))
         );
+
+        // A process still stopped when its episode ended is said, not failed.
+        let mut ended = good.clone();
+        let mut stopped = fault(Target::Camera, FaultKind::Stop, None);
+        stopped.ended_first = true;
+        ended[0].faults.push(stopped);
+        let rows = fault_rows(&ended);
+        assert!(check(&rows, &totals(&ended), Some(1.0)).is_empty());
+        assert!(table(&rows, &totals(&ended)).contains("| SIGSTOP | camera_proc | 1 | 0 | 1 |"));
     }
 
     #[test]
@@ -367,7 +421,7 @@ mod tests {
         assert_eq!(csv.lines().count(), 2);
         assert_eq!(
             csv.lines().nth(1),
-            Some("0,SIGKILL,camera_proc,5.000,100,,true,0.700")
+            Some("0,SIGKILL,camera_proc,5.000,100,,true,false,0.700")
         );
     }
 }
