@@ -188,9 +188,11 @@ impl IpcNode {
         // Node creation already removes dead nodes; count what is left to report it.
         let cleaned_at_start = node.try_cleanup_dead_nodes().cleanups;
         // iceoryx2 installs its signal handler on the first wait: install it now, then give
-        // the watchdog's SIGABRT back its default, so that it ends a hung process.
+        // the watchdog's SIGABRT back its default, so that it ends a hung process, and SIGCONT
+        // its own, so that the one sent after a SIGTERM does not take the SIGTERM's place.
         let _ = node.wait(Duration::ZERO);
         platform::shutdown::let_abort_end_the_process();
+        platform::shutdown::keep_continue_from_hiding_a_termination();
         Ok(Self {
             node,
             settings,

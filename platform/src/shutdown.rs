@@ -34,6 +34,20 @@ pub fn let_abort_end_the_process() {
     }
 }
 
+/// Gives SIGCONT back its default action: it wakes a stopped process and is otherwise ignored.
+///
+/// iceoryx2's signal handler keeps only the last signal it caught, and it catches SIGCONT.
+/// systemd and the launcher both send SIGCONT right after SIGTERM (a stopped process could not
+/// act on the SIGTERM otherwise), so with iceoryx2's handler on SIGCONT the termination could
+/// be overwritten before the reactor read it: the process then ran on until its stop timeout's
+/// SIGKILL (seen as arm_proc killed at 3 of 6 ends of the recorder's benchmark).
+pub fn keep_continue_from_hiding_a_termination() {
+    // SAFETY: restoring a default disposition has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGCONT, libc::SIG_DFL);
+    }
+}
+
 /// Gives SIGINT and SIGTERM back their default action: the process ends at once.
 ///
 /// For a process whose state survives a kill at any moment (the planner's journal, resumed by
