@@ -133,6 +133,7 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
         .stop
         .store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = loop_thread.join();
+    say_how_the_loop_kept_time(&shared.timing.load());
     say_what_the_link_heard(&shared.health.load());
     match (exit, ipc_error) {
         (_, Some(e)) => Err(e.into()),
@@ -143,6 +144,20 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
 
 /// The robot link's account at exit, one machine-readable line (JSON after a fixed prefix, as
 /// the fault campaign reads it): what was heard, what was refused and why, what was sent.
+/// One line at exit, for the benchmarks (with and without the recorder beside the loop) and
+/// for a lab judging its robot PC: said after the loop has ended, never from inside it.
+fn say_how_the_loop_kept_time(t: &bus::messages::LoopTiming) {
+    let bound = |f| t.lateness_bound_us(f).unwrap_or(0);
+    tracing::info!(
+        "loop at exit: {{\"ticks\":{},\"missed_deadlines\":{},\"max_lateness_us\":{:.0},\"p99_lateness_under_us\":{},\"p999_lateness_under_us\":{}}}",
+        t.ticks,
+        t.missed_deadlines,
+        t.max_lateness_ns as f64 / 1e3,
+        bound(0.99),
+        bound(0.999)
+    );
+}
+
 fn say_what_the_link_heard(l: &bus::messages::LinkCounters) {
     tracing::info!(
         "robot link at exit: {{\"datagrams_received\":{},\"from_unknown\":{},\"implausible\":{},\"malformed\":{},\"oversized\":{},\"unexpected\":{},\"commands_sent\":{},\"send_errors\":{}}}",

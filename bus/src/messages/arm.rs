@@ -242,6 +242,27 @@ pub struct LoopTiming {
     pub lateness_histogram_us: [u64; 16],
 }
 
+impl LoopTiming {
+    /// The smallest lateness bound, in microseconds, under which at least `fraction` of the
+    /// ticks woke: the top of the histogram bucket that reaches it (log2 buckets, so the bound
+    /// is within a factor of two). `None` before the first tick.
+    pub fn lateness_bound_us(&self, fraction: f64) -> Option<u64> {
+        let total: u64 = self.lateness_histogram_us.iter().sum();
+        if total == 0 {
+            return None;
+        }
+        let needed = (fraction.clamp(0.0, 1.0) * total as f64).ceil() as u64;
+        let mut seen = 0;
+        for (i, n) in self.lateness_histogram_us.iter().enumerate() {
+            seen += n;
+            if seen >= needed.max(1) {
+                return Some(1u64 << (i + 1));
+            }
+        }
+        Some(1u64 << self.lateness_histogram_us.len())
+    }
+}
+
 /// What the robot link heard and refused since arm_proc started (summed over both PSMs).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
@@ -289,6 +310,18 @@ pub struct ArmState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_lateness_bound_is_the_top_of_the_bucket_that_reaches_the_fraction() {
+        let mut t = LoopTiming::default();
+        assert_eq!(t.lateness_bound_us(0.99), None);
+        t.lateness_histogram_us[3] = 98; // 8-16 us
+        t.lateness_histogram_us[10] = 2; // 1-2 ms
+        assert_eq!(t.lateness_bound_us(0.5), Some(16));
+        assert_eq!(t.lateness_bound_us(0.98), Some(16));
+        assert_eq!(t.lateness_bound_us(0.99), Some(2048));
+        assert_eq!(t.lateness_bound_us(1.0), Some(2048));
+    }
 
     const BOUNDS: TableBounds = TableBounds {
         x_min: -0.1,
