@@ -5,7 +5,8 @@
 # failure; the planner runs Algorithm 1 (policy planner.policy) and prints a line per action;
 # when it ends, the launcher stops everything with SIGTERM and checks the shared memory is
 # clean. Then `report` draws the run folder's report. The run folder (runs/main-<time>/) holds
-# the journal, the frames, the simulator's ground truth (ground_truth.txt), the annotated
+# the journal, the recording (episode.mcap: every bus stream, for Foxglove), the frames, the
+# simulator's ground truth (ground_truth.txt), the annotated
 # figures (figures/step_NNN.png, figures/episode.png) and report.md with the latency summary
 # and that ground truth.
 #   bash scripts/run_main.sh [--config FILE]
@@ -26,9 +27,11 @@ export UNTANGLE_GROUND_TRUTH="$RUN_DIR/ground_truth.txt"
 export UNTANGLE_WORLD_STARTS="$RUN_DIR/world_starts.txt"
 export UNTANGLE_WORLD_STATE="$RUN_DIR/world_state.txt"
 export UNTANGLE_SAFETY_MONITOR_DIR="$RUN_DIR"
+# record_proc (started by --record) writes every bus stream here: open it in Foxglove.
+export UNTANGLE_RECORDING="$RUN_DIR/episode.mcap"
 echo "[main] run folder: $RUN_DIR"
 rc=0
-"$ROOT/target/release/launcher" "$@" -- --run-dir "$RUN_DIR" || rc=$?
+"$ROOT/target/release/launcher" --record "$@" -- --run-dir "$RUN_DIR" || rc=$?
 
 # After the launcher: by then the world has written its ground truth at its shutdown, and the
 # report reads it from the run folder. A report that cannot be written is said, not fatal: the
@@ -39,6 +42,7 @@ fi
 echo "[main] outcome: $(grep -m1 '"kind":"end"' "$RUN_DIR/journal.jsonl" | sed 's/.*"reason":"\([^"]*\)".*/\1/' || echo 'no end record')"
 [[ -f "$UNTANGLE_GROUND_TRUTH" ]] && echo "[main] ground truth: $(cat "$UNTANGLE_GROUND_TRUTH")"
 echo "[main] report: $RUN_DIR/report.md"
+echo "[main] recording: $RUN_DIR/episode.mcap (Foxglove: deploy/foxglove/untangle.json)"
 if [[ "$rc" -ne 0 ]]; then
   echo "[main] FAILED: the launcher exited with status $rc"
   exit "$rc"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The test command: sets up the machine (idempotent, including the training packages), then
 # checks formatting and lints, runs every test of the workspace (unit, integration,
-# multi-process, and each benchmark once), a short fault campaign (and its broken-arm check),
+# multi-process, and each benchmark once), a short fault campaign (and its broken-arm check), a
+# recorded episode (its recorder killed once) read back and replayed, the live view,
 # the training package's tests, and the smoke version
 # of the full retrain (tiny simulator datasets, one short epoch per model, ONNX export, load
 # and comparison against PyTorch).
@@ -49,6 +50,28 @@ for b in world camera_proc perception_proc planner_proc launcher; do ln -sf "$RO
 cargo build --quiet -p arm_proc # the real one back in place
 "${CHAOS[@]}" --bin-dir "$BROKEN" --kills-per-target 0 --udp-runs 1 --drop-pct 0 \
   --expect-violations --work "$SMOKE_DIR/chaos_broken"
+echo "[test] a recorded episode: record_proc SIGKILLed mid-episode and restarted, the stack carries on; both recordings read back; a replay through perception gives the live keypoints"
+REC="$SMOKE_DIR/recorded"
+mkdir -p "$REC"
+REC_NS="t_recorded_$$"
+sed -e "s/^namespace = \"untangle\"/namespace = \"$REC_NS\"/" config/stack.toml > "$REC/stack.toml"
+UNTANGLE_RECORDING="$REC/episode.mcap" UNTANGLE_GROUND_TRUTH="$REC/ground_truth.txt" \
+  UNTANGLE_WORLD_STATE="$REC/world_state.txt" UNTANGLE_SAFETY_MONITOR_DIR="$REC" \
+  target/debug/launcher --config "$REC/stack.toml" --record -- --run-dir "$REC" > "$REC/launcher.log" 2>&1 &
+LAUNCHER=$!
+# Killed once its first chunks are on disk, a few seconds into the episode.
+for _ in $(seq 1 600); do [ -s "$REC/episode.mcap" ] && break; sleep 0.1; done
+sleep 8
+pkill -KILL -f "record_proc --config $REC/stack.toml" || { echo "[test] no record_proc to kill" >&2; cat "$REC/launcher.log" >&2; exit 1; }
+wait "$LAUNCHER" || { echo "[test] the recorded episode failed:" >&2; tail -40 "$REC/launcher.log" >&2; exit 1; }
+grep -q ", untangled" "$REC/ground_truth.txt" || { echo "[test] the recorded episode did not untangle: $(cat "$REC/ground_truth.txt")" >&2; exit 1; }
+grep -q "restarted record_proc" "$REC/launcher.log" || { echo "[test] the launcher did not restart record_proc:" >&2; grep record_proc "$REC/launcher.log" >&2; exit 1; }
+"$ROOT/.deps/venv/bin/python" scripts/check_recording.py killed "$REC/episode.mcap"
+"$ROOT/.deps/venv/bin/python" scripts/check_recording.py closed "$REC/episode-1.mcap"
+target/debug/replay_check --config "$REC/stack.toml" "$REC/episode-1.mcap"
+find /dev/shm /tmp/iceoryx2 -name "${REC_NS}_*" -delete 2>/dev/null || true
+echo "[test] the live view: a Foxglove WebSocket client subscribes to the frames and decodes one"
+"$ROOT/.deps/venv/bin/python" scripts/check_recording.py live target/debug
 echo "[test] no iceoryx2 file of a test namespace left behind"
 LEFT="$(test_namespace_files)"
 [ -z "$LEFT" ] || { echo "[test] the tests left iceoryx2 files behind:" >&2; echo "$LEFT" >&2; exit 1; }

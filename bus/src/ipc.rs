@@ -781,3 +781,4 @@ unsafe impl PlainData for crate::messages::ArmState {}
 unsafe impl PlainData for crate::messages::CableState {}
 unsafe impl PlainData for crate::messages::PerceptionRequest {}
 unsafe impl PlainData for crate::messages::PerceptionResponse {}
+unsafe impl PlainData for crate::messages::PerceptionAnswer {}

@@ -7,6 +7,9 @@ pub const CAMERA_FRAMES: &str = "untangle/camera/frames";
 /// planner_proc <-> perception_proc, request/response:
 /// [`crate::messages::PerceptionRequest`] -> [`crate::messages::PerceptionResponse`].
 pub const PERCEPTION_QUERY: &str = "untangle/perception/query";
+/// perception_proc -> record_proc: each answered query with its request,
+/// [`crate::messages::PerceptionAnswer`] (request/response traffic is seen by its two ends only).
+pub const PERCEPTION_ANSWERS: &str = "untangle/perception/answers";
 /// planner_proc -> arm_proc: [`crate::messages::ArmCommand`].
 pub const ARM_COMMANDS: &str = "untangle/arm/commands";
 /// arm_proc -> planner_proc, camera (simulated gripper rendering), launcher: [`crate::messages::ArmState`].
@@ -18,6 +21,7 @@ pub const WORLD_CABLE: &str = "untangle/world/cable";
 pub const ALL: &[&str] = &[
     CAMERA_FRAMES,
     PERCEPTION_QUERY,
+    PERCEPTION_ANSWERS,
     ARM_COMMANDS,
     ARM_STATE,
     WORLD_CABLE,

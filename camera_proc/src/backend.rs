@@ -2,6 +2,9 @@
 
 use stack_config::{CameraBackend, StackConfig};
 
+use std::path::Path;
+
+use crate::mcap_replay::{McapReplaySource, is_recording};
 use crate::source::FrameSource;
 use crate::{OpenCvSource, PatternSource, ReplaySource};
 
@@ -25,8 +28,16 @@ pub fn open_source(config: &StackConfig) -> Result<Box<dyn FrameSource>, OpenErr
     Ok(match camera.backend {
         CameraBackend::Pattern => Box::new(PatternSource::new()),
         CameraBackend::Sim => open_sim(config)?,
+        CameraBackend::Replay if is_recording(Path::new(&camera.replay_dir)) => Box::new(
+            McapReplaySource::open(
+                Path::new(&camera.replay_dir),
+                &camera.replay_topic,
+                camera.replay_loop,
+            )
+            .map_err(OpenError::Source)?,
+        ),
         CameraBackend::Replay => Box::new(
-            ReplaySource::open(std::path::Path::new(&camera.replay_dir), camera.replay_loop)
+            ReplaySource::open(Path::new(&camera.replay_dir), camera.replay_loop)
                 .map_err(OpenError::Source)?,
         ),
         CameraBackend::OpenCv => {

@@ -82,6 +82,7 @@ pub fn run_camera(
                 waiting_said = false;
             }
             Err(SourceError::Ended) => break,
+            Err(SourceError::NotYet) => {}
             Err(SourceError::Waiting(why)) => {
                 stats.waiting += 1;
                 if !waiting_said {

@@ -13,6 +13,10 @@ pub enum SourceError {
     Waiting(String),
     #[error("source ended")]
     Ended,
+    /// The next frame is not due yet (a replay at recorded times): nothing is published this
+    /// period, and nothing is said.
+    #[error("not due yet")]
+    NotYet,
 }
 
 pub trait FrameSource {

@@ -47,6 +47,10 @@ pub struct Options {
     /// backend)
     #[arg(long, value_name = "LIST", value_parser = parse_only)]
     pub only: Option<ProcessList>,
+    /// Start record_proc too (the MCAP recording, `UNTANGLE_RECORDING` or record.dir), whatever
+    /// record.enabled says
+    #[arg(long)]
+    pub record: bool,
     /// Where the binaries are (default: the launcher's own directory)
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
@@ -73,6 +77,7 @@ impl Default for Options {
         Self {
             config: None,
             only: None,
+            record: false,
             bin_dir: None,
             ready_timeout: DEFAULT_READY_TIMEOUT,
             watchdog: true,
@@ -142,6 +147,8 @@ fn about() -> String {
         .map(|p| {
             if p.sim_only {
                 format!("{} (only with camera.backend = \"sim\")", p.binary)
+            } else if p.on_demand {
+                format!("{} (only with record.enabled or --record)", p.binary)
             } else {
                 p.binary.to_string()
             }
@@ -231,6 +238,8 @@ mod tests {
         assert_eq!(o.only, Some(ProcessList(vec![&WORLD, &ARM])));
         assert_eq!(o.bin_dir, Some(PathBuf::from("/opt/b")));
         assert!(!o.watchdog);
+        assert!(!o.record);
+        assert!(run("--record").record);
         assert_eq!(o.planner_args, vec!["--x", "1"]);
         assert_eq!(
             run("--ready-timeout 0.5").ready_timeout,
@@ -299,8 +308,9 @@ mod tests {
         let text = about();
         assert!(
             text.starts_with(
-                "Starts world (only with camera.backend = \"sim\"), arm_proc, camera_proc, \
-                 perception_proc and planner_proc one after another"
+                "Starts world (only with camera.backend = \"sim\"), record_proc (only with \
+                 record.enabled or --record), arm_proc, camera_proc, perception_proc and \
+                 planner_proc one after another"
             ),
             "{text}"
         );

@@ -34,8 +34,8 @@ pub enum SetError {
 
 /// The processes to start, in start order. A simulation-only process (the world: the simulated
 /// robot and cable) is in the default set only when the camera renders it
-/// (`camera.backend = "sim"`); `--only` picks from all of them, in start order whatever order it
-/// lists them.
+/// (`camera.backend = "sim"`), and the recorder only when asked for (`record.enabled` or
+/// `--record`); `--only` picks from all of them, in start order whatever order it lists them.
 pub fn process_set(
     options: &Options,
     config: &StackConfig,
@@ -43,7 +43,10 @@ pub fn process_set(
 ) -> Result<Vec<ChildSpec>, SetError> {
     let wanted = PROCESSES.iter().copied().filter(|p| match &options.only {
         Some(only) => only.contains(p),
-        None => !p.sim_only || config.camera.backend == CameraBackend::Sim,
+        None => {
+            (!p.sim_only || config.camera.backend == CameraBackend::Sim)
+                && (!p.on_demand || options.record || config.record.enabled)
+        }
     });
     let mut set = Vec::with_capacity(PROCESSES.len());
     for process in wanted {
@@ -101,7 +104,16 @@ mod tests {
         let dir = bin_dir("world");
         let sim = StackConfig::defaults().unwrap();
         let set = process_set(&Options::default(), &sim, &dir).unwrap();
-        assert_eq!(names(&set), process_graph::binaries().collect::<Vec<_>>());
+        assert_eq!(
+            names(&set),
+            [
+                "world",
+                "arm_proc",
+                "camera_proc",
+                "perception_proc",
+                "planner_proc"
+            ]
+        );
         let camera = StackConfig::from_toml_str(
             &DEFAULT_TOML.replace("backend = \"sim\"", "backend = \"opencv\""),
         )
@@ -123,6 +135,29 @@ mod tests {
             names(&process_set(&only, &camera, &dir).unwrap()),
             ["world", "camera_proc"]
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_recorder_only_when_asked_for() {
+        let dir = bin_dir("record");
+        let config = StackConfig::defaults().unwrap();
+        assert!(!config.record.enabled);
+        let flag = Options {
+            record: true,
+            ..Options::default()
+        };
+        let everything = process_graph::binaries().collect::<Vec<_>>();
+        assert_eq!(
+            names(&process_set(&flag, &config, &dir).unwrap()),
+            everything
+        );
+        let enabled =
+            StackConfig::from_toml_str(&DEFAULT_TOML.replace("enabled = false", "enabled = true"))
+                .unwrap();
+        let set = process_set(&Options::default(), &enabled, &dir).unwrap();
+        assert_eq!(names(&set), everything);
+        assert_eq!(set[1].name(), "record_proc", "up before what it records");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -221,7 +221,7 @@ pub fn service(p: &Process) -> String {
         }
         None => line(&mut out, "DevicePolicy", "closed"),
     }
-    if p.sim_only {
+    if p.sim_only || p.on_demand {
         // Not wanted by the target: it joins only where it is enabled.
         out.push_str("\n[Install]\n");
         line(&mut out, "WantedBy", TARGET.unit);
@@ -229,11 +229,11 @@ pub fn service(p: &Process) -> String {
     out
 }
 
-/// untangle.target: wants every process but the simulation-only ones.
+/// untangle.target: wants every process but the simulation-only and on-demand ones.
 pub fn target() -> String {
     let wanted: Vec<&str> = PROCESSES
         .iter()
-        .filter(|p| !p.sim_only)
+        .filter(|p| !p.sim_only && !p.on_demand)
         .map(|p| p.unit)
         .collect();
     let mut out = String::new();

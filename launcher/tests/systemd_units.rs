@@ -229,7 +229,7 @@ fn the_units_keep_what_the_stack_relies_on() {
     );
 
     let target = keys(&read_unit("untangle.target"));
-    for p in PROCESSES.iter().filter(|p| !p.sim_only) {
+    for p in PROCESSES.iter().filter(|p| !p.sim_only && !p.on_demand) {
         assert!(
             target["Wants"].contains(p.unit),
             "untangle.target wants {}",
@@ -242,6 +242,11 @@ fn the_units_keep_what_the_stack_relies_on() {
         keys(&read_unit("untangle-world.service"))["WantedBy"],
         "untangle.target"
     );
+    // So does the recorder, which writes into the state folder.
+    assert!(!target["Wants"].contains("untangle-record.service"));
+    let record = keys(&read_unit("untangle-record.service"));
+    assert_eq!(record["WantedBy"], "untangle.target");
+    assert!(record["ExecStart"].ends_with("--dir /var/lib/untangle/recordings"));
 }
 
 #[test]

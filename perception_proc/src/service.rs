@@ -5,9 +5,10 @@
 use std::time::{Duration, Instant};
 
 use bus::fixed::FixedStr;
-use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
+use bus::ipc::{Exit, Flow, IpcError, IpcNode, Publisher, StreamSettings, Wake};
 use bus::messages::{
-    Frame, FrameSelectorKind, PerceptionRequest, PerceptionResponse, PerceptionStatus, Stage,
+    Frame, FrameSelectorKind, PerceptionAnswer, PerceptionRequest, PerceptionResponse,
+    PerceptionStatus, Stage,
 };
 use bus::services;
 use platform::clock::monotonic_ns;
@@ -56,6 +57,7 @@ pub fn run_service(
     let frames = node.subscriber::<Frame>(services::CAMERA_FRAMES)?;
     let queries =
         node.query_server::<PerceptionRequest, PerceptionResponse>(services::PERCEPTION_QUERY)?;
+    let mut answers = node.publisher::<PerceptionAnswer>(services::PERCEPTION_ANSWERS)?;
     let deadline = Duration::from_secs_f64(config.ipc.frame_deadline_ms / 1e3);
     let mut intake = FrameIntake::new((config.ipc.max_frame_age_ms * 1e6) as u64);
     let mut latest = None;
@@ -119,53 +121,58 @@ pub fn run_service(
         take_frames(&mut latest);
 
         let answered = queries.answer_pending(|request, response| {
-            let id = request.request_id;
-            let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
-            let end = Instant::now() + wait;
-            loop {
-                let fits = match latest.as_deref() {
-                    Some(frame) => matches(request, frame),
-                    None => Ok(false),
-                };
-                match fits {
-                    Err(why) => {
-                        return refuse(response, id, PerceptionStatus::BadRequest, &why);
+            // Immediately called: each refusal below returns from it, and every answer, a
+            // refusal too, is then told to the recorder.
+            (|| {
+                let id = request.request_id;
+                let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
+                let end = Instant::now() + wait;
+                loop {
+                    let fits = match latest.as_deref() {
+                        Some(frame) => matches(request, frame),
+                        None => Ok(false),
+                    };
+                    match fits {
+                        Err(why) => {
+                            return refuse(response, id, PerceptionStatus::BadRequest, &why);
+                        }
+                        Ok(true) => break,
+                        Ok(false) => {}
                     }
-                    Ok(true) => break,
-                    Ok(false) => {}
+                    let left = end.saturating_duration_since(Instant::now());
+                    if left.is_zero() {
+                        let why = format!(
+                            "no frame matching the selector (kind {}, value {}) within {} ms",
+                            request.frame.kind,
+                            request.frame.value,
+                            wait.as_millis()
+                        );
+                        return refuse(response, id, PerceptionStatus::NoFrame, &why);
+                    }
+                    // Sleeps on the frame stream's event; an error here means the stream is gone.
+                    if frames.wait_events(left).is_err() {
+                        std::thread::sleep(left.min(Duration::from_millis(5)));
+                    }
+                    take_frames(&mut latest);
                 }
-                let left = end.saturating_duration_since(Instant::now());
-                if left.is_zero() {
-                    let why = format!(
-                        "no frame matching the selector (kind {}, value {}) within {} ms",
-                        request.frame.kind,
-                        request.frame.value,
-                        wait.as_millis()
-                    );
-                    return refuse(response, id, PerceptionStatus::NoFrame, &why);
+                let Some(frame) = latest.as_deref() else {
+                    return refuse(response, id, PerceptionStatus::InternalError, "frame lost");
+                };
+                perception.answer(request, frame, response);
+                for stage in Stage::ALL {
+                    if response.timings.over_budget(*stage) {
+                        tracing::warn!(
+                            "query {id}: {stage:?} took {:.1} ms, over its budget of {:.1} ms",
+                            response.timings.stage_ns[stage.code() as usize] as f64 / 1e6,
+                            budgets[stage.code() as usize]
+                        );
+                    }
                 }
-                // Sleeps on the frame stream's event; an error here means the stream is gone.
-                if frames.wait_events(left).is_err() {
-                    std::thread::sleep(left.min(Duration::from_millis(5)));
+                if response.status != PerceptionStatus::Ok.code() {
+                    tracing::warn!("query {id} refused: {}", response.error.as_str());
                 }
-                take_frames(&mut latest);
-            }
-            let Some(frame) = latest.as_deref() else {
-                return refuse(response, id, PerceptionStatus::InternalError, "frame lost");
-            };
-            perception.answer(request, frame, response);
-            for stage in Stage::ALL {
-                if response.timings.over_budget(*stage) {
-                    tracing::warn!(
-                        "query {id}: {stage:?} took {:.1} ms, over its budget of {:.1} ms",
-                        response.timings.stage_ns[stage.code() as usize] as f64 / 1e6,
-                        budgets[stage.code() as usize]
-                    );
-                }
-            }
-            if response.status != PerceptionStatus::Ok.code() {
-                tracing::warn!("query {id} refused: {}", response.error.as_str());
-            }
+            })();
+            tell_the_recorder(&mut answers, request, response);
         });
         if let Err(e) = answered {
             tracing::error!("query service: {e}");
@@ -176,6 +183,23 @@ pub fn run_service(
         tracing::info!("termination requested");
     }
     Ok(())
+}
+
+/// Publishes an answered query for record_proc. Nobody listening costs a copy; a failure is
+/// said and never fails the query.
+fn tell_the_recorder(
+    answers: &mut Publisher<PerceptionAnswer>,
+    request: &PerceptionRequest,
+    response: &PerceptionResponse,
+) {
+    let answer = PerceptionAnswer {
+        request: *request,
+        response: *response,
+        answered_ns: monotonic_ns(),
+    };
+    if let Err(e) = answers.publish_copy(answer) {
+        tracing::warn!("answers stream: {e}");
+    }
 }
 
 /// The node name camera_proc's publisher lives on.

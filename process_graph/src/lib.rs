@@ -12,12 +12,15 @@
 
 use std::time::Duration;
 
-use bus::services::{ARM_COMMANDS, ARM_STATE, CAMERA_FRAMES, PERCEPTION_QUERY, WORLD_CABLE};
+use bus::services::{
+    ARM_COMMANDS, ARM_STATE, CAMERA_FRAMES, PERCEPTION_ANSWERS, PERCEPTION_QUERY, WORLD_CABLE,
+};
 
 /// Names a process of the graph (for the orderings between them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Id {
     World,
+    Recorder,
     Arm,
     Camera,
     Perception,
@@ -28,6 +31,7 @@ impl Id {
     pub fn process(self) -> &'static Process {
         match self {
             Id::World => &WORLD,
+            Id::Recorder => &RECORDER,
             Id::Arm => &ARM,
             Id::Camera => &CAMERA,
             Id::Perception => &PERCEPTION,
@@ -53,6 +57,9 @@ pub struct Process {
     /// camera renders the simulated world; untangle.target does not want it, its unit joins the
     /// target only where it is enabled.
     pub sim_only: bool,
+    /// Started only when asked for (`record.enabled`, or `launcher --record`); untangle.target
+    /// does not want it either, its unit joins the target only where it is enabled.
+    pub on_demand: bool,
     /// Its exit with status 0 ends the episode: the launcher then stops the stack (systemd
     /// leaves the others running). The launcher's arguments after `--` go to it.
     pub ends_episode: bool,
@@ -229,13 +236,14 @@ pub static TARGET: Target = Target {
         Wants= (not Requires=): a process that fails and is restarted must not take the target, \
         and through PartOf= every other process, down with it. The simulated world is not \
         listed: enable untangle-world.service (WantedBy=untangle.target) on a simulation \
-        machine only.",
+        machine only. Nor is the recorder: enable untangle-record.service to record every \
+        episode.",
     description: "Cable untangling stack (dVRK)",
 };
 
 /// Every process, in start order: producers before their consumers, the planner, which drives
 /// an episode, last.
-pub static PROCESSES: [&Process; 5] = [&WORLD, &ARM, &CAMERA, &PERCEPTION, &PLANNER];
+pub static PROCESSES: [&Process; 6] = [&WORLD, &RECORDER, &ARM, &CAMERA, &PERCEPTION, &PLANNER];
 
 /// The process whose binary is `name`.
 pub fn by_binary(name: &str) -> Option<&'static Process> {
@@ -264,6 +272,7 @@ pub static WORLD: Process = Process {
         untangle.target).",
     description: "simulated world (simulation only)",
     sim_only: true,
+    on_demand: false,
     ends_episode: false,
     readiness: Readiness::Notify {
         once: "the simulated robot is up and the cable stream open",
@@ -298,6 +307,64 @@ pub static WORLD: Process = Process {
     },
 };
 
+pub static RECORDER: Process = Process {
+    id: Id::Recorder,
+    binary: "record_proc",
+    unit: "untangle-record.service",
+    about: "record_proc: every bus stream into one MCAP file (Foxglove's well-known schemas), \
+        and, with record.live, the same messages live over the Foxglove WebSocket protocol. \
+        Optional: `systemctl enable untangle-record.service` (it joins untangle.target) records \
+        every start of the stack into /var/lib/untangle/recordings.",
+    description: "recorder (MCAP, Foxglove live view)",
+    sim_only: false,
+    on_demand: true,
+    ends_episode: false,
+    readiness: Readiness::Notify {
+        once: "its file is open with every channel's schema, and its subscriptions are up",
+    },
+    watchdog: Watchdog {
+        interval: Duration::from_secs(5),
+        fed_from: "its reactor, woken by every stream and at least every 100 ms",
+    },
+    restart: RESTART,
+    stop_timeout: STOP_TIMEOUT,
+    bus: BusUse {
+        publishes: &[],
+        subscribes: &[
+            CAMERA_FRAMES,
+            PERCEPTION_ANSWERS,
+            ARM_COMMANDS,
+            ARM_STATE,
+            WORLD_CABLE,
+        ],
+        serves: &[],
+        queries: &[],
+    },
+    order: Order {
+        wants: &[],
+        after: &[Id::World],
+        before: &[Id::Arm, Id::Camera, Id::Planner],
+        why: Some(
+            "Up before the processes it records, so an episode is recorded from its start \
+            (ordering only: the stack runs the same without it).",
+        ),
+    },
+    unit_args: &["--dir", "/var/lib/untangle/recordings"],
+    after_stop: None,
+    unit_environment: &[],
+    realtime: None,
+    sandbox: Sandbox {
+        address_families: &[
+            AddressFamily::Unix,
+            AddressFamily::Inet,
+            AddressFamily::Inet6,
+        ],
+        address_families_why: "iceoryx2's event sockets; TCP for the live Foxglove view",
+        write_execute: WriteExecute::Denied { why: None },
+        devices: None,
+    },
+};
+
 pub static ARM: Process = Process {
     id: Id::Arm,
     binary: "arm_proc",
@@ -306,6 +373,7 @@ pub static ARM: Process = Process {
         UDP.",
     description: "arm (1 kHz loop, dVRK over UDP)",
     sim_only: false,
+    on_demand: false,
     ends_episode: false,
     readiness: Readiness::Notify {
         once: "the loop thread has started and IPC is open",
@@ -364,6 +432,7 @@ pub static CAMERA: Process = Process {
         pattern).",
     description: "camera",
     sim_only: false,
+    on_demand: false,
     ends_episode: false,
     readiness: Readiness::Notify {
         once: "its publisher is open",
@@ -417,6 +486,7 @@ pub static PERCEPTION: Process = Process {
         planner's query service.",
     description: "perception",
     sim_only: false,
+    on_demand: false,
     ends_episode: false,
     readiness: Readiness::Notify {
         once: "the three models are loaded and checked and the query service is open",
@@ -429,7 +499,7 @@ pub static PERCEPTION: Process = Process {
     restart: RESTART,
     stop_timeout: STOP_TIMEOUT,
     bus: BusUse {
-        publishes: &[],
+        publishes: &[PERCEPTION_ANSWERS],
         subscribes: &[CAMERA_FRAMES],
         serves: &[PERCEPTION_QUERY],
         queries: &[],
@@ -471,6 +541,7 @@ pub static PLANNER: Process = Process {
         restarted.",
     description: "planner (one episode)",
     sim_only: false,
+    on_demand: false,
     ends_episode: true,
     readiness: Readiness::Notify {
         once: "the arm answers",

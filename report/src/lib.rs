@@ -14,6 +14,9 @@
 //! A frame that was not saved, is absent or does not decode is noted in the report and its step
 //! drawn on a blank canvas; a missing, empty or corrupt journal is a [`ReportError`].
 //!
+//! Given a recording (record_proc's MCAP) instead, [`write_recording_report`] writes what its
+//! channels hold and its answered frames drawn with their recorded annotations.
+//!
 //! Offline work, in its own crate: the planner process writes the journal and the frames and
 //! links no OpenCV; this crate (the `report` binary, or the evaluation in process) draws.
 
@@ -22,6 +25,9 @@ mod figures;
 mod ground_truth;
 mod latency;
 mod markdown;
+pub mod recording;
+
+pub use recording::{RecordingSummary, write_recording_report};
 
 use std::path::{Path, PathBuf};
 
@@ -57,6 +63,8 @@ pub enum ReportError {
     OpenCv { what: String, source: opencv::Error },
     #[error("OpenCV could not write the PNG {0}")]
     ImageWrite(PathBuf),
+    #[error("recording {path}: {why}")]
+    Recording { path: PathBuf, why: String },
 }
 
 /// Reads `run_dir/journal.jsonl`, the frames it names and, when present, the simulator's

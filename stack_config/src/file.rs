@@ -10,7 +10,7 @@ use std::fmt;
 use serde::Deserialize;
 use serde::de::{self, Deserializer, Visitor};
 
-use crate::{ArmBackend, CameraBackend, Mode, Policy};
+use crate::{ArmBackend, CameraBackend, Mode, PngLevel, Policy};
 
 /// An integer key. Its own visitor so a wrong type reads "expected an integer".
 #[derive(Debug, Clone, Copy)]
@@ -86,6 +86,7 @@ pub struct Camera {
     pub backend: CameraBackend,
     pub rate_hz: Num,
     pub replay_dir: String,
+    pub replay_topic: String,
     pub replay_loop: bool,
     pub device_index: Int,
 }
@@ -162,6 +163,19 @@ pub struct Arm {
 pub struct World {
     pub tier: Int,
     pub seed: Int,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Record {
+    pub enabled: bool,
+    pub dir: String,
+    pub image_rate_hz: Num,
+    pub png_level: PngLevel,
+    pub perceived_hold_frames: Int,
+    pub flush_ms: Num,
+    pub live: bool,
+    pub live_address: String,
 }
 
 #[derive(Debug, Deserialize)]

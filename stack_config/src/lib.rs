@@ -83,6 +83,16 @@ pub enum CameraBackend {
     Pattern,
 }
 
+/// PNG compression of the recorded frames: fast costs the recorder least CPU, best the
+/// fewest bytes. Lossless either way, so a replay feeds perception the frames it saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PngLevel {
+    Fast,
+    Default,
+    Best,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ArmBackend {
@@ -125,7 +135,10 @@ impl Policy {
 pub struct CameraConfig {
     pub backend: CameraBackend,
     pub rate_hz: f64,
+    /// A folder of images, or an MCAP recording (a `.mcap` file) whose `replay_topic` frames
+    /// are published at their recorded times.
     pub replay_dir: String,
+    pub replay_topic: String,
     pub replay_loop: bool,
     pub device_index: u32,
 }
@@ -194,6 +207,28 @@ pub struct ArmConfig {
     pub home_s: f64,
 }
 
+/// record_proc: the MCAP recording of the bus, and its live Foxglove view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordConfig {
+    /// The launcher starts record_proc (its `--record` does so whatever this says).
+    pub enabled: bool,
+    /// Where a recording goes when no path is given (`UNTANGLE_RECORDING`):
+    /// `<dir>/episode-<UTC time>.mcap`.
+    pub dir: String,
+    /// Camera frames on `/camera/image` per second (the frames perception answered about are
+    /// recorded on `/camera/perceived` besides, whatever this rate).
+    pub image_rate_hz: f64,
+    pub png_level: PngLevel,
+    /// Frames held for perception's answers to name (an answer comes after its frame).
+    pub perceived_hold_frames: usize,
+    /// The open chunk is finished and written at least this often: a SIGKILL loses at most
+    /// this much.
+    pub flush_ms: f64,
+    /// Serve the recording live over the Foxglove WebSocket protocol.
+    pub live: bool,
+    pub live_address: std::net::SocketAddr,
+}
+
 /// The simulated world (simulation only): which knot the episode starts from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldConfig {
@@ -245,6 +280,7 @@ pub struct StackConfig {
     pub arm: ArmConfig,
     pub sim_robot: SimRobotConfig,
     pub world: WorldConfig,
+    pub record: RecordConfig,
     pub workspace: WorkspaceConfig,
     pub calibration_points: CalibrationConfig,
     /// Fitted from `calibration_points` during validation.
@@ -316,6 +352,7 @@ impl StackConfig {
             backend: f.backend,
             rate_hz: check!(s.float(f.rate_hz, 0.1, 240.0)),
             replay_dir: f.replay_dir,
+            replay_topic: f.replay_topic,
             replay_loop: f.replay_loop,
             device_index: check!(s.int(f.device_index, 0, 63)),
         };
@@ -440,6 +477,19 @@ impl StackConfig {
         let world = WorldConfig {
             tier: check!(s.int(f.tier, 1, 5)),
             seed: check!(s.int(f.seed, 0, i64::MAX)),
+        };
+
+        let f: file::Record = doc.section("record")?;
+        let s = doc.rules("record");
+        let record = RecordConfig {
+            enabled: f.enabled,
+            dir: f.dir,
+            image_rate_hz: check!(s.float(f.image_rate_hz, 0.0, 240.0)),
+            png_level: f.png_level,
+            perceived_hold_frames: check!(s.int(f.perceived_hold_frames, 1, 256)),
+            flush_ms: check!(s.float(f.flush_ms, 10.0, 60_000.0)),
+            live: f.live,
+            live_address: check!(s.socket_addr(f.live_address)),
         };
 
         let f: file::SimRobot = doc.section("sim_robot")?;
@@ -602,6 +652,7 @@ impl StackConfig {
             arm,
             sim_robot,
             world,
+            record,
             workspace,
             calibration_points,
             calibration,
@@ -741,6 +792,33 @@ mod tests {
             (e.kind, e.key.as_str()),
             (ConfigErrorKind::OutOfRange, "perception.budget_loki_ms")
         );
+    }
+
+    #[test]
+    fn the_record_keys_are_checked_like_the_others() {
+        let c = StackConfig::defaults().unwrap();
+        assert!(!c.record.enabled && !c.record.live);
+        assert_eq!(c.record.live_address.port(), 8765);
+        assert_eq!(c.record.png_level, PngLevel::Fast);
+        assert_eq!(c.camera.replay_topic, "/camera/perceived");
+        let e = error_of(&edit("image_rate_hz", None));
+        assert_eq!(e.key, "record.image_rate_hz", "{e}");
+        let e = error_of(&edit("live_address", Some("live_address = \"8765\"")));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "record.live_address")
+        );
+        let e = error_of(&edit("png_level", Some("png_level = \"lossy\"")));
+        assert_eq!(e.key, "record.png_level", "{e}");
+        let e = error_of(&edit("flush_ms", Some("flush_ms = 0.0")));
+        assert_eq!(e.key, "record.flush_ms", "{e}");
+        let e = error_of(&edit(
+            "perceived_hold_frames",
+            Some("perceived_hold_frames = 0"),
+        ));
+        assert_eq!(e.key, "record.perceived_hold_frames", "{e}");
+        let e = error_of(&edit("replay_topic", None));
+        assert_eq!(e.key, "camera.replay_topic", "{e}");
     }
 
     #[test]

@@ -90,6 +90,13 @@ pub enum FrameError {
 }
 
 impl Frame {
+    /// A frame of zero bytes on the heap: 900 KiB is too large for a stack, and every field
+    /// is an integer or a byte, so all-zero is a valid (if header-less) frame.
+    pub fn boxed_blank() -> Box<Frame> {
+        // SAFETY: Frame is plain old data (integers and bytes); all-zero is a valid value.
+        unsafe { Box::new_zeroed().assume_init() }
+    }
+
     /// Writes the header fields of a 640x480 RGB8 frame; the pixels are written separately,
     /// in place, by the producer.
     pub fn set_header(&mut self, seq: u64, capture_time_ns: u64, origin: FrameOrigin) {
@@ -160,8 +167,7 @@ mod tests {
     use super::*;
 
     fn boxed_frame() -> Box<Frame> {
-        // SAFETY: Frame is plain old data (integers and bytes); all-zero is a valid value.
-        unsafe { Box::new_zeroed().assume_init() }
+        Frame::boxed_blank()
     }
 
     #[test]

@@ -253,3 +253,13 @@ pub struct PerceptionResponse {
     pub descriptor: DensityDescriptor,
     pub timings: StageTimings,
 }
+
+/// A query perception answered, as it tells the recorder: what was asked and what it said.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct PerceptionAnswer {
+    pub request: PerceptionRequest,
+    pub response: PerceptionResponse,
+    /// When the answer was sent (CLOCK_MONOTONIC ns).
+    pub answered_ns: u64,
+}
