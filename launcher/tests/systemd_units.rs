@@ -136,11 +136,19 @@ fn the_units_keep_what_the_stack_relies_on() {
         let k = keys(&read_unit(unit));
         let get = |key: &str| k.get(key).map(String::as_str).unwrap_or("");
         let exec = format!("/opt/untangle/bin/{binary} --config /etc/untangle/stack.toml");
-        let exec = if binary == "planner_proc" {
-            format!("{exec} --run-dir /var/lib/untangle/episode")
-        } else {
-            exec
+        // Where each writes what it keeps: the planner its episode, the recorder its files.
+        let exec = match binary {
+            "planner_proc" => format!("{exec} --run-dir /var/lib/untangle/episode"),
+            "record_proc" => format!("{exec} --dir /var/lib/untangle/recordings"),
+            _ => exec,
         };
+        if matches!(binary, "planner_proc" | "record_proc") {
+            assert_eq!(
+                get("StateDirectory"),
+                "untangle",
+                "{unit}: /var/lib/untangle"
+            );
+        }
         assert_eq!(get("ExecStart"), exec, "{unit}");
         for (key, want) in [
             ("Restart", "on-failure"),
@@ -190,6 +198,12 @@ fn the_units_keep_what_the_stack_relies_on() {
         let families = get("RestrictAddressFamilies");
         if matches!(binary, "world" | "arm_proc") {
             assert!(families.contains("AF_INET"), "{unit}: UDP to the dVRK");
+        }
+        if binary == "record_proc" {
+            assert!(
+                families.contains("AF_INET"),
+                "{unit}: TCP for the live view"
+            );
         }
         assert!(families.contains("AF_UNIX"), "{unit}: iceoryx2 events");
     }
