@@ -140,7 +140,9 @@ def check_closed(path):
     gaps = sum(b - a - 1 for a, b in zip(state_seqs, state_seqs[1:]) if b > a)
     if gaps != streams["arm_state"]["dropped"]:
         fail(f"{path}: arm state: {gaps} missing sequence numbers, {streams['arm_state']['dropped']} counted")
-    for needed in ["/camera/image", "/camera/perceived", "/arm/state", "/tf", "/planner/decisions"]:
+    # The streams that flow all the time. Not the decisions nor the answered frames: a restarted
+    # recorder's file may begin after the episode's last command.
+    for needed in ["/camera/image", "/arm/state", "/tf"]:
         if counts[needed] == 0:
             fail(f"{path}: nothing on {needed}")
     print(
