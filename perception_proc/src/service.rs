@@ -5,7 +5,7 @@
 use std::time::{Duration, Instant};
 
 use bus::fixed::FixedStr;
-use bus::ipc::{Exit, Flow, IpcError, IpcNode, Publisher, StreamSettings, Wake};
+use bus::ipc::{Exit, Flow, IpcError, IpcNode, Publisher, StreamSettings, Subscriber, Wake};
 use bus::messages::{
     Frame, FrameSelectorKind, PerceptionAnswer, PerceptionRequest, PerceptionResponse,
     PerceptionStatus, Stage,
@@ -121,57 +121,15 @@ pub fn run_service(
         take_frames(&mut latest);
 
         let answered = queries.answer_pending(|request, response| {
-            // Immediately called: each refusal below returns from it, and every answer, a
-            // refusal too, is then told to the recorder.
-            (|| {
-                let id = request.request_id;
-                let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
-                let end = Instant::now() + wait;
-                loop {
-                    let fits = match latest.as_deref() {
-                        Some(frame) => matches(request, frame),
-                        None => Ok(false),
-                    };
-                    match fits {
-                        Err(why) => {
-                            return refuse(response, id, PerceptionStatus::BadRequest, &why);
-                        }
-                        Ok(true) => break,
-                        Ok(false) => {}
-                    }
-                    let left = end.saturating_duration_since(Instant::now());
-                    if left.is_zero() {
-                        let why = format!(
-                            "no frame matching the selector (kind {}, value {}) within {} ms",
-                            request.frame.kind,
-                            request.frame.value,
-                            wait.as_millis()
-                        );
-                        return refuse(response, id, PerceptionStatus::NoFrame, &why);
-                    }
-                    // Sleeps on the frame stream's event; an error here means the stream is gone.
-                    if frames.wait_events(left).is_err() {
-                        std::thread::sleep(left.min(Duration::from_millis(5)));
-                    }
-                    take_frames(&mut latest);
-                }
-                let Some(frame) = latest.as_deref() else {
-                    return refuse(response, id, PerceptionStatus::InternalError, "frame lost");
-                };
-                perception.answer(request, frame, response);
-                for stage in Stage::ALL {
-                    if response.timings.over_budget(*stage) {
-                        tracing::warn!(
-                            "query {id}: {stage:?} took {:.1} ms, over its budget of {:.1} ms",
-                            response.timings.stage_ns[stage.code() as usize] as f64 / 1e6,
-                            budgets[stage.code() as usize]
-                        );
-                    }
-                }
-                if response.status != PerceptionStatus::Ok.code() {
-                    tracing::warn!("query {id} refused: {}", response.error.as_str());
-                }
-            })();
+            answer_query(
+                request,
+                response,
+                &mut latest,
+                &frames,
+                &mut take_frames,
+                perception,
+                &budgets,
+            );
             tell_the_recorder(&mut answers, request, response);
         });
         if let Err(e) = answered {
@@ -183,6 +141,64 @@ pub fn run_service(
         tracing::info!("termination requested");
     }
     Ok(())
+}
+
+/// Answers one query about the newest frame that fits its selector, waiting for one up to the
+/// query's frame wait; a query that cannot be answered gets a refusal that says why.
+fn answer_query<F: std::ops::Deref<Target = Frame>>(
+    request: &PerceptionRequest,
+    response: &mut PerceptionResponse,
+    latest: &mut Option<F>,
+    frames: &Subscriber<Frame>,
+    take_frames: &mut impl FnMut(&mut Option<F>),
+    perception: &mut Perception,
+    budgets: &[f64; 4],
+) {
+    let id = request.request_id;
+    let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
+    let end = Instant::now() + wait;
+    loop {
+        let fits = match latest.as_deref() {
+            Some(frame) => matches(request, frame),
+            None => Ok(false),
+        };
+        match fits {
+            Err(why) => return refuse(response, id, PerceptionStatus::BadRequest, &why),
+            Ok(true) => break,
+            Ok(false) => {}
+        }
+        let left = end.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            let why = format!(
+                "no frame matching the selector (kind {}, value {}) within {} ms",
+                request.frame.kind,
+                request.frame.value,
+                wait.as_millis()
+            );
+            return refuse(response, id, PerceptionStatus::NoFrame, &why);
+        }
+        // Sleeps on the frame stream's event; an error here means the stream is gone.
+        if frames.wait_events(left).is_err() {
+            std::thread::sleep(left.min(Duration::from_millis(5)));
+        }
+        take_frames(latest);
+    }
+    let Some(frame) = latest.as_deref() else {
+        return refuse(response, id, PerceptionStatus::InternalError, "frame lost");
+    };
+    perception.answer(request, frame, response);
+    for stage in Stage::ALL {
+        if response.timings.over_budget(*stage) {
+            tracing::warn!(
+                "query {id}: {stage:?} took {:.1} ms, over its budget of {:.1} ms",
+                response.timings.stage_ns[stage.code() as usize] as f64 / 1e6,
+                budgets[stage.code() as usize]
+            );
+        }
+    }
+    if response.status != PerceptionStatus::Ok.code() {
+        tracing::warn!("query {id} refused: {}", response.error.as_str());
+    }
 }
 
 /// Publishes an answered query for record_proc. Nobody listening costs a copy; a failure is
