@@ -142,10 +142,9 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     }
 }
 
-/// The robot link's account at exit, one machine-readable line (JSON after a fixed prefix, as
-/// the fault campaign reads it): what was heard, what was refused and why, what was sent.
-/// One line at exit, for the benchmarks (with and without the recorder beside the loop) and
-/// for a lab judging its robot PC: said after the loop has ended, never from inside it.
+/// How the loop kept time, one machine-readable line at exit, for the benchmarks (with and
+/// without the recorder beside the loop) and for a lab judging its robot PC: said after the
+/// loop has ended, never from inside it.
 fn say_how_the_loop_kept_time(t: &bus::messages::LoopTiming) {
     let bound = |f| t.lateness_bound_us(f).unwrap_or(0);
     tracing::info!(
@@ -158,6 +157,8 @@ fn say_how_the_loop_kept_time(t: &bus::messages::LoopTiming) {
     );
 }
 
+/// The robot link's account at exit, one machine-readable line (JSON after a fixed prefix, as
+/// the fault campaign reads it): what was heard, what was refused and why, what was sent.
 fn say_what_the_link_heard(l: &bus::messages::LinkCounters) {
     tracing::info!(
         "robot link at exit: {{\"datagrams_received\":{},\"from_unknown\":{},\"implausible\":{},\"malformed\":{},\"oversized\":{},\"unexpected\":{},\"commands_sent\":{},\"send_errors\":{}}}",

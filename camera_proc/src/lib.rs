@@ -2,8 +2,9 @@
 //! straight into a loaned shared-memory sample and announced through the stream's event.
 //!
 //! Sources: `sim` (renders the world's cable state; cargo feature `sim`, on by default),
-//! `replay` (a folder of images, or a recording's frames at their recorded times), `opencv` (a real camera through VideoCapture), `pattern` (a
-//! moving test pattern, for checking the IPC path end to end).
+//! `replay` (a folder of images, or a recording's frames at their recorded times), `opencv` (a
+//! real camera through VideoCapture), `pattern` (a moving test pattern, for checking the IPC
+//! path end to end).
 
 pub mod backend;
 mod bgr;

@@ -40,7 +40,7 @@ pub fn let_abort_end_the_process() {
 /// systemd and the launcher both send SIGCONT right after SIGTERM (a stopped process could not
 /// act on the SIGTERM otherwise), so with iceoryx2's handler on SIGCONT the termination could
 /// be overwritten before the reactor read it: the process then ran on until its stop timeout's
-/// SIGKILL (seen as arm_proc killed at 3 of 6 ends of the recorder's benchmark).
+/// SIGKILL (seen as arm_proc killed at the end of 5 of 24 episodes of the recorder's benchmark).
 pub fn keep_continue_from_hiding_a_termination() {
     // SAFETY: restoring a default disposition has no preconditions.
     unsafe {

@@ -1,5 +1,5 @@
 //! Bus messages as Foxglove messages: pure functions, no IO and no clock. Times are unix
-//! nanoseconds, already converted by the caller ([`crate::clock::UnixClock`]).
+//! nanoseconds, already converted by the caller ([`crate::recorder::UnixClock`]).
 
 use bus::messages::{
     ArmCommand, ArmState, ArmStatus, CableState, FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, FaultKind,
@@ -534,7 +534,7 @@ pub mod schemas {
     pub const ARM_STATE: &str = r##"{"title":"untangle.ArmState","type":"object","properties":{"seq":{"type":"integer"},"time_ns":{"type":"integer"},"boot_ns":{"type":"integer"},"psm1":{"$ref":"#/$defs/psm"},"psm2":{"$ref":"#/$defs/psm"},"command_id":{"type":"integer"},"primitive":{"type":"string"},"phase":{"type":"integer"},"status":{"type":"string"},"fault_kind":{"type":"string"},"fault_reason":{"type":"string"},"timing":{"type":"object","properties":{"ticks":{"type":"integer"},"missed_deadlines":{"type":"integer"},"max_lateness_us":{"type":"number"},"lateness_histogram_us":{"type":"array","items":{"type":"integer"}}}},"link":{"type":"object","properties":{"datagrams_received":{"type":"integer"},"from_unknown":{"type":"integer"},"implausible":{"type":"integer"},"malformed":{"type":"integer"},"commands_sent":{"type":"integer"},"send_errors":{"type":"integer"}}}},"$defs":{"psm":{"type":"object","properties":{"valid":{"type":"boolean"},"measured_ns":{"type":"integer"},"joints":{"type":"array","items":{"type":["number","null"]}},"jaw_rad":{"type":["number","null"]},"setpoint":{"type":"array","items":{"type":["number","null"]}},"jaw_setpoint_rad":{"type":["number","null"]},"tip_position_m":{"type":"array","items":{"type":["number","null"]}}}}}}"##;
     pub const ARM_COMMAND: &str = r##"{"title":"untangle.ArmCommand","type":"object","properties":{"command_id":{"type":"integer"},"episode_id":{"type":"integer"},"issued_ns":{"type":"integer"},"primitive":{"type":"string"},"based_on_frame_seq":{"type":"integer"},"psm1":{"$ref":"#/$defs/action"},"psm2":{"$ref":"#/$defs/action"}},"$defs":{"action":{"type":"object","properties":{"active":{"type":"boolean"},"x_m":{"type":["number","null"]},"y_m":{"type":["number","null"]},"theta_rad":{"type":["number","null"]},"dx_m":{"type":["number","null"]},"dy_m":{"type":["number","null"]},"dtheta_rad":{"type":["number","null"]},"grasp":{"type":"boolean"}}}}}"##;
     pub const PERCEPTION: &str = r##"{"title":"untangle.PerceptionAnswer","type":"object","properties":{"request_id":{"type":"integer"},"episode_id":{"type":"integer"},"refine_mask":{"type":"integer"},"status":{"type":"string"},"error":{"type":"string"},"frame_seq":{"type":"integer"},"frame_capture_ns":{"type":"integer"},"keypoints":{"type":"array","items":{"type":"object","properties":{"kind":{"type":"string"},"x":{"type":["number","null"]},"y":{"type":["number","null"]},"confidence":{"type":["number","null"]}}}},"refinements":{"type":"array","items":{"type":"object","properties":{"kind":{"type":"string"},"x":{"type":["number","null"]},"y":{"type":["number","null"]},"angle_deg":{"type":["number","null"]},"confidence":{"type":["number","null"]}}}},"contour_found":{"type":"boolean"},"wedged":{"type":"array","items":{"type":"boolean"}},"leaving_workspace":{"type":"boolean"},"density":{"type":"array","items":{"type":"object","properties":{"p_first_denser":{"type":["number","null"]},"first_denser":{"type":"boolean"}}}},"stage_ms":{"type":"array","items":{"type":"number"}},"total_ms":{"type":"number"}}}"##;
-    pub const RECORD_STATS: &str = r##"{"title":"untangle.RecordStats","type":"object","properties":{"streams":{"type":"object","additionalProperties":{"type":"object","properties":{"received":{"type":"integer"},"dropped":{"type":"integer"},"written":{"type":"integer"}}}},"perceived_frames_missed":{"type":"integer"},"encode_errors":{"type":"integer"}}}"##;
+    pub const RECORD_STATS: &str = r##"{"title":"untangle.RecordStats","type":"object","properties":{"streams":{"type":"object","additionalProperties":{"type":"object","properties":{"received":{"type":"integer"},"dropped":{"type":"integer"},"thinned":{"type":"integer"},"written":{"type":"integer"},"publisher_restarts":{"type":"integer"},"first_seq":{"type":["integer","null"]},"last_seq":{"type":["integer","null"]}}}},"perceived_written":{"type":"integer"},"perceived_frames_missed":{"type":"integer"},"encode_errors":{"type":"integer"}}}"##;
 }
 
 #[cfg(test)]
@@ -613,6 +613,69 @@ mod tests {
         let h = std::f64::consts::FRAC_1_SQRT_2;
         assert!((q.z - h).abs() < 1e-9 && (q.w - h).abs() < 1e-9, "{q:?}");
         assert_eq!(tf.transforms[0].child_frame_id, "psm1_tip");
+    }
+
+    /// The keys of `value` that `schema` does not declare (through `properties`,
+    /// `additionalProperties`, array `items` and `$ref`s into the root's `$defs`).
+    fn undeclared(value: &Value, schema: &Value, root: &Value, at: &str, out: &mut Vec<String>) {
+        let schema = match schema["$ref"].as_str() {
+            Some(r) => &root["$defs"][r.trim_start_matches("#/$defs/")],
+            None => schema,
+        };
+        match value {
+            Value::Object(fields) => {
+                for (key, v) in fields {
+                    let declared = schema["properties"]
+                        .get(key)
+                        .or_else(|| schema.get("additionalProperties").filter(|a| a.is_object()));
+                    match declared {
+                        Some(s) => undeclared(v, s, root, &format!("{at}.{key}"), out),
+                        None => out.push(format!("{at}.{key}")),
+                    }
+                }
+            }
+            Value::Array(items) => {
+                for (i, v) in items.iter().enumerate() {
+                    match schema.get("items") {
+                        Some(s) => undeclared(v, s, root, &format!("{at}[{i}]"), out),
+                        None => out.push(format!("{at}[{i}]")),
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Foxglove takes a JSON channel's fields from its schema: a field the schema leaves out
+    /// is missing from its plots' and panels' pickers.
+    #[test]
+    fn every_field_written_is_in_its_channels_schema() {
+        let mut answer = PerceptionAnswer::default();
+        answer.response.status = PerceptionStatus::Ok.code();
+        let written = [
+            (
+                "arm state",
+                arm_state_json(&ArmState::default()),
+                schemas::ARM_STATE,
+            ),
+            (
+                "arm command",
+                arm_command_json(&ArmCommand::default()),
+                schemas::ARM_COMMAND,
+            ),
+            ("perception", perception_json(&answer), schemas::PERCEPTION),
+            (
+                "record stats",
+                crate::recorder::RecordStats::default().to_json(),
+                schemas::RECORD_STATS,
+            ),
+        ];
+        for (what, value, schema) in written {
+            let schema: Value = serde_json::from_str(schema).expect("a JSON schema is JSON");
+            let mut missing = vec![];
+            undeclared(&value, &schema, &schema, "", &mut missing);
+            assert!(missing.is_empty(), "{what}: not in its schema: {missing:?}");
+        }
     }
 
     #[test]

@@ -191,6 +191,22 @@ impl Channels {
     }
 }
 
+/// Logs `value` on the JSON channel `raw` (topic `topic`), at `unix_ns` or the channel's last
+/// time if that is later.
+fn log_json(
+    raw: &RawChannel,
+    stamps: &mut Stamps,
+    topic: &'static str,
+    value: &Value,
+    unix_ns: u64,
+) {
+    let t = stamps.next(topic, unix_ns);
+    raw.log_with_meta(
+        value.to_string().as_bytes(),
+        PartialMetadata { log_time: Some(t) },
+    );
+}
+
 /// The first path of `wanted`, `stem-1.ext`, `stem-2.ext`, ... that does not exist: a
 /// restarted recorder never writes over the file its predecessor left.
 pub fn free_path(wanted: &Path) -> PathBuf {
@@ -302,18 +318,6 @@ impl Recorder {
         self.live.as_ref().map(|h| h.port())
     }
 
-    fn log_json(&mut self, channel: &'static str, value: &Value, unix_ns: u64) {
-        let t = self.stamps.next(channel, unix_ns);
-        let bytes = value.to_string();
-        let raw = match channel {
-            topics::PERCEPTION => &self.channels.perception,
-            topics::COMMANDS => &self.channels.commands,
-            topics::ARM_STATE => &self.channels.arm_state,
-            _ => &self.channels.stats,
-        };
-        raw.log_with_meta(bytes.as_bytes(), PartialMetadata { log_time: Some(t) });
-    }
-
     /// A frame: held for perception's answers, and written to /camera/image at the
     /// configured rate.
     pub fn frame(&mut self, frame: &Frame) {
@@ -363,7 +367,9 @@ impl Recorder {
         } else {
             self.clock.unix_ns(answer.answered_ns)
         };
-        self.log_json(
+        log_json(
+            &self.channels.perception,
+            &mut self.stamps,
             topics::PERCEPTION,
             &encode::perception_json(answer),
             frame_t,
@@ -405,7 +411,13 @@ impl Recorder {
     pub fn command(&mut self, command: &ArmCommand) {
         self.stats.commands.received_unnumbered();
         let issued = self.clock.unix_ns(command.issued_ns);
-        self.log_json(topics::COMMANDS, &encode::arm_command_json(command), issued);
+        log_json(
+            &self.channels.commands,
+            &mut self.stamps,
+            topics::COMMANDS,
+            &encode::arm_command_json(command),
+            issued,
+        );
         let t = self.stamps.next(topics::DECISIONS, issued);
         self.channels
             .decisions
@@ -427,7 +439,13 @@ impl Recorder {
     pub fn state(&mut self, state: &ArmState) {
         self.stats.states.received_seq(state.seq);
         let t = self.clock.unix_ns(state.time_ns);
-        self.log_json(topics::ARM_STATE, &encode::arm_state_json(state), t);
+        log_json(
+            &self.channels.arm_state,
+            &mut self.stamps,
+            topics::ARM_STATE,
+            &encode::arm_state_json(state),
+            t,
+        );
         let t = self.stamps.next(topics::TF, t);
         self.channels
             .tf
@@ -464,7 +482,13 @@ impl Recorder {
         }
         self.last_flush_ns = now_monotonic_ns;
         let stats = self.stats.to_json();
-        self.log_json(topics::STATS, &stats, self.clock.unix_ns(now_monotonic_ns));
+        log_json(
+            &self.channels.stats,
+            &mut self.stamps,
+            topics::STATS,
+            &stats,
+            self.clock.unix_ns(now_monotonic_ns),
+        );
         if let Some(mcap) = &self.mcap {
             mcap.flush()
                 .map_err(|e| RecordError::Write(e.to_string()))?;

@@ -1,8 +1,8 @@
 //! The report of a recording (record_proc's MCAP) instead of a journal: what each channel
 //! holds, the recorder's counts, the planner's decisions, and each frame perception answered
 //! about drawn with the annotations recorded on it, as Foxglove's image panel shows them
-//! (`figures/recording_NNN.png`). A recording cut short (its recorder killed) is read up to its
-//! last complete chunk, and the report says so.
+//! (`figures/<stem>_NNN.png`, beside `<stem>_report.md`). A recording cut short (its recorder
+//! killed) is read up to its last complete chunk, and the report says so.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
