@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use bus::ipc::{Exit, Flow, IpcError, IpcNode, StreamSettings, Wake};
-use bus::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind};
+use bus::messages::{ArmCommand, ArmState, ArmStatus, PrimitiveKind, RejectionKind};
 use bus::services;
 use platform::clock::monotonic_ns;
 use platform::sd_notify::{self, Watchdog};
@@ -64,7 +64,7 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
 
     let mut intake = CommandIntake::new(config.workspace.table);
     let stale_ns = (config.arm.command_timeout_ms * 1e6) as u64;
-    let mut rejection: Option<(u64, Reason)> = None;
+    let mut rejection: Option<(u64, RejectionKind, Reason)> = None;
     // The motion handed to the loop and not yet seen finished: the loop's report lags by up
     // to a tick, so "busy" is judged from this as well.
     let mut in_flight: Option<u64> = None;
@@ -110,9 +110,13 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
                     stale_ns,
                     &mut in_flight,
                 );
-                if let Err(reason) = outcome {
-                    tracing::warn!("refused: {reason}");
-                    rejection = Some((command.command_id, Reason::truncated(&reason)));
+                if let Err(refused) = outcome {
+                    tracing::warn!("refused: {}", refused.reason);
+                    rejection = Some((
+                        command.command_id,
+                        refused.kind,
+                        Reason::truncated(&refused.reason),
+                    ));
                 }
             }
         }
@@ -201,7 +205,32 @@ fn spawn_loop<B: ArmBackend + 'static>(
         })
 }
 
-/// Reviews one command and hands it to the loop; the error is the reason it was refused.
+/// A command refused without motion: of which kind (what the planner acts on), and why (for
+/// people).
+#[derive(Debug)]
+struct Refused {
+    kind: RejectionKind,
+    reason: String,
+}
+
+impl Refused {
+    fn new(kind: RejectionKind, reason: String) -> Self {
+        Self { kind, reason }
+    }
+
+    /// A motion the primitive planner would not plan: its validation's kind, or unplannable.
+    fn unplanned(e: PlanError) -> Self {
+        let kind = match &e {
+            PlanError::Rejected(r) => r.kind(),
+            PlanError::Unreachable { .. } | PlanError::NotAMotion { .. } => {
+                RejectionKind::Unplannable
+            }
+        };
+        Self::new(kind, e.to_string())
+    }
+}
+
+/// Reviews one command and hands it to the loop; the error is why it was refused.
 fn handle(
     command: &ArmCommand,
     intake: &mut CommandIntake,
@@ -209,64 +238,73 @@ fn handle(
     shared: &LoopShared,
     stale_ns: u64,
     in_flight: &mut Option<u64>,
-) -> Result<(), String> {
+) -> Result<(), Refused> {
+    let id = command.command_id;
     let kind = match intake.review(command) {
         Decision::Duplicate => return Ok(()),
-        Decision::Reject(reason) => return Err(reason.to_string()),
+        Decision::Reject(reason) => return Err(Refused::new(reason.kind(), reason.to_string())),
         Decision::Accept(kind) => kind,
     };
     let age = monotonic_ns().saturating_sub(command.issued_ns);
     if age > stale_ns {
-        return Err(format!(
-            "command {}: issued {:.0} ms ago, stale (limit {:.0} ms)",
-            command.command_id,
-            age as f64 / 1e6,
-            stale_ns as f64 / 1e6
+        return Err(Refused::new(
+            RejectionKind::Stale,
+            format!(
+                "command {id}: issued {:.0} ms ago, stale (limit {:.0} ms)",
+                age as f64 / 1e6,
+                stale_ns as f64 / 1e6
+            ),
         ));
     }
     let report = shared.report.load();
     let input = match kind {
         PrimitiveKind::ResetFault => {
             *in_flight = None;
-            Input::Reset(command.command_id)
+            Input::Reset(id)
         }
         _ if !report.commanding => {
-            return Err(format!(
-                "command {}: no measurement from the robot yet",
-                command.command_id
+            return Err(Refused::new(
+                RejectionKind::NoMeasurement,
+                format!("command {id}: no measurement from the robot yet"),
             ));
         }
         _ if report.status == ArmStatus::Fault => {
-            return Err(format!(
-                "command {}: the arm is faulted ({}); send ResetFault first",
-                command.command_id,
-                report.fault.as_str()
+            return Err(Refused::new(
+                RejectionKind::Faulted,
+                format!(
+                    "command {id}: the arm is faulted ({}); send ResetFault first",
+                    report.fault.as_str()
+                ),
             ));
         }
         PrimitiveKind::Hold => {
             // A hold ends whatever motion is under way.
             *in_flight = None;
-            Input::Hold(command.command_id)
+            Input::Hold(id)
         }
         _ if report.status == ArmStatus::Busy || in_flight.is_some() => {
-            return Err(format!(
-                "command {}: busy with command {}",
-                command.command_id,
-                in_flight.unwrap_or(report.command_id)
+            return Err(Refused::new(
+                RejectionKind::Busy,
+                format!(
+                    "command {id}: busy with command {}",
+                    in_flight.unwrap_or(report.command_id)
+                ),
             ));
         }
         _ => {
             let plan = planner
                 .plan(command, &report.setpoint)
-                .map_err(|e: PlanError| e.to_string())?;
-            *in_flight = Some(command.command_id);
+                .map_err(Refused::unplanned)?;
+            *in_flight = Some(id);
             Input::Execute(Box::new(plan))
         }
     };
-    shared
-        .inputs
-        .push(input)
-        .map_err(|_| format!("command {}: loop input queue full", command.command_id))?;
+    shared.inputs.push(input).map_err(|_| {
+        Refused::new(
+            RejectionKind::QueueFull,
+            format!("command {id}: loop input queue full"),
+        )
+    })?;
     // One line per command handed to the loop: what a fault campaign counts executions by
     // (each id at most once, across restarts of this process too).
     tracing::info!("executing command {} ({kind:?})", command.command_id);
@@ -279,7 +317,7 @@ fn arm_state(
     boot_ns: u64,
     shared: &LoopShared,
     planner: &PrimitivePlanner,
-    rejection: Option<(u64, Reason)>,
+    rejection: Option<(u64, RejectionKind, Reason)>,
 ) -> ArmState {
     let report = shared.report.load();
     let mut state = ArmState {
@@ -296,8 +334,9 @@ fn arm_state(
         link: shared.health.load(),
         ..Default::default()
     };
-    if let Some((id, reason)) = rejection {
+    if let Some((id, kind, reason)) = rejection {
         state.rejected_command_id = id;
+        state.rejection_kind = kind.code();
         state.rejection_reason = reason;
     }
     for side in 0..2 {

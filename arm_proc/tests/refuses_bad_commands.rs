@@ -8,7 +8,7 @@ use std::time::Duration;
 
 mod common;
 use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
+use bus::messages::{ArmAction, ArmCommand, PrimitiveKind, RejectionKind};
 use common::{start_arm, write_config};
 use planner_proc::{ArmLink, Outcome};
 use stack_config::StackConfig;
@@ -51,9 +51,10 @@ fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
         dtheta_rad: 0.0,
         grasp: 1,
     };
-    let cases: [(&str, [ArmAction; 2], u32); 4] = [
+    let cases: [(&str, RejectionKind, [ArmAction; 2], u32); 4] = [
         (
             "NaN",
+            RejectionKind::Invalid,
             [
                 ArmAction {
                     y_m: f64::NAN,
@@ -65,17 +66,24 @@ fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
         ),
         (
             "outside the table workspace",
+            RejectionKind::OutsideWorkspace,
             [grasp, ArmAction { dx_m: 0.5, ..grasp }],
             PrimitiveKind::NodeDeletion.code(),
         ),
-        ("unknown primitive", [grasp, grasp], 99),
+        (
+            "unknown primitive",
+            RejectionKind::Invalid,
+            [grasp, grasp],
+            99,
+        ),
         (
             "flag",
+            RejectionKind::Invalid,
             [ArmAction { grasp: 7, ..grasp }, grasp],
             PrimitiveKind::Reidemeister.code(),
         ),
     ];
-    for (i, (expect, actions, primitive)) in cases.into_iter().enumerate() {
+    for (i, (expect, want, actions, primitive)) in cases.into_iter().enumerate() {
         let id = 100 + i as u64;
         arm.send_raw(ArmCommand {
             command_id: id,
@@ -86,7 +94,10 @@ fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
         })
         .unwrap();
         match arm.await_outcome(id, wait).unwrap() {
-            Outcome::Rejected(reason) => assert!(reason.contains(expect), "{reason}"),
+            Outcome::Rejected { kind, reason } => {
+                assert!(reason.contains(expect), "{reason}");
+                assert_eq!(kind, Some(want), "{reason}");
+            }
             other => panic!("command {id} ({expect}): {other:?}"),
         }
     }
@@ -99,7 +110,9 @@ fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
         .send(PrimitiveKind::Reidemeister, [grasp, grasp], 0)
         .unwrap();
     match arm.await_outcome(second, wait).unwrap() {
-        Outcome::Rejected(reason) => assert!(reason.contains("busy"), "{reason}"),
+        Outcome::Rejected { kind, reason } => {
+            assert_eq!(kind, Some(RejectionKind::Busy), "{reason}");
+        }
         other => panic!("a second motion while busy: {other:?}"),
     }
     assert_eq!(

@@ -33,6 +33,10 @@ type Log = Arc<Mutex<Vec<(u64, usize, Command)>>>;
 
 struct Peer {
     silent: Arc<AtomicBool>,
+    /// Sends joints but no jaw: the jaw's datagrams lost or late (each goes on its own).
+    jaw_silent: Arc<AtomicBool>,
+    /// A jaw angle (f64 bits) the robot's jaw is put at by hand, taken once; NaN = none.
+    move_jaw: Arc<AtomicU64>,
     /// Added to PSM1's joint 2 in every measurement sent (f32 bits): a lying robot.
     offset: Arc<AtomicU32>,
     /// The peer's own sockets (clones), to send from its addresses.
@@ -55,6 +59,17 @@ impl Peer {
 
     /// Likewise, sending from `from`.
     fn start_from(from: [SocketAddr; 2], arm: [SocketAddr; 2], start: [[f64; 6]; 2]) -> Self {
+        Self::start_with(from, arm, start, 1.0, false)
+    }
+
+    /// A streamer whose jaws start at `jaw`, sending no jaw measurement while `jaw_silent`.
+    fn start_with(
+        from: [SocketAddr; 2],
+        arm: [SocketAddr; 2],
+        start: [[f64; 6]; 2],
+        jaw: f64,
+        jaw_silent: bool,
+    ) -> Self {
         let sockets = from.map(|a| UdpSocket::bind(a).unwrap());
         for s in &sockets {
             s.set_nonblocking(true).unwrap();
@@ -68,6 +83,8 @@ impl Peer {
         );
         let offset = Arc::new(AtomicU32::new(0f32.to_bits()));
         let last_sent_ns = Arc::new(AtomicU64::new(0));
+        let jaw_silent = Arc::new(AtomicBool::new(jaw_silent));
+        let move_jaw = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
         let thread = {
             let (silent, stop, log, last_sent, offset) = (
                 silent.clone(),
@@ -76,12 +93,20 @@ impl Peer {
                 last_sent_ns.clone(),
                 offset.clone(),
             );
+            let (jaw_silent, move_jaw) = (jaw_silent.clone(), move_jaw.clone());
             std::thread::spawn(move || {
-                let mut models = start.map(|q| PsmModel::new(q, 1.0, 0.005));
+                let mut models = start.map(|q| PsmModel::new(q, jaw, 0.005));
                 let mut buf = [0u8; 4096];
                 let mut out = Datagram::new();
                 while !stop.load(Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(2));
+                    let moved =
+                        f64::from_bits(move_jaw.swap(f64::NAN.to_bits(), Ordering::Relaxed));
+                    if !moved.is_nan() {
+                        models
+                            .iter_mut()
+                            .for_each(|m| (m.jaw, m.jaw_setpoint) = (moved, moved));
+                    }
                     for (side, s) in sockets.iter().enumerate() {
                         while let Ok((n, _)) = s.recv_from(&mut buf) {
                             let c = protocol::decode_command(&buf[..n])
@@ -102,8 +127,10 @@ impl Peer {
                             protocol::encode_measured_js(&position, &m.velocity, 0.0, &mut out)
                                 .unwrap();
                             let _ = s.send_to(out.as_bytes(), arm[side]);
-                            protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
-                            let _ = s.send_to(out.as_bytes(), arm[side]);
+                            if !jaw_silent.load(Ordering::Relaxed) {
+                                protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
+                                let _ = s.send_to(out.as_bytes(), arm[side]);
+                            }
                             last_sent.store(monotonic_ns(), Ordering::Relaxed);
                         }
                     }
@@ -112,6 +139,8 @@ impl Peer {
         };
         Self {
             silent,
+            jaw_silent,
+            move_jaw,
             offset,
             sockets: clones,
             addrs,
@@ -127,6 +156,19 @@ impl Peer {
     /// Sends `bytes` to the arm from the peer's own address of `side`.
     fn send_raw(&self, side: usize, bytes: &[u8], to: SocketAddr) {
         let _ = self.sockets[side].send_to(bytes, to);
+    }
+
+    /// The jaw goals received so far for `side`, oldest first.
+    fn jaw_goals_to(&self, side: usize) -> Vec<f64> {
+        self.log
+            .lock()
+            .unwrap()
+            .iter()
+            .filter_map(|(_, s, c)| match c {
+                Command::JawServoJp(jaw) if *s == side => Some(*jaw),
+                _ => None,
+            })
+            .collect()
     }
 
     fn goals_to(&self, side: usize) -> usize {
@@ -547,7 +589,10 @@ fn jumps_beyond_the_velocity_limits_are_refused_and_fault_without_motion() {
     );
     assert!(shared.health.load().implausible >= 3);
     assert_measured_is(&shared, home, "after the jumps");
-    // Holding: the goals streamed stay the setpoint of before.
+    // Holding: the goals streamed stay the setpoint of before. A goal the socket thread sent
+    // just before the fault may still be on its way (a loaded machine delays the peer's
+    // reads): let it land before the log is cleared.
+    std::thread::sleep(Duration::from_millis(50));
     peer.log.lock().unwrap().clear();
     std::thread::sleep(Duration::from_millis(300));
     let goals: Vec<[f64; 6]> = peer
@@ -613,4 +658,131 @@ fn a_restarted_streamer_is_heard_only_after_the_silence_faulted_and_a_reset() {
     // (A goal already on its way when the pin moved may still reach the old address.)
     assert!(first.goals_to(0) <= first_goals + 1);
     stop_loop(&shared, thread);
+}
+
+/// The jaw's step limit per loop tick (1 kHz): how far a first jaw goal may be from the jaw.
+const JAW_STEP: f64 = dvrk::kinematics::JAW_VELOCITY_LIMIT * 1e-3;
+
+/// Asserts that the first jaw goal of each arm after the log was cleared is the robot's jaw.
+fn assert_first_jaw_goals_are(peer: &Peer, jaw: f64, what: &str) {
+    for side in 0..2 {
+        assert!(
+            wait_until(Duration::from_secs(2), || !peer
+                .jaw_goals_to(side)
+                .is_empty()),
+            "{what}: no jaw goal for PSM{}",
+            side + 1
+        );
+        let first = peer.jaw_goals_to(side)[0];
+        assert!(
+            (first - jaw).abs() <= JAW_STEP,
+            "{what}: PSM{}'s first jaw goal {first:.4} rad, the measured jaw {jaw:.4} rad (step limit {JAW_STEP:.4})",
+            side + 1
+        );
+    }
+}
+
+/// Waits for the silence fault of a robot gone silent.
+fn wait_silence_fault(shared: &LoopShared) {
+    assert!(wait_until(Duration::from_secs(2), || shared
+        .report
+        .load()
+        .fault_kind
+        == FaultKind::MeasurementGap));
+}
+
+// The jaw's measurement comes in a datagram of its own, after the joints'. The three tests below
+// hold the jaw's datagrams back while the joints already come, as a lossy or reordering link
+// does, and check that the first jaw goal is the jaw the robot reports, not the jaw arm_proc
+// knew before (none at all at a cold start).
+
+#[test]
+fn the_first_jaw_goal_at_a_cold_start_is_the_measured_jaw() {
+    let home = home_joints();
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48177".parse().unwrap(),
+        "127.0.0.1:48178".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, [any_port(); 2], 0.150);
+    let any = ["127.0.0.1:0".parse().unwrap(); 2];
+    let peer = Peer::start_with(any, listen, home, 0.6, true);
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(
+        peer.jaw_goals_to(0).is_empty() && peer.goals_to(0) == 0,
+        "goals streamed before the jaw was ever measured (first jaw goal {:?})",
+        peer.jaw_goals_to(0).first()
+    );
+    peer.jaw_silent.store(false, Ordering::Relaxed);
+    wait_commanding(&shared);
+    assert_first_jaw_goals_are(&peer, 0.6, "cold start");
+    stop_loop(&shared, thread);
+}
+
+#[test]
+fn the_first_jaw_goal_after_a_measurement_gap_is_the_measured_jaw() {
+    let home = home_joints();
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48179".parse().unwrap(),
+        "127.0.0.1:48180".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, [any_port(); 2], 0.030);
+    let any = ["127.0.0.1:0".parse().unwrap(); 2];
+    let peer = Peer::start_with(any, listen, home, 0.6, false);
+    wait_commanding(&shared);
+    peer.silent.store(true, Ordering::Relaxed);
+    wait_silence_fault(&shared);
+    // The jaw moved while the robot was silent (its own GUI, a hand); the robot comes back with
+    // the joints first.
+    peer.move_jaw.store(0.2f64.to_bits(), Ordering::Relaxed);
+    peer.jaw_silent.store(true, Ordering::Relaxed);
+    peer.silent.store(false, Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(20));
+    peer.log.lock().unwrap().clear();
+    shared.inputs.push(Input::Reset(3)).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(
+        peer.jaw_goals_to(0).is_empty(),
+        "jaw goals streamed before the jaw was measured again: first {:.4} rad against the robot's 0.2",
+        peer.jaw_goals_to(0)[0]
+    );
+    peer.jaw_silent.store(false, Ordering::Relaxed);
+    assert!(wait_until(Duration::from_secs(2), || {
+        let r = shared.report.load();
+        r.status == ArmStatus::Done && r.command_id == 3
+    }));
+    assert_first_jaw_goals_are(&peer, 0.2, "after a measurement gap");
+    stop_loop(&shared, thread);
+}
+
+#[test]
+fn the_first_jaw_goal_after_a_robot_restart_is_the_measured_jaw() {
+    let home = home_joints();
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48181".parse().unwrap(),
+        "127.0.0.1:48182".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, [any_port(); 2], 0.030);
+    let any: [SocketAddr; 2] = ["127.0.0.1:0".parse().unwrap(); 2];
+    let first = Peer::start_with(any, listen, home, -0.3, false);
+    wait_commanding(&shared);
+    first.silent.store(true, Ordering::Relaxed);
+    wait_silence_fault(&shared);
+    // The robot restarted, on other ports, its jaws at their start; the jaw's datagrams lag.
+    let second = Peer::start_with(any, listen, home, 0.5, true);
+    std::thread::sleep(Duration::from_millis(20));
+    shared.inputs.push(Input::Reset(4)).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(
+        second.jaw_goals_to(0).is_empty(),
+        "jaw goals streamed to the restarted robot before its jaw was measured: first {:.4} rad against its 0.5",
+        second.jaw_goals_to(0)[0]
+    );
+    second.jaw_silent.store(false, Ordering::Relaxed);
+    assert!(wait_until(Duration::from_secs(2), || {
+        let r = shared.report.load();
+        r.status == ArmStatus::Done && r.command_id == 4
+    }));
+    assert_first_jaw_goals_are(&second, 0.5, "after a robot restart");
+    stop_loop(&shared, thread);
+    drop(first);
 }

@@ -610,6 +610,7 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
             Record::RecoveryOutcome {
                 command_id,
                 outcome,
+                ..
             } => {
                 if outcome.starts_with("fault") {
                     r.arm_faults += 1;

@@ -120,6 +120,34 @@ pub struct StateRecord {
     pub recoveries: u32,
 }
 
+/// What a command came to, for the tools that act on it (the outcome's text is for people).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutcomeKind {
+    Done,
+    /// The arm faulted during it, and holds.
+    Fault,
+    /// The arm_proc that took it restarted and never heard of it: what it came to is lost.
+    Lost,
+    /// Refused without motion, by the planner or the arm.
+    Rejected,
+    /// Refused untried because the arm held a latched fault: no action, a recovery is due.
+    RejectedArmFaulted,
+    /// No outcome in time.
+    Timeout,
+}
+
+impl OutcomeKind {
+    /// The arm may be faulted or away from home after it: a recovery (ResetFault, Home) is
+    /// due before the next primitive.
+    pub fn needs_recovery(self) -> bool {
+        matches!(
+            self,
+            OutcomeKind::Fault | OutcomeKind::Lost | OutcomeKind::RejectedArmFaulted
+        )
+    }
+}
+
 // Records are written once per step, never in a loop that cares about their size.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -152,6 +180,9 @@ pub enum Record {
         command_id: u64,
         /// "done", "fault: ...", "rejected: ...", "timeout".
         outcome: String,
+        /// The outcome's kind; None in journals written before this field.
+        #[serde(default)]
+        outcome_kind: Option<OutcomeKind>,
         arm_s: f64,
         /// The planner's state after this outcome: where a restarted planner resumes.
         #[serde(default)]
@@ -166,13 +197,24 @@ pub enum Record {
     /// id is used, whatever happens next.
     RecoverySent {
         command_id: u64,
+        /// When it was issued (CLOCK_MONOTONIC, ns), as for a primitive: a restarted planner
+        /// awaits it and tells an arm_proc started after it. 0 in journals written before this
+        /// field.
+        #[serde(default)]
+        issued_ns: u64,
         /// A `PrimitiveKind` name.
         primitive: String,
         /// Which recovery attempt of this fault (from 1).
         attempt: u32,
     },
     /// The arm's answer to a recovery command: "done", "fault: ...", ...
-    RecoveryOutcome { command_id: u64, outcome: String },
+    RecoveryOutcome {
+        command_id: u64,
+        outcome: String,
+        /// The outcome's kind; None in journals written before this field.
+        #[serde(default)]
+        outcome_kind: Option<OutcomeKind>,
+    },
     /// The episode is over.
     End {
         /// "untangled (Eq. 4: as dense as I_ref)", "no progress (Eq. 4: I_t' vs I_t'-5)",
@@ -356,6 +398,7 @@ mod tests {
             step: 0,
             command_id: 1,
             outcome: "done".into(),
+            outcome_kind: Some(OutcomeKind::Done),
             arm_s: 10.0,
             state: Some(StateRecord::default()),
             decision_ms: Some(31.5),

@@ -115,6 +115,17 @@ fn perception() -> impl Strategy<Value = PerceptionRecord> {
         )
 }
 
+fn outcome_kind() -> impl Strategy<Value = Option<OutcomeKind>> {
+    prop::option::of(prop::sample::select(vec![
+        OutcomeKind::Done,
+        OutcomeKind::Fault,
+        OutcomeKind::Lost,
+        OutcomeKind::Rejected,
+        OutcomeKind::RejectedArmFaulted,
+        OutcomeKind::Timeout,
+    ]))
+}
+
 fn state() -> impl Strategy<Value = StateRecord> {
     (
         any::<u32>(),
@@ -201,18 +212,22 @@ fn record() -> impl Strategy<Value = Record> {
         any::<u32>(),
         any::<u64>(),
         text(),
+        outcome_kind(),
         f64_value(),
         prop::option::of(state()),
         prop::option::of(f64_value()),
     )
         .prop_map(
-            |(step, command_id, outcome, arm_s, state, decision_ms)| Record::Outcome {
-                step,
-                command_id,
-                outcome,
-                arm_s,
-                state,
-                decision_ms,
+            |(step, command_id, outcome, outcome_kind, arm_s, state, decision_ms)| {
+                Record::Outcome {
+                    step,
+                    command_id,
+                    outcome,
+                    outcome_kind,
+                    arm_s,
+                    state,
+                    decision_ms,
+                }
             },
         );
     let end = (
@@ -229,18 +244,21 @@ fn record() -> impl Strategy<Value = Record> {
             ground_truth,
             frame_png,
         });
-    let recovery_sent =
-        (any::<u64>(), text(), any::<u32>()).prop_map(|(command_id, primitive, attempt)| {
-            Record::RecoverySent {
-                command_id,
-                primitive,
-                attempt,
-            }
-        });
-    let recovery_outcome =
-        (any::<u64>(), text()).prop_map(|(command_id, outcome)| Record::RecoveryOutcome {
+    let recovery_sent = (any::<u64>(), any::<u64>(), text(), any::<u32>()).prop_map(
+        |(command_id, issued_ns, primitive, attempt)| Record::RecoverySent {
             command_id,
-            outcome,
+            issued_ns,
+            primitive,
+            attempt,
+        },
+    );
+    let recovery_outcome =
+        (any::<u64>(), text(), outcome_kind()).prop_map(|(command_id, outcome, outcome_kind)| {
+            Record::RecoveryOutcome {
+                command_id,
+                outcome,
+                outcome_kind,
+            }
         });
     prop_oneof![1 => start, 3 => sent, 3 => outcome, 1 => recovery_sent, 1 => recovery_outcome, 1 => end]
 }

@@ -213,6 +213,9 @@ pub struct Algorithm {
     refusals: u32,
     /// The next Eq. 6 check re-poses whatever the distance says (after a refused grasp).
     force_repose: bool,
+    /// Where the last decision started (cursor and `force_repose`): where a primitive the
+    /// arm refused untried is decided again from.
+    decided_from: (Cursor, bool),
     /// Why the episode ended, once it has.
     pub end: Option<EndReason>,
 }
@@ -231,6 +234,7 @@ impl Algorithm {
             pending: None,
             refusals: 0,
             force_repose: false,
+            decided_from: (Cursor::Reidemeister, false),
             end: None,
         }
     }
@@ -259,6 +263,7 @@ impl Algorithm {
             pending: None,
             refusals: 0,
             force_repose: false,
+            decided_from: (cursor, false),
             end: None,
         }
     }
@@ -350,6 +355,7 @@ impl Algorithm {
         if self.actions >= self.workspace.max_actions {
             return Ok(self.finish(EndReason::ActionCap));
         }
+        self.decided_from = (self.cursor, self.force_repose);
         loop {
             match self.cursor {
                 Cursor::Reidemeister => {
@@ -568,6 +574,16 @@ impl Algorithm {
             | PrimitiveKind::WedgedRecoveryRelease
             | PrimitiveKind::WedgedRecoveryRetreat => self.recoveries += 1,
             _ => {}
+        }
+    }
+
+    /// The arm refused the decided primitive before trying it: it held a latched fault. The
+    /// decision is taken back: not counted as an action, and decided again, from where it
+    /// started, on the next answer (after the arm's recovery; the cable has not moved).
+    pub fn not_attempted(&mut self) {
+        if self.pending.take().is_some() {
+            self.actions = self.actions.saturating_sub(1);
+            (self.cursor, self.force_repose) = self.decided_from;
         }
     }
 

@@ -3,7 +3,9 @@
 use std::time::{Duration, Instant};
 
 use bus::ipc::{IpcError, IpcNode, Publisher, Subscriber};
-use bus::messages::{ArmAction, ArmCommand, ArmState, ArmStatus, FaultKind, PrimitiveKind};
+use bus::messages::{
+    ArmAction, ArmCommand, ArmState, ArmStatus, FaultKind, PrimitiveKind, RejectionKind,
+};
 use bus::services;
 use platform::clock::monotonic_ns;
 
@@ -16,8 +18,12 @@ pub enum Outcome {
         kind: Option<FaultKind>,
         reason: String,
     },
-    /// The arm refused the command without moving; the reason it gave.
-    Rejected(String),
+    /// The arm refused the command without moving: of which kind (None: a code this planner
+    /// does not know) and the reason it gave.
+    Rejected {
+        kind: Option<RejectionKind>,
+        reason: String,
+    },
     /// No outcome within the timeout: no arm, or it is stuck.
     Timeout,
     /// A new arm_proc (started `after_ms` after the command was issued) answers, and it never
@@ -186,9 +192,10 @@ pub fn restarted_since(state: &ArmState, id: u64, issued_ns: u64) -> Option<f64>
 /// What one arm state says about command `id`, if anything.
 pub fn outcome_of(state: &ArmState, id: u64) -> Option<Outcome> {
     if state.rejected_command_id == id {
-        return Some(Outcome::Rejected(
-            state.rejection_reason.as_str().to_string(),
-        ));
+        return Some(Outcome::Rejected {
+            kind: RejectionKind::try_from(state.rejection_kind).ok(),
+            reason: state.rejection_reason.as_str().to_string(),
+        });
     }
     if state.command_id != id {
         return None;
@@ -244,7 +251,19 @@ mod tests {
         assert_eq!(outcome_of(&s, 4), None);
         s.rejected_command_id = 4;
         s.rejection_reason = FixedStr::truncated("NaN");
-        assert_eq!(outcome_of(&s, 4), Some(Outcome::Rejected("NaN".into())));
+        s.rejection_kind = RejectionKind::Invalid.code();
+        assert_eq!(
+            outcome_of(&s, 4),
+            Some(Outcome::Rejected {
+                kind: Some(RejectionKind::Invalid),
+                reason: "NaN".into()
+            })
+        );
+        s.rejection_kind = 99;
+        assert!(matches!(
+            outcome_of(&s, 4),
+            Some(Outcome::Rejected { kind: None, .. })
+        ));
         s.status = ArmStatus::Fault.code();
         s.fault_kind = FaultKind::MeasurementGap.code();
         s.fault_reason = FixedStr::truncated("no measurement for 30 ms");

@@ -18,7 +18,7 @@ use crate::algorithm::{
 };
 use crate::commander::{CommandError, Commander};
 use journal::{
-    ArmRecord, CommandRecord, ContourRecord, DensityRecord, Journal, JournalError,
+    ArmRecord, CommandRecord, ContourRecord, DensityRecord, Journal, JournalError, OutcomeKind,
     PerceptionRecord, Record, RefinementRecord, StateRecord, TimingsRecord,
 };
 
@@ -43,8 +43,10 @@ pub enum Refusal {
     Planner(CommandError),
     /// The arm's validation: a grasp or release point outside the table workspace (its words).
     OutsideWorkspace(String),
-    /// The arm, for another reason, or for one only its words tell (the live arm's refusals
-    /// cross the process boundary as text).
+    /// The arm refused it untried because it held a latched fault (its words): a recovery is
+    /// due, and the primitive was no action.
+    ArmFaulted(String),
+    /// The arm, for another reason (its words).
     Arm(String),
 }
 
@@ -57,10 +59,24 @@ impl ArmResult {
             ArmResult::Rejected(Refusal::Planner(e)) => {
                 format!("rejected: refused by the planner: {e}")
             }
-            ArmResult::Rejected(Refusal::OutsideWorkspace(r) | Refusal::Arm(r)) => {
+            ArmResult::Rejected(
+                Refusal::OutsideWorkspace(r) | Refusal::ArmFaulted(r) | Refusal::Arm(r),
+            ) => {
                 format!("rejected: {r}")
             }
             ArmResult::Timeout => "timeout".into(),
+        }
+    }
+
+    /// The outcome's kind, as the journal keeps it beside the text.
+    pub fn kind(&self) -> OutcomeKind {
+        match self {
+            ArmResult::Done => OutcomeKind::Done,
+            ArmResult::Fault(_) => OutcomeKind::Fault,
+            ArmResult::Lost(_) => OutcomeKind::Lost,
+            ArmResult::Rejected(Refusal::ArmFaulted(_)) => OutcomeKind::RejectedArmFaulted,
+            ArmResult::Rejected(_) => OutcomeKind::Rejected,
+            ArmResult::Timeout => OutcomeKind::Timeout,
         }
     }
 
@@ -95,6 +111,8 @@ pub trait Executor {
     fn await_sent(&mut self, command_id: u64, issued_ns: u64) -> Result<ArmResult, String>;
     /// What clears a fault and brings the arms home, in order: the driver sends (and journals)
     /// each. A robot's arm resets its latched fault first; the lock-step arm needs only Home.
+    /// The last is Home: a recovery is over once its Home is done (what a resumed planner
+    /// reads from the journal).
     fn recovery_primitives(&self) -> &'static [PrimitiveKind] {
         &[PrimitiveKind::ResetFault, PrimitiveKind::Home]
     }
@@ -191,6 +209,23 @@ pub struct Unanswered {
     pub primitive: PrimitiveKind,
 }
 
+/// A recovery command the journal says was sent and not answered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UnansweredRecovery {
+    pub command_id: u64,
+    pub issued_ns: u64,
+    pub primitive: PrimitiveKind,
+    pub attempt: u32,
+}
+
+/// A recovery the journal says was due and not finished: the last primitive failed (or the
+/// faulted arm refused it), and no recovery's Home was done after it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PendingRecovery {
+    /// Its command in flight when the last planner died, if any.
+    pub unanswered: Option<UnansweredRecovery>,
+}
+
 /// Where an episode stands, from a journal.
 #[derive(Debug, Clone)]
 pub struct ResumePoint {
@@ -199,6 +234,8 @@ pub struct ResumePoint {
     pub next_command_id: u64,
     /// A command sent and not answered in the journal: (step, command id, primitive).
     pub unanswered: Option<Unanswered>,
+    /// A recovery begun (or due) and not finished.
+    pub recovery: Option<PendingRecovery>,
     /// The journal says the episode is over.
     pub finished: bool,
 }
@@ -234,6 +271,7 @@ pub fn resume_point(records: &[Record], flags: PolicyFlags, ws: Workspace) -> Re
         next_step: 0,
         next_command_id: 1,
         unanswered: None,
+        recovery: None,
         finished: false,
     };
     for r in records {
@@ -242,22 +280,20 @@ pub fn resume_point(records: &[Record], flags: PolicyFlags, ws: Workspace) -> Re
             Record::Sent { step, command, .. } => {
                 point.next_step = step + 1;
                 point.next_command_id = point.next_command_id.max(command.command_id + 1);
-                let kind = PrimitiveKind::ALL
-                    .iter()
-                    .copied()
-                    .find(|k| format!("{k:?}") == command.primitive)
-                    .unwrap_or(PrimitiveKind::Hold);
                 point.unanswered = Some(Unanswered {
                     step: *step,
                     command_id: command.command_id,
                     issued_ns: command.issued_ns,
-                    primitive: kind,
+                    primitive: primitive_named(&command.primitive).unwrap_or(PrimitiveKind::Hold),
                 });
+                // A primitive is planned only once the arm is recovered.
+                point.recovery = None;
             }
             Record::Outcome {
                 step,
                 command_id,
                 state,
+                outcome_kind,
                 ..
             } => {
                 if point.unanswered.is_some_and(|u| u.step == *step) {
@@ -267,15 +303,54 @@ pub fn resume_point(records: &[Record], flags: PolicyFlags, ws: Workspace) -> Re
                 if let Some(s) = state {
                     point.algorithm = algorithm_from(flags, ws, s);
                 }
+                if let Some(kind) = outcome_kind {
+                    point.recovery = kind.needs_recovery().then(PendingRecovery::default);
+                }
             }
-            Record::RecoverySent { command_id, .. } => {
+            Record::RecoverySent {
+                command_id,
+                issued_ns,
+                primitive,
+                attempt,
+            } => {
                 point.next_command_id = point.next_command_id.max(command_id + 1);
+                point.recovery = Some(PendingRecovery {
+                    unanswered: Some(UnansweredRecovery {
+                        command_id: *command_id,
+                        issued_ns: *issued_ns,
+                        primitive: primitive_named(primitive).unwrap_or(PrimitiveKind::Hold),
+                        attempt: *attempt,
+                    }),
+                });
             }
-            Record::RecoveryOutcome { .. } => {}
+            Record::RecoveryOutcome {
+                command_id,
+                outcome_kind,
+                ..
+            } => {
+                if let Some(recovery) = point.recovery.as_mut()
+                    && let Some(sent) = recovery.unanswered.filter(|u| u.command_id == *command_id)
+                {
+                    recovery.unanswered = None;
+                    if sent.primitive == PrimitiveKind::Home
+                        && *outcome_kind == Some(OutcomeKind::Done)
+                    {
+                        point.recovery = None;
+                    }
+                }
+            }
             Record::End { .. } => point.finished = true,
         }
     }
     point
+}
+
+/// The primitive a journal names (its `PrimitiveKind` name).
+fn primitive_named(name: &str) -> Option<PrimitiveKind> {
+    PrimitiveKind::ALL
+        .iter()
+        .copied()
+        .find(|k| format!("{k:?}") == name)
 }
 
 fn kind_name(code: u32) -> String {
@@ -513,6 +588,7 @@ pub fn run_episode(
         request_id: 0,
         last_motion_ns: 0,
         faults_in_a_row: 0,
+        refused_as_faulted: false,
         summary: EpisodeSummary {
             end: EpisodeEnd::Algorithm(EndReason::ActionCap),
             steps: Vec::new(),
@@ -532,6 +608,12 @@ pub fn run_episode(
     }
     if let Some(unanswered) = point.unanswered
         && let ControlFlow::Break(end) = driver.resume_unanswered(unanswered, &records)?
+    {
+        let end = driver.end_episode(end, None)?;
+        return Ok(driver.summary_of(end));
+    }
+    if let Some(recovery) = point.recovery
+        && let ControlFlow::Break(end) = driver.resume_recovery(recovery)?
     {
         let end = driver.end_episode(end, None)?;
         return Ok(driver.summary_of(end));
@@ -573,6 +655,8 @@ struct Driver<'a> {
     /// Primitives in a row that ended in a fault (each after a reset): a fault that keeps
     /// coming back needs a person, not another reset.
     faults_in_a_row: u32,
+    /// The last primitive was refused untried because the arm held a fault.
+    refused_as_faulted: bool,
     summary: EpisodeSummary,
 }
 
@@ -646,6 +730,34 @@ impl Driver<'_> {
         self.recover_after_fault()
     }
 
+    /// A recovery the last planner began (or owed) and did not finish: its command in flight
+    /// awaited, never sent again, and journaled; then a whole recovery before anything is
+    /// planned, unless that command was the recovery's Home and it was done. The arm may hold
+    /// a fault (a planner dying during a motion faults it) or stand wherever the failed
+    /// primitive left it, in the camera's view.
+    fn resume_recovery(
+        &mut self,
+        recovery: PendingRecovery,
+    ) -> Result<ControlFlow<EpisodeEnd>, JournalError> {
+        if let Some(sent) = recovery.unanswered {
+            let result = self
+                .executor
+                .await_sent(sent.command_id, sent.issued_ns)
+                .unwrap_or_else(ArmResult::Fault);
+            self.record(&Record::RecoveryOutcome {
+                command_id: sent.command_id,
+                outcome: result.describe(),
+                outcome_kind: Some(result.kind()),
+            })?;
+            self.console
+                .recovery(sent.attempt, sent.primitive, sent.command_id, &result);
+            if sent.primitive == PrimitiveKind::Home && result == ArmResult::Done {
+                return Ok(ControlFlow::Continue(()));
+            }
+        }
+        self.recover_after_fault()
+    }
+
     /// Algorithm 1's loop: look, decide, act, until the algorithm, the arm or perception ends
     /// the episode.
     fn drive_to_end(&mut self) -> Result<EpisodeEnd, JournalError> {
@@ -686,6 +798,10 @@ impl Driver<'_> {
             if let Some(reason) = self.algorithm.end {
                 return self.end_episode(EpisodeEnd::Algorithm(reason), None);
             }
+            let refused_before = std::mem::replace(
+                &mut self.refused_as_faulted,
+                matches!(result, ArmResult::Rejected(Refusal::ArmFaulted(_))),
+            );
             match result {
                 ArmResult::Done => self.faults_in_a_row = 0,
                 ArmResult::Timeout => {
@@ -707,6 +823,22 @@ impl Driver<'_> {
                     self.summary.failed_actions += 1;
                     self.faults_in_a_row += 1;
                     if let Some(end) = self.fault_needs_operator(&reason) {
+                        return self.end_episode(end, None);
+                    }
+                    if let ControlFlow::Break(end) = self.recover_after_fault()? {
+                        return self.end_episode(end, None);
+                    }
+                    self.last_motion_ns = self.executor.now_ns();
+                }
+                ArmResult::Rejected(Refusal::ArmFaulted(reason)) => {
+                    // No action (the algorithm took it back): the arm's recovery comes first,
+                    // one this planner may not know it owed (the planner before it died in
+                    // one). Refused so again right after a recovery, the fault is not one a
+                    // reset clears.
+                    if refused_before {
+                        let end = EpisodeEnd::NeedsOperator(format!(
+                            "the arm refused the next primitive as faulted again after a reset ({reason}); it holds"
+                        ));
                         return self.end_episode(end, None);
                     }
                     if let ControlFlow::Break(end) = self.recover_after_fault()? {
@@ -890,6 +1022,7 @@ impl Driver<'_> {
             self.next_id += 1;
             self.record(&Record::RecoverySent {
                 command_id: command.command_id,
+                issued_ns: command.issued_ns,
                 primitive: format!("{primitive:?}"),
                 attempt,
             })?;
@@ -900,6 +1033,7 @@ impl Driver<'_> {
             self.record(&Record::RecoveryOutcome {
                 command_id: command.command_id,
                 outcome: result.describe(),
+                outcome_kind: Some(result.kind()),
             })?;
             self.console
                 .recovery(attempt, primitive, command.command_id, &result);
@@ -971,6 +1105,7 @@ fn answer_to(
 fn learn_outcome(algorithm: &mut Algorithm, result: &ArmResult) {
     match result {
         ArmResult::Rejected(Refusal::Planner(_)) => algorithm.refused_outside(),
+        ArmResult::Rejected(Refusal::ArmFaulted(_)) => algorithm.not_attempted(),
         other => algorithm.completed(*other == ArmResult::Done),
     }
 }
@@ -1027,6 +1162,7 @@ fn outcome_record(
         step,
         command_id,
         outcome: result.describe(),
+        outcome_kind: Some(result.kind()),
         arm_s,
         state: Some(state_record(algorithm)),
         decision_ms,
@@ -1249,23 +1385,38 @@ mod tests {
         /// The outcome of a command sent before a restart.
         sent_result: Option<ArmResult>,
         recovery_fails: bool,
+        /// Holds a latched fault, as arm_proc does: everything but ResetFault is refused
+        /// untried until a reset clears it.
+        faulted: bool,
+        /// A fault that comes back at once after each reset and Home (both done).
+        fault_sticks: bool,
         executed: Vec<u64>,
         awaited: Vec<u64>,
         recovered_from: Vec<u64>,
+        /// Every command received, in order, with its primitive.
+        log: Vec<(u64, PrimitiveKind)>,
         clock: Cell<u64>,
     }
 
     impl Executor for Arm {
         fn execute(&mut self, command: &ArmCommand) -> Result<ArmResult, String> {
-            if command.primitive == PrimitiveKind::ResetFault.code() {
+            let kind = PrimitiveKind::try_from(command.primitive).unwrap();
+            self.log.push((command.command_id, kind));
+            if kind == PrimitiveKind::ResetFault {
                 self.recovered_from.push(command.command_id);
                 if self.recovery_fails {
                     return Ok(ArmResult::Timeout);
                 }
+                self.faulted &= self.fault_sticks;
+                return Ok(ArmResult::Done);
             }
-            if command.primitive == PrimitiveKind::ResetFault.code()
-                || command.primitive == PrimitiveKind::Home.code()
-            {
+            if self.faulted && !(self.fault_sticks && kind == PrimitiveKind::Home) {
+                return Ok(ArmResult::Rejected(Refusal::ArmFaulted(format!(
+                    "command {}: the arm is faulted (the planner died during the primitive: holding); send ResetFault first",
+                    command.command_id
+                ))));
+            }
+            if kind == PrimitiveKind::Home {
                 return Ok(ArmResult::Done);
             }
             self.executed.push(command.command_id);
@@ -1457,10 +1608,12 @@ mod tests {
                     command_id,
                     primitive,
                     attempt: 1,
+                    ..
                 } => Some((command_id, primitive)),
                 Record::RecoveryOutcome {
                     command_id,
                     outcome,
+                    ..
                 } => Some((command_id, outcome)),
                 _ => None,
             })
@@ -1660,6 +1813,224 @@ mod tests {
                 if outcome == "fault: lost grip" && state.cursor == "Termination"
         )));
         assert!(matches!(records.last(), Some(Record::End { .. })));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// What the arm was sent, by primitive, in order.
+    fn sent_kinds(arm: &Arm) -> Vec<PrimitiveKind> {
+        arm.log.iter().map(|(_, k)| *k).collect()
+    }
+
+    /// A run folder whose journal is that of an episode whose first primitive faulted, cut
+    /// after its first `keep` records, as a planner killed there leaves it; the last record
+    /// kept is `last`. Its records: Start, Sent, Outcome (fault), RecoverySent (ResetFault),
+    /// RecoveryOutcome, RecoverySent (Home), RecoveryOutcome, Sent, ...
+    fn died_in_a_recovery(name: &str, keep: usize, last: fn(&Record) -> bool) -> PathBuf {
+        let dir = run_dir(name);
+        let mut arm = Arm {
+            results: [ArmResult::Fault("no measurement for 150.1 ms".into())].into(),
+            ..Default::default()
+        };
+        run(Some(dir.clone()), &mut Camera::new(&[]), &mut arm);
+        let path = dir.join("journal.jsonl");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let kept: Vec<&str> = text.lines().take(keep).collect();
+        std::fs::write(&path, kept.join("\n") + "\n").unwrap();
+        let records = journal(&dir);
+        assert!(last(records.last().unwrap()), "{:?}", records.last());
+        dir
+    }
+
+    /// The resumed episode sent `sent` (its recovery, then the primitive it planned, which
+    /// ran) and untangled; no primitive was refused, and the actions are the faulted move of
+    /// before and the one planned.
+    fn assert_recovered_then_planned(s: &EpisodeSummary, arm: &Arm, sent: &[PrimitiveKind]) {
+        assert_eq!(sent_kinds(arm), sent);
+        assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::Untangled));
+        assert_eq!(s.steps.len(), 1, "{:?}", s.steps);
+        assert_eq!(s.steps[0].result, ArmResult::Done);
+        assert_eq!(Some(&s.steps[0].primitive), sent.last());
+        assert_eq!(s.actions, 2);
+    }
+
+    /// After the recovery the cable is still knotted: a primitive is planned.
+    fn still_knotted() -> Camera {
+        Camera::new(&[Answer::Knotted])
+    }
+
+    #[test]
+    fn a_planner_killed_after_a_fault_before_its_recovery_recovers_before_it_plans() {
+        use PrimitiveKind::*;
+        let dir = died_in_a_recovery("killed_after_fault", 3, |r| {
+            matches!(
+                r,
+                Record::Outcome {
+                    outcome_kind: Some(OutcomeKind::Fault),
+                    ..
+                }
+            )
+        });
+        let mut arm = Arm {
+            faulted: true,
+            ..Default::default()
+        };
+        let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
+        assert!(arm.awaited.is_empty());
+        assert_recovered_then_planned(&s, &arm, &[ResetFault, Home, NodeDeletion]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_planner_killed_during_reset_fault_awaits_it_and_recovers_before_it_plans() {
+        use PrimitiveKind::*;
+        let dir = died_in_a_recovery(
+            "killed_in_reset",
+            4,
+            |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "ResetFault"),
+        );
+        // The reset went through: the arm is unfaulted, but not home.
+        let mut arm = Arm::default();
+        let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
+        assert_eq!(
+            arm.awaited,
+            [2],
+            "the reset in flight, awaited, never sent again"
+        );
+        assert_recovered_then_planned(&s, &arm, &[ResetFault, Home, NodeDeletion]);
+        let records = journal(&dir);
+        assert!(matches!(
+            &records[4],
+            Record::RecoveryOutcome {
+                command_id: 2,
+                outcome_kind: Some(OutcomeKind::Done),
+                ..
+            }
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_planner_killed_between_reset_fault_and_home_recovers_before_it_plans() {
+        use PrimitiveKind::*;
+        let dir = died_in_a_recovery("killed_between", 5, |r| {
+            matches!(r, Record::RecoveryOutcome { command_id: 2, .. })
+        });
+        let mut arm = Arm::default();
+        let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
+        assert!(arm.awaited.is_empty());
+        assert_recovered_then_planned(&s, &arm, &[ResetFault, Home, NodeDeletion]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_planner_killed_during_home_awaits_it_and_resets_and_homes_before_it_plans() {
+        use PrimitiveKind::*;
+        let dir = died_in_a_recovery(
+            "killed_in_home",
+            6,
+            |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "Home"),
+        );
+        // arm_proc faulted the Home when the planner died during it.
+        let mut arm = Arm {
+            faulted: true,
+            sent_result: Some(ArmResult::Fault(
+                "the planner died during the primitive: holding".into(),
+            )),
+            ..Default::default()
+        };
+        let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
+        assert_eq!(arm.awaited, [3]);
+        assert_recovered_then_planned(&s, &arm, &[ResetFault, Home, NodeDeletion]);
+        let _ = std::fs::remove_dir_all(&dir);
+
+        // The Home finished before the planner came back: the recovery is over.
+        let dir = died_in_a_recovery(
+            "killed_in_home_done",
+            6,
+            |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "Home"),
+        );
+        let mut arm = Arm::default();
+        let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
+        assert_eq!(arm.awaited, [3]);
+        assert_recovered_then_planned(&s, &arm, &[NodeDeletion]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_primitive_refused_by_a_faulted_arm_is_no_action_and_is_answered_with_a_recovery() {
+        use PrimitiveKind::*;
+        // A planner that cannot know the arm is faulted (its journal predates outcome kinds,
+        // or the arm faulted between two commands).
+        let mut arm = Arm {
+            faulted: true,
+            ..Default::default()
+        };
+        let s = run(None, &mut Camera::new(&[]), &mut arm);
+        assert_eq!(
+            sent_kinds(&arm),
+            [Reidemeister, ResetFault, Home, Reidemeister]
+        );
+        assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::Untangled));
+        assert!(matches!(
+            s.steps[0].result,
+            ArmResult::Rejected(Refusal::ArmFaulted(_))
+        ));
+        assert_eq!(
+            (s.actions, s.failed_actions),
+            (1, 0),
+            "the refusal is no action"
+        );
+    }
+
+    #[test]
+    fn a_faulted_arm_that_refuses_again_after_a_recovery_ends_for_an_operator() {
+        use PrimitiveKind::*;
+        let mut arm = Arm {
+            faulted: true,
+            fault_sticks: true,
+            ..Default::default()
+        };
+        let s = run(None, &mut Camera::new(&[]), &mut arm);
+        assert!(
+            matches!(&s.end, EpisodeEnd::NeedsOperator(r) if r.contains("faulted again after a reset")),
+            "{:?}",
+            s.end
+        );
+        assert_eq!(
+            sent_kinds(&arm),
+            [Reidemeister, ResetFault, Home, Reidemeister],
+            "one recovery, then the end"
+        );
+        assert_eq!(s.actions, 0);
+
+        // And a resumed planner after a kill during the recovery: the same, never the cap.
+        let dir = died_in_a_recovery(
+            "killed_sticky",
+            6,
+            |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "Home"),
+        );
+        let mut arm = Arm {
+            faulted: true,
+            fault_sticks: true,
+            sent_result: Some(ArmResult::Fault(
+                "the planner died during the primitive: holding".into(),
+            )),
+            ..Default::default()
+        };
+        let mut camera = Camera::new(&[Answer::Knotted, Answer::Knotted]);
+        let s = run(Some(dir.clone()), &mut camera, &mut arm);
+        assert!(matches!(s.end, EpisodeEnd::NeedsOperator(_)), "{:?}", s.end);
+        assert_eq!(
+            sent_kinds(&arm),
+            [
+                ResetFault,
+                Home,
+                NodeDeletion,
+                ResetFault,
+                Home,
+                NodeDeletion
+            ]
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -7,7 +7,7 @@ use std::time::Duration;
 use bus::ipc::{IpcError, IpcNode, QueryClient, Subscriber};
 use bus::messages::{
     ArmCommand, FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, Frame, PerceptionRequest,
-    PerceptionResponse,
+    PerceptionResponse, RejectionKind,
 };
 use bus::services;
 use platform::clock::monotonic_ns;
@@ -252,7 +252,11 @@ impl LiveExecutor {
         match outcome {
             Outcome::Done => ArmResult::Done,
             Outcome::Fault { reason, .. } => ArmResult::Fault(reason),
-            Outcome::Rejected(r) => ArmResult::Rejected(Refusal::Arm(r)),
+            Outcome::Rejected { kind, reason } => ArmResult::Rejected(match kind {
+                Some(RejectionKind::Faulted) => Refusal::ArmFaulted(reason),
+                Some(RejectionKind::OutsideWorkspace) => Refusal::OutsideWorkspace(reason),
+                _ => Refusal::Arm(reason),
+            }),
             Outcome::Timeout => ArmResult::Timeout,
             Outcome::ArmRestarted { after_ms } => ArmResult::Lost(format!(
                 "arm_proc restarted {:.1} s after the command was issued and never heard of it: its outcome is lost",

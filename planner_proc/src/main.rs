@@ -112,7 +112,7 @@ fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
     arm.send_raw(bad)?;
     let outcome = arm.await_outcome(bad_id, Duration::from_secs(2))?;
     tracing::info!("Node Deletion with NaN -> {outcome:?}");
-    ok &= matches!(outcome, Outcome::Rejected(_));
+    ok &= matches!(outcome, Outcome::Rejected { .. });
 
     let moves = [
         // Left pulls 3 cm away from the point the right arm holds.

@@ -530,6 +530,37 @@ fn action_cap_and_failed_primitives() {
 }
 
 #[test]
+fn a_primitive_the_faulted_arm_refused_untried_is_not_an_action() {
+    let ws = Workspace {
+        max_actions: 3,
+        ..WS
+    };
+    let mut a = Algorithm::new(H, ws);
+    // The Reidemeister move refused untried: decided again, from the start.
+    let plan = a.query();
+    let d = a.decide(&answer(&plan, Scene::default())).unwrap();
+    assert_eq!(act(d).0, PrimitiveKind::Reidemeister);
+    a.not_attempted();
+    assert_eq!((a.actions, a.cursor), (0, Cursor::Reidemeister));
+    step(&mut a, Scene::default());
+    let (before, t_prime) = (a.actions, a.t_prime);
+    // Refused untried, again and again (the arm held a fault): none of them counts, so the
+    // action cap never ends an episode of refusals, and t' stays.
+    for _ in 0..10 {
+        let plan = a.query();
+        let d = a.decide(&answer(&plan, Scene::default())).unwrap();
+        assert_eq!(act(d).0, PrimitiveKind::NodeDeletion);
+        a.not_attempted();
+        assert_eq!(a.actions, before);
+        assert_eq!(a.cursor, Cursor::Termination);
+    }
+    assert_eq!((a.t_prime, a.node_deletions), (t_prime, 0));
+    // With nothing pending it changes nothing.
+    a.not_attempted();
+    assert_eq!(a.actions, before);
+}
+
+#[test]
 fn bad_answers_are_errors_not_actions() {
     let mut a = Algorithm::new(H, WS);
     let mut r = answer(&a.query(), Scene::default());

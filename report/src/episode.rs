@@ -199,6 +199,7 @@ impl Episode {
                     command_id,
                     primitive,
                     attempt,
+                    ..
                 } => episode.recovery.push(RecoveryCommand {
                     command_id,
                     primitive,
@@ -208,6 +209,7 @@ impl Episode {
                 Record::RecoveryOutcome {
                     command_id,
                     outcome,
+                    ..
                 } => {
                     let sent = episode
                         .recovery

@@ -277,6 +277,11 @@ mod tests {
                 } else {
                     "done".into()
                 },
+                outcome_kind: Some(if i == 2 {
+                    journal::OutcomeKind::Fault
+                } else {
+                    journal::OutcomeKind::Done
+                }),
                 arm_s: 10.0 + i as f64,
                 decision_ms: Some(40.0 + i as f64),
             })

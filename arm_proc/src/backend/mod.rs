@@ -10,7 +10,8 @@ use crate::trajectory::DualPose;
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Measurement {
     pub pose: DualPose,
-    /// CLOCK_MONOTONIC ns at which each arm's joints were last received; 0 = never.
+    /// CLOCK_MONOTONIC ns at which each arm's measurement was last renewed whole, joints and
+    /// jaw (the older of the two where they arrive apart); 0 = not yet whole.
     pub received_ns: [u64; 2],
     /// Measurements of each arm refused in a row as implausible (0 after one is taken).
     pub implausible_streak: [u32; 2],

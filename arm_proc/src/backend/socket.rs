@@ -28,7 +28,10 @@ use crate::trajectory::DualPose;
 struct ArmMeasured {
     joints: Joints,
     jaw: f64,
+    /// When the joints and the jaw were last taken (they come in datagrams of their own, and
+    /// either may be lost or late).
     joints_ns: u64,
+    jaw_ns: u64,
     /// Joint and jaw measurements refused in a row, each reset only by its own kind (the
     /// streamer sends both every period).
     joints_refused: u32,
@@ -129,7 +132,7 @@ impl ArmBackend for SocketBackend {
             let a = arm.measured.load();
             m.pose.joints[i] = a.joints;
             m.pose.jaws[i] = a.jaw;
-            m.received_ns[i] = a.joints_ns;
+            m.received_ns[i] = measured_when(&a);
             m.implausible_streak[i] = a.joints_refused.max(a.jaw_refused);
         }
         m
@@ -178,6 +181,15 @@ impl ArmBackend for SocketBackend {
             }
         }
     }
+}
+
+/// When an arm's measurement was last renewed whole: the older of its joints' and its jaw's
+/// stamps (0 until both came). A measurement whose jaw is older than its joints is as old as
+/// its jaw: a setpoint taken from it would carry a jaw the robot may no longer have (a jaw
+/// never heard yet, or one from before a silence or a robot restart), and the first jaw goal
+/// would snap the jaw there.
+fn measured_when(a: &ArmMeasured) -> u64 {
+    a.joints_ns.min(a.jaw_ns)
 }
 
 /// The socket thread of one arm: hear the pinned streamer, send it the goals every period.
@@ -260,7 +272,10 @@ fn take_datagram(bytes: &[u8], channel: &ArmChannel, plausibility: &mut Plausibi
             &mut m.joints_refused,
         ),
         Ok(Measured::Jaw { position, .. }) => (
-            plausibility.jaw(position, now).map(|()| m.jaw = position),
+            plausibility.jaw(position, now).map(|()| {
+                m.jaw = position;
+                m.jaw_ns = now;
+            }),
             &mut m.jaw_refused,
         ),
         Err(e) => {

@@ -213,6 +213,43 @@ wire_enum! {
     }
 }
 
+wire_enum! {
+    /// Why the arm refused a command without moving, for a reader that acts on it (the
+    /// reason's text is for people).
+    RejectionKind, "rejection kind" {
+        /// No command refused yet.
+        NoRejection = 0,
+        /// The command itself is invalid: an unknown primitive, a NaN, a bad flag.
+        Invalid = 1,
+        /// A grasp or release point outside the table workspace.
+        OutsideWorkspace = 2,
+        /// Issued too long ago.
+        Stale = 3,
+        /// No measurement from the robot yet: nothing may be commanded.
+        NoMeasurement = 4,
+        /// The arm holds a latched fault: a ResetFault must come first.
+        Faulted = 5,
+        /// Busy with another command.
+        Busy = 6,
+        /// Its motion cannot be planned from where the arms are (reach, joint limits).
+        Unplannable = 7,
+        /// The loop's input queue is full.
+        QueueFull = 8,
+    }
+}
+
+impl CommandRejection {
+    /// The kind of refusal this is.
+    pub fn kind(&self) -> RejectionKind {
+        match self {
+            CommandRejection::OutsideWorkspace { .. } => RejectionKind::OutsideWorkspace,
+            CommandRejection::UnknownPrimitive { .. }
+            | CommandRejection::NotFinite { .. }
+            | CommandRejection::BadFlag { .. } => RejectionKind::Invalid,
+        }
+    }
+}
+
 /// One PSM's measured and commanded state.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -303,6 +340,8 @@ pub struct ArmState {
     /// The last command refused by validation, with the reason (the arm did not move for it).
     pub rejected_command_id: u64,
     pub rejection_reason: FixedStr<128>,
+    /// A [`RejectionKind`] code: why `rejected_command_id` was refused.
+    pub rejection_kind: u32,
     pub timing: LoopTiming,
     pub link: LinkCounters,
 }

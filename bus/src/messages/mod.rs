@@ -99,6 +99,9 @@ mod tests {
         for kind in FaultKind::ALL {
             assert_eq!(FaultKind::try_from(kind.code()), Ok(*kind));
         }
+        for kind in RejectionKind::ALL {
+            assert_eq!(RejectionKind::try_from(kind.code()), Ok(*kind));
+        }
         for fmt in PixelFormat::ALL {
             assert_eq!(PixelFormat::try_from(fmt.code()), Ok(*fmt));
         }
