@@ -786,3 +786,74 @@ fn the_first_jaw_goal_after_a_robot_restart_is_the_measured_jaw() {
     stop_loop(&shared, thread);
     drop(first);
 }
+
+#[test]
+fn a_robot_restarted_elsewhere_within_the_timeout_gets_no_goal_until_a_reset() {
+    let home = home_joints();
+    let listen: [SocketAddr; 2] = [
+        "127.0.0.1:48183".parse().unwrap(),
+        "127.0.0.1:48184".parse().unwrap(),
+    ];
+    let (shared, thread) = start_loop(listen, [any_port(); 2], 0.150);
+    let mut peer = Peer::start(listen, home);
+    wait_commanding(&shared);
+    // Each time, the robot restarts on the same ports within the measurement timeout, with
+    // PSM1's first joint elsewhere (its home after a restart): a jump the link refuses. A goal
+    // of the held setpoint in the few ms before the refusals fault the arm would be a jump for
+    // the new robot (without the rule, about one restart in two lets one out).
+    for round in 0..6 {
+        let mut at = home;
+        at[0][0] += if round % 2 == 0 { 0.5 } else { 0.0 };
+        let from = peer.addrs;
+        drop(peer);
+        peer = Peer::start_from(from, listen, at);
+        assert!(
+            wait_until(Duration::from_secs(2), || shared.report.load().fault_kind
+                == FaultKind::ImplausibleMeasurement),
+            "round {round}: {:?}",
+            shared.report.load().fault.as_str()
+        );
+        std::thread::sleep(Duration::from_millis(30));
+        let goals: Vec<[f64; 6]> = peer
+            .log
+            .lock()
+            .unwrap()
+            .iter()
+            .filter_map(|(_, side, c)| match c {
+                Command::ServoJp(g) if *side == 0 => Some(*g),
+                _ => None,
+            })
+            .collect();
+        assert!(
+            goals.is_empty(),
+            "round {round}: {} goals to the restarted robot before a reset (first: joint 1 {:.3} rad, the robot's {:.3})",
+            goals.len(),
+            goals[0][0],
+            at[0][0]
+        );
+        let id = 20 + round as u64;
+        shared.inputs.push(Input::Reset(id)).unwrap();
+        assert!(wait_until(Duration::from_secs(2), || {
+            let r = shared.report.load();
+            r.status == ArmStatus::Done && r.command_id == id
+        }));
+        assert!(wait_until(Duration::from_secs(2), || peer.goals_to(0) > 0));
+        let first = peer
+            .log
+            .lock()
+            .unwrap()
+            .iter()
+            .find_map(|(_, side, c)| match c {
+                Command::ServoJp(g) if *side == 0 => Some(*g),
+                _ => None,
+            });
+        let first = first.unwrap();
+        assert!(
+            (first[0] - at[0][0]).abs() < 1e-3,
+            "round {round}: the first goal after the reset {:.4} rad, the robot's {:.4}",
+            first[0],
+            at[0][0]
+        );
+    }
+    stop_loop(&shared, thread);
+}

@@ -227,7 +227,10 @@ fn serve(
             next_send + period_ns
         };
         let setpoint = channel.setpoint.load();
-        let Some(peer) = pin.peer().filter(|_| setpoint.valid) else {
+        let Some(peer) = pin
+            .peer()
+            .filter(|_| setpoint.valid && !refusing(&channel.measured.load()))
+        else {
             continue;
         };
         for encoded in [
@@ -243,6 +246,15 @@ fn serve(
             };
         }
     }
+}
+
+/// The arm's newest measurement was refused: no goal goes out until one is taken again. A robot
+/// that restarted at its home within the silence timeout (on the same address) reports a pose
+/// the setpoint is far from; the held setpoint would be a jump for it, and the loop withholds
+/// only once the refusals fault the arm, a few measurements later. Decided here, on the thread
+/// that reads the measurements, so no goal slips out between a refusal and the loop's next tick.
+fn refusing(m: &ArmMeasured) -> bool {
+    m.joints_refused > 0 || m.jaw_refused > 0
 }
 
 /// What the loop asked for after a ResetFault, done on this thread, which owns the pin.
