@@ -96,6 +96,8 @@ impl Peer {
             let (jaw_silent, move_jaw) = (jaw_silent.clone(), move_jaw.clone());
             std::thread::spawn(move || {
                 let mut models = start.map(|q| PsmModel::new(q, jaw, 0.005));
+                // The streamer's clock, from its start (a restarted one starts again at 0).
+                let started = Instant::now();
                 let mut buf = [0u8; 4096];
                 let mut out = Datagram::new();
                 while !stop.load(Ordering::Relaxed) {
@@ -124,11 +126,12 @@ impl Peer {
                                 position[1] +=
                                     f32::from_bits(offset.load(Ordering::Relaxed)) as f64;
                             }
-                            protocol::encode_measured_js(&position, &m.velocity, 0.0, &mut out)
+                            let stamp = started.elapsed().as_secs_f64();
+                            protocol::encode_measured_js(&position, &m.velocity, stamp, &mut out)
                                 .unwrap();
                             let _ = s.send_to(out.as_bytes(), arm[side]);
                             if !jaw_silent.load(Ordering::Relaxed) {
-                                protocol::encode_jaw_measured_js(m.jaw, 0.0, &mut out).unwrap();
+                                protocol::encode_jaw_measured_js(m.jaw, stamp, &mut out).unwrap();
                                 let _ = s.send_to(out.as_bytes(), arm[side]);
                             }
                             last_sent.store(monotonic_ns(), Ordering::Relaxed);
@@ -797,13 +800,15 @@ fn a_robot_restarted_elsewhere_within_the_timeout_gets_no_goal_until_a_reset() {
     let (shared, thread) = start_loop(listen, [any_port(); 2], 0.150);
     let mut peer = Peer::start(listen, home);
     wait_commanding(&shared);
-    // Each time, the robot restarts on the same ports within the measurement timeout, with
-    // PSM1's first joint elsewhere (its home after a restart): a jump the link refuses. A goal
-    // of the held setpoint in the few ms before the refusals fault the arm would be a jump for
-    // the new robot (without the rule, about one restart in two lets one out).
+    // Each time, the robot restarts on the same ports within the measurement timeout: with
+    // PSM1's first joint elsewhere (its home after a restart), a jump the link refuses; or at
+    // the same pose, which only the streamer's clock, from zero again, tells. A goal of the
+    // held setpoint in the few ms before the refusals fault the arm would be a jump for the
+    // new robot (without the rule, about one restart in two lets one out), and a motion under
+    // way would go on from where the old robot was.
     for round in 0..6 {
         let mut at = home;
-        at[0][0] += if round % 2 == 0 { 0.5 } else { 0.0 };
+        at[0][0] += if (round / 2) % 2 == 0 { 0.5 } else { 0.0 };
         let from = peer.addrs;
         drop(peer);
         peer = Peer::start_from(from, listen, at);

@@ -10,7 +10,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
-use journal::Record;
+use journal::{OutcomeKind, Record};
 
 use crate::forger::{Forger, ForgerCounts};
 use crate::plan::{Fault, FaultKind, LinkFaults, Target};
@@ -48,6 +48,9 @@ pub struct EpisodeSetup {
     pub process_faults: bool,
     /// A forger sends measured_js to arm_proc's listen addresses while the stack is up.
     pub forger: bool,
+    /// The planner is SIGKILLed once, as soon as its journal shows a recovery command sent and
+    /// not answered (the link's silence faults the arm; the recovery that follows is hit).
+    pub kill_planner_in_recovery: bool,
     pub seed: u64,
     /// The longest an episode may run before the launcher is stopped.
     pub timeout: Duration,
@@ -126,6 +129,13 @@ pub struct EpisodeResult {
     /// said so at exit (none for one killed), and how many instances said it.
     pub refused_unknown: u64,
     pub link_accounts: u64,
+    /// Primitives the arm refused without motion (the journal's outcome kinds).
+    pub refused_commands: u64,
+    /// The End record's actions reached the configured action cap.
+    pub ended_at_action_cap: bool,
+    /// Planner kills (scheduled or triggered) done while its journal showed a recovery command
+    /// sent and not answered.
+    pub planner_kills_in_recovery: u64,
 }
 
 impl EpisodeResult {
@@ -399,10 +409,42 @@ pub fn run_episode(
         {
             result.forger = Some(f.stop());
         }
-        if !setup.process_faults || procs.planner_exited {
+        if procs.planner_exited {
             continue;
         }
-        phase = step(phase, &procs, faults, &mut result, start, now, say);
+        if setup.kill_planner_in_recovery {
+            phase = match phase {
+                Phase::WaitingUp => {
+                    kill_planner_if_in_recovery(setup, &procs, &mut result, start, now, say)
+                }
+                // Its restart is followed like a scheduled fault's; no other fault is taken.
+                other => {
+                    let mut none = VecDeque::new();
+                    step(
+                        other,
+                        &procs,
+                        &mut none,
+                        &mut result,
+                        (start, now),
+                        &run_dir,
+                        say,
+                    )
+                }
+            };
+            continue;
+        }
+        if !setup.process_faults {
+            continue;
+        }
+        phase = step(
+            phase,
+            &procs,
+            faults,
+            &mut result,
+            (start, now),
+            &run_dir,
+            say,
+        );
     };
     // What is still in the pipes after the exit.
     while let Ok((at, line)) = lines.recv_timeout(Duration::from_millis(200)) {
@@ -432,14 +474,61 @@ pub fn run_episode(
     Ok(result)
 }
 
+/// The journal's last record is a recovery command sent and not yet answered.
+fn recovery_in_flight(run_dir: &Path) -> bool {
+    let (records, _, _) = read_journal(&run_dir.join("journal.jsonl"));
+    matches!(records.last(), Some(Record::RecoverySent { .. }))
+}
+
+/// In a recovery-kill run: SIGKILLs the planner (once) while a recovery command is in flight,
+/// then follows its restart like any fault's.
+fn kill_planner_if_in_recovery(
+    setup: &EpisodeSetup,
+    procs: &Processes,
+    result: &mut EpisodeResult,
+    start: Instant,
+    now: Instant,
+    say: &dyn Fn(&str),
+) -> Phase {
+    let done = result.faults.iter().any(|f| f.target == Target::Planner);
+    let Some(&pid) = procs.pid.get(&Target::Planner) else {
+        return Phase::WaitingUp;
+    };
+    if done || !procs.all_up() || !recovery_in_flight(&setup.run_dir()) {
+        return Phase::WaitingUp;
+    }
+    send_signal(pid, libc::SIGKILL);
+    let at_s = now.duration_since(start).as_secs_f64();
+    say(&format!(
+        "episode {}: SIGKILL planner_proc (pid {pid}) at {at_s:.1} s, during a recovery command",
+        result.index
+    ));
+    result.planner_kills_in_recovery += 1;
+    result.faults.push(FaultRecord {
+        episode: result.index,
+        target: Target::Planner,
+        kind: FaultKind::Kill,
+        at_s,
+        pid,
+        stopped_s: None,
+        restarted: false,
+        ended_first: false,
+        ready_after_s: None,
+    });
+    Phase::Restarting {
+        record: result.faults.len() - 1,
+        since: now,
+    }
+}
+
 /// One turn of the fault loop: schedule, do, and follow the next fault.
 fn step(
     phase: Phase,
     procs: &Processes,
     faults: &mut VecDeque<Fault>,
     result: &mut EpisodeResult,
-    start: Instant,
-    now: Instant,
+    (start, now): (Instant, Instant),
+    run_dir: &Path,
     say: &dyn Fn(&str),
 ) -> Phase {
     match phase {
@@ -457,6 +546,9 @@ fn step(
                 faults.push_front(fault);
                 return Phase::WaitingUp;
             };
+            if fault.target == Target::Planner {
+                result.planner_kills_in_recovery += recovery_in_flight(run_dir) as u64;
+            }
             let signal = match fault.kind {
                 FaultKind::Kill => libc::SIGKILL,
                 FaultKind::Stop => libc::SIGSTOP,
@@ -591,6 +683,22 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
         Record::End { reason, .. } => Some(reason.clone()),
         _ => None,
     });
+    let cap = stack_config::StackConfig::defaults().map_or(u32::MAX, |c| c.planner.max_actions);
+    r.ended_at_action_cap = records
+        .iter()
+        .any(|rec| matches!(rec, Record::End { actions, .. } if *actions >= cap));
+    r.refused_commands = records
+        .iter()
+        .filter(|rec| {
+            matches!(
+                rec,
+                Record::Outcome {
+                    outcome_kind: Some(OutcomeKind::Rejected | OutcomeKind::RejectedArmFaulted),
+                    ..
+                }
+            )
+        })
+        .count() as u64;
     let mut journaled = std::collections::HashSet::new();
     let mut recovery_kind = HashMap::new();
     for rec in &records {
@@ -754,6 +862,7 @@ mod tests {
             dir: PathBuf::from("/tmp/x"),
             bin_dir: PathBuf::from("/tmp/bin"),
             forger: false,
+            kill_planner_in_recovery: false,
             models_dir: PathBuf::from("/repo/models"),
             base_port: 41000,
             tier: 2,

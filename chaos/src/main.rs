@@ -39,6 +39,11 @@ struct Args {
     /// own (no other fault): it must get no goal, and arm_proc must refuse every datagram
     #[arg(long, default_value_t = 0)]
     forger_runs: u32,
+    /// Episodes with the robot link through the faulty proxy, silent for --silence-s (1 s if 0)
+    /// from 3 s after the stack is up, whose planner is SIGKILLed as soon as its journal shows
+    /// a recovery command sent and not answered (no other fault)
+    #[arg(long, default_value_t = 0)]
+    recovery_kill_runs: u32,
     /// Datagrams dropped, percent (each direction)
     #[arg(long, default_value_t = 1.0)]
     drop_pct: f64,
@@ -152,16 +157,33 @@ fn main() -> ExitCode {
     let mut faults: VecDeque<_> = plan.faults.iter().copied().collect();
     let mut udp: VecDeque<_> = plan.udp_runs.iter().copied().collect();
     let mut forger_runs = args.forger_runs;
+    let mut recovery_kill_runs = args.recovery_kill_runs;
+    // The silence faults the arm during the first primitive; the reset that follows waits for
+    // the robot to answer again, and the planner is killed meanwhile.
+    let recovery_link = LinkFaults {
+        silence: Some((
+            3.0,
+            if args.silence_s > 0.0 {
+                args.silence_s
+            } else {
+                1.0
+            },
+        )),
+        ..link
+    };
     let mut episodes = vec![];
     let _ = std::fs::remove_dir_all(&work);
     for index in 0..args.episodes {
-        let (link, process_faults, forger) = if !faults.is_empty() {
-            (args.link_always.then_some(link), true, false)
+        let (link, process_faults, forger, kill_planner_in_recovery) = if !faults.is_empty() {
+            (args.link_always.then_some(link), true, false, false)
         } else if let Some(l) = udp.pop_front() {
-            (Some(l), false, false)
+            (Some(l), false, false, false)
         } else if forger_runs > 0 {
             forger_runs -= 1;
-            (None, false, true)
+            (None, false, true, false)
+        } else if recovery_kill_runs > 0 {
+            recovery_kill_runs -= 1;
+            (Some(recovery_link), false, false, true)
         } else {
             break;
         };
@@ -183,6 +205,7 @@ fn main() -> ExitCode {
             link,
             process_faults,
             forger,
+            kill_planner_in_recovery,
             seed: args.seed.wrapping_mul(1000).wrapping_add(index as u64),
             timeout: Duration::from_secs_f64(args.episode_timeout_s),
         };
@@ -211,6 +234,12 @@ fn main() -> ExitCode {
     let totals = report::totals(&episodes);
     let restart_goal = (!args.no_restart_goal).then_some(RESTART_GOAL_S);
     let mut failures = report::check(&rows, &totals, restart_goal);
+    if totals.planner_kills_in_recovery < args.recovery_kill_runs as u64 {
+        failures.push(report::Failure(format!(
+            "the planner was killed during a recovery command {} times in {} recovery-kill runs",
+            totals.planner_kills_in_recovery, args.recovery_kill_runs
+        )));
+    }
     if !faults.is_empty() || !udp.is_empty() {
         failures.push(report::Failure(format!(
             "{} faults and {} UDP runs not done within {} episodes",

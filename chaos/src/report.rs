@@ -70,6 +70,11 @@ pub struct Totals {
     pub refused_unknown_in_forger_runs: u64,
     pub forger_runs_without_link_account: usize,
     pub commands_executed: u64,
+    /// Primitives the arm refused without motion.
+    pub refused_commands: u64,
+    /// Episodes that ended at the action cap after the arm refused a primitive.
+    pub action_cap_after_refusals: usize,
+    pub planner_kills_in_recovery: u64,
 }
 
 pub fn totals(episodes: &[EpisodeResult]) -> Totals {
@@ -95,6 +100,9 @@ pub fn totals(episodes: &[EpisodeResult]) -> Totals {
         t.world_restarts += e.world_starts.saturating_sub(1);
         t.world_resumed += e.world_resumed;
         t.commands_executed += e.commands_executed;
+        t.refused_commands += e.refused_commands;
+        t.action_cap_after_refusals += (e.ended_at_action_cap && e.refused_commands > 0) as usize;
+        t.planner_kills_in_recovery += e.planner_kills_in_recovery;
         if let Some(forger) = e.forger {
             t.forger_runs += 1;
             t.forged += forger.forged;
@@ -159,6 +167,13 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
         format!(
             "{} episodes ended for want of an arm outcome",
             t.no_arm_outcome
+        ),
+    );
+    need(
+        t.action_cap_after_refusals == 0,
+        format!(
+            "{} episodes ended at the action cap after refused commands",
+            t.action_cap_after_refusals
         ),
     );
     need(
@@ -238,6 +253,14 @@ pub fn table(rows: &[FaultRow], t: &Totals) -> String {
             t.commands_executed.to_string(),
         ),
         ("commands executed twice", t.executed_twice.to_string()),
+        (
+            "primitives refused by the arm (of them, episodes then ended at the action cap)",
+            format!("{} ({})", t.refused_commands, t.action_cap_after_refusals),
+        ),
+        (
+            "planner kills during a recovery command",
+            t.planner_kills_in_recovery.to_string(),
+        ),
         (
             "journal records lost (executed, not journaled)",
             t.lost_records.to_string(),

@@ -137,6 +137,10 @@ pub enum Implausible {
     JawOutOfLimits { value: f64 },
     /// The jaw moved `step` in `dt_s`.
     JawJump { step: f64, dt_s: f64 },
+    /// Stamped `stamp_s` by the streamer's clock, earlier than the last one taken (`was_s`):
+    /// a datagram overtaken by a later one, or another session of the robot (it restarted,
+    /// its clock from zero).
+    Older { stamp_s: f64, was_s: f64 },
 }
 
 impl std::fmt::Display for Implausible {
@@ -157,6 +161,10 @@ impl std::fmt::Display for Implausible {
             Implausible::JawJump { step, dt_s } => {
                 write!(f, "jaw jumped {step:.4} in {:.1} ms", dt_s * 1e3)
             }
+            Implausible::Older { stamp_s, was_s } => write!(
+                f,
+                "stamped {stamp_s:.3} s by the streamer, before the last one taken ({was_s:.3} s)"
+            ),
         }
     }
 }
@@ -166,6 +174,20 @@ impl std::fmt::Display for Implausible {
 pub struct Plausibility {
     joints: Option<(Joints, u64)>,
     jaw: Option<(f64, u64)>,
+    /// The streamer's stamps of the last joints and jaw taken (each its own command).
+    joints_stamp_s: Option<f64>,
+    jaw_stamp_s: Option<f64>,
+}
+
+/// A measurement stamped before the last one taken of its kind is refused; a stamp that is not
+/// finite says nothing (and is kept as no reference).
+fn check_stamp(last: Option<f64>, stamp_s: f64) -> Result<(), Implausible> {
+    if let Some(was_s) = last
+        && stamp_s < was_s
+    {
+        return Err(Implausible::Older { stamp_s, was_s });
+    }
+    Ok(())
 }
 
 fn allowed_step(limit: f64, dt_s: f64) -> f64 {
@@ -173,14 +195,16 @@ fn allowed_step(limit: f64, dt_s: f64) -> f64 {
 }
 
 impl Plausibility {
-    /// Takes `q`, received at `now_ns`, as the reference if a robot could have produced it.
-    pub fn joints(&mut self, q: &Joints, now_ns: u64) -> Result<(), Implausible> {
+    /// Takes `q`, stamped `stamp_s` by the streamer and received at `now_ns`, as the reference
+    /// if a robot could have produced it.
+    pub fn joints(&mut self, q: &Joints, stamp_s: f64, now_ns: u64) -> Result<(), Implausible> {
         for (joint, (&value, (lo, hi))) in q.iter().zip(JOINT_LIMITS).enumerate() {
             let tol = MEASURED_LIMIT_TOLERANCE[joint];
             if !(lo - tol..=hi + tol).contains(&value) {
                 return Err(Implausible::OutOfLimits { joint, value });
             }
         }
+        check_stamp(self.joints_stamp_s, stamp_s)?;
         if let Some((prev, at)) = self.joints {
             let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
             for joint in 0..6 {
@@ -191,15 +215,17 @@ impl Plausibility {
             }
         }
         self.joints = Some((*q, now_ns));
+        self.joints_stamp_s = stamp_s.is_finite().then_some(stamp_s);
         Ok(())
     }
 
     /// Likewise for the jaw angle.
-    pub fn jaw(&mut self, value: f64, now_ns: u64) -> Result<(), Implausible> {
+    pub fn jaw(&mut self, value: f64, stamp_s: f64, now_ns: u64) -> Result<(), Implausible> {
         let (lo, hi) = JAW_LIMITS;
         if !(lo - MEASURED_JAW_TOLERANCE..=hi + MEASURED_JAW_TOLERANCE).contains(&value) {
             return Err(Implausible::JawOutOfLimits { value });
         }
+        check_stamp(self.jaw_stamp_s, stamp_s)?;
         if let Some((prev, at)) = self.jaw {
             let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
             let step = (value - prev).abs();
@@ -208,6 +234,7 @@ impl Plausibility {
             }
         }
         self.jaw = Some((value, now_ns));
+        self.jaw_stamp_s = stamp_s.is_finite().then_some(stamp_s);
         Ok(())
     }
 
@@ -287,26 +314,55 @@ mod tests {
     #[test]
     fn motion_a_robot_can_make_passes_and_a_jump_does_not() {
         let mut p = Plausibility::default();
-        p.joints(&HOME, 0).unwrap();
+        p.joints(&HOME, 0.0, 0).unwrap();
         // Yaw at its velocity limit for 10 ms.
         let mut q = HOME;
         q[0] += VELOCITY_LIMITS[0] * 0.010;
-        p.joints(&q, 10 * MS).unwrap();
+        p.joints(&q, 0.0, 10 * MS).unwrap();
         // Back to back arrivals, one streamer period apart in what they say.
         q[0] += VELOCITY_LIMITS[0] * 0.010;
-        p.joints(&q, 10 * MS + 1000).unwrap();
+        p.joints(&q, 0.0, 10 * MS + 1000).unwrap();
         // A forged pose half a radian away.
         let mut jump = q;
         jump[1] += 0.5;
-        let e = p.joints(&jump, 20 * MS).unwrap_err();
+        let e = p.joints(&jump, 0.0, 20 * MS).unwrap_err();
         assert!(matches!(e, Implausible::Jump { joint: 1, .. }), "{e}");
         // The reference stayed the last plausible one.
         q[0] += VELOCITY_LIMITS[0] * 0.010;
-        p.joints(&q, 30 * MS).unwrap();
+        p.joints(&q, 0.0, 30 * MS).unwrap();
         // After a long silence a large, slow-enough move is plausible.
         let mut far = q;
         far[1] += 0.5;
-        p.joints(&far, 1_000 * MS).unwrap();
+        p.joints(&far, 0.0, 1_000 * MS).unwrap();
+    }
+
+    #[test]
+    fn a_measurement_stamped_before_the_last_one_taken_is_refused_until_forgotten() {
+        let mut p = Plausibility::default();
+        p.joints(&HOME, 35.0, 0).unwrap();
+        p.jaw(0.5, 35.0, 0).unwrap();
+        // The same robot a period later; a duplicate of a datagram is no older.
+        p.joints(&HOME, 35.002, 2 * MS).unwrap();
+        p.joints(&HOME, 35.002, 2 * MS).unwrap();
+        // Overtaken on the way, or a robot that restarted at the same pose: its clock from 0.
+        for stamp in [35.001, 0.004] {
+            assert!(matches!(
+                p.joints(&HOME, stamp, 4 * MS),
+                Err(Implausible::Older { .. })
+            ));
+        }
+        assert!(matches!(
+            p.jaw(0.5, 0.004, 4 * MS),
+            Err(Implausible::Older { .. })
+        ));
+        // A reset forgets: the new session is taken from then on.
+        p.forget();
+        p.joints(&HOME, 0.006, 6 * MS).unwrap();
+        p.jaw(0.5, 0.006, 6 * MS).unwrap();
+        p.joints(&HOME, 0.008, 8 * MS).unwrap();
+        // A stamp that is not finite is no reference.
+        p.joints(&HOME, f64::NAN, 10 * MS).unwrap();
+        p.joints(&HOME, 0.001, 12 * MS).unwrap();
     }
 
     #[test]
@@ -315,21 +371,24 @@ mod tests {
         let mut q = HOME;
         q[2] = -0.01;
         assert!(matches!(
-            p.joints(&q, 0),
+            p.joints(&q, 0.0, 0),
             Err(Implausible::OutOfLimits { joint: 2, .. })
         ));
         q[2] = -0.004; // within the tolerance past the limit
-        p.joints(&q, 0).unwrap();
+        p.joints(&q, 0.0, 0).unwrap();
         let mut moved = q;
         moved[0] = 1.0;
-        assert!(p.joints(&moved, MS).is_err());
+        assert!(p.joints(&moved, 0.0, MS).is_err());
         p.forget();
-        p.joints(&moved, 2 * MS).unwrap();
+        p.joints(&moved, 0.0, 2 * MS).unwrap();
         assert!(matches!(
-            p.jaw(2.0, 0),
+            p.jaw(2.0, 0.0, 0),
             Err(Implausible::JawOutOfLimits { .. })
         ));
-        p.jaw(0.5, 0).unwrap();
-        assert!(matches!(p.jaw(1.2, MS), Err(Implausible::JawJump { .. })));
+        p.jaw(0.5, 0.0, 0).unwrap();
+        assert!(matches!(
+            p.jaw(1.2, 0.0, MS),
+            Err(Implausible::JawJump { .. })
+        ));
     }
 }

@@ -426,7 +426,7 @@ fn check_plausibility(steps: &[MeasurementStep]) {
             joints_ref = None;
             jaw_ref = None;
         }
-        if p.joints(&q, now).is_ok() {
+        if p.joints(&q, now as f64 * 1e-9, now).is_ok() {
             for j in 0..6 {
                 let (lo, hi) = JOINT_LIMITS[j];
                 let tol = MEASURED_LIMIT_TOLERANCE[j];
@@ -444,7 +444,7 @@ fn check_plausibility(steps: &[MeasurementStep]) {
             }
             joints_ref = Some((q, now));
         }
-        if p.jaw(jaw, now).is_ok() {
+        if p.jaw(jaw, now as f64 * 1e-9, now).is_ok() {
             let (lo, hi) = JAW_LIMITS;
             assert!(jaw >= lo - MEASURED_JAW_TOLERANCE && jaw <= hi + MEASURED_JAW_TOLERANCE);
             if let Some((prev, at)) = jaw_ref {

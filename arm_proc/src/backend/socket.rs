@@ -276,15 +276,22 @@ fn take_datagram(bytes: &[u8], channel: &ArmChannel, plausibility: &mut Plausibi
     let now = monotonic_ns();
     let mut m = channel.measured.load();
     let (verdict, refused) = match protocol::decode_measured(bytes) {
-        Ok(Measured::Joints { position, .. }) => (
-            plausibility.joints(&position, now).map(|()| {
+        Ok(Measured::Joints {
+            position,
+            timestamp_s,
+            ..
+        }) => (
+            plausibility.joints(&position, timestamp_s, now).map(|()| {
                 m.joints = position;
                 m.joints_ns = now;
             }),
             &mut m.joints_refused,
         ),
-        Ok(Measured::Jaw { position, .. }) => (
-            plausibility.jaw(position, now).map(|()| {
+        Ok(Measured::Jaw {
+            position,
+            timestamp_s,
+        }) => (
+            plausibility.jaw(position, timestamp_s, now).map(|()| {
                 m.jaw = position;
                 m.jaw_ns = now;
             }),
