@@ -41,6 +41,9 @@ CHAOS=(target/debug/chaos --seed 7 --episode-timeout-s 150 --no-restart-goal
   --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0)
 "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --link-always --drop-pct 1 \
   --min-delay-s 0.5 --max-delay-s 3 --forger-runs 1 --work "$SMOKE_DIR/chaos"
+echo "[test] fault campaign: the planner SIGKILLed during a recovery command (the link's silence faults the arm first)"
+"${CHAOS[@]}" --bin-dir target/debug --kills-per-target 0 --recovery-kill-runs 1 --drop-pct 0 \
+  --work "$SMOKE_DIR/chaos_recovery"
 echo "[test] fault campaign: an arm_proc built without its step clamp is caught by the safety monitor"
 BROKEN="$SMOKE_DIR/broken_arm"
 mkdir -p "$BROKEN"
