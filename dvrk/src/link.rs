@@ -125,6 +125,13 @@ pub const MEASURED_JAW_TOLERANCE: f64 = 0.1;
 /// arrive back to back, each a streamer period apart in what it says.
 pub const VELOCITY_MARGIN: f64 = 1.5;
 pub const SLACK_S: f64 = 0.02;
+/// How much further a streamer's stamp may advance than the time between the receipt of the
+/// last measurement taken and this one: a datagram read late (its thread stalled, or held
+/// behind another) makes the next look early by up to the delay, one streamer period or two
+/// per datagram when a queue is read back to back. A corrupted stamp ahead by more is refused;
+/// one within it can make the true ones after it look older for at most this long, about two
+/// datagrams, short of the three refusals in a row that fault the arm.
+pub const STAMP_SLACK_S: f64 = 0.005;
 
 /// Why a measurement was refused.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -141,6 +148,10 @@ pub enum Implausible {
     /// a datagram overtaken by a later one, or another session of the robot (it restarted,
     /// its clock from zero).
     Older { stamp_s: f64, was_s: f64 },
+    /// Stamped `stamp_s`, further ahead of the last one taken (`was_s`) than the `dt_s` since
+    /// it was received allows (plus [`STAMP_SLACK_S`]): no streamer's clock runs ahead of
+    /// ours; a corrupted stamp. Taken, it would make every true one after it look older.
+    Ahead { stamp_s: f64, was_s: f64, dt_s: f64 },
 }
 
 impl std::fmt::Display for Implausible {
@@ -165,6 +176,16 @@ impl std::fmt::Display for Implausible {
                 f,
                 "stamped {stamp_s:.3} s by the streamer, before the last one taken ({was_s:.3} s)"
             ),
+            Implausible::Ahead {
+                stamp_s,
+                was_s,
+                dt_s,
+            } => write!(
+                f,
+                "stamped {stamp_s:.3} s by the streamer, {:.1} ms after the last one taken, received {:.1} ms before",
+                (stamp_s - was_s) * 1e3,
+                dt_s * 1e3
+            ),
         }
     }
 }
@@ -174,20 +195,36 @@ impl std::fmt::Display for Implausible {
 pub struct Plausibility {
     joints: Option<(Joints, u64)>,
     jaw: Option<(f64, u64)>,
-    /// The streamer's stamps of the last joints and jaw taken (each its own command).
-    joints_stamp_s: Option<f64>,
-    jaw_stamp_s: Option<f64>,
+    /// The streamer's stamps of the last joints and jaw taken (each its own command), with
+    /// when they were received.
+    joints_stamp: Option<(f64, u64)>,
+    jaw_stamp: Option<(f64, u64)>,
 }
 
-/// A measurement stamped before the last one taken of its kind is refused; a stamp that is not
-/// finite says nothing (and is kept as no reference).
-fn check_stamp(last: Option<f64>, stamp_s: f64) -> Result<(), Implausible> {
-    if let Some(was_s) = last
-        && stamp_s < was_s
-    {
+/// A measurement stamped before the last one taken of its kind, or further after it than the
+/// time since allows, is refused; a stamp that is not finite says nothing (and is kept as no
+/// reference).
+fn check_stamp(last: Option<(f64, u64)>, stamp_s: f64, now_ns: u64) -> Result<(), Implausible> {
+    let Some((was_s, at)) = last else {
+        return Ok(());
+    };
+    let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
+    if stamp_s < was_s {
         return Err(Implausible::Older { stamp_s, was_s });
     }
+    if stamp_s - was_s > dt_s + STAMP_SLACK_S {
+        return Err(Implausible::Ahead {
+            stamp_s,
+            was_s,
+            dt_s,
+        });
+    }
     Ok(())
+}
+
+/// What a taken measurement's stamp leaves as the reference.
+fn stamp_reference(stamp_s: f64, now_ns: u64) -> Option<(f64, u64)> {
+    stamp_s.is_finite().then_some((stamp_s, now_ns))
 }
 
 fn allowed_step(limit: f64, dt_s: f64) -> f64 {
@@ -204,7 +241,7 @@ impl Plausibility {
                 return Err(Implausible::OutOfLimits { joint, value });
             }
         }
-        check_stamp(self.joints_stamp_s, stamp_s)?;
+        check_stamp(self.joints_stamp, stamp_s, now_ns)?;
         if let Some((prev, at)) = self.joints {
             let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
             for joint in 0..6 {
@@ -215,7 +252,7 @@ impl Plausibility {
             }
         }
         self.joints = Some((*q, now_ns));
-        self.joints_stamp_s = stamp_s.is_finite().then_some(stamp_s);
+        self.joints_stamp = stamp_reference(stamp_s, now_ns);
         Ok(())
     }
 
@@ -225,7 +262,7 @@ impl Plausibility {
         if !(lo - MEASURED_JAW_TOLERANCE..=hi + MEASURED_JAW_TOLERANCE).contains(&value) {
             return Err(Implausible::JawOutOfLimits { value });
         }
-        check_stamp(self.jaw_stamp_s, stamp_s)?;
+        check_stamp(self.jaw_stamp, stamp_s, now_ns)?;
         if let Some((prev, at)) = self.jaw {
             let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
             let step = (value - prev).abs();
@@ -234,7 +271,7 @@ impl Plausibility {
             }
         }
         self.jaw = Some((value, now_ns));
-        self.jaw_stamp_s = stamp_s.is_finite().then_some(stamp_s);
+        self.jaw_stamp = stamp_reference(stamp_s, now_ns);
         Ok(())
     }
 
@@ -363,6 +400,30 @@ mod tests {
         // A stamp that is not finite is no reference.
         p.joints(&HOME, f64::NAN, 10 * MS).unwrap();
         p.joints(&HOME, 0.001, 12 * MS).unwrap();
+    }
+
+    #[test]
+    fn a_stamp_ahead_of_the_time_since_is_refused_and_leaves_the_reference() {
+        let mut p = Plausibility::default();
+        p.joints(&HOME, 10.000, 0).unwrap();
+        // A bit flip in the stamp's hundredths: 40 ms ahead, 2 ms after.
+        let e = p.joints(&HOME, 10.042, 2 * MS).unwrap_err();
+        assert!(matches!(e, Implausible::Ahead { .. }), "{e}");
+        // The true ones go on being taken.
+        p.joints(&HOME, 10.004, 4 * MS).unwrap();
+        // A queue read back to back after the reading thread stalled: each a period ahead of
+        // the one before, received microseconds apart.
+        for k in 1..=15u64 {
+            p.joints(&HOME, 10.004 + 0.002 * k as f64, 34 * MS + k * 1000)
+                .unwrap();
+        }
+        // After a silence the stamp has moved on as much as the time.
+        p.joints(&HOME, 10.998, 1_000 * MS).unwrap();
+        assert!(matches!(
+            p.jaw(0.5, 10.998, 1_000 * MS)
+                .and(p.jaw(0.5, 11.2, 1_002 * MS)),
+            Err(Implausible::Ahead { .. })
+        ));
     }
 
     #[test]
