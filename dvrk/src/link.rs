@@ -125,12 +125,10 @@ pub const MEASURED_JAW_TOLERANCE: f64 = 0.1;
 /// arrive back to back, each a streamer period apart in what it says.
 pub const VELOCITY_MARGIN: f64 = 1.5;
 pub const SLACK_S: f64 = 0.02;
-/// How much further a streamer's stamp may advance than the time between the receipt of the
-/// last measurement taken and this one: a datagram read late (its thread stalled, or held
-/// behind another) makes the next look early by up to the delay, one streamer period or two
-/// per datagram when a queue is read back to back. A corrupted stamp ahead by more is refused;
-/// one within it can make the true ones after it look older for at most this long, about two
-/// datagrams, short of the three refusals in a row that fault the arm.
+/// How much earlier than the least delay yet seen a stamp may be received (jitter of the
+/// least delay itself). A corrupted stamp ahead by more is refused; one within it can make
+/// the true ones after it look older for at most this long, about two datagrams, short of the
+/// three refusals in a row that fault the arm.
 pub const STAMP_SLACK_S: f64 = 0.005;
 
 /// Why a measurement was refused.
@@ -148,10 +146,10 @@ pub enum Implausible {
     /// a datagram overtaken by a later one, or another session of the robot (it restarted,
     /// its clock from zero).
     Older { stamp_s: f64, was_s: f64 },
-    /// Stamped `stamp_s`, further ahead of the last one taken (`was_s`) than the `dt_s` since
-    /// it was received allows (plus [`STAMP_SLACK_S`]): no streamer's clock runs ahead of
-    /// ours; a corrupted stamp. Taken, it would make every true one after it look older.
-    Ahead { stamp_s: f64, was_s: f64, dt_s: f64 },
+    /// Stamped `stamp_s`, `early_s` later than its receipt allows (the least delay yet seen
+    /// from a stamp to its receipt, less [`STAMP_SLACK_S`]): no true stamp is; a corrupted
+    /// one. Taken, it would make every true one after it look older.
+    Ahead { stamp_s: f64, early_s: f64 },
 }
 
 impl std::fmt::Display for Implausible {
@@ -176,15 +174,10 @@ impl std::fmt::Display for Implausible {
                 f,
                 "stamped {stamp_s:.3} s by the streamer, before the last one taken ({was_s:.3} s)"
             ),
-            Implausible::Ahead {
-                stamp_s,
-                was_s,
-                dt_s,
-            } => write!(
+            Implausible::Ahead { stamp_s, early_s } => write!(
                 f,
-                "stamped {stamp_s:.3} s by the streamer, {:.1} ms after the last one taken, received {:.1} ms before",
-                (stamp_s - was_s) * 1e3,
-                dt_s * 1e3
+                "stamped {stamp_s:.3} s by the streamer, {:.1} ms later than its receipt allows",
+                early_s * 1e3
             ),
         }
     }
@@ -195,36 +188,66 @@ impl std::fmt::Display for Implausible {
 pub struct Plausibility {
     joints: Option<(Joints, u64)>,
     jaw: Option<(f64, u64)>,
-    /// The streamer's stamps of the last joints and jaw taken (each its own command), with
-    /// when they were received.
-    joints_stamp: Option<(f64, u64)>,
-    jaw_stamp: Option<(f64, u64)>,
+    /// The streamer's clock as each of its commands (joints, jaw) showed it.
+    joints_clock: Option<StreamClock>,
+    jaw_clock: Option<StreamClock>,
 }
 
-/// A measurement stamped before the last one taken of its kind, or further after it than the
-/// time since allows, is refused; a stamp that is not finite says nothing (and is kept as no
-/// reference).
-fn check_stamp(last: Option<(f64, u64)>, stamp_s: f64, now_ns: u64) -> Result<(), Implausible> {
-    let Some((was_s, at)) = last else {
-        return Ok(());
-    };
-    let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
-    if stamp_s < was_s {
-        return Err(Implausible::Older { stamp_s, was_s });
-    }
-    if stamp_s - was_s > dt_s + STAMP_SLACK_S {
-        return Err(Implausible::Ahead {
-            stamp_s,
-            was_s,
-            dt_s,
-        });
-    }
-    Ok(())
+/// A streamer's clock as the arm sees it: the last stamp taken, and the least delay yet seen
+/// from a stamp to its receipt (on one host a constant, plus however late each datagram was
+/// read). A true stamp is never later than its receipt less that least delay; a corrupted one
+/// may be. The least delay may grow by [`CLOCK_DRIFT`] of the time since, so that a streamer
+/// whose clock runs a little slow is followed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StreamClock {
+    last_s: f64,
+    least_delay_s: f64,
+    at_ns: u64,
 }
 
-/// What a taken measurement's stamp leaves as the reference.
-fn stamp_reference(stamp_s: f64, now_ns: u64) -> Option<(f64, u64)> {
-    stamp_s.is_finite().then_some((stamp_s, now_ns))
+/// How fast the streamer's clock may fall behind ours, a fraction of the time.
+const CLOCK_DRIFT: f64 = 1e-4;
+
+impl StreamClock {
+    /// The clock after a measurement stamped `stamp_s` and received at `now_ns`, or why the
+    /// stamp is refused: before the last one taken, or later than its receipt allows.
+    fn judge(
+        clock: Option<StreamClock>,
+        stamp_s: f64,
+        now_ns: u64,
+    ) -> Result<Option<StreamClock>, Implausible> {
+        if !stamp_s.is_finite() {
+            // Says nothing: keep the clock as it was.
+            return Ok(clock);
+        }
+        let delay_s = now_ns as f64 * 1e-9 - stamp_s;
+        let Some(c) = clock else {
+            return Ok(Some(StreamClock {
+                last_s: stamp_s,
+                least_delay_s: delay_s,
+                at_ns: now_ns,
+            }));
+        };
+        if stamp_s < c.last_s {
+            return Err(Implausible::Older {
+                stamp_s,
+                was_s: c.last_s,
+            });
+        }
+        let since_s = now_ns.saturating_sub(c.at_ns) as f64 * 1e-9;
+        let least_delay_s = c.least_delay_s + since_s * CLOCK_DRIFT;
+        if delay_s < least_delay_s - STAMP_SLACK_S {
+            return Err(Implausible::Ahead {
+                stamp_s,
+                early_s: least_delay_s - delay_s,
+            });
+        }
+        Ok(Some(StreamClock {
+            last_s: stamp_s,
+            least_delay_s: least_delay_s.min(delay_s),
+            at_ns: now_ns,
+        }))
+    }
 }
 
 fn allowed_step(limit: f64, dt_s: f64) -> f64 {
@@ -241,7 +264,7 @@ impl Plausibility {
                 return Err(Implausible::OutOfLimits { joint, value });
             }
         }
-        check_stamp(self.joints_stamp, stamp_s, now_ns)?;
+        let clock = StreamClock::judge(self.joints_clock, stamp_s, now_ns)?;
         if let Some((prev, at)) = self.joints {
             let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
             for joint in 0..6 {
@@ -252,7 +275,7 @@ impl Plausibility {
             }
         }
         self.joints = Some((*q, now_ns));
-        self.joints_stamp = stamp_reference(stamp_s, now_ns);
+        self.joints_clock = clock;
         Ok(())
     }
 
@@ -262,7 +285,7 @@ impl Plausibility {
         if !(lo - MEASURED_JAW_TOLERANCE..=hi + MEASURED_JAW_TOLERANCE).contains(&value) {
             return Err(Implausible::JawOutOfLimits { value });
         }
-        check_stamp(self.jaw_stamp, stamp_s, now_ns)?;
+        let clock = StreamClock::judge(self.jaw_clock, stamp_s, now_ns)?;
         if let Some((prev, at)) = self.jaw {
             let dt_s = now_ns.saturating_sub(at) as f64 * 1e-9;
             let step = (value - prev).abs();
@@ -271,7 +294,7 @@ impl Plausibility {
             }
         }
         self.jaw = Some((value, now_ns));
-        self.jaw_stamp = stamp_reference(stamp_s, now_ns);
+        self.jaw_clock = clock;
         Ok(())
     }
 
@@ -397,9 +420,10 @@ mod tests {
         p.joints(&HOME, 0.006, 6 * MS).unwrap();
         p.jaw(0.5, 0.006, 6 * MS).unwrap();
         p.joints(&HOME, 0.008, 8 * MS).unwrap();
-        // A stamp that is not finite is no reference.
+        // A stamp that is not finite says nothing: the clock stays as it was.
         p.joints(&HOME, f64::NAN, 10 * MS).unwrap();
-        p.joints(&HOME, 0.001, 12 * MS).unwrap();
+        assert!(p.joints(&HOME, 0.001, 12 * MS).is_err());
+        p.joints(&HOME, 0.012, 12 * MS).unwrap();
     }
 
     #[test]
@@ -417,6 +441,12 @@ mod tests {
             p.joints(&HOME, 10.004 + 0.002 * k as f64, 34 * MS + k * 1000)
                 .unwrap();
         }
+        // A datagram held back 52 ms on the way (behind one the streamer sent after a stall of
+        // its own), then the next on time: the late one is no reference for how early a stamp
+        // may come.
+        p.joints(&HOME, 10.036, 88 * MS).unwrap();
+        p.joints(&HOME, 10.088, 88 * MS + 500).unwrap();
+        p.joints(&HOME, 10.090, 90 * MS + 500).unwrap();
         // After a silence the stamp has moved on as much as the time.
         p.joints(&HOME, 10.998, 1_000 * MS).unwrap();
         assert!(matches!(
