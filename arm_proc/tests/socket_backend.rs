@@ -811,6 +811,10 @@ fn a_robot_restarted_elsewhere_within_the_timeout_gets_no_goal_until_a_reset() {
         at[0][0] += if (round / 2) % 2 == 0 { 0.5 } else { 0.0 };
         let from = peer.addrs;
         drop(peer);
+        // A restart takes time (the launcher's first restart delay is 0.1 s, a dVRK console
+        // takes seconds), here less than the measurement timeout: goals streamed meanwhile
+        // would reach the new robot before it says where it is.
+        std::thread::sleep(Duration::from_millis(50));
         peer = Peer::start_from(from, listen, at);
         assert!(
             wait_until(Duration::from_secs(2), || shared.report.load().fault_kind

@@ -22,6 +22,7 @@ use dvrk::protocol::{self, Datagram, Measured, ProtocolError};
 use platform::clock::monotonic_ns;
 
 use super::{ArmBackend, BackendHealth, Measurement};
+use crate::controller::PAUSE_AFTER_NS;
 use crate::trajectory::DualPose;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -227,9 +228,10 @@ fn serve(
             next_send + period_ns
         };
         let setpoint = channel.setpoint.load();
+        let measured = channel.measured.load();
         let Some(peer) = pin
             .peer()
-            .filter(|_| setpoint.valid && !refusing(&channel.measured.load()))
+            .filter(|_| setpoint.valid && !refusing(&measured) && !stale(&measured, now))
         else {
             continue;
         };
@@ -255,6 +257,14 @@ fn serve(
 /// that reads the measurements, so no goal slips out between a refusal and the loop's next tick.
 fn refusing(m: &ArmMeasured) -> bool {
     m.joints_refused > 0 || m.jaw_refused > 0
+}
+
+/// The arm's newest measurement is older than [`PAUSE_AFTER_NS`]: no goal goes out until one
+/// comes. The motion is paused by then; goals would reach only a robot that stopped answering
+/// (it holds its last goal), or a new one bound in its place before it said where it is (a
+/// world restarted within the silence timeout got the held setpoint as its first goal).
+fn stale(m: &ArmMeasured, now_ns: u64) -> bool {
+    now_ns.saturating_sub(measured_when(m)) > PAUSE_AFTER_NS
 }
 
 /// What the loop asked for after a ResetFault, done on this thread, which owns the pin.
