@@ -685,6 +685,39 @@ fn assert_first_jaw_goals_are(peer: &Peer, jaw: f64, what: &str) {
     }
 }
 
+/// Sends ResetFault `id` while `peer` holds its jaw datagrams back: no jaw goal may go out
+/// before the jaw is measured again; then the jaw comes, the reset completes, and the first jaw
+/// goal of each arm is the robot's jaw, `jaw`.
+fn reset_then_expect_the_measured_jaw(
+    shared: &LoopShared,
+    peer: &Peer,
+    id: u64,
+    jaw: f64,
+    what: &str,
+) {
+    shared.inputs.push(Input::Reset(id)).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(
+        peer.jaw_goals_to(0).is_empty(),
+        "{what}: jaw goals streamed before the jaw was measured again: first {:.4} rad against the robot's {jaw}",
+        peer.jaw_goals_to(0)[0]
+    );
+    peer.jaw_silent.store(false, Ordering::Relaxed);
+    wait_reset_done(shared, id);
+    assert_first_jaw_goals_are(peer, jaw, what);
+}
+
+/// Waits (up to 2 s) until ResetFault `id` is done.
+fn wait_reset_done(shared: &LoopShared, id: u64) {
+    assert!(
+        wait_until(Duration::from_secs(2), || {
+            let r = shared.report.load();
+            r.status == ArmStatus::Done && r.command_id == id
+        }),
+        "the reset {id} did not complete"
+    );
+}
+
 /// Waits for the silence fault of a robot gone silent.
 fn wait_silence_fault(shared: &LoopShared) {
     assert!(wait_until(Duration::from_secs(2), || shared
@@ -741,19 +774,7 @@ fn the_first_jaw_goal_after_a_measurement_gap_is_the_measured_jaw() {
     peer.silent.store(false, Ordering::Relaxed);
     std::thread::sleep(Duration::from_millis(20));
     peer.log.lock().unwrap().clear();
-    shared.inputs.push(Input::Reset(3)).unwrap();
-    std::thread::sleep(Duration::from_millis(100));
-    assert!(
-        peer.jaw_goals_to(0).is_empty(),
-        "jaw goals streamed before the jaw was measured again: first {:.4} rad against the robot's 0.2",
-        peer.jaw_goals_to(0)[0]
-    );
-    peer.jaw_silent.store(false, Ordering::Relaxed);
-    assert!(wait_until(Duration::from_secs(2), || {
-        let r = shared.report.load();
-        r.status == ArmStatus::Done && r.command_id == 3
-    }));
-    assert_first_jaw_goals_are(&peer, 0.2, "after a measurement gap");
+    reset_then_expect_the_measured_jaw(&shared, &peer, 3, 0.2, "after a measurement gap");
     stop_loop(&shared, thread);
 }
 
@@ -773,19 +794,7 @@ fn the_first_jaw_goal_after_a_robot_restart_is_the_measured_jaw() {
     // The robot restarted, on other ports, its jaws at their start; the jaw's datagrams lag.
     let second = Peer::start_with(any, listen, home, 0.5, true);
     std::thread::sleep(Duration::from_millis(20));
-    shared.inputs.push(Input::Reset(4)).unwrap();
-    std::thread::sleep(Duration::from_millis(100));
-    assert!(
-        second.jaw_goals_to(0).is_empty(),
-        "jaw goals streamed to the restarted robot before its jaw was measured: first {:.4} rad against its 0.5",
-        second.jaw_goals_to(0)[0]
-    );
-    second.jaw_silent.store(false, Ordering::Relaxed);
-    assert!(wait_until(Duration::from_secs(2), || {
-        let r = shared.report.load();
-        r.status == ArmStatus::Done && r.command_id == 4
-    }));
-    assert_first_jaw_goals_are(&second, 0.5, "after a robot restart");
+    reset_then_expect_the_measured_jaw(&shared, &second, 4, 0.5, "after a robot restart");
     stop_loop(&shared, thread);
     drop(first);
 }
@@ -842,10 +851,7 @@ fn a_robot_restarted_elsewhere_within_the_timeout_gets_no_goal_until_a_reset() {
         );
         let id = 20 + round as u64;
         shared.inputs.push(Input::Reset(id)).unwrap();
-        assert!(wait_until(Duration::from_secs(2), || {
-            let r = shared.report.load();
-            r.status == ArmStatus::Done && r.command_id == id
-        }));
+        wait_reset_done(&shared, id);
         assert!(wait_until(Duration::from_secs(2), || peer.goals_to(0) > 0));
         let first = peer
             .log
