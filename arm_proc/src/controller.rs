@@ -105,6 +105,8 @@ pub struct Controller {
     last_stamp_ns: u64,
     /// When the last tick ran: a paused motion's clock stands still from then.
     last_tick_ns: u64,
+    /// The last tick found the measurement older than [`PAUSE_AFTER_NS`]: no goal went out.
+    paused: bool,
     /// Largest change per tick of each coordinate (joints of both arms, then jaws).
     #[cfg_attr(feature = "broken-step-clamp", allow(dead_code))]
     step_limit: DualPose,
@@ -144,6 +146,7 @@ impl Controller {
             silent_ticks: 0,
             last_stamp_ns: 0,
             last_tick_ns: 0,
+            paused: false,
             step_limit,
             retired: None,
             pending_reset: None,
@@ -360,6 +363,11 @@ impl Controller {
             }
         }
 
+        let stale = age > PAUSE_AFTER_NS;
+        if !stale && core::mem::replace(&mut self.paused, false) {
+            self.resume_from_the_measured_pose(measured);
+        }
+        self.paused = stale;
         let since_last_tick = now_ns.saturating_sub(self.last_tick_ns);
         self.last_tick_ns = now_ns;
         let target = match &mut self.mode {
@@ -392,7 +400,9 @@ impl Controller {
                 format_args!("non-finite setpoint from the trajectory: holding"),
             );
         }
-        if !matches!(self.mode, Mode::Faulted) {
+        // While paused the setpoint stands still as well as the plan's clock: no goal goes out
+        // (the socket threads withhold on the same age), so nothing may move unheard.
+        if !matches!(self.mode, Mode::Faulted) && !stale {
             self.setpoint = self.limited_step(&target);
         }
         self.report.setpoint = self.setpoint;
@@ -423,6 +433,19 @@ impl Controller {
             out.jaws[a] += (target.jaws[a] - out.jaws[a]).clamp(-limit, limit);
         }
         out
+    }
+}
+
+impl Controller {
+    /// After a pause the setpoint starts again where the robot is, as after a silence: the
+    /// robot heard no goal meanwhile and settled on the last one, which may lie a stream
+    /// period (10 ms of motion) behind the setpoint; the first goal it hears must not jump
+    /// (a loop stalled by its host, then a slow streamer, made one of 2.06 mm in a fault
+    /// campaign). A faulted arm holds and restarts from the measured pose on its reset.
+    fn resume_from_the_measured_pose(&mut self, measured: &Measurement) {
+        if matches!(self.mode, Mode::Idle | Mode::Executing { .. }) {
+            self.setpoint = measured.pose;
+        }
     }
 }
 
@@ -558,13 +581,21 @@ mod tests {
         assert_eq!(c.report().status, ArmStatus::Done);
     }
 
-    #[test]
-    fn a_motion_pauses_while_the_robot_is_silent_and_resumes_where_it_paused() {
+    /// A measurement of the arm at `pose`, received at `ns`.
+    fn measured_pose_at(pose: DualPose, ns: u64) -> Measurement {
+        Measurement {
+            pose,
+            ..measured_at(ns)
+        }
+    }
+
+    /// A controller executing a motion of joint 1 of PSM1 to `to` in `duration_s`.
+    fn executing(to: f64, duration_s: f64) -> Controller {
         let mut c = started();
-        let (from, mut to) = (DualPose::default(), DualPose::default());
-        to.joints[0][0] = 0.5;
+        let (from, mut goal) = (DualPose::default(), DualPose::default());
+        goal.joints[0][0] = to;
         let mut segments = heapless::Vec::new();
-        let _ = segments.push(crate::trajectory::Segment::new(from, to, 1.0));
+        let _ = segments.push(crate::trajectory::Segment::new(from, goal, duration_s));
         let plan = Plan {
             command_id: 4,
             primitive: PrimitiveKind::Reidemeister,
@@ -572,13 +603,22 @@ mod tests {
             waypoints: heapless::Vec::new(),
         };
         c.apply(Input::Execute(Box::new(plan)), MS, &measured_at(MS));
-        // The robot answers for 20 ms, then falls silent for 25 ms (within the 30 ms timeout).
+        c
+    }
+
+    #[test]
+    fn a_motion_pauses_while_the_robot_is_silent_and_resumes_where_it_paused() {
+        let mut c = executing(0.5, 1.0);
+        // The robot answers for 20 ms, following the setpoint, then falls silent for 25 ms
+        // (within the 30 ms timeout).
+        let mut arm = DualPose::default();
         for t in 2..=20 {
-            c.tick(t * MS, &measured_at(t * MS));
+            c.tick(t * MS, &measured_pose_at(arm, t * MS));
+            arm = c.report().setpoint;
         }
         let moving = c.report().setpoint.joints[0][0];
         assert!(moving > 0.0, "the motion started");
-        let silent = measured_at(20 * MS);
+        let silent = measured_pose_at(arm, 20 * MS);
         let mut at = [0.0; 46];
         for t in 21..=45 {
             c.tick(t * MS, &silent);
@@ -589,17 +629,58 @@ mod tests {
             "10 ms of grace: a late datagram does not pause it"
         );
         // Beyond the grace, the setpoint stands still.
-        assert_eq!(at[32], at[45], "ran ahead of a silent robot");
+        assert_eq!(at[31], at[45], "ran ahead of a silent robot");
         assert_eq!(c.report().status, ArmStatus::Busy, "no fault yet");
-        // The robot answers again: the motion goes on from where it paused.
-        let mut last = at[45];
+        // The robot answers again, from where it settled: the motion goes on from there.
+        let mut last = arm.joints[0][0];
         for t in 46..=60 {
-            c.tick(t * MS, &measured_at(t * MS));
+            c.tick(t * MS, &measured_pose_at(arm, t * MS));
             let now = c.report().setpoint.joints[0][0];
             assert!(now > last, "the motion resumed at {t} ms");
             assert!(now - last <= c.step_limit.joints[0][0] + 1e-12);
             last = now;
         }
+    }
+
+    /// The socket threads send a goal every 10 ms: a robot that fell silent settled on a goal
+    /// up to that much motion behind the setpoint. Its first goal after the pause is one step
+    /// from where it is, not the setpoint it never heard.
+    #[test]
+    fn the_first_setpoint_after_a_pause_starts_where_the_robot_settled() {
+        // The pause comes mid-motion, where the setpoint moves fastest; 25 ms of silence, within
+        // the timeout of 30 ms.
+        let mut c = executing(0.5, 0.01);
+        let (mut heard, mut before) = (DualPose::default(), 0.0);
+        for t in 2..=160 {
+            before = c.report().setpoint.joints[0][0];
+            c.tick(t * MS, &measured_pose_at(heard, t * MS));
+            if t % 10 == 0 {
+                heard = c.report().setpoint; // what the socket thread last sent
+            }
+        }
+        let per_tick = c.report().setpoint.joints[0][0] - before;
+        for t in 161..=170 {
+            c.tick(t * MS, &measured_pose_at(heard, 160 * MS));
+        }
+        let settled = heard.joints[0][0];
+        let ahead = c.report().setpoint.joints[0][0] - settled;
+        assert!(
+            ahead > 5.0 * per_tick && per_tick > 0.0,
+            "the setpoint ran {ahead} ahead of the last goal sent within the grace ({per_tick} a tick)"
+        );
+        for t in 171..=184 {
+            c.tick(t * MS, &measured_pose_at(heard, 160 * MS));
+        }
+        let first = c
+            .tick(185 * MS, &measured_pose_at(heard, 185 * MS))
+            .expect("streams again");
+        let step = c.step_limit.joints[0][0];
+        assert!(
+            (first.joints[0][0] - settled).abs() <= step + 1e-12,
+            "the first goal after the pause is {:.6} from where the robot settled (one step: {step:.6})",
+            first.joints[0][0] - settled
+        );
+        assert_eq!(c.report().status, ArmStatus::Busy, "the motion goes on");
     }
 
     #[test]
