@@ -12,6 +12,7 @@
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
 #   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--smoke]
 #   bash scripts/train_all.sh --seeds 1-30 --dagger-seeds 1-30 --hulk-minutes 50   # a larger one
+#   bash scripts/train_all.sh --smoke --bin-dir target/debug   # with the binaries built already
 #
 # The defaults are what made the shipped models, and fit in 2 hours on a 2-core machine: datagen
 # on its preset's training seeds (1-18), the DAgger round on seeds 1-8, and each model fine-tuned
@@ -34,6 +35,7 @@ SEEDS=""
 DAGGER_SEEDS=""
 FROM_SCRATCH=0
 INIT_FROM=""
+BIN_DIR=""
 TRAIN_ARGS=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -45,9 +47,10 @@ while [ $# -gt 0 ]; do
     --dagger-seeds) DAGGER_SEEDS="$2"; shift ;;
     --from-scratch) FROM_SCRATCH=1 ;;
     --init-from) INIT_FROM="$2"; shift ;;
+    --bin-dir) BIN_DIR="$2"; shift ;;
     --hulk-minutes|--loki-minutes|--spiderman-minutes|--hulk-size|--spiderman-size)
       TRAIN_ARGS+=("$1" "$2"); shift ;;
-    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B] [--dagger-seeds A-B] [--from-scratch]" \
+    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B] [--dagger-seeds A-B] [--from-scratch] [--bin-dir DIR]" \
          "[--hulk-minutes M] [--loki-minutes M] [--spiderman-minutes M] [--hulk-size S] [--spiderman-size S] [--init-from DIR]" >&2
        exit 2 ;;
   esac
@@ -78,15 +81,18 @@ source scripts/env.sh
 START=$(date +%s)
 
 echo "[train_all] datasets ($PRESET) -> $DATA (cache $CACHE)"
-# The smoke run reuses the test build (the generator and the simulator are optimised in it).
-if [ "$SMOKE" -eq 1 ]; then PROFILE=debug; cargo build --quiet -p datagen -p evaluation --bins
-else PROFILE=release; cargo build --release --quiet -p datagen -p evaluation --bins; fi
+# The smoke run reuses the test build (the generator and the simulator are optimised in it);
+# --bin-dir takes binaries built already (the test command builds every target once).
+if [ -z "$BIN_DIR" ]; then
+  if [ "$SMOKE" -eq 1 ]; then BIN_DIR=target/debug; cargo build --quiet -p datagen -p evaluation --bins
+  else BIN_DIR=target/release; cargo build --release --quiet -p datagen -p evaluation --bins; fi
+fi
 T=$(date +%s)
-"./target/$PROFILE/dagger" --out "$CACHE/dagger" "${DAGGER[@]}"
+"$BIN_DIR/dagger" --out "$CACHE/dagger" "${DAGGER[@]}"
 echo "[train_all] DAgger states in $(( $(date +%s) - T )) s"
 T=$(date +%s)
 rm -rf "$DATA"
-"./target/$PROFILE/datagen" --out "$DATA" --preset "$PRESET" --cache "$CACHE/episodes" \
+"$BIN_DIR/datagen" --out "$DATA" --preset "$PRESET" --cache "$CACHE/episodes" \
   --policy-states "$CACHE/dagger" "${DATAGEN_SEEDS[@]}"
 echo "[train_all] datagen in $(( $(date +%s) - T )) s"
 # The held-out states travel with the models: the suite checks HULK's accuracy on them.

@@ -12,7 +12,8 @@ use stack_config::StackConfig;
 use world::{RobotOptions, SimRobot};
 
 mod common;
-use common::{start_arm, write_config};
+use common::start_arm;
+use test_support::config::TestConfig;
 
 /// The next ArmState published (at 100 Hz).
 fn next_state(arm: &ArmLink) -> bus::messages::ArmState {
@@ -30,14 +31,9 @@ fn next_state(arm: &ArmLink) -> bus::messages::ArmState {
 fn a_forger_on_the_robot_pc_gets_no_goal_and_is_counted() {
     // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_forger".into());
-    let path = write_config(
-        "t_arm_forger",
-        &[
-            ("namespace = \"untangle\"", "namespace = \"t_arm_forger\""),
-            ("127.0.0.1:48051", "127.0.0.1:48191"),
-            ("127.0.0.1:48052", "127.0.0.1:48192"),
-        ],
-    );
+    let path = TestConfig::new("t_arm_forger")
+        .ports([48191, 48192])
+        .write_in(&std::env::temp_dir());
     let config = StackConfig::load(&path).unwrap();
     let cell =
         dvrk::kinematics::Workcell::new(&arm_proc::primitives::workcell_geometry(&config.arm))

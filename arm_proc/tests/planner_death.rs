@@ -9,9 +9,10 @@ use std::time::{Duration, Instant};
 
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{ArmStatus, FaultKind, PrimitiveKind};
-use common::{start_arm, write_config};
+use common::start_arm;
 use planner_proc::ArmLink;
 use stack_config::StackConfig;
+use test_support::config::TestConfig;
 
 const HELPER_ENV: &str = "UNTANGLE_TEST_PLANNER_HELPER";
 
@@ -39,16 +40,9 @@ fn helper_planner_process() {
 fn arm_holds_when_the_planner_dies_mid_primitive() {
     // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_planner_death".into());
-    let path = write_config(
-        "t_arm_planner_death",
-        &[
-            (
-                "namespace = \"untangle\"",
-                "namespace = \"t_arm_planner_death\"",
-            ),
-            ("backend = \"socket\"", "backend = \"sim\""),
-        ],
-    );
+    let path = TestConfig::new("t_arm_planner_death")
+        .set("arm.backend", "sim")
+        .write_in(&std::env::temp_dir());
     let config = StackConfig::load(&path).unwrap();
     let _arm_proc = start_arm(&path);
     let node = IpcNode::new(

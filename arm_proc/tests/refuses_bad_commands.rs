@@ -9,21 +9,18 @@ use std::time::Duration;
 mod common;
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{ArmAction, ArmCommand, PrimitiveKind, RejectionKind};
-use common::{start_arm, write_config};
+use common::start_arm;
 use planner_proc::{ArmLink, Outcome};
 use stack_config::StackConfig;
+use test_support::config::TestConfig;
 
 #[test]
 fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
     // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_refusal".into());
-    let path = write_config(
-        "t_arm_refusal",
-        &[
-            ("namespace = \"untangle\"", "namespace = \"t_arm_refusal\""),
-            ("backend = \"socket\"", "backend = \"sim\""),
-        ],
-    );
+    let path = TestConfig::new("t_arm_refusal")
+        .set("arm.backend", "sim")
+        .write_in(&std::env::temp_dir());
     let config = StackConfig::load(&path).unwrap();
     let _arm_proc = start_arm(&path);
 

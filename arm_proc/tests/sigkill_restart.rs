@@ -15,7 +15,8 @@ use stack_config::StackConfig;
 use world::{RobotOptions, SimRobot};
 
 mod common;
-use common::{start_arm, write_config};
+use common::start_arm;
+use test_support::config::TestConfig;
 
 fn resident_kib(pid: u32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
@@ -27,15 +28,10 @@ fn resident_kib(pid: u32) -> Option<u64> {
 fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_kill".into());
-    let path = write_config(
-        "t_arm_kill",
-        &[
-            ("namespace = \"untangle\"", "namespace = \"t_arm_kill\""),
-            ("127.0.0.1:48051", "127.0.0.1:48171"),
-            ("127.0.0.1:48052", "127.0.0.1:48172"),
-            ("node_deletion_s = 2.0", "node_deletion_s = 6.0"),
-        ],
-    );
+    let path = TestConfig::new("t_arm_kill")
+        .ports([48171, 48172])
+        .set("arm.node_deletion_s", 6.0)
+        .write_in(&std::env::temp_dir());
     let config = StackConfig::load(&path).unwrap();
     let cell =
         dvrk::kinematics::Workcell::new(&arm_proc::primitives::workcell_geometry(&config.arm))
@@ -118,11 +114,11 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     }
     assert!(started, "the primitive never ran three times in a row");
     std::thread::sleep(Duration::from_millis(300));
-    let rss_kib = resident_kib(arm_proc.0.id());
+    let rss_kib = resident_kib(arm_proc.id());
 
     // SIGKILL mid-primitive.
-    arm_proc.0.kill().unwrap();
-    arm_proc.0.wait().unwrap();
+    arm_proc.child().kill().unwrap();
+    arm_proc.child().wait().unwrap();
     std::thread::sleep(Duration::from_millis(100));
     let _ = robot.take_goals();
     let at_kill = robot.snapshot();

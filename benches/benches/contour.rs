@@ -12,13 +12,13 @@ use bus::messages::{FRAME_BYTES, FRAME_HEIGHT, FRAME_WIDTH, PixelPoint};
 use criterion::{Criterion, criterion_group, criterion_main};
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
 use sim::cable::CableParams;
-use sim::knots::{Tier, generate};
+use sim::knots::Tier;
 use sim::{Appearance, Scene, render};
 use stack_config::StackConfig;
 
 fn knot_frame(config: &StackConfig, tier: Tier, seed: u64) -> Vec<u8> {
     let params = CableParams::default();
-    let knot = generate(tier, seed, &params).expect("knot");
+    let knot = test_support::knots::knot(tier, seed);
     let camera =
         calibration::sim_camera::camera_from_calibration(&config.calibration).expect("camera");
     let scene = Scene {

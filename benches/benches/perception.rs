@@ -36,7 +36,7 @@ use perception_proc::models::{CROP_PX, Models, runtime};
 use perception_proc::preprocess::{Normaliser, crop_origin};
 use platform::clock::monotonic_ns;
 use sim::cable::CableParams;
-use sim::knots::{Tier, generate};
+use sim::knots::Tier;
 use sim::{Appearance, Scene, render};
 use stack_config::StackConfig;
 
@@ -48,7 +48,7 @@ fn root() -> PathBuf {
 }
 
 fn knot_frame(config: &StackConfig) -> Box<Frame> {
-    let knot = generate(Tier::T3, 1001, &CableParams::default()).expect("knot");
+    let knot = test_support::knots::knot(Tier::T3, 1001);
     let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let scene = Scene {
@@ -56,8 +56,7 @@ fn knot_frame(config: &StackConfig) -> Box<Frame> {
         radius: CableParams::default().radius,
         grippers: [None, None],
     };
-    // SAFETY: Frame is plain data; zero is a valid value.
-    let mut frame: Box<Frame> = unsafe { Box::new_zeroed().assume_init() };
+    let mut frame = Frame::boxed_blank();
     render(
         &scene,
         &Appearance::from_seed(1001),

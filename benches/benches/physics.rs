@@ -6,12 +6,12 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use sim::cable::CableParams;
-use sim::knots::{Tier, generate};
+use sim::knots::Tier;
 use sim::pull::EndPull;
 
 fn physics(c: &mut Criterion) {
     let params = CableParams::default();
-    let mut cable = generate(Tier::T4, 1, &params).expect("tier-4 knot").cable;
+    let mut cable = test_support::knots::knot(Tier::T4, 1).cable;
     let n = cable.len();
     // Both end clamps drawn 2 cm/s away from the knot, each stopping above 2 N.
     let mut pull = EndPull::new(&cable, 0.02, 2.0);
@@ -21,7 +21,7 @@ fn physics(c: &mut Criterion) {
     });
     group.finish();
     // A plain timing over 3 simulated seconds for the real-time ratio.
-    let mut cable = generate(Tier::T4, 1, &params).expect("tier-4 knot").cable;
+    let mut cable = test_support::knots::knot(Tier::T4, 1).cable;
     let mut pull = EndPull::new(&cable, 0.02, 2.0);
     let frames = 180;
     let t0 = std::time::Instant::now();

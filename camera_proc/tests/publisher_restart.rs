@@ -3,7 +3,7 @@
 //! publisher's death. The publisher is the real camera_proc binary; this test is the subscriber.
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use bus::ipc::{Flow, IpcNode, StreamSettings, Wake};
@@ -11,38 +11,35 @@ use bus::messages::Frame;
 use bus::services;
 use camera_proc::PatternSource;
 use platform::clock::monotonic_ns;
-use stack_config::{DEFAULT_TOML, StackConfig};
+use stack_config::StackConfig;
+use test_support::config::TestConfig;
+use test_support::process::ChildGuard;
 
 /// The default configuration with its own namespace and a faster camera.
 fn write_config(namespace: &str) -> PathBuf {
-    let text = DEFAULT_TOML
-        .replace(
-            "namespace = \"untangle\"",
-            &format!("namespace = \"{namespace}\""),
-        )
-        .replace("backend = \"sim\"", "backend = \"pattern\"")
-        .replace("rate_hz = 30.0", "rate_hz = 100.0")
-        .replace("frame_deadline_ms = 200.0", "frame_deadline_ms = 60.0");
-    let path = std::env::temp_dir().join(format!("{namespace}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
+    TestConfig::new(namespace)
+        .set("camera.backend", "pattern")
+        .set("camera.rate_hz", 100.0)
+        .set("ipc.frame_deadline_ms", 60.0)
+        .write_in(&std::env::temp_dir())
 }
 
-fn start_camera(config: &PathBuf) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_camera_proc"))
-        .arg("--config")
-        .arg(config)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start camera_proc")
+/// camera_proc, killed when the test ends however it ends.
+fn start_camera(config: &PathBuf) -> ChildGuard {
+    ChildGuard::killed(
+        Command::new(env!("CARGO_BIN_EXE_camera_proc"))
+            .arg("--config")
+            .arg(config)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start camera_proc"),
+    )
 }
 
-fn sigkill(child: &mut Child) {
-    // SAFETY: plain kill(2) on our own child's pid.
-    let rc = unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-    assert_eq!(rc, 0);
-    child.wait().unwrap();
+fn sigkill(camera: &mut ChildGuard) {
+    camera.signal(libc::SIGKILL);
+    camera.child().wait().unwrap();
 }
 
 #[derive(Debug, PartialEq, Eq, Clone, Copy)]
@@ -114,8 +111,7 @@ fn subscriber_survives_sigkill_and_restart_of_its_publisher() {
         Flow::Continue
     })
     .unwrap();
-    let _ = camera.kill();
-    let _ = camera.wait();
+    drop(camera);
     let _ = std::fs::remove_file(&config_path);
 
     assert_eq!(

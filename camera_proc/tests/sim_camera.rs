@@ -3,7 +3,7 @@
 //! where the calibration puts it.
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use bus::fixed::FixedVec;
@@ -11,35 +11,21 @@ use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{CableNode, CableState, Frame, FrameOrigin};
 use bus::services;
 use calibration::sim_camera::camera_from_calibration;
-use stack_config::{DEFAULT_TOML, StackConfig};
+use stack_config::{CameraBackend, StackConfig};
+use test_support::config::TestConfig;
+use test_support::process::ChildGuard;
 
 const NAMESPACE: &str = "t_camsim";
 const RADIUS: f64 = 0.0025;
 
-/// The camera process, killed when the test ends, pass or fail.
-struct Camera(Child);
-
-impl Drop for Camera {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 fn write_config() -> PathBuf {
-    let text = DEFAULT_TOML
-        .replace(
-            "namespace = \"untangle\"",
-            &format!("namespace = \"{NAMESPACE}\""),
-        )
-        .replace("rate_hz = 30.0", "rate_hz = 100.0");
-    assert!(
-        text.contains("backend = \"sim\""),
+    let config = TestConfig::new(NAMESPACE).set("camera.rate_hz", 100.0);
+    assert_eq!(
+        config.config().camera.backend,
+        CameraBackend::Sim,
         "sim is the default backend"
     );
-    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
+    config.write_in(&std::env::temp_dir())
 }
 
 /// A straight cable across the view, 67 nodes 2.25 mm apart, at y = 1 cm.
@@ -64,7 +50,8 @@ fn sim_camera_waits_for_the_world_then_shows_the_cable() {
     let frames = node.subscriber::<Frame>(services::CAMERA_FRAMES).unwrap();
     let log_path = std::env::temp_dir().join(format!("{NAMESPACE}.log"));
     let log = std::fs::File::create(&log_path).unwrap();
-    let camera = Camera(
+    // Killed when the test ends, pass or fail.
+    let camera = ChildGuard::killed(
         Command::new(env!("CARGO_BIN_EXE_camera_proc"))
             .arg("--config")
             .arg(&config_path)

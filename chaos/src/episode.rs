@@ -10,7 +10,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
-use journal::{OutcomeKind, Record};
+use journal::{EndKind, OutcomeKind, Record};
 
 use crate::forger::{Forger, ForgerCounts};
 use crate::plan::{Fault, FaultKind, LinkFaults, Target};
@@ -102,6 +102,8 @@ pub struct EpisodeResult {
     pub launcher_status: Option<i32>,
     /// The journal's End reason, if it has one.
     pub end_reason: Option<String>,
+    /// The End record's kind (what the checks go by; the reason is for people).
+    pub end_kind: Option<EndKind>,
     /// Journal lines that do not parse, other than the last.
     pub torn_records: u64,
     /// The last line does not parse (a planner killed while writing it).
@@ -141,15 +143,11 @@ pub struct EpisodeResult {
 impl EpisodeResult {
     /// The episode ended for want of an arm outcome (the planner waited out its timeout).
     pub fn ended_without_arm_outcome(&self) -> bool {
-        self.end_reason
-            .as_deref()
-            .is_some_and(|r| r.contains("no outcome from the arm"))
+        self.end_kind == Some(EndKind::NoArmOutcome)
     }
 
     pub fn needs_operator(&self) -> bool {
-        self.end_reason
-            .as_deref()
-            .is_some_and(|r| r.starts_with("robot needs an operator"))
+        self.end_kind == Some(EndKind::NeedsOperator)
     }
 }
 
@@ -679,10 +677,16 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
     let (records, torn, torn_last) = read_journal(&run_dir.join("journal.jsonl"));
     r.torn_records = torn;
     r.torn_last_line = torn_last;
-    r.end_reason = records.iter().rev().find_map(|rec| match rec {
-        Record::End { reason, .. } => Some(reason.clone()),
-        _ => None,
-    });
+    (r.end_reason, r.end_kind) = records
+        .iter()
+        .rev()
+        .find_map(|rec| match rec {
+            Record::End {
+                reason, end_kind, ..
+            } => Some((Some(reason.clone()), *end_kind)),
+            _ => None,
+        })
+        .unwrap_or_default();
     let cap = stack_config::StackConfig::defaults().map_or(u32::MAX, |c| c.planner.max_actions);
     r.ended_at_action_cap = records
         .iter()
@@ -714,16 +718,19 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
                 journaled.insert(*command_id);
                 recovery_kind.insert(*command_id, primitive.clone());
             }
-            Record::Outcome { outcome, .. } if outcome.starts_with("fault") => r.arm_faults += 1,
+            Record::Outcome {
+                outcome_kind: Some(OutcomeKind::Fault),
+                ..
+            } => r.arm_faults += 1,
             Record::RecoveryOutcome {
                 command_id,
-                outcome,
+                outcome_kind,
                 ..
             } => {
-                if outcome.starts_with("fault") {
+                if *outcome_kind == Some(OutcomeKind::Fault) {
                     r.arm_faults += 1;
                 }
-                if outcome == "done"
+                if *outcome_kind == Some(OutcomeKind::Done)
                     && recovery_kind.get(command_id).map(String::as_str) == Some("ResetFault")
                 {
                     r.resets += 1;
@@ -790,6 +797,27 @@ pub fn read_journal(path: &Path) -> (Vec<Record>, u64, bool) {
         }
     }
     (records, torn, torn_last)
+}
+
+/// The safety monitor's findings that the worlds of a campaign in `work` logged, each with its
+/// episode's folder: `ep003: ... safety violation: PSM1 step joint 2: ...`.
+pub fn violation_lines(work: &Path) -> Vec<String> {
+    let Ok(entries) = std::fs::read_dir(work) else {
+        return Vec::new();
+    };
+    let mut dirs: Vec<PathBuf> = entries.flatten().map(|e| e.path()).collect();
+    dirs.sort();
+    let mut lines = Vec::new();
+    for dir in dirs {
+        let Ok(log) = std::fs::read_to_string(dir.join("output.log")) else {
+            continue;
+        };
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned());
+        for line in log.lines().filter(|l| l.contains("safety violation:")) {
+            lines.push(format!("{}: {line}", name.as_deref().unwrap_or("?")));
+        }
+    }
+    lines
 }
 
 /// The monitor files of every world instance: goals, violations, and how many files.

@@ -276,6 +276,12 @@ fn main() -> ExitCode {
         for f in &failures {
             say(&format!("FAILED: {}", f.0));
         }
+        if totals.monitor_violations > 0 {
+            // The run folder may be removed by whoever ran the campaign: what broke is said here.
+            for line in chaos::episode::violation_lines(&work) {
+                say(&line);
+            }
+        }
         ExitCode::FAILURE
     }
 }

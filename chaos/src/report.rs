@@ -410,6 +410,7 @@ mod tests {
         bad[0].monitor_violations = 3;
         bad[0].executed_twice = 1;
         bad[0].end_reason = Some("arm failed: no outcome from the arm in time".into());
+        bad[0].end_kind = Some(journal::EndKind::NoArmOutcome);
         bad[0]
             .faults
             .push(fault(Target::Planner, FaultKind::Kill, None));

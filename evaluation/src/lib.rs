@@ -485,8 +485,7 @@ pub fn run_trial_looking(
     let lockstep = LockStep::new(config, world).map_err(|e| e.to_string())?;
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)
         .map_err(|e| e.to_string())?;
-    // SAFETY: Frame is plain data; zero is a valid value.
-    let frame: Box<Frame> = unsafe { Box::new_zeroed().assume_init() };
+    let frame = Frame::boxed_blank();
     let shared_world = Rc::new(RefCell::new(SimWorld {
         lockstep,
         camera,

@@ -53,8 +53,7 @@ fn shipped_hulk_is_as_accurate_as_its_card_on_held_out_states() {
     assert!(!states.is_empty());
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let mut perception = Perception::start(&config).expect("models");
-    // SAFETY: Frame is plain data; zero is a valid value.
-    let mut frame: Box<Frame> = unsafe { Box::new_zeroed().assume_init() };
+    let mut frame = Frame::boxed_blank();
 
     let (mut ends, mut pulls, mut holds) = (Vec::new(), Vec::new(), Vec::new());
     for (i, state) in states.iter().enumerate() {

@@ -7,8 +7,9 @@ mod common;
 use std::time::Duration;
 
 use common::built_binaries;
-use common::stack::{start, write_config};
+use common::launcher::Launcher;
 use journal::{Record, read};
+use test_support::config::TestConfig;
 
 const NAMESPACE: &str = "t_no_cable";
 
@@ -23,23 +24,21 @@ fn the_test_pattern_moves_nothing_and_the_episode_ends_saying_why() {
         "perception_proc",
         "planner_proc",
     ]);
-    let config = write_config(
-        NAMESPACE,
-        [48271, 48272],
-        &[
-            // The camera (the only backend set to sim): the test pattern.
-            ("backend = \"sim\"", "backend = \"pattern\""),
-            // No simulated world without its camera: the arm simulates its PSMs in-process.
-            ("backend = \"socket\"", "backend = \"sim\""),
-            ("no_cable_frames = 40", "no_cable_frames = 8"),
-        ],
-    );
+    let config = TestConfig::new(NAMESPACE)
+        .ports([48271, 48272])
+        .shipped_models()
+        // The camera: the test pattern.
+        .set("camera.backend", "pattern")
+        // No simulated world without its camera: the arm simulates its PSMs in-process.
+        .set("arm.backend", "sim")
+        .set("planner.no_cable_frames", 8)
+        .write_in(&std::env::temp_dir());
     let run_dir = std::env::temp_dir().join(format!("{NAMESPACE}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
-    let mut stack = start(&bin_dir, &config, &run_dir);
-    let status = stack.exit_status(Duration::from_secs(240));
-    std::thread::sleep(Duration::from_millis(200));
-    let output = stack.lines().join("\n");
+    let run = run_dir.to_string_lossy();
+    let mut launcher = Launcher::start(&bin_dir, &config, &["--", "--run-dir", &run]);
+    let status = launcher.wait_exit(Duration::from_secs(240));
+    let output = launcher.output();
     assert!(
         status.success(),
         "launcher exit {status:?}; output:\n{output}"

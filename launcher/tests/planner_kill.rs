@@ -8,8 +8,9 @@ mod common;
 use std::time::Duration;
 
 use common::built_binaries;
-use common::stack::{pid_of, start, write_config};
+use common::launcher::{Launcher, pid_in, signal};
 use journal::{Record, read};
+use test_support::config::TestConfig;
 
 const NAMESPACE: &str = "t_planner_kill";
 
@@ -24,38 +25,38 @@ fn planner_resumes_from_its_journal_after_sigkill() {
         "perception_proc",
         "planner_proc",
     ]);
-    let config = write_config(
-        NAMESPACE,
-        [48261, 48262],
-        &[("max_actions = 30", "max_actions = 6")],
-    );
+    let config = TestConfig::new(NAMESPACE)
+        .ports([48261, 48262])
+        .shipped_models()
+        .set("planner.max_actions", 6)
+        .write_in(&std::env::temp_dir());
     let run_dir = std::env::temp_dir().join(format!("{NAMESPACE}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&run_dir);
-    let mut stack = start(&bin_dir, &config, &run_dir);
+    let run = run_dir.to_string_lossy();
+    let mut launcher = Launcher::start(&bin_dir, &config, &["--", "--run-dir", &run]);
 
     // The first decision is printed just before its command goes out; the Reidemeister move
     // takes 2 s, so 300 ms later it is under way.
-    stack.wait_for("the first decision", Duration::from_secs(120), |l| {
+    launcher.expect_anywhere("the first decision", Duration::from_secs(120), |l| {
         l.starts_with("planner: step 0: Reidemeister |")
     });
-    let started = stack.wait_for("the planner's pid", Duration::from_secs(1), |l| {
+    let started = launcher.expect_anywhere("the planner's pid", Duration::from_secs(1), |l| {
         l.starts_with("launcher: started planner_proc (pid ")
     });
-    let first_pid = pid_of(&started);
+    let first_pid = pid_in(&started);
     std::thread::sleep(Duration::from_millis(300));
-    // SAFETY: kill(2) on a process of this test.
-    assert_eq!(unsafe { libc::kill(first_pid, libc::SIGKILL) }, 0);
+    signal(first_pid, libc::SIGKILL);
 
-    let restarted = stack.wait_for("the planner's restart", Duration::from_secs(30), |l| {
-        l.starts_with("launcher: restarted planner_proc (pid ")
-    });
-    assert_ne!(pid_of(&restarted), first_pid);
-    let resumed = stack.wait_for("the resume", Duration::from_secs(60), |l| {
+    let restarted =
+        launcher.expect_anywhere("the planner's restart", Duration::from_secs(30), |l| {
+            l.starts_with("launcher: restarted planner_proc (pid ")
+        });
+    assert_ne!(pid_in(&restarted), first_pid);
+    let resumed = launcher.expect_anywhere("the resume", Duration::from_secs(60), |l| {
         l.starts_with("planner: resumed; step 0")
     });
-    let status = stack.exit_status(Duration::from_secs(240));
-    std::thread::sleep(Duration::from_millis(200));
-    let output = stack.lines().join("\n");
+    let status = launcher.wait_exit(Duration::from_secs(240));
+    let output = launcher.output();
     assert!(
         status.success(),
         "launcher exit {status:?}; output:\n{output}"

@@ -15,7 +15,7 @@ use std::process::Command;
 use process_graph::PROCESSES;
 
 mod common;
-use common::{built_executables, repo_root};
+use common::{built_binaries, repo_root};
 
 const SYSTEMD_ANALYZE: &str = "/usr/bin/systemd-analyze";
 
@@ -87,7 +87,7 @@ fn systemd_analyze_verify_accepts_the_units() {
         Path::new(SYSTEMD_ANALYZE).exists(),
         "{SYSTEMD_ANALYZE} is missing: install the `systemd` package (scripts/setup.sh does)"
     );
-    let bin_dir = built_executables(&unit_binaries());
+    let bin_dir = built_binaries(&unit_binaries());
     let dir = std::env::temp_dir().join(format!("untangle_units_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();

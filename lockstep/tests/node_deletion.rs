@@ -5,7 +5,6 @@
 
 use lockstep::LockStep;
 use lockstep::oracle_moves::node_deletion_command;
-use sim::cable::CableParams;
 use sim::grasp::{JawEvent, JawParams};
 use sim::knots::Tier;
 use sim::topology::CableGraph;
@@ -14,8 +13,9 @@ use stack_config::StackConfig;
 
 fn check(tier: Tier, seed: u64) {
     let config = StackConfig::defaults().expect("default config");
-    let (world, layout) =
-        World::with_knot(tier, seed, &CableParams::default(), JawParams::default()).expect("knot");
+    let knot = test_support::knots::knot(tier, seed);
+    let layout = knot.layout;
+    let world = World::new(knot.cable, JawParams::default(), seed);
     let mut sim = LockStep::new(&config, world).expect("workcell");
     let before = CableGraph::from_cable(sim.world.positions(), 0.0025).crossing_count();
     let command =

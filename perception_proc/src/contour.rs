@@ -654,13 +654,13 @@ mod tests {
     /// renders it, with its cable mask.
     fn default_sim_frame() -> (Vec<u8>, Vec<u8>) {
         use sim::cable::CableParams;
-        use sim::knots::{Tier, generate};
+        use sim::knots::Tier;
         use sim::{Appearance, Scene, render, render_labels};
 
         let config = StackConfig::defaults().unwrap();
         let tier = Tier::from_number(config.world.tier).unwrap();
         let params = CableParams::default();
-        let knot = generate(tier, config.world.seed, &params).unwrap();
+        let knot = test_support::knots::knot(tier, config.world.seed);
         let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
         let scene = Scene {
             nodes: knot.cable.positions(),

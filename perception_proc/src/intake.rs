@@ -61,8 +61,7 @@ mod tests {
     use bus::messages::FrameOrigin;
 
     fn frame(seq: u64, capture: u64) -> Box<Frame> {
-        // SAFETY: Frame is plain data; zero is a valid value.
-        let mut f: Box<Frame> = unsafe { Box::new_zeroed().assume_init() };
+        let mut f = Frame::boxed_blank();
         f.set_header(seq, capture, FrameOrigin::Pattern);
         f
     }

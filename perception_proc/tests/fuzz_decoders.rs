@@ -11,34 +11,16 @@
 use std::mem::{offset_of, size_of};
 
 use bus::fixed::FixedVec;
-use bus::ipc::PlainData;
 use bus::messages::*;
 use perception_proc::QueryError;
 use perception_proc::keyframes::KeyframeStore;
 use perception_proc::pipeline::check_request;
 use proptest::prelude::*;
-use proptest::test_runner::Config;
+use test_support::fuzz::{MILLION, config, from_bytes};
 
 const SUITE_CASES: u32 = 1_000;
-const MILLION: u32 = 1_000_000;
 /// Every `KeypointKind` code, as refine-mask bits.
 const KNOWN_KEYPOINTS_MASK: u32 = (1 << 7) - 1;
-
-fn config(cases: u32) -> Config {
-    Config {
-        cases,
-        failure_persistence: None,
-        ..Config::default()
-    }
-}
-
-/// A message as a peer may have written it: any bytes.
-fn from_bytes<T: PlainData>(bytes: &[u8]) -> T {
-    assert_eq!(bytes.len(), size_of::<T>());
-    // SAFETY: `PlainData` promises every bit pattern is a valid T; the slice holds exactly
-    // size_of::<T>() initialised bytes, and read_unaligned needs no alignment.
-    unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<T>()) }
-}
 
 fn wild_f32() -> impl Strategy<Value = f32> {
     prop_oneof![

@@ -6,8 +6,8 @@ mod common;
 
 use bus::fixed::FixedVec;
 use bus::messages::{
-    DensityComparison, DensityDescriptor, ImageRef, ImageRefKind, KeypointKind, PerceptionRequest,
-    PerceptionResponse, PerceptionStatus, PixelPoint, Stage,
+    DensityComparison, DensityDescriptor, Frame, ImageRef, ImageRefKind, KeypointKind,
+    PerceptionRequest, PerceptionResponse, PerceptionStatus, PixelPoint, Stage,
 };
 use platform::clock::monotonic_ns;
 use sim::knots::Tier;
@@ -183,7 +183,7 @@ fn colour_bars() -> Box<bus::messages::Frame> {
         [16, 16, 235],
         [16, 16, 16],
     ];
-    let mut frame = common::blank_frame();
+    let mut frame = Frame::boxed_blank();
     let w = bus::messages::FRAME_WIDTH as usize;
     for (i, px) in frame.pixels.chunks_exact_mut(3).enumerate() {
         px.copy_from_slice(&BARS[(i % w) * BARS.len() / w]);
@@ -217,7 +217,7 @@ fn a_frame_without_a_cable_is_answered_no_cable_and_says_why() {
     assert!(r.keypoints.iter().all(|k| k.point.is_finite()));
 
     // An empty table: no contour.
-    let mut empty = common::blank_frame();
+    let mut empty = Frame::boxed_blank();
     empty.set_header(2, monotonic_ns(), bus::messages::FrameOrigin::Simulated);
     let r = ask(&mut p, &ask_all, &mut empty);
     assert_eq!(r.status, PerceptionStatus::NoCable.code());

@@ -6,7 +6,7 @@
 mod common;
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -22,6 +22,8 @@ use bus::services;
 use planner_proc::episode::Perceiver;
 use platform::clock::monotonic_ns;
 use sim::knots::Tier;
+use test_support::config::TestConfig;
+use test_support::process::ChildGuard;
 
 const NAMESPACE: &str = "t_perception_kill";
 
@@ -72,9 +74,8 @@ fn a_query_sent_while_perception_restarts_is_answered_by_the_replacement() {
     while perceiver.perceive(&query(1)).is_err() {
         assert!(begun.elapsed() < Duration::from_secs(60), "never answered");
     }
-    // SAFETY: plain kill(2) on our own child's pid.
-    assert_eq!(unsafe { libc::kill(first.0.id() as i32, libc::SIGKILL) }, 0);
-    first.0.wait().unwrap();
+    first.signal(libc::SIGKILL);
+    first.child().wait().unwrap();
 
     // Its replacement starts; the planner asks at once, while the dead server is still the one
     // registered: the request lands there.
@@ -92,17 +93,8 @@ fn a_query_sent_while_perception_restarts_is_answered_by_the_replacement() {
 }
 
 /// perception_proc, killed when the test ends however it ends.
-struct PerceptionProc(Child);
-
-impl Drop for PerceptionProc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn start(config: &PathBuf) -> PerceptionProc {
-    PerceptionProc(
+fn start(config: &PathBuf) -> ChildGuard {
+    ChildGuard::killed(
         Command::new(env!("CARGO_BIN_EXE_perception_proc"))
             .arg("--config")
             .arg(config)
@@ -121,19 +113,9 @@ fn resident_mib(pid: u32) -> Option<f64> {
 }
 
 fn write_config(namespace: &str) -> PathBuf {
-    let models = common::root().join("models");
-    let text = stack_config::DEFAULT_TOML
-        .replace(
-            "namespace = \"untangle\"",
-            &format!("namespace = \"{namespace}\""),
-        )
-        .replace(
-            "models_dir = \"models\"",
-            &format!("models_dir = {:?}", models.to_string_lossy()),
-        );
-    let path = std::env::temp_dir().join(format!("{namespace}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
+    TestConfig::new(namespace)
+        .shipped_models()
+        .write_in(&std::env::temp_dir())
 }
 
 fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
@@ -254,7 +236,7 @@ fn answers_correctly_after_sigkill_and_restart() {
         before_kill = Some(r);
     }
     let before_kill = before_kill.unwrap();
-    let rss = resident_mib(process.0.id()).expect("/proc");
+    let rss = resident_mib(process.id()).expect("/proc");
     eprintln!(
         "perception_proc resident after {} queries: {rss:.0} MiB",
         known.len()
@@ -267,12 +249,8 @@ fn answers_correctly_after_sigkill_and_restart() {
     // SIGKILL with a query in flight.
     publish(1);
     let _in_flight = planner.send(request(100, 4, &known)).unwrap();
-    // SAFETY: plain kill(2) on our own child's pid.
-    assert_eq!(
-        unsafe { libc::kill(process.0.id() as i32, libc::SIGKILL) },
-        0
-    );
-    process.0.wait().unwrap();
+    process.signal(libc::SIGKILL);
+    process.child().wait().unwrap();
     drop(process);
 
     let _restarted = start(&config_path);

@@ -18,8 +18,8 @@ use crate::algorithm::{
 };
 use crate::commander::{CommandError, Commander};
 use journal::{
-    ArmRecord, CommandRecord, ContourRecord, DensityRecord, Journal, JournalError, OutcomeKind,
-    PerceptionRecord, Record, RefinementRecord, StateRecord, TimingsRecord,
+    ArmRecord, CommandRecord, ContourRecord, DensityRecord, EndKind, Journal, JournalError,
+    OutcomeKind, PerceptionRecord, Record, RefinementRecord, StateRecord, TimingsRecord,
 };
 
 /// The arm's answer to one command.
@@ -159,7 +159,8 @@ pub struct StepSummary {
 #[derive(Debug, Clone, PartialEq)]
 pub enum EpisodeEnd {
     Algorithm(EndReason),
-    /// The arm failed in a way the planner cannot act on (timeouts).
+    /// The arm failed in a way the planner cannot act on: no outcome in time (journaled as
+    /// [`EndKind::NoArmOutcome`]).
     ArmFailed(String),
     /// The arm faulted again and again after resets, or could not be recovered: it holds,
     /// faulted, for a person to look at the robot.
@@ -173,6 +174,22 @@ pub enum EpisodeEnd {
 }
 
 impl EpisodeEnd {
+    /// The journal's kind of this end; None for an episode that had ended before this run
+    /// (no End record is written for it).
+    pub fn kind(&self) -> Option<EndKind> {
+        Some(match self {
+            EpisodeEnd::Algorithm(EndReason::Untangled) => EndKind::Untangled,
+            EpisodeEnd::Algorithm(EndReason::NoProgress) => EndKind::NoProgress,
+            EpisodeEnd::Algorithm(EndReason::ActionCap) => EndKind::ActionCap,
+            EpisodeEnd::Algorithm(EndReason::OutOfReach) => EndKind::OutOfReach,
+            EpisodeEnd::ArmFailed(_) => EndKind::NoArmOutcome,
+            EpisodeEnd::NeedsOperator(_) => EndKind::NeedsOperator,
+            EpisodeEnd::PerceptionFailed(_) => EndKind::PerceptionFailed,
+            EpisodeEnd::NoCableInView(_) => EndKind::NoCableInView,
+            EpisodeEnd::AlreadyEnded => return None,
+        })
+    }
+
     pub fn describe(&self) -> String {
         match self {
             EpisodeEnd::Algorithm(r) => r.describe().into(),
@@ -1050,7 +1067,7 @@ impl Driver<'_> {
         end: EpisodeEnd,
         frame_png: Option<String>,
     ) -> Result<EpisodeEnd, JournalError> {
-        self.record(&end_record(&self.algorithm, end.describe(), frame_png))?;
+        self.record(&end_record(&self.algorithm, &end, frame_png))?;
         Ok(end)
     }
 
@@ -1170,9 +1187,10 @@ fn outcome_record(
 }
 
 /// The journal's last record: why the episode ended and its counts.
-fn end_record(algorithm: &Algorithm, reason: String, frame_png: Option<String>) -> Record {
+fn end_record(algorithm: &Algorithm, end: &EpisodeEnd, frame_png: Option<String>) -> Record {
     Record::End {
-        reason,
+        reason: end.describe(),
+        end_kind: end.kind(),
         actions: algorithm.actions,
         node_deletions: algorithm.node_deletions,
         recoveries: algorithm.recoveries,

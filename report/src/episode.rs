@@ -2,7 +2,7 @@
 //! step (its `Sent` record matched with its `Outcome`), the end, and notes on whatever is out of
 //! place. Nothing here reads frames or draws; the figures fill in what became of each frame.
 
-use journal::{ArmRecord, CommandRecord, PerceptionRecord, Record};
+use journal::{ArmRecord, CommandRecord, OutcomeKind, PerceptionRecord, Record};
 
 pub(crate) struct StartInfo {
     pub(crate) episode_id: u64,
@@ -27,8 +27,8 @@ pub(crate) struct Step {
     pub(crate) perception: PerceptionRecord,
     pub(crate) command: CommandRecord,
     pub(crate) frame_png: Option<String>,
-    /// (outcome, arm seconds) once its `Outcome` record is read.
-    pub(crate) outcome: Option<(String, f64)>,
+    /// (outcome, its kind, arm seconds) once its `Outcome` record is read.
+    pub(crate) outcome: Option<(String, Option<OutcomeKind>, f64)>,
     /// Frame capture to the command leaving the planner, ms, from its `Outcome` record.
     pub(crate) decision_ms: Option<f64>,
     pub(crate) frame: Frame,
@@ -76,14 +76,14 @@ pub(crate) enum Status {
 impl Step {
     pub(crate) fn outcome_text(&self) -> &str {
         match &self.outcome {
-            Some((o, _)) => o,
+            Some((o, ..)) => o,
             None => "no outcome recorded",
         }
     }
 
     pub(crate) fn status(&self) -> Status {
         match &self.outcome {
-            Some((o, _)) if o == "done" => Status::Done,
+            Some((_, Some(OutcomeKind::Done), _)) => Status::Done,
             Some(_) => Status::Failed,
             None => Status::Pending,
         }
@@ -101,8 +101,7 @@ impl Step {
 
     pub(crate) fn uses_contour(&self) -> bool {
         let p = &self.command.primitive;
-        self.perception.contour.found
-            && (p.starts_with("RePose") || p.starts_with("WedgedRecovery"))
+        self.perception.contour.found && journal::is_recovery_primitive(p)
     }
 }
 
@@ -177,6 +176,7 @@ impl Episode {
                     step,
                     command_id,
                     outcome,
+                    outcome_kind,
                     arm_s,
                     decision_ms,
                     ..
@@ -186,7 +186,7 @@ impl Episode {
                     });
                     match sent {
                         Some(s) => {
-                            s.outcome = Some((outcome, arm_s));
+                            s.outcome = Some((outcome, outcome_kind, arm_s));
                             s.decision_ms = decision_ms.filter(|v| v.is_finite());
                         }
                         None => episode.notes.push(format!(
@@ -226,6 +226,7 @@ impl Episode {
                 }
                 Record::End {
                     reason,
+                    end_kind: _,
                     actions,
                     node_deletions,
                     recoveries,

@@ -83,7 +83,7 @@ impl Episode {
         writeln!(md, "|---|---:|---:|---:|---:|")?;
         let mut by_kind = BTreeMap::<&str, Vec<f64>>::new();
         for s in &self.steps {
-            if let Some((_, arm_s)) = &s.outcome {
+            if let Some((.., arm_s)) = &s.outcome {
                 by_kind
                     .entry(s.command.primitive.as_str())
                     .or_default()

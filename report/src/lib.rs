@@ -290,6 +290,7 @@ mod tests {
         write_frame(dir, "frames/final.png", 0);
         j.append(&Record::End {
             reason: "untangled (Eq. 4: as dense as I_ref)".into(),
+            end_kind: Some(journal::EndKind::Untangled),
             actions: 3,
             node_deletions: 1,
             recoveries: 1,

@@ -65,7 +65,8 @@ impl Episode {
         for s in &self.steps {
             *kinds.entry(s.command.primitive.as_str()).or_default() += 1;
             let o = match &s.outcome {
-                Some((o, _)) => o.split(':').next().unwrap_or(o).trim().to_string(),
+                Some((_, Some(kind), _)) => kind.name().to_string(),
+                Some((_, None, _)) => "of no kind (a journal before outcome kinds)".into(),
                 None => "no outcome".into(),
             };
             *outcomes.entry(o).or_default() += 1;
@@ -78,10 +79,7 @@ impl Episode {
         let recoveries = self
             .steps
             .iter()
-            .filter(|s| {
-                let p = &s.command.primitive;
-                p.starts_with("RePose") || p.starts_with("WedgedRecovery")
-            })
+            .filter(|s| journal::is_recovery_primitive(&s.command.primitive))
             .count();
         writeln!(
             md,
@@ -112,7 +110,7 @@ impl Episode {
             for s in &self.steps {
                 let t = &s.perception.timings_ms;
                 let arm = match &s.outcome {
-                    Some((_, arm_s)) => format!("{arm_s:.1}"),
+                    Some((.., arm_s)) => format!("{arm_s:.1}"),
                     None => "-".into(),
                 };
                 let budget = if s.perception.over_budget.is_empty() {

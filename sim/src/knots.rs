@@ -811,8 +811,7 @@ pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCa
     // out of it; a longer cable gives it longer tails.
     for slack in SLACKS {
         for attempt in 0..DRAWS_PER_LENGTH {
-            let draw = seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9));
-            let mut layout = KnotLayout::for_tier(tier, draw);
+            let mut layout = KnotLayout::for_tier(tier, draw_of(seed, attempt));
             layout.slack = slack;
             match build(&layout, params, &SettleSchedule::for_layout(&layout)) {
                 Ok(cable) => {
@@ -831,6 +830,12 @@ pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCa
         }
     }
     Err(last_error)
+}
+
+/// The layout seed of `seed`'s draw number `attempt` (from 0): a seed's draws are fixed, so
+/// a seed always gives the same knot.
+pub fn draw_of(seed: u64, attempt: u64) -> u64 {
+    seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9))
 }
 
 /// Cable lengths tried, over the knots' target length: the shortest that holds the knot is used.

@@ -10,6 +10,7 @@ pub mod appearance;
 pub mod cable;
 pub mod camera;
 pub mod grasp;
+pub mod knot_fixture;
 pub mod knots;
 pub mod oracle;
 pub mod pull;

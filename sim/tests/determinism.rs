@@ -1,7 +1,9 @@
 //! Determinism: the same seed gives bit-identical worlds and frames; another seed does not.
+//! The knots come from their files: that the generator gives the same knot every time is held
+//! by `knot_fixtures.rs`, which regenerates knots against files written on another day.
 
 use sim::cable::CableParams;
-use sim::knots::{Tier, generate};
+use sim::knots::Tier;
 use sim::{Appearance, CameraModel, Scene, render};
 
 /// FNV-1a over the bytes: a stable hash that needs no dependency.
@@ -13,7 +15,7 @@ fn fnv(bytes: &[u8]) -> u64 {
 
 fn frame_hash(tier: Tier, seed: u64) -> (u64, u64) {
     let params = CableParams::default();
-    let mut knot = generate(tier, seed, &params).expect("generated");
+    let mut knot = test_support::knots::knot(tier, seed);
     // A second of physics with the ends dragged, so the hash covers the dynamics too.
     for f in 0..60 {
         let x0 = knot.cable.positions()[0];
@@ -58,9 +60,8 @@ fn a_tool_pushing_a_knot_is_deterministic() {
     use sim::grasp::{JawParams, ToolPose};
     use sim::world::World;
     let run = || {
-        let params = CableParams::default();
-        let (mut world, _) =
-            World::with_knot(Tier::T1, 11, &params, JawParams::default()).expect("generated");
+        let knot = test_support::knots::knot(Tier::T1, 11);
+        let mut world = World::new(knot.cable, JawParams::default(), 11);
         let centre = world.positions()[world.positions().len() / 2];
         for f in 0..60 {
             let s = f as f64 / 60.0;

@@ -4,13 +4,9 @@
 
 use std::collections::BTreeMap;
 
-use sim::cable::CableParams;
-use sim::knots::{KnottedCable, SLACKS, Tier, generate};
-
-fn knot(tier: Tier, seed: u64) -> KnottedCable {
-    generate(tier, seed, &CableParams::default())
-        .unwrap_or_else(|e| panic!("{tier:?} seed {seed}: {e}"))
-}
+use sim::knots::{KnottedCable, SLACKS, Tier};
+// The generated knots, kept as files (`sim/tests/knot_fixtures.rs` holds them to the generator).
+use test_support::knots::knot;
 
 /// The generator uses the shortest cable that holds the knot, the target length first. Some
 /// tight knots spring open at the target once released (their short tails pull out), so not

@@ -4,7 +4,7 @@
 //! which a pass-through is geometrically impossible).
 
 use sim::cable::Cable;
-use sim::knots::{Tier, generate};
+use sim::knots::Tier;
 use sim::pull::EndPull;
 use sim::topology::knot_determinant;
 
@@ -33,7 +33,8 @@ fn pull_apart(cable: &mut Cable) -> f64 {
 }
 
 fn check_tier(tier: Tier, seed: u64) {
-    let mut knot = generate(tier, seed, &Default::default()).expect("the knot is generated");
+    // The generated knot, kept as a file (`sim/tests/knot_fixtures.rs` holds it to the generator).
+    let mut knot = test_support::knots::knot(tier, seed);
     let expected = knot.layout.determinant();
     assert_eq!(
         knot_determinant(knot.cable.positions()),

@@ -103,7 +103,11 @@ mod tests {
     #[test]
     fn a_saved_cable_is_resumed_as_it_was_and_only_for_its_knot() {
         let params = CableParams::default();
-        let (world, _) = World::with_knot(Tier::T1, 3, &params, JawParams::default()).unwrap();
+        let world = World::new(
+            test_support::knots::knot(Tier::T1, 3).cable,
+            JawParams::default(),
+            3,
+        );
         let path = std::env::temp_dir().join(format!("world_state_{}.txt", std::process::id()));
         save(&world, 1, 3, &path).unwrap();
         let back = restore(&path, 1, 3, &params, JawParams::default()).unwrap();

@@ -1,54 +1,39 @@
 //! The world binary end to end: on a private namespace it publishes the seeded knot as
 //! `CableState` at the camera frame rate, with both tool tips, and stops cleanly on SIGTERM.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::CableState;
 use bus::services::WORLD_CABLE;
-use sim::cable::CableParams;
-use sim::knots::{Tier, generate};
-use stack_config::{DEFAULT_TOML, StackConfig};
+use sim::knots::Tier;
+use stack_config::StackConfig;
+use test_support::config::TestConfig;
+use test_support::process::ChildGuard;
 
 const NAMESPACE: &str = "t_world";
-
-/// The world process, killed when the test ends, pass or fail.
-struct WorldProc(Child);
-
-impl Drop for WorldProc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 #[test]
 fn the_world_publishes_the_seeded_knot_at_the_frame_rate() {
     // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
     let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
-    let text = DEFAULT_TOML
-        .replace(
-            "namespace = \"untangle\"",
-            &format!("namespace = \"{NAMESPACE}\""),
-        )
-        .replace("127.0.0.1:48051", "127.0.0.1:48181")
-        .replace("127.0.0.1:48052", "127.0.0.1:48182")
-        .replace("tier = 1 ", "tier = 4 ")
-        .replace("seed = 1 ", "seed = 3 ");
-    let path = std::env::temp_dir().join(format!("{NAMESPACE}.toml"));
-    std::fs::write(&path, &text).unwrap();
+    let path = TestConfig::new(NAMESPACE)
+        .ports([48181, 48182])
+        .set("world.tier", 4)
+        .set("world.seed", 3)
+        .write_in(&std::env::temp_dir());
     let config = StackConfig::load(&path).unwrap();
     assert_eq!((config.world.tier, config.world.seed), (4, 3));
-    let expected = generate(Tier::T4, 3, &CableParams::default())
-        .unwrap()
+    let expected = test_support::knots::knot(Tier::T4, 3)
         .cable
         .positions()
         .to_vec();
 
     let node = IpcNode::new("t_world_reader", StreamSettings::from_config(&config.ipc)).unwrap();
     let subscriber = node.subscriber::<CableState>(WORLD_CABLE).unwrap();
-    let mut world = WorldProc(
+    // Killed when the test ends, pass or fail.
+    let mut world = ChildGuard::killed(
         Command::new(env!("CARGO_BIN_EXE_world"))
             .arg("--config")
             .arg(&path)
@@ -97,10 +82,10 @@ fn the_world_publishes_the_seeded_knot_at_the_frame_rate() {
     }
     // 60 Hz nominal; this VM stalls at times, so ask for well over half of it.
     assert!(count >= 80, "{count} states in 2 s");
-    unsafe { libc::kill(world.0.id() as i32, libc::SIGTERM) };
+    world.signal(libc::SIGTERM);
     let deadline = Instant::now() + Duration::from_secs(5);
     loop {
-        if let Some(status) = world.0.try_wait().unwrap() {
+        if let Some(status) = world.child().try_wait().unwrap() {
             assert!(
                 status.success(),
                 "the world exits cleanly on SIGTERM: {status}"

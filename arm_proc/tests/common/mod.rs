@@ -1,8 +1,11 @@
 //! Helpers shared by arm_proc's integration tests (each test file uses some of them).
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use test_support::process::ChildGuard;
 
 use bus::messages::{ArmAction, ArmCommand, PrimitiveKind};
 
@@ -36,32 +39,11 @@ pub fn node_deletion(command_id: u64, y: f64, theta: f64, dx: f64) -> ArmCommand
     }
 }
 
-/// The arm_proc child, stopped when the test ends however it ends (a panicking test must not
-/// leave a process streaming to the robot).
-pub struct ArmProc(pub Child);
-
-impl Drop for ArmProc {
-    /// SIGTERM first, so arm_proc removes its iceoryx2 files as a service stop would; SIGKILL
-    /// only if it has not exited within 3 s (or was killed already by the test).
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            // SAFETY: a plain syscall on our own child's pid.
-            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-            let end = std::time::Instant::now() + std::time::Duration::from_secs(3);
-            while std::time::Instant::now() < end {
-                if let Ok(Some(_)) = self.0.try_wait() {
-                    return;
-                }
-                std::thread::sleep(std::time::Duration::from_millis(10));
-            }
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-pub fn start_arm(config: &Path) -> ArmProc {
-    ArmProc(
+/// arm_proc on `config`, stopped when the test ends however it ends (a panicking test must not
+/// leave a process streaming to the robot): SIGTERM first, so it removes its iceoryx2 files as
+/// a service stop would, SIGKILL after 3 s.
+pub fn start_arm(config: &Path) -> ChildGuard {
+    ChildGuard::terminated(
         Command::new(env!("CARGO_BIN_EXE_arm_proc"))
             .arg("--config")
             .arg(config)
@@ -69,20 +51,6 @@ pub fn start_arm(config: &Path) -> ArmProc {
             .stderr(Stdio::null())
             .spawn()
             .expect("start arm_proc"),
+        Duration::from_secs(3),
     )
-}
-
-/// The default configuration with `edits` (from, to) applied, written to a temporary file.
-pub fn write_config(name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let mut text = stack_config::DEFAULT_TOML.to_string();
-    for (from, to) in edits {
-        assert!(
-            text.contains(from),
-            "the default configuration has no {from:?}"
-        );
-        text = text.replace(from, to);
-    }
-    let path = std::env::temp_dir().join(format!("{name}.toml"));
-    std::fs::write(&path, text).expect("write the test configuration");
-    path
 }

@@ -6,9 +6,10 @@ use std::path::{Path, PathBuf};
 use bus::messages::{FRAME_BYTES, Frame, FrameOrigin};
 use platform::clock::monotonic_ns;
 use sim::cable::CableParams;
-use sim::knots::{Tier, generate};
+use sim::knots::Tier;
 use sim::{Appearance, Scene, render};
-use stack_config::{DEFAULT_TOML, StackConfig};
+use stack_config::StackConfig;
+use test_support::config::TestConfig;
 
 /// The workspace root (tests run in the crate's folder).
 pub fn root() -> PathBuf {
@@ -17,25 +18,13 @@ pub fn root() -> PathBuf {
 
 /// The default configuration with the shipped models (absolute path) and `namespace`.
 pub fn config(namespace: &str) -> StackConfig {
-    let text = DEFAULT_TOML.replace(
-        "namespace = \"untangle\"",
-        &format!("namespace = \"{namespace}\""),
-    );
-    let mut c = StackConfig::from_toml_str(&text).expect("default config");
-    c.perception.models_dir = root().join("models").to_string_lossy().into_owned();
-    c
-}
-
-/// A zeroed frame on the heap (900 KiB: too big for a test thread's stack).
-pub fn blank_frame() -> Box<Frame> {
-    // SAFETY: Frame is plain data; zero is a valid value.
-    unsafe { Box::new_zeroed().assume_init() }
+    TestConfig::new(namespace).shipped_models().config()
 }
 
 /// The seeded knot of `tier` as the simulated camera sees it (the stack's calibration, the
 /// seed's appearance), captured now.
 pub fn knot_frame(tier: Tier, seed: u64, config: &StackConfig) -> Box<Frame> {
-    let knot = generate(tier, seed, &CableParams::default()).expect("knot");
+    let knot = test_support::knots::knot(tier, seed);
     let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let scene = Scene {
@@ -43,7 +32,7 @@ pub fn knot_frame(tier: Tier, seed: u64, config: &StackConfig) -> Box<Frame> {
         radius: CableParams::default().radius,
         grippers: [None, None],
     };
-    let mut frame = blank_frame();
+    let mut frame = Frame::boxed_blank();
     render(
         &scene,
         &Appearance::from_seed(seed),
