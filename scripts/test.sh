@@ -103,10 +103,11 @@ step "the live view: a Foxglove WebSocket client subscribes to the frames and de
 step "no iceoryx2 file of a test namespace left behind"
 LEFT="$(test_namespace_files)"
 [ -z "$LEFT" ] || { echo "[test] the tests left iceoryx2 files behind:" >&2; echo "$LEFT" >&2; exit 1; }
-# The dependency cuts of docs/ARCHITECTURE.md: CRATE [cargo tree flags] must not link DEP.
+# The dependency cuts of docs/ARCHITECTURE.md: CRATE [cargo tree flags] must not link DEP
+# (what its build links: normal and build dependencies; its tests may use more).
 refuse_dependency() {
   local dep="$1" crate="$2"; shift 2
-  if cargo tree -p "$crate" "$@" --prefix none | grep -qw "^$dep"; then
+  if cargo tree -p "$crate" "$@" -e normal,build --prefix none | grep -qw "^$dep"; then
     echo "[test] $crate $* links $dep" >&2; exit 1
   fi
 }

@@ -66,12 +66,16 @@ if [ "$SMOKE" -eq 1 ]; then
   rm -rf "$CACHE"
   PRESET=smoke
   DAGGER=(--seeds 1-1 --tiers 1 --threads 1)
+  # The smoke preset's knots (tiers 1-5, seeds 1 and 1001) are among the suite's kept knots:
+  # read, not settled again (about two minutes of physics on 2 cores).
+  KEPT_KNOTS=(--kept-knots "$ROOT/shared/test_support/knots")
 else
   DATA="${DATA:-$ROOT/data}"
   MODELS="${MODELS:-$ROOT/models}"
   CACHE="${CACHE:-$ROOT/data_cache}"
   PRESET=full
   DAGGER=(--seeds "${DAGGER_SEEDS:-${SEEDS:-1-8}}" --threads 2)
+  KEPT_KNOTS=()
 fi
 DATAGEN_SEEDS=()
 [ -n "$SEEDS" ] && DATAGEN_SEEDS=(--train-seeds "$SEEDS")
@@ -93,7 +97,7 @@ echo "[train_all] DAgger states in $(( $(date +%s) - T )) s"
 T=$(date +%s)
 rm -rf "$DATA"
 "$BIN_DIR/datagen" --out "$DATA" --preset "$PRESET" --cache "$CACHE/episodes" \
-  --policy-states "$CACHE/dagger" "${DATAGEN_SEEDS[@]}"
+  --policy-states "$CACHE/dagger" "${DATAGEN_SEEDS[@]}" "${KEPT_KNOTS[@]}"
 echo "[train_all] datagen in $(( $(date +%s) - T )) s"
 # The held-out states travel with the models: the suite checks HULK's accuracy on them.
 mkdir -p "$MODELS"

@@ -11,6 +11,8 @@
 use lockstep::LockStep;
 use lockstep::oracle_moves::node_deletion_command;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
+
 use sim::GripperView;
 use sim::Point;
 use sim::cable::CableParams;
@@ -250,9 +252,21 @@ impl std::fmt::Display for Untieable {
     }
 }
 
-/// The seeded knot of `tier` as a world.
-pub fn knot_world(tier: Tier, seed: u64) -> Result<World, Untieable> {
-    World::with_knot(tier, seed, &CableParams::default(), JawParams::default())
+/// The seeded knot of `tier` as a world: read from `kept` (a folder of knot files,
+/// `t{tier}-{seed}.knot` in `sim::knot_fixture`'s format) when it holds this knot made by this
+/// generator, generated otherwise (seconds to a minute a knot).
+pub fn knot_world(tier: Tier, seed: u64, kept: Option<&Path>) -> Result<World, Untieable> {
+    let params = CableParams::default();
+    if let Some(dir) = kept {
+        let path = dir.join(format!("t{}-{seed}.knot", tier.number()));
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            match sim::knot_fixture::from_text(&text, tier, seed, &params) {
+                Ok(knot) => return Ok(World::new(knot.cable, JawParams::default(), seed)),
+                Err(e) => tracing::warn!("{}: {e}; generating the knot", path.display()),
+            }
+        }
+    }
+    World::with_knot(tier, seed, &params, JawParams::default())
         .map(|(w, _)| w)
         .map_err(|why| Untieable {
             tier: tier.number(),

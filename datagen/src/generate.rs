@@ -15,10 +15,11 @@ use sim::cable::CableParams;
 use sim::knots::Tier;
 use sim::rng::Rng;
 use sim::topology::CableGraph;
+use sim::world::World;
 use stack_config::StackConfig;
 
 use crate::cylinders::{CROP_PX, cylinder_crop};
-use crate::episodes::{CableSample, Phase, episode, knot_world};
+use crate::episodes::{CableSample, Phase, Untieable, episode, knot_world};
 use crate::loops::looped_cable;
 use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan};
 use crate::states::{read_states, state_files, write_states};
@@ -150,6 +151,8 @@ pub struct Generator {
     /// States a learned policy visited (`evaluation`'s `dagger` binary), added to the train
     /// split and labelled by the oracle like every other state.
     pub policy_states: Option<std::path::PathBuf>,
+    /// Settled knots kept as files, read instead of generated (see [`knot_world`]).
+    pub kept_knots: Option<std::path::PathBuf>,
 }
 
 /// What a cache's states depend on besides its episode's tier, seed and plan: the generator
@@ -176,6 +179,7 @@ impl Generator {
             threads,
             cache: None,
             policy_states: None,
+            kept_knots: None,
         })
     }
 
@@ -203,6 +207,18 @@ impl Generator {
         tier: Tier,
         seed: u64,
     ) -> Result<Vec<CableSample>, String> {
+        let kept = self.kept_knots.as_deref();
+        self.episode_states_from(plan, tier, seed, &|t, s| knot_world(t, s, kept))
+    }
+
+    /// [`Self::episode_states`] with the knot's world from `knot`.
+    fn episode_states_from(
+        &self,
+        plan: &SplitPlan,
+        tier: Tier,
+        seed: u64,
+        knot: &dyn Fn(Tier, u64) -> Result<World, Untieable>,
+    ) -> Result<Vec<CableSample>, String> {
         let cached = self.cache.as_ref().map(|dir| {
             dir.join(format!(
                 "{}_t{}_s{seed}_m{}{}.jsonl",
@@ -217,7 +233,7 @@ impl Generator {
         {
             return read_states(path);
         }
-        let world = match knot_world(tier, seed) {
+        let world = match knot(tier, seed) {
             Ok(w) => w,
             Err(untieable) => {
                 // Seeded, so it stays so: cached as an episode without states.
@@ -564,18 +580,55 @@ mod tests {
     #[test]
     fn a_seed_whose_knot_cannot_be_tied_gives_no_states_and_stays_cached_so() {
         // Tier 2 seed 13: every draw at every slack is too short for its knot (it stopped the
-        // whole dataset once).
+        // whole dataset once). The generator takes 100 s to find that out on 2 cores; here the
+        // knot source gives its answer at once, and counts how often it is asked.
         let dir = std::env::temp_dir().join(format!("datagen_untie_{}", std::process::id()));
         let _ = fs::remove_dir_all(&dir);
         let config = StackConfig::defaults().unwrap();
         let g = Generator::new(config, 1).unwrap().with_cache(&dir).unwrap();
         let plan = Preset::named("full").unwrap().splits[0].clone();
-        let states = g.episode_states(&plan, Tier::T2, 13).unwrap();
+        let asked = std::cell::Cell::new(0);
+        let untieable = |tier: Tier, seed: u64| {
+            asked.set(asked.get() + 1);
+            Err(Untieable {
+                tier: tier.number(),
+                seed,
+                why: sim::knots::KnotError::TooTight,
+            })
+        };
+        let states = g
+            .episode_states_from(&plan, Tier::T2, 13, &untieable)
+            .unwrap();
         assert!(states.is_empty());
         let cached = dir.join("train_t2_s13_m4a.jsonl");
         assert_eq!(read_states(&cached).unwrap(), vec![]);
         // The second time it is read, not tried again.
-        assert!(g.episode_states(&plan, Tier::T2, 13).unwrap().is_empty());
+        assert!(
+            g.episode_states_from(&plan, Tier::T2, 13, &untieable)
+                .unwrap()
+                .is_empty()
+        );
+        assert_eq!(asked.get(), 1, "the untieable knot was tried again");
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_kept_knot_is_the_generated_one_and_a_stale_file_is_not_used() {
+        let kept = test_support::knots::dir();
+        let world = knot_world(Tier::T1, 3, Some(&kept)).unwrap();
+        assert_eq!(
+            world.positions(),
+            test_support::knots::knot(Tier::T1, 3).cable.positions()
+        );
+        // A file of another generator: generated instead (tier 1 seed 3 settles in a second).
+        let dir = std::env::temp_dir().join(format!("datagen_kept_{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let text = fs::read_to_string(kept.join("t1-3.knot")).unwrap();
+        let stale = text.replacen("generator ", "generator 0", 1);
+        let moved = stale.replacen("\n-0.", "\n-0.1", 1);
+        fs::write(dir.join("t1-3.knot"), moved).unwrap();
+        let generated = knot_world(Tier::T1, 3, Some(&dir)).unwrap();
+        assert_eq!(generated.positions(), world.positions());
         let _ = fs::remove_dir_all(&dir);
     }
 

@@ -1,7 +1,7 @@
 //! datagen: writes the training datasets from the simulator.
 //!
 //! cargo run --release -p datagen -- --out data [--preset full|smoke] [--train-seeds 1-30]
-//!     [--threads N] [--config FILE] [--cache DIR] [--policy-states DIR]
+//!     [--threads N] [--config FILE] [--cache DIR] [--policy-states DIR] [--kept-knots DIR]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -34,6 +34,10 @@ struct Args {
     /// train split.
     #[arg(long)]
     policy_states: Option<PathBuf>,
+    /// Settled knots kept as files (`t{tier}-{seed}.knot`, as `cargo run -p test_support --bin
+    /// regenerate_knots` writes them): read instead of generated where this generator made them.
+    #[arg(long)]
+    kept_knots: Option<PathBuf>,
     /// The train split's knot seeds, first-last, instead of the preset's (never a held-out
     /// seed): a smaller retrain that fits the time at hand.
     #[arg(long, value_parser = datagen::preset::parse_train_seeds)]
@@ -65,6 +69,7 @@ fn run(args: Args) -> Result<(), String> {
         generator = generator.with_cache(dir)?;
     }
     generator.policy_states = args.policy_states.clone();
+    generator.kept_knots = args.kept_knots.clone();
     let preset = match args.train_seeds.clone() {
         Some(seeds) => args.preset.clone().with_train_seeds(seeds),
         None => args.preset.clone(),
