@@ -30,7 +30,15 @@ fn keypoints_lie_on_the_rendered_cable() {
     let mut rng = Rng::new(7);
     let (mut checked, mut across) = (0, 0);
     for tier in [Tier::T1, Tier::T4] {
-        let states = episode(&config, knot_world(tier, 2).unwrap(), tier, 2, 0, false).unwrap();
+        let states = episode(
+            &config,
+            knot_world(tier, 2, Some(&test_support::knots::dir())).unwrap(),
+            tier,
+            2,
+            0,
+            false,
+        )
+        .unwrap();
         for state in &states {
             for _ in 0..3 {
                 let placed = place(&state.points, &camera, &mut rng);
@@ -94,7 +102,15 @@ fn a_move_gives_approach_frames_with_both_tools_open_over_the_cable() {
     let config = StackConfig::defaults().unwrap();
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let tier = Tier::T1;
-    let states = episode(&config, knot_world(tier, 2).unwrap(), tier, 2, 1, true).unwrap();
+    let states = episode(
+        &config,
+        knot_world(tier, 2, Some(&test_support::knots::dir())).unwrap(),
+        tier,
+        2,
+        1,
+        true,
+    )
+    .unwrap();
     let rest: Vec<_> = states.iter().filter(|s| s.phase == Phase::Rest).collect();
     let approach: Vec<_> = states
         .iter()
