@@ -33,7 +33,7 @@ fn a_forger_on_the_robot_pc_gets_no_goal_and_is_counted() {
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_forger".into());
     let path = TestConfig::new("t_arm_forger")
         .ports([48191, 48192])
-        .write_in(&std::env::temp_dir());
+        .written();
     let config = StackConfig::load(&path).unwrap();
     let cell =
         dvrk::kinematics::Workcell::new(&arm_proc::primitives::workcell_geometry(&config.arm))

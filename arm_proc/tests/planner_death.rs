@@ -42,7 +42,7 @@ fn arm_holds_when_the_planner_dies_mid_primitive() {
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_planner_death".into());
     let path = TestConfig::new("t_arm_planner_death")
         .set("arm.backend", "sim")
-        .write_in(&std::env::temp_dir());
+        .written();
     let config = StackConfig::load(&path).unwrap();
     let _arm_proc = start_arm(&path);
     let node = IpcNode::new(

@@ -20,7 +20,7 @@ fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_refusal".into());
     let path = TestConfig::new("t_arm_refusal")
         .set("arm.backend", "sim")
-        .write_in(&std::env::temp_dir());
+        .written();
     let config = StackConfig::load(&path).unwrap();
     let _arm_proc = start_arm(&path);
 

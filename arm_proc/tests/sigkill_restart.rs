@@ -31,7 +31,7 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
     let path = TestConfig::new("t_arm_kill")
         .ports([48171, 48172])
         .set("arm.node_deletion_s", 6.0)
-        .write_in(&std::env::temp_dir());
+        .written();
     let config = StackConfig::load(&path).unwrap();
     let cell =
         dvrk::kinematics::Workcell::new(&arm_proc::primitives::workcell_geometry(&config.arm))

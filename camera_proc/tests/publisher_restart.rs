@@ -2,7 +2,7 @@
 //! SIGKILL and restarted, with no manual cleanup of shared memory, and it observes the
 //! publisher's death. The publisher is the real camera_proc binary; this test is the subscriber.
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -12,20 +12,20 @@ use bus::services;
 use camera_proc::PatternSource;
 use platform::clock::monotonic_ns;
 use stack_config::StackConfig;
-use test_support::config::TestConfig;
+use test_support::config::{ConfigFile, TestConfig};
 use test_support::process::ChildGuard;
 
 /// The default configuration with its own namespace and a faster camera.
-fn write_config(namespace: &str) -> PathBuf {
+fn write_config(namespace: &str) -> ConfigFile {
     TestConfig::new(namespace)
         .set("camera.backend", "pattern")
         .set("camera.rate_hz", 100.0)
         .set("ipc.frame_deadline_ms", 60.0)
-        .write_in(&std::env::temp_dir())
+        .written()
 }
 
 /// camera_proc, killed when the test ends however it ends.
-fn start_camera(config: &PathBuf) -> ChildGuard {
+fn start_camera(config: &Path) -> ChildGuard {
     ChildGuard::killed(
         Command::new(env!("CARGO_BIN_EXE_camera_proc"))
             .arg("--config")
@@ -112,7 +112,6 @@ fn subscriber_survives_sigkill_and_restart_of_its_publisher() {
     })
     .unwrap();
     drop(camera);
-    let _ = std::fs::remove_file(&config_path);
 
     assert_eq!(
         phase,

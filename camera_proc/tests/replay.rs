@@ -3,28 +3,15 @@
 //! name and skipped, looping starts over (without re-reading the bad files), a one-shot replay
 //! ends, and a missing or empty folder is a startup error.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use bus::messages::FRAME_BYTES;
 use camera_proc::{FrameSource, ReplaySource, SourceError};
 use opencv::core::{Mat, Scalar, Vector};
 use opencv::imgcodecs;
 
-/// Removes the folder when the test ends, pass or fail.
-struct TempDir(PathBuf);
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn temp_dir(name: &str) -> TempDir {
-    let dir = std::env::temp_dir().join(format!("{name}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    TempDir(dir)
-}
+// temp_dir: a folder removed when the test ends, pass or fail.
+use test_support::{TempDir, temp_dir};
 
 /// A BGR image of one colour (OpenCV's channel order), written as PNG.
 fn write_png(path: &Path, cols: i32, rows: i32, bgr: [f64; 3]) {
@@ -49,12 +36,16 @@ fn bgr(rgb: [u8; 3]) -> [f64; 3] {
 
 fn folder(name: &str) -> TempDir {
     let dir = temp_dir(name);
-    write_png(&dir.0.join("00_a.png"), 640, 480, bgr(A));
-    write_png(&dir.0.join("01_b.png"), 640, 480, bgr(B));
-    std::fs::write(dir.0.join("02_corrupt.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
-    write_png(&dir.0.join("03_small.png"), 320, 240, bgr(A));
-    write_png(&dir.0.join("04_c.png"), 640, 480, bgr(C));
-    std::fs::write(dir.0.join("notes.txt"), "not an image").unwrap();
+    write_png(&dir.path().join("00_a.png"), 640, 480, bgr(A));
+    write_png(&dir.path().join("01_b.png"), 640, 480, bgr(B));
+    std::fs::write(
+        dir.path().join("02_corrupt.png"),
+        b"\x89PNG\r\n\x1a\nnot really",
+    )
+    .unwrap();
+    write_png(&dir.path().join("03_small.png"), 320, 240, bgr(A));
+    write_png(&dir.path().join("04_c.png"), 640, 480, bgr(C));
+    std::fs::write(dir.path().join("notes.txt"), "not an image").unwrap();
     dir
 }
 
@@ -93,7 +84,7 @@ fn skipped_naming(got: Got, file: &str) {
 #[test]
 fn looping_replay_reports_and_skips_bad_files() {
     let dir = folder("camproc_replay_loop");
-    let mut src = ReplaySource::open(&dir.0, true).unwrap();
+    let mut src = ReplaySource::open(dir.path(), true).unwrap();
     assert_eq!(src.files().len(), 5, "{:?}", src.files());
     let mut buf = vec![0u8; FRAME_BYTES].into_boxed_slice();
     let buf: &mut [u8; FRAME_BYTES] = (&mut buf[..]).try_into().unwrap();
@@ -121,7 +112,7 @@ fn looping_replay_reports_and_skips_bad_files() {
 #[test]
 fn one_shot_replay_ends_after_the_last_file() {
     let dir = folder("camproc_replay_once");
-    let mut src = ReplaySource::open(&dir.0, false).unwrap();
+    let mut src = ReplaySource::open(dir.path(), false).unwrap();
     let mut buf = vec![0u8; FRAME_BYTES].into_boxed_slice();
     let buf: &mut [u8; FRAME_BYTES] = (&mut buf[..]).try_into().unwrap();
     let got: Vec<Got> = (0..7).map(|_| next(&mut src, buf)).collect();
@@ -135,11 +126,12 @@ fn one_shot_replay_ends_after_the_last_file() {
 
 #[test]
 fn missing_or_empty_folders_are_startup_errors() {
-    let missing = std::env::temp_dir().join("camproc_replay_does_not_exist");
+    let scratch = temp_dir("camproc_replay");
+    let missing = scratch.path().join("camproc_replay_does_not_exist");
     let e = ReplaySource::open(&missing, true).unwrap_err();
     assert!(e.contains("camproc_replay_does_not_exist"), "{e}");
     let empty = temp_dir("camproc_replay_empty");
-    std::fs::write(empty.0.join("notes.txt"), "no images here").unwrap();
-    let e = ReplaySource::open(&empty.0, true).unwrap_err();
+    std::fs::write(empty.path().join("notes.txt"), "no images here").unwrap();
+    let e = ReplaySource::open(empty.path(), true).unwrap_err();
     assert!(e.contains("no image file"), "{e}");
 }

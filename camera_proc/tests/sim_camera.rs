@@ -2,7 +2,6 @@
 //! nothing until a cable state arrives (and says so once), then frames that show the cable
 //! where the calibration puts it.
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -12,20 +11,20 @@ use bus::messages::{CableNode, CableState, Frame, FrameOrigin};
 use bus::services;
 use calibration::sim_camera::camera_from_calibration;
 use stack_config::{CameraBackend, StackConfig};
-use test_support::config::TestConfig;
+use test_support::config::{ConfigFile, TestConfig};
 use test_support::process::ChildGuard;
 
 const NAMESPACE: &str = "t_camsim";
 const RADIUS: f64 = 0.0025;
 
-fn write_config() -> PathBuf {
+fn write_config() -> ConfigFile {
     let config = TestConfig::new(NAMESPACE).set("camera.rate_hz", 100.0);
     assert_eq!(
         config.config().camera.backend,
         CameraBackend::Sim,
         "sim is the default backend"
     );
-    config.write_in(&std::env::temp_dir())
+    config.written()
 }
 
 /// A straight cable across the view, 67 nodes 2.25 mm apart, at y = 1 cm.
@@ -48,7 +47,8 @@ fn sim_camera_waits_for_the_world_then_shows_the_cable() {
     let node = IpcNode::new("camsim_world", StreamSettings::from_config(&config.ipc)).unwrap();
     let mut world = node.publisher::<CableState>(services::WORLD_CABLE).unwrap();
     let frames = node.subscriber::<Frame>(services::CAMERA_FRAMES).unwrap();
-    let log_path = std::env::temp_dir().join(format!("{NAMESPACE}.log"));
+    let log_dir = test_support::temp_dir(NAMESPACE);
+    let log_path = log_dir.path().join("camera.log");
     let log = std::fs::File::create(&log_path).unwrap();
     // Killed when the test ends, pass or fail.
     let camera = ChildGuard::killed(
@@ -117,7 +117,6 @@ fn sim_camera_waits_for_the_world_then_shows_the_cable() {
     }
     drop(camera);
     let log = read_log();
-    let _ = std::fs::remove_file(&config_path);
     let _ = std::fs::remove_file(&log_path);
     assert!(received >= 5, "{received} frames; camera log:\n{log}");
     assert!(checked, "no frame showed the cable");

@@ -12,8 +12,8 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
     let mut config = StackConfig::defaults().unwrap();
     config.perception.models_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../models").into();
     let mut perception = Perception::start(&config).expect("models");
-    let run_dir = std::env::temp_dir().join(format!("lockstep_trial_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&run_dir);
+    let scratch = test_support::temp_dir("lockstep_trial");
+    let run_dir = scratch.path().join("run");
     let spec = TrialSpec {
         tier: Tier::T1,
         seed: 1,
@@ -66,7 +66,6 @@ fn tier_1_seed_1_is_untangled_and_journaled() {
     let report = report::write_report(&run_dir).unwrap();
     assert_eq!(report.steps, sent);
     assert!(run_dir.join("figures/episode.png").is_file());
-    let _ = std::fs::remove_dir_all(&run_dir);
     // The failure letters match the paper's.
     let letters: String = FailureMode::PAPER.iter().map(|m| m.letter()).collect();
     assert_eq!(letters, "ABCDE");

@@ -12,8 +12,8 @@ use stack_config::StackConfig;
 #[test]
 fn oracle_tier_1_seed_2_ends_untangled_and_the_simulator_agrees() {
     let config = StackConfig::defaults().unwrap();
-    let run_dir = std::env::temp_dir().join(format!("oracle_trial_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&run_dir);
+    let scratch = test_support::temp_dir("oracle_trial");
+    let run_dir = scratch.path().join("run");
     let spec = TrialSpec {
         tier: Tier::T1,
         seed: 2,
@@ -43,7 +43,6 @@ fn oracle_tier_1_seed_2_ends_untangled_and_the_simulator_agrees() {
         other => panic!("{other:?}"),
     }
     assert!(matches!(records.last(), Some(Record::End { .. })));
-    let _ = std::fs::remove_dir_all(&run_dir);
 }
 
 #[test]

@@ -13,12 +13,11 @@
 //! giving up after repeated failures.
 
 use std::os::unix::fs::PermissionsExt;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use bus::ipc::{IpcNode, StreamSettings};
 use stack_config::StackConfig;
-use test_support::config::TestConfig;
+use test_support::config::{ConfigFile, TestConfig};
 
 mod common;
 use common::built_binaries;
@@ -27,11 +26,11 @@ use common::launcher::{Launcher, alive, exe_name, pid_in, signal};
 const REAL_BINARIES: [&str; 4] = ["world", "arm_proc", "camera_proc", "perception_proc"];
 
 /// The default configuration on its own namespace and UDP ports, with the shipped models.
-fn write_config(namespace: &str) -> PathBuf {
+fn write_config(namespace: &str) -> ConfigFile {
     TestConfig::new(namespace)
         .ports([48251, 48252])
         .shipped_models()
-        .write_in(&std::env::temp_dir())
+        .written()
 }
 
 #[test]
@@ -170,16 +169,13 @@ fn real_stack_restart_watchdog_and_shutdown() {
     );
     let probe = IpcNode::new("launcher_probe", StreamSettings::from_config(&config.ipc)).unwrap();
     assert_eq!(probe.dead_node_names().unwrap(), Vec::<String>::new());
-    let _ = std::fs::remove_file(&config_path);
 }
 
-/// A folder of shell scripts standing in for the process binaries.
-fn fake_bin_dir(tag: &str, scripts: &[(&str, &str)]) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("launcher_fake_{tag}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+/// A folder of shell scripts standing in for the process binaries, removed when dropped.
+fn fake_bin_dir(tag: &str, scripts: &[(&str, &str)]) -> test_support::TempDir {
+    let dir = test_support::temp_dir(&format!("launcher_fake_{tag}"));
     for (name, body) in scripts {
-        let path = dir.join(name);
+        let path = dir.path().join(name);
         std::fs::write(&path, format!("#!/bin/sh\n{body}\n")).unwrap();
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
     }
@@ -203,7 +199,7 @@ fn the_planners_exit_0_ends_the_episode() {
     );
     let config = write_config("t_launcher_episode");
     let mut launcher = Launcher::start(
-        &dir,
+        dir.path(),
         &config,
         &[
             "--only",
@@ -231,13 +227,11 @@ fn the_planners_exit_0_ends_the_episode() {
         "{output}"
     );
     assert!(!output.contains("restart"), "{output}");
-    let args = std::fs::read_to_string(dir.join("planner_args")).unwrap();
+    let args = std::fs::read_to_string(dir.path().join("planner_args")).unwrap();
     assert_eq!(
         args.trim(),
         format!("--config {} --episode 7", config.display())
     );
-    let _ = std::fs::remove_dir_all(&dir);
-    let _ = std::fs::remove_file(&config);
 }
 
 #[test]
@@ -254,7 +248,7 @@ fn a_process_failing_5_times_in_60_s_stops_the_stack() {
     let config = write_config("t_launcher_give_up");
     let t0 = Instant::now();
     let mut launcher = Launcher::start(
-        &dir,
+        dir.path(),
         &config,
         &[
             "--only",
@@ -285,6 +279,4 @@ fn a_process_failing_5_times_in_60_s_stops_the_stack() {
     // 0.1 + 0.2 + 0.4 + 0.8 s of backoff.
     assert!(t0.elapsed() >= Duration::from_millis(1400), "{output}");
     assert!(output.contains("stopped camera_proc"), "{output}");
-    let _ = std::fs::remove_dir_all(&dir);
-    let _ = std::fs::remove_file(&config);
 }

@@ -32,11 +32,11 @@ fn the_test_pattern_moves_nothing_and_the_episode_ends_saying_why() {
         // No simulated world without its camera: the arm simulates its PSMs in-process.
         .set("arm.backend", "sim")
         .set("planner.no_cable_frames", 8)
-        .write_in(&std::env::temp_dir());
-    let run_dir = std::env::temp_dir().join(format!("{NAMESPACE}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&run_dir);
-    let run = run_dir.to_string_lossy();
-    let mut launcher = Launcher::start(&bin_dir, &config, &["--", "--run-dir", &run]);
+        .written();
+    let run = test_support::temp_dir(NAMESPACE);
+    let run_dir = run.path().join("run");
+    let run_arg = run_dir.to_string_lossy();
+    let mut launcher = Launcher::start(&bin_dir, &config, &["--", "--run-dir", &run_arg]);
     let status = launcher.wait_exit(Duration::from_secs(240));
     let output = launcher.output();
     assert!(

@@ -29,11 +29,11 @@ fn planner_resumes_from_its_journal_after_sigkill() {
         .ports([48261, 48262])
         .shipped_models()
         .set("planner.max_actions", 6)
-        .write_in(&std::env::temp_dir());
-    let run_dir = std::env::temp_dir().join(format!("{NAMESPACE}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&run_dir);
-    let run = run_dir.to_string_lossy();
-    let mut launcher = Launcher::start(&bin_dir, &config, &["--", "--run-dir", &run]);
+        .written();
+    let run = test_support::temp_dir(NAMESPACE);
+    let run_dir = run.path().join("run");
+    let run_arg = run_dir.to_string_lossy();
+    let mut launcher = Launcher::start(&bin_dir, &config, &["--", "--run-dir", &run_arg]);
 
     // The first decision is printed just before its command goes out; the Reidemeister move
     // takes 2 s, so 300 ms later it is under way.

@@ -88,9 +88,8 @@ fn systemd_analyze_verify_accepts_the_units() {
         "{SYSTEMD_ANALYZE} is missing: install the `systemd` package (scripts/setup.sh does)"
     );
     let bin_dir = built_binaries(&unit_binaries());
-    let dir = std::env::temp_dir().join(format!("untangle_units_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = test_support::temp_dir("untangle_units");
+    let dir = scratch.path();
     let mut files = vec![];
     for name in PROCESSES
         .iter()
@@ -126,7 +125,6 @@ fn systemd_analyze_verify_accepts_the_units() {
         about_units.is_empty(),
         "systemd-analyze verify warns about the units:\n{stderr}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

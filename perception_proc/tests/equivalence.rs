@@ -61,8 +61,8 @@ fn rust_pipeline_matches_the_python_reference() {
     let config = common::config("t_equivalence");
     let mut perception = Perception::start(&config).expect("models load");
 
-    let dir = std::env::temp_dir().join(format!("perception_equivalence_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = test_support::temp_dir("perception_equivalence");
+    let dir = scratch.path();
     let mut frames: Vec<_> = FRAMES
         .iter()
         .map(|&(tier, seed)| common::knot_frame(tier, seed, &config))
@@ -81,7 +81,7 @@ fn rust_pipeline_matches_the_python_reference() {
         .arg("--models")
         .arg(&config.perception.models_dir)
         .arg("--frames")
-        .arg(&dir)
+        .arg(dir)
         .arg("--out")
         .arg(&reference)
         .status()
@@ -210,5 +210,4 @@ fn rust_pipeline_matches_the_python_reference() {
         "equivalence: {} frames; worst keypoint distance {worst_point:.2e} px, worst angle gap {worst_angle:.2e} deg",
         frames.len()
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -5,7 +5,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,7 +22,7 @@ use bus::services;
 use planner_proc::episode::Perceiver;
 use platform::clock::monotonic_ns;
 use sim::knots::Tier;
-use test_support::config::TestConfig;
+use test_support::config::{ConfigFile, TestConfig};
 use test_support::process::ChildGuard;
 
 const NAMESPACE: &str = "t_perception_kill";
@@ -93,7 +93,7 @@ fn a_query_sent_while_perception_restarts_is_answered_by_the_replacement() {
 }
 
 /// perception_proc, killed when the test ends however it ends.
-fn start(config: &PathBuf) -> ChildGuard {
+fn start(config: &Path) -> ChildGuard {
     ChildGuard::killed(
         Command::new(env!("CARGO_BIN_EXE_perception_proc"))
             .arg("--config")
@@ -112,10 +112,8 @@ fn resident_mib(pid: u32) -> Option<f64> {
     Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? / 1024.0)
 }
 
-fn write_config(namespace: &str) -> PathBuf {
-    TestConfig::new(namespace)
-        .shipped_models()
-        .write_in(&std::env::temp_dir())
+fn write_config(namespace: &str) -> ConfigFile {
+    TestConfig::new(namespace).shipped_models().written()
 }
 
 fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {

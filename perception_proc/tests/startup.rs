@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use bus::messages::{PerceptionRequest, PerceptionResponse, PerceptionStatus};
@@ -19,12 +19,10 @@ const FILES: [&str; 4] = [
 ];
 
 /// A copy of the shipped models in a fresh folder, for one test to break.
-fn models_copy(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("perception_models_{name}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+fn models_copy(name: &str) -> test_support::TempDir {
+    let dir = test_support::temp_dir(&format!("perception_models_{name}"));
     for f in FILES {
-        std::fs::copy(common::root().join("models").join(f), dir.join(f)).unwrap();
+        std::fs::copy(common::root().join("models").join(f), dir.path().join(f)).unwrap();
     }
     dir
 }
@@ -41,8 +39,8 @@ fn start_error(dir: &Path) -> String {
 #[test]
 fn missing_model_is_named() {
     let dir = models_copy("missing");
-    std::fs::remove_file(dir.join("loki.onnx")).unwrap();
-    let e = start_error(&dir);
+    std::fs::remove_file(dir.path().join("loki.onnx")).unwrap();
+    let e = start_error(dir.path());
     assert!(
         e.contains("loki.onnx") && e.contains("does not exist"),
         "{e}"
@@ -52,9 +50,9 @@ fn missing_model_is_named() {
 #[test]
 fn corrupt_model_is_named() {
     let dir = models_copy("corrupt");
-    let bytes = std::fs::read(dir.join("spiderman.onnx")).unwrap();
-    std::fs::write(dir.join("spiderman.onnx"), &bytes[..bytes.len() / 3]).unwrap();
-    let e = start_error(&dir);
+    let bytes = std::fs::read(dir.path().join("spiderman.onnx")).unwrap();
+    std::fs::write(dir.path().join("spiderman.onnx"), &bytes[..bytes.len() / 3]).unwrap();
+    let e = start_error(dir.path());
     assert!(
         e.contains("spiderman.onnx") && e.contains("cannot be loaded"),
         "{e}"
@@ -65,26 +63,26 @@ fn corrupt_model_is_named() {
 fn mismatched_model_is_named() {
     let dir = models_copy("mismatch");
     // LOKI where HULK should be: its input is a 60 x 60 crop, not a frame.
-    std::fs::copy(dir.join("loki.onnx"), dir.join("hulk.onnx")).unwrap();
-    let e = start_error(&dir);
+    std::fs::copy(dir.path().join("loki.onnx"), dir.path().join("hulk.onnx")).unwrap();
+    let e = start_error(dir.path());
     assert!(e.contains("hulk.onnx") && e.contains("interface"), "{e}");
 }
 
 #[test]
 fn missing_reference_image_is_named() {
     let dir = models_copy("noref");
-    std::fs::remove_file(dir.join("spiderman_ref.png")).unwrap();
-    let e = start_error(&dir);
+    std::fs::remove_file(dir.path().join("spiderman_ref.png")).unwrap();
+    let e = start_error(dir.path());
     assert!(e.contains("spiderman_ref.png"), "{e}");
 }
 
 #[test]
 fn the_binary_stops_at_start_with_the_message() {
     let dir = models_copy("binary");
-    std::fs::remove_file(dir.join("hulk.onnx")).unwrap();
+    std::fs::remove_file(dir.path().join("hulk.onnx")).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_perception_proc"))
         .arg("--models")
-        .arg(&dir)
+        .arg(dir.path())
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
@@ -101,11 +99,11 @@ fn the_binary_stops_at_start_with_the_message() {
 #[test]
 fn without_ort_dylib_path_the_runtime_is_found_and_loaded() {
     let dir = models_copy("no_dylib_path");
-    std::fs::remove_file(dir.join("hulk.onnx")).unwrap();
+    std::fs::remove_file(dir.path().join("hulk.onnx")).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_perception_proc"))
         .env_remove("ORT_DYLIB_PATH")
         .arg("--models")
-        .arg(&dir)
+        .arg(dir.path())
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -151,12 +149,12 @@ onnx.save(m, sys.argv[1])
 "#;
     let status = Command::new(&python)
         .args(["-c", script])
-        .arg(dir.join("hulk.onnx"))
+        .arg(dir.path().join("hulk.onnx"))
         .status()
         .unwrap();
     assert!(status.success());
     let mut config = common::config("t_nan");
-    config.perception.models_dir = dir.to_string_lossy().into_owned();
+    config.perception.models_dir = dir.path().to_string_lossy().into_owned();
     let mut perception = Perception::start(&config).expect("a NaN model still loads");
     let frame = common::knot_frame(Tier::T1, 7, &config);
     let mut response = PerceptionResponse::default();

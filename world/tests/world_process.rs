@@ -22,7 +22,7 @@ fn the_world_publishes_the_seeded_knot_at_the_frame_rate() {
         .ports([48181, 48182])
         .set("world.tier", 4)
         .set("world.seed", 3)
-        .write_in(&std::env::temp_dir());
+        .written();
     let config = StackConfig::load(&path).unwrap();
     assert_eq!((config.world.tier, config.world.seed), (4, 3));
     let expected = test_support::knots::knot(Tier::T4, 3)

@@ -33,9 +33,8 @@ fn notifications_reach_the_socket_and_the_watchdog_follows_the_environment() {
     set("NOTIFY_SOCKET", Some(""));
     sd_notify::ready().unwrap();
 
-    let dir = std::env::temp_dir().join(format!("sd_notify_test_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = test_support::temp_dir("sd_notify_test");
+    let dir = scratch.path();
     let path = dir.join("notify");
     let socket = UnixDatagram::bind(&path).unwrap();
     socket
@@ -78,5 +77,4 @@ fn notifications_reach_the_socket_and_the_watchdog_follows_the_environment() {
     drop(socket);
     std::fs::remove_file(&path).unwrap();
     assert!(sd_notify::ready().is_err());
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -79,12 +79,50 @@ impl TestConfig {
             .unwrap_or_else(|e| panic!("the test's configuration is refused: {e}"))
     }
 
+    /// Writes it into a temporary folder of its own, removed with the returned file.
+    pub fn written(&self) -> ConfigFile {
+        let dir = crate::temp_dir(self.namespace());
+        let path = self.write_in(dir.path());
+        ConfigFile { _dir: dir, path }
+    }
+
     /// Writes it to `dir/<namespace>.toml`; returns the path.
     pub fn write_in(&self, dir: &Path) -> PathBuf {
         let path = dir.join(format!("{}.toml", self.namespace()));
         std::fs::write(&path, self.text())
             .unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
         path
+    }
+}
+
+/// A test's configuration file, removed (with its folder) when dropped; it derefs to its path.
+pub struct ConfigFile {
+    _dir: tempfile::TempDir,
+    path: PathBuf,
+}
+
+impl ConfigFile {
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl std::ops::Deref for ConfigFile {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for ConfigFile {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.path.as_os_str()
+    }
+}
+
+impl AsRef<Path> for ConfigFile {
+    fn as_ref(&self) -> &Path {
+        &self.path
     }
 }
 
@@ -104,6 +142,17 @@ mod tests {
         assert_eq!(c.arm.right_listen.port(), 48901);
         assert_eq!(c.world.tier, 4);
         assert_eq!(c.camera.rate_hz, 100.0);
+    }
+
+    #[test]
+    fn a_written_file_reads_back_and_goes_with_its_guard() {
+        let file = TestConfig::new("t_config_file")
+            .set("world.seed", 7)
+            .written();
+        assert_eq!(StackConfig::load(&file).unwrap().world.seed, 7);
+        let path = file.path().to_path_buf();
+        drop(file);
+        assert!(!path.exists(), "{} was left behind", path.display());
     }
 
     #[test]

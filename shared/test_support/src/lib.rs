@@ -4,3 +4,13 @@ pub mod config;
 pub mod fuzz;
 pub mod knots;
 pub mod process;
+
+pub use tempfile::TempDir;
+
+/// A temporary folder named after `prefix` (a test's namespace, say), removed when dropped.
+pub fn temp_dir(prefix: &str) -> TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("{prefix}_"))
+        .tempdir()
+        .unwrap_or_else(|e| panic!("cannot make a temporary folder: {e}"))
+}
