@@ -36,9 +36,13 @@ source scripts/env.sh
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
-step "cargo clippy"
-cargo clippy --workspace --all-targets --quiet -- -D warnings
-step "build: every target of the workspace once (tests, benches, binaries; the dev profile)"
+step "cargo clippy -D warnings, and the build: every target of the workspace once (tests, benches, binaries; the dev profile)"
+# One compile for both. clippy-driver is rustc with clippy's lints: as the workspace's compiler
+# (what `cargo clippy` makes it, over `cargo check`) it lints every target while it builds it,
+# and the dependencies are compiled once, not checked for clippy and then built again.
+# CLIPPY_ARGS is how `cargo clippy -- -D warnings` hands clippy-driver its flags.
+export RUSTC_WORKSPACE_WRAPPER=clippy-driver
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 # One build for everything below: the tests, the smoke retrain's binaries, the campaign and
 # the recorded episode all run what this builds (features unified as in the tests).
 cargo build --workspace --all-targets --quiet
@@ -115,4 +119,5 @@ step "dependency direction (the world never uses the controller, the planner no 
 refuse_dependency arm_proc world
 refuse_dependency opencv planner_proc
 refuse_dependency sim camera_proc --no-default-features
+# The robot build's unit tests (clippy-driver lints it too).
 cargo test -p camera_proc --no-default-features --lib
