@@ -7,8 +7,7 @@ mod common;
 
 use std::time::Duration;
 
-use common::built_binaries;
-use common::launcher::{Launcher, pid_in, signal};
+use common::launcher::{pid_in, signal, start_episode};
 use journal::{Record, read};
 use test_support::config::TestConfig;
 
@@ -18,22 +17,13 @@ const NAMESPACE: &str = "t_planner_kill";
 fn planner_resumes_from_its_journal_after_sigkill() {
     // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
     let _cleanup = bus::ipc::NamespaceCleanup(NAMESPACE.into());
-    let bin_dir = built_binaries(&[
-        "world",
-        "arm_proc",
-        "camera_proc",
-        "perception_proc",
-        "planner_proc",
-    ]);
-    let config = TestConfig::new(NAMESPACE)
-        .ports([48261, 48262])
-        .shipped_models()
-        .set("planner.max_actions", 6)
-        .written();
-    let run = test_support::temp_dir(NAMESPACE);
-    let run_dir = run.path().join("run");
-    let run_arg = run_dir.to_string_lossy();
-    let mut launcher = Launcher::start(&bin_dir, &config, &["--", "--run-dir", &run_arg]);
+    let mut episode = start_episode(
+        TestConfig::new(NAMESPACE)
+            .ports([48261, 48262])
+            .shipped_models()
+            .set("planner.max_actions", 6),
+    );
+    let launcher = &mut episode.launcher;
 
     // The first decision is printed just before its command goes out; the Reidemeister move
     // takes 2 s, so 300 ms later it is under way.
@@ -69,7 +59,7 @@ fn planner_resumes_from_its_journal_after_sigkill() {
         "perception said the camera died, but only the planner was killed:\n{output}"
     );
 
-    let records = read(&run_dir.join("journal.jsonl")).unwrap();
+    let records = read(&episode.run_dir.join("journal.jsonl")).unwrap();
     let starts = records
         .iter()
         .filter(|r| matches!(r, Record::Start { .. }))
@@ -112,5 +102,4 @@ fn planner_resumes_from_its_journal_after_sigkill() {
         records.iter().any(|r| matches!(r, Record::End { .. })),
         "the episode finished"
     );
-    let _ = std::fs::remove_dir_all(&run_dir);
 }

@@ -8,7 +8,46 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use super::repo_root;
+use test_support::TempDir;
+use test_support::config::{ConfigFile, TestConfig};
+
+use super::{built_binaries, repo_root};
+
+/// The whole stack's binaries, in start order.
+pub const STACK: [&str; 5] = [
+    "world",
+    "arm_proc",
+    "camera_proc",
+    "perception_proc",
+    "planner_proc",
+];
+
+/// One episode of the whole stack under the launcher. Its fields drop in order: the launcher
+/// (and every process it started) first, then the run folder and the configuration file.
+pub struct Episode {
+    pub launcher: Launcher,
+    /// The planner's run folder (journal, frames).
+    pub run_dir: PathBuf,
+    _run: TempDir,
+    _config: ConfigFile,
+}
+
+/// Builds the stack, writes `config` and starts the launcher on it for one episode, with a
+/// run folder of its own.
+pub fn start_episode(config: TestConfig) -> Episode {
+    let bin_dir = built_binaries(&STACK);
+    let run = test_support::temp_dir(config.namespace());
+    let run_dir = run.path().join("run");
+    let file = config.written();
+    let run_arg = run_dir.to_string_lossy().into_owned();
+    let launcher = Launcher::start(&bin_dir, &file, &["--", "--run-dir", &run_arg]);
+    Episode {
+        launcher,
+        run_dir,
+        _run: run,
+        _config: file,
+    }
+}
 
 pub fn ort_dylib() -> PathBuf {
     if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
