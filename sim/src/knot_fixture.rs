@@ -124,7 +124,11 @@ pub fn from_text(
     }
     let wanted = knot_line(tier, seed);
     let knot = lines.next().unwrap_or_default();
-    let Some(rest) = knot.strip_prefix(wanted.as_str()) else {
+    // "tier 2 seed 5" is also how "tier 2 seed 50 ..." begins: the seed ends at a space.
+    let Some(rest) = knot
+        .strip_prefix(wanted.as_str())
+        .filter(|r| r.starts_with(' '))
+    else {
         return Err(FixtureError::OtherKnot {
             found: knot.to_string(),
             wanted,
@@ -210,6 +214,11 @@ mod tests {
         ));
         assert!(matches!(
             from_text(&text, Tier::T3, 5, &params),
+            Err(FixtureError::OtherKnot { .. })
+        ));
+        let fifty = to_text(&small(), Tier::T2, 50, &params);
+        assert!(matches!(
+            from_text(&fifty, Tier::T2, 5, &params),
             Err(FixtureError::OtherKnot { .. })
         ));
         let broken = text.replacen("0.1 ", "0.1x ", 1);
