@@ -43,6 +43,17 @@ step "cargo clippy -D warnings, and the build: every target of the workspace onc
 # CLIPPY_ARGS is how `cargo clippy -- -D warnings` hands clippy-driver its flags.
 export RUSTC_WORKSPACE_WRAPPER=clippy-driver
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+# That hand-over is clippy's, not a documented interface: a lint it no longer denies must fail
+# this step, not pass it silently. A crate with a clippy warning is refused, a clean one is not.
+PROBE="$SMOKE_DIR/clippy_probe"
+mkdir -p "$PROBE"
+printf 'fn main() {\n    let v = vec![1];\n    let _ = v.len() == 0;\n}\n' > "$PROBE/linted.rs"
+printf 'fn main() {}\n' > "$PROBE/clean.rs"
+probe() { clippy-driver rustc "$PROBE/$1.rs" --crate-name "$1" --edition 2021 --emit=metadata --out-dir "$PROBE" 2>/dev/null; }
+if probe linted || ! probe clean; then
+  echo "[test] clippy-driver with CLIPPY_ARGS no longer denies clippy's warnings: run cargo clippy -- -D warnings instead" >&2
+  exit 1
+fi
 # One build for everything below: the tests, the smoke retrain's binaries, the campaign and
 # the recorded episode all run what this builds (features unified as in the tests).
 cargo build --workspace --all-targets --quiet
