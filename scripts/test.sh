@@ -23,10 +23,11 @@ step() {
 SMOKE_DIR="$(mktemp -d)"
 finish() {
   local rc=$?
-  rm -rf "$SMOKE_DIR"
   step ""
   echo "[test] step times (rc $rc, $SECONDS s in all):"
   printf '[test] %s\n' "${TIMES[@]}"
+  [ ! -s "$SMOKE_DIR/lane_times" ] || cat "$SMOKE_DIR/lane_times"
+  rm -rf "$SMOKE_DIR"
 }
 trap finish EXIT
 
@@ -57,6 +58,17 @@ fi
 # One build for everything below: the tests, the smoke retrain's binaries, the campaign and
 # the recorded episode all run what this builds (features unified as in the tests).
 cargo build --workspace --all-targets --quiet
+# The broken arm (built without its step clamp, for the safety monitor's check at the end) is
+# compiled now, while no test runs: the build replaces target/debug/arm_proc, which the tests and
+# the campaigns run. The real one is put back by copy, not rebuilt (--remove-destination: cargo
+# hard-links target/debug/arm_proc to its build, which must keep the broken binary it holds).
+BROKEN="$SMOKE_DIR/broken_arm"
+mkdir -p "$BROKEN"
+cp target/debug/arm_proc "$BROKEN/arm_proc.real"
+cargo build --quiet -p arm_proc --features broken-step-clamp
+cp target/debug/arm_proc "$BROKEN/arm_proc"
+cp --remove-destination "$BROKEN/arm_proc.real" target/debug/arm_proc
+for b in world camera_proc perception_proc planner_proc launcher; do ln -sf "$ROOT/target/debug/$b" "$BROKEN/$b"; done
 step "training: smoke retrain (datagen smoke preset -> train, export, check, cards)"
 bash scripts/train_all.sh --smoke --data "$SMOKE_DIR/data" --models "$SMOKE_DIR/models" \
   --bin-dir target/debug
@@ -73,62 +85,92 @@ step "cargo test"
 test_namespace_files() { find /dev/shm /tmp/iceoryx2 -name 't_*' 2>/dev/null || true; }
 test_namespace_files | xargs -r rm -f
 cargo test --workspace --all-targets
-step "fault campaign, short: each process killed once at a seeded random time, 1% datagram loss; a forger run"
+# The whole-stack checks, in two lanes side by side. Each runs the debug build of the whole stack
+# in real time and keeps about 1.4 of the 2 cores busy, mostly waiting on its own processes: one
+# after another they took 230 s, side by side about half. Each lane has its own iceoryx2
+# namespaces, UDP ports (--base-port) and folders; a lane's output is printed when it ends.
 CHAOS=(target/debug/chaos --seed 7 --episode-timeout-s 150 --no-restart-goal
   --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0)
-"${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --link-always --drop-pct 1 \
-  --min-delay-s 0.5 --max-delay-s 3 --forger-runs 1 --work "$SMOKE_DIR/chaos"
-step "fault campaign: the planner SIGKILLed during a recovery command (the link's silence faults the arm first)"
-"${CHAOS[@]}" --bin-dir target/debug --kills-per-target 0 --recovery-kill-runs 1 --drop-pct 0 \
-  --work "$SMOKE_DIR/chaos_recovery"
-step "fault campaign: an arm_proc built without its step clamp is caught by the safety monitor"
-BROKEN="$SMOKE_DIR/broken_arm"
-mkdir -p "$BROKEN"
-# The real arm_proc is put back by copy, not rebuilt (--remove-destination: cargo hard-links
-# target/debug/arm_proc to its build, which must keep the broken binary it holds).
-cp target/debug/arm_proc "$BROKEN/arm_proc.real"
-cargo build --quiet -p arm_proc --features broken-step-clamp
-cp target/debug/arm_proc "$BROKEN/arm_proc"
-cp --remove-destination "$BROKEN/arm_proc.real" target/debug/arm_proc
-for b in world camera_proc perception_proc planner_proc launcher; do ln -sf "$ROOT/target/debug/$b" "$BROKEN/$b"; done
-"${CHAOS[@]}" --bin-dir "$BROKEN" --kills-per-target 0 --udp-runs 1 --drop-pct 0 \
-  --expect-violations --work "$SMOKE_DIR/chaos_broken"
-step "a recorded episode: record_proc SIGKILLed mid-episode and restarted, the stack carries on; both recordings read back; a replay through perception gives the live keypoints"
-REC="$SMOKE_DIR/recorded"
-mkdir -p "$REC"
-REC_NS="t_recorded_$$"
-sed -e "s/^namespace = \"untangle\"/namespace = \"$REC_NS\"/" config/stack.toml > "$REC/stack.toml"
-UNTANGLE_RECORDING="$REC/episode.mcap" UNTANGLE_GROUND_TRUTH="$REC/ground_truth.txt" \
-  UNTANGLE_WORLD_STATE="$REC/world_state.txt" UNTANGLE_SAFETY_MONITOR_DIR="$REC" \
-  target/debug/launcher --config "$REC/stack.toml" --record -- --run-dir "$REC" > "$REC/launcher.log" 2>&1 &
-LAUNCHER=$!
-# Killed once its first chunks are on disk, a few seconds into the episode.
-for _ in $(seq 1 600); do [ -s "$REC/episode.mcap" ] && break; sleep 0.1; done
-sleep 8
-pkill -KILL -f "record_proc --config $REC/stack.toml" || { echo "[test] no record_proc to kill" >&2; cat "$REC/launcher.log" >&2; exit 1; }
-wait "$LAUNCHER" || { echo "[test] the recorded episode failed:" >&2; tail -40 "$REC/launcher.log" >&2; exit 1; }
-grep -q ", untangled" "$REC/ground_truth.txt" || { echo "[test] the recorded episode did not untangle: $(cat "$REC/ground_truth.txt")" >&2; exit 1; }
-grep -q "restarted record_proc" "$REC/launcher.log" || { echo "[test] the launcher did not restart record_proc:" >&2; grep record_proc "$REC/launcher.log" >&2; exit 1; }
-"$ROOT/.deps/venv/bin/python" scripts/check_recording.py killed "$REC/episode.mcap"
-"$ROOT/.deps/venv/bin/python" scripts/check_recording.py closed "$REC/episode-1.mcap"
-target/debug/replay_check --config "$REC/stack.toml" "$REC/episode-1.mcap"
-find /dev/shm /tmp/iceoryx2 -name "${REC_NS}_*" -delete 2>/dev/null || true
-step "the live view: a Foxglove WebSocket client subscribes to the frames and decodes one"
-"$ROOT/.deps/venv/bin/python" scripts/check_recording.py live target/debug
-step "no iceoryx2 file of a test namespace left behind"
-LEFT="$(test_namespace_files)"
-[ -z "$LEFT" ] || { echo "[test] the tests left iceoryx2 files behind:" >&2; echo "$LEFT" >&2; exit 1; }
+check() {
+  local t0=$SECONDS
+  echo "[test] $1"
+  "${@:2}"
+  echo "[test] $(printf '%6d s  %s' $((SECONDS - t0)) "$1")"
+}
+campaign_short() {
+  "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --link-always --drop-pct 1 \
+    --min-delay-s 0.5 --max-delay-s 3 --forger-runs 1 --base-port 43000 --work "$SMOKE_DIR/chaos"
+}
+campaign_recovery_kill() {
+  "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 0 --recovery-kill-runs 1 --drop-pct 0 \
+    --base-port 44000 --work "$SMOKE_DIR/chaos_recovery"
+}
+campaign_broken_arm() {
+  "${CHAOS[@]}" --bin-dir "$BROKEN" --kills-per-target 0 --udp-runs 1 --drop-pct 0 \
+    --base-port 45000 --expect-violations --work "$SMOKE_DIR/chaos_broken"
+}
+recorded_episode() {
+  local rec="$SMOKE_DIR/recorded" ns="t_recorded_$$" launcher
+  mkdir -p "$rec"
+  sed -e "s/^namespace = \"untangle\"/namespace = \"$ns\"/" config/stack.toml > "$rec/stack.toml"
+  UNTANGLE_RECORDING="$rec/episode.mcap" UNTANGLE_GROUND_TRUTH="$rec/ground_truth.txt" \
+    UNTANGLE_WORLD_STATE="$rec/world_state.txt" UNTANGLE_SAFETY_MONITOR_DIR="$rec" \
+    target/debug/launcher --config "$rec/stack.toml" --record -- --run-dir "$rec" > "$rec/launcher.log" 2>&1 &
+  launcher=$!
+  # Killed once its first chunks are on disk, a few seconds into the episode.
+  for _ in $(seq 1 600); do [ -s "$rec/episode.mcap" ] && break; sleep 0.1; done
+  sleep 8
+  pkill -KILL -f "record_proc --config $rec/stack.toml" || { echo "[test] no record_proc to kill" >&2; cat "$rec/launcher.log" >&2; return 1; }
+  wait "$launcher" || { echo "[test] the recorded episode failed:" >&2; tail -40 "$rec/launcher.log" >&2; return 1; }
+  grep -q ", untangled" "$rec/ground_truth.txt" || { echo "[test] the recorded episode did not untangle: $(cat "$rec/ground_truth.txt")" >&2; return 1; }
+  grep -q "restarted record_proc" "$rec/launcher.log" || { echo "[test] the launcher did not restart record_proc:" >&2; grep record_proc "$rec/launcher.log" >&2; return 1; }
+  "$ROOT/.deps/venv/bin/python" scripts/check_recording.py killed "$rec/episode.mcap"
+  "$ROOT/.deps/venv/bin/python" scripts/check_recording.py closed "$rec/episode-1.mcap"
+  target/debug/replay_check --config "$rec/stack.toml" "$rec/episode-1.mcap"
+  find /dev/shm /tmp/iceoryx2 -name "${ns}_*" -delete 2>/dev/null || true
+}
+live_view() {
+  "$ROOT/.deps/venv/bin/python" scripts/check_recording.py live target/debug
+}
 # The dependency cuts of docs/ARCHITECTURE.md: CRATE [cargo tree flags] must not link DEP
 # (what its build links: normal and build dependencies; its tests may use more).
 refuse_dependency() {
   local dep="$1" crate="$2"; shift 2
   if cargo tree -p "$crate" "$@" -e normal,build --prefix none | grep -qw "^$dep"; then
-    echo "[test] $crate $* links $dep" >&2; exit 1
+    echo "[test] $crate $* links $dep" >&2; return 1
   fi
 }
-step "dependency direction (the world never uses the controller, the planner no OpenCV, a robot camera no simulator)"
-refuse_dependency arm_proc world
-refuse_dependency opencv planner_proc
-refuse_dependency sim camera_proc --no-default-features
-# The robot build's unit tests (clippy-driver lints it too).
-cargo test -p camera_proc --no-default-features --lib
+dependency_cuts() {
+  refuse_dependency arm_proc world
+  refuse_dependency opencv planner_proc
+  refuse_dependency sim camera_proc --no-default-features
+  # The robot build's unit tests (clippy-driver lints it too). It compiles camera_proc and some
+  # of its dependencies again, with other features; it builds no binary the other lane runs.
+  cargo test -p camera_proc --no-default-features --lib
+}
+lane_a() {
+  check "fault campaign, short: each process killed once at a seeded random time, 1% datagram loss; a forger run" campaign_short
+  check "dependency direction (the world never uses the controller, the planner no OpenCV, a robot camera no simulator)" dependency_cuts
+}
+lane_b() {
+  check "fault campaign: the planner SIGKILLed during a recovery command (the link's silence faults the arm first)" campaign_recovery_kill
+  check "fault campaign: an arm_proc built without its step clamp is caught by the safety monitor" campaign_broken_arm
+  check "a recorded episode: record_proc SIGKILLed mid-episode and restarted, the stack carries on; both recordings read back; a replay through perception gives the live keypoints" recorded_episode
+  check "the live view: a Foxglove WebSocket client subscribes to the frames and decodes one" live_view
+}
+step "the whole-stack checks, two lanes side by side (their own times below)"
+# set -e does not hold inside a function called as part of a condition: each lane stops at its
+# first failing check by its own `set -e` in a subshell.
+(set -e; lane_a) > "$SMOKE_DIR/lane_a.log" 2>&1 &
+LANE_A=$!
+(set -e; lane_b) > "$SMOKE_DIR/lane_b.log" 2>&1 &
+LANE_B=$!
+RC_A=0; wait "$LANE_A" || RC_A=$?
+RC_B=0; wait "$LANE_B" || RC_B=$?
+echo "[test] ---- lane A (rc $RC_A) ----"; cat "$SMOKE_DIR/lane_a.log"
+echo "[test] ---- lane B (rc $RC_B) ----"; cat "$SMOKE_DIR/lane_b.log"
+grep -h '^\[test\] *[0-9]* s  ' "$SMOKE_DIR/lane_a.log" "$SMOKE_DIR/lane_b.log" | sed 's/^\[test\] /[test]   of them: /' > "$SMOKE_DIR/lane_times" || true
+[ "$RC_A" = 0 ] && [ "$RC_B" = 0 ] || { echo "[test] a whole-stack check failed (lane A rc $RC_A, lane B rc $RC_B)" >&2; exit 1; }
+step "no iceoryx2 file of a test namespace left behind"
+LEFT="$(test_namespace_files)"
+[ -z "$LEFT" ] || { echo "[test] the tests left iceoryx2 files behind:" >&2; echo "$LEFT" >&2; exit 1; }

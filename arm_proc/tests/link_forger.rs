@@ -11,7 +11,7 @@ use planner_proc::ArmLink;
 use stack_config::StackConfig;
 use world::{RobotOptions, SimRobot};
 
-mod common;
+use crate::common;
 use common::start_arm;
 use test_support::config::TestConfig;
 

@@ -2,7 +2,7 @@
 //! runs, arm_proc faults and holds instead of finishing a motion nobody is watching.
 //! The planner here is this test binary run again as a child (the ignored helper test below).
 
-mod common;
+use crate::common;
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -53,8 +53,12 @@ fn arm_holds_when_the_planner_dies_mid_primitive() {
     let observer = ArmLink::open(&node, 0).unwrap();
     assert!(observer.wait_for_arm(Duration::from_secs(10)).unwrap());
 
+    // The helper's name as libtest knows it: its module path without the crate's name, so the
+    // file runs alone or as a module of the crate's integration tests.
+    let helper = concat!(module_path!(), "::helper_planner_process");
+    let helper = helper.split_once("::").map_or(helper, |(_, name)| name);
     let mut planner = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "helper_planner_process", "--ignored"])
+        .args(["--exact", helper, "--ignored"])
         .env(HELPER_ENV, "1")
         .env("UNTANGLE_CONFIG", &path)
         .stdout(Stdio::null())

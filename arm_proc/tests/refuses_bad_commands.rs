@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-mod common;
+use crate::common;
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{ArmAction, ArmCommand, PrimitiveKind, RejectionKind};
 use common::start_arm;

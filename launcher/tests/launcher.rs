@@ -19,7 +19,7 @@ use bus::ipc::{IpcNode, StreamSettings};
 use stack_config::StackConfig;
 use test_support::config::{ConfigFile, TestConfig};
 
-mod common;
+use crate::common;
 use common::built_binaries;
 use common::launcher::{Launcher, alive, exe_name, pid_in, signal};
 

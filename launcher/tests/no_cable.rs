@@ -2,7 +2,7 @@
 //! commands no motion. Perception answers "no cable in view" and says why, the planner waits
 //! for a usable frame, then ends the episode with that reason, and nothing reaches the arm.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

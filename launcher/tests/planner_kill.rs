@@ -3,7 +3,7 @@
 //! the interrupted primitive again (arm_proc held meanwhile and reports the command as faulted),
 //! recovers, and the episode finishes. The whole stack is the real binaries in simulation.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

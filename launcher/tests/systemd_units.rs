@@ -14,7 +14,7 @@ use std::process::Command;
 
 use process_graph::PROCESSES;
 
-mod common;
+use crate::common;
 use common::{built_binaries, repo_root};
 
 const SYSTEMD_ANALYZE: &str = "/usr/bin/systemd-analyze";

@@ -5,7 +5,7 @@
 //!
 //! Needs the training venv (`scripts/setup.sh --training`, which the test command runs).
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -2,7 +2,7 @@
 //! store and its rebuild after a restart, budgets, and an error answer for each kind of bad
 //! input, never a panic.
 
-mod common;
+use crate::common;
 
 use bus::fixed::FixedVec;
 use bus::messages::{

@@ -3,7 +3,7 @@
 //! against keyframes the killed process had stored (rebuilt from the planner's copy). This test
 //! plays camera and planner; perception_proc is the real binary.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};

@@ -1,7 +1,7 @@
 //! A missing, corrupt or mismatched model file, or one whose output is NaN, stops or refuses
 //! with a message that says which file and what is wrong: at start, never at the first query.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

@@ -1,0 +1,11 @@
+//! The crate's integration tests as one test binary: libtest runs the tests of every file
+//! side by side on the machine's cores (one binary per file ran the files one after
+//! another, and each linked the whole stack's libraries again). Each file is a module;
+//! their tests run as `cargo test -p perception_proc --test integration <file>::`.
+//! A file that cannot share a process keeps a target of its own (Cargo.toml).
+
+mod common;
+mod equivalence;
+mod queries;
+mod sigkill_restart;
+mod startup;

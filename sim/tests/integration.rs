@@ -1,0 +1,11 @@
+//! The crate's integration tests as one test binary: libtest runs the tests of every file
+//! side by side on the machine's cores (one binary per file ran the files one after
+//! another, and each linked the whole stack's libraries again). Each file is a module;
+//! their tests run as `cargo test -p sim --test integration <file>::`.
+
+mod determinism;
+mod knot_density;
+mod knot_fixtures;
+mod knot_persistence;
+mod render;
+mod tool_collisions;
