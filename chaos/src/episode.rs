@@ -269,11 +269,37 @@ impl Processes {
 
     /// Every process of the set runs and its current instance is ready.
     fn all_up(&self) -> bool {
-        Target::ALL.iter().all(
-            |t| matches!((self.pid.get(t), self.ready.get(t)), (Some(p), Some((r, _))) if p == r),
-        )
+        self.not_ready().is_empty()
+    }
+
+    /// The processes of the set whose current instance has not reported ready.
+    fn not_ready(&self) -> Vec<&'static str> {
+        Target::ALL
+            .iter()
+            .filter(|t| !matches!((self.pid.get(t), self.ready.get(t)), (Some(p), Some((r, _))) if p == r))
+            .map(|t| t.binary())
+            .collect()
     }
 }
+
+/// What a timed-out episode was doing: the processes not (or no longer) ready, and the
+/// stack's last lines. The episode's folder is often a temporary one, gone when it is read.
+fn say_why_still_running(index: usize, procs: &Processes, lines: &[String], say: &dyn Fn(&str)) {
+    let not_ready = procs.not_ready();
+    if !not_ready.is_empty() {
+        say(&format!(
+            "episode {index}: not ready: {}",
+            not_ready.join(", ")
+        ));
+    }
+    say(&format!("episode {index}: the stack's last lines:"));
+    for line in &lines[lines.len().saturating_sub(LAST_LINES_SHOWN)..] {
+        say(&format!("  {line}"));
+    }
+}
+
+/// How many of a timed-out episode's last lines are shown.
+const LAST_LINES_SHOWN: usize = 25;
 
 /// "name (pid N)..." -> (name, N).
 fn name_and_pid(text: &str) -> Option<(&str, i32)> {
@@ -388,6 +414,7 @@ pub fn run_episode(
                 setup.index,
                 setup.timeout.as_secs_f64()
             ));
+            say_why_still_running(setup.index, &procs, &all_lines, say);
             result.timed_out = true;
             send_signal(child.id() as i32, libc::SIGTERM);
             break wait_or_kill(&mut child, Duration::from_secs(40));
@@ -976,6 +1003,7 @@ mod tests {
         assert!(p.all_up());
         p.read("launcher: restarted arm_proc (pid 11)", t);
         assert!(!p.all_up(), "the new arm_proc is not ready yet");
+        assert_eq!(p.not_ready(), ["arm_proc"]);
         p.read("launcher: arm_proc ready (pid 11) 0.6 s after start", t);
         assert!(p.all_up());
         assert_eq!(p.pid[&Target::Arm], 11);
