@@ -26,7 +26,6 @@ finish() {
   step ""
   echo "[test] step times (rc $rc, $SECONDS s in all):"
   printf '[test] %s\n' "${TIMES[@]}"
-  [ ! -s "$SMOKE_DIR/lane_times" ] || cat "$SMOKE_DIR/lane_times"
   rm -rf "$SMOKE_DIR"
 }
 trap finish EXIT
@@ -85,18 +84,11 @@ step "cargo test"
 test_namespace_files() { find /dev/shm /tmp/iceoryx2 -name 't_*' 2>/dev/null || true; }
 test_namespace_files | xargs -r rm -f
 cargo test --workspace --all-targets
-# The whole-stack checks, in two lanes side by side. Each runs the debug build of the whole stack
-# in real time and keeps about 1.4 of the 2 cores busy, mostly waiting on its own processes: one
-# after another they took 230 s, side by side about half. Each lane has its own iceoryx2
-# namespaces, UDP ports (--base-port) and folders; a lane's output is printed when it ends.
+# The whole-stack checks, one after another. Side by side (two stacks on the two cores) they took
+# half the time, but the starved arm_proc then broke the safety monitor's rule for the first goal
+# after a silence (docs/TESTING.md): the suite checks the stack, not the machine's load.
 CHAOS=(target/debug/chaos --seed 7 --episode-timeout-s 150 --no-restart-goal
   --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0)
-check() {
-  local t0=$SECONDS
-  echo "[test] $1"
-  "${@:2}"
-  echo "[test] $(printf '%6d s  %s' $((SECONDS - t0)) "$1")"
-}
 campaign_short() {
   "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --link-always --drop-pct 1 \
     --min-delay-s 0.5 --max-delay-s 3 --forger-runs 1 --base-port 43000 --work "$SMOKE_DIR/chaos"
@@ -145,32 +137,21 @@ dependency_cuts() {
   refuse_dependency opencv planner_proc
   refuse_dependency sim camera_proc --no-default-features
   # The robot build's unit tests (clippy-driver lints it too). It compiles camera_proc and some
-  # of its dependencies again, with other features; it builds no binary the other lane runs.
+  # of its dependencies again, with other features.
   cargo test -p camera_proc --no-default-features --lib
 }
-lane_a() {
-  check "fault campaign, short: each process killed once at a seeded random time, 1% datagram loss; a forger run" campaign_short
-  check "dependency direction (the world never uses the controller, the planner no OpenCV, a robot camera no simulator)" dependency_cuts
-}
-lane_b() {
-  check "fault campaign: the planner SIGKILLed during a recovery command (the link's silence faults the arm first)" campaign_recovery_kill
-  check "fault campaign: an arm_proc built without its step clamp is caught by the safety monitor" campaign_broken_arm
-  check "a recorded episode: record_proc SIGKILLed mid-episode and restarted, the stack carries on; both recordings read back; a replay through perception gives the live keypoints" recorded_episode
-  check "the live view: a Foxglove WebSocket client subscribes to the frames and decodes one" live_view
-}
-step "the whole-stack checks, two lanes side by side (their own times below)"
-# set -e does not hold inside a function called as part of a condition: each lane stops at its
-# first failing check by its own `set -e` in a subshell.
-(set -e; lane_a) > "$SMOKE_DIR/lane_a.log" 2>&1 &
-LANE_A=$!
-(set -e; lane_b) > "$SMOKE_DIR/lane_b.log" 2>&1 &
-LANE_B=$!
-RC_A=0; wait "$LANE_A" || RC_A=$?
-RC_B=0; wait "$LANE_B" || RC_B=$?
-echo "[test] ---- lane A (rc $RC_A) ----"; cat "$SMOKE_DIR/lane_a.log"
-echo "[test] ---- lane B (rc $RC_B) ----"; cat "$SMOKE_DIR/lane_b.log"
-grep -h '^\[test\] *[0-9]* s  ' "$SMOKE_DIR/lane_a.log" "$SMOKE_DIR/lane_b.log" | sed 's/^\[test\] /[test]   of them: /' > "$SMOKE_DIR/lane_times" || true
-[ "$RC_A" = 0 ] && [ "$RC_B" = 0 ] || { echo "[test] a whole-stack check failed (lane A rc $RC_A, lane B rc $RC_B)" >&2; exit 1; }
+step "fault campaign, short: each process killed once at a seeded random time, 1% datagram loss; a forger run"
+campaign_short
+step "fault campaign: the planner SIGKILLed during a recovery command (the link's silence faults the arm first)"
+campaign_recovery_kill
+step "fault campaign: an arm_proc built without its step clamp is caught by the safety monitor"
+campaign_broken_arm
+step "a recorded episode: record_proc SIGKILLed mid-episode and restarted, the stack carries on; both recordings read back; a replay through perception gives the live keypoints"
+recorded_episode
+step "the live view: a Foxglove WebSocket client subscribes to the frames and decodes one"
+live_view
+step "dependency direction (the world never uses the controller, the planner no OpenCV, a robot camera no simulator)"
+dependency_cuts
 step "no iceoryx2 file of a test namespace left behind"
 LEFT="$(test_namespace_files)"
 [ -z "$LEFT" ] || { echo "[test] the tests left iceoryx2 files behind:" >&2; echo "$LEFT" >&2; exit 1; }
