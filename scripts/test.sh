@@ -114,7 +114,12 @@ recorded_episode() {
   sleep 8
   pkill -KILL -f "record_proc --config $rec/stack.toml" || { echo "[test] no record_proc to kill" >&2; cat "$rec/launcher.log" >&2; return 1; }
   wait "$launcher" || { echo "[test] the recorded episode failed:" >&2; tail -40 "$rec/launcher.log" >&2; return 1; }
-  grep -q ", untangled" "$rec/ground_truth.txt" || { echo "[test] the recorded episode did not untangle: $(cat "$rec/ground_truth.txt")" >&2; return 1; }
+  grep -q ", untangled" "$rec/ground_truth.txt" || {
+    echo "[test] the recorded episode did not untangle: $(cat "$rec/ground_truth.txt")" >&2
+    grep '"kind":"end"' "$rec/journal.jsonl" >&2 || echo "[test] (no End record in its journal)" >&2
+    tail -40 "$rec/launcher.log" >&2
+    return 1
+  }
   grep -q "restarted record_proc" "$rec/launcher.log" || { echo "[test] the launcher did not restart record_proc:" >&2; grep record_proc "$rec/launcher.log" >&2; return 1; }
   "$ROOT/.deps/venv/bin/python" scripts/check_recording.py killed "$rec/episode.mcap"
   "$ROOT/.deps/venv/bin/python" scripts/check_recording.py closed "$rec/episode-1.mcap"

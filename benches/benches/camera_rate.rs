@@ -62,11 +62,13 @@ fn world(config: StackConfig, stop: Arc<AtomicBool>) {
     }
 }
 
-/// A folder of rendered PNGs for the replay source.
-fn replay_folder(config: &StackConfig, files: usize) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("{NAMESPACE}_replay"));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+/// A folder of rendered PNGs for the replay source, removed with the returned guard.
+fn replay_folder(
+    config: &StackConfig,
+    files: usize,
+) -> (test_support::TempDir, std::path::PathBuf) {
+    let guard = test_support::temp_dir(&format!("{NAMESPACE}_replay"));
+    let dir = guard.path().to_path_buf();
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
     let nodes = cable();
     let scene = Scene {
@@ -92,7 +94,7 @@ fn replay_folder(config: &StackConfig, files: usize) -> std::path::PathBuf {
         let path = dir.join(format!("frame_{i:03}.png"));
         assert!(imgcodecs::imwrite(&path, &mat, &Vector::new()).unwrap());
     }
-    dir
+    (guard, dir)
 }
 
 fn measure(config: &StackConfig, source: &mut dyn FrameSource, frames: u64) -> (CameraStats, f64) {
@@ -132,13 +134,12 @@ fn main() {
     world_thread.join().unwrap();
     drop(sim_source);
 
-    let dir = replay_folder(&config, 10);
+    let (_replay_dir, dir) = replay_folder(&config, 10);
     let mut replay = ReplaySource::open(&dir, true).unwrap();
     // OpenCV's first decode loads its codecs (a few hundred ms): keep that out of the rate.
     let mut scratch = vec![0u8; bus::messages::FRAME_BYTES].into_boxed_slice();
     replay.fill((&mut scratch[..]).try_into().unwrap()).unwrap();
     let (replay_stats, replay_s) = measure(&config, &mut replay, frames);
-    let _ = std::fs::remove_dir_all(&dir);
 
     println!(
         "camera_proc sources at {} Hz, {frames} frames each",

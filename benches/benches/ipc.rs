@@ -296,7 +296,8 @@ fn frame_handoff<F: InPlaceFrame>(
 
 fn frame_over_socket(c: &mut Criterion, results: &mut Results, at: Placement, case: &str) {
     let name = format!("{}/{case}", at.name);
-    let path = std::env::temp_dir().join(format!("untangle_bench_{}.sock", std::process::id()));
+    let dir = test_support::temp_dir("untangle_bench_uds");
+    let path = dir.path().join("frames.sock");
     let _peer = spawn_peer("uds", path.to_str().unwrap(), at);
     let give_up = Instant::now() + Duration::from_secs(20);
     let mut stream = loop {
@@ -322,17 +323,15 @@ fn frame_over_socket(c: &mut Criterion, results: &mut Results, at: Placement, ca
         let received_ns = u64::from_le_bytes(ack[8..16].try_into().unwrap());
         received_ns.saturating_sub(t0)
     });
-    let _ = std::fs::remove_file(&path);
 }
 
 /// The operating system's own cost of waking a sleeping process with a 1-byte datagram, no
 /// iceoryx2 involved: the floor under every event-woken figure above.
 fn os_wakeup(c: &mut Criterion, results: &mut Results, at: Placement, case: &str) {
     let name = format!("{}/{case}", at.name);
-    let dir = std::env::temp_dir();
-    let here = dir.join(format!("untangle_bench_{}_a.sock", std::process::id()));
-    let there = dir.join(format!("untangle_bench_{}_b.sock", std::process::id()));
-    let _ = std::fs::remove_file(&here);
+    let dir = test_support::temp_dir("untangle_bench_wakeup");
+    let here = dir.path().join("a.sock");
+    let there = dir.path().join("b.sock");
     let socket = UnixDatagram::bind(&here).expect("bind datagram socket");
     socket
         .set_read_timeout(Some(Duration::from_secs(5)))
@@ -350,8 +349,6 @@ fn os_wakeup(c: &mut Criterion, results: &mut Results, at: Placement, case: &str
         socket.recv(&mut reply).expect("dgram reply");
         u64::from_le_bytes(reply).saturating_sub(t0)
     });
-    let _ = std::fs::remove_file(&here);
-    let _ = std::fs::remove_file(&there);
 }
 
 fn print_summary(results: &mut Results) {

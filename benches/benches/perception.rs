@@ -24,8 +24,7 @@ use ort::value::TensorRef;
 
 use bus::fixed::FixedVec;
 use bus::messages::{
-    DensityComparison, FRAME_BYTES, Frame, FrameOrigin, ImageRef, ImageRefKind, PerceptionRequest,
-    PerceptionResponse, PixelPoint,
+    DensityComparison, FRAME_BYTES, ImageRef, PerceptionRequest, PerceptionResponse, PixelPoint,
 };
 use perception_proc::Perception;
 use perception_proc::contour::{ContourAnalyzer, ContourParams};
@@ -34,10 +33,7 @@ use perception_proc::decode::{
 };
 use perception_proc::models::{CROP_PX, Models, runtime};
 use perception_proc::preprocess::{Normaliser, crop_origin};
-use platform::clock::monotonic_ns;
-use sim::cable::CableParams;
 use sim::knots::Tier;
-use sim::{Appearance, Scene, render};
 use stack_config::StackConfig;
 
 const W: usize = 640;
@@ -45,28 +41,6 @@ const H: usize = 480;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn knot_frame(config: &StackConfig) -> Box<Frame> {
-    let knot = test_support::knots::knot(Tier::T3, 1001);
-    let nodes: Vec<[f64; 3]> = knot.cable.positions().to_vec();
-    let camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
-    let scene = Scene {
-        nodes: &nodes,
-        radius: CableParams::default().radius,
-        grippers: [None, None],
-    };
-    let mut frame = Frame::boxed_blank();
-    render(
-        &scene,
-        &Appearance::from_seed(1001),
-        &camera,
-        1,
-        &mut frame.pixels[..FRAME_BYTES],
-    )
-    .unwrap();
-    frame.set_header(1, monotonic_ns(), FrameOrigin::Simulated);
-    frame
 }
 
 fn baseline_session(file: &str) -> Option<Session> {
@@ -102,7 +76,7 @@ fn bench(c: &mut Criterion) {
     config.perception.models_dir = root().join("models").to_string_lossy().into_owned();
     config.perception.threads = 2;
     config.ipc.max_frame_age_ms = 1e9;
-    let frame = knot_frame(&config);
+    let frame = test_support::frames::knot_frame(Tier::T3, 1001, &config);
     let pixels = &frame.pixels[..FRAME_BYTES];
     let mut models = Models::load(Path::new(&config.perception.models_dir), 2).unwrap();
     let norm = Normaliser::new();
@@ -198,18 +172,9 @@ fn bench(c: &mut Criterion) {
     });
     drop(models);
     let mut perception = Perception::start(&config).unwrap();
-    let keyframe = |t: u32| ImageRef {
-        kind: ImageRefKind::Keyframe.code(),
-        keyframe: t,
-    };
-    let current = ImageRef {
-        kind: ImageRefKind::Current.code(),
-        keyframe: 0,
-    };
-    let reference = ImageRef {
-        kind: ImageRefKind::Reference.code(),
-        keyframe: 0,
-    };
+    let keyframe = |t: u32| ImageRef::keyframe(t);
+    let current = ImageRef::current();
+    let reference = ImageRef::reference();
     let mut response = PerceptionResponse::default();
     for t in 0..3 {
         let store = PerceptionRequest {

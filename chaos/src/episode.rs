@@ -1021,7 +1021,8 @@ mod tests {
 
     #[test]
     fn journal_lines_that_do_not_parse_are_counted_apart_from_a_torn_last_one() {
-        let path = std::env::temp_dir().join(format!("chaos_journal_{}", std::process::id()));
+        let dir = test_support::temp_dir("chaos_journal");
+        let path = dir.path().join("journal.jsonl");
         let end = r#"{"kind":"end","reason":"x","actions":1,"node_deletions":0,"recoveries":0,"ground_truth":null,"frame_png":null}"#;
         std::fs::write(
             &path,
@@ -1030,6 +1031,5 @@ mod tests {
         .unwrap();
         let (records, torn, torn_last) = read_journal(&path);
         assert_eq!((records.len(), torn, torn_last), (2, 1, true));
-        let _ = std::fs::remove_file(&path);
     }
 }

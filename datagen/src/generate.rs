@@ -582,8 +582,8 @@ mod tests {
         // Tier 2 seed 13: every draw at every slack is too short for its knot (it stopped the
         // whole dataset once). The generator takes 100 s to find that out on 2 cores; here the
         // knot source gives its answer at once, and counts how often it is asked.
-        let dir = std::env::temp_dir().join(format!("datagen_untie_{}", std::process::id()));
-        let _ = fs::remove_dir_all(&dir);
+        let guard = test_support::temp_dir("datagen_untie");
+        let dir = guard.path().join("cache");
         let config = StackConfig::defaults().unwrap();
         let g = Generator::new(config, 1).unwrap().with_cache(&dir).unwrap();
         let plan = Preset::named("full").unwrap().splits[0].clone();
@@ -609,7 +609,6 @@ mod tests {
                 .is_empty()
         );
         assert_eq!(asked.get(), 1, "the untieable knot was tried again");
-        let _ = fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -621,21 +620,20 @@ mod tests {
             test_support::knots::knot(Tier::T1, 3).cable.positions()
         );
         // A file of another generator: generated instead (tier 1 seed 3 settles in a second).
-        let dir = std::env::temp_dir().join(format!("datagen_kept_{}", std::process::id()));
-        fs::create_dir_all(&dir).unwrap();
+        let guard = test_support::temp_dir("datagen_kept");
+        let dir = guard.path();
         let text = fs::read_to_string(kept.join("t1-3.knot")).unwrap();
         let stale = text.replacen("generator ", "generator 0", 1);
         let moved = stale.replacen("\n-0.", "\n-0.1", 1);
         fs::write(dir.join("t1-3.knot"), moved).unwrap();
-        let generated = knot_world(Tier::T1, 3, Some(&dir)).unwrap();
+        let generated = knot_world(Tier::T1, 3, Some(dir)).unwrap();
         assert_eq!(generated.positions(), world.positions());
-        let _ = fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_cache_of_another_configuration_is_emptied_and_restamped() {
-        let dir = std::env::temp_dir().join(format!("datagen_cache_{}", std::process::id()));
-        let _ = fs::remove_dir_all(&dir);
+        let guard = test_support::temp_dir("datagen_cache");
+        let dir = guard.path().join("cache");
         let config = StackConfig::defaults().unwrap();
         let g = Generator::new(config.clone(), 1)
             .unwrap()
@@ -662,6 +660,5 @@ mod tests {
             fs::read_to_string(dir.join("stamp.txt")).unwrap(),
             cache_stamp(&other)
         );
-        let _ = fs::remove_dir_all(&dir);
     }
 }

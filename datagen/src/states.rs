@@ -70,16 +70,16 @@ mod tests {
     use super::*;
     use crate::episodes::{Phase, Source, ToolView};
 
-    fn dir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("datagen_states_{name}_{}", std::process::id()));
-        let _ = fs::remove_dir_all(&d);
-        fs::create_dir_all(&d).unwrap();
-        d
+    /// A folder of its own, removed with the returned guard.
+    fn dir(name: &str) -> (test_support::TempDir, PathBuf) {
+        let guard = test_support::temp_dir(&format!("datagen_states_{name}"));
+        let d = guard.path().to_path_buf();
+        (guard, d)
     }
 
     #[test]
     fn states_round_trip_and_bad_ones_are_refused_by_line() {
-        let d = dir("round_trip");
+        let (_guard, d) = dir("round_trip");
         let mut a = CableSample::at_rest(
             2,
             7,
@@ -107,6 +107,5 @@ mod tests {
         assert!(e.contains("line 1") && e.contains("at least 2"), "{e}");
         fs::write(&bad, "{not json\n").unwrap();
         assert!(read_states(&bad).unwrap_err().contains("line 1"));
-        let _ = fs::remove_dir_all(&d);
     }
 }

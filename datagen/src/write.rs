@@ -70,9 +70,8 @@ mod tests {
 
     #[test]
     fn npy_header_is_aligned_and_holds_the_shape() {
-        let dir = std::env::temp_dir().join(format!("datagen_npy_{}", std::process::id()));
-        fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("k.npy");
+        let dir = test_support::temp_dir("datagen_npy");
+        let path = dir.path().join("k.npy");
         npy_f32(
             &path,
             &[4, 2],
@@ -88,6 +87,5 @@ mod tests {
         assert_eq!(bytes.len(), 10 + len + 32);
         let last = f32::from_le_bytes(bytes[bytes.len() - 4..].try_into().unwrap());
         assert_eq!(last, 8.0);
-        fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -83,16 +83,17 @@ mod tests {
     use crate::cli::ProcessList;
     use stack_config::DEFAULT_TOML;
 
-    fn bin_dir(tag: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("launcher_set_{tag}_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+    /// A folder of stand-in binaries, removed with the returned guard.
+    fn bin_dir(tag: &str) -> (test_support::TempDir, PathBuf) {
+        let guard = test_support::temp_dir(&format!("launcher_set_{tag}"));
+        let dir = guard.path().to_path_buf();
         for p in process_graph::binaries() {
             let path = dir.join(p);
             std::fs::write(&path, "#!/bin/sh\n").unwrap();
             use std::os::unix::fs::PermissionsExt;
             std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
         }
-        dir
+        (guard, dir)
     }
 
     fn names(set: &[ChildSpec]) -> Vec<&str> {
@@ -101,7 +102,7 @@ mod tests {
 
     #[test]
     fn the_world_only_with_the_sim_camera() {
-        let dir = bin_dir("world");
+        let (_guard, dir) = bin_dir("world");
         let sim = StackConfig::defaults().unwrap();
         let set = process_set(&Options::default(), &sim, &dir).unwrap();
         assert_eq!(
@@ -135,12 +136,11 @@ mod tests {
             names(&process_set(&only, &camera, &dir).unwrap()),
             ["world", "camera_proc"]
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn the_recorder_only_when_asked_for() {
-        let dir = bin_dir("record");
+        let (_guard, dir) = bin_dir("record");
         let config = StackConfig::defaults().unwrap();
         assert!(!config.record.enabled);
         let flag = Options {
@@ -158,12 +158,11 @@ mod tests {
         let set = process_set(&Options::default(), &enabled, &dir).unwrap();
         assert_eq!(names(&set), everything);
         assert_eq!(set[1].name(), "record_proc", "up before what it records");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn arguments_and_watchdogs() {
-        let dir = bin_dir("args");
+        let (_guard, dir) = bin_dir("args");
         let config = StackConfig::defaults().unwrap();
         let options = Options {
             config: Some(PathBuf::from("/etc/untangle/stack.toml")),
@@ -189,7 +188,6 @@ mod tests {
                 .iter()
                 .all(|c| c.watchdog.is_none())
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

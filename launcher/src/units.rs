@@ -312,14 +312,13 @@ mod tests {
 
     #[test]
     fn write_all_writes_every_unit() {
-        let dir = std::env::temp_dir().join(format!("launcher_units_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let guard = test_support::temp_dir("launcher_units");
+        let dir = guard.path().join("units");
         let written = write_all(&dir).unwrap();
         assert_eq!(written.len(), all().len());
         for (name, text) in all() {
             assert_eq!(std::fs::read_to_string(dir.join(name)).unwrap(), text);
         }
-        let _ = std::fs::remove_dir_all(&dir);
         let e = write_all(Path::new("/proc/launcher_units_nowhere")).unwrap_err();
         assert_eq!(e.path, Path::new("/proc/launcher_units_nowhere"));
     }

@@ -11,8 +11,8 @@ use std::process::Command;
 
 use bus::fixed::FixedVec;
 use bus::messages::{
-    DensityComparison, FRAME_BYTES, FrameSelector, FrameSelectorKind, ImageRef, ImageRefKind,
-    PerceptionRequest, PerceptionResponse, PerceptionStatus,
+    DensityComparison, FRAME_BYTES, FrameSelector, FrameSelectorKind, ImageRef, PerceptionRequest,
+    PerceptionResponse, PerceptionStatus,
 };
 use serde_json::Value;
 use sim::knots::Tier;
@@ -102,27 +102,15 @@ fn rust_pipeline_matches_the_python_reference() {
         for k in 0..i {
             comparisons
                 .push(DensityComparison {
-                    first: ImageRef {
-                        kind: ImageRefKind::Keyframe.code(),
-                        keyframe: k as u32,
-                    },
-                    second: ImageRef {
-                        kind: ImageRefKind::Current.code(),
-                        keyframe: 0,
-                    },
+                    first: ImageRef::keyframe(k as u32),
+                    second: ImageRef::current(),
                 })
                 .unwrap();
         }
         comparisons
             .push(DensityComparison {
-                first: ImageRef {
-                    kind: ImageRefKind::Current.code(),
-                    keyframe: 0,
-                },
-                second: ImageRef {
-                    kind: ImageRefKind::Reference.code(),
-                    keyframe: 0,
-                },
+                first: ImageRef::current(),
+                second: ImageRef::reference(),
             })
             .unwrap();
         let request = PerceptionRequest {

@@ -6,8 +6,8 @@ use crate::common;
 
 use bus::fixed::FixedVec;
 use bus::messages::{
-    DensityComparison, DensityDescriptor, Frame, ImageRef, ImageRefKind, KeypointKind,
-    PerceptionRequest, PerceptionResponse, PerceptionStatus, PixelPoint, Stage,
+    DensityComparison, DensityDescriptor, Frame, ImageRef, KeypointKind, PerceptionRequest,
+    PerceptionResponse, PerceptionStatus, PixelPoint, Stage,
 };
 use platform::clock::monotonic_ns;
 use sim::knots::Tier;
@@ -15,22 +15,13 @@ use sim::knots::Tier;
 use perception_proc::Perception;
 
 fn keyframe(t: u32) -> ImageRef {
-    ImageRef {
-        kind: ImageRefKind::Keyframe.code(),
-        keyframe: t,
-    }
+    ImageRef::keyframe(t)
 }
 fn current() -> ImageRef {
-    ImageRef {
-        kind: ImageRefKind::Current.code(),
-        keyframe: 0,
-    }
+    ImageRef::current()
 }
 fn reference() -> ImageRef {
-    ImageRef {
-        kind: ImageRefKind::Reference.code(),
-        keyframe: 0,
-    }
+    ImageRef::reference()
 }
 fn compare(first: ImageRef, second: ImageRef) -> DensityComparison {
     DensityComparison { first, second }
@@ -171,24 +162,16 @@ fn one_step_of_algorithm_1_and_the_keyframe_store() {
     assert_eq!(restarted.keyframes().len(), 2);
 }
 
-/// Colour bars over the whole frame, as the camera's `pattern` backend draws them.
+/// A frame of the camera's `pattern` backend: colour bars, no cable.
 fn colour_bars() -> Box<bus::messages::Frame> {
-    const BARS: [[u8; 3]; 8] = [
-        [235, 235, 235],
-        [235, 235, 16],
-        [16, 235, 235],
-        [16, 235, 16],
-        [235, 16, 235],
-        [235, 16, 16],
-        [16, 16, 235],
-        [16, 16, 16],
-    ];
-    let mut frame = Frame::boxed_blank();
-    let w = bus::messages::FRAME_WIDTH as usize;
-    for (i, px) in frame.pixels.chunks_exact_mut(3).enumerate() {
-        px.copy_from_slice(&BARS[(i % w) * BARS.len() / w]);
-    }
-    frame.set_header(1, monotonic_ns(), bus::messages::FrameOrigin::Pattern);
+    use camera_proc::source::FrameSource;
+    let mut frame = bus::messages::Frame::boxed_blank();
+    let mut pattern = camera_proc::pattern::PatternSource::new();
+    let pixels = (&mut frame.pixels[..bus::messages::FRAME_BYTES])
+        .try_into()
+        .expect("a frame's pixels");
+    let capture = pattern.fill(pixels).expect("the pattern fills any frame");
+    frame.set_header(1, capture, pattern.origin());
     frame
 }
 

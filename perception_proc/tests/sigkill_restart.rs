@@ -15,8 +15,7 @@ use bus::fixed::FixedVec;
 use bus::ipc::{IpcNode, StreamSettings};
 use bus::messages::{
     DensityComparison, DensityDescriptor, FRAME_BYTES, Frame, FrameOrigin, FrameSelector,
-    FrameSelectorKind, ImageRef, ImageRefKind, PerceptionRequest, PerceptionResponse,
-    PerceptionStatus,
+    FrameSelectorKind, ImageRef, PerceptionRequest, PerceptionResponse, PerceptionStatus,
 };
 use bus::services;
 use planner_proc::episode::Perceiver;
@@ -121,14 +120,8 @@ fn request(id: u64, t: u32, known: &[DensityDescriptor]) -> PerceptionRequest {
     if t > 0 {
         comparisons
             .push(DensityComparison {
-                first: ImageRef {
-                    kind: ImageRefKind::Current.code(),
-                    keyframe: 0,
-                },
-                second: ImageRef {
-                    kind: ImageRefKind::Keyframe.code(),
-                    keyframe: 0,
-                },
+                first: ImageRef::current(),
+                second: ImageRef::keyframe(0),
             })
             .unwrap();
     }

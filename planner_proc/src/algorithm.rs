@@ -15,8 +15,8 @@
 //! NodeDeletion) until one of them acts; after every motion the next answer is about a new frame.
 
 use bus::messages::{
-    ArmSide, DensityComparison, DensityResult, ImageRef, ImageRefKind, KeypointKind,
-    PerceptionResponse, PixelPoint, PrimitiveKind,
+    ArmSide, DensityComparison, DensityResult, ImageRef, KeypointKind, PerceptionResponse,
+    PixelPoint, PrimitiveKind,
 };
 use stack_config::Policy;
 
@@ -172,20 +172,14 @@ pub enum DecideError {
     Finished,
 }
 
-fn image(kind: ImageRefKind, keyframe: u32) -> ImageRef {
-    ImageRef {
-        kind: kind.code(),
-        keyframe,
-    }
-}
 fn current() -> ImageRef {
-    image(ImageRefKind::Current, 0)
+    ImageRef::current()
 }
 fn keyframe(t: u32) -> ImageRef {
-    image(ImageRefKind::Keyframe, t)
+    ImageRef::keyframe(t)
 }
 fn reference() -> ImageRef {
-    image(ImageRefKind::Reference, 0)
+    ImageRef::reference()
 }
 fn compare(first: ImageRef, second: ImageRef) -> DensityComparison {
     DensityComparison { first, second }

@@ -1475,10 +1475,10 @@ mod tests {
     }
 
     /// A fresh run folder for one test.
-    fn run_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("episode_{name}_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        dir
+    fn run_dir(name: &str) -> (test_support::TempDir, PathBuf) {
+        let guard = test_support::temp_dir(&format!("episode_{name}"));
+        let dir = guard.path().join("run");
+        (guard, dir)
     }
 
     fn journal(dir: &Path) -> Vec<Record> {
@@ -1494,7 +1494,7 @@ mod tests {
 
     #[test]
     fn an_episode_is_journaled_from_start_to_end() {
-        let dir = run_dir("whole");
+        let (_guard, dir) = run_dir("whole");
         let (mut camera, mut arm) = (Camera::new(&[]), Arm::default());
         let s = run(Some(dir.clone()), &mut camera, &mut arm);
         assert_eq!(s.end, EpisodeEnd::Algorithm(EndReason::Untangled));
@@ -1526,14 +1526,13 @@ mod tests {
         ));
         assert_eq!(records.len(), 4);
         assert_eq!(end_reason(&records), Some(EndReason::Untangled.describe()));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn perception_is_asked_again_until_it_fails_too_often_in_a_row() {
         // Two failures, an answer (the count starts again), then three: the end.
         use Answer::*;
-        let dir = run_dir("perception");
+        let (_guard, dir) = run_dir("perception");
         let mut camera = Camera::new(&[Down, Refused, Good, Down, Refused, Down]);
         let mut arm = Arm::default();
         let s = run(Some(dir.clone()), &mut camera, &mut arm);
@@ -1551,13 +1550,12 @@ mod tests {
             end_reason(&journal(&dir)),
             Some("perception failed: no answer to query 1006: perception is down")
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn no_cable_in_view_moves_nothing_and_ends_the_episode_after_enough_frames() {
         use Answer::*;
-        let dir = run_dir("no_cable");
+        let (_guard, dir) = run_dir("no_cable");
         let mut camera = Camera::new(&[NoCable, NoCable, NoCable, NoCable, Good]);
         let mut arm = Arm::default();
         let s = run(Some(dir.clone()), &mut camera, &mut arm);
@@ -1575,7 +1573,6 @@ mod tests {
             end_reason(&journal(&dir)),
             Some("nothing to act on: no cable in view: no contour (4 frames in a row)")
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -1613,7 +1610,7 @@ mod tests {
 
     #[test]
     fn recovery_commands_are_journaled_before_they_go_out_and_when_answered() {
-        let dir = run_dir("recovery_journal");
+        let (_guard, dir) = run_dir("recovery_journal");
         let mut arm = Arm {
             results: [ArmResult::Fault("lost grip".into())].into(),
             ..Default::default()
@@ -1646,12 +1643,11 @@ mod tests {
             workspace_from(&config()),
         );
         assert!(point.next_command_id >= 4);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_fault_that_comes_back_after_each_reset_ends_for_an_operator_and_holds() {
-        let dir = run_dir("operator");
+        let (_guard, dir) = run_dir("operator");
         let fault = || ArmResult::Fault("PSM1 joint 1 tracking error".into());
         let mut arm = Arm {
             results: [fault(), fault(), fault(), fault()].into(),
@@ -1669,7 +1665,6 @@ mod tests {
         assert_eq!(arm.recovered_from.len(), 2);
         assert_eq!(arm.executed.len(), 3, "no fourth primitive");
         assert_eq!(end_reason(&journal(&dir)), Some(s.end.describe().as_str()));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -1693,7 +1688,7 @@ mod tests {
 
     #[test]
     fn a_failed_recovery_or_a_timeout_ends_the_episode() {
-        let dir = run_dir("recovery");
+        let (_guard, dir) = run_dir("recovery");
         let mut arm = Arm {
             results: [ArmResult::Fault("lost grip".into())].into(),
             recovery_fails: true,
@@ -1706,7 +1701,6 @@ mod tests {
         assert_eq!(s.end, end);
         assert_eq!(arm.recovered_from, [2, 3, 4, 5, 6], "one id per try");
         assert_eq!(end_reason(&journal(&dir)), Some(end.describe().as_str()));
-        let _ = std::fs::remove_dir_all(&dir);
 
         let mut arm = Arm {
             results: [ArmResult::Timeout].into(),
@@ -1723,7 +1717,7 @@ mod tests {
 
     #[test]
     fn a_grasp_off_the_table_is_journaled_and_never_sent() {
-        let dir = run_dir("refused");
+        let (_guard, dir) = run_dir("refused");
         let mut camera = Camera::new(&[]);
         camera.left = PixelPoint::new(-5000.0, 240.0);
         let mut arm = Arm::default();
@@ -1744,7 +1738,6 @@ mod tests {
             Record::Outcome { outcome, .. }
                 if outcome.starts_with("rejected: refused by the planner: Left arm")
         ));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -1766,8 +1759,8 @@ mod tests {
 
     /// A run folder whose journal ends with the first command sent and not answered, as a
     /// planner that died while it ran leaves it.
-    fn died_during_the_first_command(name: &str) -> PathBuf {
-        let dir = run_dir(name);
+    fn died_during_the_first_command(name: &str) -> (test_support::TempDir, PathBuf) {
+        let (guard, dir) = run_dir(name);
         run(
             Some(dir.clone()),
             &mut Camera::new(&[]),
@@ -1777,12 +1770,12 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         let kept: Vec<&str> = text.lines().take(2).collect();
         std::fs::write(&path, kept.join("\n") + "\n").unwrap();
-        dir
+        (guard, dir)
     }
 
     #[test]
     fn a_resumed_episode_awaits_its_unanswered_command_and_goes_on() {
-        let dir = died_during_the_first_command("resume");
+        let (_guard, dir) = died_during_the_first_command("resume");
         let (mut camera, mut arm) = (Camera::new(&[]), Arm::default());
         let s = run(Some(dir.clone()), &mut camera, &mut arm);
         assert_eq!(arm.awaited, [1]);
@@ -1809,12 +1802,11 @@ mod tests {
         assert_eq!(s.end, EpisodeEnd::AlreadyEnded);
         assert!(camera.asked.is_empty() && arm.executed.is_empty() && arm.awaited.is_empty());
         assert_eq!(journal(&dir).len(), 4);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_resumed_command_that_failed_is_recovered_or_left_for_the_next_planner() {
-        let dir = died_during_the_first_command("resume_fault");
+        let (_guard, dir) = died_during_the_first_command("resume_fault");
         let mut arm = Arm {
             sent_result: Some(ArmResult::Fault("lost grip".into())),
             recovery_fails: true,
@@ -1831,7 +1823,6 @@ mod tests {
                 if outcome == "fault: lost grip" && state.cursor == "Termination"
         )));
         assert!(matches!(records.last(), Some(Record::End { .. })));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// What the arm was sent, by primitive, in order.
@@ -1843,8 +1834,12 @@ mod tests {
     /// after its first `keep` records, as a planner killed there leaves it; the last record
     /// kept is `last`. Its records: Start, Sent, Outcome (fault), RecoverySent (ResetFault),
     /// RecoveryOutcome, RecoverySent (Home), RecoveryOutcome, Sent, ...
-    fn died_in_a_recovery(name: &str, keep: usize, last: fn(&Record) -> bool) -> PathBuf {
-        let dir = run_dir(name);
+    fn died_in_a_recovery(
+        name: &str,
+        keep: usize,
+        last: fn(&Record) -> bool,
+    ) -> (test_support::TempDir, PathBuf) {
+        let (guard, dir) = run_dir(name);
         let mut arm = Arm {
             results: [ArmResult::Fault("no measurement for 150.1 ms".into())].into(),
             ..Default::default()
@@ -1856,7 +1851,7 @@ mod tests {
         std::fs::write(&path, kept.join("\n") + "\n").unwrap();
         let records = journal(&dir);
         assert!(last(records.last().unwrap()), "{:?}", records.last());
-        dir
+        (guard, dir)
     }
 
     /// The resumed episode sent `sent` (its recovery, then the primitive it planned, which
@@ -1879,7 +1874,7 @@ mod tests {
     #[test]
     fn a_planner_killed_after_a_fault_before_its_recovery_recovers_before_it_plans() {
         use PrimitiveKind::*;
-        let dir = died_in_a_recovery("killed_after_fault", 3, |r| {
+        let (_guard, dir) = died_in_a_recovery("killed_after_fault", 3, |r| {
             matches!(
                 r,
                 Record::Outcome {
@@ -1895,13 +1890,12 @@ mod tests {
         let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
         assert!(arm.awaited.is_empty());
         assert_recovered_then_planned(&s, &arm, &[ResetFault, Home, NodeDeletion]);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_planner_killed_during_reset_fault_awaits_it_and_recovers_before_it_plans() {
         use PrimitiveKind::*;
-        let dir = died_in_a_recovery(
+        let (_guard, dir) = died_in_a_recovery(
             "killed_in_reset",
             4,
             |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "ResetFault"),
@@ -1924,26 +1918,24 @@ mod tests {
                 ..
             }
         ));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_planner_killed_between_reset_fault_and_home_recovers_before_it_plans() {
         use PrimitiveKind::*;
-        let dir = died_in_a_recovery("killed_between", 5, |r| {
+        let (_guard, dir) = died_in_a_recovery("killed_between", 5, |r| {
             matches!(r, Record::RecoveryOutcome { command_id: 2, .. })
         });
         let mut arm = Arm::default();
         let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
         assert!(arm.awaited.is_empty());
         assert_recovered_then_planned(&s, &arm, &[ResetFault, Home, NodeDeletion]);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_planner_killed_during_home_awaits_it_and_resets_and_homes_before_it_plans() {
         use PrimitiveKind::*;
-        let dir = died_in_a_recovery(
+        let (_guard, dir) = died_in_a_recovery(
             "killed_in_home",
             6,
             |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "Home"),
@@ -1959,10 +1951,9 @@ mod tests {
         let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
         assert_eq!(arm.awaited, [3]);
         assert_recovered_then_planned(&s, &arm, &[ResetFault, Home, NodeDeletion]);
-        let _ = std::fs::remove_dir_all(&dir);
 
         // The Home finished before the planner came back: the recovery is over.
-        let dir = died_in_a_recovery(
+        let (_guard, dir) = died_in_a_recovery(
             "killed_in_home_done",
             6,
             |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "Home"),
@@ -1971,7 +1962,6 @@ mod tests {
         let s = run(Some(dir.clone()), &mut still_knotted(), &mut arm);
         assert_eq!(arm.awaited, [3]);
         assert_recovered_then_planned(&s, &arm, &[NodeDeletion]);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -2022,7 +2012,7 @@ mod tests {
         assert_eq!(s.actions, 0);
 
         // And a resumed planner after a kill during the recovery: the same, never the cap.
-        let dir = died_in_a_recovery(
+        let (_guard, dir) = died_in_a_recovery(
             "killed_sticky",
             6,
             |r| matches!(r, Record::RecoverySent { primitive, .. } if primitive == "Home"),
@@ -2049,6 +2039,5 @@ mod tests {
                 NodeDeletion
             ]
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

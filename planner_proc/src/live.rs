@@ -305,9 +305,8 @@ mod tests {
 
     #[test]
     fn frames_are_written_as_the_camera_delivered_them() {
-        let dir = std::env::temp_dir().join(format!("planner_frames_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("step_000.png");
+        let dir = test_support::temp_dir("planner_frames");
+        let path = dir.path().join("step_000.png");
         let rgb: Vec<u8> = (0..FRAME_BYTES).map(|i| (i * 7 % 251) as u8).collect();
         write_png(&rgb, &path).unwrap();
 
@@ -322,17 +321,16 @@ mod tests {
         );
         assert!(pixels[..info.buffer_size()] == rgb[..], "pixels changed");
 
-        let short = write_png(&rgb[..FRAME_BYTES - 1], &dir.join("short.png"));
+        let short = write_png(&rgb[..FRAME_BYTES - 1], &dir.path().join("short.png"));
         assert!(
             matches!(short, Err(FrameWriteError::Size { .. })),
             "{short:?}"
         );
-        assert!(!dir.join("short.png").exists());
-        let nowhere = write_png(&rgb, &dir.join("no_such_folder/step_001.png"));
+        assert!(!dir.path().join("short.png").exists());
+        let nowhere = write_png(&rgb, &dir.path().join("no_such_folder/step_001.png"));
         assert!(
             matches!(nowhere, Err(FrameWriteError::Io { .. })),
             "{nowhere:?}"
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

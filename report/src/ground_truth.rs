@@ -55,9 +55,11 @@ mod tests {
 
     #[test]
     fn absent_found_empty_or_unreadable() {
-        let dir = std::env::temp_dir().join(format!("report_truth_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let guard = tempfile::Builder::new()
+            .prefix("report_truth_")
+            .tempdir()
+            .unwrap();
+        let dir = guard.path().to_path_buf();
         assert_eq!(read_ground_truth(&dir), GroundTruth::Absent);
 
         let file = dir.join(GROUND_TRUTH_FILE);
@@ -73,6 +75,5 @@ mod tests {
         // Not UTF-8 text.
         std::fs::write(&file, [0xff, 0xfe, 0x00]).unwrap();
         assert!(matches!(read_ground_truth(&dir), GroundTruth::Unusable(_)));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -127,11 +127,15 @@ mod tests {
     use opencv::imgproc;
     use opencv::prelude::*;
 
-    fn temp_dir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("report_{name}_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
+    /// A run folder with its frames/ folder, removed with the returned guard.
+    fn temp_dir(name: &str) -> (tempfile::TempDir, PathBuf) {
+        let guard = tempfile::Builder::new()
+            .prefix(&format!("report_{name}_"))
+            .tempdir()
+            .unwrap();
+        let d = guard.path().to_path_buf();
         std::fs::create_dir_all(d.join("frames")).unwrap();
-        d
+        (guard, d)
     }
 
     /// A 640x480 frame: a few bright "cable" lines on a dark table.
@@ -313,7 +317,7 @@ mod tests {
 
     #[test]
     fn writes_figures_contact_sheet_and_report() {
-        let dir = temp_dir("full");
+        let (_guard, dir) = temp_dir("full");
         let frames = [
             Some("frames/step_000.png"),
             Some("frames/step_001.png"),
@@ -369,12 +373,11 @@ mod tests {
         assert!(md.contains("figures/episode.png"), "{md}");
         assert!(md.contains("figures/step_002.png"), "{md}");
         assert!(md.contains("None: every record in place"), "{md}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn missing_frames_are_noted_not_fatal() {
-        let dir = temp_dir("missing");
+        let (_guard, dir) = temp_dir("missing");
         let frames = [Some("frames/step_000.png"), Some("frames/gone.png"), None];
         episode(&dir, frames, [true, false, false]);
         let summary = write_report(&dir).unwrap();
@@ -389,12 +392,11 @@ mod tests {
         );
         assert!(md.contains("step 2: no frame saved"), "{md}");
         assert!(!md.contains("step 0: frame"), "{md}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn missing_empty_or_corrupt_journal_is_an_error() {
-        let dir = temp_dir("nojournal");
+        let (_guard, dir) = temp_dir("nojournal");
         let e = write_report(&dir).unwrap_err();
         let text = e.to_string();
         assert!(matches!(e, ReportError::MissingJournal(_)), "{text}");
@@ -418,12 +420,11 @@ mod tests {
             "{text}"
         );
         assert!(!dir.join("report.md").exists());
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn unfinished_journal_reports_what_is_there() {
-        let dir = temp_dir("unfinished");
+        let (_guard, dir) = temp_dir("unfinished");
         let mut j = Journal::open(&dir.join("journal.jsonl")).unwrap();
         j.append(&Record::Start {
             episode_id: 1,
@@ -456,12 +457,11 @@ mod tests {
         assert!(md.contains("scenario robot"), "{md}");
         assert!(md.contains("step 0: no outcome recorded"), "{md}");
         assert!(md.contains("did not finish"), "{md}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn the_simulators_ground_truth_replaces_the_journals() {
-        let dir = temp_dir("truth");
+        let (_guard, dir) = temp_dir("truth");
         let frames = [
             Some("frames/step_000.png"),
             Some("frames/step_001.png"),
@@ -479,7 +479,7 @@ mod tests {
         assert!(md.contains("None: every record in place"), "{md}");
 
         // An unfinished episode still shows it, under its result.
-        let unfinished = temp_dir("truth_unfinished");
+        let (_guard, unfinished) = temp_dir("truth_unfinished");
         std::fs::write(unfinished.join("ground_truth.txt"), format!("{truth}\n")).unwrap();
         let mut j = Journal::open(&unfinished.join("journal.jsonl")).unwrap();
         j.append(&Record::Start {
@@ -501,7 +501,5 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("- ground_truth.txt is empty"), "{md}");
-        let _ = std::fs::remove_dir_all(&dir);
-        let _ = std::fs::remove_dir_all(&unfinished);
     }
 }

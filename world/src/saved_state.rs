@@ -108,7 +108,8 @@ mod tests {
             JawParams::default(),
             3,
         );
-        let path = std::env::temp_dir().join(format!("world_state_{}.txt", std::process::id()));
+        let dir = test_support::temp_dir("world_state");
+        let path = dir.path().join("world_state.txt");
         save(&world, 1, 3, &path).unwrap();
         let back = restore(&path, 1, 3, &params, JawParams::default()).unwrap();
         assert_eq!(back.positions(), world.positions());
@@ -124,7 +125,7 @@ mod tests {
             restore(&path, 1, 3, &params, JawParams::default()),
             Err(RestoreError::Malformed(2))
         ));
-        let _ = std::fs::remove_file(&path);
+        std::fs::remove_file(&path).unwrap();
         assert!(matches!(
             restore(&path, 1, 3, &params, JawParams::default()),
             Err(RestoreError::Absent)

@@ -690,9 +690,8 @@ mod tests {
 
     #[test]
     fn csv_rows_are_escaped_and_keep_their_columns() {
-        let dir = std::env::temp_dir().join(format!("evaluate_csv_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("trials.csv");
+        let dir = test_support::temp_dir("evaluate_csv");
+        let path = dir.path().join("trials.csv");
         let mut w = trials_csv(&path).unwrap();
         write_row(&mut w, &trial(Tier::T2, 2001, Policy::HLS, false, 7)).unwrap();
         drop(w);
@@ -710,7 +709,6 @@ mod tests {
         let row = reader.records().next().unwrap().unwrap();
         assert_eq!(row.len(), CSV_COLUMNS.len());
         assert_eq!(&row[6], trial(Tier::T2, 1, Policy::H, false, 0).end);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

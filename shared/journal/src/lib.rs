@@ -422,15 +422,16 @@ pub fn read_from(reader: impl BufRead, path: &Path) -> Result<Vec<Record>, Journ
 mod tests {
     use super::*;
 
-    fn temp(name: &str) -> PathBuf {
-        let p = std::env::temp_dir().join(format!("journal_{name}_{}.jsonl", std::process::id()));
-        let _ = std::fs::remove_file(&p);
-        p
+    /// A journal path in a folder of its own, removed with the returned guard.
+    fn temp(name: &str) -> (test_support::TempDir, PathBuf) {
+        let dir = test_support::temp_dir(&format!("journal_{name}"));
+        let path = dir.path().join("journal.jsonl");
+        (dir, path)
     }
 
     #[test]
     fn appends_reads_back_and_drops_a_torn_last_line() {
-        let path = temp("torn");
+        let (_dir_path, path) = temp("torn");
         let mut j = Journal::open(&path).unwrap();
         let start = Record::Start {
             episode_id: 7,
@@ -456,11 +457,11 @@ mod tests {
         f.write_all(b"{\"kind\":\"outcome\",\"st").unwrap();
         assert_eq!(read(&path).unwrap(), vec![start, outcome]);
         // Garbage before the last line is an error naming the line.
-        let bad = temp("bad");
+        let (_dir_bad, bad) = temp("bad");
         std::fs::write(&bad, "nonsense\n{\"kind\":\"outcome\",\"step\":0,\"command_id\":1,\"outcome\":\"done\",\"arm_s\":1.0}\n").unwrap();
         let e = read(&bad).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
-        assert!(read(&temp("absent")).unwrap().is_empty());
+        assert!(read(&temp("absent").1).unwrap().is_empty());
     }
 
     /// A planner restarted after a kill mid-write appends after the torn line, not onto it.
@@ -487,7 +488,7 @@ mod tests {
             (&whole[..whole.len() / 2], vec![]),
             (&whole[..], vec![end.clone()]),
         ] {
-            let path = temp("append_torn");
+            let (_dir_path, path) = temp("append_torn");
             Journal::open(&path).unwrap().append(&start).unwrap();
             let mut f = OpenOptions::new().append(true).open(&path).unwrap();
             f.write_all(tail.as_bytes()).unwrap();

@@ -1,6 +1,7 @@
 //! What the workspace's tests share (a dev-dependency only: nothing the stack ships links it).
 
 pub mod config;
+pub mod frames;
 pub mod fuzz;
 pub mod knots;
 pub mod process;

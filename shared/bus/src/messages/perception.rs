@@ -91,6 +91,30 @@ pub struct ImageRef {
     pub keyframe: u32,
 }
 
+impl ImageRef {
+    /// The frame the request is answered on.
+    pub fn current() -> Self {
+        Self::of(ImageRefKind::Current, 0)
+    }
+
+    /// The keyframe of step `t`.
+    pub fn keyframe(t: u32) -> Self {
+        Self::of(ImageRefKind::Keyframe, t)
+    }
+
+    /// The untangled reference image (Eq. 4's I_ref).
+    pub fn reference() -> Self {
+        Self::of(ImageRefKind::Reference, 0)
+    }
+
+    fn of(kind: ImageRefKind, keyframe: u32) -> Self {
+        Self {
+            kind: kind.code(),
+            keyframe,
+        }
+    }
+}
+
 /// d(first, second): is `first` denser than `second`?
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
