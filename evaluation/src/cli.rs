@@ -4,7 +4,7 @@
 use sim::knots::Tier;
 use stack_config::Policy;
 
-use crate::TrialPolicy;
+use crate::{GraspNoise, TrialPolicy};
 
 /// The paper's four policies, in Table I's order.
 pub const POLICIES: [Policy; 4] = [Policy::H, Policy::HL, Policy::HS, Policy::HLS];
@@ -19,16 +19,26 @@ pub fn parse_tier(s: &str) -> Result<Tier, String> {
 }
 
 /// A policy by its name in the paper (H, H+L, H+S or H+L+S), or O: the same planner with the
-/// simulator's ground truth for perception.
+/// simulator's ground truth for perception, or O+3px / O+10px: O with Gaussian noise on its
+/// grasp points.
 pub fn parse_policy(s: &str) -> Result<TrialPolicy, String> {
     if s == TrialPolicy::Oracle.name() {
         return Ok(TrialPolicy::Oracle);
+    }
+    if let Some(noisy) = GraspNoise::ALL
+        .into_iter()
+        .map(TrialPolicy::NoisyOracle)
+        .find(|p| p.name() == s)
+    {
+        return Ok(noisy);
     }
     POLICIES
         .into_iter()
         .find(|p| p.name() == s)
         .map(TrialPolicy::Learned)
-        .ok_or(format!("bad policy {s:?} (H, H+L, H+S, H+L+S or O)"))
+        .ok_or(format!(
+            "bad policy {s:?} (H, H+L, H+S, H+L+S, O, O+3px or O+10px)"
+        ))
 }
 
 #[cfg(test)]
@@ -48,6 +58,15 @@ mod tests {
         assert_eq!(parse_policy("H+S"), learned(Policy::HS));
         assert_eq!(parse_policy("H+L+S"), learned(Policy::HLS));
         assert_eq!(parse_policy("O"), Ok(TrialPolicy::Oracle));
+        assert_eq!(
+            parse_policy("O+3px"),
+            Ok(TrialPolicy::NoisyOracle(GraspNoise::Px3))
+        );
+        assert_eq!(
+            parse_policy("O+10px"),
+            Ok(TrialPolicy::NoisyOracle(GraspNoise::Px10))
+        );
+        assert!(parse_policy("O+5px").is_err());
         assert!(parse_policy("HLS").is_err());
         assert!(parse_policy("o").is_err());
     }

@@ -20,7 +20,7 @@ use bus::messages::{
     PerceptionResponse, PrimitiveKind,
 };
 use lockstep::LockStep;
-use oracle::{KeyframeCounts, OracleParams, oracle_answer};
+use oracle::{KeyframeCounts, OracleParams, add_grasp_noise, oracle_answer};
 use perception_proc::Perception;
 use planner_proc::algorithm::EndReason;
 use planner_proc::commander::Commander;
@@ -40,8 +40,12 @@ use sim::world::World;
 use sim::{Appearance, CameraModel, GripperView, Scene};
 use stack_config::{Policy, StackConfig};
 
-/// Wall-clock budget of one trial on this machine.
-pub const TRIAL_WALL_BUDGET: Duration = Duration::from_secs(240);
+/// Simulated work one trial may take, in cable substeps: 600 simulated seconds at twice the
+/// configured 12,000 substeps per second (the most a frame takes, under tension). The longest
+/// trial of the shipped table took 65 s of arm motion. A trial's result depends on its seed
+/// alone: a wall-clock budget once cut trials short on a loaded machine ("no outcome from the
+/// arm in time") that ran through alone.
+pub const TRIAL_SUBSTEP_BUDGET: u64 = 600 * 2 * 12_000;
 
 /// Simulated seconds the world settles after each primitive before the camera looks.
 pub const SETTLE_S: f64 = 0.75;
@@ -162,6 +166,35 @@ impl Ending {
 pub enum TrialPolicy {
     Learned(Policy),
     Oracle,
+    /// O with Gaussian noise on every grasp point it answers, after refinement: what
+    /// perception precision the physics demands.
+    NoisyOracle(GraspNoise),
+}
+
+/// The noise of a [`TrialPolicy::NoisyOracle`]: a standard deviation per image axis, pixels.
+/// 10 px is 3.75 mm on the table, less than the cable's 5 mm width.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraspNoise {
+    Px3,
+    Px10,
+}
+
+impl GraspNoise {
+    pub const ALL: [GraspNoise; 2] = [GraspNoise::Px3, GraspNoise::Px10];
+
+    pub fn sigma_px(self) -> f32 {
+        match self {
+            GraspNoise::Px3 => 3.0,
+            GraspNoise::Px10 => 10.0,
+        }
+    }
+
+    fn policy_name(self) -> &'static str {
+        match self {
+            GraspNoise::Px3 => "O+3px",
+            GraspNoise::Px10 => "O+10px",
+        }
+    }
 }
 
 impl TrialPolicy {
@@ -169,6 +202,7 @@ impl TrialPolicy {
         match self {
             TrialPolicy::Learned(p) => p.name(),
             TrialPolicy::Oracle => "O",
+            TrialPolicy::NoisyOracle(n) => n.policy_name(),
         }
     }
 
@@ -177,7 +211,7 @@ impl TrialPolicy {
     pub fn planner_policy(&self) -> Policy {
         match self {
             TrialPolicy::Learned(p) => *p,
-            TrialPolicy::Oracle => Policy::HLS,
+            TrialPolicy::Oracle | TrialPolicy::NoisyOracle(_) => Policy::HLS,
         }
     }
 
@@ -186,6 +220,8 @@ impl TrialPolicy {
         match self {
             TrialPolicy::Learned(p) => *p as u64,
             TrialPolicy::Oracle => 9,
+            TrialPolicy::NoisyOracle(GraspNoise::Px3) => 7,
+            TrialPolicy::NoisyOracle(GraspNoise::Px10) => 8,
         }
     }
 }
@@ -221,6 +257,8 @@ pub struct TrialResult {
     pub faults: u32,
     /// Simulated seconds of arm motion.
     pub arm_s: f64,
+    /// Stopped at [`TRIAL_SUBSTEP_BUDGET`]: no failure mode, reported apart.
+    pub cut_short: bool,
     pub wall_s: f64,
 }
 
@@ -235,6 +273,8 @@ struct SimWorld {
     wedge_events: u32,
     faults: u32,
     arm_s: f64,
+    /// The trial ran out of [`TRIAL_SUBSTEP_BUDGET`].
+    cut_short: bool,
     /// The cable as the learned policy looked at it, query by query (DAgger's on-policy states).
     looked_at: Vec<Vec<Point>>,
 }
@@ -301,13 +341,15 @@ struct OraclePerceiver {
     params: OracleParams,
     /// This episode's keyframes (one perceiver per trial).
     keyframes: KeyframeCounts,
+    /// O+3px and O+10px: the noise on each grasp point, seeded by the trial.
+    noise: Option<(GraspNoise, sim::rng::Rng)>,
 }
 
 impl Perceiver for OraclePerceiver {
     fn perceive(&mut self, request: &PerceptionRequest) -> Result<PerceptionResponse, String> {
         let mut w = self.world.borrow_mut();
         w.render()?;
-        Ok(oracle_answer(
+        let mut answer = oracle_answer(
             request,
             &mut self.keyframes,
             w.lockstep.world.positions(),
@@ -316,7 +358,11 @@ impl Perceiver for OraclePerceiver {
             &self.params,
             w.frame.seq,
             monotonic_ns(),
-        ))
+        );
+        if let Some((noise, rng)) = &mut self.noise {
+            add_grasp_noise(&mut answer, noise.sigma_px(), rng);
+        }
+        Ok(answer)
     }
 
     fn save_frame(&mut self, seq: u64, path: &Path) -> bool {
@@ -327,17 +373,16 @@ impl Perceiver for OraclePerceiver {
 
 struct SimExecutor {
     world: Rc<RefCell<SimWorld>>,
-    /// Wall-clock budget of the trial: a simulation that crawls (a violent contact can need
-    /// many substeps) ends the trial instead of the evaluation.
-    deadline: Instant,
+    /// Cable substeps the trial may still take (see [`TRIAL_SUBSTEP_BUDGET`]).
+    budget_substeps: u64,
 }
 
 impl Executor for SimExecutor {
     fn execute(&mut self, command: &ArmCommand) -> Result<ArmResult, String> {
-        if Instant::now() > self.deadline {
+        let mut w = self.world.borrow_mut();
+        if out_of_budget(&mut w, self.budget_substeps) {
             return Ok(ArmResult::Timeout);
         }
-        let mut w = self.world.borrow_mut();
         match w.lockstep.execute(command, SETTLE_S) {
             Ok(outcome) => {
                 w.arm_s += outcome.duration_s;
@@ -371,6 +416,13 @@ impl Executor for SimExecutor {
     fn now_ns(&self) -> u64 {
         monotonic_ns()
     }
+}
+
+/// A trial whose world has stepped `budget` substeps is cut short: its next command gets no
+/// outcome (the planner ends the episode as for an arm that does not answer).
+fn out_of_budget(w: &mut SimWorld, budget: u64) -> bool {
+    w.cut_short |= w.lockstep.world.cable().stats().substeps >= budget;
+    w.cut_short
 }
 
 /// The arm's refusal as the planner reads it: a target off the table is the cable out of reach.
@@ -477,6 +529,35 @@ pub fn run_trial_looking(
     run_dir: Option<PathBuf>,
     verbose: bool,
 ) -> Result<(TrialResult, Vec<Vec<Point>>), String> {
+    let trial = Trial {
+        spec,
+        run_dir,
+        verbose,
+        budget_substeps: TRIAL_SUBSTEP_BUDGET,
+    };
+    run_trial_within(config, perception, knots, trial)
+}
+
+/// One trial and its limit of simulated work.
+struct Trial {
+    spec: TrialSpec,
+    run_dir: Option<PathBuf>,
+    verbose: bool,
+    budget_substeps: u64,
+}
+
+fn run_trial_within(
+    config: &StackConfig,
+    perception: Option<&mut Perception>,
+    knots: &KnotCache,
+    trial: Trial,
+) -> Result<(TrialResult, Vec<Vec<Point>>), String> {
+    let Trial {
+        spec,
+        run_dir,
+        verbose,
+        budget_substeps,
+    } = trial;
     let started = Instant::now();
     let params = CableParams::default();
     let world = knots
@@ -496,6 +577,7 @@ pub fn run_trial_looking(
         wedge_events: 0,
         faults: 0,
         arm_s: 0.0,
+        cut_short: false,
         looked_at: Vec::new(),
     }));
     let mut config = config.clone();
@@ -518,14 +600,19 @@ pub fn run_trial_looking(
     let commander = Commander::new(&config);
     let mut executor = SimExecutor {
         world: shared_world.clone(),
-        deadline: started + TRIAL_WALL_BUDGET,
+        budget_substeps,
     };
     let summary = match (spec.policy, perception) {
-        (TrialPolicy::Oracle, _) => {
+        (TrialPolicy::Oracle | TrialPolicy::NoisyOracle(_), _) => {
+            let noise = match spec.policy {
+                TrialPolicy::NoisyOracle(n) => Some((n, sim::rng::Rng::new(settings.episode_id))),
+                _ => None,
+            };
             let mut perceiver = OraclePerceiver {
                 world: shared_world.clone(),
                 params: OracleParams::from_config(&config),
                 keyframes: KeyframeCounts::default(),
+                noise,
             };
             run_episode(&settings, &commander, &mut perceiver, &mut executor)
         }
@@ -563,12 +650,15 @@ pub fn run_trial_looking(
         actions: summary.actions,
         node_deletions: summary.node_deletions,
         recoveries: summary.recoveries,
-        failure: classify(ending, success, outside, wedged_at_end),
+        failure: (!w.cut_short)
+            .then(|| classify(ending, success, outside, wedged_at_end))
+            .flatten(),
         wedge_events: w.wedge_events,
         wedged_at_end,
         refusals,
         faults: w.faults,
         arm_s: w.arm_s,
+        cut_short: w.cut_short,
         wall_s: started.elapsed().as_secs_f64(),
     };
     Ok((result, looked_at))
@@ -621,6 +711,30 @@ fn stall_mode(cable_outside: bool, wedged_at_end: bool) -> FailureMode {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A trial that uses up its simulated work is cut short, whatever the machine: counted
+    /// apart, with no failure mode.
+    #[test]
+    fn a_trial_out_of_simulated_work_is_cut_short_and_has_no_failure_mode() {
+        let config = StackConfig::defaults().unwrap();
+        let trial = Trial {
+            spec: TrialSpec {
+                tier: Tier::T1,
+                seed: 2,
+                policy: TrialPolicy::Oracle,
+            },
+            run_dir: None,
+            verbose: false,
+            // The first primitive runs; the next command finds the budget spent.
+            budget_substeps: 1,
+        };
+        let (r, _) = run_trial_within(&config, None, &KnotCache::default(), trial).unwrap();
+        assert!(r.cut_short, "{r:?}");
+        assert_eq!(r.ending, Ending::ArmFailed, "{r:?}");
+        assert_eq!(r.failure, None, "{r:?}");
+        // The first primitive ran; the second was sent and got no outcome.
+        assert_eq!(r.actions, 2, "{r:?}");
+    }
 
     #[test]
     fn a_success_has_no_failure_mode_whatever_ended_it() {

@@ -196,6 +196,16 @@ fn true_contour(
     (contour, idx)
 }
 
+/// O+3px and O+10px: every refined grasp point of `answer` moved by Gaussian noise of
+/// `sigma_px` per image axis. The planner grasps at the coarse point plus the refinement's
+/// offset, so this is the noise on the points it acts on, after refinement.
+pub fn add_grasp_noise(answer: &mut PerceptionResponse, sigma_px: f32, rng: &mut sim::rng::Rng) {
+    for r in answer.refinements.as_mut_slice() {
+        r.offset.x += sigma_px * rng.normal() as f32;
+        r.offset.y += sigma_px * rng.normal() as f32;
+    }
+}
+
 /// The ground-truth answer to `request` for the cable `points` (sphere radius `radius`) as
 /// `camera` sees it. `frame_seq` and `capture_ns` name the frame rendered for it; `keyframes` is
 /// the episode's store, updated as the request says.
@@ -353,6 +363,39 @@ mod tests {
     }
 
     const R: f64 = 0.002;
+
+    #[test]
+    fn grasp_noise_moves_every_refined_point_by_its_sigma_and_repeats_with_its_seed() {
+        let mut answer = PerceptionResponse::default();
+        for kind in 0..4 {
+            let _ = answer.refinements.push(Refinement {
+                kind,
+                ..Default::default()
+            });
+        }
+        let noisy = |sigma: f32, seed: u64| {
+            let mut a = answer;
+            let mut rng = sim::rng::Rng::new(seed);
+            let mut squares = 0.0f64;
+            for _ in 0..250 {
+                a.refinements = answer.refinements;
+                add_grasp_noise(&mut a, sigma, &mut rng);
+                squares += a
+                    .refinements
+                    .iter()
+                    .map(|r| f64::from(r.offset.x).powi(2) + f64::from(r.offset.y).powi(2))
+                    .sum::<f64>();
+            }
+            ((squares / (250.0 * 8.0)).sqrt(), a.refinements)
+        };
+        let (rms10, last10) = noisy(10.0, 1);
+        assert!((9.0..11.0).contains(&rms10), "rms {rms10}");
+        let (rms3, _) = noisy(3.0, 1);
+        assert!((2.7..3.3).contains(&rms3), "rms {rms3}");
+        assert_eq!(noisy(10.0, 1).1, last10, "the same seed, the same noise");
+        assert_ne!(noisy(10.0, 2).1, last10);
+        assert_eq!(noisy(0.0, 1).0, 0.0);
+    }
 
     /// A straight cable along x on the table, from x0 to x1 (m), spheres every 2 r.
     fn straight(x0: f64, x1: f64) -> Vec<Point> {

@@ -4,6 +4,9 @@
 //! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, on the
 //! dense knots (seeds 1, 5 and 7 are untangled by the Reidemeister move alone).
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use evaluation::{Ending, KnotCache, TrialPolicy, TrialSpec, run_trial};
 use journal::{Record, read};
 use sim::knots::Tier;
@@ -54,4 +57,88 @@ fn a_learned_policy_without_models_is_refused() {
         policy: TrialPolicy::Learned(stack_config::Policy::H),
     };
     assert!(run_trial(&config, None, &KnotCache::default(), spec, None, false).is_err());
+}
+
+/// A lock-step result depends on the seed alone: the same trial, its knot generated afresh,
+/// while busy threads keep every core of the machine loaded, takes the same steps and ends the
+/// same way (a wall-clock budget once ended such trials "no outcome from the arm in time").
+#[test]
+fn a_trial_on_a_starved_machine_takes_the_same_steps() {
+    let config = StackConfig::defaults().unwrap();
+    let spec = TrialSpec {
+        tier: Tier::T1,
+        seed: 2,
+        policy: TrialPolicy::Oracle,
+    };
+    let trial = |name: &str| {
+        let scratch = test_support::temp_dir(name);
+        let run_dir = scratch.path().join("run");
+        let r = run_trial(
+            &config,
+            None,
+            &KnotCache::default(),
+            spec,
+            Some(run_dir.clone()),
+            false,
+        )
+        .unwrap();
+        let sent: Vec<String> = read(&run_dir.join("journal.jsonl"))
+            .unwrap()
+            .into_iter()
+            .filter_map(|record| match record {
+                // When it was sent is the machine's; what was sent is the trial's.
+                Record::Sent { mut command, .. } => {
+                    command.issued_ns = 0;
+                    Some(format!("{command:?}"))
+                }
+                _ => None,
+            })
+            .collect();
+        (r, sent)
+    };
+    let (alone, alone_sent) = trial("oracle_alone");
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let hogs: Vec<_> = (0..cores)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+            })
+        })
+        .collect();
+    let (starved, starved_sent) = trial("oracle_starved");
+    stop.store(true, Ordering::Relaxed);
+    for h in hogs {
+        h.join().unwrap();
+    }
+
+    assert_eq!(starved_sent, alone_sent);
+    assert_eq!(
+        (
+            starved.ending,
+            starved.success,
+            starved.actions,
+            starved.node_deletions
+        ),
+        (
+            alone.ending,
+            alone.success,
+            alone.actions,
+            alone.node_deletions
+        ),
+    );
+    assert_eq!(starved.arm_s, alone.arm_s);
+    // The machine was starved: the same work took longer.
+    assert!(
+        starved.wall_s > alone.wall_s,
+        "{} s starved, {} s alone",
+        starved.wall_s,
+        alone.wall_s
+    );
+    assert!(!starved.cut_short && !alone.cut_short);
 }

@@ -95,6 +95,17 @@ impl CableParams {
 /// Tension above which a frame takes twice the configured substeps, N.
 const TENSION_SUBSTEP_N: f64 = 1.0;
 
+/// A cable whose every sphere moved slower than this over a frame is at rest, m/s: a tenth of
+/// Box2D's 1 cm/s sleep speed, for a body 5 mm across (../shared/docs/KNOT_PHYSICS.md, sec. 4).
+const SLEEP_SPEED: f64 = 0.001;
+
+/// At rest this many frames in a row (0.5 s at 60 Hz, Box2D's time to sleep), the cable sleeps.
+const SLEEP_FRAMES: u32 = 30;
+
+/// A body this near a sphere's surface wakes a sleeping cable, metres: a jaw or shaft moves
+/// at most about a centimetre a frame, and contact needs it within the sphere's radius.
+const WAKE_DISTANCE: f64 = 0.01;
+
 /// The padded walls of the box the cable lies in (the paper's "boxed, foam-padded surface"):
 /// four vertical planes bounding the sphere surfaces in x and y, as high as the cable can be
 /// lifted, with Coulomb friction like the table. Table frame, metres: the walls' inner faces.
@@ -225,6 +236,8 @@ pub struct Stats {
     /// Longest segment, in radii.
     pub max_segment_radii: f64,
     pub substeps: u64,
+    /// Frames the cable slept through (no substep taken).
+    pub sleeping_frames: u64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -306,6 +319,10 @@ pub struct Cable {
     /// Substeps of the frame being stepped (see `substeps_for_tension`).
     substeps_now: usize,
     time_s: f64,
+    /// Whether a cable at rest may sleep (see [`Cable::allow_sleep`]).
+    may_sleep: bool,
+    /// Frames in a row the cable has been at rest.
+    rest_frames: u32,
 }
 
 impl Cable {
@@ -373,6 +390,8 @@ impl Cable {
             body_push: Vec::new(),
             stats: Stats::default(),
             substeps_now: params.substeps,
+            may_sleep: false,
+            rest_frames: 0,
             params,
             time_s: 0.0,
         })
@@ -411,12 +430,14 @@ impl Cable {
     pub fn set_rest_lengths(&mut self, rest: &[f64]) {
         if rest.len() == self.rest.len() && rest.iter().all(|r| r.is_finite() && *r > 0.0) {
             self.rest.copy_from_slice(rest);
+            self.rest_frames = 0;
         }
     }
     /// Bending compliance multiplier (1 = the configured EI, larger = softer).
     pub fn set_bend_softness(&mut self, softness: f64) {
         if softness.is_finite() && softness >= 1.0 {
             self.bend_softness = softness;
+            self.rest_frames = 0;
         }
     }
     /// Puts the cable in a box (`None`: an open table). The walls act from the next substep;
@@ -434,6 +455,7 @@ impl Cable {
             }
         }
         self.walls = walls;
+        self.rest_frames = 0;
         Ok(())
     }
     pub fn walls(&self) -> Option<BoxWalls> {
@@ -463,6 +485,22 @@ impl Cable {
         self.step_frame_among(pins, &[]);
     }
 
+    /// Lets the cable sleep once it has rested [`SLEEP_FRAMES`] frames in a row with nothing
+    /// holding it, as rigid-body engines sleep a resting island: a sleeping frame takes no
+    /// substep and moves nothing. A pin, or a body within [`WAKE_DISTANCE`], wakes it, as does
+    /// any change of its walls, rest lengths or stiffness. Off by default: the knot generator
+    /// settles its knots awake, so the kept knot files stay the generator's.
+    pub fn allow_sleep(&mut self, may_sleep: bool) {
+        self.may_sleep = may_sleep;
+        self.rest_frames = 0;
+    }
+
+    /// Whether the cable sleeps: its next frame takes no substep unless a pin or a near body
+    /// wakes it.
+    pub fn is_asleep(&self) -> bool {
+        self.may_sleep && self.rest_frames >= SLEEP_FRAMES
+    }
+
     /// Advances one frame with `pins` kinematic and the kinematic `bodies` moving through the
     /// frame (the tools). Bodies with a non-finite or negative value are ignored.
     pub fn step_frame_among(&mut self, pins: &[Pin], bodies: &[Body]) {
@@ -470,6 +508,14 @@ impl Cable {
         self.bodies.extend(bodies.iter().copied().filter(|b| {
             b.from.is_valid() && b.to.is_valid() && b.friction.is_finite() && b.friction >= 0.0
         }));
+        let held = pins.iter().any(|p| p.index < self.x.len());
+        if held || self.body_within_wake_distance() {
+            self.rest_frames = 0;
+        }
+        if self.is_asleep() {
+            self.sleep_frame();
+            return;
+        }
         for p in self.pins.iter_mut() {
             *p = None;
         }
@@ -501,6 +547,43 @@ impl Cable {
             }
         }
         self.time_s += frame;
+        self.count_rest_frame(held);
+    }
+
+    /// A frame asleep: time passes, nothing moves.
+    fn sleep_frame(&mut self) {
+        for v in &mut self.v {
+            *v = [0.0; 3];
+        }
+        self.stats.sleeping_frames += 1;
+        self.time_s += self.params.frame_s();
+    }
+
+    /// Counts a frame in which every sphere moved slower than [`SLEEP_SPEED`] and nothing held
+    /// the cable; any other frame starts the count again.
+    fn count_rest_frame(&mut self, held: bool) {
+        let resting = !held
+            && self
+                .v
+                .iter()
+                .all(|v| dot(*v, *v) < SLEEP_SPEED * SLEEP_SPEED);
+        self.rest_frames = if self.may_sleep && resting {
+            self.rest_frames.saturating_add(1)
+        } else {
+            0
+        };
+    }
+
+    /// A body of this frame, where it starts or ends, within [`WAKE_DISTANCE`] of a sphere.
+    fn body_within_wake_distance(&self) -> bool {
+        let r = self.params.radius;
+        self.bodies.iter().any(|b| {
+            [b.from, b.to].iter().any(|plate| {
+                self.x
+                    .iter()
+                    .any(|&p| plate.distance(p) - r < WAKE_DISTANCE)
+            })
+        })
     }
 
     /// Substeps of the coming frame: the configured number, doubled while the cable pulled
@@ -1094,6 +1177,82 @@ mod tests {
             "the centre of mass moved {:.3} mm",
             moved * 1000.0
         );
+    }
+
+    /// A capsule standing `gap` above the cable's first sphere surface, not moving.
+    fn probe_above_first_sphere(cable: &Cable, gap: f64) -> Body {
+        let r = cable.params().radius;
+        let p = cable.positions()[0];
+        let plate = Plate {
+            a: [p[0], p[1], p[2] + r + gap + 0.001],
+            b: [p[0], p[1], p[2] + r + gap + 0.03],
+            side: [1.0, 0.0, 0.0],
+            half_width: 0.0,
+            radius: 0.001,
+        };
+        Body {
+            from: plate,
+            to: plate,
+            friction: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_resting_cable_sleeps_costs_no_substep_and_wakes_for_a_near_body_or_a_pin() {
+        let p = CableParams::default();
+        let mut cable = Cable::new(p.clone(), &straight(p.nodes, p.radius)).unwrap();
+        cable.allow_sleep(true);
+        for _ in 0..60 {
+            cable.step_frame(&[]);
+        }
+        assert!(cable.is_asleep(), "at rest for a second on the table");
+        let (before, at) = (cable.stats(), cable.positions().to_vec());
+        for _ in 0..30 {
+            cable.step_frame(&[]);
+        }
+        assert_eq!(
+            cable.stats().substeps,
+            before.substeps,
+            "a sleeping frame takes no substep"
+        );
+        assert_eq!(cable.stats().sleeping_frames, before.sleeping_frames + 30);
+        assert_eq!(cable.positions(), &at[..]);
+
+        // A tool far away lets it sleep; one within reach of its surface wakes it.
+        let far = probe_above_first_sphere(&cable, 0.05);
+        cable.step_frame_among(&[], &[far]);
+        assert!(cable.is_asleep());
+        let near = probe_above_first_sphere(&cable, 0.002);
+        let substeps = cable.stats().substeps;
+        cable.step_frame_among(&[], &[near]);
+        assert!(!cable.is_asleep());
+        assert!(cable.stats().substeps > substeps, "awake, it steps");
+
+        // Asleep again, a grasp (a pin) wakes it.
+        for _ in 0..40 {
+            cable.step_frame(&[]);
+        }
+        assert!(cable.is_asleep());
+        let end = cable.positions()[0];
+        let pin = Pin {
+            index: 0,
+            from: end,
+            to: [end[0] - 0.001, end[1], end[2]],
+        };
+        cable.step_frame(&[pin]);
+        assert!(!cable.is_asleep());
+    }
+
+    #[test]
+    fn without_leave_to_sleep_a_resting_cable_keeps_stepping() {
+        let p = CableParams::default();
+        let mut cable = Cable::new(p.clone(), &straight(p.nodes, p.radius)).unwrap();
+        for _ in 0..60 {
+            cable.step_frame(&[]);
+        }
+        assert!(!cable.is_asleep());
+        assert_eq!(cable.stats().sleeping_frames, 0);
+        assert_eq!(cable.stats().substeps, 60 * p.substeps as u64);
     }
 
     /// The paper's box in small: 20 x 15 cm, foam on rubber.

@@ -18,7 +18,11 @@ pub struct World {
 }
 
 impl World {
-    pub fn new(cable: Cable, jaw: JawParams, seed: u64) -> Self {
+    /// The world over `cable`, which sleeps while it rests with no tool near
+    /// ([`Cable::allow_sleep`]): most of an episode's frames are the camera looking at a cable
+    /// that lies still.
+    pub fn new(mut cable: Cable, jaw: JawParams, seed: u64) -> Self {
+        cable.allow_sleep(true);
         Self {
             cable,
             jaws: [Jaw::new(jaw.clone()), Jaw::new(jaw)],

@@ -14,7 +14,9 @@ use std::time::Instant;
 
 use clap::Parser;
 use evaluation::cli::{POLICIES, parse_policy, parse_tier};
-use evaluation::{Ending, FailureMode, KnotCache, TrialPolicy, TrialResult, TrialSpec, run_trial};
+use evaluation::{
+    Ending, FailureMode, GraspNoise, KnotCache, TrialPolicy, TrialResult, TrialSpec, run_trial,
+};
 use perception_proc::Perception;
 use plotters::prelude::*;
 use sim::knots::Tier;
@@ -39,8 +41,9 @@ struct Args {
     /// Seed of each tier's first trial; trial k uses first-seed + k.
     #[arg(long, default_value_t = 2001)]
     first_seed: u64,
-    /// Policies to run, comma separated: H, H+L, H+S, H+L+S, O (ground-truth perception).
-    #[arg(long, value_delimiter = ',', value_parser = parse_policy, default_value = "H,H+L,H+S,H+L+S,O")]
+    /// Policies to run, comma separated: H, H+L, H+S, H+L+S, O (ground-truth perception),
+    /// O+3px and O+10px (O with Gaussian noise on its grasp points).
+    #[arg(long, value_delimiter = ',', value_parser = parse_policy, default_value = "H,H+L,H+S,H+L+S,O,O+3px,O+10px")]
     policies: Vec<TrialPolicy>,
 }
 
@@ -197,7 +200,7 @@ fn main() -> ExitCode {
 }
 
 /// trials.csv's columns, one row per trial.
-const CSV_COLUMNS: [&str; 17] = [
+const CSV_COLUMNS: [&str; 18] = [
     "tier",
     "seed",
     "policy",
@@ -215,6 +218,7 @@ const CSV_COLUMNS: [&str; 17] = [
     "faults",
     "arm_s",
     "wall_s",
+    "cut_short",
 ];
 
 /// trials.csv, created with its header row.
@@ -234,7 +238,7 @@ fn write_row(w: &mut csv::Writer<std::fs::File>, t: &TrialResult) -> Result<(), 
 
 /// One trial's row of trials.csv: the ending by its kind's name and in words, the failure as its
 /// letter (empty for a success), the seconds to a tenth.
-fn csv_row(t: &TrialResult) -> [String; 17] {
+fn csv_row(t: &TrialResult) -> [String; 18] {
     [
         t.spec.tier.number().to_string(),
         t.spec.seed.to_string(),
@@ -255,6 +259,7 @@ fn csv_row(t: &TrialResult) -> [String; 17] {
         t.faults.to_string(),
         format!("{:.1}", t.arm_s),
         format!("{:.1}", t.wall_s),
+        t.cut_short.to_string(),
     ]
 }
 
@@ -346,8 +351,12 @@ fn group<'r>(
     out
 }
 
+/// k of n with its Wilson 95% interval in percent: "9/12 (47-91%)".
 fn fraction(k: usize, n: usize) -> String {
-    format!("{k}/{n}")
+    match stats::wilson_95(k as u64, n as u64) {
+        Some((lo, hi)) => format!("{k}/{n} ({:.0}-{:.0}%)", lo * 100.0, hi * 100.0),
+        None => format!("{k}/{n}"),
+    }
 }
 
 /// k of n as a percentage (0 without trials).
@@ -381,8 +390,8 @@ fn table(results: &[TrialResult], run: &Run) -> String {
         run.errors
     ));
     s.push_str("Success: at most one crossing and no knot at the end (the paper's definition), from the simulator's ground truth. Clean: the episode was ended by Eq. 4 \"untangled\" (for O, its ground-truth check) and the simulator agrees; an episode that ended any other way (out of reach, say) is never clean, whatever the cable's state. O: the same planner (H+L+S), commander, primitives and world, with the simulator's ground truth for perception. Medians per success.\n\n");
-    s.push_str("Failure modes (Sec. VI-D), by what ended the episode: C Eq. 4 said untangled and the simulator disagrees; D no progress (Eq. 4) or the action cap, unless at the end a jaw is wedged (B) or the cable is off the table (E); E a grasp out of reach; A the arm failed; P (not the paper's) perception failed. Wedges, refusals and faults along the way are counted separately below.\n\n");
-    s.push_str("| tier | policy | success | clean | node deletions | recoveries | total actions | A | B | C | D | E | P |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("Failure modes (Sec. VI-D), by what ended the episode: C Eq. 4 said untangled and the simulator disagrees; D no progress (Eq. 4) or the action cap, unless at the end a jaw is wedged (B) or the cable is off the table (E); E a grasp out of reach; A the arm failed; P (not the paper's) perception failed. Cut short: the trial used up its simulated work (`TRIAL_SUBSTEP_BUDGET`, 600 simulated seconds at the most substeps per frame): counted apart, never as a failure mode. Wedges, refusals and faults along the way are counted separately below.\n\n");
+    s.push_str("| tier | policy | success | clean | node deletions | recoveries | total actions | A | B | C | D | E | P | cut short |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     let groups = group(results, run);
     for (tier, policy, rs) in &groups {
         let ok: Vec<&&TrialResult> = rs.iter().filter(|r| r.success).collect();
@@ -409,6 +418,7 @@ fn table(results: &[TrialResult], run: &Run) -> String {
         for m in FailureMode::ALL {
             s.push_str(&format!(" {} |", count(m)));
         }
+        s.push_str(&format!(" {} |", rs.iter().filter(|r| r.cut_short).count()));
         s.push('\n');
     }
 
@@ -459,7 +469,7 @@ fn oracle_gap(groups: &[(Tier, TrialPolicy, Vec<&TrialResult>)], run: &Run) -> S
         .policies
         .iter()
         .copied()
-        .filter(|p| *p != TrialPolicy::Oracle)
+        .filter(|p| matches!(p, TrialPolicy::Learned(_)))
         .collect();
     let mut s = String::from(
         "\n## Learned minus oracle\n\nSuccess rate of each learned policy minus O's on the same knots, percentage points (clean success in brackets); negative: perception costs that much.\n\n| tier | O success | O clean |",
@@ -545,12 +555,14 @@ fn beside_the_paper(groups: &[(Tier, TrialPolicy, Vec<&TrialResult>)]) -> String
 }
 
 /// The bars' colours: the learned policies in [`POLICIES`] order, then O.
-const COLOURS: [RGBColor; 5] = [
+const COLOURS: [RGBColor; 7] = [
     RGBColor(0x7f, 0x7f, 0x7f),
     RGBColor(0x1f, 0x77, 0xb4),
     RGBColor(0xff, 0x7f, 0x0e),
     RGBColor(0x2c, 0xa0, 0x2c),
     RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0xc5, 0xb0, 0xd5),
+    RGBColor(0xe3, 0x77, 0xc2),
 ];
 
 /// `policy`'s bar colour, the same whichever policies a run has.
@@ -558,6 +570,8 @@ fn colour(policy: TrialPolicy) -> RGBColor {
     match policy {
         TrialPolicy::Learned(p) => COLOURS[POLICIES.iter().position(|q| *q == p).unwrap_or(0)],
         TrialPolicy::Oracle => COLOURS[4],
+        TrialPolicy::NoisyOracle(GraspNoise::Px3) => COLOURS[5],
+        TrialPolicy::NoisyOracle(GraspNoise::Px10) => COLOURS[6],
     }
 }
 
@@ -672,6 +686,7 @@ mod tests {
             refusals: 0,
             faults: 0,
             arm_s: 12.34,
+            cut_short: false,
             wall_s: 5.06,
         }
     }
@@ -701,7 +716,7 @@ mod tests {
         assert_eq!(
             lines.next(),
             Some(
-                "2,2001,H+L+S,false,false,no_progress,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,false,0,0,12.3,5.1"
+                "2,2001,H+L+S,false,false,no_progress,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,false,0,0,12.3,5.1,false"
             )
         );
         // Read back, the quoted end is one field again.
@@ -756,7 +771,9 @@ mod tests {
         let md = table(&results, &run(&[Tier::T1], &policies, 3));
         // Two successes: median actions (3 + 6) / 2, node deletions (1 + 3) / 2; one D.
         assert!(
-            md.contains("| 1 | H | 2/3 | 2/3 | 2 | - | 4.5 | 0 | 0 | 0 | 1 | 0 | 0 |"),
+            md.contains(
+                "| 1 | H | 2/3 (21-94%) | 2/3 (21-94%) | 2 | - | 4.5 | 0 | 0 | 0 | 1 | 0 | 0 | 0 |"
+            ),
             "{md}"
         );
         // Endings by kind: two untangled, one no progress.
@@ -766,7 +783,7 @@ mod tests {
         );
         // Beside the paper's Table I (tier 1, H: 6/12, A-E 1/3/0/2/0); no oracle, no gap.
         assert!(
-            md.contains("| 1 | H | 6/12 | 1/3/0/2/0 | 2/3 | 2/3 | 0/0/0/1/0 |"),
+            md.contains("| 1 | H | 6/12 | 1/3/0/2/0 | 2/3 (21-94%) | 2/3 (21-94%) | 0/0/0/1/0 |"),
             "{md}"
         );
         assert!(!md.contains("Learned minus oracle"), "{md}");
@@ -777,7 +794,10 @@ mod tests {
         let results = [trial_of(Tier::T1, 1, TrialPolicy::Oracle, true, 2)];
         let policies = [TrialPolicy::Oracle];
         let md = table(&results, &run(&[Tier::T1], &policies, 1));
-        assert!(md.contains("| 1 | O | 1/1 | 1/1 |"), "{md}");
+        assert!(
+            md.contains("| 1 | O | 1/1 (21-100%) | 1/1 (21-100%) |"),
+            "{md}"
+        );
         assert!(!md.contains("Learned minus oracle"), "{md}");
         assert!(!md.contains("Beside the paper"), "{md}");
     }
@@ -789,7 +809,10 @@ mod tests {
         lucky.clean_success = false;
         let policies = [TrialPolicy::Learned(Policy::H)];
         let md = table(&[lucky], &run(&[Tier::T1], &policies, 1));
-        assert!(md.contains("| 1 | H | 1/1 | 0/1 |"), "{md}");
+        assert!(
+            md.contains("| 1 | H | 1/1 (21-100%) | 0/1 (0-79%) |"),
+            "{md}"
+        );
     }
 
     #[test]
@@ -806,10 +829,13 @@ mod tests {
             md.contains("| tier | O success | O clean | H+L+S - O |"),
             "{md}"
         );
-        assert!(md.contains("| 2 | 2/2 | 2/2 | -50 (-50) |"), "{md}");
+        assert!(
+            md.contains("| 2 | 2/2 (34-100%) | 2/2 (34-100%) | -50 (-50) |"),
+            "{md}"
+        );
         // O has no row beside the paper's.
         assert!(
-            md.contains("| 2 | H+L+S | 9/12 | 1/0/1/0/1 | 1/2 | 1/2 | 0/0/0/1/0 |"),
+            md.contains("| 2 | H+L+S | 9/12 | 1/0/1/0/1 | 1/2 (9-91%) | 1/2 (9-91%) | 0/0/0/1/0 |"),
             "{md}"
         );
         let (_, paper) = md.split_once("## Beside the paper").unwrap();

@@ -39,9 +39,9 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    // O perceives from the simulator: no models to load.
+    // O (with or without grasp noise) perceives from the simulator: no models to load.
     let mut perception = match args.policy {
-        TrialPolicy::Oracle => None,
+        TrialPolicy::Oracle | TrialPolicy::NoisyOracle(_) => None,
         TrialPolicy::Learned(_) => match Perception::start(&config) {
             Ok(p) => Some(p),
             Err(e) => {

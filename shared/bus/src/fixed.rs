@@ -111,6 +111,11 @@ impl<T: Copy + ZeroCopySend, const N: usize> FixedVec<T, N> {
     pub fn iter(&self) -> std::slice::Iter<'_, T> {
         self.as_slice().iter()
     }
+
+    pub fn as_mut_slice(&mut self) -> &mut [T] {
+        let len = self.len();
+        &mut self.items[..len]
+    }
 }
 
 /// A fixed-capacity UTF-8 string with a C layout, for fault reasons and error messages.

@@ -30,9 +30,38 @@ pub fn sorted(mut samples: Vec<f64>) -> Vec<f64> {
     samples
 }
 
+/// The Wilson score interval at 95% for `successes` of `trials` (Wilson, J. Am. Stat. Assoc.
+/// 22, 1927): unlike the normal approximation it stays inside [0, 1] and is not empty at 0 or
+/// all successes, which at 12 trials a cell is the common case. None without trials.
+pub fn wilson_95(successes: u64, trials: u64) -> Option<(f64, f64)> {
+    if trials == 0 || successes > trials {
+        return None;
+    }
+    const Z: f64 = 1.959_963_984_540_054;
+    let n = trials as f64;
+    let p = successes as f64 / n;
+    let z2 = Z * Z;
+    let denominator = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denominator;
+    let half = Z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wilson_intervals_match_the_formula_and_stay_in_range() {
+        let close =
+            |(a, b): (f64, f64), (x, y): (f64, f64)| (a - x).abs() < 1e-4 && (b - y).abs() < 1e-4;
+        assert!(close(wilson_95(0, 12).unwrap(), (0.0, 0.2425)));
+        assert!(close(wilson_95(12, 12).unwrap(), (0.7575, 1.0)));
+        assert!(close(wilson_95(6, 12).unwrap(), (0.2538, 0.7462)));
+        assert!(close(wilson_95(41, 60).unwrap(), (0.5577, 0.7869)));
+        assert_eq!(wilson_95(0, 0), None);
+        assert_eq!(wilson_95(3, 2), None);
+    }
 
     #[test]
     fn nearest_rank_picks_a_sample() {
