@@ -259,6 +259,10 @@ pub struct TrialResult {
     pub arm_s: f64,
     /// Stopped at [`TRIAL_SUBSTEP_BUDGET`]: no failure mode, reported apart.
     pub cut_short: bool,
+    /// Simulated seconds of the world (the primitives and the settling after each), and the
+    /// frames of them the resting cable slept through.
+    pub world_s: f64,
+    pub slept_frames: u64,
     pub wall_s: f64,
 }
 
@@ -659,6 +663,8 @@ fn run_trial_within(
         faults: w.faults,
         arm_s: w.arm_s,
         cut_short: w.cut_short,
+        world_s: w.lockstep.world.time_s(),
+        slept_frames: w.lockstep.world.cable().stats().sleeping_frames,
         wall_s: started.elapsed().as_secs_f64(),
     };
     Ok((result, looked_at))

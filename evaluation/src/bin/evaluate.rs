@@ -687,6 +687,8 @@ mod tests {
             faults: 0,
             arm_s: 12.34,
             cut_short: false,
+            world_s: 20.0,
+            slept_frames: 0,
             wall_s: 5.06,
         }
     }
