@@ -377,7 +377,7 @@ impl Perceiver for OraclePerceiver {
 
 struct SimExecutor {
     world: Rc<RefCell<SimWorld>>,
-    /// Cable substeps the trial may still take (see [`TRIAL_SUBSTEP_BUDGET`]).
+    /// Cable substeps the trial may take in all (see [`TRIAL_SUBSTEP_BUDGET`]).
     budget_substeps: u64,
 }
 

@@ -95,7 +95,7 @@ impl CableParams {
 /// Tension above which a frame takes twice the configured substeps, N.
 const TENSION_SUBSTEP_N: f64 = 1.0;
 
-/// A cable whose every sphere moved slower than this over a frame is at rest, m/s: a tenth of
+/// A cable whose every sphere ends a frame slower than this is at rest, m/s: a tenth of
 /// Box2D's 1 cm/s sleep speed, for a body 5 mm across (../shared/docs/KNOT_PHYSICS.md, sec. 4).
 const SLEEP_SPEED: f64 = 0.001;
 
