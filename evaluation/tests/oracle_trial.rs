@@ -7,31 +7,38 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use evaluation::{Ending, KnotCache, TrialPolicy, TrialSpec, run_trial};
+use std::path::Path;
+
+use evaluation::{Ending, KnotCache, TrialPolicy, TrialResult, TrialSpec, run_trial};
 use journal::{Record, read};
 use sim::knots::Tier;
 use stack_config::StackConfig;
+
+/// O on tier 1 seed 2, its knot generated afresh, journaled into `run_dir`. No perception
+/// models: O must not need them.
+fn oracle_tier_1_seed_2(config: &StackConfig, run_dir: &Path) -> TrialResult {
+    let spec = TrialSpec {
+        tier: Tier::T1,
+        seed: 2,
+        policy: TrialPolicy::Oracle,
+    };
+    run_trial(
+        config,
+        None,
+        &KnotCache::default(),
+        spec,
+        Some(run_dir.to_path_buf()),
+        false,
+    )
+    .unwrap()
+}
 
 #[test]
 fn oracle_tier_1_seed_2_ends_untangled_and_the_simulator_agrees() {
     let config = StackConfig::defaults().unwrap();
     let scratch = test_support::temp_dir("oracle_trial");
     let run_dir = scratch.path().join("run");
-    let spec = TrialSpec {
-        tier: Tier::T1,
-        seed: 2,
-        policy: TrialPolicy::Oracle,
-    };
-    // No perception models: O must not need them.
-    let r = run_trial(
-        &config,
-        None,
-        &KnotCache::default(),
-        spec,
-        Some(run_dir.clone()),
-        false,
-    )
-    .unwrap();
+    let r = oracle_tier_1_seed_2(&config, &run_dir);
     assert_eq!(r.ending, Ending::Untangled, "{r:?}");
     assert!(r.success, "the simulator disagrees: {r:?}");
     assert!(r.clean_success, "{r:?}");
@@ -65,23 +72,10 @@ fn a_learned_policy_without_models_is_refused() {
 #[test]
 fn a_trial_on_a_starved_machine_takes_the_same_steps() {
     let config = StackConfig::defaults().unwrap();
-    let spec = TrialSpec {
-        tier: Tier::T1,
-        seed: 2,
-        policy: TrialPolicy::Oracle,
-    };
     let trial = |name: &str| {
         let scratch = test_support::temp_dir(name);
         let run_dir = scratch.path().join("run");
-        let r = run_trial(
-            &config,
-            None,
-            &KnotCache::default(),
-            spec,
-            Some(run_dir.clone()),
-            false,
-        )
-        .unwrap();
+        let r = oracle_tier_1_seed_2(&config, &run_dir);
         let sent: Vec<String> = read(&run_dir.join("journal.jsonl"))
             .unwrap()
             .into_iter()
