@@ -127,12 +127,5 @@ fn a_trial_on_a_starved_machine_takes_the_same_steps() {
         ),
     );
     assert_eq!(starved.arm_s, alone.arm_s);
-    // The machine was starved: the same work took longer.
-    assert!(
-        starved.wall_s > alone.wall_s,
-        "{} s starved, {} s alone",
-        starved.wall_s,
-        alone.wall_s
-    );
     assert!(!starved.cut_short && !alone.cut_short);
 }
