@@ -40,6 +40,10 @@ pub struct CableParams {
     pub iterations: usize,
     pub self_friction: f64,
     pub table_friction: f64,
+    /// Compressive modulus of the foam pad the cable lies on, Pa (infinite: a rigid table).
+    pub table_foam_modulus_pa: f64,
+    /// Thickness of that pad, metres.
+    pub table_foam_thickness_m: f64,
     pub gravity: f64,
     /// Linear velocity damping, 1/s (air drag and internal losses).
     pub damping: f64,
@@ -52,22 +56,62 @@ pub struct CableParams {
     pub stiction_speed: f64,
 }
 
+/// Compressive modulus of the paper's "boxed, foam-padded surface", Pa: 0.3 MPa, a closed-cell
+/// EVA craft foam. Source: Gibson & Ashby, Cellular Solids (2nd ed., 1997): a foam's modulus
+/// scales as (relative density)^2 times its solid's; EVA is 20-50 MPa solid, and craft foam of
+/// about a tenth of its density gives 0.2-0.5 MPa. 5 mm thick under a sphere's 5 x 2.25 mm
+/// footprint that is 675 N/m: a strand's weight sinks it 0.7 um, a jaw's tip pressed 3 mm
+/// into a strand below it, 2 N. Measured on tier 1 seed 101 with the oracle's Node Deletions
+/// (lock-step, tools colliding): on a rigid table the lowered jaws stretched a segment to 4 r
+/// before any grasp, strands passed through each other (crossings 3 -> 9 -> 3) and one Node
+/// Deletion undid the knot; on this foam the longest segment stayed at 1.4-2.2 r.
+pub const FOAM_MODULUS_PA: f64 = 0.3e6;
+
+/// Stretch stiffness EA of the paper's cable, a cut elastic hair tie, N: 15 N, tens of percent
+/// of strain under a few newtons (13% at 2 N, 40% at 6 N, the grip's limit).
+///
+/// Source: no force-strain data for hair ties is published; ../shared/docs/KNOT_PHYSICS.md
+/// sec. 1 estimates EA = 3-35 N from a 2-3 mm rubber core of E = 1-5 MPa, and quotes stretch to
+/// about 2x length for such cords. 15 N is inside that range, near its geometric middle (10 N),
+/// on the stiff side so that the chain's segments stay under 2.83 r (where a strand could pass
+/// between two spheres) up to 1.4 times the grip's limit: 0.9 r x (1 + 8.4 N / 15 N) = 1.4 r.
+/// Measured: at the former 200 N (1% at 2 N) a tier-1 overhand drawn apart at 3 cm/s up to the
+/// grip's 6 N untied itself within 40 frames (knot determinant 3 -> 1); at 15 N it held (3).
+pub const HAIR_TIE_EA_N: f64 = 15.0;
+
 impl Default for CableParams {
     /// The paper's cable (about 15 cm long, 5 mm thick, elastic) with the settings that kept
-    /// knots in the prototype.
+    /// knots in the prototype. Every physical value, with where it comes from:
+    ///
+    /// | parameter | value | source, reason |
+    /// |---|---|---|
+    /// | `radius` | 2.5 mm | the paper: a 5 mm x 15 cm cut hair tie |
+    /// | `nodes`, `spacing_radii` | 71, 0.9 r | 15.8 cm of cable; spheres closer than their radius so that no strand fits between neighbours (SIM_NOTES.md) |
+    /// | `linear_density` | 21.6 g/m | a 5 mm elastic cord of about 1.1 g/cm³ (rubber core, polyester cover) |
+    /// | `stretch_ea` | 15 N | [`HAIR_TIE_EA_N`] |
+    /// | `bending_ei` | 5x10^-6 N m² | a sixth of Raymer & Smith's 3.2 mm string (3.1x10^-5, PNAS 2007): a hair tie's rubber core in a knitted sleeve is limper than a twisted string |
+    /// | `self_friction` | 0.8 | the paper's group's own simulator uses 1.0 rope on rope (blender-rope-sim, KNOT_PHYSICS.md sec. 5); measured braided rope is 0.14-0.37, but a hair tie's frayed knitted sleeve over rubber grips itself like rubber on fabric, not like a smooth braid |
+    /// | `table_friction` | 0.8 | that simulator's rope on table, for the paper's foam pad |
+    /// | `table_foam_modulus_pa`, `table_foam_thickness_m` | 0.3 MPa, 5 mm | [`FOAM_MODULUS_PA`]; a craft foam sheet's thickness |
+    /// | `damping` | 1 /s | air drag and internal losses; knots settle in well under a second |
+    ///
+    /// The rest (`frame_rate_hz`, `substeps`, `iterations`, `max_step_radii`, `max_speed`,
+    /// `stiction_speed`) are numerical: what kept the prototype's knots tied (SIM_NOTES.md).
     fn default() -> Self {
         Self {
             radius: 0.0025,
             spacing_radii: 0.9,
             nodes: 71,
             linear_density: 0.0216,
-            stretch_ea: 200.0,
+            stretch_ea: HAIR_TIE_EA_N,
             bending_ei: 5e-6,
             frame_rate_hz: 60.0,
             substeps: 200,
             iterations: 2,
             self_friction: 0.8,
             table_friction: 0.8,
+            table_foam_modulus_pa: FOAM_MODULUS_PA,
+            table_foam_thickness_m: 0.005,
             gravity: 9.81,
             damping: 1.0,
             max_step_radii: 0.25,
@@ -90,7 +134,20 @@ impl CableParams {
     pub fn frame_s(&self) -> f64 {
         1.0 / self.frame_rate_hz
     }
+    /// Stiffness of the pad under one sphere, N/m: its modulus over its thickness, times the
+    /// sphere's footprint (one diameter by one spacing). None for a rigid table.
+    pub fn foam_stiffness(&self) -> Option<f64> {
+        let k = self.table_foam_modulus_pa * 2.0 * self.radius * self.spacing()
+            / self.table_foam_thickness_m;
+        (k.is_finite() && k > 0.0).then_some(k)
+    }
 }
+
+/// Longest a segment gets, in rest lengths: an elastic cord's rubber core stretches to about
+/// twice its length inside a knitted sleeve that does not stretch, and the sleeve then locks
+/// (../shared/docs/KNOT_PHYSICS.md sec. 1: "to about 2x length", 185% quoted for shock cord).
+/// 1.8 r between sphere centres, under the 2.83 r at which a strand could pass between them.
+pub const MAX_STRETCH: f64 = 2.0;
 
 /// Tension above which a frame takes twice the configured substeps, N.
 const TENSION_SUBSTEP_N: f64 = 1.0;
@@ -653,6 +710,8 @@ impl Cable {
         self.solve_table();
         self.solve_walls();
         self.solve_bodies();
+        // The sleeve's lock-out last: hard contacts and the tools never leave a segment past it.
+        self.limit_strain();
         let inv_h = 1.0 / h;
         let max_speed = self.params.max_speed;
         let inv_h2 = inv_h * inv_h;
@@ -739,6 +798,31 @@ impl Cable {
             let corr = scale(self.dir[j], dl);
             self.x[j] = sub(self.x[j], scale(corr, self.w[j]));
             self.x[j + 1] = add(self.x[j + 1], scale(corr, self.w[j + 1]));
+        }
+        self.limit_strain();
+    }
+
+    /// The hair tie's knitted sleeve locks out at [`MAX_STRETCH`] times its rest length: no
+    /// segment stays longer, whatever pulls or pushes it (a sweep each way along the chain).
+    /// Without the lock-out a tool's blade lowered into a dense knot pushed two neighbouring
+    /// spheres to its two sides until their segment reached 4 r (the blade passes between
+    /// spheres at 2 r plus its thickness), and strands then passed through each other.
+    fn limit_strain(&mut self) {
+        let m = self.x.len() - 1;
+        for sweep in 0..2 {
+            for k in 0..m {
+                let j = if sweep == 0 { k } else { m - 1 - k };
+                let d = sub(self.x[j + 1], self.x[j]);
+                let len = norm(d);
+                let max = MAX_STRETCH * self.rest[j];
+                let wsum = self.w[j] + self.w[j + 1];
+                if len <= max || wsum == 0.0 {
+                    continue;
+                }
+                let corr = scale(d, (len - max) / (len * wsum));
+                self.x[j] = add(self.x[j], scale(corr, self.w[j]));
+                self.x[j + 1] = sub(self.x[j + 1], scale(corr, self.w[j + 1]));
+            }
         }
     }
 
@@ -892,19 +976,36 @@ impl Cable {
         }
     }
 
-    /// The table: z >= r, with Coulomb friction on the horizontal motion of this substep.
+    /// The table: z >= r, pressed into by a sphere as into foam ([`CableParams::foam_stiffness`]:
+    /// a blade lowered onto a strand presses it into the pad instead of slicing the chain open
+    /// between two spheres), with Coulomb friction on the horizontal motion of this substep.
     /// Friction acts on the whole substep's sliding with the whole substep's normal correction,
     /// in every pass: corrections made after the first pass (once the sphere already sits at
     /// z = r) would otherwise slide frictionless, and resting cables crept.
     fn solve_table(&mut self) {
         let r = self.params.radius;
         let mu = self.params.table_friction;
-        let stiction = self.params.stiction_speed * self.substep_h();
+        let h = self.substep_h();
+        let stiction = self.params.stiction_speed * h;
+        let foam_alpha = self
+            .params
+            .foam_stiffness()
+            .map_or(0.0, |k| 1.0 / (k * h * h));
         for i in 0..self.x.len() {
             if self.w[i] == 0.0 {
                 continue;
             }
-            if self.x[i][2] < r {
+            if foam_alpha > 0.0 {
+                // XPBD with the foam's compliance, the push so far this substep as lambda.
+                let w = self.w[i];
+                let lambda = self.table_push[i] / w;
+                let c = self.x[i][2] - r;
+                if c < 0.0 || lambda > 0.0 {
+                    let dl = ((-c - foam_alpha * lambda) / (w + foam_alpha)).max(-lambda);
+                    self.table_push[i] += w * dl;
+                    self.x[i][2] += w * dl;
+                }
+            } else if self.x[i][2] < r {
                 self.table_push[i] += r - self.x[i][2];
                 self.x[i][2] = r;
             }
@@ -1140,6 +1241,56 @@ mod tests {
     /// A kinked cable floating free (no gravity, no table contact): bending is an internal
     /// force, so however fast the kink springs open under the speed limit, the centre of
     /// mass stays where it was.
+    /// Both ends of a straight cable on the table drawn apart at 5 cm/s for half a second,
+    /// stretching it by 5 cm, a third of its length; returns the tension at the end and the
+    /// longest segment over the rest spacing.
+    fn stretched(params: CableParams) -> (f64, f64) {
+        let n = params.nodes;
+        let pts = straight(n, params.radius);
+        let mut cable = Cable::new(params.clone(), &pts).unwrap();
+        let step = 0.05 / params.frame_rate_hz;
+        let (mut a, mut b) = (pts[0], pts[n - 1]);
+        for _ in 0..30 {
+            let (a1, b1) = ([a[0] - step, a[1], a[2]], [b[0] + step, b[1], b[2]]);
+            let pins = [
+                Pin {
+                    index: 0,
+                    from: a,
+                    to: a1,
+                },
+                Pin {
+                    index: n - 1,
+                    from: b,
+                    to: b1,
+                },
+            ];
+            cable.step_frame(&pins);
+            (a, b) = (a1, b1);
+        }
+        let x = cable.positions();
+        let longest = x.windows(2).map(|w| dist(w[0], w[1])).fold(0.0, f64::max);
+        (cable.tension(n / 2), longest / params.spacing())
+    }
+
+    #[test]
+    fn the_cable_stretches_like_a_hair_tie() {
+        // 5 cm on 15.75 cm, 32% strain: the tension is EA times the strain (15 N x 0.317 =
+        // 4.8 N, tens of percent under a few newtons), within a tenth.
+        let p = CableParams::default();
+        let strain = 0.05 / p.length();
+        let (tension, longest) = stretched(p.clone());
+        let expected = p.stretch_ea * strain;
+        assert!(
+            (tension - expected).abs() < 0.1 * expected,
+            "tension {tension:.2} N at {:.0}% strain, {expected:.2} N expected",
+            100.0 * strain
+        );
+        assert!(
+            longest < 1.4,
+            "segments share the stretch: longest {longest:.2}"
+        );
+    }
+
     #[test]
     fn the_speed_limit_keeps_the_centre_of_mass_still() {
         let p = CableParams {

@@ -14,8 +14,8 @@
 //!   pinched. No strand left: a miss. Two strands in a dense place: both are caught.
 //! - **Holding**: the enclosed spheres are clamped in the tool frame (a clamped segment, so a
 //!   loop cannot slide off a single point). A grip holds until the cable pulls on it harder
-//!   than `hold_force`; then it slips (stops following the tool), and it lets go once it has
-//!   slipped `slip_release`.
+//!   than `hold_force`; then it slips (stops following the tool, and the cable creeps out of the
+//!   jaws by the stretch of the excess pull), and it lets go once it has slipped `slip_release`.
 //! - **Opening**: a strand deep in the jaws stays touching both jaw faces while the gap at its
 //!   depth is under its diameter; the V of the jaws then locks it by friction when
 //!   tan(angle / 2) < friction (a self-locking wedge). Such a strand stays caught between the
@@ -68,7 +68,7 @@ pub struct JawParams {
     pub friction: f64,
     /// Pull the cable can exert on a grip before it slips, N.
     pub hold_force: f64,
-    /// Pull a wedged strand withstands, N.
+    /// Pull a wedged strand withstands, N (each strand wedged adds as much).
     pub wedge_hold_force: f64,
     /// Slip after which a slipping grip has lost the cable, metres.
     pub slip_release: f64,
@@ -85,6 +85,16 @@ pub struct JawParams {
 }
 
 impl Default for JawParams {
+    /// The dVRK's large needle driver on the paper's hair tie. Where each value comes from:
+    ///
+    /// | parameter | value | source, reason |
+    /// |---|---|---|
+    /// | `length`, `width` | 9 mm, 3 mm | estimate of the large needle driver's jaws, about 9 mm long and 3 mm wide (DVRK.md gives no jaw dimensions) |
+    /// | `friction` | 0.6 | estimate: the driver's jaws carry serrated carbide inserts that bite into a knitted sleeve; smooth steel on polyester is 0.13 (Shackelford, CRC Materials Handbook), the serration is what holds a needle |
+    /// | `hold_force` | 6 N | da Vinci instruments grip with 2.3 N (double fenestrated grasper) to 39.9 N (clip applier), load cell at the tip (J. Endourol. 25(3):523, 2011); 5 N of grip on a soft cord through two faces at 0.6 holds 2 x 0.6 x 5 = 6 N |
+    /// | `wedge_hold_force` | 0.3 N per strand | estimate: the jaws opened leave the strand squeezed only by its own rubber core springing back, a fraction of a millimetre over the jaw's 3 mm (E = 1-5 MPa, KNOT_PHYSICS.md sec. 1: about 0.25 N of normal force), through two faces at 0.6 |
+    /// | `slip_release` | 3 mm | a grip that has slipped more than the jaw's width has let go |
+    /// | `blade_thickness`, `shaft_radius`, `shaft_length` | 1 mm, 4 mm, 5 cm | the instrument: an 8 mm shaft, of which the last centimetres come near the table |
     fn default() -> Self {
         Self {
             length: 0.009,
@@ -127,6 +137,8 @@ struct Grip {
     wedged: bool,
     /// How far the grip has slipped behind the tool, table frame.
     slip: Point,
+    /// How far the cable has crept out of the jaws under a pull past the grip's limit, metres.
+    crept: f64,
 }
 
 /// One simulated jaw and what it holds.
@@ -153,6 +165,16 @@ impl Jaw {
     /// The sphere the jaw holds nearest its centre line, if it holds any.
     pub fn held_node(&self) -> Option<usize> {
         self.grip.as_ref().map(|g| g.members[g.members.len() / 2].0)
+    }
+
+    /// Every sphere the jaw holds, in the cable's order.
+    pub fn held_spheres(&self) -> Vec<usize> {
+        let mut held: Vec<usize> = self
+            .grip
+            .as_ref()
+            .map_or(Vec::new(), |g| g.members.iter().map(|m| m.0).collect());
+        held.sort_unstable();
+        held
     }
 
     pub fn held_strands(&self) -> usize {
@@ -316,11 +338,15 @@ impl Jaw {
             strands,
             wedged: false,
             slip: [0.0; 3],
+            crept: 0.0,
         });
         JawEvent::Grasped { strands }
     }
 
-    /// The jaws open: strands deep enough stay wedged if the V locks them.
+    /// The jaws open: strands deep enough stay wedged if the V locks them. A strand needs the
+    /// gap at its depth to reach the width of everything lying beside it across the gap: one
+    /// diameter alone, two for two strands side by side (the jaws closed across two strands of
+    /// a dense knot squeeze them together), so two strands stay caught twice as deep.
     fn open(&mut self, pose: &ToolPose, cable: &Cable) -> JawEvent {
         let r = cable.params().radius;
         let p = &self.params;
@@ -331,12 +357,21 @@ impl Jaw {
         };
         let x = cable.positions();
         let pivot = pose.pivot(p.length);
-        let depth = |i: usize| unrotate(&pose.rot, sub(x[i], pivot))[2];
+        let local = |i: usize| unrotate(&pose.rot, sub(x[i], pivot));
+        let strands = runs(
+            &grip.members.iter().map(|m| m.0).collect::<Vec<_>>(),
+            self.strand_gap(),
+        )
+        .into_iter()
+        .map(|run| run.to_vec())
+        .collect::<Vec<_>>();
         let stuck: Vec<(usize, Point)> = grip
             .members
             .iter()
             .copied()
-            .filter(|&(i, _)| locking && depth(i) * half < r)
+            .filter(|&(i, _)| {
+                locking && local(i)[2] * half < side_by_side(i, &strands, &local, r) * r
+            })
             .collect();
         if stuck.is_empty() {
             return JawEvent::Released;
@@ -350,47 +385,61 @@ impl Jaw {
             members: stuck,
             wedged: true,
             slip: grip.slip,
+            crept: grip.crept,
         });
         JawEvent::Wedged
     }
 
     /// Accumulates slip while the cable pulls harder than the grip withstands; true once the
-    /// grip has lost the cable.
+    /// grip has lost the cable. The grip stays where it was while the tool moves on, and the
+    /// cable also creeps out of the jaws by the stretch that the excess pull puts into the
+    /// segment leaving them (the jaws hold `hold_force`, the cable beyond pulls harder): a
+    /// tool standing still is pulled out of as surely as one that moves away.
     fn slipped_out(&mut self, before: &ToolPose, after: &ToolPose, cable: &Cable) -> bool {
         let Some(grip) = self.grip.as_mut() else {
             return false;
         };
         let limit = if grip.wedged {
-            self.params.wedge_hold_force
+            self.params.wedge_hold_force * grip.strands as f64
         } else {
             self.params.hold_force
         };
-        let pull = boundary_tension(&grip.members, cable);
+        let (pull, segment) = boundary_tension(&grip.members, cable);
         if pull <= limit {
             return false;
         }
         if grip.wedged {
             return true;
         }
-        // The grip stays where it was while the tool moves on.
         grip.slip = sub(grip.slip, sub(after.tip, before.tip));
-        crate::v3::norm(grip.slip) > self.params.slip_release
+        grip.crept += cable.rest_length(segment) * (pull - limit) / cable.params().stretch_ea;
+        crate::v3::norm(grip.slip) + grip.crept > self.params.slip_release
     }
 }
 
-/// The largest tension in the segments joining clamped spheres to free ones.
-fn boundary_tension(members: &[(usize, Point)], cable: &Cable) -> f64 {
+/// The largest tension in the segments joining clamped spheres to free ones, and that segment.
+fn boundary_tension(members: &[(usize, Point)], cable: &Cable) -> (f64, usize) {
     let held = |i: usize| members.iter().any(|m| m.0 == i);
-    let mut worst: f64 = 0.0;
+    let mut worst = (0.0, 0);
     for &(i, _) in members {
-        if i > 0 && !held(i - 1) {
-            worst = worst.max(cable.tension(i - 1));
+        if i > 0 && !held(i - 1) && cable.tension(i - 1) > worst.0 {
+            worst = (cable.tension(i - 1), i - 1);
         }
-        if i + 1 < cable.len() && !held(i + 1) {
-            worst = worst.max(cable.tension(i));
+        if i + 1 < cable.len() && !held(i + 1) && cable.tension(i) > worst.0 {
+            worst = (cable.tension(i), i);
         }
     }
     worst
+}
+
+/// How many strands lie across the gap at sphere `i`'s depth: its own, and every other strand
+/// with a sphere within a diameter of that depth (tool frame from the pivot, `local`).
+fn side_by_side(i: usize, strands: &[Vec<usize>], local: &dyn Fn(usize) -> Point, r: f64) -> f64 {
+    let depth = local(i)[2];
+    strands
+        .iter()
+        .filter(|s| s.contains(&i) || s.iter().any(|&j| (local(j)[2] - depth).abs() < 2.0 * r))
+        .count() as f64
 }
 
 /// Most spheres missing between two enclosed ones of the same strand: a strand bulging out of
@@ -596,6 +645,172 @@ mod tests {
         }
         assert_eq!(event, JawEvent::Slipped);
         assert!(!jaw.is_wedged());
+    }
+
+    /// A limp cable (no bending stiffness, so it rests as laid) doubled back on itself: two
+    /// straight strands touching side by side at y = +-r over x = +-3 cm, joined by a loop far
+    /// from the tool, as strands lie in a dense knot.
+    fn two_strands_side_by_side() -> Cable {
+        let p = CableParams {
+            bending_ei: 0.0,
+            ..CableParams::default()
+        };
+        let (r, legs) = (p.radius, 30);
+        let leg = |y: f64| -> Vec<Point> {
+            (0..legs)
+                .map(|i| [0.03 - i as f64 * p.spacing(), y, r])
+                .collect()
+        };
+        let mut pts = leg(-r);
+        let x_turn = 0.03 - (legs - 1) as f64 * p.spacing();
+        pts.extend((1..8).map(|k| {
+            let a = std::f64::consts::PI * k as f64 / 8.0;
+            [
+                x_turn - 3.0 * r * a.sin(),
+                -r * a.cos() - 2.0 * r * (1.0 - a.cos()) * a.sin(),
+                r,
+            ]
+        }));
+        pts.extend(leg(r).into_iter().rev());
+        Cable::new(p, &pts).unwrap()
+    }
+
+    /// The pull on a grip: the tension of the segments from its spheres to free ones.
+    fn pull_on(jaw: &Jaw, cable: &Cable) -> f64 {
+        let held = jaw.held_spheres();
+        let members: Vec<(usize, Point)> = held.iter().map(|&i| (i, [0.0; 3])).collect();
+        boundary_tension(&members, cable).0
+    }
+
+    #[test]
+    fn closed_jaws_across_two_strands_wedge_and_hold_below_the_wedge_force() {
+        let mut cable = two_strands_side_by_side();
+        let mut jaw = Jaw::new(JawParams::default());
+        // Closed between the two strands, at the stack's grasp height (tip 2 mm up).
+        let tip = [0.0, 0.0, 0.002];
+        assert_eq!(
+            close_at(&mut jaw, &cable, tip, ACROSS),
+            JawEvent::Grasped { strands: 2 }
+        );
+        // Opened as the stack opens (60 degrees): a strand alone would come free at this
+        // depth (the gap exceeds one diameter); side by side they need two, and stay caught.
+        let (shut, open) = (pose(tip, ACROSS, -20.0), pose(tip, ACROSS, 60.0));
+        let mut pins = Vec::new();
+        assert_eq!(
+            jaw.update(&shut, &open, &cable, &mut pins),
+            JawEvent::Wedged
+        );
+        assert_eq!(jaw.held_strands(), 2, "both strands are wedged");
+        let wedge_force = 2.0 * JawParams::default().wedge_hold_force;
+        // Lifted by a centimetre, the tool carries the cable: it pulls on the wedge with less
+        // than the wedge force, and the wedge holds.
+        let mut tool = open;
+        let mut worst_pull: f64 = 0.0;
+        for _ in 0..30 {
+            let next = ToolPose {
+                tip: add(tool.tip, [0.0, 0.0, 0.01 / 30.0]),
+                ..tool
+            };
+            pins.clear();
+            let event = jaw.update(&tool, &next, &cable, &mut pins);
+            assert_ne!(
+                event,
+                JawEvent::Slipped,
+                "a light pull does not free the wedge"
+            );
+            cable.step_frame(&pins);
+            worst_pull = worst_pull.max(pull_on(&jaw, &cable));
+            tool = next;
+        }
+        assert!(jaw.is_wedged(), "still wedged after the lift");
+        assert!(
+            worst_pull < wedge_force,
+            "the lift pulled with less than the wedge force ({worst_pull:.3} N)"
+        );
+        let held = jaw.held_spheres();
+        assert!(
+            cable.positions()[held[0]][2] > 0.008,
+            "the wedged strands went up with the tool"
+        );
+        // Dragged away with the cable's ends held down: the pull passes the wedge force and the
+        // strands come out.
+        let n = cable.len();
+        let ends = [cable.positions()[0], cable.positions()[n - 1]];
+        let mut freed = false;
+        for _ in 0..240 {
+            let next = ToolPose {
+                tip: add(tool.tip, [0.0, 0.0005, 0.0002]),
+                ..tool
+            };
+            pins.clear();
+            let pull = pull_on(&jaw, &cable);
+            let event = jaw.update(&tool, &next, &cable, &mut pins);
+            if event == JawEvent::Slipped {
+                assert!(
+                    pull > wedge_force,
+                    "freed only by a pull past the wedge force ({pull:.3} N)"
+                );
+                freed = true;
+                break;
+            }
+            for (index, end) in [(0, ends[0]), (n - 1, ends[1])] {
+                pins.push(Pin {
+                    index,
+                    from: end,
+                    to: end,
+                });
+            }
+            cable.step_frame(&pins);
+            tool = next;
+        }
+        assert!(freed && !jaw.is_wedged(), "a hard pull frees the wedge");
+    }
+
+    /// Holds the middle of a straight cable with a tool standing still while one end is drawn
+    /// away at 2 cm/s until the cable pulls `target_n`, then held there; says whether the grip
+    /// let go within two seconds.
+    fn pulled_out_of_a_still_tool(target_n: f64) -> bool {
+        let mut cable = straight_cable();
+        let mut jaw = Jaw::new(JawParams::default());
+        let tip = [0.0, 0.0, 0.002];
+        assert!(matches!(
+            close_at(&mut jaw, &cable, tip, ACROSS),
+            JawEvent::Grasped { .. }
+        ));
+        let still = pose(tip, ACROSS, -20.0);
+        let n = cable.len();
+        let mut end = cable.positions()[n - 1];
+        let mut pins = Vec::new();
+        for _ in 0..120 {
+            pins.clear();
+            if jaw.update(&still, &still, &cable, &mut pins) == JawEvent::Slipped {
+                return true;
+            }
+            let from = end;
+            if cable.tension(n - 2) < target_n {
+                end[0] += 0.02 / 60.0;
+            }
+            pins.push(Pin {
+                index: n - 1,
+                from,
+                to: end,
+            });
+            cable.step_frame(&pins);
+        }
+        false
+    }
+
+    #[test]
+    fn a_still_grip_pulled_past_its_hold_force_lets_go_and_below_it_holds() {
+        let hold = JawParams::default().hold_force;
+        assert!(
+            pulled_out_of_a_still_tool(1.5 * hold),
+            "pulled out at 1.5x the hold force"
+        );
+        assert!(
+            !pulled_out_of_a_still_tool(0.5 * hold),
+            "held at half the hold force"
+        );
     }
 
     #[test]

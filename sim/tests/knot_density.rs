@@ -57,12 +57,14 @@ fn types(k: &KnottedCable) -> String {
 }
 
 /// Tier 3's crossing hull is at least 30% smaller than tier 2's for the same knot types: each
-/// tier-3 seed is weighed against the mean of tier-2 seeds with its types (seeds 1-8 of each).
+/// tier-3 seed is weighed against the mean of tier-2 seeds with its types (seeds 1-8 of each;
+/// tier 2 seed 6 cannot be tied on the elastic cable on foam, generator 2, and seed 9 stands in).
 #[test]
 fn tier_3_piles_its_knots_denser_than_tier_2() {
     const SEEDS: u64 = 8;
+    const T2_SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 7, 8, 9];
     let mut t2: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    for seed in 1..=SEEDS {
+    for seed in T2_SEEDS {
         let k = knot(Tier::T2, seed);
         t2.entry(types(&k))
             .or_default()

@@ -64,9 +64,9 @@ fn a_descending_jaw_displaces_the_cable_instead_of_passing_through_it() {
         "every sphere ends outside the jaw (deepest {:.3} mm in)",
         inside * 1e3
     );
-    // Pushed aside (to -y, away from the jaw), not tunnelled: no sphere near the jaw ended on
-    // its far side, and the spheres under it moved by most of the 1.5 mm overlap (the jaw's
-    // face at y = 1 mm, the cable's side at 2.5 mm).
+    // Pressed into the foam pad below the jaw (measured: 3.4-4.1 mm down, not aside; the pad
+    // holds it by friction), not tunnelled: no sphere near the jaw ended past the jaw's near
+    // face at y = 1 mm.
     let near: Vec<Point> = world
         .positions()
         .iter()
@@ -75,13 +75,18 @@ fn a_descending_jaw_displaces_the_cable_instead_of_passing_through_it() {
         .collect();
     assert!(!near.is_empty());
     for x in &near {
-        assert!(x[1] < 0.0, "sphere at y {:.2} mm: tunnelled", x[1] * 1e3);
+        assert!(x[1] < 0.001, "sphere at y {:.2} mm: tunnelled", x[1] * 1e3);
         assert!(x[2] < 2.0 * p.radius, "the cable stays on the table");
     }
-    let shift = near.iter().map(|x| x[1]).sum::<f64>() / near.len() as f64;
+    // Displaced by most of the 1.5 mm overlap (the jaw's face at y = 1 mm, the cable's side at
+    // 2.5 mm), aside or down.
+    let shift = near
+        .iter()
+        .map(|x| x[1].hypot(x[2] - p.radius))
+        .fold(f64::MAX, f64::min);
     assert!(
-        shift < -0.0014,
-        "the cable under the jaw pushed aside by {:.2} mm",
+        shift > 0.0014,
+        "the cable under the jaw displaced by {:.2} mm at least",
         shift * 1e3
     );
 }
@@ -165,4 +170,151 @@ fn colliding() -> JawParams {
 #[test]
 fn the_default_jaws_are_collision_bodies() {
     assert!(JawParams::default().collides);
+}
+
+/// Two parallel strands touching side by side (centres one cable width apart, at y = 0 and
+/// y = 2 r, over x = 0 +- 3 cm), the densest neighbourhood a knot has: strand A runs along
+/// y = 0, turns in a loop 12 mm across well behind the tool and comes back as strand B, eased
+/// in. The cable is made limp (no bending stiffness) so that it rests as laid: on its own a
+/// loop this tight springs open, where in a knot its crossings hold it.
+fn side_by_side() -> (Cable, std::ops::Range<usize>, std::ops::Range<usize>) {
+    let p = CableParams {
+        bending_ei: 0.0,
+        ..CableParams::default()
+    };
+    let (r, loop_r) = (p.radius, 0.006);
+    let mut path: Vec<[f64; 2]> = vec![[0.03, 0.0], [-0.03, 0.0]];
+    path.extend((1..16).map(|k| {
+        let a = std::f64::consts::PI * k as f64 / 16.0;
+        [-0.03 - loop_r * a.sin(), loop_r * (1.0 - a.cos())]
+    }));
+    path.extend([[-0.03, 2.0 * loop_r], [-0.005, 2.0 * r], [0.03, 2.0 * r]]);
+    let pts = resample(&path, p.spacing(), r);
+    let a_end = pts.iter().position(|q| q[0] < -0.03 + 1e-9).unwrap();
+    let b_start = pts.iter().rposition(|q| q[0] < -0.005).unwrap() + 1;
+    let n = pts.len();
+    (Cable::new(p, &pts).unwrap(), 0..a_end, b_start..n)
+}
+
+/// Points every `step` along the polyline `path`, on the table.
+fn resample(path: &[[f64; 2]], step: f64, r: f64) -> Vec<Point> {
+    let mut out = vec![[path[0][0], path[0][1], r]];
+    let mut carry = 0.0;
+    for w in path.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let mut s = step - carry;
+        while s <= len {
+            let t = s / len;
+            out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), r]);
+            s += step;
+        }
+        carry = len - (s - step);
+    }
+    out
+}
+
+/// Lowers the open jaws (60 degrees, as the stack opens them) over `y` to 2 mm, closes them and
+/// returns the spheres they hold (None: they grasped nothing).
+fn lower_and_close(world: &mut World, y: f64) -> Option<Vec<usize>> {
+    let pose = |z: f64, jaw_deg: f64| ToolPose {
+        tip: [0.0, y, z],
+        rot: DOWN,
+        jaw_angle: jaw_deg.to_radians(),
+    };
+    for f in 0..=30 {
+        world.step([Some(pose(0.02 - 0.018 * f as f64 / 30.0, 60.0)), None]);
+    }
+    let mut grasped = false;
+    for f in 1..=9 {
+        let e = world.step([Some(pose(0.002, 60.0 - 80.0 * f as f64 / 9.0)), None]);
+        grasped |= matches!(e[0], JawEvent::Grasped { .. });
+    }
+    grasped.then(|| world.jaw(0).held_spheres())
+}
+
+#[test]
+fn a_grasp_one_cable_width_off_its_strand_takes_the_neighbour_or_nothing() {
+    let r = CableParams::default().radius;
+    // Aimed at strand A (y = 0), landed one width towards B: B is grasped, A is not.
+    let (cable, a, b) = side_by_side();
+    let mut world = World::new(cable, colliding(), 1);
+    let held = lower_and_close(&mut world, 2.0 * r).expect("the neighbour B is grasped");
+    assert!(
+        held.iter().all(|i| b.contains(i)),
+        "only B is held: {held:?}"
+    );
+    // Landed one width to the other side, where no strand lies: nothing, A slips out.
+    let (cable, a2, _) = side_by_side();
+    let mut world = World::new(cable, colliding(), 1);
+    let held = lower_and_close(&mut world, -2.0 * r);
+    assert!(
+        held.as_ref()
+            .is_none_or(|h| h.iter().all(|i| !a2.contains(i))),
+        "A is not grasped from one width away: {held:?}"
+    );
+    // On the strand itself: A.
+    let (cable, _, _) = side_by_side();
+    let mut world = World::new(cable, colliding(), 1);
+    let held = lower_and_close(&mut world, 0.0).expect("A is grasped");
+    assert!(held.iter().any(|i| a.contains(i)), "A is held: {held:?}");
+}
+
+/// Lowers a closed jaw across a straight cable (the blades' plane across the cable's axis) to
+/// the stack's grasp height of 2 mm, where its tip is 3 mm into the strand below it; returns
+/// the longest segment seen, in radii, and the lowest a sphere went, metres.
+fn press_a_blade_across(params: CableParams) -> (f64, f64) {
+    let pts: Vec<Point> = (0..45)
+        .map(|i| [-0.05 + i as f64 * params.spacing(), 0.0, params.radius])
+        .collect();
+    let r = params.radius;
+    let mut world = World::new(Cable::new(params, &pts).unwrap(), colliding(), 1);
+    // DOWN turned a quarter: jaws closing along x, blades across the cable.
+    let across: Mat3 = [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]];
+    let at = |z: f64| ToolPose {
+        tip: [0.0, 0.0, z],
+        rot: across,
+        jaw_angle: (-20f64).to_radians(),
+    };
+    let (mut longest, mut lowest) = (0.0f64, f64::MAX);
+    for f in 0..=60 {
+        world.step([Some(at(0.02 - 0.018 * f as f64 / 60.0)), None]);
+        let x = world.positions();
+        longest = longest.max(x.windows(2).map(|w| dist(w[0], w[1])).fold(0.0, f64::max) / r);
+        lowest = lowest.min(x.iter().map(|p| p[2]).fold(f64::MAX, f64::min));
+    }
+    (longest, lowest)
+}
+
+#[test]
+fn a_blade_pressed_onto_a_strand_sinks_it_into_the_foam_and_never_slices_the_chain() {
+    let params = CableParams::default();
+    let r = params.radius;
+    let (longest, lowest) = press_a_blade_across(params.clone());
+    assert!(
+        longest < 1.2,
+        "the chain stays closed under the blade: longest segment {longest:.2} r (rest 0.9 r)"
+    );
+    assert!(
+        lowest < r - 0.001,
+        "the strand under the blade went into the foam: lowest centre {:.2} mm",
+        lowest * 1e3
+    );
+    // The foam is what lets it: on a rigid table the strand has nowhere to go, and the blade
+    // splits it open to the sleeve's lock-out (measured 1.8 r; 1.0 r on the foam).
+    let rigid = CableParams {
+        table_foam_modulus_pa: f64::INFINITY,
+        ..params
+    };
+    let (longest_rigid, _) = press_a_blade_across(rigid);
+    assert!(
+        longest_rigid > 1.5,
+        "a rigid table stretches the chain under the blade ({longest_rigid:.2} r)"
+    );
+    // Never past the sleeve's lock-out, under which no strand can pass between two spheres.
+    let lock_out = sim::cable::MAX_STRETCH * CableParams::default().spacing_radii;
+    assert!(
+        longest_rigid <= lock_out + 1e-6,
+        "{longest_rigid:.3} r past the lock-out"
+    );
 }
