@@ -16,8 +16,9 @@ fn most_cables_are_at_their_knots_target_length() {
     let longest = SLACKS[SLACKS.len() - 1];
     let (mut at_target, mut all) = (0, 0);
     let mut lengths = Vec::new();
-    for tier in Tier::ALL {
-        for seed in 1..=4 {
+    // The first four kept seeds of each tier (tier 2 has no seed 4: it cannot be tied).
+    for &(tier, seeds) in test_support::knots::KNOTS {
+        for &seed in seeds.iter().take(4) {
             let k = knot(tier, seed);
             let (length, target) = (k.length_m(), k.target_length_m());
             assert!(
@@ -58,11 +59,12 @@ fn types(k: &KnottedCable) -> String {
 
 /// Tier 3's crossing hull is at least 30% smaller than tier 2's for the same knot types: each
 /// tier-3 seed is weighed against the mean of tier-2 seeds with its types (seeds 1-8 of each;
-/// tier 2 seed 6 cannot be tied on the elastic cable on foam, generator 2, and seed 9 stands in).
+/// tier 2 seeds 6 and 4 cannot be tied on the elastic cable on foam with both tails kept,
+/// generators 2 and 3, and seeds 9 and 10 stand in).
 #[test]
 fn tier_3_piles_its_knots_denser_than_tier_2() {
     const SEEDS: u64 = 8;
-    const T2_SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 7, 8, 9];
+    const T2_SEEDS: [u64; 8] = [1, 2, 3, 5, 7, 8, 9, 10];
     let mut t2: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for seed in T2_SEEDS {
         let k = knot(Tier::T2, seed);
@@ -94,4 +96,24 @@ fn tier_3_piles_its_knots_denser_than_tier_2() {
         dense * 1e4,
         apart * 1e4
     );
+}
+
+/// Every kept knot leaves both ends free to grasp: each tail, from the end to the first
+/// crossing, at least `MIN_SETTLED_TAIL_M` (1.5 cm) long. Generator 2 made the tier-5 seed-1
+/// stevedore with both ends inside the pile.
+#[test]
+fn every_kept_knot_leaves_both_ends_to_grasp() {
+    for &(tier, seeds) in test_support::knots::KNOTS {
+        for &seed in seeds {
+            let k = knot(tier, seed);
+            let (left, right) = sim::knots::tails_m(k.cable.positions(), k.cable.params().radius)
+                .expect("a knot has crossings");
+            assert!(
+                left.min(right) >= sim::knots::MIN_SETTLED_TAIL_M,
+                "{tier:?} seed {seed}: tails {:.1} and {:.1} cm",
+                left * 100.0,
+                right * 100.0
+            );
+        }
+    }
 }

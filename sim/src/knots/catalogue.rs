@@ -203,11 +203,20 @@ pub enum KnotError {
     /// The cores could not shrink to the cable's spacing without pulling harder than the cap:
     /// the cable is too short for the knot.
     TooTight,
+    /// Settled, the knot had drawn a tail into itself: an end lay closer to the knot's first
+    /// crossing than [`super::settle::MIN_SETTLED_TAIL_M`] along the cable.
+    ShortTail,
 }
 
 impl std::fmt::Display for KnotError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            KnotError::ShortTail => {
+                write!(
+                    f,
+                    "the settled knot drew a tail in, leaving no end to grasp"
+                )
+            }
             KnotError::NotAKnot => write!(f, "the braid word closes into a link, not a knot"),
             KnotError::DoesNotFit {
                 needed_m,

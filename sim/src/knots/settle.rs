@@ -103,21 +103,50 @@ pub fn generate(tier: Tier, seed: u64, params: &CableParams) -> Result<KnottedCa
             layout.slack = slack;
             match build(&layout, params, &SettleSchedule::for_layout(&layout)) {
                 Ok(cable) => {
-                    if crate::topology::knot_determinant(cable.positions()) == layout.determinant()
+                    if crate::topology::knot_determinant(cable.positions()) != layout.determinant()
                     {
+                        last_error = KnotError::Unsettled;
+                    } else if !keeps_its_tails(&cable) {
+                        last_error = KnotError::ShortTail;
+                    } else {
                         return Ok(KnottedCable {
                             layout,
                             cable,
                             attempts: attempt + 1,
                         });
                     }
-                    last_error = KnotError::Unsettled;
                 }
                 Err(e) => last_error = e,
             }
         }
     }
     Err(last_error)
+}
+
+/// Shortest tail a settled knot keeps at each end, metres, from the end to the first crossing
+/// along the cable: the paper's knots are tied with two ends to grasp (its Reidemeister move
+/// grasps them). A knot drawn tight pulls cable from its tails, and some drew an end right into
+/// the pile (the tier-5 seed-1 stevedore kept neither tail): the jaws closing on such an end
+/// took strands of the knot with it. The first Reidemeister move alone untangled 4 of the 20
+/// knots of the oracle's trials on seeds 101-104 (generator 2); both looked at (tier 1 seed
+/// 102, tier 5 seed 102) had an end within a few millimetres of the knot. 1.5 cm: an end grasp
+/// reaches 4-5 mm along the cable (the jaw's half width and a radius) and 5 mm across.
+pub const MIN_SETTLED_TAIL_M: f64 = 0.015;
+
+/// Whether both tails of a settled cable are at least [`MIN_SETTLED_TAIL_M`] long.
+fn keeps_its_tails(cable: &Cable) -> bool {
+    tails_m(cable.positions(), cable.params().radius)
+        .is_none_or(|(left, right)| left.min(right) >= MIN_SETTLED_TAIL_M)
+}
+
+/// The cable's two tails, metres: from the first point to its first crossing and from its last
+/// crossing to the last point, along the cable. None without a crossing.
+pub fn tails_m(points: &[Point], radius: f64) -> Option<(f64, f64)> {
+    let graph = crate::topology::CableGraph::from_cable(points, radius);
+    let (visits, nodes) = (graph.visits(), graph.nodes());
+    let (first, last) = (visits.first()?, visits.last()?);
+    let s = |&(node, strand): &(usize, usize)| nodes[node].strands[strand].s;
+    Some((s(first), graph.length() - s(last)))
 }
 
 /// The layout seed of `seed`'s draw number `attempt` (from 0): a seed's draws are fixed, so
