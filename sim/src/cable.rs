@@ -58,13 +58,16 @@ pub struct CableParams {
 
 /// Compressive modulus of the paper's "boxed, foam-padded surface", Pa: 0.3 MPa, a closed-cell
 /// EVA craft foam. Source: Gibson & Ashby, Cellular Solids (2nd ed., 1997): a foam's modulus
-/// scales as (relative density)^2 times its solid's; EVA is 20-50 MPa solid, and craft foam of
+/// scales as (relative density)^2 times its solid's; EVA is about 20-50 MPa solid (an estimate:
+/// it varies with its vinyl acetate content), and craft foam of
 /// about a tenth of its density gives 0.2-0.5 MPa. 5 mm thick under a sphere's 5 x 2.25 mm
 /// footprint that is 675 N/m: a strand's weight sinks it 0.7 um, a jaw's tip pressed 3 mm
 /// into a strand below it, 2 N. Measured on tier 1 seed 101 with the oracle's Node Deletions
 /// (lock-step, tools colliding): on a rigid table the lowered jaws stretched a segment to 4 r
 /// before any grasp, strands passed through each other (crossings 3 -> 9 -> 3) and one Node
-/// Deletion undid the knot; on this foam the longest segment stayed at 1.4-2.2 r.
+/// Deletion undid the knot; on foams of 300-2000 N/m under a sphere the longest segment stayed
+/// at 1.4-2.2 r (1.8 r at most with [`MAX_STRETCH`]), and at this stiffness the same knot took
+/// four Node Deletions (crossings 3, 3, 3, 2, 1).
 pub const FOAM_MODULUS_PA: f64 = 0.3e6;
 
 /// Stretch stiffness EA of the paper's cable, a cut elastic hair tie, N: 15 N, tens of percent
