@@ -17,10 +17,11 @@
 //!   than `hold_force`; then it slips (stops following the tool, and the cable creeps out of the
 //!   jaws by the stretch of the excess pull), and it lets go once it has slipped `slip_release`.
 //! - **Opening**: a strand deep in the jaws stays touching both jaw faces while the gap at its
-//!   depth is under its diameter; the V of the jaws then locks it by friction when
-//!   tan(angle / 2) < friction (a self-locking wedge). Such a strand stays caught between the
-//!   jaws (the paper's wedged failure) with only `wedge_hold_force`: the cable pulled harder
-//!   than that (held down elsewhere, dragged) slides out.
+//!   depth is under the width of the strands side by side there (its diameter alone, two for
+//!   two strands); the V of the jaws then locks it by friction when tan(angle / 2) < friction
+//!   (a self-locking wedge). Such strands stay caught between the jaws (the paper's wedged
+//!   failure) with `wedge_hold_force` each: the cable pulled harder than that (held down
+//!   elsewhere, dragged) slides out.
 //!
 //! Collision: each tool is also three bodies the cable cannot pass through (`collision_plates`):
 //! the two blades (plates `length` long, `width` wide, `blade_thickness` thick, opening by the jaw
@@ -495,6 +496,14 @@ mod tests {
         }
     }
 
+    /// The tool a frame later, dragged sideways and up (0.5 mm along y, 0.2 mm up).
+    fn dragged(tool: &ToolPose) -> ToolPose {
+        ToolPose {
+            tip: add(tool.tip, [0.0, 0.0005, 0.0002]),
+            ..*tool
+        }
+    }
+
     fn straight_cable() -> Cable {
         let p = CableParams::default();
         let n = 41;
@@ -625,10 +634,7 @@ mod tests {
         let mut event = JawEvent::None;
         let mut tool = open;
         for _ in 0..120 {
-            let next = ToolPose {
-                tip: add(tool.tip, [0.0, 0.0005, 0.0002]),
-                ..tool
-            };
+            let next = dragged(&tool);
             pins.clear();
             event = jaw.update(&tool, &next, &cable, &mut pins);
             let end = cable.positions()[0];
@@ -648,8 +654,8 @@ mod tests {
     }
 
     /// A limp cable (no bending stiffness, so it rests as laid) doubled back on itself: two
-    /// straight strands touching side by side at y = +-r over x = +-3 cm, joined by a loop far
-    /// from the tool, as strands lie in a dense knot.
+    /// straight strands touching side by side at y = +-r over x = -3.5..3 cm, joined by a half
+    /// turn far from the tool, as strands lie in a dense knot.
     fn two_strands_side_by_side() -> Cable {
         let p = CableParams {
             bending_ei: 0.0,
@@ -663,13 +669,10 @@ mod tests {
         };
         let mut pts = leg(-r);
         let x_turn = 0.03 - (legs - 1) as f64 * p.spacing();
-        pts.extend((1..8).map(|k| {
-            let a = std::f64::consts::PI * k as f64 / 8.0;
-            [
-                x_turn - 3.0 * r * a.sin(),
-                -r * a.cos() - 2.0 * r * (1.0 - a.cos()) * a.sin(),
-                r,
-            ]
+        // A half turn of radius r round the legs' far ends: 3 points, about one spacing apart.
+        pts.extend((1..4).map(|k| {
+            let a = std::f64::consts::PI * k as f64 / 4.0;
+            [x_turn - r * a.sin(), -r * a.cos(), r]
         }));
         pts.extend(leg(r).into_iter().rev());
         Cable::new(p, &pts).unwrap()
@@ -738,10 +741,7 @@ mod tests {
         let ends = [cable.positions()[0], cable.positions()[n - 1]];
         let mut freed = false;
         for _ in 0..240 {
-            let next = ToolPose {
-                tip: add(tool.tip, [0.0, 0.0005, 0.0002]),
-                ..tool
-            };
+            let next = dragged(&tool);
             pins.clear();
             let pull = pull_on(&jaw, &cable);
             let event = jaw.update(&tool, &next, &cable, &mut pins);

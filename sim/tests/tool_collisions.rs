@@ -140,16 +140,9 @@ fn a_jaw_lowered_open_around_the_cable_grasps_and_lifts_it() {
         jaw_angle: jaw_deg.to_radians(),
     };
     // Lowered open (60 degrees) to 2 mm, closed over 0.15 s, lifted by 1 cm.
-    for f in 0..=30 {
-        world.step([Some(pose(0.02 - 0.018 * f as f64 / 30.0, 60.0)), None]);
-    }
-    let mut grasped = false;
-    for f in 1..=9 {
-        let e = world.step([Some(pose(0.002, 60.0 - 80.0 * f as f64 / 9.0)), None]);
-        grasped |= matches!(e[0], JawEvent::Grasped { strands: 1 });
-    }
+    let held = lower_and_close(&mut world, 0.0);
     assert!(
-        grasped,
+        held.is_some() && world.jaw(0).held_strands() == 1,
         "the jaws closed on the strand they were lowered around"
     );
     for f in 1..=30 {
