@@ -601,6 +601,7 @@ mod tests {
             primitive: PrimitiveKind::Reidemeister,
             segments,
             waypoints: heapless::Vec::new(),
+            names: heapless::Vec::new(),
         };
         c.apply(Input::Execute(Box::new(plan)), MS, &measured_at(MS));
         c

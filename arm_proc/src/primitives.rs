@@ -5,7 +5,10 @@
 //! Each active arm goes through the same nine phases, so both arms move in step:
 //! above the grasp point (open) -> down the tilted approach to the grasp point -> close the jaw
 //! (if `grasp` = 1) -> lift -> translate by (dx, dy) and turn by dtheta -> lower -> open ->
-//! back up the approach -> home. A holding arm (dx = dy = dtheta = 0) stays at its grasp point
+//! back up the approach -> home. Between home and the box the tool swings about its RCM only
+//! drawn back to home's insertion ("aimed" before the first phase, "withdrawn" before home,
+//! and before a plan from anywhere else), so no swing passes through the table. A holding arm
+//! (dx = dy = dtheta = 0) stays at its grasp point
 //! instead of lifting and moving. An arm that is not active goes (or stays) home.
 
 use bus::messages::{ArmAction, ArmCommand, ArmSide, CommandRejection, PrimitiveKind, TableBounds};
@@ -57,6 +60,8 @@ pub struct Plan {
     pub segments: heapless::Vec<Segment, MAX_SEGMENTS>,
     /// Tool-tip positions (table frame, metres) of both arms at the end of each segment.
     pub waypoints: heapless::Vec<[[f64; 3]; 2], MAX_SEGMENTS>,
+    /// What each segment ends at: a phase's name, "withdrawn" or "aimed".
+    pub names: heapless::Vec<&'static str, MAX_SEGMENTS>,
 }
 
 impl Plan {
@@ -142,6 +147,7 @@ impl PrimitivePlanner {
             primitive: kind,
             segments: heapless::Vec::new(),
             waypoints: heapless::Vec::new(),
+            names: heapless::Vec::new(),
         };
         let total = self.duration_of(kind);
         match kind {
@@ -153,10 +159,13 @@ impl PrimitivePlanner {
             }
             PrimitiveKind::Home => {
                 let home = self.home();
+                let mut current = *start;
+                self.push_withdrawal(&mut plan, &mut current);
                 self.push(
                     &mut plan,
-                    Segment::new(*start, home, total),
+                    Segment::new(current, home, total),
                     self.home_tips(),
+                    "home",
                 );
                 return Ok(plan);
             }
@@ -164,6 +173,8 @@ impl PrimitivePlanner {
         }
         let phases: [[Target; 9]; 2] = [0, 1].map(|side| self.phases(side, &command.actions[side]));
         let mut current = *start;
+        // Out of the cell before any swing: the tool drawn back along its shaft first.
+        self.push_withdrawal(&mut plan, &mut current);
         for (k, share) in PHASE_SHARE.iter().enumerate() {
             let mut next = current;
             let mut tips = [[0.0; 3]; 2];
@@ -186,16 +197,75 @@ impl PrimitivePlanner {
                 let t = target.pose.translation.vector;
                 tips[side] = [t.x, t.y, t.z];
             }
-            self.push(&mut plan, Segment::new(current, next, share * total), tips);
+            if k == 0 {
+                // Swung to the approach at home's insertion, then inserted along the shaft.
+                let mut aimed = next;
+                aimed.jaws = current.jaws;
+                aimed.joints = aimed.joints.map(|q| self.withdrawn(&q));
+                self.push_joint_segment(&mut plan, &mut current, aimed, "aimed");
+            }
+            self.push(
+                &mut plan,
+                Segment::new(current, next, share * total),
+                tips,
+                PHASE_NAMES[k],
+            );
             current = next;
+            if PHASE_NAMES[k] == "retreated" {
+                self.push_withdrawal(&mut plan, &mut current);
+            }
         }
         Ok(plan)
     }
 
-    fn push(&self, plan: &mut Plan, segment: Segment, tips: [[f64; 3]; 2]) {
-        // MAX_SEGMENTS exceeds the nine phases: these pushes cannot fail.
+    /// `q` with the tool drawn back along its shaft to home's insertion (never pushed in). A
+    /// change of insertion alone moves the tip on a straight line through the RCM, away from
+    /// the table; a joint-space swing of a deeply inserted tool about its RCM arcs below the
+    /// straight line between its ends, and from the far side of the box home it went 27 mm
+    /// into the table (`no_primitive_takes_a_tool_tip_below_its_grasp_height`).
+    fn withdrawn(&self, q: &dvrk::kinematics::Joints) -> dvrk::kinematics::Joints {
+        let home = &self.workcell.home_joints;
+        // Both arms share the home insertion depth (their homes mirror each other).
+        let depth = home[0][2].min(home[1][2]);
+        let mut out = *q;
+        out[2] = q[2].min(depth);
+        out
+    }
+
+    /// Draws both tools back along their shafts from `current` (a segment only if one moves).
+    fn push_withdrawal(&self, plan: &mut Plan, current: &mut DualPose) {
+        let mut out = *current;
+        out.joints = current.joints.map(|q| self.withdrawn(&q));
+        self.push_joint_segment(plan, current, out, "withdrawn");
+    }
+
+    /// A segment from `current` to `to` at the limits' pace, when it moves at all.
+    fn push_joint_segment(
+        &self,
+        plan: &mut Plan,
+        current: &mut DualPose,
+        to: DualPose,
+        name: &'static str,
+    ) {
+        if to == *current {
+            return;
+        }
+        let tips = [0, 1].map(|side| {
+            let t = self.workcell.mounts[side]
+                .forward(&to.joints[side])
+                .translation
+                .vector;
+            [t.x, t.y, t.z]
+        });
+        self.push(plan, Segment::new(*current, to, 0.0), tips, name);
+        *current = to;
+    }
+
+    fn push(&self, plan: &mut Plan, segment: Segment, tips: [[f64; 3]; 2], name: &'static str) {
+        // MAX_SEGMENTS holds the nine phases and the three withdrawals: these pushes cannot fail.
         let _ = plan.segments.push(segment);
         let _ = plan.waypoints.push(tips);
+        let _ = plan.names.push(name);
     }
 
     fn home_tips(&self) -> [[f64; 3]; 2] {
@@ -278,5 +348,115 @@ pub fn workcell_geometry(arm: &ArmConfig) -> WorkcellGeometry {
         base_yaw_deg: arm.base_yaw_deg,
         home_m: arm.home_m,
         approach_tilt_deg: arm.approach_tilt_deg,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use stack_config::StackConfig;
+
+    fn action(x: f64, y: f64, theta_deg: f64, dx: f64, dy: f64) -> ArmAction {
+        ArmAction {
+            active: 1,
+            x_m: x,
+            y_m: y,
+            theta_rad: theta_deg.to_radians(),
+            dx_m: dx,
+            dy_m: dy,
+            dtheta_rad: 0.0,
+            grasp: 1,
+        }
+    }
+
+    /// The lowest tool tip of `plan` over every segment, sampled every 5 ms, table frame.
+    fn lowest_tip(planner: &PrimitivePlanner, plan: &Plan) -> f64 {
+        let mut lowest = f64::INFINITY;
+        for seg in &plan.segments {
+            let n = (seg.duration_s / 0.005).ceil().max(1.0) as usize;
+            for i in 0..=n {
+                let pose = seg.at(seg.duration_s * i as f64 / n as f64);
+                for side in 0..2 {
+                    let tip = planner.workcell.mounts[side].forward(&pose.joints[side]);
+                    lowest = lowest.min(tip.translation.z);
+                }
+            }
+        }
+        lowest
+    }
+
+    /// A joint-space sweep between a far grasp and home swung the inserted tool through an arc
+    /// about its RCM: a right arm returning home from the box's left half plunged its tip 15 mm
+    /// into the table, through the cable lying there. No primitive, between any two points of
+    /// the box, takes a tip below its grasp height (less a millimetre of interpolation).
+    #[test]
+    fn no_primitive_takes_a_tool_tip_below_its_grasp_height() {
+        let config = StackConfig::defaults().unwrap();
+        let planner = PrimitivePlanner::new(&config.arm, config.workspace.table).unwrap();
+        let b = config.workspace.table;
+        let floor = config.arm.grasp_height_m - 0.001;
+        let xs = [b.x_min + 0.005, 0.0, b.x_max - 0.005];
+        let ys = [b.y_min + 0.005, 0.0, b.y_max - 0.005];
+        let points: Vec<(f64, f64)> = xs
+            .iter()
+            .flat_map(|&x| ys.iter().map(move |&y| (x, y)))
+            .collect();
+        let home = planner.home();
+        let mut worst = (f64::INFINITY, String::new());
+        for &(px, py) in &points {
+            for &(hx, hy) in &points {
+                if (px, py) == (hx, hy) {
+                    continue;
+                }
+                // The pull arm draws 3 cm towards the workspace centre, the other holds.
+                let d = 0.03 / px.hypot(py).max(1e-9);
+                let (dx, dy) = if px.hypot(py) < 1e-9 {
+                    (0.03, 0.0)
+                } else {
+                    (-px * d, -py * d)
+                };
+                for pull_side in 0..2 {
+                    let mut actions = [action(hx, hy, 90.0, 0.0, 0.0); 2];
+                    actions[pull_side] = action(px, py, 45.0, dx, dy);
+                    let command = ArmCommand {
+                        command_id: 1,
+                        primitive: PrimitiveKind::NodeDeletion.code(),
+                        actions,
+                        ..Default::default()
+                    };
+                    let plan = planner.plan(&command, &home).unwrap();
+                    let low = lowest_tip(&planner, &plan);
+                    if low < worst.0 {
+                        worst = (
+                            low,
+                            format!("pull {px},{py} hold {hx},{hy} side {pull_side}"),
+                        );
+                    }
+                    // Sent home from the deepest pose of that plan (as after a fault).
+                    let deepest = plan
+                        .segments
+                        .iter()
+                        .map(|s| s.to)
+                        .max_by(|a, b| a.joints[pull_side][2].total_cmp(&b.joints[pull_side][2]))
+                        .unwrap();
+                    let go_home = ArmCommand {
+                        command_id: 2,
+                        primitive: PrimitiveKind::Home.code(),
+                        ..Default::default()
+                    };
+                    let plan = planner.plan(&go_home, &deepest).unwrap();
+                    let low = lowest_tip(&planner, &plan);
+                    if low < worst.0 {
+                        worst = (low, format!("home from the pull at {px},{py}"));
+                    }
+                }
+            }
+        }
+        assert!(
+            worst.0 >= floor,
+            "a tip went to z = {:.1} mm ({})",
+            worst.0 * 1e3,
+            worst.1
+        );
     }
 }

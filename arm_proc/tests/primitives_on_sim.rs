@@ -122,6 +122,11 @@ fn every_primitive_reaches_its_waypoints_within_limits() {
             .collect();
         let waypoints = plan.waypoints.clone();
         let segments = plan.segments.clone();
+        let names = plan.names.clone();
+        let phase = |name: &str| {
+            let i = names.iter().position(|n| *n == name).unwrap();
+            segments[i]
+        };
         shared.inputs.push(Input::Execute(Box::new(plan))).unwrap();
 
         let t0 = now + TICK_NS;
@@ -200,18 +205,21 @@ fn every_primitive_reaches_its_waypoints_within_limits() {
                 let open = planner.jaw_open;
                 let expect_closed = if a.grasp == 1 { closed } else { open };
                 assert_eq!(
-                    segments[1].to.jaws[side], open,
+                    phase("grasp point").to.jaws[side],
+                    open,
                     "{kind:?}: open at the grasp point"
                 );
                 assert_eq!(
-                    segments[2].to.jaws[side], expect_closed,
+                    phase("jaw closed").to.jaws[side],
+                    expect_closed,
                     "{kind:?}: jaw closes"
                 );
                 assert_eq!(
-                    segments[5].to.jaws[side], expect_closed,
+                    phase("lowered").to.jaws[side],
+                    expect_closed,
                     "{kind:?}: still closed when lowered"
                 );
-                assert_eq!(segments[6].to.jaws[side], open, "{kind:?}: released");
+                assert_eq!(phase("released").to.jaws[side], open, "{kind:?}: released");
             }
         }
     }
