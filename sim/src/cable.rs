@@ -327,6 +327,15 @@ impl std::error::Error for CableError {}
 
 /// Spheres more than this many indices apart collide (closer ones are held by the chain).
 const MIN_CONTACT_GAP: usize = 4;
+
+/// A pair pushed apart earlier in a substep still touches, and its friction still acts, while
+/// its gap is under this many radii (0.02 r: 50 um, the sleeve's fuzz). The passes after a push
+/// (the chain's stretch solve above all) part pressed pairs by nanometres; at a tolerance of
+/// 1e-6 of a diameter those pairs slid without friction, and tightened knots crept open by
+/// themselves: of 14 kept knots pulled to 3 N, released and left 10 s, 3 sprang open (the
+/// same at 6 N) against 1 at this slop, the same at 0.04 r and 0.1 r
+/// (`a_knot_pulled_tight_and_let_go_stays_tied`).
+const CONTACT_SLOP_RADII: f64 = 0.02;
 const HASH_BITS: u32 = 10;
 
 pub struct Cable {
@@ -949,7 +958,7 @@ impl Cable {
             if dist >= r2 * (1.0 + 1e-9) && self.pair_push[k] == 0.0 {
                 continue;
             }
-            if dist >= r2 * (1.0 + 1e-6) {
+            if dist >= r2 + CONTACT_SLOP_RADII * self.params.radius {
                 continue;
             }
             let nrm = if dist > 1e-12 {

@@ -23,7 +23,7 @@ pub const HEADER: &str = "untangle knot v1";
 /// Raised by hand whenever the generator or the physics it settles with changes what a seed
 /// gives; a parameter change is caught by the stamp's hash without it, and anything else by
 /// the suite's regeneration of one knot per tier against its file.
-pub const GENERATOR_VERSION: u32 = 3;
+pub const GENERATOR_VERSION: u32 = 4;
 
 /// The generator's version and a hash of `params`: a file stamped otherwise was made by
 /// another generator, and is refused.

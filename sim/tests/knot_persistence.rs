@@ -83,3 +83,30 @@ fn tier_5_knots_persist_when_pulled() {
         check_tier(Tier::T5, seed);
     }
 }
+
+/// A knot pulled tight at both ends and let go stays tied: the knot holds its own tightness
+/// with friction at its crossings while its tails relax. Pulled to 3 N (half the grip's hold)
+/// and left 10 s, a granny and a double overhand sprang open by themselves when pairs parted
+/// by nanometres within a substep slid without friction (`CONTACT_SLOP_RADII` in the cable).
+#[test]
+fn a_knot_pulled_tight_and_let_go_stays_tied() {
+    for (tier, seed) in [(Tier::T4, 2), (Tier::T5, 2)] {
+        let mut knot = test_support::knots::knot(tier, seed);
+        let expected = knot.layout.determinant();
+        let cable = &mut knot.cable;
+        let mut pull = EndPull::new(cable, 0.03, 3.0);
+        for _ in 0..120 {
+            pull.step(cable);
+        }
+        cable.allow_sleep(true);
+        for _ in 0..(10.0 * cable.params().frame_rate_hz) as usize {
+            cable.step_frame(&[]);
+        }
+        assert_eq!(
+            knot_determinant(cable.positions()),
+            expected,
+            "{tier:?} seed {seed} ({}) came undone after it was let go",
+            knot.layout.name()
+        );
+    }
+}
