@@ -263,6 +263,7 @@ pub struct TrialResult {
     /// frames of them the resting cable slept through.
     pub world_s: f64,
     pub slept_frames: u64,
+    /// Wall-clock seconds of the trial, its knot's generation not included.
     pub wall_s: f64,
 }
 
@@ -562,11 +563,12 @@ fn run_trial_within(
         verbose,
         budget_substeps,
     } = trial;
-    let started = Instant::now();
     let params = CableParams::default();
     let world = knots
         .world(spec.tier, spec.seed)
         .map_err(|e| e.to_string())?;
+    // The trial's own time: the knot is generated once for every policy (`KnotCache`).
+    let started = Instant::now();
     let lockstep = LockStep::new(config, world).map_err(|e| e.to_string())?;
     let camera = calibration::sim_camera::camera_from_calibration(&config.calibration)
         .map_err(|e| e.to_string())?;

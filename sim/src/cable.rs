@@ -370,6 +370,8 @@ pub struct Cable {
     cprime: Vec<f64>,
     // Spatial hash.
     cell_of: Vec<u32>,
+    /// Each sphere's hash cell this substep (the pair search reads it 27 times).
+    cell_xyz: Vec<[i64; 3]>,
     bucket_start: Vec<u32>,
     bucket_cursor: Vec<u32>,
     sorted: Vec<u32>,
@@ -446,6 +448,7 @@ impl Cable {
             rhs: vec![0.0; n - 1],
             cprime: vec![0.0; n - 1],
             cell_of: vec![0; n],
+            cell_xyz: vec![[0; 3]; n],
             bucket_start: vec![0; (1 << HASH_BITS) + 1],
             bucket_cursor: vec![0; (1 << HASH_BITS) + 1],
             sorted: vec![0; n],
@@ -825,10 +828,14 @@ impl Cable {
             for k in 0..m {
                 let j = if sweep == 0 { k } else { m - 1 - k };
                 let d = sub(self.x[j + 1], self.x[j]);
-                let len = norm(d);
                 let max = MAX_STRETCH * self.rest[j];
                 let wsum = self.w[j] + self.w[j + 1];
-                if len <= max || wsum == 0.0 {
+                // Squared first: nearly every segment is inside the lock-out (no square root).
+                if dot(d, d) <= max * max || wsum == 0.0 {
+                    continue;
+                }
+                let len = norm(d);
+                if len <= max {
                     continue;
                 }
                 let corr = scale(d, (len - max) / (len * wsum));
@@ -896,7 +903,9 @@ impl Cable {
         let n = self.x.len();
         self.bucket_start.fill(0);
         for i in 0..n {
-            let c = Self::hash(self.cell_coords(self.x[i]));
+            let xyz = self.cell_coords(self.x[i]);
+            self.cell_xyz[i] = xyz;
+            let c = Self::hash(xyz);
             self.cell_of[i] = c;
             self.bucket_start[c as usize + 1] += 1;
         }
@@ -915,7 +924,7 @@ impl Cable {
         self.seen.fill(u32::MAX);
         let reach = (2.0 * self.params.radius * 1.25).powi(2);
         for i in 0..n {
-            let c = self.cell_coords(self.x[i]);
+            let c = self.cell_xyz[i];
             for dx in -1..=1 {
                 for dy in -1..=1 {
                     for dz in -1..=1 {
@@ -1111,8 +1120,17 @@ impl Cable {
                 half_width: 0.0,
                 ..*plate
             };
+            // The axis segment's box grown by the reach: most spheres lie far from a tool, and
+            // the box rejects them without the nearest-point search.
+            let lo = [0, 1, 2].map(|c| plate.a[c].min(plate.b[c]) - reach);
+            let hi = [0, 1, 2].map(|c| plate.a[c].max(plate.b[c]) + reach);
             for i in 0..self.x.len() {
-                if self.w[i] != 0.0 && dist(self.x[i], axis.closest_squared(self.x[i]).0) < reach {
+                let p = self.x[i];
+                if (0..3).any(|c| p[c] < lo[c] || p[c] > hi[c]) {
+                    continue;
+                }
+                let d = sub(p, axis.closest_squared(p).0);
+                if self.w[i] != 0.0 && dot(d, d) < reach * reach {
                     self.body_pairs.push((i as u32, k as u32));
                 }
             }

@@ -200,7 +200,7 @@ fn main() -> ExitCode {
 }
 
 /// trials.csv's columns, one row per trial.
-const CSV_COLUMNS: [&str; 18] = [
+const CSV_COLUMNS: [&str; 19] = [
     "tier",
     "seed",
     "policy",
@@ -217,6 +217,7 @@ const CSV_COLUMNS: [&str; 18] = [
     "refusals",
     "faults",
     "arm_s",
+    "world_s",
     "wall_s",
     "cut_short",
 ];
@@ -238,7 +239,7 @@ fn write_row(w: &mut csv::Writer<std::fs::File>, t: &TrialResult) -> Result<(), 
 
 /// One trial's row of trials.csv: the ending by its kind's name and in words, the failure as its
 /// letter (empty for a success), the seconds to a tenth.
-fn csv_row(t: &TrialResult) -> [String; 18] {
+fn csv_row(t: &TrialResult) -> [String; 19] {
     [
         t.spec.tier.number().to_string(),
         t.spec.seed.to_string(),
@@ -258,6 +259,7 @@ fn csv_row(t: &TrialResult) -> [String; 18] {
         t.refusals.to_string(),
         t.faults.to_string(),
         format!("{:.1}", t.arm_s),
+        format!("{:.1}", t.world_s),
         format!("{:.1}", t.wall_s),
         t.cut_short.to_string(),
     ]
@@ -389,6 +391,18 @@ fn table(results: &[TrialResult], run: &Run) -> String {
         run.threads,
         run.errors
     ));
+    // The physics' pace in lock-step: simulated world time over the wall time of the trials
+    // (each worker thread one core).
+    let world: f64 = results.iter().map(|r| r.world_s).sum();
+    let wall: f64 = results.iter().map(|r| r.wall_s).sum();
+    if wall > 0.0 {
+        s.push_str(&format!(
+            "Simulated world: {:.0} s in {:.0} s of trial wall time, {:.2} simulated seconds per wall-clock second per worker.\n\n",
+            world,
+            wall,
+            world / wall
+        ));
+    }
     s.push_str("Success: at most one crossing and no knot at the end (the paper's definition), from the simulator's ground truth. Clean: the episode was ended by Eq. 4 \"untangled\" (for O, its ground-truth check) and the simulator agrees; an episode that ended any other way (out of reach, say) is never clean, whatever the cable's state. O: the same planner (H+L+S), commander, primitives and world, with the simulator's ground truth for perception. Medians per success.\n\n");
     s.push_str("Failure modes (Sec. VI-D), by what ended the episode: C Eq. 4 said untangled and the simulator disagrees; D no progress (Eq. 4) or the action cap, unless at the end a jaw is wedged (B) or the cable is off the table (E); E a grasp out of reach; A the arm failed; P (not the paper's) perception failed. Cut short: the trial used up its simulated work (`TRIAL_SUBSTEP_BUDGET`, 600 simulated seconds at the most substeps per frame): counted apart, never as a failure mode. Wedges, refusals and faults along the way are counted separately below.\n\n");
     s.push_str("| tier | policy | success | clean | node deletions | recoveries | total actions | A | B | C | D | E | P | cut short |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
@@ -718,7 +732,7 @@ mod tests {
         assert_eq!(
             lines.next(),
             Some(
-                "2,2001,H+L+S,false,false,no_progress,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,false,0,0,12.3,5.1,false"
+                "2,2001,H+L+S,false,false,no_progress,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,false,0,0,12.3,20.0,5.1,false"
             )
         );
         // Read back, the quoted end is one field again.
