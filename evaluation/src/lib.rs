@@ -726,9 +726,11 @@ mod tests {
     fn a_trial_out_of_simulated_work_is_cut_short_and_has_no_failure_mode() {
         let config = StackConfig::defaults().unwrap();
         let trial = Trial {
+            // A knot the first primitive does not untie (generator 4's tier-1 seed 2 comes
+            // undone in the Reidemeister move).
             spec: TrialSpec {
                 tier: Tier::T1,
-                seed: 2,
+                seed: 1,
                 policy: TrialPolicy::Oracle,
             },
             run_dir: None,

@@ -1,8 +1,8 @@
 //! Policy O end to end: the real planner, commander, primitives and simulated world, with the
-//! simulator's ground truth answering every perception query. Tier 1 seed 2 (a training-range
+//! simulator's ground truth answering every perception query. Tier 1 seed 103 (a development
 //! seed, not one of the held-out 2001-2012) is one where O ends the episode itself by its
-//! ground-truth "untangled" check after the Reidemeister move and one Node Deletion, on the
-//! dense knots (seeds 1, 5 and 7 are untangled by the Reidemeister move alone).
+//! ground-truth "untangled" check after the Reidemeister move and two Node Deletions (on
+//! generator 4 the Reidemeister move alone unties seed 2).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -14,12 +14,12 @@ use journal::{Record, read};
 use sim::knots::Tier;
 use stack_config::StackConfig;
 
-/// O on tier 1 seed 2, its knot generated afresh, journaled into `run_dir`. No perception
+/// O on tier 1 seed 103 (a development seed: two Node Deletions), its knot generated afresh, journaled into `run_dir`. No perception
 /// models: O must not need them.
-fn oracle_tier_1_seed_2(config: &StackConfig, run_dir: &Path) -> TrialResult {
+fn oracle_tier_1_seed_103(config: &StackConfig, run_dir: &Path) -> TrialResult {
     let spec = TrialSpec {
         tier: Tier::T1,
-        seed: 2,
+        seed: 103,
         policy: TrialPolicy::Oracle,
     };
     run_trial(
@@ -34,11 +34,11 @@ fn oracle_tier_1_seed_2(config: &StackConfig, run_dir: &Path) -> TrialResult {
 }
 
 #[test]
-fn oracle_tier_1_seed_2_ends_untangled_and_the_simulator_agrees() {
+fn oracle_tier_1_seed_103_ends_untangled_and_the_simulator_agrees() {
     let config = StackConfig::defaults().unwrap();
     let scratch = test_support::temp_dir("oracle_trial");
     let run_dir = scratch.path().join("run");
-    let r = oracle_tier_1_seed_2(&config, &run_dir);
+    let r = oracle_tier_1_seed_103(&config, &run_dir);
     assert_eq!(r.ending, Ending::Untangled, "{r:?}");
     assert!(r.success, "the simulator disagrees: {r:?}");
     assert!(r.clean_success, "{r:?}");
@@ -75,7 +75,7 @@ fn a_trial_on_a_starved_machine_takes_the_same_steps() {
     let trial = |name: &str| {
         let scratch = test_support::temp_dir(name);
         let run_dir = scratch.path().join("run");
-        let r = oracle_tier_1_seed_2(&config, &run_dir);
+        let r = oracle_tier_1_seed_103(&config, &run_dir);
         let sent: Vec<String> = read(&run_dir.join("journal.jsonl"))
             .unwrap()
             .into_iter()

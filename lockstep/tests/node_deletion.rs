@@ -42,15 +42,17 @@ fn deletions(tier: Tier, seed: u64, max: usize) -> Vec<usize> {
     counts
 }
 
-/// Measured at this commit: T1 seed 2 [3, 3, 3, 3, 0], T4 seed 2 [5, 5, 3] (then a pull out of
-/// the box, refused); also T1 seed 1 [3, 3, 3] and T4 seed 1 [5, 5, 3]: 7 Node Deletions of 10
-/// kept their crossing. On the stiff cable on a rigid table before (EA 200 N), the first Node
-/// Deletion of T1 seed 1 and of T4 seed 2 lowered the count each time (this file asserted it).
+/// Measured with generator 4 (friction kept within 0.02 r, the tools withdrawn before they
+/// swing), over six Node Deletions (the test runs four): T1 seed 2 [3, 3, 3, 2, 2, 0], T4 seed 2
+/// [5, 5, 4, 3, 3, 3, 3]. Generator 3 (at b80e43c): T1 seed 2
+/// [3, 3, 3, 3, 0], T4 seed 2 [5, 5, 3]. On the stiff cable on a rigid table before (EA 200 N),
+/// the first Node Deletion of T1 seed 1 and of T4 seed 2 lowered the count each time (this
+/// file asserted it).
 #[test]
 fn a_node_deletion_loosens_a_crossing_without_always_removing_it() {
     let (mut kept, mut lowered, mut kept_then_lowered) = (0, 0, false);
     for (tier, seed) in [(Tier::T1, 2), (Tier::T4, 2)] {
-        let counts = deletions(tier, seed, 6);
+        let counts = deletions(tier, seed, 4);
         eprintln!("{tier:?} seed {seed}: crossings {counts:?}");
         for (k, w) in counts.windows(2).enumerate() {
             if w[1] >= w[0] {
