@@ -33,7 +33,7 @@ use platform::clock::monotonic_ns;
 use sim::Point;
 use sim::cable::Cable;
 use sim::cable::CableParams;
-use sim::grasp::{JawEvent, JawParams};
+use sim::grasp::{JawEvent, JawParams, ToolPose};
 use sim::knots::{KnotError, Tier, generate};
 use sim::topology::is_untangled;
 use sim::world::World;
@@ -252,6 +252,11 @@ pub struct TrialResult {
     pub wedge_events: u32,
     /// A jaw still wedged when the episode ended.
     pub wedged_at_end: bool,
+    /// What the jaws closed on, over the episode.
+    pub grasps: GraspTally,
+    /// World frames in which the cable hung from a tool that held none of it (see
+    /// [`CARRIED_HEIGHT_M`]).
+    pub carried_frames: u32,
     /// Grasps refused as outside the workspace (by the planner or the arm).
     pub refusals: u32,
     pub faults: u32,
@@ -267,6 +272,46 @@ pub struct TrialResult {
     pub wall_s: f64,
 }
 
+/// What every closing of a jaw caught, over an episode: the physics' answer to how precise a
+/// grasp must be (a jaw a few millimetres off its strand presses it into the foam and closes
+/// on nothing, or takes its neighbour as well).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GraspTally {
+    /// Closed on one strand.
+    pub one_strand: u32,
+    /// Closed on two strands or more.
+    pub several_strands: u32,
+    /// Closed on nothing.
+    pub missed: u32,
+    /// A grip that the cable then pulled out of the jaws.
+    pub slipped: u32,
+}
+
+impl GraspTally {
+    /// Counts one jaw event (events other than closings and slips count nowhere).
+    pub fn count(&mut self, event: JawEvent) {
+        match event {
+            JawEvent::Grasped { strands: 1 } => self.one_strand += 1,
+            JawEvent::Grasped { .. } => self.several_strands += 1,
+            JawEvent::Missed => self.missed += 1,
+            JawEvent::Slipped => self.slipped += 1,
+            JawEvent::None | JawEvent::Released | JawEvent::Wedged => {}
+        }
+    }
+
+    /// Every closing of a jaw.
+    pub fn closings(&self) -> u32 {
+        self.one_strand + self.several_strands + self.missed
+    }
+
+    pub fn add(&mut self, other: &GraspTally) {
+        self.one_strand += other.one_strand;
+        self.several_strands += other.several_strands;
+        self.missed += other.missed;
+        self.slipped += other.slipped;
+    }
+}
+
 /// The world shared by the perceiver (which looks) and the executor (which moves).
 struct SimWorld {
     lockstep: LockStep,
@@ -276,6 +321,9 @@ struct SimWorld {
     frame: Box<Frame>,
     seq: u64,
     wedge_events: u32,
+    grasps: GraspTally,
+    /// World frames in which the cable hung from a tool holding none of it.
+    carried_frames: u32,
     faults: u32,
     arm_s: f64,
     /// The trial ran out of [`TRIAL_SUBSTEP_BUDGET`].
@@ -388,7 +436,14 @@ impl Executor for SimExecutor {
         if out_of_budget(&mut w, self.budget_substeps) {
             return Ok(ArmResult::Timeout);
         }
-        match w.lockstep.execute(command, SETTLE_S) {
+        let mut carried = 0u32;
+        let result = w
+            .lockstep
+            .execute_observed(command, SETTLE_S, |_, world, tools, _| {
+                carried += u32::from(carried_by_an_empty_jaw(world, tools));
+            });
+        w.carried_frames += carried;
+        match result {
             Ok(outcome) => {
                 w.arm_s += outcome.duration_s;
                 w.wedge_events += outcome
@@ -396,6 +451,9 @@ impl Executor for SimExecutor {
                     .iter()
                     .filter(|(_, _, e)| *e == JawEvent::Wedged)
                     .count() as u32;
+                for &(_, _, e) in &outcome.events {
+                    w.grasps.count(e);
+                }
                 if outcome.faulted {
                     w.faults += 1;
                     Ok(ArmResult::Fault(
@@ -421,6 +479,32 @@ impl Executor for SimExecutor {
     fn now_ns(&self) -> u64 {
         monotonic_ns()
     }
+}
+
+/// Height above the table from which a strand touching a tool hangs from it rather than lies
+/// on the knot under it, metres: four cable widths, above the grasp height and the strands a
+/// closing jaw presses (a resting dense knot stands up to 3 cm, so height alone says nothing).
+pub const CARRIED_HEIGHT_M: f64 = 0.02;
+
+/// The cable hangs from a tool that holds none of it: a sphere above [`CARRIED_HEIGHT_M`]
+/// touches a blade or the shaft of a jaw that grips nothing (a strand caught between the open
+/// blades or draped over them), which the grip model counts as neither a grip nor a wedge. The
+/// paper's failure B, the cable carried off with the tool.
+fn carried_by_an_empty_jaw(world: &World, tools: &[ToolPose; 2]) -> bool {
+    let r = world.cable().params().radius;
+    let touch = r + 0.5e-3;
+    (0..2).any(|side| {
+        let jaw = world.jaw(side);
+        if !jaw.held_spheres().is_empty() {
+            return false;
+        }
+        let bodies = jaw.collision_plates(&tools[side]);
+        world
+            .positions()
+            .iter()
+            .filter(|p| p[2] > CARRIED_HEIGHT_M)
+            .any(|p| bodies.iter().any(|b| b.distance(*p) < touch))
+    })
 }
 
 /// A trial whose world has stepped `budget` substeps is cut short: its next command gets no
@@ -581,6 +665,8 @@ fn run_trial_within(
         frame,
         seq: 0,
         wedge_events: 0,
+        grasps: GraspTally::default(),
+        carried_frames: 0,
         faults: 0,
         arm_s: 0.0,
         cut_short: false,
@@ -661,6 +747,8 @@ fn run_trial_within(
             .flatten(),
         wedge_events: w.wedge_events,
         wedged_at_end,
+        grasps: w.grasps,
+        carried_frames: w.carried_frames,
         refusals,
         faults: w.faults,
         arm_s: w.arm_s,
@@ -719,6 +807,63 @@ fn stall_mode(cable_outside: bool, wedged_at_end: bool) -> FailureMode {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A straight cable along x at height `z`, 3.7 mm beside a closed jaw pointing down with
+    /// its tip at `tip`: touching the blade (1 mm thick) by 0.3 mm when the tip is level with it.
+    fn cable_beside_a_jaw(z: f64, tip: Point) -> (World, [ToolPose; 2]) {
+        let params = CableParams::default();
+        let pts: Vec<Point> = (0..30)
+            .map(|i| [-0.03 + i as f64 * params.spacing(), 0.0037, z])
+            .collect();
+        let world = World::new(Cable::new(params, &pts).unwrap(), JawParams::default(), 1);
+        let down = [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]];
+        let pose = |tip| ToolPose {
+            tip,
+            rot: down,
+            jaw_angle: (-20f64).to_radians(),
+        };
+        (world, [pose(tip), pose([0.13, 0.0, 0.04])])
+    }
+
+    #[test]
+    fn a_cable_touching_an_empty_jaw_high_above_the_table_is_carried_and_nowhere_else() {
+        // Hanging on the blade, 2.7 cm up: carried.
+        let (world, tools) = cable_beside_a_jaw(0.027, [0.0, 0.0, 0.025]);
+        assert!(carried_by_an_empty_jaw(&world, &tools));
+        // The same touch on a strand of the knot below the height: a jaw pressing the knot.
+        let (world, tools) = cable_beside_a_jaw(0.012, [0.0, 0.0, 0.010]);
+        assert!(!carried_by_an_empty_jaw(&world, &tools));
+        // High up, but the tool 5 cm away: a standing loop of the knot, not carried.
+        let (world, tools) = cable_beside_a_jaw(0.027, [0.0, 0.05, 0.025]);
+        assert!(!carried_by_an_empty_jaw(&world, &tools));
+    }
+
+    #[test]
+    fn the_grasp_tally_counts_closings_by_what_they_caught_and_slips_apart() {
+        let mut tally = GraspTally::default();
+        for e in [
+            JawEvent::Grasped { strands: 1 },
+            JawEvent::Grasped { strands: 2 },
+            JawEvent::Grasped { strands: 3 },
+            JawEvent::Missed,
+            JawEvent::Slipped,
+            JawEvent::Released,
+            JawEvent::Wedged,
+            JawEvent::None,
+        ] {
+            tally.count(e);
+        }
+        assert_eq!(
+            tally,
+            GraspTally {
+                one_strand: 1,
+                several_strands: 2,
+                missed: 1,
+                slipped: 1,
+            }
+        );
+        assert_eq!(tally.closings(), 4);
+    }
 
     /// A trial that uses up its simulated work is cut short, whatever the machine: counted
     /// apart, with no failure mode.

@@ -15,7 +15,8 @@ use std::time::Instant;
 use clap::Parser;
 use evaluation::cli::{POLICIES, parse_policy, parse_tier};
 use evaluation::{
-    Ending, FailureMode, GraspNoise, KnotCache, TrialPolicy, TrialResult, TrialSpec, run_trial,
+    Ending, FailureMode, GraspNoise, GraspTally, KnotCache, TrialPolicy, TrialResult, TrialSpec,
+    run_trial,
 };
 use perception_proc::Perception;
 use plotters::prelude::*;
@@ -200,7 +201,7 @@ fn main() -> ExitCode {
 }
 
 /// trials.csv's columns, one row per trial.
-const CSV_COLUMNS: [&str; 19] = [
+const CSV_COLUMNS: [&str; 24] = [
     "tier",
     "seed",
     "policy",
@@ -214,6 +215,11 @@ const CSV_COLUMNS: [&str; 19] = [
     "failure",
     "wedge_events",
     "wedged_at_end",
+    "grasps_one_strand",
+    "grasps_several_strands",
+    "grasps_missed",
+    "grasps_slipped",
+    "carried_frames",
     "refusals",
     "faults",
     "arm_s",
@@ -239,7 +245,7 @@ fn write_row(w: &mut csv::Writer<std::fs::File>, t: &TrialResult) -> Result<(), 
 
 /// One trial's row of trials.csv: the ending by its kind's name and in words, the failure as its
 /// letter (empty for a success), the seconds to a tenth.
-fn csv_row(t: &TrialResult) -> [String; 19] {
+fn csv_row(t: &TrialResult) -> [String; 24] {
     [
         t.spec.tier.number().to_string(),
         t.spec.seed.to_string(),
@@ -256,6 +262,11 @@ fn csv_row(t: &TrialResult) -> [String; 19] {
             .unwrap_or_default(),
         t.wedge_events.to_string(),
         t.wedged_at_end.to_string(),
+        t.grasps.one_strand.to_string(),
+        t.grasps.several_strands.to_string(),
+        t.grasps.missed.to_string(),
+        t.grasps.slipped.to_string(),
+        t.carried_frames.to_string(),
         t.refusals.to_string(),
         t.faults.to_string(),
         format!("{:.1}", t.arm_s),
@@ -436,12 +447,12 @@ fn table(results: &[TrialResult], run: &Run) -> String {
         s.push('\n');
     }
 
-    s.push_str("\n## Endings and events\n\nWhat ended each episode, by kind; then trials with a wedge (a jaw opened and stayed caught) at some point, trials with a jaw still wedged at the end, grasps refused outside the workspace, arm faults.\n\n| tier | policy |");
+    s.push_str("\n## Endings and events\n\nWhat ended each episode, by kind; then trials with a wedge (a jaw opened and stayed caught) at some point, trials with a jaw still wedged at the end, trials in which the cable hung from a tool that held none of it (caught on or between its open blades, lifted over 2 cm: the grip model saw no wedge), grasps refused outside the workspace, arm faults.\n\n| tier | policy |");
     for e in Ending::ALL {
         s.push_str(&format!(" {} |", e.name()));
     }
-    s.push_str(" wedged trials | wedged at end | refusals | faults |\n|---|---|");
-    for _ in 0..Ending::ALL.len() + 4 {
+    s.push_str(" wedged trials | wedged at end | carried trials | refusals | faults |\n|---|---|");
+    for _ in 0..Ending::ALL.len() + 5 {
         s.push_str("---|");
     }
     s.push('\n');
@@ -454,13 +465,16 @@ fn table(results: &[TrialResult], run: &Run) -> String {
             ));
         }
         s.push_str(&format!(
-            " {} | {} | {} | {} |\n",
+            " {} | {} | {} | {} | {} |\n",
             rs.iter().filter(|r| r.wedge_events > 0).count(),
             rs.iter().filter(|r| r.wedged_at_end).count(),
+            rs.iter().filter(|r| r.carried_frames > 0).count(),
             rs.iter().map(|r| r.refusals).sum::<u32>(),
             rs.iter().map(|r| r.faults).sum::<u32>(),
         ));
     }
+
+    s.push_str(&grasp_table(results, run));
 
     let learned = run
         .policies
@@ -472,6 +486,33 @@ fn table(results: &[TrialResult], run: &Run) -> String {
     }
     if learned {
         s.push_str(&beside_the_paper(&groups));
+    }
+    s
+}
+
+/// What the jaws closed on, per policy over every tier: the share of closings that took one
+/// strand, several, or nothing, and the grips the cable then pulled out of the jaws. Beside O,
+/// O+3px and O+10px this is what a grasp's precision does in the physics.
+fn grasp_table(results: &[TrialResult], run: &Run) -> String {
+    let mut s = String::from(
+        "\n## Grasps\n\nEvery closing of a jaw, per policy over every tier: on one strand, on two or more, on nothing (the jaw pressed the strand into the foam or closed beside it); then grips the cable pulled out of the jaws.\n\n| policy | closings | one strand | several | nothing | slipped out |\n|---|---|---|---|---|---|\n",
+    );
+    for &policy in run.policies {
+        let mut tally = GraspTally::default();
+        for r in results.iter().filter(|r| r.spec.policy == policy) {
+            tally.add(&r.grasps);
+        }
+        let n = tally.closings() as usize;
+        let share = |k: u32| format!("{} ({:.0}%)", k, percent(k as usize, n));
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            policy.name(),
+            n,
+            share(tally.one_strand),
+            share(tally.several_strands),
+            share(tally.missed),
+            tally.slipped,
+        ));
     }
     s
 }
@@ -697,6 +738,13 @@ mod tests {
             failure: (!success).then_some(FailureMode::NoProgress),
             wedge_events: 0,
             wedged_at_end: false,
+            grasps: GraspTally {
+                one_strand: 3,
+                several_strands: 1,
+                missed: 1,
+                slipped: 0,
+            },
+            carried_frames: 0,
             refusals: 0,
             faults: 0,
             arm_s: 12.34,
@@ -732,7 +780,7 @@ mod tests {
         assert_eq!(
             lines.next(),
             Some(
-                "2,2001,H+L+S,false,false,no_progress,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,false,0,0,12.3,20.0,5.1,false"
+                "2,2001,H+L+S,false,false,no_progress,\"perception failed: refused query 1001: status 2: \"\"no frame\"\", after 2 s\",7,3,0,D,0,false,3,1,1,0,0,0,0,12.3,20.0,5.1,false"
             )
         );
         // Read back, the quoted end is one field again.
@@ -794,7 +842,7 @@ mod tests {
         );
         // Endings by kind: two untangled, one no progress.
         assert!(
-            md.contains("| 1 | H | 2 | 1 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 |"),
+            md.contains("| 1 | H | 2 | 1 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 |"),
             "{md}"
         );
         // Beside the paper's Table I (tier 1, H: 6/12, A-E 1/3/0/2/0); no oracle, no gap.
@@ -803,6 +851,21 @@ mod tests {
             "{md}"
         );
         assert!(!md.contains("Learned minus oracle"), "{md}");
+    }
+
+    #[test]
+    fn the_grasp_table_sums_each_policys_closings_over_its_trials() {
+        let results = [
+            trial(Tier::T1, 1, Policy::H, true, 3),
+            trial(Tier::T2, 1, Policy::H, false, 30),
+        ];
+        let policies = [TrialPolicy::Learned(Policy::H)];
+        let md = table(&results, &run(&[Tier::T1, Tier::T2], &policies, 1));
+        // Each trial closed 3 times on one strand, once on two, once on nothing.
+        assert!(
+            md.contains("| H | 10 | 6 (60%) | 2 (20%) | 2 (20%) | 0 |"),
+            "{md}"
+        );
     }
 
     #[test]
