@@ -42,6 +42,9 @@ const SPIDERMAN: Interface = Interface {
     outputs: &[("score", &[-1])],
 };
 
+/// The model files a models folder holds, in the order HULK, LOKI, SPiDERMan.
+pub const MODEL_FILES: [&str; 3] = [HULK.file, LOKI.file, SPIDERMAN.file];
+
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     #[error(

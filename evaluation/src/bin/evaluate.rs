@@ -40,13 +40,16 @@ struct Args {
     #[arg(long, value_delimiter = ',', value_parser = parse_tier, default_value = "1,2,3,4,5")]
     tiers: Vec<Tier>,
     /// Seed of each tier's first trial; trial k uses first-seed + k.
-    #[arg(long, default_value_t = 2001)]
+    #[arg(long, default_value_t = DEFAULT_FIRST_SEED)]
     first_seed: u64,
     /// Policies to run, comma separated: H, H+L, H+S, H+L+S, O (ground-truth perception),
     /// O+3px and O+10px (O with Gaussian noise on its grasp points).
     #[arg(long, value_delimiter = ',', value_parser = parse_policy, default_value = "H,H+L,H+S,H+L+S,O,O+3px,O+10px")]
     policies: Vec<TrialPolicy>,
 }
+
+/// The held-out seeds begin here (2001-2012 for 12 trials): calibration uses others.
+const DEFAULT_FIRST_SEED: u64 = 2001;
 
 fn main() -> ExitCode {
     platform::log::init("evaluate");
@@ -178,6 +181,12 @@ fn main() -> ExitCode {
         threads,
         first_seed,
         errors,
+        machine: machine(),
+        models: if needs_models {
+            model_digests(Path::new(&config.perception.models_dir))
+        } else {
+            Vec::new()
+        },
     };
     let table = table(&results, &run);
     let write = |name: &str, text: &str| {
@@ -290,6 +299,65 @@ struct Run<'a> {
     threads: usize,
     first_seed: u64,
     errors: usize,
+    /// The CPU the run had, in words.
+    machine: String,
+    /// The model files the learned policies ran with and their SHA-256 (empty for O alone).
+    models: Vec<(String, String)>,
+}
+
+/// The CPU in words, from /proc/cpuinfo, and the cores this process may use: "AMD EPYC, 2
+/// cores". Timings in the table are this machine's.
+fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "an unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!("{model}, {cores} cores")
+}
+
+/// Each model file of `dir` with the first 16 hex digits of its SHA-256 (the model cards give
+/// the whole digest), or why it could not be read.
+fn model_digests(dir: &Path) -> Vec<(String, String)> {
+    use sha2::{Digest, Sha256};
+    perception_proc::models::MODEL_FILES
+        .iter()
+        .map(|file| {
+            let path = dir.join(file);
+            let digest = match std::fs::read(&path) {
+                Ok(bytes) => {
+                    let d = Sha256::digest(&bytes);
+                    d.iter().take(8).map(|b| format!("{b:02x}")).collect()
+                }
+                Err(e) => format!("unreadable: {e}"),
+            };
+            (path.display().to_string(), digest)
+        })
+        .collect()
+}
+
+/// The command that makes this table again: the options that differ from their defaults.
+fn command_line(run: &Run) -> String {
+    let names: Vec<&str> = run.policies.iter().map(|p| p.name()).collect();
+    let mut c = format!(
+        "cargo run --release -p evaluation --bin evaluate -- --trials {} --threads {} --policies {}",
+        run.trials,
+        run.threads,
+        names.join(",")
+    );
+    if run.first_seed != DEFAULT_FIRST_SEED {
+        c.push_str(&format!(" --first-seed {}", run.first_seed));
+    }
+    if run.tiers.len() != Tier::ALL.len() {
+        let tiers: Vec<String> = run.tiers.iter().map(|t| t.number().to_string()).collect();
+        c.push_str(&format!(" --tiers {}", tiers.join(",")));
+    }
+    c
 }
 
 /// One row of the paper's Table I: success out of 12 and the failure modes A-E.
@@ -383,7 +451,6 @@ fn percent(k: usize, n: usize) -> f64 {
 
 fn table(results: &[TrialResult], run: &Run) -> String {
     let mut s = String::new();
-    let names: Vec<&str> = run.policies.iter().map(|p| p.name()).collect();
     s.push_str(&format!(
         "# Lock-step evaluation: {} tiers x {} policies x {} trials\n\n",
         run.tiers.len(),
@@ -391,17 +458,27 @@ fn table(results: &[TrialResult], run: &Run) -> String {
         run.trials
     ));
     s.push_str(&format!(
-        "Command: `cargo run --release -p evaluation --bin evaluate -- --trials {} --threads {} --policies {}`\n\
-         (seeds {}-{}, the same knots for every policy). Took {:.1} min of wall time with {} worker threads on this machine; {} trials failed to run.\n\n",
-        run.trials,
-        run.threads,
-        names.join(","),
+        "Command: `{}`\n\
+         (seeds {}-{}, the same knots for every policy). Took {:.1} min of wall time with {} worker threads on {}; {} trials failed to run.\n\n",
+        command_line(run),
         run.first_seed,
         run.first_seed + run.trials - 1,
         run.elapsed_s / 60.0,
         run.threads,
+        run.machine,
         run.errors
     ));
+    if !run.models.is_empty() {
+        let models: Vec<String> = run
+            .models
+            .iter()
+            .map(|(path, digest)| format!("`{path}` (SHA-256 {digest}...)"))
+            .collect();
+        s.push_str(&format!(
+            "Models of the learned policies: {}.\n\n",
+            models.join(", ")
+        ));
+    }
     // The physics' pace in lock-step: simulated world time over the wall time of the trials
     // (each worker thread one core).
     let world: f64 = results.iter().map(|r| r.world_s).sum();
@@ -764,6 +841,8 @@ mod tests {
             threads: 2,
             first_seed: 1,
             errors: 0,
+            machine: "a test CPU, 2 cores".into(),
+            models: vec![("models/hulk.onnx".into(), "0123456789abcdef".into())],
         }
     }
 
@@ -866,6 +945,32 @@ mod tests {
             md.contains("| H | 10 | 6 (60%) | 2 (20%) | 2 (20%) | 0 |"),
             "{md}"
         );
+    }
+
+    #[test]
+    fn the_table_says_its_command_seeds_machine_and_models() {
+        let results = [trial(Tier::T1, 101, Policy::H, true, 3)];
+        let policies = [TrialPolicy::Learned(Policy::H)];
+        let mut r = run(&[Tier::T1, Tier::T4], &policies, 4);
+        r.first_seed = 101;
+        let md = table(&results, &r);
+        assert!(
+            md.contains(
+                "`cargo run --release -p evaluation --bin evaluate -- --trials 4 --threads 2 --policies H --first-seed 101 --tiers 1,4`"
+            ),
+            "{md}"
+        );
+        assert!(md.contains("(seeds 101-104,"), "{md}");
+        assert!(md.contains("on a test CPU, 2 cores;"), "{md}");
+        assert!(
+            md.contains("`models/hulk.onnx` (SHA-256 0123456789abcdef...)"),
+            "{md}"
+        );
+        // The held-out seeds on every tier: the defaults are left out.
+        r.first_seed = DEFAULT_FIRST_SEED;
+        r.tiers = &Tier::ALL;
+        let md = table(&results, &r);
+        assert!(md.contains("--policies H`"), "{md}");
     }
 
     #[test]
