@@ -386,6 +386,11 @@ pub struct Cable {
     /// Candidate (sphere, body) contacts of this substep and the normal push of each.
     body_pairs: Vec<(u32, u32)>,
     body_push: Vec<f64>,
+    /// Per candidate: the depth a tool had pushed the sphere out by before any constraint of the
+    /// substep moved it (see [`Cable::load_bodies`]); the friction budget of the contact.
+    body_load: Vec<f64>,
+    /// Set while `load_bodies` runs its pass.
+    loading_bodies: bool,
     stats: Stats,
     /// Substeps of the frame being stepped (see `substeps_for_tension`).
     substeps_now: usize,
@@ -460,6 +465,8 @@ impl Cable {
             body_now: Vec::new(),
             body_pairs: Vec::new(),
             body_push: Vec::new(),
+            body_load: Vec::new(),
+            loading_bodies: false,
             stats: Stats::default(),
             substeps_now: params.substeps,
             may_sleep: false,
@@ -708,6 +715,7 @@ impl Cable {
         for l in self.lambda.iter_mut() {
             *l = 0.0;
         }
+        self.load_bodies();
         let iterations = self.params.iterations;
         for _ in 0..iterations {
             self.solve_stretch();
@@ -1137,6 +1145,23 @@ impl Cable {
         }
         self.body_push.clear();
         self.body_push.resize(self.body_pairs.len(), 0.0);
+        self.body_load.clear();
+        self.body_load.resize(self.body_pairs.len(), 0.0);
+    }
+
+    /// The tools' pass before any constraint of the substep: what each tool pushes out now comes
+    /// from the loads on the cable from outside it (gravity, its motion, the tool's own motion),
+    /// and that depth alone is the contact's friction budget for the substep. Taken over every
+    /// pass, the budget also counted the depth by which the cable's own stretch pulled a strand
+    /// into a tool's edge, and a segment stretched between two spheres on one blade paid for its
+    /// own friction: at 400 substeps a frame it stayed at 1.67 r and 12.7 N for seconds with
+    /// nothing pulling on the cable but its weight (capstan friction over the edge holds at most
+    /// e^(0.6 pi), 6.6 times the tension beyond), and sprang open when the cable came off the
+    /// blade, throwing it at the speed limit.
+    fn load_bodies(&mut self) {
+        self.loading_bodies = true;
+        self.solve_bodies();
+        self.loading_bodies = false;
     }
 
     /// The tools: a free sphere inside a body's volume is projected out along the line from the
@@ -1168,12 +1193,15 @@ impl Cable {
             };
             let pen = (reach - len).max(0.0);
             self.body_push[k] += pen;
+            if self.loading_bodies {
+                self.body_load[k] += pen;
+            }
             self.x[i] = add(self.x[i], scale(nrm, pen));
             let moved = sub(plate.at_squared(s, u), self.body_prev[b].at_squared(s, u));
             let rel = sub(sub(self.x[i], self.x0[i]), moved);
             let tangential = sub(rel, scale(nrm, dot(rel, nrm)));
             let tlen = norm(tangential);
-            let allowed = self.bodies[b].friction * self.body_push[k];
+            let allowed = self.bodies[b].friction * self.body_load[k];
             if tlen > 1e-15 {
                 let remove = if tlen <= allowed + stiction {
                     1.0

@@ -311,3 +311,63 @@ fn a_blade_pressed_onto_a_strand_sinks_it_into_the_foam_and_never_slices_the_cha
         "{longest_rigid:.3} r past the lock-out"
     );
 }
+
+/// The numbers of a fixture line after its tag, brackets and commas dropped.
+fn numbers(line: &str) -> Vec<f64> {
+    line.replace(['[', ']', ','], " ")
+        .split_whitespace()
+        .skip(1)
+        .map(|v| v.parse().unwrap())
+        .collect()
+}
+
+/// A knot lifted on one open blade (the state of a lock-step trial, `frozen_stretch.txt`), its
+/// segment 20-21 stretched to 1.67 r across the blade with 12.7 N, nothing else pulling but the
+/// cable's weight: the stretch relaxes. It stayed for seconds at 400 substeps a frame (the step
+/// a taut cable gets) while the friction budget counted the depth the stretch itself pulled its
+/// two ends into the blade, and sprang open when the cable came off, throwing the knot apart.
+#[test]
+fn a_stretched_segment_on_a_blade_does_not_hold_itself_by_friction() {
+    let text = include_str!("frozen_stretch.txt");
+    let tools: Vec<ToolPose> = text
+        .lines()
+        .filter(|l| l.starts_with("T "))
+        .map(|l| {
+            let v = numbers(l);
+            ToolPose {
+                tip: [v[0], v[1], v[2]],
+                rot: [[v[3], v[4], v[5]], [v[6], v[7], v[8]], [v[9], v[10], v[11]]],
+                jaw_angle: v[12],
+            }
+        })
+        .collect();
+    let points: Vec<Point> = text
+        .lines()
+        .filter(|l| l.starts_with("P "))
+        .map(|l| {
+            let v = numbers(l);
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    let params = CableParams {
+        substeps: 400,
+        ..CableParams::default()
+    };
+    let r = params.radius;
+    let stretched = dist(points[20], points[21]) / r;
+    assert!(
+        stretched > 1.6,
+        "the fixture's segment is stretched ({stretched:.2} r)"
+    );
+    let mut world = World::new(Cable::new(params, &points).unwrap(), colliding(), 1);
+    for _ in 0..20 {
+        world.step([Some(tools[0]), Some(tools[1])]);
+    }
+    let x = world.positions();
+    let len = dist(x[20], x[21]) / r;
+    let tension = world.cable().tension(20);
+    assert!(
+        len < 1.0 && tension < 0.5,
+        "segment 20-21 still {len:.2} r at {tension:.2} N after 20 frames"
+    );
+}
