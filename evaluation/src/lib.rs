@@ -495,7 +495,7 @@ fn carried_by_an_empty_jaw(world: &World, tools: &[ToolPose; 2]) -> bool {
     let touch = r + 0.5e-3;
     (0..2).any(|side| {
         let jaw = world.jaw(side);
-        if !jaw.held_spheres().is_empty() {
+        if jaw.held_node().is_some() {
             return false;
         }
         let bodies = jaw.collision_plates(&tools[side]);
