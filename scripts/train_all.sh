@@ -5,12 +5,14 @@
 # The datasets: a DAgger round first (the learned H+L+S with the models now in models/ runs
 # lock-step trials on the training seeds; `evaluation --bin dagger`), then `datagen`: the
 # oracle's episodes with frames of each primitive's approach (tools in view), the policy's
-# states, all labelled by the oracle. Both keep what they finished in the cache folder
-# (data_cache/ for a full run), so a stopped run resumes and a rerun only renders and trains.
+# states, all labelled by the oracle. The oracle's episodes are kept in the store of cable
+# states (data/states/, in the repository: datagen --states; training/DATASETS.md), the DAgger
+# round's in the cache folder (data_cache/ for a full run), so a stopped run resumes and a rerun
+# only renders and trains. The train split renders every kept training episode.
 #
 #   bash scripts/train_all.sh                    # full: data/ and models/
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
-#   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--smoke]
+#   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--states DIR] [--smoke]
 #   bash scripts/train_all.sh --seeds 1-30 --dagger-seeds 1-30 --hulk-minutes 50   # a larger one
 #   bash scripts/train_all.sh --smoke --bin-dir target/debug   # with the binaries built already
 #
@@ -31,6 +33,7 @@ SMOKE=0
 DATA=""
 MODELS=""
 CACHE=""
+STATES=""
 SEEDS=""
 DAGGER_SEEDS=""
 FROM_SCRATCH=0
@@ -43,6 +46,7 @@ while [ $# -gt 0 ]; do
     --data) DATA="$2"; shift ;;
     --models) MODELS="$2"; shift ;;
     --cache) CACHE="$2"; shift ;;
+    --states) STATES="$2"; shift ;;
     --seeds) SEEDS="$2"; shift ;;
     --dagger-seeds) DAGGER_SEEDS="$2"; shift ;;
     --from-scratch) FROM_SCRATCH=1 ;;
@@ -50,7 +54,7 @@ while [ $# -gt 0 ]; do
     --bin-dir) BIN_DIR="$2"; shift ;;
     --hulk-minutes|--loki-minutes|--spiderman-minutes|--hulk-size|--spiderman-size)
       TRAIN_ARGS+=("$1" "$2"); shift ;;
-    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--seeds A-B] [--dagger-seeds A-B] [--from-scratch] [--bin-dir DIR]" \
+    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--states DIR] [--seeds A-B] [--dagger-seeds A-B] [--from-scratch] [--bin-dir DIR]" \
          "[--hulk-minutes M] [--loki-minutes M] [--spiderman-minutes M] [--hulk-size S] [--spiderman-size S] [--init-from DIR]" >&2
        exit 2 ;;
   esac
@@ -63,6 +67,7 @@ if [ "$SMOKE" -eq 1 ]; then
   MODELS="${MODELS:-$TMP/models}"
   # A smoke run never reuses states: its cache lives and dies with its data.
   CACHE="${CACHE:-$DATA.cache}"
+  STATES="${STATES:-$CACHE/states}"
   rm -rf "$CACHE"
   PRESET=smoke
   DAGGER=(--seeds 1-1 --tiers 1 --threads 1)
@@ -73,6 +78,7 @@ else
   DATA="${DATA:-$ROOT/data}"
   MODELS="${MODELS:-$ROOT/models}"
   CACHE="${CACHE:-$ROOT/data_cache}"
+  STATES="${STATES:-$ROOT/data/states}"
   PRESET=full
   DAGGER=(--seeds "${DAGGER_SEEDS:-${SEEDS:-1-8}}" --threads 2)
   KEPT_KNOTS=()
@@ -84,7 +90,7 @@ bash scripts/setup.sh --training
 source scripts/env.sh
 START=$(date +%s)
 
-echo "[train_all] datasets ($PRESET) -> $DATA (cache $CACHE)"
+echo "[train_all] datasets ($PRESET) -> $DATA (kept states $STATES, cache $CACHE)"
 # The smoke run reuses the test build (the generator and the simulator are optimised in it);
 # --bin-dir takes binaries built already (the test command builds every target once).
 if [ -z "$BIN_DIR" ]; then
@@ -95,8 +101,9 @@ T=$(date +%s)
 "$BIN_DIR/dagger" --out "$CACHE/dagger" "${DAGGER[@]}"
 echo "[train_all] DAgger states in $(( $(date +%s) - T )) s"
 T=$(date +%s)
-rm -rf "$DATA"
-"$BIN_DIR/datagen" --out "$DATA" --preset "$PRESET" --cache "$CACHE/episodes" \
+# The rendered dataset is made anew; the kept states inside data/ stay.
+find "$DATA" -mindepth 1 -maxdepth 1 ! -path "$STATES" -exec rm -rf {} + 2>/dev/null || true
+"$BIN_DIR/datagen" --out "$DATA" --preset "$PRESET" --states "$STATES" \
   --policy-states "$CACHE/dagger" "${DATAGEN_SEEDS[@]}" "${KEPT_KNOTS[@]}"
 echo "[train_all] datagen in $(( $(date +%s) - T )) s"
 # The held-out states travel with the models: the suite checks HULK's accuracy on them.

@@ -21,9 +21,10 @@ use stack_config::StackConfig;
 use crate::cylinders::{CROP_PX, cylinder_crop};
 use crate::episodes::{CableSample, Phase, Untieable, episode, knot_world};
 use crate::loops::looped_cable;
-use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan};
+use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan, is_held_out};
 use crate::states::{read_states, state_files, write_states};
-use crate::views::{keypoints, place, place_with_tools, render_cable, render_scene};
+use crate::store::{self, EpisodeKey, RunRecord, StateStore, StoreError};
+use crate::views::{Keypoints, keypoints, place, place_with_tools, render_cable, render_scene};
 use crate::write;
 
 const W: usize = 640;
@@ -145,28 +146,15 @@ pub struct Generator {
     pub camera: CameraModel,
     pub config: StackConfig,
     pub threads: usize,
-    /// Finished episodes' states, kept between runs: a run that is stopped resumes, and a
-    /// rerun renders again without simulating again (see [`Generator::with_cache`]).
-    pub cache: Option<std::path::PathBuf>,
+    /// Kept episodes' states (see [`Generator::with_store`]): a run that is stopped resumes,
+    /// a rerun renders again without simulating again, and the train split renders every
+    /// kept training episode.
+    pub store: Option<StateStore>,
     /// States a learned policy visited (`evaluation`'s `dagger` binary), added to the train
     /// split and labelled by the oracle like every other state.
     pub policy_states: Option<std::path::PathBuf>,
     /// Settled knots kept as files, read instead of generated (see [`knot_world`]).
     pub kept_knots: Option<std::path::PathBuf>,
-}
-
-/// What a cache's states depend on besides its episode's tier, seed and plan: the generator
-/// and the configuration. A cache stamped otherwise is emptied first.
-fn cache_stamp(config: &StackConfig) -> String {
-    // FNV-1a of the configuration's every value (its Debug form lists them all).
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in format!("{config:?}").bytes() {
-        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-    }
-    format!(
-        "datagen {} episodes v2\nconfig {h:016x}\n",
-        env!("CARGO_PKG_VERSION")
-    )
 }
 
 impl Generator {
@@ -177,26 +165,17 @@ impl Generator {
             camera,
             config,
             threads,
-            cache: None,
+            store: None,
             policy_states: None,
             kept_knots: None,
         })
     }
 
-    /// Keeps finished episodes in `dir`, emptied first when it holds another generator's or
-    /// configuration's states. (The simulator's code is not in the stamp: after changing it,
-    /// delete the folder.)
-    pub fn with_cache(mut self, dir: &Path) -> Result<Self, String> {
-        fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        let stamp_path = dir.join("stamp.txt");
-        let stamp = cache_stamp(&self.config);
-        if fs::read_to_string(&stamp_path).ok().as_deref() != Some(stamp.as_str()) {
-            for f in state_files(dir)? {
-                fs::remove_file(&f).map_err(|e| format!("{}: {e}", f.display()))?;
-            }
-            io(&stamp_path, fs::write(&stamp_path, &stamp))?;
-        }
-        self.cache = Some(dir.to_path_buf());
+    /// Keeps episodes' states in the store in `dir` (see [`crate::store`]): what it holds is
+    /// read, never simulated again, and what is simulated is added. A store made under another
+    /// stamp (physics, generator, configuration) is refused.
+    pub fn with_store(mut self, dir: &Path) -> Result<Self, StoreError> {
+        self.store = Some(StateStore::open(dir, &store::stamp(&self.config))?);
         Ok(self)
     }
 
@@ -219,43 +198,116 @@ impl Generator {
         seed: u64,
         knot: &dyn Fn(Tier, u64) -> Result<World, Untieable>,
     ) -> Result<Vec<CableSample>, String> {
-        let cached = self.cache.as_ref().map(|dir| {
-            dir.join(format!(
-                "{}_t{}_s{seed}_m{}{}.jsonl",
-                plan.name,
-                tier.number(),
-                plan.moves,
-                if plan.approach_frames { "a" } else { "" }
-            ))
-        });
-        if let Some(path) = &cached
-            && path.is_file()
+        let key = EpisodeKey {
+            tier: tier.number(),
+            seed,
+            moves: plan.moves,
+            approach_frames: plan.approach_frames,
+        };
+        if let Some(store) = &self.store
+            && let Some(states) = store.read(&key).map_err(|e| e.to_string())?
         {
-            return read_states(path);
+            return Ok(states);
         }
-        let world = match knot(tier, seed) {
-            Ok(w) => w,
+        let states = match knot(tier, seed) {
+            Ok(world) => episode(
+                &self.config,
+                world,
+                tier,
+                seed,
+                plan.moves,
+                plan.approach_frames,
+            )?,
             Err(untieable) => {
-                // Seeded, so it stays so: cached as an episode without states.
+                // Seeded, so it stays so: kept as an episode without states.
                 tracing::warn!("no states from {untieable}");
-                if let Some(path) = &cached {
-                    write_states(path, &[])?;
-                }
-                return Ok(Vec::new());
+                Vec::new()
             }
         };
-        let states = episode(
-            &self.config,
-            world,
-            tier,
-            seed,
-            plan.moves,
-            plan.approach_frames,
-        )?;
-        if let Some(path) = &cached {
-            write_states(path, &states)?;
+        if let Some(store) = &self.store {
+            store.write(&key, &states).map_err(|e| e.to_string())?;
         }
         Ok(states)
+    }
+
+    /// Simulates the episodes of `seeds` (every tier, `plan`'s moves) that the store does not
+    /// hold yet and keeps them; the kept ones are skipped. Returns what the run added, at what
+    /// rate, as the manifest records it.
+    pub fn add_seeds(
+        &self,
+        plan: &SplitPlan,
+        seeds: std::ops::RangeInclusive<u64>,
+    ) -> Result<RunRecord, String> {
+        let store = self
+            .store
+            .as_ref()
+            .ok_or("adding seeds needs a store of kept states (--states)")?;
+        let started = Instant::now();
+        let missing: Vec<(Tier, u64)> = seeds
+            .clone()
+            .flat_map(|seed| Tier::ALL.into_iter().map(move |t| (t, seed)))
+            .filter(|&(t, seed)| {
+                !store.has(&EpisodeKey {
+                    tier: t.number(),
+                    seed,
+                    moves: plan.moves,
+                    approach_frames: plan.approach_frames,
+                })
+            })
+            .collect();
+        tracing::info!(
+            "seeds {}-{}: {} of {} episodes to simulate, the rest kept",
+            seeds.start(),
+            seeds.end(),
+            missing.len(),
+            (seeds.end() + 1 - seeds.start()) * Tier::ALL.len() as u64
+        );
+        let started_unix_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        let record = |episodes: usize, states: usize, finished: bool| {
+            let seconds = started.elapsed().as_secs_f64();
+            RunRecord {
+                started_unix_ns,
+                finished,
+                seeds: [*seeds.start(), *seeds.end()],
+                episodes,
+                states,
+                seconds: (seconds * 10.0).round() / 10.0,
+                threads: self.threads,
+                states_per_minute: (states as f64 / (seconds / 60.0).max(1e-9) * 10.0).round()
+                    / 10.0,
+                cpu: cpu_name(),
+            }
+        };
+        // The tally of finished episodes and their states; the manifest is rewritten under
+        // its lock after each, so a run stopped at any point leaves it true to the files.
+        let tally = Mutex::new((0usize, 0usize));
+        par_map(missing.len(), self.threads, |i| {
+            let (tier, seed) = missing[i];
+            let n = self.episode_states(plan, tier, seed)?.len();
+            let mut t = tally.lock().expect("not poisoned");
+            *t = (t.0 + 1, t.1 + n);
+            let run = record(t.0, t.1, false);
+            store
+                .write_manifest(Some(run.clone()))
+                .map_err(|e| e.to_string())?;
+            tracing::info!(
+                "tier {} seed {seed}: {n} states kept ({}/{} episodes, {} states, {:.1} a minute)",
+                tier.number(),
+                t.0,
+                missing.len(),
+                t.1,
+                run.states_per_minute
+            );
+            Ok(())
+        })?;
+        let (episodes, states) = tally.into_inner().expect("not poisoned");
+        let run = record(episodes, states, true);
+        store
+            .write_manifest(Some(run.clone()))
+            .map_err(|e| e.to_string())?;
+        Ok(run)
     }
 
     /// Writes the preset's dataset under `out` and returns what each split holds.
@@ -273,6 +325,10 @@ impl Generator {
             all.push((plan.name.to_string(), counts));
         }
         self.reference(&out.join("spiderman"))?;
+        if let Some(store) = &self.store {
+            // The preset's seeds that were missing were simulated and kept: count them.
+            store.write_manifest(None).map_err(|e| e.to_string())?;
+        }
         let manifest = manifest(preset, &all, started.elapsed().as_secs_f64(), self.threads);
         let path = out.join("manifest.json");
         io(&path, write::text(&path, &manifest))?;
@@ -280,11 +336,29 @@ impl Generator {
     }
 
     fn states(&self, plan: &SplitPlan) -> Result<Vec<CableSample>, String> {
-        let episodes: Vec<(Tier, u64)> = plan
+        let mut episodes: Vec<(Tier, u64)> = plan
             .seeds
             .clone()
             .flat_map(|seed| Tier::ALL.into_iter().map(move |t| (t, seed)))
             .collect();
+        if plan.name == "train"
+            && let Some(store) = &self.store
+        {
+            // Every kept training episode of this plan renders, not only the preset's seeds:
+            // the data accumulates over runs.
+            for key in store.episodes().map_err(|e| e.to_string())? {
+                let same_plan =
+                    key.moves == plan.moves && key.approach_frames == plan.approach_frames;
+                if let Some(tier) = Tier::from_number(key.tier)
+                    && same_plan
+                    && !is_held_out(key.seed)
+                    && !episodes.contains(&(tier, key.seed))
+                {
+                    episodes.push((tier, key.seed));
+                }
+            }
+            episodes.sort_by_key(|&(t, seed)| (seed, t.number()));
+        }
         let finished = AtomicUsize::new(0);
         let per_episode = par_map(episodes.len(), self.threads, |i| {
             let (tier, seed) = episodes[i];
@@ -334,7 +408,7 @@ impl Generator {
                 .collect();
             write_states(&out.join(HELDOUT_STATES), &rest)?;
         }
-        let root = Rng::new(0x5eed_da7a ^ salt);
+        let root = split_rng(salt);
         let hulk_dir = out.join("hulk").join(plan.name);
         let loki_dir = out.join("loki").join(plan.name);
         let density_dir = out.join("spiderman").join(plan.name);
@@ -347,19 +421,7 @@ impl Generator {
         let hulk = par_map(hulk_jobs, self.threads, |j| {
             let state = &states[j / plan.hulk_views];
             let mut rng = root.fork(HULK_STREAM + j as u64);
-            let tools = state.tools.map(|t| t.map(|t| t.gripper()));
-            let (placed, placed_tools) =
-                place_with_tools(&state.points, tools, &self.camera, &mut rng);
-            let kp = keypoints(&placed, state.radius, &self.camera);
-            let mut rgb = vec![0u8; W * H * 3];
-            render_scene(
-                &kp.ordered,
-                state.radius,
-                placed_tools,
-                &self.camera,
-                rng.next_u64(),
-                &mut rgb,
-            )?;
+            let (rgb, kp) = self.hulk_frame(state, &mut rng)?;
             let path = hulk_dir.join("images").join(format!("{j:05}.png"));
             io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))?;
             let mut flat = [f32::NAN; 8];
@@ -511,6 +573,39 @@ impl Generator {
         Ok(counts)
     }
 
+    /// HULK frame `j` of the split salted `salt` (the `salt` and `j` of its `meta.csv` row's
+    /// split and index) rendered from `state`: the frame the generator wrote for it. A kept
+    /// state renders to the same frame in every later run.
+    pub fn render_hulk_frame(
+        &self,
+        state: &CableSample,
+        salt: u64,
+        j: usize,
+    ) -> Result<(Vec<u8>, Keypoints), String> {
+        self.hulk_frame(state, &mut split_rng(salt).fork(HULK_STREAM + j as u64))
+    }
+
+    /// A HULK frame of `state` in a placement and appearance drawn from `rng`, and its labels.
+    fn hulk_frame(
+        &self,
+        state: &CableSample,
+        rng: &mut Rng,
+    ) -> Result<(Vec<u8>, Keypoints), String> {
+        let tools = state.tools.map(|t| t.map(|t| t.gripper()));
+        let (placed, placed_tools) = place_with_tools(&state.points, tools, &self.camera, rng);
+        let kp = keypoints(&placed, state.radius, &self.camera);
+        let mut rgb = vec![0u8; W * H * 3];
+        render_scene(
+            &kp.ordered,
+            state.radius,
+            placed_tools,
+            &self.camera,
+            rng.next_u64(),
+            &mut rgb,
+        )?;
+        Ok((rgb, kp))
+    }
+
     /// I_ref: a knot-free cable with a single crossing, at the centre of the view.
     fn reference(&self, dir: &Path) -> Result<(), String> {
         let params = CableParams::default();
@@ -527,6 +622,25 @@ impl Generator {
         let path = dir.join("ref.png");
         io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))
     }
+}
+
+/// The random stream of a split (1: train, 2: val): every frame's placement and look forks
+/// from it by the frame's index.
+fn split_rng(salt: u64) -> Rng {
+    Rng::new(0x5eed_da7a ^ salt)
+}
+
+/// The CPU's model name, for the records of what ran where ("unknown" where /proc says none).
+fn cpu_name() -> String {
+    fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
 }
 
 fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads: usize) -> String {
@@ -583,9 +697,9 @@ mod tests {
         // whole dataset once). The generator takes 100 s to find that out on 2 cores; here the
         // knot source gives its answer at once, and counts how often it is asked.
         let guard = test_support::temp_dir("datagen_untie");
-        let dir = guard.path().join("cache");
+        let dir = guard.path().join("states");
         let config = StackConfig::defaults().unwrap();
-        let g = Generator::new(config, 1).unwrap().with_cache(&dir).unwrap();
+        let g = Generator::new(config, 1).unwrap().with_store(&dir).unwrap();
         let plan = Preset::named("full").unwrap().splits[0].clone();
         let asked = std::cell::Cell::new(0);
         let untieable = |tier: Tier, seed: u64| {
@@ -600,8 +714,13 @@ mod tests {
             .episode_states_from(&plan, Tier::T2, 13, &untieable)
             .unwrap();
         assert!(states.is_empty());
-        let cached = dir.join("train_t2_s13_m4a.jsonl");
-        assert_eq!(read_states(&cached).unwrap(), vec![]);
+        let key = EpisodeKey {
+            tier: 2,
+            seed: 13,
+            moves: 4,
+            approach_frames: true,
+        };
+        assert_eq!(g.store.as_ref().unwrap().read(&key).unwrap(), Some(vec![]));
         // The second time it is read, not tried again.
         assert!(
             g.episode_states_from(&plan, Tier::T2, 13, &untieable)
@@ -631,34 +750,82 @@ mod tests {
     }
 
     #[test]
-    fn a_cache_of_another_configuration_is_emptied_and_restamped() {
-        let guard = test_support::temp_dir("datagen_cache");
-        let dir = guard.path().join("cache");
+    fn a_store_of_another_configuration_is_refused_and_its_states_kept() {
+        let guard = test_support::temp_dir("datagen_store_config");
+        let dir = guard.path().join("states");
         let config = StackConfig::defaults().unwrap();
         let g = Generator::new(config.clone(), 1)
             .unwrap()
-            .with_cache(&dir)
+            .with_store(&dir)
             .unwrap();
-        assert_eq!(g.cache.as_deref(), Some(dir.as_path()));
-        let kept = dir.join("train_t1_s1_m4a.jsonl");
-        fs::write(&kept, "").unwrap();
-        // The same configuration keeps its episodes.
-        Generator::new(config.clone(), 1)
+        let key = EpisodeKey {
+            tier: 1,
+            seed: 1,
+            moves: 4,
+            approach_frames: true,
+        };
+        let store = g.store.as_ref().unwrap();
+        store.write(&key, &[]).unwrap();
+        store.write_manifest(None).unwrap();
+        // The same configuration reads what it kept.
+        let same = Generator::new(config.clone(), 1)
             .unwrap()
-            .with_cache(&dir)
+            .with_store(&dir)
             .unwrap();
-        assert!(kept.is_file());
-        // Another empties the cache first.
+        assert!(same.store.as_ref().unwrap().has(&key));
+        // Another is refused whole, and nothing kept is lost.
         let mut other = config;
         other.arm.grasp_height_m += 0.001;
-        Generator::new(other.clone(), 1)
-            .unwrap()
-            .with_cache(&dir)
-            .unwrap();
-        assert!(!kept.exists());
-        assert_eq!(
-            fs::read_to_string(dir.join("stamp.txt")).unwrap(),
-            cache_stamp(&other)
+        let refused = Generator::new(other, 1).unwrap().with_store(&dir);
+        assert!(matches!(refused, Err(StoreError::OtherStamp { .. })));
+        assert!(same.store.as_ref().unwrap().has(&key));
+    }
+
+    #[test]
+    fn adding_seeds_simulates_only_the_episodes_not_kept() {
+        let guard = test_support::temp_dir("datagen_add_seeds");
+        let dir = guard.path().join("states");
+        let config = StackConfig::defaults().unwrap();
+        let mut g = Generator::new(config, 2).unwrap().with_store(&dir).unwrap();
+        g.kept_knots = Some(test_support::knots::dir());
+        // The knots alone (no move): read from the suite's kept knots, nothing to settle.
+        let mut plan = Preset::named("smoke").unwrap().splits[1].clone();
+        plan.moves = 0;
+        plan.approach_frames = false;
+        let key = |tier, seed| EpisodeKey {
+            tier,
+            seed,
+            moves: 0,
+            approach_frames: false,
+        };
+        // Tier 3 seed 1 is kept already, with a state of its own: it must stay as it is.
+        let marker = CableSample::at_rest(
+            3,
+            1,
+            0,
+            crate::episodes::Source::Oracle,
+            vec![[0.0; 3], [0.01, 0.0, 0.0]],
         );
+        let store = g.store.as_ref().unwrap();
+        store
+            .write(&key(3, 1), std::slice::from_ref(&marker))
+            .unwrap();
+
+        let run = g.add_seeds(&plan, 1..=2).unwrap();
+        assert_eq!((run.episodes, run.states), (9, 9), "10 episodes, one kept");
+        assert!(run.finished);
+        assert_eq!(store.read(&key(3, 1)).unwrap(), Some(vec![marker]));
+        assert_eq!(
+            store.read(&key(5, 2)).unwrap().unwrap()[0].points,
+            knot_world(Tier::T5, 2, g.kept_knots.as_deref())
+                .unwrap()
+                .positions()
+        );
+        // Again: nothing left to simulate, and the manifest keeps both runs.
+        let again = g.add_seeds(&plan, 1..=2).unwrap();
+        assert_eq!((again.episodes, again.states), (0, 0));
+        let m = store.manifest().unwrap().unwrap();
+        assert_eq!((m.train_states, m.episodes), (10, 10));
+        assert_eq!(m.runs.len(), 2);
     }
 }

@@ -9,6 +9,7 @@ pub mod generate;
 pub mod loops;
 pub mod preset;
 pub mod states;
+pub mod store;
 pub mod views;
 pub mod write;
 

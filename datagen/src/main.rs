@@ -1,7 +1,12 @@
 //! datagen: writes the training datasets from the simulator.
 //!
 //! cargo run --release -p datagen -- --out data [--preset full|smoke] [--train-seeds 1-30]
-//!     [--threads N] [--config FILE] [--cache DIR] [--policy-states DIR] [--kept-knots DIR]
+//!     [--threads N] [--config FILE] [--states DIR] [--policy-states DIR] [--kept-knots DIR]
+//! cargo run --release -p datagen -- --states data/states --add-seeds 19-40
+//!
+//! With `--add-seeds` it simulates the episodes of those seeds that the store does not keep
+//! yet and adds them (and renders a dataset too when `--out` is given). Without it, it renders
+//! `--out` from every kept training episode, simulating the preset's seeds that are missing.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -14,9 +19,9 @@ use stack_config::StackConfig;
 #[derive(Debug, Parser)]
 #[command(name = "datagen")]
 struct Args {
-    /// Output folder.
+    /// Output folder of the rendered dataset (not needed with --add-seeds alone).
     #[arg(long)]
-    out: PathBuf,
+    out: Option<PathBuf>,
     /// How much data: full (what the shipped models were trained on) or smoke (a few of
     /// everything, for the test suite).
     #[arg(long, default_value = "full", value_parser = parse_preset)]
@@ -27,9 +32,15 @@ struct Args {
     /// The stack's configuration file (default: the built-in defaults).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Keep finished episodes here: a stopped run resumes, a rerun only renders.
+    /// The store of kept cable states (`data/states` in the repository): kept episodes are
+    /// read, not simulated again, and simulated ones are added; the train split renders every
+    /// kept training episode. A store made under other physics or configuration is refused.
     #[arg(long)]
-    cache: Option<PathBuf>,
+    states: Option<PathBuf>,
+    /// Simulate the episodes of these training seeds (first-last, every tier) that the store
+    /// lacks, and keep them.
+    #[arg(long, value_parser = datagen::preset::parse_train_seeds)]
+    add_seeds: Option<std::ops::RangeInclusive<u64>>,
     /// States a learned policy visited (`cargo run -p evaluation --bin dagger`), for the
     /// train split.
     #[arg(long)]
@@ -65,8 +76,8 @@ fn run(args: Args) -> Result<(), String> {
         None => StackConfig::defaults().map_err(|e| e.to_string())?,
     };
     let mut generator = Generator::new(config, args.threads)?;
-    if let Some(dir) = &args.cache {
-        generator = generator.with_cache(dir)?;
+    if let Some(dir) = &args.states {
+        generator = generator.with_store(dir).map_err(|e| e.to_string())?;
     }
     generator.policy_states = args.policy_states.clone();
     generator.kept_knots = args.kept_knots.clone();
@@ -74,7 +85,20 @@ fn run(args: Args) -> Result<(), String> {
         Some(seeds) => args.preset.clone().with_train_seeds(seeds),
         None => args.preset.clone(),
     };
-    let counts = generator.run(&preset, &args.out)?;
+    if let Some(seeds) = args.add_seeds.clone() {
+        let run = generator.add_seeds(&preset.splits[0], seeds)?;
+        println!(
+            "added {} states from {} episodes in {:.0} s with {} threads: {:.1} states a minute",
+            run.states, run.episodes, run.seconds, run.threads, run.states_per_minute
+        );
+    }
+    let Some(out) = &args.out else {
+        if args.add_seeds.is_none() {
+            return Err("nothing to do: give --out (render a dataset) or --add-seeds".into());
+        }
+        return Ok(());
+    };
+    let counts = generator.run(&preset, out)?;
     // Not log lines: what was written (each split, then the folder) is the binary's result, on
     // stdout; its progress is logged.
     for (split, c) in counts {
@@ -89,6 +113,6 @@ fn run(args: Args) -> Result<(), String> {
             c.density_frames
         );
     }
-    println!("wrote {}", args.out.display());
+    println!("wrote {}", out.display());
     Ok(())
 }

@@ -31,6 +31,15 @@ pub struct Preset {
 /// HULK's keypoints that LOKI has to correct.
 pub const CROP_JITTER_PX: f64 = 12.0;
 
+/// The seeds that never train: the model cards' held-out knots (1001-1006) and the table's
+/// (2001-2012).
+pub const HELD_OUT_SEEDS: std::ops::RangeInclusive<u64> = 1001..=2012;
+
+/// Whether `seed` is held out: evaluated on, never trained on.
+pub fn is_held_out(seed: u64) -> bool {
+    HELD_OUT_SEEDS.contains(&seed)
+}
+
 /// Why a range of training seeds was refused.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum SeedsError {
@@ -67,7 +76,7 @@ pub fn parse_train_seeds(s: &str) -> Result<std::ops::RangeInclusive<u64>, Seeds
     if a > b {
         return Err(SeedsError::Reversed(s.to_string()));
     }
-    if a <= 2012 && b >= 1001 {
+    if a <= *HELD_OUT_SEEDS.end() && b >= *HELD_OUT_SEEDS.start() {
         return Err(SeedsError::HeldOut(s.to_string()));
     }
     Ok(a..=b)

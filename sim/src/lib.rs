@@ -23,6 +23,13 @@ pub mod world;
 /// A point in the table frame, metres.
 pub type Point = [f64; 3];
 
+/// The world's dynamics, raised by hand whenever a change to them (the cable, its contacts, the
+/// tools as bodies, the grasp model) changes what a seeded episode does. Kept data made under
+/// another version is refused (datagen's store of cable states); the knots have their own
+/// version ([`knot_fixture::GENERATOR_VERSION`]), since a change to the tools alone leaves them
+/// as they were. 1: step 2's physics (generator 4 and the tools' friction budget of 9a92ad0).
+pub const PHYSICS_VERSION: u32 = 1;
+
 /// Most spheres a simulated cable may have (the capacity of `CableState`).
 pub const MAX_NODES: usize = 256;
 
