@@ -277,7 +277,7 @@ impl Generator {
                 threads: self.threads,
                 states_per_minute: (states as f64 / (seconds / 60.0).max(1e-9) * 10.0).round()
                     / 10.0,
-                cpu: cpu_name(),
+                cpu: platform::sched::cpu_model().unwrap_or_else(|| "unknown".into()),
             }
         };
         // The tally of finished episodes and their states; the manifest is rewritten under
@@ -628,19 +628,6 @@ impl Generator {
 /// from it by the frame's index.
 fn split_rng(salt: u64) -> Rng {
     Rng::new(0x5eed_da7a ^ salt)
-}
-
-/// The CPU's model name, for the records of what ran where ("unknown" where /proc says none).
-fn cpu_name() -> String {
-    fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
 }
 
 fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads: usize) -> String {

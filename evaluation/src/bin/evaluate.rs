@@ -308,15 +308,7 @@ struct Run<'a> {
 /// The CPU in words, from /proc/cpuinfo, and the cores this process may use: "AMD EPYC, 2
 /// cores". Timings in the table are this machine's.
 fn machine() -> String {
-    let model = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .unwrap_or_else(|| "an unknown CPU".into());
+    let model = platform::sched::cpu_model().unwrap_or_else(|| "an unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     format!("{model}, {cores} cores")
 }

@@ -1,4 +1,4 @@
-//! CPU placement of the calling thread.
+//! CPU placement of the calling thread, and what the CPU is.
 
 /// Pins the calling thread to one CPU. Fails (with the OS's reason) when the CPU does not exist
 /// or the process may not use it.
@@ -26,6 +26,17 @@ pub fn current_cpu() -> Option<usize> {
     // SAFETY: sched_getcpu has no preconditions.
     let cpu = unsafe { libc::sched_getcpu() };
     (cpu >= 0).then_some(cpu as usize)
+}
+
+/// The CPU's model name as `/proc/cpuinfo` gives it ("AMD EPYC"), or None where it names none:
+/// for the records of what ran where (tables, benchmark results, data manifests).
+pub fn cpu_model() -> Option<String> {
+    std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|t| {
+        t.lines()
+            .find(|l| l.starts_with("model name"))
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, v)| v.trim().to_string())
+    })
 }
 
 #[cfg(test)]
