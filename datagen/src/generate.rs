@@ -704,7 +704,7 @@ mod tests {
         let key = EpisodeKey {
             tier: 2,
             seed: 13,
-            moves: 4,
+            moves: plan.moves,
             approach_frames: true,
         };
         assert_eq!(g.store.as_ref().unwrap().read(&key).unwrap(), Some(vec![]));

@@ -99,7 +99,9 @@ impl Preset {
                         name: "train",
                         // With the DAgger round and the training, a retrain in 2 hours on 2 cores.
                         seeds: 1..=18,
-                        moves: 4,
+                        // Step 2's knots take 3-7 Node Deletions (O's medians on the held-out
+                        // table): eight moves reach the late, loose states as well.
+                        moves: 8,
                         approach_frames: true,
                         hulk_views: 4,
                         cylinder_crops: 8000,
@@ -109,7 +111,7 @@ impl Preset {
                     SplitPlan {
                         name: "val",
                         seeds: 1001..=1006,
-                        moves: 4,
+                        moves: 8,
                         approach_frames: true,
                         hulk_views: 2,
                         cylinder_crops: 600,
