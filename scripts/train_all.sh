@@ -101,8 +101,9 @@ T=$(date +%s)
 "$BIN_DIR/dagger" --out "$CACHE/dagger" "${DAGGER[@]}"
 echo "[train_all] DAgger states in $(( $(date +%s) - T )) s"
 T=$(date +%s)
-# The rendered dataset is made anew; the kept states inside data/ stay.
-find "$DATA" -mindepth 1 -maxdepth 1 ! -path "$STATES" -exec rm -rf {} + 2>/dev/null || true
+# The rendered dataset is made anew: only what datagen renders is removed, never the kept
+# states (data/states/ lies inside data/).
+for f in hulk loki spiderman manifest.json heldout_states.jsonl; do rm -rf "${DATA:?}/$f"; done
 "$BIN_DIR/datagen" --out "$DATA" --preset "$PRESET" --states "$STATES" \
   --policy-states "$CACHE/dagger" "${DATAGEN_SEEDS[@]}" "${KEPT_KNOTS[@]}"
 echo "[train_all] datagen in $(( $(date +%s) - T )) s"

@@ -260,7 +260,9 @@ impl Generator {
             seeds.start(),
             seeds.end(),
             missing.len(),
-            (seeds.end() + 1 - seeds.start()) * Tier::ALL.len() as u64
+            (seeds.end() - seeds.start())
+                .saturating_add(1)
+                .saturating_mul(Tier::ALL.len() as u64)
         );
         let started_unix_ns = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)

@@ -257,7 +257,21 @@ impl StateStore {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
             Err(e) => return Err(io_error(&path, e)),
         };
-        decode_file(&bytes, &self.stamp, &path).map(Some)
+        let states = decode_file(&bytes, &self.stamp, &path)?;
+        // A file renamed or copied under another episode's name is not that episode.
+        if let Some(s) = states
+            .iter()
+            .find(|s| s.tier != key.tier || s.seed != key.seed)
+        {
+            return Err(StoreError::Malformed {
+                path: path.display().to_string(),
+                why: format!(
+                    "holds a state of tier {} seed {}, not tier {} seed {}",
+                    s.tier, s.seed, key.tier, key.seed
+                ),
+            });
+        }
+        Ok(Some(states))
     }
 
     /// Keeps `states` as `key`'s episode, whole or not at all: a temporary file renamed into
@@ -537,6 +551,9 @@ impl Reader<'_> {
         };
         let crossings = self.u32()? as usize;
         let radius = self.f64()?;
+        if radius <= 0.0 {
+            return Err(format!("cable radius {radius}"));
+        }
         let n = self.u32()? as usize;
         if !(2..=sim::MAX_NODES).contains(&n) {
             return Err(format!("{n} spheres (2 to {} allowed)", sim::MAX_NODES));
@@ -642,6 +659,14 @@ mod tests {
         s.write(&key(2, 1001), &[sample(1001, Phase::Rest)])
             .unwrap();
         assert!(s.has(&key(2, 7)) && !s.has(&key(1, 7)));
+        // A file copied under another episode's name is refused, not taken for that episode.
+        fs::create_dir_all(s.dir().join("t4")).unwrap();
+        fs::copy(s.path(&key(2, 7)), s.path(&key(4, 7))).unwrap();
+        assert!(matches!(
+            s.read(&key(4, 7)),
+            Err(StoreError::Malformed { .. })
+        ));
+        fs::remove_file(s.path(&key(4, 7))).unwrap();
         assert_eq!(s.read(&key(2, 7)).unwrap(), Some(states));
         assert_eq!(
             s.episodes().unwrap(),
@@ -688,7 +713,7 @@ mod tests {
     fn states_of_another_stamp_are_refused_not_mixed_in() {
         let (guard, s) = store("stamp", "physics 1");
         let key = EpisodeKey {
-            tier: 1,
+            tier: 2,
             seed: 3,
             moves: 4,
             approach_frames: true,
