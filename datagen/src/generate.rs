@@ -24,7 +24,9 @@ use crate::loops::looped_cable;
 use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan, is_held_out};
 use crate::states::{read_states, state_files, write_states};
 use crate::store::{self, EpisodeKey, RunRecord, StateStore, StoreError};
-use crate::views::{Keypoints, keypoints, place, place_with_tools, render_cable, render_scene};
+use crate::views::{
+    Keypoints, Variation, keypoints, place, place_with_tools, render_cable, render_scene_as,
+};
 use crate::write;
 
 const W: usize = 640;
@@ -61,6 +63,8 @@ const HULK_STREAM: u64 = 1 << 40;
 const CYLINDER_STREAM: u64 = 2 << 40;
 const DENSITY_STREAM: u64 = 3 << 40;
 const LOOP_STREAM: u64 = 4 << 40;
+/// Each varied frame's `Variation`, its own stream: the default-look frames stay as they were.
+const VARIATION_STREAM: u64 = 5 << 40;
 
 /// What was written, for the manifest and the log.
 #[derive(Debug, Default, Clone)]
@@ -316,7 +320,9 @@ impl Generator {
     pub fn run(&self, preset: &Preset, out: &Path) -> Result<Vec<(String, Counts)>, String> {
         let started = Instant::now();
         let mut all = Vec::new();
-        for (k, plan) in preset.splits.iter().enumerate() {
+        let varied = preset.splits[1].varied_twin();
+        let plans: Vec<&SplitPlan> = preset.splits.iter().chain([&varied]).collect();
+        for (k, plan) in plans.iter().enumerate() {
             let t = Instant::now();
             let counts = self.split(plan, k as u64 + 1, out)?;
             tracing::info!(
@@ -331,7 +337,13 @@ impl Generator {
             // The preset's seeds that were missing were simulated and kept: count them.
             store.write_manifest(None).map_err(|e| e.to_string())?;
         }
-        let manifest = manifest(preset, &all, started.elapsed().as_secs_f64(), self.threads);
+        let manifest = manifest(
+            preset,
+            &plans,
+            &all,
+            started.elapsed().as_secs_f64(),
+            self.threads,
+        );
         let path = out.join("manifest.json");
         io(&path, write::text(&path, &manifest))?;
         Ok(all)
@@ -423,7 +435,10 @@ impl Generator {
         let hulk = par_map(hulk_jobs, self.threads, |j| {
             let state = &states[j / plan.hulk_views];
             let mut rng = root.fork(HULK_STREAM + j as u64);
-            let (rgb, kp) = self.hulk_frame(state, &mut rng)?;
+            let variation = plan
+                .is_varied(j % plan.hulk_views, plan.hulk_views)
+                .then(|| Variation::draw(&mut root.fork(VARIATION_STREAM + j as u64)));
+            let (rgb, kp) = self.hulk_frame(state, variation.as_ref(), &mut rng)?;
             let path = hulk_dir.join("images").join(format!("{j:05}.png"));
             io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))?;
             let mut flat = [f32::NAN; 8];
@@ -453,14 +468,15 @@ impl Generator {
                 });
             }
             let row = format!(
-                "{j},{},{},{},{},{},{},{}",
+                "{j},{},{},{},{},{},{},{},{}",
                 state.tier,
                 state.seed,
                 state.step,
                 j % plan.hulk_views,
                 state.crossings,
                 state.source.name(),
-                state.phase.name()
+                state.phase.name(),
+                look_name(variation.is_some())
             );
             Ok((row, kp.pixels[2].is_some(), crops))
         })?;
@@ -501,7 +517,7 @@ impl Generator {
             &path,
             write::csv(
                 &path,
-                "index,tier,seed,step,view,crossings,source,phase",
+                "index,tier,seed,step,view,crossings,source,phase,look",
                 &hulk_rows,
             ),
         )?;
@@ -559,49 +575,81 @@ impl Generator {
                 let crossings = CableGraph::from_cable(&cable, params.radius).crossing_count();
                 (cable, params.radius, 0, k, 0, crossings, rng)
             };
-            let placed = place(&points, &self.camera, &mut rng);
+            let view =
+                (if j < state_jobs { j } else { j - state_jobs }) % plan.density_views.max(1);
+            let variation = plan.is_varied(view, plan.density_views).then(|| {
+                Variation::draw(&mut root.fork(VARIATION_STREAM + (DENSITY_STREAM | j as u64)))
+            });
+            let camera = variation
+                .as_ref()
+                .map_or(self.camera, |v| v.camera(&self.camera));
+            let placed = place(&points, &camera, &mut rng);
             let mut rgb = vec![0u8; W * H * 3];
-            render_cable(&placed, radius, &self.camera, rng.next_u64(), &mut rgb)?;
+            render_scene_as(
+                variation.as_ref(),
+                &placed,
+                radius,
+                [None, None],
+                &camera,
+                rng.next_u64(),
+                &mut rgb,
+            )?;
             let path = density_dir.join("images").join(format!("{j:05}.png"));
             io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))?;
-            Ok(format!("{j},{crossings},{tier},{seed},{step}"))
+            Ok(format!(
+                "{j},{crossings},{tier},{seed},{step},{}",
+                look_name(variation.is_some())
+            ))
         })?;
         counts.density_frames = density.len();
         let path = density_dir.join("meta.csv");
         io(
             &path,
-            write::csv(&path, "index,crossings,tier,seed,step", &density),
+            write::csv(&path, "index,crossings,tier,seed,step,look", &density),
         )?;
         Ok(counts)
     }
 
-    /// HULK frame `j` of the split salted `salt` (the `salt` and `j` of its `meta.csv` row's
-    /// split and index) rendered from `state`: the frame the generator wrote for it. A kept
-    /// state renders to the same frame in every later run.
+    /// HULK frame `j` of the split `plan` salted `salt` (the `salt` and `j` of its `meta.csv`
+    /// row's split and index) rendered from `state`: the frame the generator wrote for it. A
+    /// kept state renders to the same frame in every later run.
     pub fn render_hulk_frame(
         &self,
         state: &CableSample,
+        plan: &SplitPlan,
         salt: u64,
         j: usize,
     ) -> Result<(Vec<u8>, Keypoints), String> {
-        self.hulk_frame(state, &mut split_rng(salt).fork(HULK_STREAM + j as u64))
+        let root = split_rng(salt);
+        let variation = plan
+            .is_varied(j % plan.hulk_views, plan.hulk_views)
+            .then(|| Variation::draw(&mut root.fork(VARIATION_STREAM + j as u64)));
+        self.hulk_frame(
+            state,
+            variation.as_ref(),
+            &mut root.fork(HULK_STREAM + j as u64),
+        )
     }
 
-    /// A HULK frame of `state` in a placement and appearance drawn from `rng`, and its labels.
+    /// A HULK frame of `state` in a placement and appearance drawn from `rng`, varied by
+    /// `variation` where given, and its labels (through the camera the frame is seen by).
     fn hulk_frame(
         &self,
         state: &CableSample,
+        variation: Option<&Variation>,
         rng: &mut Rng,
     ) -> Result<(Vec<u8>, Keypoints), String> {
+        let camera = variation.map_or(self.camera, |v| v.camera(&self.camera));
         let tools = state.tools.map(|t| t.map(|t| t.gripper()));
-        let (placed, placed_tools) = place_with_tools(&state.points, tools, &self.camera, rng);
-        let kp = keypoints(&placed, state.radius, &self.camera);
+        let (placed, placed_tools) = place_with_tools(&state.points, tools, &camera, rng);
+        let kp = keypoints(&placed, state.radius, &camera);
         let mut rgb = vec![0u8; W * H * 3];
-        render_scene(
+        render_scene_as(
+            variation,
             &kp.ordered,
             state.radius,
             placed_tools,
-            &self.camera,
+            &camera,
             rng.next_u64(),
             &mut rgb,
         )?;
@@ -626,24 +674,36 @@ impl Generator {
     }
 }
 
-/// The random stream of a split (1: train, 2: val): every frame's placement and look forks
+/// The `look` column of a frame's row.
+fn look_name(varied: bool) -> &'static str {
+    if varied { "varied" } else { "default" }
+}
+
+/// The random stream of a split (1: train, 2: val, 3: val_varied): every frame's placement and look forks
 /// from it by the frame's index.
 fn split_rng(salt: u64) -> Rng {
     Rng::new(0x5eed_da7a ^ salt)
 }
 
-fn manifest(preset: &Preset, splits: &[(String, Counts)], seconds: f64, threads: usize) -> String {
+fn manifest(
+    preset: &Preset,
+    plans: &[&SplitPlan],
+    splits: &[(String, Counts)],
+    seconds: f64,
+    threads: usize,
+) -> String {
     let mut s = format!(
         "{{\n  \"generator\": \"datagen {}\",\n  \"preset\": \"{}\",\n  \"threads\": {threads},\n  \"seconds\": {seconds:.1},\n  \"splits\": {{\n",
         env!("CARGO_PKG_VERSION"),
         preset.name
     );
-    for (k, ((name, c), plan)) in splits.iter().zip(&preset.splits).enumerate() {
+    for (k, ((name, c), plan)) in splits.iter().zip(plans).enumerate() {
         s.push_str(&format!(
-            "    \"{name}\": {{\"seeds\": [{}, {}], \"tiers\": [1, 2, 3, 4, 5], \"oracle_moves\": {}, \"states\": {}, \"approach_states\": {}, \"policy_states\": {}, \"hulk_frames\": {}, \"hulk_with_node_deletion\": {}, \"loki_crops\": {}, \"density_frames\": {}}}{}\n",
+            "    \"{name}\": {{\"seeds\": [{}, {}], \"tiers\": [1, 2, 3, 4, 5], \"oracle_moves\": {}, \"varied_views\": {}, \"states\": {}, \"approach_states\": {}, \"policy_states\": {}, \"hulk_frames\": {}, \"hulk_with_node_deletion\": {}, \"loki_crops\": {}, \"density_frames\": {}}}{}\n",
             plan.seeds.start(),
             plan.seeds.end(),
             plan.moves,
+            plan.varied_views,
             c.states,
             c.approach_states,
             c.policy_states,

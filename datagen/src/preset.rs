@@ -19,6 +19,30 @@ pub struct SplitPlan {
     pub density_views: usize,
     /// SPiDERMan frames of knot-free looped cables (0 to 3 crossings).
     pub looped_cables: usize,
+    /// Of each state's HULK and SPiDERMan views (and of the looped cables, counted by the
+    /// same number of views), the last `varied_views` are varied (`views::Variation`): a
+    /// real camera will differ from the renderer. The others are the renderer's own look.
+    pub varied_views: usize,
+}
+
+impl SplitPlan {
+    /// Whether view `view` of `views` is varied.
+    pub fn is_varied(&self, view: usize, views: usize) -> bool {
+        view + self.varied_views >= views.max(1)
+    }
+
+    /// The held-out split again in the varied look, every view: `val_varied`, reported beside
+    /// the default look. Its LOKI crops are those of its frames (no synthetic cylinders), and
+    /// it has no looped cables.
+    pub fn varied_twin(&self) -> SplitPlan {
+        SplitPlan {
+            name: "val_varied",
+            varied_views: self.hulk_views.max(self.density_views),
+            cylinder_crops: 0,
+            looped_cables: 0,
+            ..self.clone()
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -107,6 +131,8 @@ impl Preset {
                         cylinder_crops: 8000,
                         density_views: 6,
                         looped_cables: 600,
+                        // Half the HULK frames, a third of SPiDERMan's.
+                        varied_views: 2,
                     },
                     SplitPlan {
                         name: "val",
@@ -117,6 +143,7 @@ impl Preset {
                         cylinder_crops: 600,
                         density_views: 4,
                         looped_cables: 60,
+                        varied_views: 0,
                     },
                 ],
             }),
@@ -132,6 +159,7 @@ impl Preset {
                         cylinder_crops: 40,
                         density_views: 2,
                         looped_cables: 8,
+                        varied_views: 1,
                     },
                     SplitPlan {
                         name: "val",
@@ -142,6 +170,7 @@ impl Preset {
                         cylinder_crops: 10,
                         density_views: 1,
                         looped_cables: 4,
+                        varied_views: 0,
                     },
                 ],
             }),

@@ -147,7 +147,8 @@ pub fn render_cable(
     render_scene(points, radius, [None, None], camera, appearance_seed, rgb)
 }
 
-/// Renders the cable and the tools given (None: that tool is not drawn).
+/// Renders the cable and the tools given (None: that tool is not drawn), in the renderer's
+/// own look: what the simulated camera shows.
 pub fn render_scene(
     points: &[Point],
     radius: f64,
@@ -169,6 +170,175 @@ pub fn render_scene(
         rgb,
     )
     .map_err(|e| e.to_string())
+}
+
+/// How far a real camera's frame may depart from the renderer's, drawn per frame of a
+/// varied look: the models must not depend on the renderer's exact look. The ranges go past
+/// the renderer's own (`Appearance::from_seed`) where a lab's camera does: dimmer or harsher
+/// light, a tinted white balance, a mottled foam mat, a soft focus, a noisier sensor, and a
+/// camera pose off by up to the registration's error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variation {
+    /// Scale of the focal length: the camera's height off by up to 1.5 % (4.8 px at the
+    /// frame's edge, within `calibration.max_rms_error_px` = 2 px rms over the table).
+    pub focal_scale: f64,
+    /// Shift of the principal point, pixels (the registration's translation error).
+    pub principal_shift_px: [f64; 2],
+    pub light_scale: f64,
+    pub ambient_scale: f64,
+    /// Radians above the table (the renderer draws 0.6-1.4).
+    pub light_elevation: f64,
+    /// The table's pattern: amplitude and wavelengths (px) of the foam's mottling.
+    pub table_pattern_amplitude: f64,
+    pub table_pattern_wavelength_px: [f64; 2],
+    /// White balance, per channel.
+    pub tint: [f64; 3],
+    /// Gaussian blur of the optics, pixels (0: sharp).
+    pub blur_sigma_px: f64,
+    /// Sensor noise after the blur, grey levels (the renderer draws 0.8-5).
+    pub noise_sigma: f64,
+    /// Seed of the noise.
+    pub noise_seed: u64,
+}
+
+impl Variation {
+    pub fn draw(rng: &mut Rng) -> Self {
+        Self {
+            focal_scale: rng.uniform(0.985, 1.015),
+            principal_shift_px: [rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0)],
+            light_scale: rng.uniform(0.6, 1.35),
+            ambient_scale: rng.uniform(0.6, 1.5),
+            light_elevation: rng.uniform(0.35, 1.5),
+            table_pattern_amplitude: rng.uniform(0.05, 0.3),
+            table_pattern_wavelength_px: [rng.uniform(30.0, 400.0), rng.uniform(30.0, 400.0)],
+            tint: [
+                rng.uniform(0.85, 1.15),
+                rng.uniform(0.9, 1.1),
+                rng.uniform(0.85, 1.15),
+            ],
+            blur_sigma_px: if rng.unit() < 0.25 {
+                0.0
+            } else {
+                rng.uniform(0.4, 1.6)
+            },
+            noise_sigma: rng.uniform(1.0, 9.0),
+            noise_seed: rng.next_u64(),
+        }
+    }
+
+    /// The camera this frame is seen through.
+    pub fn camera(&self, registered: &CameraModel) -> CameraModel {
+        CameraModel {
+            focal_px: registered.focal_px * self.focal_scale,
+            principal: [
+                registered.principal[0] + self.principal_shift_px[0],
+                registered.principal[1] + self.principal_shift_px[1],
+            ],
+            ..*registered
+        }
+    }
+
+    /// The renderer's appearance of `seed` with this frame's light and table; its noise is
+    /// left to `finish`, after the blur, as a sensor adds it.
+    pub fn appearance(&self, seed: u64) -> Appearance {
+        let mut a = Appearance::from_seed(seed);
+        let azimuth = a.light_dir[1].atan2(a.light_dir[0]);
+        let (s, c) = self.light_elevation.sin_cos();
+        a.light_dir = [c * azimuth.cos(), c * azimuth.sin(), s];
+        a.light_intensity *= self.light_scale;
+        a.ambient *= self.ambient_scale;
+        a.table_pattern_amplitude = self.table_pattern_amplitude;
+        a.table_pattern_wavelength_px = self.table_pattern_wavelength_px;
+        a.noise_sigma = 0.0;
+        a
+    }
+
+    /// The optics and the sensor on a rendered frame: blur, white balance, noise.
+    pub fn finish(&self, rgb: &mut [u8], width: usize, height: usize) {
+        if self.blur_sigma_px > 0.0 {
+            gaussian_blur(rgb, width, height, self.blur_sigma_px);
+        }
+        let mut rng = Rng::new(self.noise_seed);
+        for px in rgb.chunks_exact_mut(3) {
+            for (c, v) in px.iter_mut().enumerate() {
+                let x = *v as f64 * self.tint[c] + self.noise_sigma * rng.normal();
+                *v = x.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// Separable Gaussian blur of an RGB8 image in place, edges clamped.
+fn gaussian_blur(rgb: &mut [u8], width: usize, height: usize, sigma: f64) {
+    let r = (3.0 * sigma).ceil() as isize;
+    let mut kernel: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let sum: f64 = kernel.iter().sum();
+    kernel.iter_mut().for_each(|k| *k /= sum);
+    let mut tmp = vec![0f64; rgb.len()];
+    let at = |x: isize, y: usize, c: usize, w: usize| {
+        (y * w + x.clamp(0, w as isize - 1) as usize) * 3 + c
+    };
+    for y in 0..height {
+        for x in 0..width {
+            for c in 0..3 {
+                tmp[(y * width + x) * 3 + c] = kernel
+                    .iter()
+                    .enumerate()
+                    .map(|(k, w)| w * rgb[at(x as isize + k as isize - r, y, c, width)] as f64)
+                    .sum();
+            }
+        }
+    }
+    for y in 0..height {
+        for x in 0..width {
+            for c in 0..3 {
+                let v: f64 = kernel
+                    .iter()
+                    .enumerate()
+                    .map(|(k, w)| {
+                        let yy =
+                            (y as isize + k as isize - r).clamp(0, height as isize - 1) as usize;
+                        w * tmp[(yy * width + x) * 3 + c]
+                    })
+                    .sum();
+                rgb[(y * width + x) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// Renders the cable and the tools given in the renderer's look (`variation` None) or varied
+/// by `variation`; `camera` is the one the frame is seen through (`Variation::camera` of the
+/// registered one, for a varied frame: every label of the frame is computed through it).
+pub fn render_scene_as(
+    variation: Option<&Variation>,
+    points: &[Point],
+    radius: f64,
+    grippers: [Option<GripperView>; 2],
+    camera: &CameraModel,
+    appearance_seed: u64,
+    rgb: &mut [u8],
+) -> Result<(), String> {
+    let Some(v) = variation else {
+        return render_scene(points, radius, grippers, camera, appearance_seed, rgb);
+    };
+    let scene = Scene {
+        nodes: points,
+        radius,
+        grippers,
+    };
+    render(
+        &scene,
+        &v.appearance(appearance_seed),
+        camera,
+        appearance_seed,
+        rgb,
+    )
+    .map_err(|e| e.to_string())?;
+    v.finish(rgb, camera.width as usize, camera.height as usize);
+    Ok(())
 }
 
 #[cfg(test)]
@@ -220,5 +390,60 @@ mod tests {
         );
         // A cable along x: jaws close across it, along the image's y.
         assert!((k.angles_deg[0].unwrap() - 90.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_varied_frame_differs_in_look_and_its_labels_follow_its_camera() {
+        let points = straight(60);
+        let mut rng = Rng::new(11);
+        let v = Variation::draw(&mut rng);
+        let seen = v.camera(&camera());
+        let (mut plain, mut varied) = (vec![0u8; 640 * 480 * 3], vec![0u8; 640 * 480 * 3]);
+        render_scene_as(
+            None,
+            &points,
+            0.0025,
+            [None, None],
+            &camera(),
+            5,
+            &mut plain,
+        )
+        .unwrap();
+        render_scene_as(
+            Some(&v),
+            &points,
+            0.0025,
+            [None, None],
+            &seen,
+            5,
+            &mut varied,
+        )
+        .unwrap();
+        let differing = plain.iter().zip(&varied).filter(|(a, b)| a != b).count();
+        assert!(differing > plain.len() / 2, "{differing} bytes differ");
+        // The label is where the varied camera sees the cable's end, not the registered one.
+        let (k, k0) = (
+            keypoints(&points, 0.0025, &seen),
+            keypoints(&points, 0.0025, &camera()),
+        );
+        let end = seen.project(points[0]);
+        assert_eq!(k.pixels[0], Some(end));
+        let moved = (end[0] - k0.pixels[0].unwrap()[0]).hypot(end[1] - k0.pixels[0].unwrap()[1]);
+        assert!(moved > 0.0 && moved < 10.0, "moved {moved} px");
+    }
+
+    #[test]
+    fn the_blur_keeps_a_flat_image_and_spreads_a_point() {
+        let mut flat = vec![77u8; 9 * 7 * 3];
+        gaussian_blur(&mut flat, 9, 7, 1.2);
+        assert!(flat.iter().all(|&v| v == 77));
+        let mut dot = vec![0u8; 9 * 9 * 3];
+        dot[(4 * 9 + 4) * 3] = 255;
+        gaussian_blur(&mut dot, 9, 9, 1.0);
+        let (centre, beside) = (dot[(4 * 9 + 4) * 3], dot[(4 * 9 + 5) * 3]);
+        assert!(
+            centre < 255 && beside > 0 && beside < centre,
+            "{centre} {beside}"
+        );
     }
 }

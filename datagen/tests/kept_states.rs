@@ -21,6 +21,8 @@ fn knots_only() -> Preset {
         cylinder_crops: 1,
         density_views: 1,
         looped_cables: 1,
+        // One view of each state in the varied look: it re-renders exactly too.
+        varied_views: 1,
     };
     Preset {
         name: "test",
@@ -112,7 +114,9 @@ fn a_kept_state_renders_to_the_frame_the_generator_wrote_and_kept_seeds_are_rend
             .unwrap()
             .expect("every rendered episode is kept");
         let state = &states[0];
-        let (rgb, _) = generator.render_hulk_frame(state, 1, j).unwrap();
+        let (rgb, _) = generator
+            .render_hulk_frame(state, &knots_only().splits[0], 1, j)
+            .unwrap();
         let written = read_png(&out.join(format!("hulk/train/images/{j:05}.png")));
         assert!(
             rgb == written,

@@ -62,8 +62,19 @@ def render(m):
     out += ["", "## Held-out metrics (val split, through the exported ONNX model in ONNX Runtime)", ""]
     out += _table(["metric", "value", "target", "met"],
                   [[t["metric"], t["value"], t["target"], "met" if t["met"] else "missed"] for t in m["targets"]])
+    varied = m["eval"].get("varied_look")
+    if varied:
+        out += ["", "The same held-out states in the varied look (`val_varied`: light, white balance, foam, "
+                "camera pose within the registration's error, blur, sensor noise; reported, never selected on):", ""]
+        out += _table(["metric", "value", "target", "met"],
+                      [[t["metric"], t["value"], t["target"], "met" if t["met"] else "missed"]
+                       for t in varied["targets"]])
     out += ["", "All measured values:", ""]
-    out += [f"- {k}: {_fmt(v) if not isinstance(v, dict) else json.dumps(v)}" for k, v in m["eval"].items()]
+    out += [f"- {k}: {_fmt(v) if not isinstance(v, dict) else json.dumps(v)}" for k, v in m["eval"].items()
+            if k != "varied_look"]
+    if varied:
+        out += [f"- varied look, {k}: {_fmt(v) if not isinstance(v, dict) else json.dumps(v)}"
+                for k, v in varied.items() if k != "targets"]
 
     out += ["", "## Interface", ""]
     for kind in ("inputs", "outputs"):

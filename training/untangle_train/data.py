@@ -69,6 +69,20 @@ def hulk_items(data_dir, limit=0):
     return train, val
 
 
+def varied_split(data_dir):
+    """The held-out split in the varied look (`val_varied/`, written by the generator beside
+    `val/`: the same states, as a real camera could differ from the renderer), or None."""
+    d = Path(data_dir) / "val_varied"
+    return d if d.is_dir() else None
+
+
+def hulk_split_items(split_dir, limit=0):
+    """(image path, keypoints path) of one split folder of the generator's layout."""
+    split_dir = Path(split_dir)
+    items = [(p, split_dir / "keypoints" / (p.stem + ".npy")) for p in _image_files(split_dir)]
+    return items[:limit] if limit else items
+
+
 def hulk_frame(item, order):
     """One HULK example: (RGB uint8 [480, 640, 3], keypoints float32 [4, 2] in our row order).
 

@@ -21,7 +21,7 @@ from . import report, trainer
 from .augment import photometric
 from .common import (FRAME_H, FRAME_W, HULK_DECODE_STEP, decode_heatmaps, gaussian_target,
                      heatmap_cross_entropy, normalise, percentile, preprocess)
-from .data import hulk_frame, hulk_items, load_hulk_pooled
+from .data import hulk_frame, hulk_items, hulk_split_items, load_hulk_pooled, varied_split
 from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decode_counts, run_both,
                      session)
 from .layers import Residual, conv_bn, up2
@@ -218,6 +218,11 @@ def main(argv=None):
     example = torch.zeros(1, 3, FRAME_H, FRAME_W)
     export_onnx(model_cpu, example, out / "hulk.onnx", "image", ["heatmaps"])
     evaluation, check = evaluate(model_cpu, out / "hulk.onnx", val_items, order, threads)
+    varied = varied_split(args.data)
+    if varied is not None:
+        # The same held-out states as a real camera could show them: reported, not selected on.
+        ev = evaluate(model_cpu, out / "hulk.onnx", hulk_split_items(varied, args.limit), order, threads)[0]
+        evaluation["varied_look"] = {**ev, "targets": targets(ev)}
     return report.finish("hulk", argv, out, model_cpu, example,
                          report.data_info(args.data, len(train_items), len(val_items)), train, evaluation,
                          check, targets(evaluation), {**INTERFACE, "architecture": architecture(args.size)},

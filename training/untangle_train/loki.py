@@ -19,7 +19,7 @@ from . import report, trainer
 from .augment import photometric
 from .common import (LOKI_DECODE_STEP, angle_error_deg, decode_angle, decode_heatmaps,
                      gaussian_target, heatmap_cross_entropy, normalise, percentile, preprocess)
-from .data import load_loki
+from .data import load_loki, varied_split
 from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decode_counts, run_both,
                      session)
 from .layers import Residual, conv_bn, up2
@@ -153,6 +153,11 @@ def main(argv=None):
     example = torch.zeros(1, 3, CROP, CROP)
     export_onnx(model_cpu, example, out / "loki.onnx", "crop", ["angle", "offset_heatmap"])
     evaluation, check = evaluate(model_cpu, out / "loki.onnx", *val, threads)
+    varied = varied_split(args.data)
+    if varied is not None:
+        # The crops of the varied held-out frames: reported, not selected on.
+        ev = evaluate(model_cpu, out / "loki.onnx", *load_loki(varied, args.limit), threads)[0]
+        evaluation["varied_look"] = {**ev, "targets": targets(ev)}
     return report.finish("loki", argv, out, model_cpu, example,
                          report.data_info(args.data, len(tr_c), len(va_c)), info, evaluation, check,
                          targets(evaluation), INTERFACE, total.seconds(), batches=(1, 4))

@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from . import report, trainer
 from .augment import photometric
 from .common import FRAME_H, FRAME_W, normalise, preprocess
-from .data import load_rgb, load_spiderman_pooled, spiderman_items
+from .data import load_rgb, load_spiderman_pooled, spiderman_items, varied_split
 from .export import OutputDiff, export_onnx, run_both, session
 from .layers import conv_bn
 
@@ -196,6 +196,12 @@ def main(argv=None):
     export_onnx(model_cpu, example, out / "spiderman.onnx", "image", ["score"])
     shutil.copyfile(ref_path, out / "spiderman_ref.png")
     evaluation, check = evaluate(model_cpu, out / "spiderman.onnx", va_paths, va_c, ref_path, threads)
+    varied = varied_split(args.data)
+    if varied is not None:
+        # The varied held-out frames: reported, not selected on.
+        ev = evaluate(model_cpu, out / "spiderman.onnx", *spiderman_items(varied, args.limit), ref_path,
+                      threads)[0]
+        evaluation["varied_look"] = {**ev, "targets": targets(ev)}
     return report.finish("spiderman", argv, out, model_cpu, example,
                          report.data_info(args.data, len(tr_paths), len(va_paths)), info, evaluation, check,
                          targets(evaluation), {**INTERFACE, "architecture": architecture(args.size)},
