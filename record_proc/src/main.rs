@@ -64,6 +64,13 @@ fn main() -> ExitCode {
             .unwrap_or_else(|| Path::new(&config.record.dir).to_path_buf())
             .join(timestamped_name())
     });
+    // The recording must never cost the robot a decision: its PNG encoding and writes run
+    // only on CPU time that perception, the planner and the arm leave (its threads, started
+    // after this, inherit it). A recorder that falls behind loses frames and counts them.
+    match platform::sched::run_in_idle_time() {
+        Ok(()) => tracing::info!("recording in idle CPU time only (SCHED_IDLE)"),
+        Err(e) => tracing::warn!("recording at normal priority: {e}"),
+    }
     let started = std::time::Instant::now();
     match record_proc::run_recorder(&config, &path) {
         Ok(stats) => {

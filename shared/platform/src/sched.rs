@@ -39,9 +39,45 @@ pub fn cpu_model() -> Option<String> {
     })
 }
 
+/// Moves the calling thread, and every thread it starts afterwards, to `SCHED_IDLE`: it then
+/// runs only on CPU time no other thread of the machine wants. For work that must never cost
+/// the robot a decision (the recorder's encoding beside perception and the planner on a
+/// 2-core PC). Fails with the OS's reason.
+pub fn run_in_idle_time() -> Result<(), String> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler reads the param it is given; pid 0 is the calling thread.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {
+        return Err(format!(
+            "cannot take SCHED_IDLE: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(())
+}
+
+/// Whether the calling thread runs in idle time only (`run_in_idle_time`).
+pub fn runs_in_idle_time() -> bool {
+    // SAFETY: sched_getscheduler has no preconditions; pid 0 is the calling thread.
+    unsafe { libc::sched_getscheduler(0) == libc::SCHED_IDLE }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_thread_put_in_idle_time_stays_there_and_its_children_inherit_it() {
+        // In a thread of its own: the test harness's other threads keep their policy.
+        std::thread::spawn(|| {
+            assert!(!runs_in_idle_time());
+            run_in_idle_time().unwrap();
+            assert!(runs_in_idle_time());
+            let child = std::thread::spawn(runs_in_idle_time).join().unwrap();
+            assert!(child, "a thread started afterwards inherits SCHED_IDLE");
+        })
+        .join()
+        .unwrap();
+    }
 
     #[test]
     fn pinning_moves_the_thread_and_bad_cpus_fail() {
