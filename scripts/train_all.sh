@@ -5,14 +5,14 @@
 # The datasets: a DAgger round first (the learned H+L+S with the models now in models/ runs
 # lock-step trials on the training seeds; `evaluation --bin dagger`), then `datagen`: the
 # oracle's episodes with frames of each primitive's approach (tools in view), the policy's
-# states, all labelled by the oracle. The oracle's episodes are kept in the store of cable
-# states (data/states/, in the repository: datagen --states; training/DATASETS.md), the DAgger
-# round's in the cache folder (data_cache/ for a full run), so a stopped run resumes and a rerun
-# only renders and trains. The train split renders every kept training episode.
+# states, all labelled by the oracle. Both are kept in the store of cable states (data/states/,
+# in the repository; training/DATASETS.md): the DAgger round's under the digest of the models
+# that drove it, so every round's states accumulate; a stopped run resumes, and a rerun only
+# renders and trains. The train split renders every kept training episode.
 #
 #   bash scripts/train_all.sh                    # full: data/ and models/
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
-#   bash scripts/train_all.sh --data DIR --models DIR [--cache DIR] [--states DIR] [--smoke]
+#   bash scripts/train_all.sh --data DIR --models DIR [--states DIR] [--smoke]
 #   bash scripts/train_all.sh --seeds 1-30 --dagger-seeds 1-30 --hulk-minutes 50   # a larger one
 #   bash scripts/train_all.sh --smoke --bin-dir target/debug   # with the binaries built already
 #
@@ -32,7 +32,6 @@ cd "$ROOT"
 SMOKE=0
 DATA=""
 MODELS=""
-CACHE=""
 STATES=""
 SEEDS=""
 DAGGER_SEEDS=""
@@ -45,7 +44,6 @@ while [ $# -gt 0 ]; do
     --smoke) SMOKE=1 ;;
     --data) DATA="$2"; shift ;;
     --models) MODELS="$2"; shift ;;
-    --cache) CACHE="$2"; shift ;;
     --states) STATES="$2"; shift ;;
     --seeds) SEEDS="$2"; shift ;;
     --dagger-seeds) DAGGER_SEEDS="$2"; shift ;;
@@ -54,7 +52,7 @@ while [ $# -gt 0 ]; do
     --bin-dir) BIN_DIR="$2"; shift ;;
     --hulk-minutes|--loki-minutes|--spiderman-minutes|--hulk-size|--spiderman-size)
       TRAIN_ARGS+=("$1" "$2"); shift ;;
-    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--cache DIR] [--states DIR] [--seeds A-B] [--dagger-seeds A-B] [--from-scratch] [--bin-dir DIR]" \
+    *) echo "usage: train_all.sh [--smoke] [--data DIR] [--models DIR] [--states DIR] [--seeds A-B] [--dagger-seeds A-B] [--from-scratch] [--bin-dir DIR]" \
          "[--hulk-minutes M] [--loki-minutes M] [--spiderman-minutes M] [--hulk-size S] [--spiderman-size S] [--init-from DIR]" >&2
        exit 2 ;;
   esac
@@ -65,10 +63,8 @@ if [ "$SMOKE" -eq 1 ]; then
   if [ -z "$DATA" ] || [ -z "$MODELS" ]; then TMP="$(mktemp -d)"; fi
   DATA="${DATA:-$TMP/data}"
   MODELS="${MODELS:-$TMP/models}"
-  # A smoke run never reuses states: its cache lives and dies with its data.
-  CACHE="${CACHE:-$DATA.cache}"
-  STATES="${STATES:-$CACHE/states}"
-  rm -rf "$CACHE"
+  # A smoke run never reuses states: they live and die with its data.
+  if [ -z "$STATES" ]; then STATES="$DATA.states"; rm -rf "$STATES"; fi
   PRESET=smoke
   DAGGER=(--seeds 1-1 --tiers 1 --threads 1)
   # The smoke preset's knots (tiers 1-5, seeds 1 and 1001) are among the suite's kept knots:
@@ -77,7 +73,6 @@ if [ "$SMOKE" -eq 1 ]; then
 else
   DATA="${DATA:-$ROOT/data}"
   MODELS="${MODELS:-$ROOT/models}"
-  CACHE="${CACHE:-$ROOT/data_cache}"
   STATES="${STATES:-$ROOT/data/states}"
   PRESET=full
   DAGGER=(--seeds "${DAGGER_SEEDS:-${SEEDS:-1-8}}" --threads 2)
@@ -90,7 +85,7 @@ bash scripts/setup.sh --training
 source scripts/env.sh
 START=$(date +%s)
 
-echo "[train_all] datasets ($PRESET) -> $DATA (kept states $STATES, cache $CACHE)"
+echo "[train_all] datasets ($PRESET) -> $DATA (kept states $STATES)"
 # The smoke run reuses the test build (the generator and the simulator are optimised in it);
 # --bin-dir takes binaries built already (the test command builds every target once).
 if [ -z "$BIN_DIR" ]; then
@@ -98,14 +93,14 @@ if [ -z "$BIN_DIR" ]; then
   else BIN_DIR=target/release; cargo build --release --quiet -p datagen -p evaluation --bins; fi
 fi
 T=$(date +%s)
-"$BIN_DIR/dagger" --out "$CACHE/dagger" "${DAGGER[@]}"
+"$BIN_DIR/dagger" --states "$STATES" "${DAGGER[@]}"
 echo "[train_all] DAgger states in $(( $(date +%s) - T )) s"
 T=$(date +%s)
 # The rendered dataset is made anew: only what datagen renders is removed, never the kept
 # states (data/states/ lies inside data/).
 for f in hulk loki spiderman manifest.json heldout_states.jsonl; do rm -rf "${DATA:?}/$f"; done
 "$BIN_DIR/datagen" --out "$DATA" --preset "$PRESET" --states "$STATES" \
-  --policy-states "$CACHE/dagger" "${DATAGEN_SEEDS[@]}" "${KEPT_KNOTS[@]}"
+  "${DATAGEN_SEEDS[@]}" "${KEPT_KNOTS[@]}"
 echo "[train_all] datagen in $(( $(date +%s) - T )) s"
 # The held-out states travel with the models: the suite checks HULK's accuracy on them.
 mkdir -p "$MODELS"

@@ -22,7 +22,7 @@ use crate::cylinders::{CROP_PX, cylinder_crop};
 use crate::episodes::{CableSample, Phase, Untieable, episode, knot_world};
 use crate::loops::looped_cable;
 use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan, is_held_out};
-use crate::states::{read_states, state_files, write_states};
+use crate::states::write_states;
 use crate::store::{self, EpisodeKey, RunRecord, StateStore, StoreError};
 use crate::views::{
     Keypoints, Variation, keypoints, place, place_with_tools, render_cable, render_scene_as,
@@ -152,11 +152,8 @@ pub struct Generator {
     pub threads: usize,
     /// Kept episodes' states (see [`Generator::with_store`]): a run that is stopped resumes,
     /// a rerun renders again without simulating again, and the train split renders every
-    /// kept training episode.
+    /// kept training episode, the DAgger rounds' (`evaluation`'s `dagger --states`) with them.
     pub store: Option<StateStore>,
-    /// States a learned policy visited (`evaluation`'s `dagger` binary), added to the train
-    /// split and labelled by the oracle like every other state.
-    pub policy_states: Option<std::path::PathBuf>,
     /// Settled knots kept as files, read instead of generated (see [`knot_world`]).
     pub kept_knots: Option<std::path::PathBuf>,
 }
@@ -170,7 +167,6 @@ impl Generator {
             config,
             threads,
             store: None,
-            policy_states: None,
             kept_knots: None,
         })
     }
@@ -207,6 +203,7 @@ impl Generator {
             seed,
             moves: plan.moves,
             approach_frames: plan.approach_frames,
+            policy: None,
         };
         if let Some(store) = &self.store
             && let Some(states) = store.read(&key).map_err(|e| e.to_string())?
@@ -256,6 +253,7 @@ impl Generator {
                     seed,
                     moves: plan.moves,
                     approach_frames: plan.approach_frames,
+                    policy: None,
                 })
             })
             .collect();
@@ -268,23 +266,16 @@ impl Generator {
                 .saturating_add(1)
                 .saturating_mul(Tier::ALL.len() as u64)
         );
-        let started_unix_ns = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
+        let started_unix_ns = store::unix_now_ns();
         let record = |episodes: usize, states: usize, finished: bool| {
-            let seconds = started.elapsed().as_secs_f64();
-            RunRecord {
+            RunRecord::measured(
                 started_unix_ns,
+                started,
+                [*seeds.start(), *seeds.end()],
+                (episodes, states),
+                self.threads,
                 finished,
-                seeds: [*seeds.start(), *seeds.end()],
-                episodes,
-                states,
-                seconds: (seconds * 10.0).round() / 10.0,
-                threads: self.threads,
-                states_per_minute: (states as f64 / (seconds / 60.0).max(1e-9) * 10.0).round()
-                    / 10.0,
-                cpu: platform::sched::cpu_model().unwrap_or_else(|| "unknown".into()),
-            }
+            )
         };
         // The tally of finished episodes and their states; the manifest is rewritten under
         // its lock after each, so a run stopped at any point leaves it true to the files.
@@ -355,14 +346,20 @@ impl Generator {
             .clone()
             .flat_map(|seed| Tier::ALL.into_iter().map(move |t| (t, seed)))
             .collect();
+        let mut policy_episodes = Vec::new();
         if plan.name == "train"
             && let Some(store) = &self.store
         {
             // Every kept training episode of this plan renders, not only the preset's seeds:
             // the data accumulates over runs.
             for key in store.episodes().map_err(|e| e.to_string())? {
-                let same_plan =
-                    key.moves == plan.moves && key.approach_frames == plan.approach_frames;
+                if key.policy.is_some() && !is_held_out(key.seed) {
+                    policy_episodes.push(key);
+                    continue;
+                }
+                let same_plan = key.policy.is_none()
+                    && key.moves == plan.moves
+                    && key.approach_frames == plan.approach_frames;
                 if let Some(tier) = Tier::from_number(key.tier)
                     && same_plan
                     && !is_held_out(key.seed)
@@ -392,19 +389,21 @@ impl Generator {
             );
         }
         let mut states: Vec<CableSample> = per_episode.into_iter().flatten().collect();
-        // The policy's states train; the held-out split stays the oracle's episodes.
-        if plan.name == "train"
-            && let Some(dir) = &self.policy_states
+        // The policy's states of every kept DAgger round train; the held-out split stays the
+        // oracle's episodes.
+        if let Some(store) = &self.store
+            && !policy_episodes.is_empty()
         {
             let before = states.len();
-            for f in state_files(dir)? {
-                states.extend(distinct_in_turn(read_states(&f)?));
+            for key in &policy_episodes {
+                let kept = store.read(key).map_err(|e| e.to_string())?;
+                states.extend(distinct_in_turn(kept.unwrap_or_default()));
             }
             tracing::info!(
-                "{}: {} states the policy visited, from {}",
+                "{}: {} states the policy visited, from {} kept DAgger episodes",
                 plan.name,
                 states.len() - before,
-                dir.display()
+                policy_episodes.len()
             );
         }
         Ok(states)
@@ -768,6 +767,7 @@ mod tests {
             seed: 13,
             moves: plan.moves,
             approach_frames: true,
+            policy: None,
         };
         assert_eq!(g.store.as_ref().unwrap().read(&key).unwrap(), Some(vec![]));
         // The second time it is read, not tried again.
@@ -812,6 +812,7 @@ mod tests {
             seed: 1,
             moves: 4,
             approach_frames: true,
+            policy: None,
         };
         let store = g.store.as_ref().unwrap();
         store.write(&key, &[]).unwrap();
@@ -846,6 +847,7 @@ mod tests {
             seed,
             moves: 0,
             approach_frames: false,
+            policy: None,
         };
         // Tier 3 seed 1 is kept already, with a state of its own: it must stay as it is.
         let marker = CableSample::at_rest(

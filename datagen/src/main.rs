@@ -1,7 +1,7 @@
 //! datagen: writes the training datasets from the simulator.
 //!
 //! cargo run --release -p datagen -- --out data [--preset full|smoke] [--train-seeds 1-30]
-//!     [--threads N] [--config FILE] [--states DIR] [--policy-states DIR] [--kept-knots DIR]
+//!     [--threads N] [--config FILE] [--states DIR] [--kept-knots DIR]
 //! cargo run --release -p datagen -- --states data/states --add-seeds 19-40
 //!
 //! With `--add-seeds` it simulates the episodes of those seeds that the store does not keep
@@ -34,17 +34,15 @@ struct Args {
     config: Option<PathBuf>,
     /// The store of kept cable states (`data/states` in the repository): kept episodes are
     /// read, not simulated again, and simulated ones are added; the train split renders every
-    /// kept training episode. A store made under other physics or configuration is refused.
+    /// kept training episode, the DAgger rounds' among them (the states the learned policy
+    /// visited, `cargo run -p evaluation --bin dagger -- --states DIR`, labelled by the
+    /// oracle). A store made under other physics or configuration is refused.
     #[arg(long)]
     states: Option<PathBuf>,
     /// Simulate the episodes of these training seeds (first-last, every tier) that the store
     /// lacks, and keep them.
     #[arg(long, value_parser = datagen::preset::parse_train_seeds)]
     add_seeds: Option<std::ops::RangeInclusive<u64>>,
-    /// States a learned policy visited (`cargo run -p evaluation --bin dagger`), for the
-    /// train split.
-    #[arg(long)]
-    policy_states: Option<PathBuf>,
     /// Settled knots kept as files (`t{tier}-{seed}.knot`, as `cargo run -p test_support --bin
     /// regenerate_knots` writes them): read instead of generated where this generator made them.
     #[arg(long)]
@@ -79,7 +77,6 @@ fn run(args: Args) -> Result<(), String> {
     if let Some(dir) = &args.states {
         generator = generator.with_store(dir).map_err(|e| e.to_string())?;
     }
-    generator.policy_states = args.policy_states.clone();
     generator.kept_knots = args.kept_knots.clone();
     let preset = match args.train_seeds.clone() {
         Some(seeds) => args.preset.clone().with_train_seeds(seeds),

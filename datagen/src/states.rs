@@ -1,11 +1,10 @@
-//! Cable states on disk, one JSON object per line ([`CableSample`]): the generator's cache of
-//! finished episodes (a run that is stopped resumes where it was), and the states a learned
-//! policy visited in lock-step evaluation (`evaluation`'s `dagger` binary writes them, the
-//! generator renders and labels them).
+//! Cable states as text, one JSON object per line ([`CableSample`]): the held-out states that
+//! travel with the models (`models/heldout_states.jsonl`, which their test renders again). The
+//! training states are kept in the store (`crate::store`).
 
 use std::fs;
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::episodes::CableSample;
 
@@ -40,17 +39,6 @@ pub fn read_states(path: &Path) -> Result<Vec<CableSample>, String> {
         .collect()
 }
 
-/// Every `*.jsonl` file of `dir`, sorted by name (the order of the states they hold).
-pub fn state_files(dir: &Path) -> Result<Vec<PathBuf>, String> {
-    let mut files: Vec<PathBuf> = fs::read_dir(dir)
-        .map_err(|e| format!("{}: {e}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "jsonl"))
-        .collect();
-    files.sort();
-    Ok(files)
-}
-
 /// A state the renderer and the labels can use: at least two finite sphere centres.
 fn check(s: &CableSample) -> Result<(), String> {
     if s.points.len() < 2 {
@@ -71,7 +59,7 @@ mod tests {
     use crate::episodes::{Phase, Source, ToolView};
 
     /// A folder of its own, removed with the returned guard.
-    fn dir(name: &str) -> (test_support::TempDir, PathBuf) {
+    fn dir(name: &str) -> (test_support::TempDir, std::path::PathBuf) {
         let guard = test_support::temp_dir(&format!("datagen_states_{name}"));
         let d = guard.path().to_path_buf();
         (guard, d)
@@ -98,7 +86,6 @@ mod tests {
         let path = d.join("t2_s7.jsonl");
         write_states(&path, &[a.clone(), b.clone()]).unwrap();
         assert_eq!(read_states(&path).unwrap(), vec![a, b]);
-        assert_eq!(state_files(&d).unwrap(), vec![path.clone()]);
 
         let bad = d.join("bad.jsonl");
         let nan = r#"{"tier":1,"seed":1,"step":0,"source":"oracle","phase":"rest","points":[[0,0,0]],"radius":0.0025,"crossings":0,"tools":[null,null]}"#;

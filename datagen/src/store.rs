@@ -93,6 +93,21 @@ fn digest(value: &impl std::fmt::Debug) -> u64 {
         })
 }
 
+/// The digest a DAgger round's episodes are kept under ([`EpisodeKey::policy`]): of the bytes of
+/// the model files that drove the learned policy, in order. Other models visit other states
+/// and make other episodes; a rerun with the same models finds its episodes kept.
+pub fn models_digest(files: &[&[u8]]) -> u32 {
+    let h = files.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, f| {
+        // Each file's length first: the same bytes split otherwise are other models.
+        (f.len() as u64)
+            .to_le_bytes()
+            .iter()
+            .chain(f.iter())
+            .fold(h, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3))
+    });
+    (h ^ (h >> 32)) as u32
+}
+
 /// What the states depend on besides their episode's tier, seed and plan: the physics
 /// ([`sim::PHYSICS_VERSION`]), the knot generator and the cable it settles
 /// ([`sim::knot_fixture::generator_stamp`]), the jaws, and the stack's configuration (the
@@ -116,16 +131,34 @@ pub struct EpisodeKey {
     pub moves: u32,
     /// Whether each move adds frames of its approach, the tools in view.
     pub approach_frames: bool,
+    /// The learned policy's episode of a DAgger round, driven by the models of this digest
+    /// (`models_digest`; `moves` 0, no approach frames): the states it looked at, which the
+    /// oracle labels when they are rendered. None: the oracle's own episode.
+    pub policy: Option<u32>,
 }
 
 impl EpisodeKey {
     fn file_name(&self) -> String {
-        format!(
-            "s{:05}-m{}{}.bin.zst",
-            self.seed,
-            self.moves,
-            if self.approach_frames { "a" } else { "" }
-        )
+        match self.policy {
+            Some(models) => format!("s{:05}-p{models:08x}.bin.zst", self.seed),
+            None => format!(
+                "s{:05}-m{}{}.bin.zst",
+                self.seed,
+                self.moves,
+                if self.approach_frames { "a" } else { "" }
+            ),
+        }
+    }
+
+    /// The DAgger round's episode of `tier` and `seed`, driven by the models of `models`.
+    pub fn policy(tier: u32, seed: u64, models: u32) -> EpisodeKey {
+        EpisodeKey {
+            tier,
+            seed,
+            moves: 0,
+            approach_frames: false,
+            policy: Some(models),
+        }
     }
 
     /// The key a store path names, if it names one.
@@ -136,7 +169,18 @@ impl EpisodeKey {
         if parts.next().is_some() {
             return None;
         }
-        let (seed, plan) = name.strip_prefix('s')?.split_once("-m")?;
+        let (seed, plan) = name.strip_prefix('s')?.split_once('-')?;
+        if let Some(models) = plan.strip_prefix('p') {
+            if models.len() != 8 {
+                return None;
+            }
+            return Some(EpisodeKey::policy(
+                tier,
+                seed.parse().ok()?,
+                u32::from_str_radix(models, 16).ok()?,
+            ));
+        }
+        let plan = plan.strip_prefix('m')?;
         let (moves, approach_frames) = match plan.strip_suffix('a') {
             Some(m) => (m, true),
             None => (plan, false),
@@ -146,6 +190,7 @@ impl EpisodeKey {
             seed: seed.parse().ok()?,
             moves: moves.parse().ok()?,
             approach_frames,
+            policy: None,
         })
     }
 }
@@ -170,6 +215,44 @@ pub struct RunRecord {
     pub states_per_minute: f64,
     /// The machine's CPU, as `/proc/cpuinfo` names it.
     pub cpu: String,
+    /// The learned policy whose episodes the run kept (a DAgger round, `dagger --states`);
+    /// None: the oracle's (`datagen`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy: Option<String>,
+}
+
+impl RunRecord {
+    /// The record of a run that started at `started_unix_ns` (its identity) and has run since
+    /// `started`, with what it has finished so far.
+    pub fn measured(
+        started_unix_ns: u64,
+        started: std::time::Instant,
+        seeds: [u64; 2],
+        (episodes, states): (usize, usize),
+        threads: usize,
+        finished: bool,
+    ) -> RunRecord {
+        let seconds = started.elapsed().as_secs_f64();
+        RunRecord {
+            started_unix_ns,
+            finished,
+            seeds,
+            episodes,
+            states,
+            seconds: (seconds * 10.0).round() / 10.0,
+            threads,
+            states_per_minute: (states as f64 / (seconds / 60.0).max(1e-9) * 10.0).round() / 10.0,
+            cpu: platform::sched::cpu_model().unwrap_or_else(|| "unknown".into()),
+            policy: None,
+        }
+    }
+}
+
+/// Nanoseconds since the Unix epoch now: a run's identity in the manifest.
+pub fn unix_now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// The store's summary, rebuilt from its files whenever a run adds to them.
@@ -651,6 +734,7 @@ mod tests {
             seed,
             moves: 4,
             approach_frames: true,
+            policy: None,
         };
         assert_eq!(s.read(&key(2, 7)).unwrap(), None);
         let states = vec![sample(7, Phase::Rest), sample(7, Phase::Approach)];
@@ -682,6 +766,7 @@ mod tests {
             threads: 2,
             states_per_minute: 2.0,
             cpu: "test".into(),
+            policy: None,
         };
         let m = s.write_manifest(Some(run.clone())).unwrap();
         assert_eq!((m.train_states, m.heldout_states), (2, 1));
@@ -710,6 +795,28 @@ mod tests {
     }
 
     #[test]
+    fn a_dagger_episode_is_kept_beside_the_oracles_and_counts_as_the_policys_training_states() {
+        let (_g, s) = store("dagger", "stamp A");
+        let oracle = EpisodeKey {
+            tier: 2,
+            seed: 7,
+            moves: 4,
+            approach_frames: true,
+            policy: None,
+        };
+        s.write(&oracle, &[sample(7, Phase::Rest)]).unwrap();
+        let mut visited = sample(7, Phase::Rest);
+        visited.source = Source::Policy;
+        let (round, other_models) = (EpisodeKey::policy(2, 7, 1), EpisodeKey::policy(2, 7, 2));
+        s.write(&round, &[visited.clone(), visited.clone()])
+            .unwrap();
+        assert!(s.has(&round) && !s.has(&other_models));
+        assert_eq!(s.episodes().unwrap(), vec![round, oracle]);
+        let m = s.write_manifest(None).unwrap();
+        assert_eq!((m.train_states, m.policy_states, m.episodes), (3, 2, 2));
+    }
+
+    #[test]
     fn states_of_another_stamp_are_refused_not_mixed_in() {
         let (guard, s) = store("stamp", "physics 1");
         let key = EpisodeKey {
@@ -717,6 +824,7 @@ mod tests {
             seed: 3,
             moves: 4,
             approach_frames: true,
+            policy: None,
         };
         s.write(&key, &[sample(3, Phase::Rest)]).unwrap();
         s.write_manifest(None).unwrap();
@@ -744,6 +852,7 @@ mod tests {
             seed: 42,
             moves: 4,
             approach_frames: true,
+            policy: None,
         };
         let rel = Path::new("t5").join(key.file_name());
         assert_eq!(rel, Path::new("t5/s00042-m4a.bin.zst"));
@@ -757,5 +866,23 @@ mod tests {
             None
         );
         assert_eq!(EpisodeKey::of_path(Path::new("manifest.json")), None);
+        // A DAgger round's episode: named by the digest of the models that drove it.
+        let policy = EpisodeKey::policy(3, 7, 0x00ab_cdef);
+        let rel = Path::new("t3").join(policy.file_name());
+        assert_eq!(rel, Path::new("t3/s00007-p00abcdef.bin.zst"));
+        assert_eq!(EpisodeKey::of_path(&rel), Some(policy));
+        assert_eq!(
+            EpisodeKey::of_path(Path::new("t3/s00007-pabc.bin.zst")),
+            None
+        );
+    }
+
+    #[test]
+    fn the_models_digest_changes_with_any_byte_of_any_model() {
+        let (a, b) = (vec![1u8, 2, 3], vec![4u8, 5]);
+        let d = models_digest(&[&a, &b]);
+        assert_eq!(d, models_digest(&[&a, &b]));
+        assert_ne!(d, models_digest(&[&b, &a]));
+        assert_ne!(d, models_digest(&[&a, &[4u8, 6]]));
     }
 }

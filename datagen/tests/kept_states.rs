@@ -63,6 +63,7 @@ fn a_kept_state_renders_to_the_frame_the_generator_wrote_and_kept_seeds_are_rend
         seed: 2,
         moves: 0,
         approach_frames: false,
+        policy: None,
     };
     let store = StateStore::open(&states_dir, &stamp(&config)).unwrap();
     store
@@ -108,6 +109,7 @@ fn a_kept_state_renders_to_the_frame_the_generator_wrote_and_kept_seeds_are_rend
             seed,
             moves: 0,
             approach_frames: false,
+            policy: None,
         };
         let states = store
             .read(&key)
