@@ -3,8 +3,8 @@
 //!
 //! `models/heldout_states.jsonl` holds the validation split's resting states (knot seeds
 //! 1001-1006, never trained on), written by datagen and copied by `scripts/train_all.sh`. Each
-//! is placed and rendered twice as datagen renders its frames, labelled by the oracle, and
-//! answered by `Perception::answer`. The bounds are what the shipped models reached
+//! is placed and rendered once as datagen renders its frames (the default look), labelled by the
+//! oracle, and answered by `Perception::answer`. The bounds are what the shipped models reached
 //! (models/README.md): a regression in the models, the decode or the rendering fails here.
 
 use bus::messages::{FRAME_BYTES, Frame, FrameOrigin, PerceptionRequest, PerceptionResponse};
@@ -15,8 +15,8 @@ use platform::clock::monotonic_ns;
 use sim::rng::Rng;
 use stack_config::StackConfig;
 
-/// Views rendered of each held-out state.
-const VIEWS: usize = 2;
+/// Views rendered of each held-out state (199 states since step 3's eight moves per episode).
+const VIEWS: usize = 1;
 /// Endpoint error median, pixels, at most.
 const ENDPOINT_MEDIAN_PX: f64 = 3.0;
 /// Shares of frames whose pull and hold lie within 10 px of the oracle's, at least: a guard
