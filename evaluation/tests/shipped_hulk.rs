@@ -15,28 +15,33 @@ use platform::clock::monotonic_ns;
 use sim::rng::Rng;
 use stack_config::StackConfig;
 
-/// Views rendered of each held-out state (199 states since step 3's eight moves per episode).
+/// Views rendered of each held-out state (199 states since step 3's eight moves per episode;
+/// 189 of the frames have a Node Deletion).
 const VIEWS: usize = 1;
-/// Endpoint error median, pixels, at most.
+/// Endpoint error median and p90, pixels, at most: the targets, which the shipped
+/// models meet.
 const ENDPOINT_MEDIAN_PX: f64 = 3.0;
+const ENDPOINT_P90_PX: f64 = 10.0;
 /// Shares of frames whose pull and hold lie within 10 px of the oracle's, at least: a guard
 /// against regressions, below the 85 % target, which the shipped models miss.
 const PULL_WITHIN_10PX: f64 = PULL_REACHED - MARGIN;
 const HOLD_WITHIN_10PX: f64 = HOLD_REACHED - MARGIN;
-/// What the shipped models reached on these 140 frames (models/README.md: 57.1 % and 50.0 %;
-/// the target is 85 %), and the slack a retrain may lose before this test calls it a
-/// regression. The models shipped before reached 39.3 % and 42.1 %, and fail here.
-const PULL_REACHED: f64 = 0.571;
-const HOLD_REACHED: f64 = 0.500;
+/// What the shipped models reached on these frames (models/README.md: 77.2 % and 72.5 % of
+/// 189; the target is 85 %), and the slack a retrain may lose before this test calls it
+/// a regression. The models shipped before reached 43.4 % and 43.4 % (endpoints p90 13.5 px),
+/// and fail here.
+const PULL_REACHED: f64 = 0.772;
+const HOLD_REACHED: f64 = 0.725;
 const MARGIN: f64 = 0.05;
 
 fn within_10(errors: &[f64]) -> f64 {
     errors.iter().filter(|e| **e <= 10.0).count() as f64 / errors.len() as f64
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The value at `q` of `v` by nearest rank (`q` 0.5: the upper median).
+fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
 #[test]
@@ -101,9 +106,10 @@ fn shipped_hulk_is_as_accurate_as_its_card_on_held_out_states() {
         pulls.len() >= 40 && holds.len() >= 40,
         "too few knotted frames"
     );
-    let (end_median, pull, hold) = (median(ends), within_10(&pulls), within_10(&holds));
+    let (end_median, end_p90) = (quantile(ends.clone(), 0.5), quantile(ends, 0.9));
+    let (pull, hold) = (within_10(&pulls), within_10(&holds));
     eprintln!(
-        "held-out HULK: endpoint median {end_median:.2} px; pull within 10 px {:.1} % of {}; hold {:.1} % of {}",
+        "held-out HULK: endpoint median {end_median:.2} px, p90 {end_p90:.2} px; pull within 10 px {:.1} % of {}; hold {:.1} % of {}",
         100.0 * pull,
         pulls.len(),
         100.0 * hold,
@@ -113,6 +119,7 @@ fn shipped_hulk_is_as_accurate_as_its_card_on_held_out_states() {
         end_median <= ENDPOINT_MEDIAN_PX,
         "endpoint median {end_median:.2} px"
     );
+    assert!(end_p90 <= ENDPOINT_P90_PX, "endpoint p90 {end_p90:.2} px");
     assert!(pull >= PULL_WITHIN_10PX, "pull within 10 px: {pull:.3}");
     assert!(hold >= HOLD_WITHIN_10PX, "hold within 10 px: {hold:.3}");
 }
