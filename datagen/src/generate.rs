@@ -69,6 +69,9 @@ const VARIATION_STREAM: u64 = 5 << 40;
 /// What was written, for the manifest and the log.
 #[derive(Debug, Default, Clone)]
 pub struct Counts {
+    /// The knot seeds the split's states come from, first and last, and how many: the
+    /// train split takes every kept training episode, not only its plan's seeds.
+    pub seeds: [u64; 3],
     pub states: usize,
     /// Of `states`: taken during a primitive's approach (tools in view).
     pub approach_states: usize,
@@ -479,7 +482,13 @@ impl Generator {
             );
             Ok((row, kp.pixels[2].is_some(), crops))
         })?;
+        let seeds: std::collections::BTreeSet<u64> = states.iter().map(|s| s.seed).collect();
         let mut counts = Counts {
+            seeds: [
+                seeds.first().copied().unwrap_or(0),
+                seeds.last().copied().unwrap_or(0),
+                seeds.len() as u64,
+            ],
             states: states.len(),
             approach_states: states.iter().filter(|s| s.phase == Phase::Approach).count(),
             policy_states: states
@@ -698,9 +707,10 @@ fn manifest(
     );
     for (k, ((name, c), plan)) in splits.iter().zip(plans).enumerate() {
         s.push_str(&format!(
-            "    \"{name}\": {{\"seeds\": [{}, {}], \"tiers\": [1, 2, 3, 4, 5], \"oracle_moves\": {}, \"varied_views\": {}, \"states\": {}, \"approach_states\": {}, \"policy_states\": {}, \"hulk_frames\": {}, \"hulk_with_node_deletion\": {}, \"loki_crops\": {}, \"density_frames\": {}}}{}\n",
-            plan.seeds.start(),
-            plan.seeds.end(),
+            "    \"{name}\": {{\"seeds\": [{}, {}], \"seed_count\": {}, \"tiers\": [1, 2, 3, 4, 5], \"oracle_moves\": {}, \"varied_views\": {}, \"states\": {}, \"approach_states\": {}, \"policy_states\": {}, \"hulk_frames\": {}, \"hulk_with_node_deletion\": {}, \"loki_crops\": {}, \"density_frames\": {}}}{}\n",
+            c.seeds[0],
+            c.seeds[1],
+            c.seeds[2],
             plan.moves,
             plan.varied_views,
             c.states,
