@@ -13,12 +13,13 @@
 #   bash scripts/train_all.sh                    # full: data/ and models/
 #   bash scripts/train_all.sh --smoke            # tiny data, one short epoch, into a temp dir
 #   bash scripts/train_all.sh --data DIR --models DIR [--states DIR] [--smoke]
-#   bash scripts/train_all.sh --seeds 1-30 --dagger-seeds 1-30 --hulk-minutes 50   # a larger one
+#   bash scripts/train_all.sh --dagger-seeds 1-30 --hulk-minutes 90   # a larger one
 #   bash scripts/train_all.sh --smoke --bin-dir target/debug   # with the binaries built already
 #
-# The defaults are what made the shipped models, and fit in 2 hours on a 2-core machine: datagen
-# on its preset's training seeds (1-18), the DAgger round on seeds 1-8, and each model fine-tuned
-# from its checkpoint in the models folder (a DAgger round builds on the policy that visited its
+# The defaults fit in 2 hours on a 2-core machine (models/README.md has the times of the run that
+# made the shipped models): the DAgger round on seeds 1-8, datagen rendering every kept training
+# state (5,055 in data/states: seeds 1-53), and each model fine-tuned from its checkpoint in the
+# models folder for 48, 8 and 8 minutes (a DAgger round builds on the policy that visited its
 # states; --from-scratch trains afresh).
 # --seeds picks the training knot seeds of both the DAgger round and datagen;
 # --dagger-seeds those of the DAgger round alone (its trials take longest);

@@ -2,7 +2,7 @@
 .pt, metrics JSON and model card into the models dir.
 
     python -m untangle_train.train_all --data data --out models [--init-from models] \
-        [--hulk-minutes 22 --loki-minutes 4 --spiderman-minutes 5]
+        [--hulk-minutes 48 --loki-minutes 8 --spiderman-minutes 8]
     python -m untangle_train.train_all --data DIR --out DIR --smoke   # the whole pipeline, fast
 
 --smoke: one epoch on at most 64 examples per split, training capped at 1 minute per model;
@@ -42,10 +42,11 @@ def main(argv=None):
     p.add_argument("--data", required=True, help="dataset root with hulk/, loki/, spiderman/")
     p.add_argument("--out", required=True, help="models dir")
     # Fine-tuning from the last models (--init-from), these fit the whole retrain, datasets
-    # included, in 2 hours on a 2-core machine.
-    p.add_argument("--hulk-minutes", type=float, default=22.0)
-    p.add_argument("--loki-minutes", type=float, default=4.0)
-    p.add_argument("--spiderman-minutes", type=float, default=5.0)
+    # included, in 2 hours on a 2-core machine (the 5,055 kept states of step 3: HULK 13 epochs
+    # of 20,220 frames; models/README.md).
+    p.add_argument("--hulk-minutes", type=float, default=48.0)
+    p.add_argument("--loki-minutes", type=float, default=8.0)
+    p.add_argument("--spiderman-minutes", type=float, default=8.0)
     p.add_argument("--hulk-size", default="s", help="hulk.SIZES")
     p.add_argument("--spiderman-size", default="s", help="spiderman.SIZES")
     p.add_argument("--init-from", default=None,
