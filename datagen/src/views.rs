@@ -157,19 +157,35 @@ pub fn render_scene(
     appearance_seed: u64,
     rgb: &mut [u8],
 ) -> Result<(), String> {
+    let appearance = Appearance::from_seed(appearance_seed);
+    render_in(
+        &appearance,
+        points,
+        radius,
+        grippers,
+        camera,
+        appearance_seed,
+        rgb,
+    )
+}
+
+/// Renders the cable and the tools in `appearance` (frame index `appearance_seed` for the
+/// renderer's own noise).
+fn render_in(
+    appearance: &Appearance,
+    points: &[Point],
+    radius: f64,
+    grippers: [Option<GripperView>; 2],
+    camera: &CameraModel,
+    appearance_seed: u64,
+    rgb: &mut [u8],
+) -> Result<(), String> {
     let scene = Scene {
         nodes: points,
         radius,
         grippers,
     };
-    render(
-        &scene,
-        &Appearance::from_seed(appearance_seed),
-        camera,
-        appearance_seed,
-        rgb,
-    )
-    .map_err(|e| e.to_string())
+    render(&scene, appearance, camera, appearance_seed, rgb).map_err(|e| e.to_string())
 }
 
 /// How far a real camera's frame may depart from the renderer's, drawn per frame of a
@@ -324,19 +340,16 @@ pub fn render_scene_as(
     let Some(v) = variation else {
         return render_scene(points, radius, grippers, camera, appearance_seed, rgb);
     };
-    let scene = Scene {
-        nodes: points,
+    let appearance = v.appearance(appearance_seed);
+    render_in(
+        &appearance,
+        points,
         radius,
         grippers,
-    };
-    render(
-        &scene,
-        &v.appearance(appearance_seed),
         camera,
         appearance_seed,
         rgb,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     v.finish(rgb, camera.width as usize, camera.height as usize);
     Ok(())
 }
