@@ -65,6 +65,7 @@ const DENSITY_STREAM: u64 = 3 << 40;
 const LOOP_STREAM: u64 = 4 << 40;
 /// Each varied frame's `Variation`, its own stream: the default-look frames stay as they were.
 const VARIATION_STREAM: u64 = 5 << 40;
+const DENSITY_VARIATION_STREAM: u64 = VARIATION_STREAM + DENSITY_STREAM;
 
 /// What was written, for the manifest and the log.
 #[derive(Debug, Default, Clone)]
@@ -437,9 +438,7 @@ impl Generator {
         let hulk = par_map(hulk_jobs, self.threads, |j| {
             let state = &states[j / plan.hulk_views];
             let mut rng = root.fork(HULK_STREAM + j as u64);
-            let variation = plan
-                .is_varied(j % plan.hulk_views, plan.hulk_views)
-                .then(|| Variation::draw(&mut root.fork(VARIATION_STREAM + j as u64)));
+            let variation = hulk_variation(plan, &root, j);
             let (rgb, kp) = self.hulk_frame(state, variation.as_ref(), &mut rng)?;
             let path = hulk_dir.join("images").join(format!("{j:05}.png"));
             io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))?;
@@ -585,9 +584,9 @@ impl Generator {
             };
             let view =
                 (if j < state_jobs { j } else { j - state_jobs }) % plan.density_views.max(1);
-            let variation = plan.is_varied(view, plan.density_views).then(|| {
-                Variation::draw(&mut root.fork(VARIATION_STREAM + (DENSITY_STREAM | j as u64)))
-            });
+            let variation = plan
+                .is_varied(view, plan.density_views)
+                .then(|| Variation::draw(&mut root.fork(DENSITY_VARIATION_STREAM + j as u64)));
             let camera = variation
                 .as_ref()
                 .map_or(self.camera, |v| v.camera(&self.camera));
@@ -629,9 +628,7 @@ impl Generator {
         j: usize,
     ) -> Result<(Vec<u8>, Keypoints), String> {
         let root = split_rng(salt);
-        let variation = plan
-            .is_varied(j % plan.hulk_views, plan.hulk_views)
-            .then(|| Variation::draw(&mut root.fork(VARIATION_STREAM + j as u64)));
+        let variation = hulk_variation(plan, &root, j);
         self.hulk_frame(
             state,
             variation.as_ref(),
@@ -680,6 +677,13 @@ impl Generator {
         let path = dir.join("ref.png");
         io(&path, write::png_rgb(&path, &rgb, W as u32, H as u32))
     }
+}
+
+/// The variation of HULK frame `j` of `plan`, drawn from the split's stream `root`; None for a
+/// frame in the default look.
+fn hulk_variation(plan: &SplitPlan, root: &Rng, j: usize) -> Option<Variation> {
+    plan.is_varied(j % plan.hulk_views, plan.hulk_views)
+        .then(|| Variation::draw(&mut root.fork(VARIATION_STREAM + j as u64)))
 }
 
 /// The `look` column of a frame's row.
