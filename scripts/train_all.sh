@@ -68,7 +68,7 @@ if [ "$SMOKE" -eq 1 ]; then
   if [ -z "$STATES" ]; then STATES="$DATA.states"; rm -rf "$STATES"; fi
   PRESET=smoke
   DAGGER=(--seeds 1-1 --tiers 1 --threads 1)
-  # The smoke preset's knots (tiers 1-5, seeds 1 and 1001) are among the suite's kept knots:
+  # The smoke preset's knots (tiers 1-5, seeds 1, 901 and 1001) are among the suite's kept knots:
   # read, not settled again (about two minutes of physics on 2 cores).
   KEPT_KNOTS=(--kept-knots "$ROOT/shared/test_support/knots")
 else

@@ -21,7 +21,7 @@ use stack_config::StackConfig;
 use crate::cylinders::{CROP_PX, cylinder_crop};
 use crate::episodes::{CableSample, Phase, Untieable, episode, knot_world};
 use crate::loops::looped_cable;
-use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan, is_held_out};
+use crate::preset::{CROP_JITTER_PX, Preset, SplitPlan, is_held_out, is_selection};
 use crate::states::write_states;
 use crate::store::{self, EpisodeKey, RunRecord, StateStore, StoreError};
 use crate::views::{
@@ -315,8 +315,11 @@ impl Generator {
     pub fn run(&self, preset: &Preset, out: &Path) -> Result<Vec<(String, Counts)>, String> {
         let started = Instant::now();
         let mut all = Vec::new();
-        let varied = preset.splits[1].varied_twin();
-        let plans: Vec<&SplitPlan> = preset.splits.iter().chain([&varied]).collect();
+        let [train, val, select] = &preset.splits;
+        let varied = val.varied_twin();
+        // In the order of their random streams: select came last, so the others' frames are
+        // what they were before it.
+        let plans: Vec<&SplitPlan> = vec![train, val, &varied, select];
         for (k, plan) in plans.iter().enumerate() {
             let t = Instant::now();
             let counts = self.split(plan, k as u64 + 1, out)?;
@@ -357,7 +360,7 @@ impl Generator {
             // Every kept training episode of this plan renders, not only the preset's seeds:
             // the data accumulates over runs.
             for key in store.episodes().map_err(|e| e.to_string())? {
-                if key.policy.is_some() && !is_held_out(key.seed) {
+                if key.policy.is_some() && trains(key.seed) {
                     policy_episodes.push(key);
                     continue;
                 }
@@ -366,7 +369,7 @@ impl Generator {
                     && key.approach_frames == plan.approach_frames;
                 if let Some(tier) = Tier::from_number(key.tier)
                     && same_plan
-                    && !is_held_out(key.seed)
+                    && trains(key.seed)
                     && !episodes.contains(&(tier, key.seed))
                 {
                     episodes.push((tier, key.seed));
@@ -691,7 +694,13 @@ fn look_name(varied: bool) -> &'static str {
     if varied { "varied" } else { "default" }
 }
 
-/// The random stream of a split (1: train, 2: val, 3: val_varied): every frame's placement and look forks
+/// Whether a kept episode of `seed` belongs to the training split: neither held out nor one the
+/// trainers select on.
+fn trains(seed: u64) -> bool {
+    !is_held_out(seed) && !is_selection(seed)
+}
+
+/// The random stream of a split (1: train, 2: val, 3: val_varied, 4: select): every frame's placement and look forks
 /// from it by the frame's index.
 fn split_rng(salt: u64) -> Rng {
     Rng::new(0x5eed_da7a ^ salt)

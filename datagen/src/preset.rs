@@ -1,11 +1,11 @@
 //! How much data each preset makes. `full` is what the shipped models were trained on; `smoke`
 //! is a few of everything, for the test suite's end-to-end run of the training pipeline.
 
-/// What one split (train or val) is made of.
+/// What one split (train, val or select) is made of.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SplitPlan {
     pub name: &'static str,
-    /// Knot seeds, each used for every tier. Train and val seeds are disjoint.
+    /// Knot seeds, each used for every tier. Train, val and select seeds are disjoint.
     pub seeds: std::ops::RangeInclusive<u64>,
     /// Oracle Node Deletions executed per episode after the generated knot.
     pub moves: u32,
@@ -45,10 +45,12 @@ impl SplitPlan {
     }
 }
 
+/// A dataset's splits: `train`, `val` (held-out seeds: the model cards' figures) and `select`
+/// (the seeds the trainers choose their epoch on).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Preset {
     pub name: &'static str,
-    pub splits: [SplitPlan; 2],
+    pub splits: [SplitPlan; 3],
 }
 
 /// Largest offset, pixels, between a LOKI crop's centre and its true grasp point: the error of
@@ -64,6 +66,16 @@ pub fn is_held_out(seed: u64) -> bool {
     HELD_OUT_SEEDS.contains(&seed)
 }
 
+/// The seeds the trainers select their epoch on (the `select` split): kept apart from the
+/// training split, and not the held-out seeds, so that the held-out figures judge a model
+/// without having chosen it.
+pub const SELECTION_SEEDS: std::ops::RangeInclusive<u64> = 901..=906;
+
+/// Whether `seed` is one the trainers select on: never trained on, never a held-out figure.
+pub fn is_selection(seed: u64) -> bool {
+    SELECTION_SEEDS.contains(&seed)
+}
+
 /// Why a range of training seeds was refused.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum SeedsError {
@@ -74,6 +86,8 @@ pub enum SeedsError {
     /// The range overlaps the held-out seeds of the model cards (1001-1006) or of the table
     /// (2001-2012), which never train.
     HeldOut(String),
+    /// The range overlaps the selection seeds (901-906), which never train either.
+    Selection(String),
 }
 
 impl std::fmt::Display for SeedsError {
@@ -85,13 +99,17 @@ impl std::fmt::Display for SeedsError {
                 f,
                 "seeds {s} overlap the held-out seeds (1001-1006, 2001-2012)"
             ),
+            SeedsError::Selection(s) => write!(
+                f,
+                "seeds {s} overlap the selection seeds (901-906), which the trainers choose their epoch on"
+            ),
         }
     }
 }
 
 impl std::error::Error for SeedsError {}
 
-/// Parses a range of training seeds, `first-last`, refusing any held-out seed.
+/// Parses a range of training seeds, `first-last`, refusing any held-out or selection seed.
 pub fn parse_train_seeds(s: &str) -> Result<std::ops::RangeInclusive<u64>, SeedsError> {
     let malformed = || SeedsError::Malformed(s.to_string());
     let (a, b) = s.split_once('-').ok_or_else(malformed)?;
@@ -103,12 +121,15 @@ pub fn parse_train_seeds(s: &str) -> Result<std::ops::RangeInclusive<u64>, Seeds
     if a <= *HELD_OUT_SEEDS.end() && b >= *HELD_OUT_SEEDS.start() {
         return Err(SeedsError::HeldOut(s.to_string()));
     }
+    if a <= *SELECTION_SEEDS.end() && b >= *SELECTION_SEEDS.start() {
+        return Err(SeedsError::Selection(s.to_string()));
+    }
     Ok(a..=b)
 }
 
 impl Preset {
     /// The same preset on other training seeds: a smaller (or larger) retrain, recorded in the
-    /// manifest. The validation split keeps its held-out seeds.
+    /// manifest. The validation and selection splits keep their seeds.
     pub fn with_train_seeds(mut self, seeds: std::ops::RangeInclusive<u64>) -> Preset {
         self.splits[0].seeds = seeds;
         self
@@ -145,6 +166,18 @@ impl Preset {
                         looped_cables: 60,
                         varied_views: 0,
                     },
+                    // As many states as val, of the seeds kept apart for the choice of epoch.
+                    SplitPlan {
+                        name: "select",
+                        seeds: SELECTION_SEEDS,
+                        moves: 8,
+                        approach_frames: true,
+                        hulk_views: 2,
+                        cylinder_crops: 600,
+                        density_views: 4,
+                        looped_cables: 60,
+                        varied_views: 0,
+                    },
                 ],
             }),
             "smoke" => Some(Preset {
@@ -164,6 +197,17 @@ impl Preset {
                     SplitPlan {
                         name: "val",
                         seeds: 1001..=1001,
+                        moves: 0,
+                        approach_frames: false,
+                        hulk_views: 1,
+                        cylinder_crops: 10,
+                        density_views: 1,
+                        looped_cables: 4,
+                        varied_views: 0,
+                    },
+                    SplitPlan {
+                        name: "select",
+                        seeds: 901..=901,
                         moves: 0,
                         approach_frames: false,
                         hulk_views: 1,
@@ -200,7 +244,7 @@ mod tests {
             Err(SeedsError::Reversed(_))
         ));
         assert!(matches!(
-            parse_train_seeds("900-1001"),
+            parse_train_seeds("950-1001"),
             Err(SeedsError::HeldOut(_))
         ));
         assert!(matches!(
@@ -208,6 +252,15 @@ mod tests {
             Err(SeedsError::HeldOut(_))
         ));
         assert_eq!(parse_train_seeds("2013-2020"), Ok(2013..=2020));
+        assert!(matches!(
+            parse_train_seeds("880-901"),
+            Err(SeedsError::Selection(_))
+        ));
+        assert!(matches!(
+            parse_train_seeds("906-906"),
+            Err(SeedsError::Selection(_))
+        ));
+        assert_eq!(parse_train_seeds("907-1000"), Ok(907..=1000));
     }
 
     #[test]
@@ -216,5 +269,29 @@ mod tests {
         let small = full.clone().with_train_seeds(1..=12);
         assert_eq!(small.splits[0].seeds, 1..=12);
         assert_eq!(small.splits[1], full.splits[1]);
+        assert_eq!(small.splits[2], full.splits[2]);
+    }
+
+    #[test]
+    fn the_three_splits_draw_on_disjoint_seeds() {
+        for name in ["full", "smoke"] {
+            let [train, val, select] = Preset::named(name).unwrap().splits;
+            assert_eq!(
+                (train.name, val.name, select.name),
+                ("train", "val", "select")
+            );
+            assert!(
+                train
+                    .seeds
+                    .clone()
+                    .all(|s| !is_held_out(s) && !is_selection(s))
+            );
+            assert!(val.seeds.clone().all(is_held_out));
+            assert!(select.seeds.clone().all(is_selection));
+            // The epoch is chosen on frames like the held-out ones.
+            assert_eq!(select.moves, val.moves);
+            assert_eq!(select.hulk_views, val.hulk_views);
+            assert_eq!(select.varied_views, 0);
+        }
     }
 }

@@ -26,7 +26,7 @@ use sim::grasp::JawParams;
 use stack_config::StackConfig;
 
 use crate::episodes::{CableSample, Phase, Source, ToolView};
-use crate::preset::is_held_out;
+use crate::preset::{is_held_out, is_selection};
 
 /// What a kept file starts with (before compression), then its format version.
 const MAGIC: &[u8; 8] = b"CSTATES\0";
@@ -260,10 +260,14 @@ pub fn unix_now_ns() -> u64 {
 pub struct Manifest {
     pub format: u32,
     pub stamp: String,
-    /// Distinct states of training seeds (none held out), every plan.
+    /// Distinct states of training seeds (neither held out nor selection seeds), every plan.
     pub train_states: usize,
     /// States of held-out seeds ([`is_held_out`]): evaluated on, never trained on.
     pub heldout_states: usize,
+    /// States of the selection seeds ([`is_selection`]): the trainers choose their epoch on
+    /// them; neither trained on nor a held-out figure. (Absent from manifests before them.)
+    #[serde(default)]
+    pub select_states: usize,
     /// Of all states: taken while a primitive's jaws approached the cable (tools in view).
     pub approach_states: usize,
     /// Of all states: visited by the learned policy (DAgger).
@@ -419,6 +423,7 @@ impl StateStore {
             stamp: self.stamp.clone(),
             train_states: 0,
             heldout_states: 0,
+            select_states: 0,
             approach_states: 0,
             policy_states: 0,
             episodes: 0,
@@ -440,6 +445,10 @@ impl StateStore {
             }
             if is_held_out(key.seed) {
                 m.heldout_states += states.len();
+                continue;
+            }
+            if is_selection(key.seed) {
+                m.select_states += states.len();
                 continue;
             }
             seeds.insert(key.seed);
@@ -727,7 +736,7 @@ mod tests {
     }
 
     #[test]
-    fn an_episode_is_kept_once_and_the_manifest_counts_train_and_held_out_apart() {
+    fn an_episode_is_kept_once_and_the_manifest_counts_train_held_out_and_selection_apart() {
         let (_g, s) = store("manifest", "stamp A");
         let key = |tier, seed| EpisodeKey {
             tier,
@@ -742,6 +751,8 @@ mod tests {
         s.write(&key(3, 9), &[]).unwrap();
         s.write(&key(2, 1001), &[sample(1001, Phase::Rest)])
             .unwrap();
+        s.write(&key(2, 903), &vec![sample(903, Phase::Rest); 3])
+            .unwrap();
         assert!(s.has(&key(2, 7)) && !s.has(&key(1, 7)));
         // A file copied under another episode's name is refused, not taken for that episode.
         fs::create_dir_all(s.dir().join("t4")).unwrap();
@@ -754,7 +765,7 @@ mod tests {
         assert_eq!(s.read(&key(2, 7)).unwrap(), Some(states));
         assert_eq!(
             s.episodes().unwrap(),
-            vec![key(2, 7), key(2, 1001), key(3, 9)]
+            vec![key(2, 7), key(2, 903), key(2, 1001), key(3, 9)]
         );
         let run = RunRecord {
             started_unix_ns: 100,
@@ -769,8 +780,11 @@ mod tests {
             policy: None,
         };
         let m = s.write_manifest(Some(run.clone())).unwrap();
-        assert_eq!((m.train_states, m.heldout_states), (2, 1));
-        assert_eq!((m.approach_states, m.episodes), (1, 3));
+        assert_eq!(
+            (m.train_states, m.heldout_states, m.select_states),
+            (2, 1, 3)
+        );
+        assert_eq!((m.approach_states, m.episodes), (1, 4));
         assert_eq!(m.untieable, vec![[3, 9]]);
         assert_eq!(
             m.train_seeds,

@@ -26,7 +26,11 @@ fn knots_only() -> Preset {
     };
     Preset {
         name: "test",
-        splits: [plan("train", 1..=1), plan("val", 1001..=1001)],
+        splits: [
+            plan("train", 1..=1),
+            plan("val", 1001..=1001),
+            plan("select", 901..=901),
+        ],
     }
 }
 
@@ -69,6 +73,14 @@ fn a_kept_state_renders_to_the_frame_the_generator_wrote_and_kept_seeds_are_rend
     store
         .write(&earlier, std::slice::from_ref(&approach))
         .unwrap();
+    // A selection seed's episode kept before the run: it renders into select/, never train/.
+    let selection = EpisodeKey {
+        seed: 901,
+        ..earlier
+    };
+    let knot = knot_world(Tier::T1, 901, Some(&kept_knots)).unwrap();
+    let rest = CableSample::at_rest(1, 901, 0, Source::Oracle, knot.positions().to_vec());
+    store.write(&selection, &[rest]).unwrap();
 
     let mut generator = Generator::new(config.clone(), 2)
         .unwrap()
@@ -77,15 +89,29 @@ fn a_kept_state_renders_to_the_frame_the_generator_wrote_and_kept_seeds_are_rend
     generator.kept_knots = Some(kept_knots);
     generator.run(&knots_only(), &out).unwrap();
 
-    // The preset's seeds were kept (5 tiers, train and val), beside the earlier episode.
+    // The preset's seeds were kept (5 tiers, train, val and select), beside the earlier episode.
     let store = generator.store.as_ref().unwrap();
-    assert_eq!(store.episodes().unwrap().len(), 11);
+    assert_eq!(store.episodes().unwrap().len(), 16);
     let manifest = store.manifest().unwrap().unwrap();
     assert_eq!(
         manifest.train_states, 6,
         "5 knots of seed 1 and the kept one"
     );
     assert_eq!(manifest.heldout_states, 5);
+    // The selection seed's states are counted apart and render into select/, never train/.
+    assert_eq!(manifest.select_states, 5);
+    let select_meta = std::fs::read_to_string(out.join("hulk/select/meta.csv")).unwrap();
+    assert_eq!(
+        select_meta.lines().skip(1).count(),
+        10,
+        "5 states x 2 views"
+    );
+    assert!(
+        select_meta
+            .lines()
+            .skip(1)
+            .all(|l| l.split(',').nth(2) == Some("901"))
+    );
     assert_eq!(manifest.approach_states, 1);
 
     // Every train frame, re-rendered from the state read back from the store, is the PNG the

@@ -11,7 +11,7 @@ from PIL import Image
 from untangle_train import fixtures, train_all
 from untangle_train.common import (angle_error_deg, decode_angle, decode_heatmaps, preprocess,
                                    read_json)
-from untangle_train.data import hulk_frame, hulk_items
+from untangle_train.data import hulk_frame, hulk_items, selection_dir
 from untangle_train.hulk import hulk_loss
 
 SPECS = {
@@ -51,6 +51,22 @@ def test_check_passed_and_card_written(models, name):
     assert f"{m['gflops_per_call']:.4f} GFLOPs" in card
     for t in m["targets"]:
         assert t["metric"] in card and t["target"] in card
+
+
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_the_epoch_is_chosen_on_the_select_split_and_the_card_says_so(models, name):
+    m = read_json(models / f"{name}_metrics.json")
+    assert m["train"]["selected_on"] == "select"
+    assert m["data"]["select_count"] > 0
+    assert "on the `select` split" in (models / f"{name}.md").read_text()
+
+
+def test_a_dataset_without_a_select_split_selects_on_val(tmp_path):
+    data = tmp_path / "data"
+    (data / "val").mkdir(parents=True)
+    assert selection_dir(data) == (data / "val", "val")
+    (data / "select").mkdir()
+    assert selection_dir(data) == (data / "select", "select")
 
 
 def test_models_small_and_reference_shipped(models):

@@ -6,7 +6,7 @@ from untangle_train.report import REPO_ROOT, data_info, repo_relative
 def test_paths_inside_the_repository_become_relative():
     assert repo_relative(REPO_ROOT / "data" / "hulk") == "data/hulk"
     assert repo_relative(str(REPO_ROOT / "models")) == "models"
-    assert data_info(REPO_ROOT / "data" / "loki", 3, 1)["dir"] == "data/loki"
+    assert data_info(REPO_ROOT / "data" / "loki", 3, 1, 1)["dir"] == "data/loki"
 
 
 def test_other_arguments_are_unchanged():

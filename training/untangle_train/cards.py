@@ -38,7 +38,8 @@ def render(m):
     last = tr["history"][-1] if tr["history"] else {}
     out = [f"# {TITLES.get(name, name)}: `{m['onnx']['file']}`", ""]
 
-    out += ["## Data", "", f"- dataset: `{d['dir']}`, {d['train_count']} train / {d['val_count']} val examples"]
+    out += ["## Data", "", f"- dataset: `{d['dir']}`, {d['train_count']} train / {d['val_count']} val"
+            + (f" / {d['select_count']} select" if "select_count" in d else "") + " examples"]
     if d.get("manifest"):
         for k, v in d["manifest"].items():
             rows = v.items() if isinstance(v, dict) else [(None, v)]
@@ -55,9 +56,13 @@ def render(m):
             f"- last epoch: " + ", ".join(f"{k} {_fmt(v)}" for k, v in last.items() if k.endswith("loss"))]
     if tr.get("best_epoch") is not None:
         kept = next((h for h in tr["history"] if h["epoch"] == tr["best_epoch"]), {})
+        on = tr.get("selected_on", "val")
+        where = (f"on the `select` split ({d.get('select_count', '?')} examples of seeds kept apart "
+                 "from both the training and the held-out seeds)" if on == "select" else
+                 "on the `val` split: the held-out figures below chose the epoch, so they flatter it")
         out.append(f"- kept: epoch {tr['best_epoch']} (0: the checkpoint fine-tuned from), best by "
-                   f"{tr.get('selected_by')}: " + ", ".join(f"{k} {_fmt(v)}" for k, v in kept.items()
-                                                            if k.startswith("val") or k == "select"))
+                   f"{tr.get('selected_by')} {where}: " + ", ".join(
+                       f"{k} {_fmt(v)}" for k, v in kept.items() if k.startswith("val") or k == "select"))
 
     out += ["", "## Held-out metrics (val split, through the exported ONNX model in ONNX Runtime)", ""]
     out += _table(["metric", "value", "target", "met"],

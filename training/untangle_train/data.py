@@ -76,6 +76,17 @@ def varied_split(data_dir):
     return d if d.is_dir() else None
 
 
+def selection_dir(data_dir):
+    """(folder, name) of the split the trainers choose their epoch on: the generator's `select/`
+    (seeds 901-906, neither trained on nor held out), so that the held-out `val/` figures judge a
+    model without having chosen it. A dataset without one (the authors' layout, or one rendered
+    before it) selects on `val/`, and the model's card says so."""
+    d = Path(data_dir)
+    if (d / "select").is_dir():
+        return d / "select", "select"
+    return d / "val", "val"
+
+
 def hulk_split_items(split_dir, limit=0):
     """(image path, keypoints path) of one split folder of the generator's layout."""
     split_dir = Path(split_dir)

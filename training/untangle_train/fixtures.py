@@ -89,11 +89,15 @@ def _loki_crop(rng):
     return img, angle, offset
 
 
+SPLITS = ("train", "val", "select")
+
+
 def write_dataset(root, seed=0, hulk=(12, 4), loki=(64, 16), spiderman=(16, 8)):
-    """Write root/{hulk,loki,spiderman}/{train,val}, spiderman/ref.png and manifest.json."""
+    """Write root/{hulk,loki,spiderman}/{train,val,select} (select as many as val),
+    spiderman/ref.png and manifest.json."""
     root = Path(root)
     rng = np.random.default_rng(seed)
-    for split, n in zip(("train", "val"), hulk):
+    for split, n in zip(SPLITS, (*hulk, hulk[1])):
         d = root / "hulk" / split
         (d / "images").mkdir(parents=True, exist_ok=True)
         (d / "keypoints").mkdir(exist_ok=True)
@@ -105,7 +109,7 @@ def write_dataset(root, seed=0, hulk=(12, 4), loki=(64, 16), spiderman=(16, 8)):
                 img.save(d / "images" / f"{k:05d}.png")
                 np.save(d / "keypoints" / f"{k:05d}.npy", kp)
                 w.writerow([k, 1, seed, 0, k, c])
-    for split, n in zip(("train", "val"), loki):
+    for split, n in zip(SPLITS, (*loki, loki[1])):
         d = root / "loki" / split
         (d / "crops").mkdir(parents=True, exist_ok=True)
         with open(d / "labels.csv", "w", newline="") as f:
@@ -115,7 +119,7 @@ def write_dataset(root, seed=0, hulk=(12, 4), loki=(64, 16), spiderman=(16, 8)):
                 img, angle, off = _loki_crop(rng)
                 img.save(d / "crops" / f"{k:05d}.png")
                 w.writerow([k, f"{angle:.4f}", f"{off[0]:.4f}", f"{off[1]:.4f}", ("cylinders", "frame")[k % 2]])
-    for split, n in zip(("train", "val"), spiderman):
+    for split, n in zip(SPLITS, (*spiderman, spiderman[1])):
         d = root / "spiderman" / split
         (d / "images").mkdir(parents=True, exist_ok=True)
         with open(d / "meta.csv", "w", newline="") as f:

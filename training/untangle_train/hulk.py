@@ -21,7 +21,7 @@ from . import report, trainer
 from .augment import photometric
 from .common import (FRAME_H, FRAME_W, HULK_DECODE_STEP, decode_heatmaps, gaussian_target,
                      heatmap_cross_entropy, normalise, percentile, preprocess)
-from .data import hulk_frame, hulk_items, hulk_split_items, load_hulk_pooled, varied_split
+from .data import hulk_frame, hulk_items, hulk_split_items, load_hulk_pooled, selection_dir, varied_split
 from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decode_counts, run_both,
                      session)
 from .layers import Residual, conv_bn, up2
@@ -184,11 +184,15 @@ def main(argv=None):
     total, threads, device, out = trainer.start(args)
 
     train_items, val_items = hulk_items(args.data, args.limit)
-    if not train_items or not val_items:
-        raise SystemExit(f"HULK: no train or val frames under {args.data}")
+    sel_dir, selected_on = selection_dir(args.data)
+    sel_items = hulk_split_items(sel_dir, args.limit) if selected_on == "select" else val_items
+    if not train_items or not val_items or not sel_items:
+        raise SystemExit(f"HULK: no train, val or select frames under {args.data}")
     tr_x, tr_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(train_items, order))
-    va_x, va_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(val_items, order))
-    trainer.log(f"HULK: {len(train_items)} train, {len(val_items)} val frames on {device}")
+    # The epoch is chosen on these; the held-out val frames are read only after training.
+    va_x, va_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(sel_items, order))
+    trainer.log(f"HULK: {len(train_items)} train, {len(sel_items)} {selected_on} (selection), "
+                f"{len(val_items)} val frames on {device}")
 
     model = trainer.new_model(lambda: Hulk(args.size), args, device)
 
@@ -211,7 +215,7 @@ def main(argv=None):
                 "val_hold_10px": float(rates[1]), "select": float(rates.mean())}
 
     train = trainer.fit(model, len(tr_x), loss_fn, val_fn, args)
-    train.update(device=str(device), seed=args.seed, threads=threads)
+    train.update(device=str(device), seed=args.seed, threads=threads, selected_on=selected_on)
     trainer.save_checkpoint(out / "hulk.pt", model, args, train)
 
     model_cpu = model.cpu().eval()
@@ -224,7 +228,7 @@ def main(argv=None):
         ev = evaluate(model_cpu, out / "hulk.onnx", hulk_split_items(varied, args.limit), order, threads)[0]
         evaluation["varied_look"] = {**ev, "targets": targets(ev)}
     return report.finish("hulk", argv, out, model_cpu, example,
-                         report.data_info(args.data, len(train_items), len(val_items)), train, evaluation,
+                         report.data_info(args.data, len(train_items), len(val_items), len(sel_items)), train, evaluation,
                          check, targets(evaluation), {**INTERFACE, "architecture": architecture(args.size)},
                          total.seconds())
 

@@ -19,7 +19,7 @@ from . import report, trainer
 from .augment import photometric
 from .common import (LOKI_DECODE_STEP, angle_error_deg, decode_angle, decode_heatmaps,
                      gaussian_target, heatmap_cross_entropy, normalise, percentile, preprocess)
-from .data import load_loki, varied_split
+from .data import load_loki, selection_dir, varied_split
 from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decode_counts, run_both,
                      session)
 from .layers import Residual, conv_bn, up2
@@ -127,11 +127,15 @@ def main(argv=None):
 
     train = load_loki(Path(args.data) / "train", args.limit)
     val = load_loki(Path(args.data) / "val", args.limit)
+    sel_dir, selected_on = selection_dir(args.data)
+    sel = load_loki(sel_dir, args.limit) if selected_on == "select" else val
     tr_c, tr_a, tr_o = (torch.from_numpy(a).to(device) for a in train[:3])
     tr_c = tr_c.permute(0, 3, 1, 2).contiguous()
-    va_c, va_a, va_o = (torch.from_numpy(a).to(device) for a in val[:3])
+    # The epoch is chosen on these; the held-out val crops are read only after training.
+    va_c, va_a, va_o = (torch.from_numpy(a).to(device) for a in sel[:3])
     va_c = va_c.permute(0, 3, 1, 2).contiguous()
-    trainer.log(f"LOKI: {len(tr_c)} train, {len(va_c)} val crops on {device}")
+    trainer.log(f"LOKI: {len(tr_c)} train, {len(va_c)} {selected_on} (selection), {len(val[0])} val crops "
+                f"on {device}")
 
     model = trainer.new_model(Loki, args, device)
 
@@ -146,7 +150,7 @@ def main(argv=None):
         return {"val_loss": sum(losses) / len(va_c)}
 
     info = trainer.fit(model, len(tr_c), loss_fn, val_fn, args)
-    info.update(device=str(device), seed=args.seed, threads=threads)
+    info.update(device=str(device), seed=args.seed, threads=threads, selected_on=selected_on)
     trainer.save_checkpoint(out / "loki.pt", model, args, info)
 
     model_cpu = model.cpu().eval()
@@ -159,7 +163,7 @@ def main(argv=None):
         ev = evaluate(model_cpu, out / "loki.onnx", *load_loki(varied, args.limit), threads)[0]
         evaluation["varied_look"] = {**ev, "targets": targets(ev)}
     return report.finish("loki", argv, out, model_cpu, example,
-                         report.data_info(args.data, len(tr_c), len(va_c)), info, evaluation, check,
+                         report.data_info(args.data, len(tr_c), len(val[0]), len(va_c)), info, evaluation, check,
                          targets(evaluation), INTERFACE, total.seconds(), batches=(1, 4))
 
 

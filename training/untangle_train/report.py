@@ -33,8 +33,11 @@ def target(label, value, op, threshold, unit=""):
     return {"metric": label, "value": value, "target": f"{op} {threshold}{unit}", "met": bool(met)}
 
 
-def data_info(data_dir, n_train, n_val):
-    return {"dir": repo_relative(data_dir), "train_count": n_train, "val_count": n_val, "manifest": find_manifest(data_dir)}
+def data_info(data_dir, n_train, n_val, n_select):
+    """What a model was trained on: `n_select` examples of the split its epoch was chosen on
+    (train["selected_on"]), `n_val` held-out ones of its figures."""
+    return {"dir": repo_relative(data_dir), "train_count": n_train, "val_count": n_val,
+            "select_count": n_select, "manifest": find_manifest(data_dir)}
 
 
 def finish(name, argv, out_dir, model_cpu, example, data, train, evaluation, check, targets, interface,

@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from . import report, trainer
 from .augment import photometric
 from .common import FRAME_H, FRAME_W, normalise, preprocess
-from .data import load_rgb, load_spiderman_pooled, spiderman_items, varied_split
+from .data import load_rgb, load_spiderman_pooled, selection_dir, spiderman_items, varied_split
 from .export import OutputDiff, export_onnx, run_both, session
 from .layers import conv_bn
 
@@ -170,10 +170,14 @@ def main(argv=None):
 
     tr_paths, tr_c = spiderman_items(Path(args.data) / "train", args.limit)
     va_paths, va_c = spiderman_items(Path(args.data) / "val", args.limit)
+    sel_dir, selected_on = selection_dir(args.data)
+    se_paths, se_c = spiderman_items(sel_dir, args.limit) if selected_on == "select" else (va_paths, va_c)
     tr_x = torch.from_numpy(load_spiderman_pooled(tr_paths, pool)).to(device)
-    va_x = torch.from_numpy(load_spiderman_pooled(va_paths, pool)).to(device)
-    tr_ct, va_ct = torch.from_numpy(tr_c).to(device), torch.from_numpy(va_c).to(device)
-    trainer.log(f"SPiDERMan: {len(tr_paths)} train, {len(va_paths)} val frames on {device}")
+    # The epoch is chosen on these; the held-out val frames are read only after training.
+    se_x = torch.from_numpy(load_spiderman_pooled(se_paths, pool)).to(device)
+    tr_ct, se_ct = torch.from_numpy(tr_c).to(device), torch.from_numpy(se_c).to(device)
+    trainer.log(f"SPiDERMan: {len(tr_paths)} train, {len(se_paths)} {selected_on} (selection), "
+                f"{len(va_paths)} val frames on {device}")
 
     model = trainer.new_model(lambda: Spiderman(args.size), args, device)
 
@@ -182,13 +186,13 @@ def main(argv=None):
         return spiderman_loss(model.body, tr_x[i], tr_ct[i], augment=True, pool=pool)
 
     def val_fn():
-        scores = torch.cat([model.body(normalise(va_x[s:s + 64].float() / (pool * pool * 255.0)))
-                            for s in range(0, len(va_x), 64)]).float()
-        acc = pair_accuracy(scores.cpu().numpy(), va_c)["overall"]["accuracy"]
-        return {"val_loss": rank_loss(scores, va_ct).item(), "val_pair_accuracy": acc}
+        scores = torch.cat([model.body(normalise(se_x[s:s + 64].float() / (pool * pool * 255.0)))
+                            for s in range(0, len(se_x), 64)]).float()
+        acc = pair_accuracy(scores.cpu().numpy(), se_c)["overall"]["accuracy"]
+        return {"val_loss": rank_loss(scores, se_ct).item(), "val_pair_accuracy": acc}
 
     info = trainer.fit(model, len(tr_x), loss_fn, val_fn, args)
-    info.update(device=str(device), seed=args.seed, threads=threads)
+    info.update(device=str(device), seed=args.seed, threads=threads, selected_on=selected_on)
     trainer.save_checkpoint(out / "spiderman.pt", model, args, info)
 
     model_cpu = model.cpu().eval()
@@ -203,7 +207,7 @@ def main(argv=None):
                       threads)[0]
         evaluation["varied_look"] = {**ev, "targets": targets(ev)}
     return report.finish("spiderman", argv, out, model_cpu, example,
-                         report.data_info(args.data, len(tr_paths), len(va_paths)), info, evaluation, check,
+                         report.data_info(args.data, len(tr_paths), len(va_paths), len(se_paths)), info, evaluation, check,
                          targets(evaluation), {**INTERFACE, "architecture": architecture(args.size)},
                          total.seconds())
 
