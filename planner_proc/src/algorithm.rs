@@ -60,6 +60,8 @@ pub struct Workspace {
     pub w_r: PixelPoint,
     /// |n|, the Node Deletion pull.
     pub pull_distance_px: f32,
+    /// The longest LOKI offset taken: a longer one moved the grasp to another strand.
+    pub loki_max_offset_px: f32,
     /// Eq. 4 looks back this many Node Deletions (the paper's 5).
     pub progress_horizon: u32,
     pub max_actions: u32,
@@ -485,29 +487,30 @@ impl Algorithm {
                     self.cursor = Cursor::NodeDeletion;
                 }
                 Cursor::NodeDeletion => {
-                    let pull = self.grasp_at(answer, KeypointKind::Pull);
-                    let hold = self.grasp_at(answer, KeypointKind::Hold);
-                    let away = [pull.0.x - hold.0.x, pull.0.y - hold.0.y];
+                    let coarse_pull = answer.keypoints[KeypointKind::Pull.code() as usize].point;
+                    let coarse_hold = answer.keypoints[KeypointKind::Hold.code() as usize].point;
+                    // Sec. IV-B: analytic angles along the pull-hold direction and across it,
+                    // where LOKI does not refine (H, or a refinement not taken).
+                    let along = (coarse_pull.y - coarse_hold.y)
+                        .atan2(coarse_pull.x - coarse_hold.x)
+                        .to_degrees();
+                    let (pull_px, pull_angle) =
+                        self.grasp_at_point(answer, KeypointKind::Pull, coarse_pull, along);
+                    let (hold_px, hold_angle) =
+                        self.grasp_at_point(answer, KeypointKind::Hold, coarse_hold, along + 90.0);
+                    let away = [pull_px.x - hold_px.x, pull_px.y - hold_px.y];
                     let len = away[0].hypot(away[1]).max(1e-3);
                     let n = self.workspace.pull_distance_px;
-                    // Sec. IV-B: analytic angles along the pull-hold direction and across it.
-                    let along = away[1].atan2(away[0]).to_degrees();
-                    let pull_angle = if self.flags.loki { pull.1 } else { along };
-                    let hold_angle = if self.flags.loki {
-                        hold.1
-                    } else {
-                        along + 90.0
-                    };
                     let arms = [
                         Some(PixelAction {
-                            grasp_px: pull.0,
+                            grasp_px: pull_px,
                             angle_deg: pull_angle,
                             move_px: [away[0] / len * n, away[1] / len * n],
                             rotate_deg: 0.0,
                             grasp: true,
                         }),
                         Some(PixelAction {
-                            grasp_px: hold.0,
+                            grasp_px: hold_px,
                             angle_deg: hold_angle,
                             move_px: [0.0, 0.0],
                             rotate_deg: 0.0,
@@ -685,6 +688,7 @@ impl Algorithm {
             && let Some(r) = answer.refinements.iter().find(|r| r.kind == kind.code())
             && r.offset.is_finite()
             && r.angle_deg.is_finite()
+            && loki_offset_is_local(r.offset, self.workspace.loki_max_offset_px)
         {
             return (
                 PixelPoint::new(point.x + r.offset.x, point.y + r.offset.y),
@@ -693,6 +697,12 @@ impl Algorithm {
         }
         (point, analytic_deg)
     }
+}
+
+/// Whether a LOKI offset refines HULK's point rather than moving it: a crop around a crossing
+/// shows two strands, and an offset longer than `max_px` took the grasp to the other one.
+fn loki_offset_is_local(offset: PixelPoint, max_px: f32) -> bool {
+    offset.x.hypot(offset.y) <= max_px
 }
 
 /// The analytic grasp angle at contour point `i` (0 p_c, 1 far-left, 2 far-right): across the

@@ -1288,6 +1288,7 @@ pub fn workspace_from(config: &stack_config::StackConfig) -> Workspace {
         w_c: config.workspace.w_c,
         w_r: config.workspace.w_r,
         pull_distance_px: config.planner.pull_distance_px as f32,
+        loki_max_offset_px: config.planner.loki_max_offset_px as f32,
         progress_horizon: config.planner.progress_horizon,
         max_actions: config.planner.max_actions,
     }

@@ -32,6 +32,7 @@ const WS: Workspace = Workspace {
     w_c: PixelPoint::new(320.0, 240.0),
     w_r: PixelPoint::new(520.0, 240.0),
     pull_distance_px: 60.0,
+    loki_max_offset_px: 8.0,
     progress_horizon: 5,
     max_actions: 30,
 };
@@ -246,6 +247,36 @@ fn node_deletion_grasps_per_policy() {
         assert!(close(pull.grasp_px, PULL.x + OFFSET.x, PULL.y + OFFSET.y));
         assert!(close(hold.grasp_px, HOLD.x + OFFSET.x, HOLD.y + OFFSET.y));
         assert_eq!((pull.angle_deg, hold.angle_deg), (LOKI_ANGLE, LOKI_ANGLE));
+    }
+}
+
+#[test]
+fn a_loki_offset_longer_than_the_limit_is_not_taken() {
+    // Within WS.loki_max_offset_px (8 px): LOKI's point and angle, as above. Longer: the crop
+    // took another strand, and the grasp is H's (HULK's point, the analytic angle).
+    let along = (PULL.y - HOLD.y).atan2(PULL.x - HOLD.x).to_degrees();
+    for (offset, taken) in [
+        (PixelPoint::new(5.0, -6.0), true),
+        (PixelPoint::new(6.0, -6.0), false),
+        (PixelPoint::new(-13.0, 0.0), false),
+    ] {
+        let mut a = after_node_deletions(HL, 0);
+        let mut r = answer(&a.query(), Scene::default());
+        for refinement in r.refinements.as_mut_slice() {
+            refinement.offset = offset;
+        }
+        let (kind, arms, _) = act(a.decide(&r).unwrap());
+        assert_eq!(kind, PrimitiveKind::NodeDeletion);
+        let [pull, hold] = arms.map(Option::unwrap);
+        if taken {
+            assert!(close(pull.grasp_px, PULL.x + offset.x, PULL.y + offset.y));
+            assert!(close(hold.grasp_px, HOLD.x + offset.x, HOLD.y + offset.y));
+            assert_eq!((pull.angle_deg, hold.angle_deg), (LOKI_ANGLE, LOKI_ANGLE));
+        } else {
+            assert_eq!((pull.grasp_px, hold.grasp_px), (PULL, HOLD), "{offset:?}");
+            assert!((pull.angle_deg - along).abs() < 1e-4);
+            assert!((hold.angle_deg - (along + 90.0)).abs() < 1e-4);
+        }
     }
 }
 

@@ -46,6 +46,10 @@ struct Args {
     /// O+3px and O+10px (O with Gaussian noise on its grasp points).
     #[arg(long, value_delimiter = ',', value_parser = parse_policy, default_value = "H,H+L,H+S,H+L+S,O,O+3px,O+10px")]
     policies: Vec<TrialPolicy>,
+    /// The stack's configuration file (the planner's and the primitives' settings, the models'
+    /// folder); without it, the defaults (`config/stack.toml` as built).
+    #[arg(long)]
+    config: Option<PathBuf>,
 }
 
 /// The held-out seeds begin here (2001-2012 for 12 trials): calibration uses others.
@@ -66,7 +70,12 @@ fn main() -> ExitCode {
     let needs_models = policies
         .iter()
         .any(|p| matches!(p, TrialPolicy::Learned(_)));
-    let config = match StackConfig::defaults() {
+    let config_file = args.config.clone();
+    let loaded = match &config_file {
+        Some(path) => StackConfig::load(path),
+        None => StackConfig::defaults(),
+    };
+    let config = match loaded {
         Ok(c) => c,
         Err(e) => {
             tracing::error!("{e}");
@@ -182,6 +191,7 @@ fn main() -> ExitCode {
         first_seed,
         errors,
         machine: machine(),
+        config: config_file.as_deref(),
         models: if needs_models {
             model_digests(Path::new(&config.perception.models_dir))
         } else {
@@ -301,6 +311,8 @@ struct Run<'a> {
     errors: usize,
     /// The CPU the run had, in words.
     machine: String,
+    /// The configuration file given, if not the defaults.
+    config: Option<&'a Path>,
     /// The model files the learned policies ran with and their SHA-256 (empty for O alone).
     models: Vec<(String, String)>,
 }
@@ -348,6 +360,9 @@ fn command_line(run: &Run) -> String {
     if run.tiers.len() != Tier::ALL.len() {
         let tiers: Vec<String> = run.tiers.iter().map(|t| t.number().to_string()).collect();
         c.push_str(&format!(" --tiers {}", tiers.join(",")));
+    }
+    if let Some(path) = run.config {
+        c.push_str(&format!(" --config {}", path.display()));
     }
     c
 }
@@ -834,6 +849,7 @@ mod tests {
             first_seed: 1,
             errors: 0,
             machine: "a test CPU, 2 cores".into(),
+            config: None,
             models: vec![("models/hulk.onnx".into(), "0123456789abcdef".into())],
         }
     }

@@ -117,6 +117,7 @@ pub struct Planner {
     pub leaving_workspace_px: Num,
     pub progress_horizon: Int,
     pub pull_distance_px: Num,
+    pub loki_max_offset_px: Num,
     pub no_cable_frames: Int,
     pub journal_dir: String,
 }

@@ -169,6 +169,10 @@ pub struct PlannerConfig {
     pub leaving_workspace_px: f64,
     pub progress_horizon: u32,
     pub pull_distance_px: f64,
+    /// A LOKI refinement that moves a grasp point further than this is not taken (the grasp
+    /// stays at HULK's point, at the analytic angle): its crop showed another strand nearer
+    /// than the one HULK meant.
+    pub loki_max_offset_px: f64,
     /// Frames in a row without a cable in view before the episode ends (none moves the arm).
     pub no_cable_frames: u32,
     pub journal_dir: String,
@@ -383,6 +387,7 @@ impl StackConfig {
             leaving_workspace_px: check!(s.float(f.leaving_workspace_px, 0.0, 800.0)),
             progress_horizon: check!(s.int(f.progress_horizon, 1, 6)),
             pull_distance_px: check!(s.float(f.pull_distance_px, 1.0, 640.0)),
+            loki_max_offset_px: check!(s.float(f.loki_max_offset_px, 0.0, 60.0)),
             no_cable_frames: check!(s.int(f.no_cable_frames, 1, 10_000)),
             journal_dir: f.journal_dir,
         };
