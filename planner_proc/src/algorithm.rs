@@ -60,7 +60,8 @@ pub struct Workspace {
     pub w_r: PixelPoint,
     /// |n|, the Node Deletion pull.
     pub pull_distance_px: f32,
-    /// The longest LOKI offset taken: a longer one moved the grasp to another strand.
+    /// The longest LOKI offset taken (a longer one leaves H's grasp). 60 px takes every one:
+    /// limiting it did not help on the development seeds (README, step 3's table).
     pub loki_max_offset_px: f32,
     /// Eq. 4 looks back this many Node Deletions (the paper's 5).
     pub progress_horizon: u32,
@@ -700,7 +701,8 @@ impl Algorithm {
 }
 
 /// Whether a LOKI offset refines HULK's point rather than moving it: a crop around a crossing
-/// shows two strands, and an offset longer than `max_px` took the grasp to the other one.
+/// shows two strands, and an offset longer than `max_px` may have taken the grasp to the other
+/// one (the hypothesis this limit tests; README, step 3's table).
 fn loki_offset_is_local(offset: PixelPoint, max_px: f32) -> bool {
     offset.x.hypot(offset.y) <= max_px
 }

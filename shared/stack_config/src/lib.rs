@@ -170,8 +170,8 @@ pub struct PlannerConfig {
     pub progress_horizon: u32,
     pub pull_distance_px: f64,
     /// A LOKI refinement that moves a grasp point further than this is not taken (the grasp
-    /// stays at HULK's point, at the analytic angle): its crop showed another strand nearer
-    /// than the one HULK meant.
+    /// stays at HULK's point, at the analytic angle): its crop may have shown another strand
+    /// nearer than the one HULK meant. 60 (the default) takes every one.
     pub loki_max_offset_px: f64,
     /// Frames in a row without a cable in view before the episode ends (none moves the arm).
     pub no_cable_frames: u32,
