@@ -26,6 +26,16 @@ pub struct SplitPlan {
 }
 
 impl SplitPlan {
+    /// The held-out split's plan on the selection seeds: `select`, frames like val's, on which
+    /// the trainers choose their epoch.
+    pub fn selection_twin(&self, seeds: std::ops::RangeInclusive<u64>) -> SplitPlan {
+        SplitPlan {
+            name: "select",
+            seeds,
+            ..self.clone()
+        }
+    }
+
     /// Whether view `view` of `views` is varied.
     pub fn is_varied(&self, view: usize, views: usize) -> bool {
         view + self.varied_views >= views.max(1)
@@ -127,6 +137,32 @@ pub fn parse_train_seeds(s: &str) -> Result<std::ops::RangeInclusive<u64>, Seeds
     Ok(a..=b)
 }
 
+/// The full preset's held-out split.
+const FULL_VAL: SplitPlan = SplitPlan {
+    name: "val",
+    seeds: 1001..=1006,
+    moves: 8,
+    approach_frames: true,
+    hulk_views: 2,
+    cylinder_crops: 600,
+    density_views: 4,
+    looped_cables: 60,
+    varied_views: 0,
+};
+
+/// The smoke preset's held-out split: one seed, its knots as generated.
+const SMOKE_VAL: SplitPlan = SplitPlan {
+    name: "val",
+    seeds: 1001..=1001,
+    moves: 0,
+    approach_frames: false,
+    hulk_views: 1,
+    cylinder_crops: 10,
+    density_views: 1,
+    looped_cables: 4,
+    varied_views: 0,
+};
+
 impl Preset {
     /// The same preset on other training seeds: a smaller (or larger) retrain, recorded in the
     /// manifest. The validation and selection splits keep their seeds.
@@ -155,29 +191,9 @@ impl Preset {
                         // Half the HULK frames, a third of SPiDERMan's.
                         varied_views: 2,
                     },
-                    SplitPlan {
-                        name: "val",
-                        seeds: 1001..=1006,
-                        moves: 8,
-                        approach_frames: true,
-                        hulk_views: 2,
-                        cylinder_crops: 600,
-                        density_views: 4,
-                        looped_cables: 60,
-                        varied_views: 0,
-                    },
+                    FULL_VAL.clone(),
                     // As many states as val, of the seeds kept apart for the choice of epoch.
-                    SplitPlan {
-                        name: "select",
-                        seeds: SELECTION_SEEDS,
-                        moves: 8,
-                        approach_frames: true,
-                        hulk_views: 2,
-                        cylinder_crops: 600,
-                        density_views: 4,
-                        looped_cables: 60,
-                        varied_views: 0,
-                    },
+                    FULL_VAL.selection_twin(SELECTION_SEEDS),
                 ],
             }),
             "smoke" => Some(Preset {
@@ -194,28 +210,8 @@ impl Preset {
                         looped_cables: 8,
                         varied_views: 1,
                     },
-                    SplitPlan {
-                        name: "val",
-                        seeds: 1001..=1001,
-                        moves: 0,
-                        approach_frames: false,
-                        hulk_views: 1,
-                        cylinder_crops: 10,
-                        density_views: 1,
-                        looped_cables: 4,
-                        varied_views: 0,
-                    },
-                    SplitPlan {
-                        name: "select",
-                        seeds: 901..=901,
-                        moves: 0,
-                        approach_frames: false,
-                        hulk_views: 1,
-                        cylinder_crops: 10,
-                        density_views: 1,
-                        looped_cables: 4,
-                        varied_views: 0,
-                    },
+                    SMOKE_VAL.clone(),
+                    SMOKE_VAL.selection_twin(901..=901),
                 ],
             }),
             _ => None,
