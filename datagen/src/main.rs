@@ -51,6 +51,12 @@ struct Args {
     /// seed): a smaller retrain that fits the time at hand.
     #[arg(long, value_parser = datagen::preset::parse_train_seeds)]
     train_seeds: Option<std::ops::RangeInclusive<u64>>,
+    /// Take the store given by --states, made under this stamp (its manifest's `stamp`), as
+    /// made under this generator's: every file rewritten with the same states. Only for a change
+    /// checked to leave every kept state as it was (a key added at a default that reproduces the
+    /// behaviour before it, say); a store of any other stamp is refused.
+    #[arg(long, requires = "states")]
+    restamp_from: Option<String>,
 }
 
 fn parse_preset(name: &str) -> Result<Preset, String> {
@@ -73,6 +79,14 @@ fn run(args: Args) -> Result<(), String> {
         Some(p) => StackConfig::load(p).map_err(|e| e.to_string())?,
         None => StackConfig::defaults().map_err(|e| e.to_string())?,
     };
+    if let (Some(from), Some(dir)) = (&args.restamp_from, &args.states) {
+        let to = datagen::store::stamp(&config);
+        let n = datagen::store::restamp(dir, from, &to).map_err(|e| e.to_string())?;
+        println!(
+            "restamped {n} files of {}: {from:?} -> {to:?}",
+            dir.display()
+        );
+    }
     let mut generator = Generator::new(config, args.threads)?;
     if let Some(dir) = &args.states {
         generator = generator.with_store(dir).map_err(|e| e.to_string())?;
@@ -90,7 +104,7 @@ fn run(args: Args) -> Result<(), String> {
         );
     }
     let Some(out) = &args.out else {
-        if args.add_seeds.is_none() {
+        if args.add_seeds.is_none() && args.restamp_from.is_none() {
             return Err("nothing to do: give --out (render a dataset) or --add-seeds".into());
         }
         return Ok(());

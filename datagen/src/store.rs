@@ -110,15 +110,40 @@ pub fn models_digest(files: &[&[u8]]) -> u32 {
 
 /// What the states depend on besides their episode's tier, seed and plan: the physics
 /// ([`sim::PHYSICS_VERSION`]), the knot generator and the cable it settles
-/// ([`sim::knot_fixture::generator_stamp`]), the jaws, and the stack's configuration (the
-/// primitives that move the tools).
+/// ([`sim::knot_fixture::generator_stamp`]), the jaws, and the stack's configuration as far as
+/// it can move the simulated cable ([`states_config`]).
 pub fn stamp(config: &StackConfig) -> String {
     format!(
         "physics {} knots {} jaws {:016x} config {:016x}",
         sim::PHYSICS_VERSION,
         sim::knot_fixture::generator_stamp(&CableParams::default()),
         digest(&JawParams::default()),
-        digest(config)
+        digest(&states_config(config))
+    )
+}
+
+/// The part of the configuration a kept state depends on: every table but those that cannot
+/// move the simulated cable (the run's mode, the IPC names, the recorder), and without the
+/// paths (the models' folder: a DAgger round is keyed by the models' bytes, not by where they
+/// lie; the journal's). The whole configuration was stamped before, and a planner key added at
+/// a default that changed nothing refused every kept state (`--restamp-from` took them over).
+/// A key added to one of these tables changes the stamp too: check that its default leaves the
+/// states as they were, then restamp the store.
+fn states_config(config: &StackConfig) -> impl std::fmt::Debug + '_ {
+    let mut perception = config.perception.clone();
+    perception.models_dir.clear();
+    let mut planner = config.planner.clone();
+    planner.journal_dir.clear();
+    (
+        &config.camera,
+        perception,
+        planner,
+        &config.arm,
+        &config.sim_robot,
+        &config.world,
+        &config.workspace,
+        &config.calibration_points,
+        &config.calibration,
     )
 }
 
@@ -473,6 +498,51 @@ impl StateStore {
         fs::rename(&tmp, &path).map_err(|e| io_error(&path, e))?;
         Ok(m)
     }
+}
+
+/// Takes the store in `dir`, made under stamp `from`, as made under `to`: every file rewritten
+/// with the same states under the new stamp, then the manifest. For a change that was checked
+/// to leave every kept state as it was (the stamp's definition, or a key added at a default that
+/// reproduces the old behaviour); a file of any third stamp is refused. A run that was stopped
+/// resumes: files already under `to` are left as they are. Returns how many files it rewrote.
+pub fn restamp(dir: &Path, from: &str, to: &str) -> Result<usize, StoreError> {
+    let old = StateStore {
+        dir: dir.to_path_buf(),
+        stamp: from.to_string(),
+    };
+    let new = StateStore {
+        dir: dir.to_path_buf(),
+        stamp: to.to_string(),
+    };
+    match old.manifest()? {
+        Some(m) if m.stamp == from || m.stamp == to => {}
+        Some(m) => {
+            return Err(StoreError::OtherStamp {
+                path: dir.join(MANIFEST).display().to_string(),
+                found: m.stamp,
+                expected: from.to_string(),
+            });
+        }
+        None => {
+            return Err(StoreError::Malformed {
+                path: dir.join(MANIFEST).display().to_string(),
+                why: "no manifest: not a store of kept states".into(),
+            });
+        }
+    }
+    let mut rewritten = 0;
+    for key in new.episodes()? {
+        match new.read(&key) {
+            Ok(_) => continue,
+            Err(StoreError::OtherStamp { .. }) => {}
+            Err(e) => return Err(e),
+        }
+        let states = old.read(&key)?.unwrap_or_default();
+        new.write(&key, &states)?;
+        rewritten += 1;
+    }
+    new.write_manifest(None)?;
+    Ok(rewritten)
 }
 
 fn read_dir(dir: &Path) -> Result<Vec<PathBuf>, StoreError> {
@@ -857,6 +927,63 @@ mod tests {
             other.write_manifest(None),
             Err(StoreError::OtherStamp { .. })
         ));
+    }
+
+    #[test]
+    fn a_restamped_store_holds_the_same_states_under_the_new_stamp_and_refuses_a_third() {
+        let (guard, s) = store("restamp", "config A");
+        let key = |seed| EpisodeKey {
+            tier: 2,
+            seed,
+            moves: 4,
+            approach_frames: true,
+            policy: None,
+        };
+        let states = vec![sample(3, Phase::Rest), sample(3, Phase::Approach)];
+        s.write(&key(3), &states).unwrap();
+        s.write(&key(5), &[]).unwrap();
+        let before = s.write_manifest(None).unwrap();
+        let dir = guard.path().join("states");
+        // A store of a third stamp is not taken over.
+        assert!(matches!(
+            restamp(&dir, "config C", "config B"),
+            Err(StoreError::OtherStamp { .. })
+        ));
+        // One file restamped already (a run stopped half way): resumed, not refused.
+        let b = StateStore {
+            dir: dir.clone(),
+            stamp: "config B".into(),
+        };
+        b.write(&key(5), &[]).unwrap();
+        assert_eq!(restamp(&dir, "config A", "config B").unwrap(), 1);
+        let b = StateStore::open(&dir, "config B").unwrap();
+        assert_eq!(b.read(&key(3)).unwrap(), Some(states));
+        let after = b.manifest().unwrap().unwrap();
+        assert_eq!(after.stamp, "config B");
+        assert_eq!(
+            (after.train_states, after.episodes, after.runs),
+            (before.train_states, before.episodes, before.runs)
+        );
+        assert!(StateStore::open(&dir, "config A").is_err());
+        // Run again: nothing left to rewrite.
+        assert_eq!(restamp(&dir, "config A", "config B").unwrap(), 0);
+    }
+
+    #[test]
+    fn the_stamp_ignores_what_cannot_move_the_cable_and_follows_what_can() {
+        let base = StackConfig::defaults().unwrap();
+        let mut plumbing = base.clone();
+        plumbing.record.enabled = !plumbing.record.enabled;
+        plumbing.ipc.namespace.push('x');
+        plumbing.planner.journal_dir.push_str("/elsewhere");
+        plumbing.perception.models_dir.push_str("/elsewhere");
+        assert_eq!(stamp(&plumbing), stamp(&base));
+        let mut pull = base.clone();
+        pull.planner.pull_distance_px += 1.0;
+        assert_ne!(stamp(&pull), stamp(&base));
+        let mut grasp = base.clone();
+        grasp.arm.grasp_height_m += 0.001;
+        assert_ne!(stamp(&grasp), stamp(&base));
     }
 
     #[test]

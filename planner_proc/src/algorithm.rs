@@ -18,7 +18,7 @@ use bus::messages::{
     ArmSide, DensityComparison, DensityResult, ImageRef, KeypointKind, PerceptionResponse,
     PixelPoint, PrimitiveKind,
 };
-use stack_config::Policy;
+use stack_config::{LokiTakes, Policy, PullFrom};
 
 /// What a policy of Sec. VI-A uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,6 +63,11 @@ pub struct Workspace {
     /// The longest LOKI offset taken (a longer one leaves H's grasp). 60 px takes every one:
     /// limiting it did not help on the development seeds (README, step 3's table).
     pub loki_max_offset_px: f32,
+    /// What a taken LOKI refinement gives the grasp: its offset, its angle, or both (the paper).
+    pub loki_takes: LokiTakes,
+    /// Whether the Node Deletion pulls away from the hold grasp as taken, or along HULK's
+    /// hold-to-pull keypoints.
+    pub pull_from: PullFrom,
     /// Eq. 4 looks back this many Node Deletions (the paper's 5).
     pub progress_horizon: u32,
     pub max_actions: u32,
@@ -499,7 +504,12 @@ impl Algorithm {
                         self.grasp_at_point(answer, KeypointKind::Pull, coarse_pull, along);
                     let (hold_px, hold_angle) =
                         self.grasp_at_point(answer, KeypointKind::Hold, coarse_hold, along + 90.0);
-                    let away = [pull_px.x - hold_px.x, pull_px.y - hold_px.y];
+                    let away = match self.workspace.pull_from {
+                        PullFrom::Grasps => [pull_px.x - hold_px.x, pull_px.y - hold_px.y],
+                        PullFrom::Keypoints => {
+                            [coarse_pull.x - coarse_hold.x, coarse_pull.y - coarse_hold.y]
+                        }
+                    };
                     let len = away[0].hypot(away[1]).max(1e-3);
                     let n = self.workspace.pull_distance_px;
                     let arms = [
@@ -691,10 +701,13 @@ impl Algorithm {
             && r.angle_deg.is_finite()
             && loki_offset_is_local(r.offset, self.workspace.loki_max_offset_px)
         {
-            return (
-                PixelPoint::new(point.x + r.offset.x, point.y + r.offset.y),
-                r.angle_deg,
-            );
+            let takes = self.workspace.loki_takes;
+            let refined = PixelPoint::new(point.x + r.offset.x, point.y + r.offset.y);
+            return match takes {
+                LokiTakes::Both => (refined, r.angle_deg),
+                LokiTakes::Offset => (refined, analytic_deg),
+                LokiTakes::Angle => (point, r.angle_deg),
+            };
         }
         (point, analytic_deg)
     }

@@ -1289,6 +1289,8 @@ pub fn workspace_from(config: &stack_config::StackConfig) -> Workspace {
         w_r: config.workspace.w_r,
         pull_distance_px: config.planner.pull_distance_px as f32,
         loki_max_offset_px: config.planner.loki_max_offset_px as f32,
+        loki_takes: config.planner.loki_takes,
+        pull_from: config.planner.pull_from,
         progress_horizon: config.planner.progress_horizon,
         max_actions: config.planner.max_actions,
     }

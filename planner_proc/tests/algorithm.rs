@@ -9,6 +9,7 @@ use bus::messages::{
 use planner_proc::algorithm::{
     Algorithm, Cursor, Decision, EndReason, PixelAction, PolicyFlags, QueryPlan, Workspace,
 };
+use stack_config::{LokiTakes, PullFrom};
 
 const H: PolicyFlags = PolicyFlags {
     loki: false,
@@ -33,6 +34,8 @@ const WS: Workspace = Workspace {
     w_r: PixelPoint::new(520.0, 240.0),
     pull_distance_px: 60.0,
     loki_max_offset_px: 8.0,
+    loki_takes: LokiTakes::Both,
+    pull_from: PullFrom::Grasps,
     progress_horizon: 5,
     max_actions: 30,
 };
@@ -169,7 +172,11 @@ fn close(a: PixelPoint, x: f32, y: f32) -> bool {
 
 /// Runs the Reidemeister move and `n` Node Deletions in a quiet scene.
 fn after_node_deletions(flags: PolicyFlags, n: u32) -> Algorithm {
-    let mut a = Algorithm::new(flags, WS);
+    after_node_deletions_in(WS, flags, n)
+}
+
+fn after_node_deletions_in(ws: Workspace, flags: PolicyFlags, n: u32) -> Algorithm {
+    let mut a = Algorithm::new(flags, ws);
     assert_eq!(
         act(step(&mut a, Scene::default())).0,
         PrimitiveKind::Reidemeister
@@ -277,6 +284,66 @@ fn a_loki_offset_longer_than_the_limit_is_not_taken() {
             assert!((pull.angle_deg - along).abs() < 1e-4);
             assert!((hold.angle_deg - (along + 90.0)).abs() < 1e-4);
         }
+    }
+}
+
+#[test]
+fn loki_takes_its_offset_or_its_angle_alone_when_told() {
+    // The other half is H's: HULK's point, or the analytic angle along / across pull-hold.
+    let along = (PULL.y - HOLD.y).atan2(PULL.x - HOLD.x).to_degrees();
+    for takes in [LokiTakes::Offset, LokiTakes::Angle] {
+        let ws = Workspace {
+            loki_takes: takes,
+            ..WS
+        };
+        let mut a = after_node_deletions_in(ws, HL, 0);
+        let (kind, arms, _) = act(step(&mut a, Scene::default()));
+        assert_eq!(kind, PrimitiveKind::NodeDeletion);
+        let [pull, hold] = arms.map(Option::unwrap);
+        if takes == LokiTakes::Offset {
+            assert!(close(pull.grasp_px, PULL.x + OFFSET.x, PULL.y + OFFSET.y));
+            assert!(close(hold.grasp_px, HOLD.x + OFFSET.x, HOLD.y + OFFSET.y));
+            assert!((pull.angle_deg - along).abs() < 1e-4);
+            assert!((hold.angle_deg - (along + 90.0)).abs() < 1e-4);
+        } else {
+            assert_eq!((pull.grasp_px, hold.grasp_px), (PULL, HOLD));
+            assert_eq!((pull.angle_deg, hold.angle_deg), (LOKI_ANGLE, LOKI_ANGLE));
+        }
+    }
+}
+
+#[test]
+fn the_pull_follows_hulks_keypoints_when_told_not_the_refined_grasps() {
+    // Offsets that turn the hold-to-pull line: pull moved one way, hold the other.
+    let turning = |a: &mut Algorithm| {
+        let mut r = answer(&a.query(), Scene::default());
+        for refinement in r.refinements.as_mut_slice() {
+            refinement.offset = if refinement.kind == KeypointKind::Pull.code() {
+                PixelPoint::new(0.0, 6.0)
+            } else {
+                PixelPoint::new(0.0, -6.0)
+            };
+        }
+        act(a.decide(&r).unwrap()).1.map(Option::unwrap)
+    };
+    let unit = |v: [f32; 2]| {
+        let n = v[0].hypot(v[1]);
+        [v[0] / n, v[1] / n]
+    };
+    let keypoints = unit([PULL.x - HOLD.x, PULL.y - HOLD.y]);
+    let grasps = unit([PULL.x - HOLD.x, PULL.y - HOLD.y + 12.0]);
+    for (pull_from, expected) in [(PullFrom::Grasps, grasps), (PullFrom::Keypoints, keypoints)] {
+        let ws = Workspace { pull_from, ..WS };
+        let mut a = after_node_deletions_in(ws, HL, 0);
+        let [pull, hold] = turning(&mut a);
+        // The grasps are LOKI's either way; only the pull's direction differs.
+        assert!(close(pull.grasp_px, PULL.x, PULL.y + 6.0));
+        assert!(close(hold.grasp_px, HOLD.x, HOLD.y - 6.0));
+        let moved = unit(pull.move_px);
+        assert!(
+            (moved[0] - expected[0]).abs() < 1e-4 && (moved[1] - expected[1]).abs() < 1e-4,
+            "{pull_from:?}: {moved:?}, expected {expected:?}"
+        );
     }
 }
 

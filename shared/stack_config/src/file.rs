@@ -10,7 +10,7 @@ use std::fmt;
 use serde::Deserialize;
 use serde::de::{self, Deserializer, Visitor};
 
-use crate::{ArmBackend, CameraBackend, Mode, PngLevel, Policy};
+use crate::{ArmBackend, CameraBackend, LokiTakes, Mode, PngLevel, Policy, PullFrom};
 
 /// An integer key. Its own visitor so a wrong type reads "expected an integer".
 #[derive(Debug, Clone, Copy)]
@@ -118,6 +118,8 @@ pub struct Planner {
     pub progress_horizon: Int,
     pub pull_distance_px: Num,
     pub loki_max_offset_px: Num,
+    pub loki_takes: LokiTakes,
+    pub pull_from: PullFrom,
     pub no_cable_frames: Int,
     pub journal_dir: String,
 }

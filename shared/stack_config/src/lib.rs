@@ -100,6 +100,28 @@ pub enum ArmBackend {
     Sim,
 }
 
+/// What a grasp takes of LOKI's refinement (`planner.loki_takes`): its offset and its angle (the
+/// paper's LOKI), or one of them with the other as under H (HULK's point, the analytic angle).
+/// The two halves are switched apart to measure which of them costs or gains closed-loop
+/// successes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LokiTakes {
+    Both,
+    Offset,
+    Angle,
+}
+
+/// Where the Node Deletion's pull vector points (`planner.pull_from`): from the hold grasp to the
+/// pull grasp as taken (LOKI's refined points under H+L), or from HULK's hold keypoint to its
+/// pull keypoint whatever LOKI did to the grasps. The two agree under H.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PullFrom {
+    Grasps,
+    Keypoints,
+}
+
 /// The four policies of the paper's ablation (Sec. VI-A).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 pub enum Policy {
@@ -173,6 +195,11 @@ pub struct PlannerConfig {
     /// stays at HULK's point, at the analytic angle): its crop may have shown another strand
     /// nearer than the one HULK meant. 60 (the default) takes every one.
     pub loki_max_offset_px: f64,
+    /// Which of a taken LOKI refinement's two outputs the grasp uses ("both", the default).
+    pub loki_takes: LokiTakes,
+    /// The Node Deletion's pull direction: between the grasps ("grasps", the default) or
+    /// HULK's keypoints.
+    pub pull_from: PullFrom,
     /// Frames in a row without a cable in view before the episode ends (none moves the arm).
     pub no_cable_frames: u32,
     pub journal_dir: String,
@@ -388,6 +415,8 @@ impl StackConfig {
             progress_horizon: check!(s.int(f.progress_horizon, 1, 6)),
             pull_distance_px: check!(s.float(f.pull_distance_px, 1.0, 640.0)),
             loki_max_offset_px: check!(s.float(f.loki_max_offset_px, 0.0, 60.0)),
+            loki_takes: f.loki_takes,
+            pull_from: f.pull_from,
             no_cable_frames: check!(s.int(f.no_cable_frames, 1, 10_000)),
             journal_dir: f.journal_dir,
         };
@@ -768,6 +797,21 @@ mod tests {
             (e.kind, e.key.as_str()),
             (ConfigErrorKind::WrongType, "workspace.w_l_px")
         );
+    }
+
+    #[test]
+    fn loki_takes_both_and_pulls_between_the_grasps_unless_told() {
+        let c = StackConfig::defaults().unwrap();
+        assert_eq!(c.planner.loki_takes, LokiTakes::Both);
+        assert_eq!(c.planner.pull_from, PullFrom::Grasps);
+        let e = error_of(&edit("loki_takes", Some("loki_takes = \"half\"")));
+        assert_eq!(e.key, "planner.loki_takes", "{e}");
+        let e = error_of(&edit("pull_from", None));
+        assert_eq!(e.key, "planner.pull_from", "{e}");
+        let c = StackConfig::from_toml_str(&edit("loki_takes", Some("loki_takes = \"angle\"")));
+        assert_eq!(c.unwrap().planner.loki_takes, LokiTakes::Angle);
+        let c = StackConfig::from_toml_str(&edit("pull_from", Some("pull_from = \"keypoints\"")));
+        assert_eq!(c.unwrap().planner.pull_from, PullFrom::Keypoints);
     }
 
     #[test]
