@@ -17,9 +17,10 @@
 #   bash scripts/train_all.sh --smoke --bin-dir target/debug   # with the binaries built already
 #
 # The defaults fit in 2 hours on a 2-core machine (models/README.md has the times of the run that
-# made the shipped models): the DAgger round on seeds 1-8, datagen rendering every kept training
-# state (5,055 in data/states: seeds 1-53), and each model fine-tuned from its checkpoint in the
-# models folder for 48, 8 and 8 minutes (a DAgger round builds on the policy that visited its
+# made the shipped models: 103.8 min): the DAgger round on seeds 1-8 (about 9 min for models
+# whose round is not kept yet), datagen rendering every kept training state (7,370 in
+# data/states: seeds 1-73), and each model fine-tuned from its checkpoint in the models folder
+# for 48, 8 and 8 minutes (a DAgger round builds on the policy that visited its
 # states; --from-scratch trains afresh).
 # --seeds picks the training knot seeds of both the DAgger round and datagen;
 # --dagger-seeds those of the DAgger round alone (its trials take longest);
