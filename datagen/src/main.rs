@@ -105,7 +105,10 @@ fn run(args: Args) -> Result<(), String> {
     }
     let Some(out) = &args.out else {
         if args.add_seeds.is_none() && args.restamp_from.is_none() {
-            return Err("nothing to do: give --out (render a dataset) or --add-seeds".into());
+            return Err(
+                "nothing to do: give --out (render a dataset), --add-seeds or --restamp-from"
+                    .into(),
+            );
         }
         return Ok(());
     };
