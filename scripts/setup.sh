@@ -63,6 +63,17 @@ PY
   ln -sfn "libonnxruntime.so.$ORT_VERSION" "$ORT_DIR/libonnxruntime.so.1"
 }
 
+# The training packages take ~5.6 GB installed (PyTorch's PyPI wheel carries its CUDA libraries)
+# and their downloads more while pip unpacks them: say so before pip fails half way with ENOSPC.
+warn_if_short_of_disk() {
+  local dir="$1" want_gb="$2" free_gb
+  mkdir -p "$dir"
+  free_gb=$(( $(df --output=avail -k "$dir" | tail -1) / 1024 / 1024 ))
+  if [ "$free_gb" -lt "$want_gb" ]; then
+    log "warning: $free_gb GB free under $dir; the training packages need about $want_gb GB while they install"
+  fi
+}
+
 install_training_python() {
   local venv="$DEPS/venv"
   local req="$ROOT/training/requirements.txt"
@@ -74,8 +85,11 @@ install_training_python() {
     return
   fi
   [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+  warn_if_short_of_disk "$DEPS" 9
   log "installing training packages from PyPI into $venv (PyTorch is large: minutes)"
-  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$req"
+  # No wheel cache: PyTorch's wheels with their CUDA libraries take ~3 GB more in ~/.cache/pip,
+  # and a second install on this machine reuses the venv, not the cache.
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-cache-dir -r "$req"
   echo "$want" > "$stamp"
 }
 
