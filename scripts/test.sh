@@ -87,7 +87,9 @@ cargo test --workspace --all-targets
 # The whole-stack checks, one after another. Side by side (two stacks on the two cores) they took
 # half the time, but the starved arm_proc then broke the safety monitor's rule for the first goal
 # after a silence (docs/TESTING.md): the suite checks the stack, not the machine's load.
-CHAOS=(target/debug/chaos --seed 7 --episode-timeout-s 150 --no-restart-goal
+# Four actions an episode: the faults are done within the first few, and the knot's remaining
+# actions added minutes to the suite, not checks.
+CHAOS=(target/debug/chaos --seed 7 --episode-timeout-s 150 --no-restart-goal --max-actions 4
   --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0)
 campaign_short() {
   "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --link-always --drop-pct 1 \

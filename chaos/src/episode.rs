@@ -54,6 +54,9 @@ pub struct EpisodeSetup {
     pub seed: u64,
     /// The longest an episode may run before the launcher is stopped.
     pub timeout: Duration,
+    /// The planner's action cap for the episode (`planner.max_actions`); the shipped one when
+    /// unset. A lower cap ends a campaign's episode soon after its faults are done.
+    pub max_actions: Option<u32>,
 }
 
 impl EpisodeSetup {
@@ -135,6 +138,10 @@ pub struct EpisodeResult {
     pub refused_commands: u64,
     /// The End record's actions reached the configured action cap.
     pub ended_at_action_cap: bool,
+    /// The episode's last primitive outcome was a refusal: with the cap reached, the planner
+    /// spent its actions on a faulted arm (the recovery loop of step 0), where a refusal that
+    /// was recovered from is followed by primitives the arm ran.
+    pub last_primitive_refused: bool,
     /// Planner kills (scheduled or triggered) done while its journal showed a recovery command
     /// sent and not answered.
     pub planner_kills_in_recovery: u64,
@@ -198,6 +205,9 @@ pub fn episode_config(setup: &EpisodeSetup) -> String {
                 format!("right_streamer = {}", addr(p + 3))
             }
             ("[world]", "tier") => format!("tier = {}", setup.tier),
+            ("[planner]", "max_actions") if setup.max_actions.is_some() => {
+                format!("max_actions = {}", setup.max_actions.unwrap_or_default())
+            }
             ("[world]", "seed") => format!("seed = {}", setup.knot_seed),
             ("[perception]", "models_dir") => {
                 format!("models_dir = {:?}", setup.models_dir.to_string_lossy())
@@ -698,6 +708,26 @@ fn wait_or_kill(child: &mut Child, grace: Duration) -> Option<std::process::Exit
     child.wait().ok()
 }
 
+/// A primitive the arm refused without motion (the journal's outcome kinds).
+fn is_refusal(rec: &Record) -> bool {
+    matches!(
+        rec,
+        Record::Outcome {
+            outcome_kind: Some(OutcomeKind::Rejected | OutcomeKind::RejectedArmFaulted),
+            ..
+        }
+    )
+}
+
+/// The journal's last primitive outcome is a refusal (recovery commands are not primitives).
+pub fn last_primitive_refused(records: &[Record]) -> bool {
+    records
+        .iter()
+        .rev()
+        .find(|rec| matches!(rec, Record::Outcome { .. }))
+        .is_some_and(is_refusal)
+}
+
 /// Fills in what the journal, arm_proc's lines, the monitor files and the shared memory say.
 fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
     let run_dir = setup.run_dir();
@@ -714,22 +744,14 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
             _ => None,
         })
         .unwrap_or_default();
-    let cap = stack_config::StackConfig::defaults().map_or(u32::MAX, |c| c.planner.max_actions);
+    let cap = setup.max_actions.unwrap_or_else(|| {
+        stack_config::StackConfig::defaults().map_or(u32::MAX, |c| c.planner.max_actions)
+    });
     r.ended_at_action_cap = records
         .iter()
         .any(|rec| matches!(rec, Record::End { actions, .. } if *actions >= cap));
-    r.refused_commands = records
-        .iter()
-        .filter(|rec| {
-            matches!(
-                rec,
-                Record::Outcome {
-                    outcome_kind: Some(OutcomeKind::Rejected | OutcomeKind::RejectedArmFaulted),
-                    ..
-                }
-            )
-        })
-        .count() as u64;
+    r.refused_commands = records.iter().filter(|rec| is_refusal(rec)).count() as u64;
+    r.last_primitive_refused = last_primitive_refused(&records);
     let mut journaled = std::collections::HashSet::new();
     let mut recovery_kind = HashMap::new();
     for rec in &records {
@@ -926,7 +948,45 @@ mod tests {
             process_faults: true,
             seed: 1,
             timeout: Duration::from_secs(60),
+            max_actions: None,
         }
+    }
+
+    fn outcome(command_id: u64, kind: OutcomeKind) -> Record {
+        Record::Outcome {
+            step: command_id as u32,
+            command_id,
+            outcome: format!("{kind:?}"),
+            outcome_kind: Some(kind),
+            arm_s: 1.0,
+            state: None,
+            decision_ms: None,
+        }
+    }
+
+    #[test]
+    fn a_refusal_followed_by_a_primitive_the_arm_ran_is_not_the_last_word() {
+        let recovery = Record::RecoveryOutcome {
+            command_id: 3,
+            outcome: "done".into(),
+            outcome_kind: Some(OutcomeKind::Done),
+        };
+        let looped = [
+            outcome(1, OutcomeKind::Done),
+            outcome(2, OutcomeKind::RejectedArmFaulted),
+            recovery.clone(),
+        ];
+        assert!(
+            last_primitive_refused(&looped),
+            "a recovery is not a primitive"
+        );
+        let recovered = [
+            outcome(1, OutcomeKind::RejectedArmFaulted),
+            recovery,
+            outcome(4, OutcomeKind::Done),
+        ];
+        assert!(!last_primitive_refused(&recovered));
+        assert!(!last_primitive_refused(&[]));
     }
 
     #[test]
@@ -934,6 +994,15 @@ mod tests {
         let plain = stack_config::StackConfig::from_toml_str(&episode_config(&setup(false)))
             .expect("a valid configuration");
         assert_eq!(plain.world.tier, 2);
+        let shipped = stack_config::StackConfig::defaults().expect("the shipped config");
+        assert_eq!(plain.planner.max_actions, shipped.planner.max_actions);
+        let capped = EpisodeSetup {
+            max_actions: Some(3),
+            ..setup(false)
+        };
+        let capped = stack_config::StackConfig::from_toml_str(&episode_config(&capped))
+            .expect("a valid configuration");
+        assert_eq!(capped.planner.max_actions, 3);
         assert_eq!(plain.world.seed, 9);
         assert!(plain.ipc.namespace.starts_with("chaos_"));
         assert_eq!(plain.arm.left_listen.port(), 41000);

@@ -80,6 +80,10 @@ struct Args {
     /// Stop an episode's launcher after this long, seconds
     #[arg(long, default_value_t = 300.0)]
     episode_timeout_s: f64,
+    /// The planner's action cap in every episode (default: the shipped config's). A few actions
+    /// after the faults show the stack carried on; the rest of the knot adds time, not checks
+    #[arg(long)]
+    max_actions: Option<u32>,
     /// The binaries (default: chaos's own directory)
     #[arg(long)]
     bin_dir: Option<PathBuf>,
@@ -208,6 +212,7 @@ fn main() -> ExitCode {
             kill_planner_in_recovery,
             seed: args.seed.wrapping_mul(1000).wrapping_add(index as u64),
             timeout: Duration::from_secs_f64(args.episode_timeout_s),
+            max_actions: args.max_actions,
         };
         let before = faults.len();
         match run_episode(&setup, &mut faults, &say) {

@@ -72,7 +72,7 @@ pub struct Totals {
     pub commands_executed: u64,
     /// Primitives the arm refused without motion.
     pub refused_commands: u64,
-    /// Episodes that ended at the action cap after the arm refused a primitive.
+    /// Episodes that ended at the action cap with their last primitive refused by the arm.
     pub action_cap_after_refusals: usize,
     pub planner_kills_in_recovery: u64,
 }
@@ -101,7 +101,7 @@ pub fn totals(episodes: &[EpisodeResult]) -> Totals {
         t.world_resumed += e.world_resumed;
         t.commands_executed += e.commands_executed;
         t.refused_commands += e.refused_commands;
-        t.action_cap_after_refusals += (e.ended_at_action_cap && e.refused_commands > 0) as usize;
+        t.action_cap_after_refusals += (e.ended_at_action_cap && e.last_primitive_refused) as usize;
         t.planner_kills_in_recovery += e.planner_kills_in_recovery;
         if let Some(forger) = e.forger {
             t.forger_runs += 1;
@@ -172,7 +172,7 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
     need(
         t.action_cap_after_refusals == 0,
         format!(
-            "{} episodes ended at the action cap after refused commands",
+            "{} episodes ended at the action cap with their last primitive refused",
             t.action_cap_after_refusals
         ),
     );
@@ -254,7 +254,7 @@ pub fn table(rows: &[FaultRow], t: &Totals) -> String {
         ),
         ("commands executed twice", t.executed_twice.to_string()),
         (
-            "primitives refused by the arm (of them, episodes then ended at the action cap)",
+            "primitives refused by the arm (episodes that ended at the action cap on a refusal)",
             format!("{} ({})", t.refused_commands, t.action_cap_after_refusals),
         ),
         (
@@ -422,6 +422,21 @@ mod tests {
         assert!(
             text.iter()
                 .any(|t| t.contains("planner_proc not restarted"))
+        );
+
+        // The recovery loop of step 0: the cap reached on a refusal fails; a refusal recovered
+        // from, then the cap reached on primitives the arm ran (a campaign's low cap), does not.
+        let mut capped = good.clone();
+        capped[0].ended_at_action_cap = true;
+        capped[0].refused_commands = 1;
+        assert!(check(&fault_rows(&capped), &totals(&capped), Some(1.0)).is_empty());
+        capped[0].last_primitive_refused = true;
+        let failures = check(&fault_rows(&capped), &totals(&capped), Some(1.0));
+        assert!(
+            failures
+                .iter()
+                .any(|f| f.0.contains("action cap with their last primitive refused")),
+            "{failures:?}"
         );
 
         // A process still stopped when its episode ended is said, not failed.

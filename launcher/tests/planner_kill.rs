@@ -21,7 +21,7 @@ fn planner_resumes_from_its_journal_after_sigkill() {
         TestConfig::new(NAMESPACE)
             .ports([48261, 48262])
             .shipped_models()
-            .set("planner.max_actions", 6),
+            .set("planner.max_actions", 3),
     );
     let launcher = &mut episode.launcher;
 
