@@ -90,6 +90,9 @@ pub struct Report {
     pub fault_kind: FaultKind,
     pub setpoint: DualPose,
     pub measured: DualPose,
+    /// When each arm's measurement was last renewed whole (`Measurement::received_ns`); 0 for
+    /// an arm not heard from since the loop started.
+    pub measured_ns: [u64; 2],
     pub commanding: bool,
 }
 
@@ -139,6 +142,7 @@ impl Controller {
                 fault_kind: FaultKind::NoFault,
                 setpoint: DualPose::default(),
                 measured: DualPose::default(),
+                measured_ns: [0; 2],
                 commanding: false,
             },
             measurement_timeout_ns: (measurement_timeout_s * 1e9) as u64,
@@ -317,6 +321,7 @@ impl Controller {
     /// One tick: returns the setpoint to stream, or None before the first measurement.
     pub fn tick(&mut self, now_ns: u64, measured: &Measurement) -> Option<DualPose> {
         self.report.measured = measured.pose;
+        self.report.measured_ns = measured.received_ns;
         let oldest = measured.oldest_ns();
         if let Mode::Starting = self.mode {
             if oldest == 0 || now_ns.saturating_sub(oldest) > self.measurement_timeout_ns {

@@ -18,6 +18,7 @@ pub mod intake;
 pub mod primitives;
 pub mod rt;
 pub mod service;
+pub mod silence;
 pub mod trajectory;
 
 pub use service::run_arm;

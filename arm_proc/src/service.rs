@@ -18,6 +18,7 @@ use crate::controller::{Controller, Input, Reason};
 use crate::intake::{CommandIntake, Decision};
 use crate::primitives::{PlanError, PrimitivePlanner};
 use crate::rt::{self, LoopCore, LoopShared};
+use crate::silence::{self, SilenceNotice};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ArmError {
@@ -40,7 +41,8 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     let mut states = node.publisher::<ArmState>(services::ARM_STATE)?;
     let boot_ns = monotonic_ns();
 
-    let loop_thread = match config.arm.backend {
+    // Where each PSM's measurements are expected, as said when one is silent.
+    let (loop_thread, psm_sources) = match config.arm.backend {
         BackendChoice::Socket => {
             let backend = SocketBackend::start(
                 [config.arm.left_listen, config.arm.right_listen],
@@ -54,13 +56,26 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
                 config.arm.streamers[1],
                 config.arm.right_listen
             );
-            spawn_loop(config, controller, backend, shared.clone())?
+            (
+                spawn_loop(config, controller, backend, shared.clone())?,
+                [0, 1].map(|i| {
+                    let listen = [config.arm.left_listen, config.arm.right_listen][i];
+                    format!(
+                        "its sawSocketStreamer at {}, listened for on {listen}",
+                        config.arm.streamers[i]
+                    )
+                }),
+            )
         }
         BackendChoice::Sim => {
             let backend = SimBackend::new(&planner.home(), config.sim_robot.lag_ms / 1e3);
-            spawn_loop(config, controller, backend, shared.clone())?
+            (
+                spawn_loop(config, controller, backend, shared.clone())?,
+                [1, 2].map(|i| format!("the simulated PSM{i} inside arm_proc")),
+            )
         }
     };
+    let mut silence = SilenceNotice::new(boot_ns);
 
     let mut intake = CommandIntake::new(config.workspace.table);
     let stale_ns = (config.arm.command_timeout_ms * 1e6) as u64;
@@ -131,6 +146,7 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
             ipc_error = Some(e);
             return Flow::Stop;
         }
+        say_which_psms_are_silent(&mut silence, &state, &psm_sources);
         Flow::Continue
     });
     shared
@@ -143,6 +159,16 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
         (_, Some(e)) => Err(e.into()),
         (Ok(exit), None) => Ok(exit),
         (Err(e), None) => Err(e.into()),
+    }
+}
+
+/// Two seconds after the start, then every ten while a PSM is silent: arm_proc is up and hears
+/// nothing from it at its configured source (`silence`).
+fn say_which_psms_are_silent(notice: &mut SilenceNotice, state: &ArmState, sources: &[String; 2]) {
+    let measured_ns = state.arms.map(|a| a.measured_ns);
+    if let Some(silent) = notice.due(state.time_ns, measured_ns) {
+        let up_for = notice.up_for_s(state.time_ns);
+        tracing::warn!("{}", silence::describe(up_for, silent, sources));
     }
 }
 
@@ -342,6 +368,7 @@ fn arm_state(
     for side in 0..2 {
         let arm = &mut state.arms[side];
         arm.valid = report.commanding as u32;
+        arm.measured_ns = report.measured_ns[side];
         arm.joints = report.measured.joints[side];
         arm.jaw_rad = report.measured.jaws[side];
         arm.setpoint = report.setpoint.joints[side];

@@ -10,4 +10,5 @@ mod planner_death;
 mod primitives_on_sim;
 mod refuses_bad_commands;
 mod sigkill_restart;
+mod silent_robot;
 mod socket_backend;

@@ -34,6 +34,53 @@ pub enum Outcome {
     },
 }
 
+/// Where arm_proc stands as the planner starts (`ArmLink::wait_for_arm_ready`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ArmWait {
+    /// Both arms measured and commanded: primitives may go.
+    Ready,
+    /// arm_proc is up (its state arrives) but commands nothing yet; `silent[i]`: it has heard
+    /// nothing from PSM i+1 since it started (the robot is not streaming to it).
+    Up { silent: [bool; 2] },
+    /// No state from arm_proc at all.
+    Unheard,
+}
+
+impl ArmWait {
+    /// What one published state says.
+    pub fn of(state: &ArmState) -> Self {
+        if state.arms.iter().all(|a| a.valid == 1) {
+            ArmWait::Ready
+        } else {
+            ArmWait::Up {
+                silent: state.arms.map(|a| a.measured_ns == 0),
+            }
+        }
+    }
+
+    /// One line for the planner's log; None when ready.
+    pub fn describe(&self) -> Option<String> {
+        match self {
+            ArmWait::Ready => None,
+            ArmWait::Unheard => Some("no arm_proc heard from (is it running on this namespace?)".into()),
+            ArmWait::Up { silent } if silent.contains(&true) => {
+                let names: Vec<&str> = ["PSM1", "PSM2"]
+                    .into_iter()
+                    .zip(silent)
+                    .filter_map(|(n, s)| s.then_some(n))
+                    .collect();
+                Some(format!(
+                    "arm_proc is up and hears nothing from {} (its log names the address it listens on): waiting for the robot",
+                    names.join(" or ")
+                ))
+            }
+            ArmWait::Up { .. } => Some(
+                "arm_proc is up and hears both PSMs but commands nothing yet (a fault, or measurements it refuses): waiting".into(),
+            ),
+        }
+    }
+}
+
 pub struct ArmLink {
     commands: Publisher<ArmCommand>,
     states: Subscriber<ArmState>,
@@ -91,16 +138,24 @@ impl ArmLink {
     /// Waits until arm_proc reports both arms measured and commanded (ready for primitives):
     /// false after `timeout`.
     pub fn wait_for_arm(&self, timeout: Duration) -> Result<bool, IpcError> {
+        Ok(self.wait_for_arm_ready(timeout)? == ArmWait::Ready)
+    }
+
+    /// Waits until arm_proc reports both arms measured and commanded; after `timeout`, says
+    /// whether arm_proc was heard at all, and if so which PSMs it hears nothing from.
+    pub fn wait_for_arm_ready(&self, timeout: Duration) -> Result<ArmWait, IpcError> {
         let end = Instant::now() + timeout;
+        let mut verdict = ArmWait::Unheard;
         loop {
             while let Some(s) = self.states.receive()? {
-                if s.arms.iter().all(|a| a.valid == 1) {
-                    return Ok(true);
+                verdict = ArmWait::of(&s);
+                if verdict == ArmWait::Ready {
+                    return Ok(verdict);
                 }
             }
             let left = end.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                return Ok(false);
+                return Ok(verdict);
             }
             self.states
                 .wait_events(left.min(Duration::from_millis(50)))?;
@@ -218,6 +273,42 @@ pub fn outcome_of(state: &ArmState, id: u64) -> Option<Outcome> {
 mod tests {
     use super::*;
     use bus::fixed::FixedStr;
+
+    #[test]
+    fn an_arm_proc_that_hears_no_robot_is_told_apart_from_none() {
+        let mut state = ArmState::default();
+        state.arms[1].measured_ns = 7;
+        let deaf = ArmWait::of(&state);
+        assert_eq!(
+            deaf,
+            ArmWait::Up {
+                silent: [true, false]
+            }
+        );
+        let line = deaf.describe().unwrap();
+        assert!(
+            line.starts_with("arm_proc is up and hears nothing from PSM1 ("),
+            "{line}"
+        );
+        assert!(!line.contains("PSM2"), "{line}");
+        state.arms[0].measured_ns = 9;
+        let refusing = ArmWait::of(&state).describe().unwrap();
+        assert!(
+            refusing.contains("hears both PSMs but commands nothing"),
+            "{refusing}"
+        );
+        for a in &mut state.arms {
+            a.valid = 1;
+        }
+        assert_eq!(ArmWait::of(&state), ArmWait::Ready);
+        assert_eq!(ArmWait::Ready.describe(), None);
+        assert!(
+            ArmWait::Unheard
+                .describe()
+                .unwrap()
+                .starts_with("no arm_proc heard from")
+        );
+    }
 
     #[test]
     fn an_arm_proc_started_after_the_command_that_never_heard_of_it_is_a_restart() {

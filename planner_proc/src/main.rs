@@ -84,8 +84,9 @@ fn grasp(x: f64, y: f64, theta_deg: f64, dx: f64, dy: f64) -> ArmAction {
 fn check_arm(config: &StackConfig) -> Result<bool, bus::ipc::IpcError> {
     let node = IpcNode::new("planner_proc", StreamSettings::from_config(&config.ipc))?;
     let mut arm = ArmLink::open(&node, monotonic_ns())?;
-    if !arm.wait_for_arm(Duration::from_secs(5))? {
-        tracing::error!("no arm_proc heard from in 5 s (is it running on this namespace?)");
+    let wait = arm.wait_for_arm_ready(Duration::from_secs(5))?;
+    if let Some(line) = wait.describe() {
+        tracing::error!("after 5 s: {line}");
         return Ok(false);
     }
     let mut ok = true;

@@ -9,7 +9,7 @@ use bus::ipc::{IpcNode, StreamSettings};
 use journal::Record;
 use stack_config::{Mode, StackConfig};
 
-use crate::arm_link::ArmLink;
+use crate::arm_link::{ArmLink, ArmWait};
 use crate::commander::Commander;
 use crate::episode::{EpisodeEnd, EpisodeSettings, run_episode, workspace_from};
 use crate::live::{LiveExecutor, LivePerceiver};
@@ -45,18 +45,7 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         .map_err(|e| e.to_string())?;
     let mut perceiver = LivePerceiver::open(&node).map_err(|e| e.to_string())?;
     let arm = ArmLink::open(&node, episode_id).map_err(|e| e.to_string())?;
-    let started = Instant::now();
-    while !arm
-        .wait_for_arm(Duration::from_secs(1))
-        .map_err(|e| e.to_string())?
-    {
-        if node.termination_requested() {
-            return Err("termination requested before the arm was ready".into());
-        }
-        if started.elapsed() > Duration::from_secs(60) {
-            return Err("no arm_proc heard from in 60 s".into());
-        }
-    }
+    wait_until_the_arm_is_ready(&node, &arm)?;
     crate::notify::ready();
     // From here on the journal carries the episode through any end of this process (a resumed
     // planner continues it): SIGTERM ends it at once instead of at the episode's end.
@@ -94,6 +83,45 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         summary.recoveries
     );
     Ok(is_over(&summary.end))
+}
+
+/// Waits for arm_proc to command both arms. While arm_proc is up and hears nothing from the
+/// robot the planner waits as long as it takes, saying so (its log, and `systemctl status`):
+/// the robot is what is missing, and restarting the planner would not bring it. Without any
+/// arm_proc for a minute it fails, and is restarted.
+fn wait_until_the_arm_is_ready(node: &IpcNode, arm: &ArmLink) -> Result<(), String> {
+    const NO_ARM_PROC: Duration = Duration::from_secs(60);
+    const SAY_AGAIN: Duration = Duration::from_secs(10);
+    // A starting arm_proc hears its robot within a second or so: not worth a line before.
+    const SAY_FIRST: Duration = Duration::from_secs(2);
+    let started = Instant::now();
+    let mut heard = started;
+    let mut said: Option<(ArmWait, Instant)> = None;
+    loop {
+        let wait = arm
+            .wait_for_arm_ready(Duration::from_secs(1))
+            .map_err(|e| e.to_string())?;
+        if wait == ArmWait::Ready {
+            return Ok(());
+        }
+        if node.termination_requested() {
+            return Err("termination requested before the arm was ready".into());
+        }
+        if matches!(wait, ArmWait::Up { .. }) {
+            heard = Instant::now();
+            // The unit's start timeout would otherwise restart a planner that waits rightly.
+            let _ = platform::sd_notify::extend_start_timeout(Duration::from_secs(15));
+        } else if heard.elapsed() > NO_ARM_PROC {
+            return Err("no arm_proc heard from in 60 s".into());
+        }
+        let due = started.elapsed() >= SAY_FIRST
+            && said.is_none_or(|(w, at)| w != wait || at.elapsed() >= SAY_AGAIN);
+        if let (true, Some(line)) = (due, wait.describe()) {
+            tracing::warn!("{line}");
+            let _ = platform::sd_notify::status(&line);
+            said = Some((wait, Instant::now()));
+        }
+    }
 }
 
 /// Whether `end` closes the episode, whatever its outcome (`run`'s Ok(true): the process

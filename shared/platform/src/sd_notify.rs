@@ -50,6 +50,15 @@ pub fn status(text: &str) -> io::Result<()> {
     notify(NotifyState::Status(text))
 }
 
+/// Startup is still under way and may take `by` longer than the unit's start timeout allows
+/// from now (`EXTEND_TIMEOUT_USEC`): a process waiting on something it names in its
+/// [`status`] (the robot, for the planner) is not killed for it.
+pub fn extend_start_timeout(by: Duration) -> io::Result<()> {
+    notify(NotifyState::ExtendTimeoutUsec(
+        by.as_micros().min(u32::MAX as u128) as u32,
+    ))
+}
+
 /// [`ready`] for a process binary: a failure to notify is logged (a warning; the log names the
 /// process), never fatal: the service manager's start timeout is what deals with it.
 pub fn ready_or_log() {
