@@ -119,6 +119,8 @@ pub struct Controller {
     pending_reset: Option<(u64, u64)>,
     /// What the last reset asks of the backend, not yet handed over.
     resync: Option<Resync>,
+    /// A dry run (`rehearsing`): plans are answered done at once and nothing is streamed.
+    dry_run: bool,
 }
 
 impl Controller {
@@ -155,7 +157,16 @@ impl Controller {
             retired: None,
             pending_reset: None,
             resync: None,
+            dry_run: false,
         }
+    }
+
+    /// A dry run: every plan handed over is answered done at once, never run, and no setpoint
+    /// is ever streamed; the setpoint follows the measured pose, so the report (and the next
+    /// plan) starts where the robot is. Faults latch as in a run.
+    pub fn rehearsing(mut self) -> Self {
+        self.dry_run = true;
+        self
     }
 
     /// What a reset asks of the backend, once (the loop hands it over in its write step).
@@ -205,6 +216,10 @@ impl Controller {
                     self.retired = Some(plan);
                     return;
                 }
+                if self.dry_run {
+                    self.answer_without_motion(plan);
+                    return;
+                }
                 self.report.status = ArmStatus::Busy;
                 self.report.command_id = plan.command_id;
                 self.report.primitive = plan.primitive.code();
@@ -252,6 +267,15 @@ impl Controller {
                 self.fault(FaultKind::External, format_args!("{}", reason.as_str()));
             }
         }
+    }
+
+    /// A dry run's plan: reported done, as a run would report it at its end, and retired.
+    fn answer_without_motion(&mut self, plan: Box<Plan>) {
+        self.report.status = ArmStatus::Done;
+        self.report.command_id = plan.command_id;
+        self.report.primitive = plan.primitive.code();
+        self.report.phase = plan.segments.len() as u32;
+        self.retired = Some(plan);
     }
 
     /// A reset with no fault latched (a planner that lost track of a restarted arm_proc, which
@@ -415,6 +439,11 @@ impl Controller {
             return None;
         }
         self.report.commanding = true;
+        if self.dry_run {
+            self.setpoint = measured.pose;
+            self.report.setpoint = self.setpoint;
+            return None;
+        }
         Some(self.setpoint)
     }
 
@@ -610,6 +639,50 @@ mod tests {
         };
         c.apply(Input::Execute(Box::new(plan)), MS, &measured_at(MS));
         c
+    }
+
+    #[test]
+    fn a_dry_run_answers_each_plan_done_and_streams_nothing() {
+        let mut c = Controller::new(1e-3, 0.030).rehearsing();
+        let mut robot = DualPose::default();
+        robot.joints[1][2] = 0.12;
+        assert_eq!(c.tick(MS, &measured_pose_at(robot, MS)), None);
+        assert!(c.report().commanding, "ready for primitives");
+        let (from, mut goal) = (robot, robot);
+        goal.joints[0][0] = 0.5;
+        let mut segments = heapless::Vec::new();
+        let _ = segments.push(crate::trajectory::Segment::new(from, goal, 1.0));
+        let plan = Plan {
+            command_id: 9,
+            primitive: PrimitiveKind::NodeDeletion,
+            segments,
+            waypoints: heapless::Vec::new(),
+            names: heapless::Vec::new(),
+        };
+        c.apply(
+            Input::Execute(Box::new(plan)),
+            MS,
+            &measured_pose_at(robot, MS),
+        );
+        let r = *c.report();
+        assert_eq!(
+            (r.status, r.command_id),
+            (ArmStatus::Done, 9),
+            "answered at once"
+        );
+        assert_eq!(r.primitive, PrimitiveKind::NodeDeletion.code());
+        assert!(
+            c.take_retired().is_some(),
+            "the plan is handed back, never run"
+        );
+        // The robot is moved by hand meanwhile: the setpoint follows it, nothing is streamed,
+        // and no tracking fault comes of it.
+        for t in 2..=500 {
+            robot.joints[0][0] = 0.001 * t as f64;
+            assert_eq!(c.tick(t * MS, &measured_pose_at(robot, t * MS)), None);
+        }
+        assert_eq!(c.report().status, ArmStatus::Done);
+        assert_eq!(c.report().setpoint, robot);
     }
 
     #[test]

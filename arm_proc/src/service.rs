@@ -34,7 +34,13 @@ pub enum ArmError {
 pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
     let planner = PrimitivePlanner::new(&config.arm, config.workspace.table)?;
     let tick_s = 1.0 / config.arm.rate_hz;
-    let controller = Controller::new(tick_s, config.arm.measurement_timeout_ms / 1e3);
+    let mut controller = Controller::new(tick_s, config.arm.measurement_timeout_ms / 1e3);
+    if config.dry_run {
+        controller = controller.rehearsing();
+        tracing::warn!(
+            "dry run: each command is reviewed and planned, then answered done; no goal goes to the robot"
+        );
+    }
     let shared = Arc::new(LoopShared::new(*controller.report()));
     let node = IpcNode::new("arm_proc", StreamSettings::from_config(&config.ipc))?;
     let commands = node.subscriber::<ArmCommand>(services::ARM_COMMANDS)?;
@@ -137,7 +143,8 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
         }
         while shared.retired.pop().is_some() {}
         seq += 1;
-        let state = arm_state(seq, boot_ns, &shared, &planner, rejection);
+        let mut state = arm_state(seq, boot_ns, &shared, &planner, rejection);
+        state.dry_run = config.dry_run as u32;
         if state.timing.ticks != loop_ticks {
             loop_ticks = state.timing.ticks;
             watchdog.tick();

@@ -51,6 +51,10 @@ pub struct Options {
     /// record.enabled says
     #[arg(long)]
     pub record: bool,
+    /// A dry run, whatever the configuration says: each process gets `--dry-run`. The stack
+    /// perceives and plans, and journals each command; arm_proc sends no goal to the robot
+    #[arg(long)]
+    pub dry_run: bool,
     /// Where the binaries are (default: the launcher's own directory)
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
@@ -78,6 +82,7 @@ impl Default for Options {
             config: None,
             only: None,
             record: false,
+            dry_run: false,
             bin_dir: None,
             ready_timeout: DEFAULT_READY_TIMEOUT,
             watchdog: true,
@@ -240,6 +245,7 @@ mod tests {
         assert!(!o.watchdog);
         assert!(!o.record);
         assert!(run("--record").record);
+        assert!(run("--dry-run").dry_run);
         assert_eq!(o.planner_args, vec!["--x", "1"]);
         assert_eq!(
             run("--ready-timeout 0.5").ready_timeout,

@@ -59,6 +59,11 @@ pub fn process_set(
             args.push("--config".to_string());
             args.push(config.to_string_lossy().into_owned());
         }
+        // Every process takes it (`stack_config::cli::ConfigArgs`): arm_proc then streams no
+        // goal, and the planner refuses to go on beside an arm_proc that would.
+        if options.dry_run {
+            args.push("--dry-run".to_string());
+        }
         if process.ends_episode {
             args.extend(options.planner_args.iter().cloned());
         }
@@ -178,6 +183,16 @@ mod tests {
         assert_eq!(set[0].program, dir.join("world"));
         assert_eq!(set[1].watchdog, Some(Duration::from_secs(2)));
         assert_eq!(set[4].watchdog, Some(Duration::from_secs(10)));
+        let dry = Options {
+            dry_run: true,
+            ..options.clone()
+        };
+        let set = process_set(&dry, &config, &dir).unwrap();
+        assert!(
+            set.iter()
+                .all(|c| c.args[..3] == ["--config", "/etc/untangle/stack.toml", "--dry-run"]),
+            "every process is told"
+        );
         let quiet = Options {
             watchdog: false,
             ..Options::default()

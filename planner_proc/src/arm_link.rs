@@ -37,8 +37,9 @@ pub enum Outcome {
 /// Where arm_proc stands as the planner starts (`ArmLink::wait_for_arm_ready`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ArmWait {
-    /// Both arms measured and commanded: primitives may go.
-    Ready,
+    /// Both arms measured and commanded: primitives may go. `dry_run`: arm_proc answers
+    /// each without motion (`ArmState::dry_run`).
+    Ready { dry_run: bool },
     /// arm_proc is up (its state arrives) but commands nothing yet; `silent[i]`: it has heard
     /// nothing from PSM i+1 since it started (the robot is not streaming to it).
     Up { silent: [bool; 2] },
@@ -50,7 +51,9 @@ impl ArmWait {
     /// What one published state says.
     pub fn of(state: &ArmState) -> Self {
         if state.arms.iter().all(|a| a.valid == 1) {
-            ArmWait::Ready
+            ArmWait::Ready {
+                dry_run: state.dry_run == 1,
+            }
         } else {
             ArmWait::Up {
                 silent: state.arms.map(|a| a.measured_ns == 0),
@@ -61,7 +64,7 @@ impl ArmWait {
     /// One line for the planner's log; None when ready.
     pub fn describe(&self) -> Option<String> {
         match self {
-            ArmWait::Ready => None,
+            ArmWait::Ready { .. } => None,
             ArmWait::Unheard => Some("no arm_proc heard from (is it running on this namespace?)".into()),
             ArmWait::Up { silent } if silent.contains(&true) => {
                 let names: Vec<&str> = ["PSM1", "PSM2"]
@@ -138,7 +141,10 @@ impl ArmLink {
     /// Waits until arm_proc reports both arms measured and commanded (ready for primitives):
     /// false after `timeout`.
     pub fn wait_for_arm(&self, timeout: Duration) -> Result<bool, IpcError> {
-        Ok(self.wait_for_arm_ready(timeout)? == ArmWait::Ready)
+        Ok(matches!(
+            self.wait_for_arm_ready(timeout)?,
+            ArmWait::Ready { .. }
+        ))
     }
 
     /// Waits until arm_proc reports both arms measured and commanded; after `timeout`, says
@@ -149,7 +155,7 @@ impl ArmLink {
         loop {
             while let Some(s) = self.states.receive()? {
                 verdict = ArmWait::of(&s);
-                if verdict == ArmWait::Ready {
+                if matches!(verdict, ArmWait::Ready { .. }) {
                     return Ok(verdict);
                 }
             }
@@ -300,8 +306,10 @@ mod tests {
         for a in &mut state.arms {
             a.valid = 1;
         }
-        assert_eq!(ArmWait::of(&state), ArmWait::Ready);
-        assert_eq!(ArmWait::Ready.describe(), None);
+        assert_eq!(ArmWait::of(&state), ArmWait::Ready { dry_run: false });
+        state.dry_run = 1;
+        assert_eq!(ArmWait::of(&state), ArmWait::Ready { dry_run: true });
+        assert_eq!(ArmWait::Ready { dry_run: true }.describe(), None);
         assert!(
             ArmWait::Unheard
                 .describe()

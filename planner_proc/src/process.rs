@@ -45,7 +45,13 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         .map_err(|e| e.to_string())?;
     let mut perceiver = LivePerceiver::open(&node).map_err(|e| e.to_string())?;
     let arm = ArmLink::open(&node, episode_id).map_err(|e| e.to_string())?;
-    wait_until_the_arm_is_ready(&node, &arm)?;
+    let arm_dry_run = wait_until_the_arm_is_ready(&node, &arm)?;
+    refuse_a_dry_run_the_arm_does_not_share(config.dry_run, arm_dry_run)?;
+    if config.dry_run {
+        tracing::warn!(
+            "dry run: every command is planned and journaled, and arm_proc answers it without motion"
+        );
+    }
     crate::notify::ready();
     // From here on the journal carries the episode through any end of this process (a resumed
     // planner continues it): SIGTERM ends it at once instead of at the episode's end.
@@ -59,13 +65,7 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
         policy: config.planner.policy,
         workspace: workspace_from(config),
         run_dir: Some(run_dir.to_path_buf()),
-        scenario: match config.mode {
-            Mode::Sim => format!(
-                "simulation, tier {} seed {}",
-                config.world.tier, config.world.seed
-            ),
-            _ => String::new(),
-        },
+        scenario: scenario(config),
         verbose: true,
         frame_wait: Duration::from_secs(2),
         // Perception may be (re)starting: keep asking for about a minute.
@@ -89,7 +89,8 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
 /// robot the planner waits as long as it takes, saying so (its log, and `systemctl status`):
 /// the robot is what is missing, and restarting the planner would not bring it. Without any
 /// arm_proc for a minute it fails, and is restarted.
-fn wait_until_the_arm_is_ready(node: &IpcNode, arm: &ArmLink) -> Result<(), String> {
+/// Returns whether arm_proc is in a dry run.
+fn wait_until_the_arm_is_ready(node: &IpcNode, arm: &ArmLink) -> Result<bool, String> {
     const NO_ARM_PROC: Duration = Duration::from_secs(60);
     const SAY_AGAIN: Duration = Duration::from_secs(10);
     // A starting arm_proc hears its robot within a second or so: not worth a line before.
@@ -101,8 +102,8 @@ fn wait_until_the_arm_is_ready(node: &IpcNode, arm: &ArmLink) -> Result<(), Stri
         let wait = arm
             .wait_for_arm_ready(Duration::from_secs(1))
             .map_err(|e| e.to_string())?;
-        if wait == ArmWait::Ready {
-            return Ok(());
+        if let ArmWait::Ready { dry_run } = wait {
+            return Ok(dry_run);
         }
         if node.termination_requested() {
             return Err("termination requested before the arm was ready".into());
@@ -124,6 +125,37 @@ fn wait_until_the_arm_is_ready(node: &IpcNode, arm: &ArmLink) -> Result<(), Stri
     }
 }
 
+/// What the journal's Start record says the episode is.
+fn scenario(config: &StackConfig) -> String {
+    let world = match config.mode {
+        Mode::Sim => format!(
+            "simulation, tier {} seed {}",
+            config.world.tier, config.world.seed
+        ),
+        _ => String::new(),
+    };
+    match (config.dry_run, world.is_empty()) {
+        (false, _) => world,
+        (true, true) => "dry run: commands planned and answered, none executed".into(),
+        (true, false) => format!("dry run: commands planned and answered, none executed; {world}"),
+    }
+}
+
+/// The planner and arm_proc must agree on a dry run. A dry planner beside an arm_proc that
+/// executes would move the robot in a run its operator meant to watch only; a planner that
+/// means to untangle beside a dry arm_proc would journal motions that never happened.
+fn refuse_a_dry_run_the_arm_does_not_share(planner: bool, arm: bool) -> Result<(), String> {
+    match (planner, arm) {
+        (true, false) => Err(
+            "a dry run here, but arm_proc executes commands (its configuration has no dry run): nothing sent".into(),
+        ),
+        (false, true) => Err(
+            "arm_proc is in a dry run, but this planner is not (planner.dry_run, --dry-run): nothing sent".into(),
+        ),
+        _ => Ok(()),
+    }
+}
+
 /// Whether `end` closes the episode, whatever its outcome (`run`'s Ok(true): the process
 /// exits with success). Every end the driver returns does; a journal it cannot read or write
 /// comes back as an error instead.
@@ -135,5 +167,32 @@ fn is_over(end: &EpisodeEnd) -> bool {
         | EpisodeEnd::PerceptionFailed(_)
         | EpisodeEnd::NoCableInView(_)
         | EpisodeEnd::AlreadyEnded => true,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_dry_run_goes_ahead_only_when_planner_and_arm_agree() {
+        assert!(refuse_a_dry_run_the_arm_does_not_share(false, false).is_ok());
+        assert!(refuse_a_dry_run_the_arm_does_not_share(true, true).is_ok());
+        let moving = refuse_a_dry_run_the_arm_does_not_share(true, false).unwrap_err();
+        assert!(moving.contains("arm_proc executes commands"), "{moving}");
+        let dry_arm = refuse_a_dry_run_the_arm_does_not_share(false, true).unwrap_err();
+        assert!(dry_arm.contains("arm_proc is in a dry run"), "{dry_arm}");
+    }
+
+    #[test]
+    fn the_journal_says_a_dry_run_is_one() {
+        let mut config = StackConfig::defaults().unwrap();
+        assert_eq!(scenario(&config), "simulation, tier 1 seed 1");
+        config.dry_run = true;
+        assert!(
+            scenario(&config).starts_with("dry run: "),
+            "{}",
+            scenario(&config)
+        );
     }
 }

@@ -16,16 +16,23 @@ pub struct ConfigArgs {
     /// shipped simulated stack]
     #[arg(long = "config", value_name = "PATH")]
     pub config: Option<PathBuf>,
+    /// A dry run whatever the configuration says (`planner.dry_run`): perceive and plan, and
+    /// journal each command; arm_proc sends no goal (`launcher --dry-run` passes it to each)
+    #[arg(long)]
+    pub dry_run: bool,
 }
 
 impl ConfigArgs {
     /// The file after `--config`, else the file named by `UNTANGLE_CONFIG` (when set and not
     /// empty), else the shipped defaults.
     pub fn load(&self) -> Result<StackConfig, ConfigError> {
-        match &self.config {
+        let mut config = match &self.config {
             Some(path) => StackConfig::load(path),
             None => StackConfig::for_process(&[]),
-        }
+        }?;
+        // Only ever turned on here: a dry run in the file stays one.
+        config.dry_run |= self.dry_run;
+        Ok(config)
     }
 
     /// [`Self::load`]; on an error, logs it (an error event: the binary installs its log,
@@ -102,6 +109,11 @@ mod tests {
         // Set but empty, as `UNTANGLE_CONFIG= proc` leaves it: unset.
         unsafe { std::env::set_var("UNTANGLE_CONFIG", "") };
         assert_eq!(load("p"), StackConfig::defaults());
+        assert!(!load("p").unwrap().dry_run);
+        assert!(
+            load("p --dry-run").unwrap().dry_run,
+            "--dry-run turns it on"
+        );
         unsafe { std::env::remove_var("UNTANGLE_CONFIG") };
     }
 

@@ -122,6 +122,9 @@ pub struct Planner {
     pub pull_from: PullFrom,
     pub no_cable_frames: Int,
     pub journal_dir: String,
+    /// Absent: false (configurations written before the key keep loading).
+    #[serde(default)]
+    pub dry_run: bool,
 }
 
 #[derive(Debug, Deserialize)]

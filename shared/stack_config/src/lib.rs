@@ -316,6 +316,11 @@ pub struct StackConfig {
     pub calibration_points: CalibrationConfig,
     /// Fitted from `calibration_points` during validation.
     pub calibration: Calibration,
+    /// `planner.dry_run` (or `--dry-run`): the stack perceives and plans on the live camera and
+    /// the robot's measurements, journals every command it would send, and arm_proc answers
+    /// each without streaming a goal. Kept out of [`PlannerConfig`]: it moves no simulated
+    /// cable, and the kept cable states' stamp digests that struct whole.
+    pub dry_run: bool,
 }
 
 /// `check!(s.rule(f.key, args..))` is `s.rule("key", f.key, args..)?`: a rule of the table `s`
@@ -407,6 +412,7 @@ impl StackConfig {
 
         let f: file::Planner = doc.section("planner")?;
         let s = doc.rules("planner");
+        let dry_run = f.dry_run;
         let planner = PlannerConfig {
             policy: f.policy,
             max_actions: check!(s.int(f.max_actions, 1, 1_000)),
@@ -690,6 +696,7 @@ impl StackConfig {
             workspace,
             calibration_points,
             calibration,
+            dry_run,
         })
     }
 }
@@ -797,6 +804,20 @@ mod tests {
             (e.kind, e.key.as_str()),
             (ConfigErrorKind::WrongType, "workspace.w_l_px")
         );
+    }
+
+    #[test]
+    fn a_dry_run_is_asked_for_and_is_off_when_the_key_is_absent() {
+        assert!(!StackConfig::defaults().unwrap().dry_run);
+        let on = StackConfig::from_toml_str(&edit("dry_run = false", Some("dry_run = true")));
+        assert!(on.unwrap().dry_run);
+        let absent = StackConfig::from_toml_str(&edit("dry_run = false", None));
+        assert!(
+            !absent.unwrap().dry_run,
+            "an older configuration loads, not dry"
+        );
+        let e = error_of(&edit("dry_run = false", Some("dry_run = 1")));
+        assert_eq!(e.key, "planner.dry_run", "{e}");
     }
 
     #[test]

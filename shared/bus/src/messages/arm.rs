@@ -344,6 +344,9 @@ pub struct ArmState {
     pub rejection_kind: u32,
     pub timing: LoopTiming,
     pub link: LinkCounters,
+    /// 1: a dry run. Each command is reviewed and planned, then answered done at once; no goal
+    /// goes to the robot (`StackConfig::dry_run`).
+    pub dry_run: u32,
 }
 
 #[cfg(test)]
