@@ -6,7 +6,8 @@ Per arm (PSM1, PSM2), as the dVRK 2.x ROS bridge names them:
   published:  /PSMn/measured_js, /PSMn/jaw/measured_js (sensor_msgs/JointState, 100 Hz, reliable,
               keep-last 100), /PSMn/operating_state (crtk_msgs/OperatingState, reliable, transient
               local: a late subscriber gets the current state)
-  subscribed: /PSMn/servo_jp, /PSMn/jaw/servo_jp (sensor_msgs/JointState, reliable, keep-last 1),
+  subscribed: /PSMn/servo_jp, /PSMn/jaw/servo_jp (sensor_msgs/JointState, reliable; the dVRK
+              keeps one, this peer every goal, to judge each),
               /PSMn/state_command (crtk_msgs/StringStamped: enable, disable, home, unhome)
 
 The arm follows each servo goal (the dVRK's PID tracks a servo_jp goal within a few ms). Every goal
@@ -101,6 +102,7 @@ class Arm:
     jaw: float = 0.0
     state: str = "DISABLED"
     homed: bool = False
+    homing_until: float = None  # monotonic s: homing takes a while, as on a dVRK
     last_goal: tuple = None  # (arrival s, goal)
     last_jaw_goal: tuple = None
     counts: dict = field(default_factory=lambda: {
@@ -116,8 +118,10 @@ class Peer:
         self.dp = DomainParticipant(args.domain)
         measured = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
                        Policy.History.KeepLast(100))
+        # The dVRK's own command readers keep one sample; this one keeps them all (matching
+        # does not depend on a reader's depth), so that every goal is judged, in order.
         command = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-                      Policy.History.KeepLast(1))
+                      Policy.History.KeepLast(1000))
         latched = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
                       Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
         state_cmd = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
@@ -151,8 +155,7 @@ class Peer:
         elif text == "disable":
             arm.state, arm.homed = "DISABLED", False
         elif text == "home" and arm.state == "ENABLED":
-            arm.position = list(HOME)
-            arm.homed = True
+            arm.homing_until = time.monotonic() + self.args.home_s
         elif text == "unhome":
             arm.homed = False
         self.publish_state(arm)
@@ -198,18 +201,30 @@ class Peer:
         arm.jaw = goal[0]
 
     def step(self):
-        t = time.monotonic()
         for arm in self.arms:
-            # A writer that leaves shows up as an invalid sample (no data): skipped.
-            for s in arm.r_cmd.take(N=16):
-                if isinstance(s, StringStamped):
+            # In the order they were written (the writer's source timestamps, one host's clock):
+            # a goal written before `home` was taken is judged as before it, whichever of them
+            # this round takes first. A writer that leaves shows up as an invalid sample (no
+            # data): skipped.
+            events = []
+            for kind, reader, n in (("cmd", arm.r_cmd, 16), ("servo", arm.r_servo, 1000),
+                                    ("jaw", arm.r_jaw, 1000)):
+                for s in reader.take(N=n):
+                    if isinstance(s, (StringStamped, JointState)):
+                        events.append((s.sample_info.source_timestamp, kind, s))
+            for ts, kind, s in sorted(events, key=lambda e: e[0]):
+                t = ts * 1e-9
+                if kind == "cmd":
                     self.on_state_command(arm, s.string)
-            for s in arm.r_servo.take(N=256):
-                if isinstance(s, JointState):
+                elif kind == "servo":
                     self.judge_goal(arm, list(s.position), t)
-            for s in arm.r_jaw.take(N=256):
-                if isinstance(s, JointState):
+                else:
                     self.judge_jaw_goal(arm, list(s.position), t)
+            if arm.homing_until is not None and time.monotonic() >= arm.homing_until:
+                arm.homing_until = None
+                arm.position = list(HOME)
+                arm.homed = True
+                self.publish_state(arm)
             h = now_header()
             arm.w_js.write(JointState(h, [f"{arm.name}_j{i + 1}" for i in range(6)],
                                       arm.position, [0.0] * 6, [0.0] * 6))
@@ -238,6 +253,8 @@ def main():
     p.add_argument("--duration", type=float, default=0.0, help="seconds; 0: until SIGTERM")
     p.add_argument("--rate-hz", type=float, default=100.0, help="measured_js rate")
     p.add_argument("--refuse", default="", help="state commands to refuse, comma separated")
+    p.add_argument("--home-s", type=float, default=1.0,
+                   help="how long homing takes (a goal meanwhile is one before the arm was ready)")
     p.add_argument("--report", help="where the JSON counts go (also printed)")
     args = p.parse_args()
     args.refuse = set(filter(None, args.refuse.split(",")))

@@ -12,6 +12,7 @@ use platform::sd_notify::{self, Watchdog};
 use stack_config::{ArmBackend as BackendChoice, StackConfig};
 
 use crate::backend::ArmBackend;
+use crate::backend::crtk::CrtkBackend;
 use crate::backend::sim::SimBackend;
 use crate::backend::socket::SocketBackend;
 use crate::controller::{Controller, Input, Reason};
@@ -69,6 +70,28 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
                     format!(
                         "its sawSocketStreamer at {}, listened for on {listen}",
                         config.arm.streamers[i]
+                    )
+                }),
+            )
+        }
+        BackendChoice::Crtk => {
+            let (domain, names) = (config.crtk.domain, config.crtk.arms.clone());
+            let backend = CrtkBackend::start(
+                domain,
+                names.clone(),
+                Duration::from_secs_f64(config.arm.stream_period_ms / 1e3),
+            )
+            .map_err(|e| ArmError::Backend(std::io::Error::other(e.to_string())))?;
+            tracing::info!(
+                "CRTK over DDS domain {domain}: {} (left) and {} (right); nothing is sent before each arm's command topics match and it says ENABLED and homed",
+                names[0],
+                names[1]
+            );
+            (
+                spawn_loop(config, controller, backend, shared.clone())?,
+                names.map(|n| {
+                    format!(
+                        "its CRTK topics /{n}/measured_js and /{n}/jaw/measured_js on DDS domain {domain}, heard once it says ENABLED and homed"
                     )
                 }),
             )

@@ -5,6 +5,7 @@
 //! A file that cannot share a process keeps a target of its own (Cargo.toml).
 
 mod common;
+mod crtk_peer;
 mod dry_run;
 mod link_forger;
 mod planner_death;

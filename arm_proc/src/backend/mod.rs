@@ -1,6 +1,8 @@
 //! Where joint setpoints go and measurements come from, behind one trait. Both calls return at
 //! once: the loop never waits on a backend.
 
+pub mod channel;
+pub mod crtk;
 pub mod sim;
 pub mod socket;
 

@@ -122,8 +122,6 @@ pub struct Planner {
     pub pull_from: PullFrom,
     pub no_cable_frames: Int,
     pub journal_dir: String,
-    /// Absent: false (configurations written before the key keep loading).
-    #[serde(default)]
     pub dry_run: bool,
 }
 
@@ -162,6 +160,13 @@ pub struct Arm {
     pub repose_s: Num,
     pub wedged_recovery_s: Num,
     pub home_s: Num,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Crtk {
+    pub domain: Int,
+    pub arms: Vec<String>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -98,6 +98,19 @@ pub enum PngLevel {
 pub enum ArmBackend {
     Socket,
     Sim,
+    /// The dVRK's ROS 2 CRTK topics over DDS ([`CrtkConfig`]).
+    Crtk,
+}
+
+/// `arm.backend = "crtk"`: the dVRK's ROS 2 CRTK topics over DDS. A table of its own, not keys
+/// of `[arm]`: nothing here can move the simulated cable (the kept states' stamp digests
+/// `ArmConfig`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrtkConfig {
+    /// The DDS domain (ROS_DOMAIN_ID) the dVRK's ROS bridge publishes on.
+    pub domain: u16,
+    /// The arms' ROS namespaces, left then right (`/PSM1/measured_js`, ...).
+    pub arms: [String; 2],
 }
 
 /// What a grasp takes of LOKI's refinement (`planner.loki_takes`): its offset and its angle (the
@@ -321,6 +334,7 @@ pub struct StackConfig {
     /// each without streaming a goal. Kept out of [`PlannerConfig`]: it moves no simulated
     /// cable, and the kept cable states' stamp digests that struct whole.
     pub dry_run: bool,
+    pub crtk: CrtkConfig,
 }
 
 /// `check!(s.rule(f.key, args..))` is `s.rule("key", f.key, args..)?`: a rule of the table `s`
@@ -519,6 +533,14 @@ impl StackConfig {
             seed: check!(s.int(f.seed, 0, i64::MAX)),
         };
 
+        let f: file::Crtk = doc.section("crtk")?;
+        let s = doc.rules("crtk");
+        let crtk = CrtkConfig {
+            // ROS 2's domain ids: 0-101 and 215-232 are the ones its port mapping leaves free.
+            domain: check!(s.int(f.domain, 0, 232)),
+            arms: check!(s.ros_names(f.arms)),
+        };
+
         let f: file::Record = doc.section("record")?;
         let s = doc.rules("record");
         let record = RecordConfig {
@@ -697,6 +719,7 @@ impl StackConfig {
             calibration_points,
             calibration,
             dry_run,
+            crtk,
         })
     }
 }
@@ -807,14 +830,39 @@ mod tests {
     }
 
     #[test]
-    fn a_dry_run_is_asked_for_and_is_off_when_the_key_is_absent() {
+    fn the_crtk_table_names_a_domain_and_two_arms() {
+        let c = StackConfig::defaults().unwrap();
+        assert_eq!(c.crtk.domain, 0);
+        assert_eq!(c.crtk.arms, ["PSM1".to_string(), "PSM2".to_string()]);
+        for bad in [
+            "arms = [\"PSM1\"]",
+            "arms = [\"PSM1\", \"PSM1\"]",
+            "arms = [\"PSM1\", \"/PSM2\"]",
+            "arms = [\"1PSM\", \"PSM2\"]",
+        ] {
+            let e = error_of(&edit("arms = ", Some(bad)));
+            assert_eq!(
+                (e.kind, e.key.as_str()),
+                (ConfigErrorKind::OutOfRange, "crtk.arms"),
+                "{bad}"
+            );
+        }
+        let e = error_of(&edit("domain = 0", Some("domain = 233")));
+        assert_eq!(e.key, "crtk.domain");
+        let crtk =
+            StackConfig::from_toml_str(&edit("backend = \"socket\"", Some("backend = \"crtk\"")));
+        assert_eq!(crtk.unwrap().arm.backend, ArmBackend::Crtk);
+    }
+
+    #[test]
+    fn a_dry_run_is_asked_for_by_a_required_key() {
         assert!(!StackConfig::defaults().unwrap().dry_run);
         let on = StackConfig::from_toml_str(&edit("dry_run = false", Some("dry_run = true")));
         assert!(on.unwrap().dry_run);
-        let absent = StackConfig::from_toml_str(&edit("dry_run = false", None));
-        assert!(
-            !absent.unwrap().dry_run,
-            "an older configuration loads, not dry"
+        let e = error_of(&edit("dry_run = false", None));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Missing, "planner.dry_run")
         );
         let e = error_of(&edit("dry_run = false", Some("dry_run = 1")));
         assert_eq!(e.key, "planner.dry_run", "{e}");

@@ -114,6 +114,20 @@ impl Rules<'_> {
         })
     }
 
+    /// Two ROS names, left then right: each a letter, then letters, digits and underscores
+    /// (a topic's namespace, `PSM1`), and not the same.
+    pub fn ros_names(&self, name: &str, v: Vec<String>) -> Result<[String; 2], ConfigError> {
+        let rule = "must be two different ROS names, left then right (letters, digits, '_', a letter first)";
+        let ros_name = |n: &String| {
+            n.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
+                && n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        };
+        match <[String; 2]>::try_from(v) {
+            Ok(pair) if pair.iter().all(ros_name) && pair[0] != pair[1] => Ok(pair),
+            _ => Err(self.error(ConfigErrorKind::OutOfRange, name, rule)),
+        }
+    }
+
     /// Exactly N finite numbers, each within [-limit, limit].
     pub fn coords<const N: usize>(
         &self,
