@@ -202,5 +202,7 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
         "arm_proc resident size while streaming: {:.1} MiB",
         rss as f64 / 1024.0
     );
-    assert!(rss < 20 * 1024, "arm_proc resident size {rss} KiB");
+    // 24.7 MiB in the test build at 071d368, which links the DDS library of the crtk backend
+    // (arm_proc locks its memory: the whole mapped binary is resident); 20 MiB before it.
+    assert!(rss < 32 * 1024, "arm_proc resident size {rss} KiB");
 }
