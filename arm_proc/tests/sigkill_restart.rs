@@ -203,6 +203,6 @@ fn killed_arm_leaves_the_robot_holding_and_restarts_from_the_measured_pose() {
         rss as f64 / 1024.0
     );
     // 24.7 MiB in the test build at 071d368, which links the DDS library of the crtk backend
-    // (arm_proc locks its memory: the whole mapped binary is resident); 20 MiB before it.
+    // (arm_proc locks its memory: the whole mapped binary is resident); under 20 MiB before.
     assert!(rss < 32 * 1024, "arm_proc resident size {rss} KiB");
 }
