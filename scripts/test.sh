@@ -106,7 +106,11 @@ campaign_broken_arm() {
 recorded_episode() {
   local rec="$SMOKE_DIR/recorded" ns="t_recorded_$$" launcher
   mkdir -p "$rec"
-  sed -e "s/^namespace = \"untangle\"/namespace = \"$ns\"/" config/stack.toml > "$rec/stack.toml"
+  # Four actions, as in the campaigns: the recorder is killed in the first, and what the check
+  # reads back (both recordings, the replay) does not grow with the episode.
+  sed -e "s/^namespace = \"untangle\"/namespace = \"$ns\"/" \
+    -e "s/^max_actions = [0-9]*/max_actions = 4/" config/stack.toml > "$rec/stack.toml"
+  grep -q "^max_actions = 4 " "$rec/stack.toml" || { echo "[test] could not cap the recorded episode's actions" >&2; return 1; }
   UNTANGLE_RECORDING="$rec/episode.mcap" UNTANGLE_GROUND_TRUTH="$rec/ground_truth.txt" \
     UNTANGLE_WORLD_STATE="$rec/world_state.txt" UNTANGLE_SAFETY_MONITOR_DIR="$rec" \
     target/debug/launcher --config "$rec/stack.toml" --record -- --run-dir "$rec" > "$rec/launcher.log" 2>&1 &
