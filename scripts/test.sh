@@ -64,7 +64,11 @@ cargo build --workspace --all-targets --quiet
 BROKEN="$SMOKE_DIR/broken_arm"
 mkdir -p "$BROKEN"
 cp target/debug/arm_proc "$BROKEN/arm_proc.real"
-cargo build --quiet -p arm_proc --features broken-step-clamp
+# The whole workspace selected, its arm_proc binary built: cargo unifies features over the
+# selected crates, and `-p arm_proc` alone gave some thirty dependencies (syn, proc-macro2, libc,
+# the rustdds stack) other features than the build above, compiled again (~100 s); selected
+# with the workspace, only arm_proc and the crossbeam crates it links are compiled again.
+cargo build --quiet --workspace --bin arm_proc --features arm_proc/broken-step-clamp
 cp target/debug/arm_proc "$BROKEN/arm_proc"
 cp --remove-destination "$BROKEN/arm_proc.real" target/debug/arm_proc
 for b in world camera_proc perception_proc planner_proc launcher; do ln -sf "$ROOT/target/debug/$b" "$BROKEN/$b"; done
@@ -102,6 +106,13 @@ campaign_recovery_kill() {
 campaign_broken_arm() {
   "${CHAOS[@]}" --bin-dir "$BROKEN" --kills-per-target 0 --udp-runs 1 --drop-pct 0 \
     --base-port 45000 --expect-violations --work "$SMOKE_DIR/chaos_broken"
+}
+# The link over ROS 2 CRTK (DDS) instead of UDP: each process killed once, as in the short
+# campaign, the world serving the CRTK topics; a restarted world is disabled until arm_proc's
+# reset brings it up again (enable, home). A DDS domain no other check uses.
+campaign_crtk() {
+  "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 \
+    --crtk-domain 91 --min-delay-s 0.5 --max-delay-s 3 --base-port 46000 --work "$SMOKE_DIR/chaos_crtk"
 }
 recorded_episode() {
   local rec="$SMOKE_DIR/recorded" ns="t_recorded_$$" launcher
@@ -161,6 +172,8 @@ step "fault campaign, short: each process killed once at a seeded random time, 1
 campaign_short
 step "fault campaign: the planner SIGKILLed during a recovery command (the link's silence faults the arm first)"
 campaign_recovery_kill
+step "fault campaign over ROS 2 CRTK: each process SIGKILLed once, the robot link on DDS (the world's CRTK front end)"
+campaign_crtk
 step "fault campaign: an arm_proc built without its step clamp is caught by the safety monitor"
 campaign_broken_arm
 step "a recorded episode: record_proc SIGKILLed mid-episode and restarted, the stack carries on; both recordings read back; a replay through perception gives the live keypoints"

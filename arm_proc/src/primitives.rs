@@ -263,7 +263,10 @@ impl PrimitivePlanner {
 
     fn push(&self, plan: &mut Plan, segment: Segment, tips: [[f64; 3]; 2], name: &'static str) {
         // MAX_SEGMENTS holds the nine phases and the three withdrawals: these pushes cannot fail.
-        let _ = plan.segments.push(segment);
+        // Every segment of every primitive at the configured pace (arm.speed_scale).
+        let _ = plan
+            .segments
+            .push(segment.slowed(self.durations.speed_scale));
         let _ = plan.waypoints.push(tips);
         let _ = plan.names.push(name);
     }
@@ -383,6 +386,40 @@ mod tests {
             }
         }
         lowest
+    }
+
+    /// A speed scale of one half makes every segment of a primitive twice as long, through
+    /// the same waypoints: a first episode on a robot, slowed, goes where the full-speed one
+    /// would.
+    #[test]
+    fn the_speed_scale_slows_every_segment_and_moves_through_the_same_waypoints() {
+        let config = StackConfig::defaults().unwrap();
+        assert_eq!(
+            config.arm.speed_scale, 1.0,
+            "the shipped pace is the limits'"
+        );
+        let full = PrimitivePlanner::new(&config.arm, config.workspace.table).unwrap();
+        let mut arm = config.arm.clone();
+        arm.speed_scale = 0.5;
+        let half = PrimitivePlanner::new(&arm, config.workspace.table).unwrap();
+        let command = ArmCommand {
+            command_id: 1,
+            primitive: PrimitiveKind::NodeDeletion.code(),
+            actions: [
+                action(-0.02, 0.01, 45.0, 0.03, 0.0),
+                action(0.02, 0.0, 90.0, 0.0, 0.0),
+            ],
+            ..Default::default()
+        };
+        let (a, b) = (
+            full.plan(&command, &full.home()).unwrap(),
+            half.plan(&command, &half.home()).unwrap(),
+        );
+        assert_eq!(a.segments.len(), b.segments.len());
+        for (x, y) in a.segments.iter().zip(&b.segments) {
+            assert_eq!((x.from, x.to), (y.from, y.to));
+            assert!((y.duration_s - 2.0 * x.duration_s).abs() < 1e-9);
+        }
     }
 
     /// A joint-space sweep between a far grasp and home swung the inserted tool through an arc

@@ -104,6 +104,16 @@ impl Segment {
         }
     }
 
+    /// The same move at `speed_scale` (0 < s <= 1) of its pace: it lasts 1/s as long, so its
+    /// peak velocities are s times and its accelerations s^2 times what they were, never
+    /// beyond the limits the segment was made within.
+    pub fn slowed(self, speed_scale: f64) -> Self {
+        Self {
+            duration_s: self.duration_s / speed_scale.clamp(f64::MIN_POSITIVE, 1.0),
+            ..self
+        }
+    }
+
     pub fn at(&self, t: f64) -> DualPose {
         self.from.lerp(&self.to, scaling(t, self.duration_s))
     }
@@ -112,6 +122,32 @@ impl Segment {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Slowed to a quarter, the move's fastest step is a quarter of the limit's.
+    #[test]
+    fn a_slowed_segment_moves_at_that_fraction_of_the_limits() {
+        let from = DualPose::default();
+        let mut to = from;
+        to.joints[0][0] = 1.0;
+        let seg = Segment::new(from, to, 0.0);
+        let slow = seg.slowed(0.25);
+        assert!((slow.duration_s - 4.0 * seg.duration_s).abs() < 1e-12);
+        let steps = 4000;
+        let fastest = |s: &Segment| {
+            (1..=steps)
+                .map(|i| {
+                    let (t0, t1) = (
+                        (i - 1) as f64 * s.duration_s / steps as f64,
+                        i as f64 * s.duration_s / steps as f64,
+                    );
+                    (s.at(t1).joints[0][0] - s.at(t0).joints[0][0]) / (t1 - t0)
+                })
+                .fold(0.0, f64::max)
+        };
+        assert!(fastest(&seg) <= VELOCITY_LIMITS[0] * (1.0 + 1e-6));
+        assert!((fastest(&slow) - fastest(&seg) / 4.0).abs() < 1e-6);
+        assert_eq!(seg.slowed(1.0), seg, "at the full pace, the same segment");
+    }
 
     #[test]
     fn scaling_is_continuous_monotone_and_ends_at_one() {

@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use bus::ipc::{IpcNode, StreamSettings};
-use bus::messages::{ArmAction, PrimitiveKind};
+use bus::messages::{ArmAction, ArmStatus, FaultKind, PrimitiveKind};
 use planner_proc::arm_link::ArmWait;
 use planner_proc::{ArmLink, Outcome};
 use stack_config::StackConfig;
@@ -36,16 +36,7 @@ fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
     let domain = 87;
     let dir = test_support::temp_dir("arm_crtk_peer");
     let report = dir.path().join("peer.json");
-    let mut peer = ChildGuard::terminated(
-        Command::new(venv_python())
-            .arg(repo_root().join("scripts/crtk_peer.py"))
-            .args(["--domain", &domain.to_string(), "--report"])
-            .arg(&report)
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("start the CRTK peer"),
-        Duration::from_secs(5),
-    );
+    let mut peer = start_peer(domain, &report);
     let path = TestConfig::new("t_arm_crtk")
         .set("arm.backend", "crtk")
         .set("crtk.domain", domain)
@@ -128,6 +119,149 @@ fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
             c["before_ready"], 0,
             "{psm}: goals before it was enabled and homed: {c}"
         );
+        assert_eq!(
+            c["state_commands"],
+            serde_json::json!(["enable", "home"]),
+            "{c}"
+        );
+    }
+    let _ = std::fs::remove_file(&path);
+}
+
+/// Starts scripts/crtk_peer.py on `domain`, writing its counts to `report` at SIGTERM.
+fn start_peer(domain: i64, report: &std::path::Path) -> ChildGuard {
+    ChildGuard::terminated(
+        Command::new(venv_python())
+            .arg(repo_root().join("scripts/crtk_peer.py"))
+            .args(["--domain", &domain.to_string(), "--report"])
+            .arg(report)
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("start the CRTK peer"),
+        Duration::from_secs(5),
+    )
+}
+
+/// The newest ArmState that `want` accepts, within `timeout`.
+fn wait_state(
+    arm: &ArmLink,
+    timeout: Duration,
+    want: &dyn Fn(&bus::messages::ArmState) -> bool,
+) -> bus::messages::ArmState {
+    let end = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(s) = arm.latest_state().unwrap()
+            && want(&s)
+        {
+            return s;
+        }
+        assert!(
+            std::time::Instant::now() < end,
+            "no such ArmState within {timeout:?}: {:?}",
+            arm.latest_state().unwrap().map(|s| (
+                s.status,
+                s.fault_reason.as_str().to_string(),
+                s.link
+            ))
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// The robot's DDS peer dies mid-primitive: arm_proc faults on the silence and sends nothing
+/// more. A new peer (disabled, at its home) comes up: a ResetFault brings it up again (enable,
+/// home) and the next primitive starts from where the new arm is, with no jump.
+#[test]
+fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_reset() {
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk_kill".into());
+    let domain = 88;
+    let dir = test_support::temp_dir("arm_crtk_kill");
+    let mut first = start_peer(domain, &dir.path().join("first.json"));
+    let path = TestConfig::new("t_arm_crtk_kill")
+        .set("arm.backend", "crtk")
+        .set("crtk.domain", domain)
+        .written();
+    let config = StackConfig::load(&path).unwrap();
+    let timeout_ms = config.arm.measurement_timeout_ms;
+    let node = IpcNode::new("arm_crtk_kill", StreamSettings::from_config(&config.ipc)).unwrap();
+    let mut arm = ArmLink::open(&node, 12).unwrap();
+    let mut arm_proc = start_arm(&path);
+    assert_eq!(
+        arm.wait_for_arm_ready(Duration::from_secs(60)).unwrap(),
+        ArmWait::Ready { dry_run: false }
+    );
+    let pull = arm
+        .send(
+            PrimitiveKind::NodeDeletion,
+            node_deletion_actions(0.0, 0.3, -0.02),
+            0,
+        )
+        .unwrap();
+    wait_state(&arm, Duration::from_secs(10), &|s| {
+        s.command_id == pull && s.status == ArmStatus::Busy.code() && s.phase >= 2
+    });
+
+    first.child().kill().unwrap();
+    let killed = std::time::Instant::now();
+    let _ = first.child().wait();
+    let faulted = wait_state(&arm, Duration::from_secs(5), &|s| {
+        s.status == ArmStatus::Fault.code()
+    });
+    let after = killed.elapsed();
+    eprintln!(
+        "faulted {:.0} ms after the peer's SIGKILL (measurement timeout {timeout_ms} ms): {}",
+        after.as_secs_f64() * 1e3,
+        faulted.fault_reason.as_str()
+    );
+    assert_eq!(faulted.fault_kind, FaultKind::MeasurementGap.code());
+    // Holding: nothing more goes out (there is no one to hear it, and the new arm must not get
+    // the old setpoint).
+    let sent = faulted.link.commands_sent;
+    std::thread::sleep(Duration::from_millis(500));
+    let held = arm.latest_state().unwrap().unwrap();
+    assert_eq!(held.link.commands_sent, sent, "goals sent while faulted");
+    assert_eq!(held.status, ArmStatus::Fault.code());
+
+    let report = dir.path().join("second.json");
+    let mut second = start_peer(domain, &report);
+    let reset = arm
+        .send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)
+        .unwrap();
+    let outcome = arm.await_outcome(reset, Duration::from_secs(60)).unwrap();
+    assert_eq!(
+        outcome,
+        Outcome::Done,
+        "the reset brings the new arm up; the arm's state: {:?}",
+        arm.latest_state().unwrap().map(|s| (
+            s.status,
+            s.fault_reason.as_str().to_string(),
+            s.arms.map(|a| a.valid),
+            s.link
+        ))
+    );
+    let again = arm
+        .send(
+            PrimitiveKind::NodeDeletion,
+            node_deletion_actions(0.01, 0.2, -0.02),
+            0,
+        )
+        .unwrap();
+    assert_eq!(
+        arm.await_outcome(again, Duration::from_secs(60)).unwrap(),
+        Outcome::Done
+    );
+    arm_proc.stop();
+    second.signal(libc::SIGTERM);
+    assert!(second.stop().is_some_and(|s| s.success()));
+    let counts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    for psm in ["PSM1", "PSM2"] {
+        let c = &counts["arms"][psm];
+        eprintln!("the new peer's {psm}: {c}");
+        assert!(c["goals"].as_u64().unwrap() > 100, "{c}");
+        assert_eq!(c["first_goal_jump"], 0, "{psm} jumped: {c}");
+        assert_eq!(c["violations"], 0, "{psm}: {c}");
+        assert_eq!(c["before_ready"], 0, "{psm}: {c}");
         assert_eq!(
             c["state_commands"],
             serde_json::json!(["enable", "home"]),

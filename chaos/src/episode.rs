@@ -57,6 +57,8 @@ pub struct EpisodeSetup {
     /// The planner's action cap for the episode (`planner.max_actions`); the shipped one when
     /// unset. A lower cap ends a campaign's episode soon after its faults are done.
     pub max_actions: Option<u32>,
+    /// The robot link over ROS 2 CRTK in this DDS domain, not the streamer's UDP.
+    pub crtk_domain: Option<u16>,
 }
 
 impl EpisodeSetup {
@@ -192,7 +194,8 @@ pub fn episode_config(setup: &EpisodeSetup) -> String {
     for line in stack_config::DEFAULT_TOML.lines() {
         let key = line.split('=').next().unwrap_or("").trim();
         if line.starts_with('[') {
-            section = line.trim().to_string();
+            // A table header may carry a comment: `[crtk]   # ...`.
+            section = line.split('#').next().unwrap_or("").trim().to_string();
         }
         let replaced = match (section.as_str(), key) {
             ("[ipc]", "namespace") => format!("namespace = \"{}\"", setup.namespace()),
@@ -205,6 +208,10 @@ pub fn episode_config(setup: &EpisodeSetup) -> String {
                 format!("right_streamer = {}", addr(p + 3))
             }
             ("[world]", "tier") => format!("tier = {}", setup.tier),
+            ("[arm]", "backend") if setup.crtk_domain.is_some() => "backend = \"crtk\"".into(),
+            ("[crtk]", "domain") if setup.crtk_domain.is_some() => {
+                format!("domain = {}", setup.crtk_domain.unwrap_or_default())
+            }
             ("[planner]", "max_actions") if setup.max_actions.is_some() => {
                 format!("max_actions = {}", setup.max_actions.unwrap_or_default())
             }
@@ -949,6 +956,7 @@ mod tests {
             seed: 1,
             timeout: Duration::from_secs(60),
             max_actions: None,
+            crtk_domain: None,
         }
     }
 
@@ -1003,6 +1011,15 @@ mod tests {
         let capped = stack_config::StackConfig::from_toml_str(&episode_config(&capped))
             .expect("a valid configuration");
         assert_eq!(capped.planner.max_actions, 3);
+        let over_crtk = EpisodeSetup {
+            crtk_domain: Some(93),
+            ..setup(false)
+        };
+        let over_crtk = stack_config::StackConfig::from_toml_str(&episode_config(&over_crtk))
+            .expect("a valid configuration");
+        assert_eq!(over_crtk.arm.backend, stack_config::ArmBackend::Crtk);
+        assert_eq!(over_crtk.crtk.domain, 93);
+        assert_eq!(plain.arm.backend, stack_config::ArmBackend::Socket);
         assert_eq!(plain.world.seed, 9);
         assert!(plain.ipc.namespace.starts_with("chaos_"));
         assert_eq!(plain.arm.left_listen.port(), 41000);

@@ -102,6 +102,11 @@ struct Args {
     /// The arm under test is broken on purpose: succeed only if the monitor saw violations
     #[arg(long)]
     expect_violations: bool,
+    /// The robot link over ROS 2 CRTK in this DDS domain (arm.backend = "crtk", the world's CRTK
+    /// front end) instead of the streamer's UDP; process faults only (the link's faults, the
+    /// forger and the recovery kill are UDP's)
+    #[arg(long)]
+    crtk_domain: Option<u16>,
     /// Do not judge the restart times (a debug build, or a loaded machine: the zeros are still
     /// judged)
     #[arg(long)]
@@ -129,6 +134,17 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if args.crtk_domain.is_some()
+        && (args.link_always
+            || args.udp_runs > 0
+            || args.forger_runs > 0
+            || args.recovery_kill_runs > 0)
+    {
+        eprintln!(
+            "chaos: --crtk-domain runs process faults only: --link-always, --udp-runs, --forger-runs and --recovery-kill-runs fault the streamer's UDP"
+        );
+        return ExitCode::from(2);
+    }
     let absolute = |p: &PathBuf| std::path::absolute(p).unwrap_or_else(|_| p.clone());
     let (models_dir, work) = (absolute(&args.models), absolute(&args.work));
     let link = LinkFaults {
@@ -213,6 +229,7 @@ fn main() -> ExitCode {
             seed: args.seed.wrapping_mul(1000).wrapping_add(index as u64),
             timeout: Duration::from_secs_f64(args.episode_timeout_s),
             max_actions: args.max_actions,
+            crtk_domain: args.crtk_domain,
         };
         let before = faults.len();
         match run_episode(&setup, &mut faults, &say) {

@@ -14,8 +14,12 @@ use crate::commander::Commander;
 use crate::episode::{EpisodeEnd, EpisodeSettings, run_episode, workspace_from};
 use crate::live::{LiveExecutor, LivePerceiver};
 
-/// Longest one primitive may run before the planner calls it a timeout.
-const PRIMITIVE_TIMEOUT: Duration = Duration::from_secs(60);
+/// Longest one primitive may run before the planner calls it a timeout: a minute at the
+/// dVRK's full pace (a Node Deletion takes about 10 s), 1/speed_scale as long where arm_proc
+/// slows every trajectory by `arm.speed_scale`.
+fn primitive_timeout(speed_scale: f64) -> Duration {
+    Duration::from_secs_f64(60.0 / speed_scale.clamp(0.05, 1.0))
+}
 
 /// Runs (or resumes) the episode of `run_dir`; Ok(true) when it has ended, whatever its outcome.
 pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
@@ -56,9 +60,10 @@ pub fn run(config: &StackConfig, run_dir: &Path) -> Result<bool, String> {
     // From here on the journal carries the episode through any end of this process (a resumed
     // planner continues it): SIGTERM ends it at once instead of at the episode's end.
     platform::shutdown::let_termination_end_the_process();
-    let heartbeat = crate::notify::start_watchdog(PRIMITIVE_TIMEOUT + Duration::from_secs(30));
+    let timeout = primitive_timeout(config.arm.speed_scale);
+    let heartbeat = crate::notify::start_watchdog(timeout + Duration::from_secs(30));
     perceiver.heartbeat = Some(heartbeat.clone());
-    let mut executor = LiveExecutor::new(arm, PRIMITIVE_TIMEOUT);
+    let mut executor = LiveExecutor::new(arm, timeout);
     executor.heartbeat = Some(heartbeat);
     let settings = EpisodeSettings {
         episode_id,

@@ -6,6 +6,7 @@
 
 pub mod box_walls;
 pub mod cable_state;
+pub mod front_end;
 pub mod realtime;
 pub mod safety_monitor;
 pub mod saved_state;

@@ -1,4 +1,5 @@
-//! world binary (simulation only): the simulated dVRK over UDP and the simulated cable, stepped
+//! world binary (simulation only): the simulated dVRK (over UDP, or ROS 2 CRTK over DDS where
+//! `arm.backend = "crtk"`) and the simulated cable, stepped
 //! in real time against the robot's tool tips and published as `CableState`, until
 //! SIGINT/SIGTERM.
 
@@ -72,32 +73,49 @@ fn main() -> ExitCode {
     );
     note_this_start(tier.number(), seed, &how);
     let jaw_open = config.arm.jaw_open_deg.to_radians();
-    let robot = match SimRobot::start(
-        config.sim_robot.bind,
-        config.sim_robot.stream_to,
-        (cell.home_joints, [jaw_open; 2]),
-        RobotOptions {
-            period: Duration::from_secs_f64(config.sim_robot.period_ms / 1e3),
-            lag: Duration::from_secs_f64(config.sim_robot.lag_ms / 1e3),
-            record_goals: false,
-            monitor_file: std::env::var_os("UNTANGLE_SAFETY_MONITOR_DIR").map(|d| {
-                std::path::PathBuf::from(d)
-                    .join(format!("safety_monitor.{}.json", std::process::id()))
-            }),
-        },
-    ) {
+    let options = RobotOptions {
+        period: Duration::from_secs_f64(config.sim_robot.period_ms / 1e3),
+        lag: Duration::from_secs_f64(config.sim_robot.lag_ms / 1e3),
+        record_goals: false,
+        monitor_file: std::env::var_os("UNTANGLE_SAFETY_MONITOR_DIR").map(|d| {
+            std::path::PathBuf::from(d).join(format!("safety_monitor.{}.json", std::process::id()))
+        }),
+    };
+    let start = (cell.home_joints, [jaw_open; 2]);
+    // The front end arm_proc's backend speaks: the streamer's UDP, or ROS 2 CRTK over DDS.
+    let crtk = config.arm.backend == stack_config::ArmBackend::Crtk;
+    let started = if crtk {
+        SimRobot::start_crtk(config.crtk.domain, config.crtk.arms.clone(), start, options)
+    } else {
+        SimRobot::start(
+            config.sim_robot.bind,
+            config.sim_robot.stream_to,
+            start,
+            options,
+        )
+    };
+    let robot = match started {
         Ok(r) => r,
         Err(e) => {
             tracing::error!("cannot start the simulated robot: {e}");
             return ExitCode::FAILURE;
         }
     };
-    tracing::info!(
-        "simulated dVRK streaming to {} and {} every {} ms",
-        config.sim_robot.stream_to[0],
-        config.sim_robot.stream_to[1],
-        config.sim_robot.period_ms
-    );
+    if crtk {
+        tracing::info!(
+            "simulated dVRK on ROS 2 CRTK, DDS domain {}: /{}/measured_js and /{}/measured_js at 100 Hz, disabled until enabled and homed",
+            config.crtk.domain,
+            config.crtk.arms[0],
+            config.crtk.arms[1]
+        );
+    } else {
+        tracing::info!(
+            "simulated dVRK streaming to {} and {} every {} ms",
+            config.sim_robot.stream_to[0],
+            config.sim_robot.stream_to[1],
+            config.sim_robot.period_ms
+        );
+    }
     platform::shutdown::install();
     let stats = match run_world(
         &config,
@@ -142,13 +160,14 @@ fn main() -> ExitCode {
     println!("{monitor}");
     tracing::info!("{monitor}");
     tracing::info!(
-        "stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, faults {:?}",
+        "stopping; {} frames ({} late, physics {:.2} ms mean, {:.2} ms worst); {} servo_jp goals, {} datagrams refused, {:?} goals ignored before enable and home, faults {:?}",
         stats.frames,
         stats.overruns,
         stats.mean_step_ms,
         stats.worst_step_ms,
         s.commands,
         s.refused_datagrams,
+        s.ignored_goals,
         s.faulted
     );
     ExitCode::SUCCESS

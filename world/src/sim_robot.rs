@@ -1,8 +1,9 @@
-//! The simulated dVRK: every period it processes the datagrams that arrived (servo_jp,
-//! jaw/servo_jp, hold), advances both joint models, and sends measured_js and jaw/measured_js
-//! to the client's address, as the shipped sawSocketStreamer configuration does.
+//! The simulated dVRK: every period it processes the commands that arrived (servo_jp,
+//! jaw/servo_jp, hold), advances both joint models, and tells its controller measured_js and
+//! jaw/measured_js, through one of two front ends: the sawSocketStreamer's UDP, as the shipped
+//! streamer configuration does, or the dVRK's ROS 2 CRTK topics over DDS (`front_end`).
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -11,11 +12,12 @@ use std::time::Duration;
 use std::path::PathBuf;
 
 use dvrk::kinematics::Joints;
-use dvrk::protocol::{self, Command, Datagram, ProtocolError};
+use dvrk::protocol::{Command, ProtocolError};
 use dvrk::psm_model::PsmModel;
 use platform::clock::monotonic_ns;
 use platform::periodic::{LatePolicy, Periodic, Wake};
 
+use crate::front_end::{Arrived, CrtkFrontEnd, FrontEnd, UdpFrontEnd};
 use crate::safety_monitor::{Finding, MonitorCounts, SafetyMonitor};
 
 /// How often the monitor's counts are written to its file, when it has one (a world killed
@@ -35,6 +37,8 @@ pub struct RobotSnapshot {
     pub goals: Vec<(u64, usize, Joints)>,
     /// The safety monitor's judgement of every goal so far.
     pub monitor: MonitorCounts,
+    /// Goals ignored because the arm was not enabled and homed (CRTK), per arm.
+    pub ignored_goals: [u64; 2],
 }
 
 /// How the simulated robot runs, beyond its addresses and start pose.
@@ -61,26 +65,34 @@ pub struct SimRobot {
 impl SimRobot {
     /// Starts the robot with both arms at `start` (joints and jaws), sending its measurements
     /// from `from` (each PSM's streamer address) every `options.period` to `clients` (the
-    /// arm's listen addresses).
+    /// arm's listen addresses): the sawSocketStreamer's UDP.
     pub fn start(
         from: [SocketAddr; 2],
         clients: [SocketAddr; 2],
         start: ([Joints; 2], [f64; 2]),
         options: RobotOptions,
     ) -> std::io::Result<Self> {
-        let bind = |a: SocketAddr| {
-            UdpSocket::bind(a).map_err(|e| {
-                std::io::Error::new(
-                    e.kind(),
-                    format!("cannot bind the streamer address {a}: {e}"),
-                )
-            })
-        };
-        let sockets = [bind(from[0])?, bind(from[1])?];
-        for s in &sockets {
-            s.set_nonblocking(true)?;
-            enlarge_receive_buffer(s);
-        }
+        Self::start_with(Box::new(UdpFrontEnd::bind(from, clients)?), start, options)
+    }
+
+    /// Starts the robot on the dVRK's ROS 2 CRTK topics in DDS domain `domain`, its arms named
+    /// `names` (left, right): disabled until its controller enables and homes it.
+    pub fn start_crtk(
+        domain: u16,
+        names: [String; 2],
+        start: ([Joints; 2], [f64; 2]),
+        options: RobotOptions,
+    ) -> std::io::Result<Self> {
+        let front_end = CrtkFrontEnd::open(domain, names).map_err(std::io::Error::other)?;
+        Self::start_with(Box::new(front_end), start, options)
+    }
+
+    /// Starts the robot behind `front_end`.
+    pub fn start_with(
+        front_end: Box<dyn FrontEnd>,
+        start: ([Joints; 2], [f64; 2]),
+        options: RobotOptions,
+    ) -> std::io::Result<Self> {
         let models =
             [0, 1].map(|i| PsmModel::new(start.0[i], start.1[i], options.lag.as_secs_f64()));
         let stop = Arc::new(AtomicBool::new(false));
@@ -100,7 +112,7 @@ impl SimRobot {
             let (stop, state) = (stop.clone(), state.clone());
             std::thread::Builder::new()
                 .name("sim-robot".into())
-                .spawn(move || serve(sockets, clients, models, &options, &stop, &state))
+                .spawn(move || serve(front_end, models, &options, &stop, &state))
         };
         // No robot thread: the monitor's writer, already running, stops too.
         let thread = spawned.inspect_err(|_| stop.store(true, Ordering::Relaxed))?;
@@ -156,8 +168,7 @@ fn keep_monitor_file(path: &std::path::Path, stop: &AtomicBool, state: &Mutex<Ro
 }
 
 fn serve(
-    sockets: [UdpSocket; 2],
-    clients: [SocketAddr; 2],
+    mut front_end: Box<dyn FrontEnd>,
     mut models: [PsmModel; 2],
     options: &RobotOptions,
     stop: &AtomicBool,
@@ -172,8 +183,6 @@ fn serve(
     // against arm_proc's setpoints (more tracking error than the robot shows).
     let mut schedule =
         Periodic::new(period_ns, LatePolicy::CatchUp).first_deadline_at(start + period_ns);
-    let mut buf = [0u8; 4096];
-    let mut out = Datagram::new();
     let (mut commands, mut refused) = (0u64, 0u64);
     let mut goals = Vec::new();
     let mut monitor = SafetyMonitor::default();
@@ -190,55 +199,44 @@ fn serve(
             monitor.robot_stalled(gap - period_ns);
         }
         last_read_ns = arrived_ns;
-        for (side, socket) in sockets.iter().enumerate() {
-            while let Ok((n, _)) = socket.recv_from(&mut buf) {
-                match protocol::decode_command(&buf[..n]) {
-                    Ok(Command::ServoJp(goal)) => {
-                        let measured = models[side].position;
-                        if let Some(f) = monitor.check_goal(side, &goal, arrived_ns, &measured) {
-                            report_violation(side, &f, &monitor.counts());
-                        }
-                        models[side].servo(&goal);
-                        if record_goals {
-                            goals.push((monotonic_ns(), side, goal));
-                        }
-                        commands += 1;
+        for (side, model) in models.iter_mut().enumerate() {
+            front_end.receive(side, arrived_ns, &mut |arrived| match arrived {
+                Arrived::Command(Command::ServoJp(goal)) => {
+                    if let Some(f) = monitor.check_goal(side, &goal, arrived_ns, &model.position) {
+                        report_violation(side, &f, &monitor.counts());
                     }
-                    Ok(Command::JawServoJp(jaw)) => {
-                        let measured = models[side].jaw;
-                        if let Some(f) = monitor.check_jaw(side, jaw, arrived_ns, measured) {
-                            report_violation(side, &f, &monitor.counts());
-                        }
-                        models[side].servo_jaw(jaw)
+                    model.servo(&goal);
+                    if record_goals {
+                        goals.push((monotonic_ns(), side, goal));
                     }
-                    Ok(Command::Hold) => {
-                        let here = models[side].position;
-                        models[side].servo(&here);
-                    }
-                    Err(e) => {
-                        if e == ProtocolError::NotFinite
-                            && let Some(f) = monitor.not_finite()
-                        {
-                            report_violation(side, &f, &monitor.counts());
-                        }
-                        refused += 1
-                    }
+                    commands += 1;
                 }
-            }
+                Arrived::Command(Command::JawServoJp(jaw)) => {
+                    if let Some(f) = monitor.check_jaw(side, jaw, arrived_ns, model.jaw) {
+                        report_violation(side, &f, &monitor.counts());
+                    }
+                    model.servo_jaw(jaw)
+                }
+                Arrived::Command(Command::Hold) => {
+                    let here = model.position;
+                    model.servo(&here);
+                }
+                Arrived::Refused(e) => {
+                    if e == ProtocolError::NotFinite
+                        && let Some(f) = monitor.not_finite()
+                    {
+                        report_violation(side, &f, &monitor.counts());
+                    }
+                    refused += 1
+                }
+            });
         }
         let now = monotonic_ns();
         let timestamp = (now - start) as f64 * 1e-9;
         for (side, model) in models.iter_mut().enumerate() {
             model.step(period.as_secs_f64());
             // A client that is not running makes these sends fail: the robot does not care.
-            if protocol::encode_measured_js(&model.position, &model.velocity, timestamp, &mut out)
-                .is_ok()
-            {
-                let _ = sockets[side].send_to(out.as_bytes(), clients[side]);
-            }
-            if protocol::encode_jaw_measured_js(model.jaw, timestamp, &mut out).is_ok() {
-                let _ = sockets[side].send_to(out.as_bytes(), clients[side]);
-            }
+            front_end.publish(side, model, now, timestamp);
         }
         if let Ok(mut s) = state.lock() {
             s.position = [models[0].position, models[1].position];
@@ -249,6 +247,7 @@ fn serve(
             s.refused_datagrams = refused;
             s.goals.append(&mut goals);
             s.monitor = monitor.counts();
+            s.ignored_goals = front_end.ignored_goals();
         }
     }
 }
@@ -278,25 +277,5 @@ fn write_monitor(path: &std::path::Path, counts: &MonitorCounts) {
         .and_then(|()| std::fs::rename(&aside, path));
     if let Err(e) = written {
         tracing::warn!("safety monitor file {}: {e}", path.display());
-    }
-}
-
-/// Room for a second of goals (two datagrams a millisecond): a robot thread starved by a busy
-/// host (this simulator shares its machine with the stack) would otherwise lose the goals that
-/// came meanwhile, and the next one would look to the safety monitor like a jump the arm never
-/// commanded. The kernel caps the size at `net.core.rmem_max`; a smaller buffer is not an error.
-fn enlarge_receive_buffer(socket: &UdpSocket) {
-    use std::os::fd::AsRawFd;
-    let bytes: libc::c_int = 4 << 20;
-    // SAFETY: setsockopt(2) on a socket this function borrows, with a pointer to an int and
-    // its size.
-    unsafe {
-        libc::setsockopt(
-            socket.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_RCVBUF,
-            (&bytes as *const libc::c_int).cast(),
-            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        );
     }
 }

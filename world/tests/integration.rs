@@ -3,5 +3,6 @@
 //! another, and each linked the whole stack's libraries again). Each file is a module;
 //! their tests run as `cargo test -p world --test integration <file>::`.
 
+mod crtk_front_end;
 mod homes;
 mod world_process;

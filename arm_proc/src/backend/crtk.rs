@@ -241,6 +241,18 @@ struct Arm {
     next_send_ns: u64,
 }
 
+impl Arm {
+    /// After a silence and a ResetFault: the robot may have restarted, disabled. What was
+    /// heard of the one before is forgotten, its operating state above all: a restarted dVRK's
+    /// measurements can arrive before its state, and the old "ENABLED, homed" would send goals
+    /// to an arm that is not enabled.
+    fn restart_bringup(&mut self) {
+        self.bringup = Bringup::Discovering;
+        self.heard = false;
+        self.state = None;
+    }
+}
+
 fn serve(
     ends: [ControllerArm; 2],
     names: [String; 2],
@@ -271,9 +283,7 @@ fn serve(
 /// One round for one arm: its resync, its measurements and state, its bring-up, its goal.
 fn serve_arm(arm: &mut Arm, channel: &ArmChannel, period_ns: u64) {
     if channel.release_peer.swap(false, Ordering::Relaxed) {
-        // After a silence and a ResetFault: the robot may have restarted, disabled.
-        arm.bringup = Bringup::Discovering;
-        arm.heard = false;
+        arm.restart_bringup();
     }
     channel::apply_forget(channel, &mut arm.plausibility);
     let ready = arm.bringup == Bringup::Ready;

@@ -160,6 +160,7 @@ pub struct Arm {
     pub repose_s: Num,
     pub wedged_recovery_s: Num,
     pub home_s: Num,
+    pub speed_scale: Num,
 }
 
 #[derive(Debug, Deserialize)]

@@ -249,6 +249,10 @@ pub struct ArmConfig {
     pub repose_s: f64,
     pub wedged_recovery_s: f64,
     pub home_s: f64,
+    /// Every primitive at this fraction of the dVRK's velocity limits (and this fraction
+    /// squared of its acceleration limits): its trajectory lasts 1/speed_scale as long. At most
+    /// 1: the limits themselves.
+    pub speed_scale: f64,
 }
 
 /// record_proc: the MCAP recording of the bus, and its live Foxglove view.
@@ -482,6 +486,7 @@ impl StackConfig {
             repose_s: check!(s.float(f.repose_s, 0.05, 600.0)),
             wedged_recovery_s: check!(s.float(f.wedged_recovery_s, 0.05, 600.0)),
             home_s: check!(s.float(f.home_s, 0.05, 600.0)),
+            speed_scale: check!(s.float(f.speed_scale, 0.05, 1.0)),
         };
         if arm.spin_us * 1e-3 >= 1_000.0 / arm.rate_hz {
             return Err(s.inconsistent(
@@ -852,6 +857,27 @@ mod tests {
         let crtk =
             StackConfig::from_toml_str(&edit("backend = \"socket\"", Some("backend = \"crtk\"")));
         assert_eq!(crtk.unwrap().arm.backend, ArmBackend::Crtk);
+    }
+
+    /// The speed scale slows the arm down; it can never speed it past the dVRK's limits.
+    #[test]
+    fn the_speed_scale_is_at_most_the_limits() {
+        assert_eq!(StackConfig::defaults().unwrap().arm.speed_scale, 1.0);
+        let slow =
+            StackConfig::from_toml_str(&edit("speed_scale = 1.0", Some("speed_scale = 0.25")));
+        assert_eq!(slow.unwrap().arm.speed_scale, 0.25);
+        for bad in [
+            "speed_scale = 1.5",
+            "speed_scale = 0.0",
+            "speed_scale = nan",
+        ] {
+            let e = error_of(&edit("speed_scale = 1.0", Some(bad)));
+            assert_eq!(
+                (e.kind, e.key.as_str()),
+                (ConfigErrorKind::OutOfRange, "arm.speed_scale"),
+                "{bad}"
+            );
+        }
     }
 
     #[test]
