@@ -19,7 +19,8 @@ as_root() {
 }
 
 install_apt_packages() {
-  local wanted=(libopencv-dev clang libclang-dev pkg-config systemd)
+  # libopencv-contrib-dev: OpenCV's aruco module (the camera registration's marker).
+  local wanted=(libopencv-dev libopencv-contrib-dev clang libclang-dev pkg-config systemd)
   local missing=()
   for p in "${wanted[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -243,6 +243,10 @@ impl Controller {
             }
             Input::Reset(id) => {
                 if measured.oldest_ns() == 0 || matches!(self.mode, Mode::Starting) {
+                    // A planner resetting an arm_proc that has just restarted (its robot not
+                    // heard yet: a DDS robot takes a discovery and a bring-up) gets its answer
+                    // once the robot is heard, not never.
+                    self.pending_reset = Some((id, now_ns));
                     return;
                 }
                 if !matches!(self.mode, Mode::Faulted) {
@@ -316,6 +320,14 @@ impl Controller {
         self.last_stamp_ns = measured.oldest_ns();
     }
 
+    /// A reset that came before the first measurement: done now that the arm is heard (there
+    /// was no fault to clear).
+    fn answer_a_reset_sent_before_the_start(&mut self) {
+        if let Some((id, _)) = self.pending_reset.take() {
+            self.reset_without_fault(id);
+        }
+    }
+
     /// A pending reset completes on the first measurement of both arms received after it.
     fn complete_pending_reset(&mut self, measured: &Measurement) {
         if let Some((id, after_ns)) = self.pending_reset
@@ -353,6 +365,7 @@ impl Controller {
             }
             self.setpoint = measured.pose;
             self.mode = Mode::Idle;
+            self.answer_a_reset_sent_before_the_start();
         }
         if matches!(self.mode, Mode::Faulted) {
             self.complete_pending_reset(measured);
@@ -772,6 +785,35 @@ mod tests {
         );
         assert!(c.is_idle());
         assert_eq!(c.take_resync(), None, "nothing to resync");
+    }
+
+    /// arm_proc restarted and its robot not heard yet (a DDS robot's discovery and bring-up
+    /// take a while): the planner's reset is answered once it is, not dropped (the planner
+    /// waited a minute for it).
+    #[test]
+    fn a_reset_before_the_first_measurement_is_answered_once_the_arm_is_heard() {
+        let mut c = Controller::new(1e-3, 0.030);
+        c.apply(Input::Reset(4), MS, &Measurement::default());
+        assert_eq!(
+            c.tick(MS, &Measurement::default()),
+            None,
+            "nothing heard yet"
+        );
+        assert_ne!(
+            c.report().command_id,
+            4,
+            "not answered before the arm is heard"
+        );
+        assert!(c.tick(2 * MS, &measured_at(2 * MS)).is_some());
+        assert_eq!(
+            (c.report().status, c.report().command_id),
+            (ArmStatus::Done, 4)
+        );
+        assert_eq!(
+            c.report().primitive,
+            PrimitiveKind::ResetFault.code(),
+            "answered as the reset"
+        );
     }
 
     #[test]

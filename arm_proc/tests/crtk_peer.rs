@@ -15,7 +15,7 @@ use stack_config::StackConfig;
 use test_support::config::{TestConfig, repo_root};
 use test_support::process::ChildGuard;
 
-use crate::common::{node_deletion_actions, start_arm};
+use crate::common::{first_line_with, node_deletion_actions, start_arm, start_arm_reading_its_log};
 
 /// The training venv's Python, where the README's setup puts cyclonedds.
 fn venv_python() -> std::path::PathBuf {
@@ -36,7 +36,7 @@ fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
     let domain = 87;
     let dir = test_support::temp_dir("arm_crtk_peer");
     let report = dir.path().join("peer.json");
-    let mut peer = start_peer(domain, &report);
+    let mut peer = start_peer(domain, &report, &[]);
     let path = TestConfig::new("t_arm_crtk")
         .set("arm.backend", "crtk")
         .set("crtk.domain", domain)
@@ -128,13 +128,15 @@ fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
     let _ = std::fs::remove_file(&path);
 }
 
-/// Starts scripts/crtk_peer.py on `domain`, writing its counts to `report` at SIGTERM.
-fn start_peer(domain: i64, report: &std::path::Path) -> ChildGuard {
+/// Starts scripts/crtk_peer.py on `domain`, writing its counts to `report` at SIGTERM, with
+/// `options` of its own.
+fn start_peer(domain: i64, report: &std::path::Path, options: &[&str]) -> ChildGuard {
     ChildGuard::terminated(
         Command::new(venv_python())
             .arg(repo_root().join("scripts/crtk_peer.py"))
             .args(["--domain", &domain.to_string(), "--report"])
             .arg(report)
+            .args(options)
             .stdout(Stdio::null())
             .spawn()
             .expect("start the CRTK peer"),
@@ -176,7 +178,7 @@ fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_r
     let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk_kill".into());
     let domain = 88;
     let dir = test_support::temp_dir("arm_crtk_kill");
-    let mut first = start_peer(domain, &dir.path().join("first.json"));
+    let mut first = start_peer(domain, &dir.path().join("first.json"), &[]);
     let path = TestConfig::new("t_arm_crtk_kill")
         .set("arm.backend", "crtk")
         .set("crtk.domain", domain)
@@ -223,7 +225,7 @@ fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_r
     assert_eq!(held.status, ArmStatus::Fault.code());
 
     let report = dir.path().join("second.json");
-    let mut second = start_peer(domain, &report);
+    let mut second = start_peer(domain, &report, &[]);
     let reset = arm
         .send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)
         .unwrap();
@@ -267,6 +269,60 @@ fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_r
             serde_json::json!(["enable", "home"]),
             "{c}"
         );
+    }
+    let _ = std::fs::remove_file(&path);
+}
+
+/// A dVRK whose console will not enable the arm: arm_proc asks again and says why in one line,
+/// and no goal ever leaves it.
+#[test]
+fn an_arm_that_refuses_enable_gets_no_goal_and_arm_proc_says_why() {
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk_refused".into());
+    let domain = 85;
+    let dir = test_support::temp_dir("arm_crtk_refused");
+    let report = dir.path().join("peer.json");
+    let mut peer = start_peer(domain, &report, &["--refuse", "enable"]);
+    let path = TestConfig::new("t_arm_crtk_refused")
+        .set("arm.backend", "crtk")
+        .set("crtk.domain", domain)
+        .written();
+    let config = StackConfig::load(&path).unwrap();
+    let (mut arm_proc, lines) = start_arm_reading_its_log(path.path());
+    let line = first_line_with(
+        &lines,
+        "not enabled 5 s after enable",
+        Duration::from_secs(30),
+    );
+    eprintln!("{line}");
+    assert!(line.contains("operating_state DISABLED"), "{line}");
+    let node = IpcNode::new("arm_crtk_refused", StreamSettings::from_config(&config.ipc)).unwrap();
+    let arm = ArmLink::open(&node, 13).unwrap();
+    assert_eq!(
+        arm.wait_for_arm_ready(Duration::from_secs(1)).unwrap(),
+        ArmWait::Up {
+            silent: [true, true]
+        },
+        "not ready: nothing is commanded"
+    );
+    let state = crate::common::next_state(&arm);
+    assert_eq!(state.link.commands_sent, 0, "{:?}", state.link);
+    arm_proc.stop();
+    peer.signal(libc::SIGTERM);
+    assert!(peer.stop().is_some_and(|s| s.success()));
+    let counts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    for psm in ["PSM1", "PSM2"] {
+        let c = &counts["arms"][psm];
+        assert_eq!(
+            (c["goals"].as_u64(), c["jaw_goals"].as_u64()),
+            (Some(0), Some(0)),
+            "{c}"
+        );
+        assert!(
+            c["refused_state_commands"].as_u64().unwrap() >= 2,
+            "asked again: {c}"
+        );
+        assert_eq!(c["state"], "DISABLED", "{c}");
     }
     let _ = std::fs::remove_file(&path);
 }

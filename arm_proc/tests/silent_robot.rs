@@ -2,17 +2,15 @@
 //! nothing from PSM1 or PSM2, naming the address each is expected from, and the planner's link
 //! tells that apart from no arm_proc at all (it waited a minute, then blamed arm_proc).
 
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
-use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use bus::ipc::{IpcNode, StreamSettings};
 use planner_proc::ArmLink;
 use planner_proc::arm_link::ArmWait;
 use stack_config::StackConfig;
 use test_support::config::TestConfig;
-use test_support::process::ChildGuard;
+
+use crate::common::{first_line_with, start_arm_reading_its_log};
 
 #[test]
 fn with_no_robot_streaming_arm_proc_says_it_is_up_and_hears_nothing() {
@@ -22,25 +20,7 @@ fn with_no_robot_streaming_arm_proc_says_it_is_up_and_hears_nothing() {
         .ports([48391, 48392])
         .written();
     let config = StackConfig::load(&path).unwrap();
-    let mut arm_proc = ChildGuard::terminated(
-        Command::new(env!("CARGO_BIN_EXE_arm_proc"))
-            .arg("--config")
-            .arg(path.path())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start arm_proc"),
-        Duration::from_secs(3),
-    );
-    let stderr = arm_proc.child().stderr.take().unwrap();
-    let (tx, lines) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let (_arm_proc, lines) = start_arm_reading_its_log(path.path());
 
     let node = IpcNode::new("arm_silent_probe", StreamSettings::from_config(&config.ipc)).unwrap();
     let arm = ArmLink::open(&node, 0).unwrap();
@@ -52,19 +32,7 @@ fn with_no_robot_streaming_arm_proc_says_it_is_up_and_hears_nothing() {
         "arm_proc is up, and hears neither PSM"
     );
 
-    let end = Instant::now() + Duration::from_secs(20);
-    let mut seen = vec![];
-    let notice = loop {
-        let left = end.saturating_duration_since(Instant::now());
-        match lines.recv_timeout(left) {
-            Ok(line) if line.contains("hearing nothing from") => break line,
-            Ok(line) => seen.push(line),
-            Err(_) => panic!(
-                "no notice of the silent robot; arm_proc said:\n{}",
-                seen.join("\n")
-            ),
-        }
-    };
+    let notice = first_line_with(&lines, "hearing nothing from", Duration::from_secs(20));
     // Said once two seconds had passed (the time it gives is arm_proc's own clock).
     let up_for: f64 = notice
         .split("up for ")
@@ -84,4 +52,42 @@ fn with_no_robot_streaming_arm_proc_says_it_is_up_and_hears_nothing() {
             "{notice}"
         );
     }
+}
+
+/// The CRTK backend with no dVRK on its DDS domain (nothing matches): the same notice, naming
+/// the topics and the domain, and nothing is commanded.
+#[test]
+fn with_no_dvrk_on_the_dds_domain_arm_proc_says_it_is_up_and_hears_nothing() {
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_silent_crtk".into());
+    // A domain of its own, where nobody publishes.
+    let domain = 86;
+    let path = TestConfig::new("t_arm_silent_crtk")
+        .set("arm.backend", "crtk")
+        .set("crtk.domain", domain)
+        .written();
+    let config = StackConfig::load(&path).unwrap();
+    let (_arm_proc, lines) = start_arm_reading_its_log(path.path());
+    let node = IpcNode::new(
+        "arm_silent_crtk_probe",
+        StreamSettings::from_config(&config.ipc),
+    )
+    .unwrap();
+    let arm = ArmLink::open(&node, 0).unwrap();
+    assert_eq!(
+        arm.wait_for_arm_ready(Duration::from_secs(3)).unwrap(),
+        ArmWait::Up {
+            silent: [true, true]
+        }
+    );
+    let notice = first_line_with(&lines, "hearing nothing from", Duration::from_secs(20));
+    for psm in ["PSM1", "PSM2"] {
+        assert!(
+            notice.contains(&format!(
+                "{psm} (its CRTK topics /{psm}/measured_js and /{psm}/jaw/measured_js on DDS domain {domain}"
+            )),
+            "{notice}"
+        );
+    }
+    let state = crate::common::next_state(&arm);
+    assert_eq!(state.link.commands_sent, 0, "{:?}", state.link);
 }

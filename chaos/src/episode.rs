@@ -120,6 +120,8 @@ pub struct EpisodeResult {
     pub commands_executed: u64,
     pub arm_faults: u64,
     pub resets: u64,
+    /// Recovery commands the arm never answered (the planner waited out its primitive timeout).
+    pub recovery_timeouts: u64,
     pub monitor_goals: u64,
     pub monitor_violations: u64,
     /// World instances that left no monitor file (its counts unknown).
@@ -785,6 +787,9 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
             } => {
                 if *outcome_kind == Some(OutcomeKind::Fault) {
                     r.arm_faults += 1;
+                }
+                if *outcome_kind == Some(OutcomeKind::Timeout) {
+                    r.recovery_timeouts += 1;
                 }
                 if *outcome_kind == Some(OutcomeKind::Done)
                     && recovery_kind.get(command_id).map(String::as_str) == Some("ResetFault")

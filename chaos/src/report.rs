@@ -57,6 +57,7 @@ pub struct Totals {
     pub monitor_missing: u64,
     pub arm_faults: u64,
     pub resets: u64,
+    pub recovery_timeouts: u64,
     pub shm_clean: usize,
     pub no_arm_outcome: usize,
     pub needs_operator: usize,
@@ -94,6 +95,7 @@ pub fn totals(episodes: &[EpisodeResult]) -> Totals {
         t.monitor_missing += e.monitor_missing;
         t.arm_faults += e.arm_faults;
         t.resets += e.resets;
+        t.recovery_timeouts += e.recovery_timeouts;
         t.shm_clean += e.shm_clean as usize;
         t.no_arm_outcome += e.ended_without_arm_outcome() as usize;
         t.needs_operator += e.needs_operator() as usize;
@@ -137,6 +139,15 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
         format!(
             "arm_proc said it refused {} of {} forged datagrams ({} forger runs without its account)",
             t.refused_unknown_in_forger_runs, t.forged, t.forger_runs_without_link_account
+        ),
+    );
+    // A recovery the arm never answers stalls the episode for the planner's primitive timeout
+    // (a ResetFault sent to an arm_proc that had just restarted was dropped, and waited out).
+    need(
+        t.recovery_timeouts == 0,
+        format!(
+            "{} recovery commands got no answer from the arm",
+            t.recovery_timeouts
         ),
     );
     need(
@@ -284,6 +295,10 @@ pub fn table(rows: &[FaultRow], t: &Totals) -> String {
         ),
         ("arm faults raised", t.arm_faults.to_string()),
         ("arm faults reset (ResetFault done)", t.resets.to_string()),
+        (
+            "recovery commands unanswered (must be 0)",
+            t.recovery_timeouts.to_string(),
+        ),
         (
             "world restarts (of them, resumed the saved cable)",
             format!("{} ({})", t.world_restarts, t.world_resumed),
@@ -436,6 +451,17 @@ mod tests {
             failures
                 .iter()
                 .any(|f| f.0.contains("action cap with their last primitive refused")),
+            "{failures:?}"
+        );
+
+        // A recovery the arm never answered (waited out for the primitive timeout) fails.
+        let mut stalled = good.clone();
+        stalled[0].recovery_timeouts = 1;
+        let failures = check(&fault_rows(&stalled), &totals(&stalled), Some(1.0));
+        assert!(
+            failures
+                .iter()
+                .any(|f| f.0 == "1 recovery commands got no answer from the arm"),
             "{failures:?}"
         );
 

@@ -34,6 +34,8 @@ pub fn crop_camera(frame: &CameraModel) -> CameraModel {
         focal_px: frame.focal_px,
         principal: [CROP_PX as f64 / 2.0; 2],
         camera_height_m: frame.camera_height_m,
+        // Looking straight down: the crop is about the cable's local shape, not the camera.
+        pose: sim::camera::CameraPose::default(),
     }
 }
 

@@ -12,6 +12,7 @@ pub mod camera;
 pub mod grasp;
 pub mod knot_fixture;
 pub mod knots;
+pub mod marker;
 pub mod oracle;
 pub mod pull;
 pub mod render;

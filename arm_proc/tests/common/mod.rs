@@ -54,3 +54,59 @@ pub fn start_arm(config: &Path) -> ChildGuard {
         Duration::from_secs(3),
     )
 }
+
+/// arm_proc on `config`, and its log's lines as they come.
+pub fn start_arm_reading_its_log(
+    config: &std::path::Path,
+) -> (ChildGuard, std::sync::mpsc::Receiver<String>) {
+    let mut arm_proc = ChildGuard::terminated(
+        Command::new(env!("CARGO_BIN_EXE_arm_proc"))
+            .arg("--config")
+            .arg(config)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start arm_proc"),
+        Duration::from_secs(3),
+    );
+    let stderr = arm_proc.child().stderr.take().unwrap();
+    let (tx, lines) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufRead::lines(std::io::BufReader::new(stderr)).map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    (arm_proc, lines)
+}
+
+/// The first line that contains `text`, within `timeout`; panics with what was said instead.
+pub fn first_line_with(
+    lines: &std::sync::mpsc::Receiver<String>,
+    text: &str,
+    timeout: Duration,
+) -> String {
+    let end = std::time::Instant::now() + timeout;
+    let mut seen = vec![];
+    loop {
+        let left = end.saturating_duration_since(std::time::Instant::now());
+        match lines.recv_timeout(left) {
+            Ok(line) if line.contains(text) => return line,
+            Ok(line) => seen.push(line),
+            Err(_) => panic!("no line with {text:?}; arm_proc said:\n{}", seen.join("\n")),
+        }
+    }
+}
+
+/// The next ArmState arm_proc publishes (within 2 s).
+pub fn next_state(arm: &planner_proc::ArmLink) -> bus::messages::ArmState {
+    let end = std::time::Instant::now() + Duration::from_secs(2);
+    loop {
+        if let Some(s) = arm.latest_state().unwrap() {
+            return s;
+        }
+        assert!(std::time::Instant::now() < end, "no ArmState for 2 s");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
