@@ -9,14 +9,18 @@
 //! one thread with one clock: it sends, then polls the receiving end until that goal is there.
 //! The goals carry their sequence number, so a late one is not taken for the next.
 //!
-//! Run: `cargo bench -p arm_proc --bench servo_delivery`. Prints criterion's figures, then
-//! p50 / p99 / p99.9 / max of GOALS goals per transport (default 5000, one every 2 ms, as the
-//! loop would stream them). Under `cargo test` it sends a few goals each, as a smoke test.
+//! Run: `cargo bench -p arm_proc --bench servo_delivery`. Prints p50 / p99 / p99.9 / max of
+//! GOALS goals per transport (default 5000), one every 2 ms: five times the rate arm_proc streams
+//! at (`arm.stream_period_ms` = 10). Under `cargo test` it sends 20 goals each, as a smoke test.
+//!
+//! Not through criterion: its iterations go back to back (each goal sent the moment the last
+//! arrived, some 13,000 a second over DDS), and under that rustdds's reliable keep-last-1 link
+//! stopped delivering within the warm-up, every goal after it lost; a controller streaming at
+//! 100 Hz never writes so. The distribution at the stream's spacing is the figure that matters.
 
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
-use criterion::Criterion;
 use crtk::{ControllerArm, JointState, RobotArm};
 use dvrk::protocol::{self, Command, Datagram};
 
@@ -163,37 +167,14 @@ fn micros(sorted: &[u64], q: f64) -> f64 {
 fn main() {
     // `cargo bench` passes --bench; `cargo test` runs the binary without it: a smoke test.
     let benching = std::env::args().any(|a| a == "--bench");
-    let goals: u32 = if benching {
-        std::env::var("GOALS")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(5000)
-    } else {
-        20
-    };
+    let goals: u32 = std::env::var("GOALS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(if benching { 5000 } else { 20 });
     let mut udp = Udp::new();
     // A domain of its own: nothing else on this host is discovered.
     let mut dds = Dds::new(97);
     let mut seq = 1u32;
-    if benching {
-        let mut c = Criterion::default().configure_from_args();
-        for (name, link) in [
-            ("servo_jp_udp_one_way", &mut udp as &mut dyn Delivery),
-            ("servo_jp_dds_one_way", &mut dds as &mut dyn Delivery),
-        ] {
-            c.bench_function(name, |b| {
-                b.iter_custom(|iters| {
-                    let mut total = Duration::ZERO;
-                    for _ in 0..iters {
-                        seq += 1;
-                        total += one_way(link, seq).unwrap_or(LOST_AFTER);
-                    }
-                    total
-                })
-            });
-        }
-        c.final_summary();
-    }
     println!("\nservo_jp one-way delivery on loopback, {goals} goals each, one every 2 ms (us):");
     println!("| transport | p50 | p99 | p99.9 | max | lost |");
     println!("|---|---|---|---|---|---|");
