@@ -80,18 +80,32 @@ pub fn run_arm(config: &StackConfig) -> Result<Exit, ArmError> {
                 domain,
                 names.clone(),
                 Duration::from_secs_f64(config.arm.stream_period_ms / 1e3),
+                config.dry_run,
             )
             .map_err(|e| ArmError::Backend(std::io::Error::other(e.to_string())))?;
-            tracing::info!(
-                "CRTK over DDS domain {domain}: {} (left) and {} (right); nothing is sent before each arm's command topics match and it says ENABLED and homed",
-                names[0],
-                names[1]
-            );
+            if config.dry_run {
+                tracing::info!(
+                    "CRTK over DDS domain {domain}: {} (left) and {} (right), heard only: a dry run sends no state command (no enable, no home) and no goal",
+                    names[0],
+                    names[1]
+                );
+            } else {
+                tracing::info!(
+                    "CRTK over DDS domain {domain}: {} (left) and {} (right); nothing is sent before each arm's command topics match and it says ENABLED and homed",
+                    names[0],
+                    names[1]
+                );
+            }
             (
                 spawn_loop(config, controller, backend, shared.clone())?,
                 names.map(|n| {
+                    let when = if config.dry_run {
+                        "heard whatever its state (a dry run)"
+                    } else {
+                        "heard once it says ENABLED and homed"
+                    };
                     format!(
-                        "its CRTK topics /{n}/measured_js and /{n}/jaw/measured_js on DDS domain {domain}, heard once it says ENABLED and homed"
+                        "its CRTK topics /{n}/measured_js and /{n}/jaw/measured_js on DDS domain {domain}, {when}"
                     )
                 }),
             )

@@ -326,3 +326,58 @@ fn an_arm_that_refuses_enable_gets_no_goal_and_arm_proc_says_why() {
     }
     let _ = std::fs::remove_file(&path);
 }
+
+/// A dry run over CRTK: arm_proc hears the disabled arm as it is and plans and answers a Node
+/// Deletion, and the peer gets nothing at all: no goal, and no state command (`enable` would
+/// power the arm, `home` move it).
+#[test]
+fn a_dry_run_sends_the_peer_no_goal_and_no_state_command() {
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk_dry".into());
+    let domain = 84;
+    let dir = test_support::temp_dir("arm_crtk_dry");
+    let report = dir.path().join("peer.json");
+    let mut peer = start_peer(domain, &report, &[]);
+    let path = TestConfig::new("t_arm_crtk_dry")
+        .set("arm.backend", "crtk")
+        .set("crtk.domain", domain)
+        .set("planner.dry_run", true)
+        .written();
+    let config = StackConfig::load(&path).unwrap();
+    let node = IpcNode::new("arm_crtk_dry", StreamSettings::from_config(&config.ipc)).unwrap();
+    let mut arm = ArmLink::open(&node, 14).unwrap();
+    let mut arm_proc = start_arm(&path);
+    assert_eq!(
+        arm.wait_for_arm_ready(Duration::from_secs(60)).unwrap(),
+        ArmWait::Ready { dry_run: true },
+        "the disabled arm is heard"
+    );
+    let pull = arm
+        .send(
+            PrimitiveKind::NodeDeletion,
+            node_deletion_actions(0.0, 0.3, -0.02),
+            0,
+        )
+        .unwrap();
+    assert_eq!(
+        arm.await_outcome(pull, Duration::from_secs(30)).unwrap(),
+        Outcome::Done
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    arm_proc.stop();
+    peer.signal(libc::SIGTERM);
+    assert!(peer.stop().is_some_and(|s| s.success()));
+    let counts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    for psm in ["PSM1", "PSM2"] {
+        let c = &counts["arms"][psm];
+        eprintln!("{psm} in the dry run: {c}");
+        assert_eq!(
+            (c["goals"].as_u64(), c["jaw_goals"].as_u64()),
+            (Some(0), Some(0)),
+            "{c}"
+        );
+        assert_eq!(c["state_commands"], serde_json::json!([]), "{c}");
+        assert_eq!(c["state"], "DISABLED", "{c}");
+    }
+    let _ = std::fs::remove_file(&path);
+}

@@ -9,6 +9,9 @@
 //! measurement; a ResetFault forgets the plausibility reference. DDS has no sender to pin:
 //! what this protects and what it does not is in deploy/dvrk/README.md.
 //!
+//! A dry run ([`CrtkBackend::start`] with `listen_only`) sends nothing at all, no state command
+//! either (`enable` powers the arm, `home` moves it): the arm is heard as it is, enabled or not.
+//!
 //! Bring-up ([`Bringup`]): nothing is sent before the arm's command subscriptions have matched
 //! ours (samples written before a match are lost) and its measurements are heard. Then
 //! `enable`, and `home` once the arm says ENABLED; goals go only once it says ENABLED and homed,
@@ -163,11 +166,13 @@ pub struct CrtkBackend {
 
 impl CrtkBackend {
     /// Joins the DDS domain and opens both arms' topics (`names`: left, right); the DDS
-    /// thread then brings each arm up and streams its goals every `stream_period`.
+    /// thread then brings each arm up and streams its goals every `stream_period`. With
+    /// `listen_only` (a dry run) it only hears the arms: no state command, no goal.
     pub fn start(
         domain: u16,
         names: [String; 2],
         stream_period: Duration,
+        listen_only: bool,
     ) -> Result<Self, CrtkError> {
         let dp = crtk::participant(domain)?;
         let ends = [
@@ -185,7 +190,14 @@ impl CrtkBackend {
             .spawn(move || {
                 // The participant lives as long as the thread that uses its endpoints.
                 let _dp = dp;
-                serve(ends, names, &channels, &stopping, stream_period)
+                serve(
+                    ends,
+                    names,
+                    &channels,
+                    &stopping,
+                    stream_period,
+                    listen_only,
+                )
             })
             .map_err(|e| CrtkError::Write {
                 topic: "(the DDS thread)".into(),
@@ -259,6 +271,7 @@ fn serve(
     channels: &Arms,
     stop: &AtomicBool,
     period: Duration,
+    listen_only: bool,
 ) {
     let period_ns = period.as_nanos() as u64;
     let arm = |name, end| Arm {
@@ -274,7 +287,11 @@ fn serve(
     let mut arms = [arm(left_name, left), arm(right_name, right)];
     while !stop.load(Ordering::Relaxed) {
         for (arm, channel) in arms.iter_mut().zip(channels) {
-            serve_arm(arm, channel, period_ns);
+            if listen_only {
+                listen_to_arm(arm, channel);
+            } else {
+                serve_arm(arm, channel, period_ns);
+            }
         }
         std::thread::sleep(ROUND);
     }
@@ -315,6 +332,19 @@ fn serve_arm(arm: &mut Arm, channel: &ArmChannel, period_ns: u64) {
     if arm.bringup == Bringup::Ready && now >= arm.next_send_ns {
         arm.next_send_ns = now + period_ns;
         send_goal(arm, channel, now);
+    }
+}
+
+/// A dry run's round for one arm: its measurements reach the loop as they come, whatever
+/// state the arm is in; nothing is sent.
+fn listen_to_arm(arm: &mut Arm, channel: &ArmChannel) {
+    if channel.release_peer.swap(false, Ordering::Relaxed) {
+        arm.restart_bringup();
+    }
+    channel::apply_forget(channel, &mut arm.plausibility);
+    take_measurements(arm, channel, true);
+    while let Some(s) = arm.end.operating_state.take() {
+        arm.state = Some(s);
     }
 }
 
