@@ -137,3 +137,81 @@ fn waiting_for_the_deadline_allocates_nothing() {
         "the wait allocated or freed {allocations} times"
     );
 }
+
+/// The same with the CRTK backend, against the simulated dVRK's CRTK front end on a DDS
+/// domain of their own: the DDS thread brings the arms up and streams while the loop ticks in
+/// real time through a whole Node Deletion, and the loop's thread allocates nothing (DDS's
+/// threads do, off the loop).
+#[test]
+fn ticks_over_crtk_allocate_and_free_nothing() {
+    use arm_proc::backend::crtk::CrtkBackend;
+    use platform::clock::monotonic_ns;
+    use std::time::{Duration, Instant};
+
+    let domain = 83;
+    let names = ["PSM1".to_string(), "PSM2".to_string()];
+    let config = StackConfig::defaults().unwrap();
+    let planner = PrimitivePlanner::new(&config.arm, config.workspace.table).unwrap();
+    let home = planner.home();
+    let _robot = world::SimRobot::start_crtk(
+        domain,
+        names.clone(),
+        (home.joints, home.jaws),
+        world::RobotOptions {
+            period: Duration::from_millis(2),
+            lag: Duration::from_millis(5),
+            record_goals: false,
+            monitor_file: None,
+        },
+    )
+    .unwrap();
+    let backend = CrtkBackend::start(domain, names, Duration::from_millis(10), false).unwrap();
+    let mut core = LoopCore {
+        controller: Controller::new(1e-3, config.arm.measurement_timeout_ms / 1e3),
+        backend,
+        lateness: Default::default(),
+    };
+    let shared = LoopShared::new(*core.controller.report());
+    // Brought up (matched, enabled, homed) and heard: the controller is ready for primitives.
+    let end = Instant::now() + Duration::from_secs(30);
+    while !core.controller.report().commanding {
+        assert!(
+            Instant::now() < end,
+            "the arms were never brought up over CRTK"
+        );
+        core.tick(&shared, monotonic_ns());
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let command = common::node_deletion(1, 0.01, 0.4, -0.03);
+    let plan = Box::new(
+        planner
+            .plan(&command, &core.controller.report().setpoint)
+            .unwrap(),
+    );
+    // Until it is done: the plan waits out measurements older than a few periods (100 Hz
+    // ones, on a machine the suite keeps busy), so it may take longer than it says.
+    let limit = Duration::from_secs_f64(plan.duration_s() * 3.0 + 10.0);
+    shared.inputs.push(Input::Execute(plan)).unwrap();
+    let (status, allocations) = watched(|| {
+        let start = Instant::now();
+        while start.elapsed() < limit {
+            core.tick(&shared, monotonic_ns());
+            let status = core.controller.report().status;
+            if status == ArmStatus::Done || status == ArmStatus::Fault {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        core.controller.report().status
+    });
+    assert_eq!(
+        status,
+        ArmStatus::Done,
+        "{}",
+        core.controller.report().fault.as_str()
+    );
+    assert_eq!(
+        allocations, 0,
+        "the loop allocated or freed {allocations} times over CRTK"
+    );
+}
