@@ -79,6 +79,16 @@ fn poses() -> Vec<Isometry3<f64>> {
     out
 }
 
+/// The camera's own intrinsics: what registration takes as known.
+fn intrinsics_of(camera: &CameraModel) -> Intrinsics {
+    Intrinsics {
+        focal_px: camera.focal_px,
+        principal: camera.principal,
+        width: camera.width,
+        height: camera.height,
+    }
+}
+
 fn image(camera: &CameraModel, tool: &Isometry3<f64>) -> Vec<u8> {
     let nodes: Vec<[f64; 3]> = (0..60)
         .map(|i| [-0.09 + 0.003 * i as f64, -0.06, 0.002])
@@ -105,12 +115,7 @@ fn image(camera: &CameraModel, tool: &Isometry3<f64>) -> Vec<u8> {
 #[test]
 fn the_moved_simulated_camera_is_recovered() {
     let camera = moved_camera();
-    let intrinsics = Intrinsics {
-        focal_px: camera.focal_px,
-        principal: camera.principal,
-        width: camera.width,
-        height: camera.height,
-    };
+    let intrinsics = intrinsics_of(&camera);
     let (mut grippers, mut sightings, mut observations) = (vec![], vec![], vec![]);
     let mut worst_rms: f64 = 0.0;
     for pose in poses() {
@@ -157,12 +162,7 @@ fn the_moved_simulated_camera_is_recovered() {
 #[test]
 fn an_image_without_the_marker_says_so() {
     let camera = moved_camera();
-    let intrinsics = Intrinsics {
-        focal_px: camera.focal_px,
-        principal: camera.principal,
-        width: camera.width,
-        height: camera.height,
-    };
+    let intrinsics = intrinsics_of(&camera);
     let rgb = vec![120u8; 640 * 480 * 3];
     let e = detect_marker(&rgb, &intrinsics).unwrap_err();
     assert!(
