@@ -7,15 +7,82 @@
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use bus::ipc::{IpcNode, StreamSettings};
+use std::path::{Path, PathBuf};
+
+use bus::ipc::{IpcNode, NamespaceCleanup, StreamSettings};
 use bus::messages::{ArmAction, ArmStatus, FaultKind, PrimitiveKind};
 use planner_proc::arm_link::ArmWait;
 use planner_proc::{ArmLink, Outcome};
 use stack_config::StackConfig;
-use test_support::config::{TestConfig, repo_root};
+use test_support::TempDir;
+use test_support::config::{ConfigFile, TestConfig, repo_root};
 use test_support::process::ChildGuard;
 
-use crate::common::{first_line_with, node_deletion_actions, start_arm, start_arm_reading_its_log};
+use crate::common::{
+    action, first_line_with, next_state, node_deletion_actions, start_arm,
+    start_arm_reading_its_log,
+};
+
+/// One test's CRTK setup: a configuration (`arm.backend = "crtk"`) on a DDS domain and an
+/// iceoryx2 namespace of its own, the bus node its arm link opens on, a folder for the peer's
+/// reports. Fields drop in order: the namespace's iceoryx2 files go last, once the test's
+/// processes are stopped.
+struct Rig {
+    domain: i64,
+    file: ConfigFile,
+    config: StackConfig,
+    node: IpcNode,
+    dir: TempDir,
+    _cleanup: NamespaceCleanup,
+}
+
+impl Rig {
+    /// `name` names the namespace (`t_arm_crtk_<name>`); a domain no other test uses keeps other
+    /// tests' participants undiscovered.
+    fn new(name: &str, domain: i64, dry_run: bool) -> Self {
+        let namespace = format!("t_arm_crtk_{name}");
+        let cleanup = NamespaceCleanup(namespace.clone());
+        let file = TestConfig::new(&namespace)
+            .set("arm.backend", "crtk")
+            .set("crtk.domain", domain)
+            .set("planner.dry_run", dry_run)
+            .written();
+        let config = StackConfig::load(&file).unwrap();
+        let node = IpcNode::new(
+            &format!("arm_crtk_{name}_probe"),
+            StreamSettings::from_config(&config.ipc),
+        )
+        .unwrap();
+        Self {
+            domain,
+            file,
+            config,
+            node,
+            dir: test_support::temp_dir(&format!("arm_crtk_{name}")),
+            _cleanup: cleanup,
+        }
+    }
+
+    fn arm_link(&self, episode_id: u64) -> ArmLink {
+        ArmLink::open(&self.node, episode_id).unwrap()
+    }
+
+    /// scripts/crtk_peer.py on this rig's domain with `options`, and where its report goes.
+    fn peer(&self, report: &str, options: &[&str]) -> (ChildGuard, PathBuf) {
+        let report = self.dir.path().join(report);
+        (start_peer(self.domain, &report, options), report)
+    }
+}
+
+/// Stops `peer` (SIGTERM: it writes its report) and reads each arm's counts from `report`.
+fn peer_counts(mut peer: ChildGuard, report: &Path) -> serde_json::Value {
+    peer.signal(libc::SIGTERM);
+    let status = peer.stop();
+    assert!(status.is_some_and(|s| s.success()), "the peer: {status:?}");
+    let text = std::fs::read_to_string(report).expect("the peer's report");
+    let counts: serde_json::Value = serde_json::from_str(&text).unwrap();
+    counts["arms"].clone()
+}
 
 /// The training venv's Python, where the README's setup puts cyclonedds.
 fn venv_python() -> std::path::PathBuf {
@@ -30,44 +97,23 @@ fn venv_python() -> std::path::PathBuf {
 
 #[test]
 fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
-    // Dropped last: removes the namespace's iceoryx2 files once its processes are gone.
-    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk".into());
-    // A DDS domain of its own: no other test's participants are discovered.
-    let domain = 87;
-    let dir = test_support::temp_dir("arm_crtk_peer");
-    let report = dir.path().join("peer.json");
-    let mut peer = start_peer(domain, &report, &[]);
-    let path = TestConfig::new("t_arm_crtk")
-        .set("arm.backend", "crtk")
-        .set("crtk.domain", domain)
-        .written();
-    let config = StackConfig::load(&path).unwrap();
-    let node = IpcNode::new("arm_crtk_probe", StreamSettings::from_config(&config.ipc)).unwrap();
-    let mut arm = ArmLink::open(&node, 11).unwrap();
-    let mut arm_proc = start_arm(&path);
+    let rig = Rig::new("moves", 87, false);
+    let (peer, report) = rig.peer("peer.json", &[]);
+    let mut arm = rig.arm_link(11);
+    let mut arm_proc = start_arm(&rig.file);
     assert_eq!(
         arm.wait_for_arm_ready(Duration::from_secs(60)).unwrap(),
         ArmWait::Ready { dry_run: false },
         "both arms matched, enabled, homed and heard"
     );
 
-    let grasp = |x: f64, y: f64, theta_deg: f64, dx: f64, dy: f64| ArmAction {
-        active: 1,
-        x_m: x,
-        y_m: y,
-        theta_rad: theta_deg.to_radians(),
-        dx_m: dx,
-        dy_m: dy,
-        dtheta_rad: 0.0,
-        grasp: 1,
-    };
     let wait = Duration::from_secs(60);
     let reidemeister = arm
         .send(
             PrimitiveKind::Reidemeister,
             [
-                grasp(-0.02, 0.01, 80.0, -0.05, 0.0),
-                grasp(0.03, -0.01, 100.0, 0.045, 0.005),
+                action(-0.02, 0.01, 80.0, -0.05, 0.0, 0.0, 1),
+                action(0.03, -0.01, 100.0, 0.045, 0.005, 0.0, 1),
             ],
             0,
         )
@@ -84,14 +130,7 @@ fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
         )
         .unwrap();
     assert_eq!(arm.await_outcome(pull, wait).unwrap(), Outcome::Done);
-    let end = std::time::Instant::now() + Duration::from_secs(2);
-    let state = loop {
-        if let Some(s) = arm.latest_state().unwrap() {
-            break s;
-        }
-        assert!(std::time::Instant::now() < end, "no ArmState for 2 s");
-        std::thread::sleep(Duration::from_millis(5));
-    };
+    let state = next_state(&arm);
     assert!(state.link.commands_sent > 0);
     assert_eq!(
         state.link.malformed + state.link.implausible,
@@ -101,13 +140,9 @@ fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
     );
 
     arm_proc.stop();
-    peer.signal(libc::SIGTERM);
-    let status = peer.stop();
-    assert!(status.is_some_and(|s| s.success()), "the peer: {status:?}");
-    let text = std::fs::read_to_string(&report).expect("the peer's report");
-    let counts: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let arms = peer_counts(peer, &report);
     for psm in ["PSM1", "PSM2"] {
-        let c = &counts["arms"][psm];
+        let c = &arms[psm];
         eprintln!("{psm}: {c}");
         assert!(
             c["goals"].as_u64().unwrap() > 100,
@@ -125,12 +160,11 @@ fn the_python_peer_takes_a_reidemeister_move_and_a_node_deletion_over_crtk() {
             "{c}"
         );
     }
-    let _ = std::fs::remove_file(&path);
 }
 
 /// Starts scripts/crtk_peer.py on `domain`, writing its counts to `report` at SIGTERM, with
 /// `options` of its own.
-fn start_peer(domain: i64, report: &std::path::Path, options: &[&str]) -> ChildGuard {
+fn start_peer(domain: i64, report: &Path, options: &[&str]) -> ChildGuard {
     ChildGuard::terminated(
         Command::new(venv_python())
             .arg(repo_root().join("scripts/crtk_peer.py"))
@@ -175,19 +209,11 @@ fn wait_state(
 /// home) and the next primitive starts from where the new arm is, with no jump.
 #[test]
 fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_reset() {
-    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk_kill".into());
-    let domain = 88;
-    let dir = test_support::temp_dir("arm_crtk_kill");
-    let mut first = start_peer(domain, &dir.path().join("first.json"), &[]);
-    let path = TestConfig::new("t_arm_crtk_kill")
-        .set("arm.backend", "crtk")
-        .set("crtk.domain", domain)
-        .written();
-    let config = StackConfig::load(&path).unwrap();
-    let timeout_ms = config.arm.measurement_timeout_ms;
-    let node = IpcNode::new("arm_crtk_kill", StreamSettings::from_config(&config.ipc)).unwrap();
-    let mut arm = ArmLink::open(&node, 12).unwrap();
-    let mut arm_proc = start_arm(&path);
+    let rig = Rig::new("kill", 88, false);
+    let (mut first, _) = rig.peer("first.json", &[]);
+    let timeout_ms = rig.config.arm.measurement_timeout_ms;
+    let mut arm = rig.arm_link(12);
+    let mut arm_proc = start_arm(&rig.file);
     assert_eq!(
         arm.wait_for_arm_ready(Duration::from_secs(60)).unwrap(),
         ArmWait::Ready { dry_run: false }
@@ -224,8 +250,7 @@ fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_r
     assert_eq!(held.link.commands_sent, sent, "goals sent while faulted");
     assert_eq!(held.status, ArmStatus::Fault.code());
 
-    let report = dir.path().join("second.json");
-    let mut second = start_peer(domain, &report, &[]);
+    let (second, report) = rig.peer("second.json", &[]);
     let reset = arm
         .send(PrimitiveKind::ResetFault, [ArmAction::default(); 2], 0)
         .unwrap();
@@ -253,12 +278,9 @@ fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_r
         Outcome::Done
     );
     arm_proc.stop();
-    second.signal(libc::SIGTERM);
-    assert!(second.stop().is_some_and(|s| s.success()));
-    let counts: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let arms = peer_counts(second, &report);
     for psm in ["PSM1", "PSM2"] {
-        let c = &counts["arms"][psm];
+        let c = &arms[psm];
         eprintln!("the new peer's {psm}: {c}");
         assert!(c["goals"].as_u64().unwrap() > 100, "{c}");
         assert_eq!(c["first_goal_jump"], 0, "{psm} jumped: {c}");
@@ -270,24 +292,15 @@ fn a_peer_killed_mid_primitive_faults_the_arm_and_a_new_one_is_brought_up_by_a_r
             "{c}"
         );
     }
-    let _ = std::fs::remove_file(&path);
 }
 
 /// A dVRK whose console will not enable the arm: arm_proc asks again and says why in one line,
 /// and no goal ever leaves it.
 #[test]
 fn an_arm_that_refuses_enable_gets_no_goal_and_arm_proc_says_why() {
-    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk_refused".into());
-    let domain = 85;
-    let dir = test_support::temp_dir("arm_crtk_refused");
-    let report = dir.path().join("peer.json");
-    let mut peer = start_peer(domain, &report, &["--refuse", "enable"]);
-    let path = TestConfig::new("t_arm_crtk_refused")
-        .set("arm.backend", "crtk")
-        .set("crtk.domain", domain)
-        .written();
-    let config = StackConfig::load(&path).unwrap();
-    let (mut arm_proc, lines) = start_arm_reading_its_log(path.path());
+    let rig = Rig::new("refused", 85, false);
+    let (peer, report) = rig.peer("peer.json", &["--refuse", "enable"]);
+    let (mut arm_proc, lines) = start_arm_reading_its_log(&rig.file);
     let line = first_line_with(
         &lines,
         "not enabled 5 s after enable",
@@ -295,8 +308,7 @@ fn an_arm_that_refuses_enable_gets_no_goal_and_arm_proc_says_why() {
     );
     eprintln!("{line}");
     assert!(line.contains("operating_state DISABLED"), "{line}");
-    let node = IpcNode::new("arm_crtk_refused", StreamSettings::from_config(&config.ipc)).unwrap();
-    let arm = ArmLink::open(&node, 13).unwrap();
+    let arm = rig.arm_link(13);
     assert_eq!(
         arm.wait_for_arm_ready(Duration::from_secs(1)).unwrap(),
         ArmWait::Up {
@@ -304,15 +316,12 @@ fn an_arm_that_refuses_enable_gets_no_goal_and_arm_proc_says_why() {
         },
         "not ready: nothing is commanded"
     );
-    let state = crate::common::next_state(&arm);
+    let state = next_state(&arm);
     assert_eq!(state.link.commands_sent, 0, "{:?}", state.link);
     arm_proc.stop();
-    peer.signal(libc::SIGTERM);
-    assert!(peer.stop().is_some_and(|s| s.success()));
-    let counts: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let arms = peer_counts(peer, &report);
     for psm in ["PSM1", "PSM2"] {
-        let c = &counts["arms"][psm];
+        let c = &arms[psm];
         assert_eq!(
             (c["goals"].as_u64(), c["jaw_goals"].as_u64()),
             (Some(0), Some(0)),
@@ -324,7 +333,6 @@ fn an_arm_that_refuses_enable_gets_no_goal_and_arm_proc_says_why() {
         );
         assert_eq!(c["state"], "DISABLED", "{c}");
     }
-    let _ = std::fs::remove_file(&path);
 }
 
 /// A dry run over CRTK: arm_proc hears the disabled arm as it is and plans and answers a Node
@@ -332,20 +340,10 @@ fn an_arm_that_refuses_enable_gets_no_goal_and_arm_proc_says_why() {
 /// power the arm, `home` move it).
 #[test]
 fn a_dry_run_sends_the_peer_no_goal_and_no_state_command() {
-    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_crtk_dry".into());
-    let domain = 84;
-    let dir = test_support::temp_dir("arm_crtk_dry");
-    let report = dir.path().join("peer.json");
-    let mut peer = start_peer(domain, &report, &[]);
-    let path = TestConfig::new("t_arm_crtk_dry")
-        .set("arm.backend", "crtk")
-        .set("crtk.domain", domain)
-        .set("planner.dry_run", true)
-        .written();
-    let config = StackConfig::load(&path).unwrap();
-    let node = IpcNode::new("arm_crtk_dry", StreamSettings::from_config(&config.ipc)).unwrap();
-    let mut arm = ArmLink::open(&node, 14).unwrap();
-    let mut arm_proc = start_arm(&path);
+    let rig = Rig::new("dry", 84, true);
+    let (peer, report) = rig.peer("peer.json", &[]);
+    let mut arm = rig.arm_link(14);
+    let mut arm_proc = start_arm(&rig.file);
     assert_eq!(
         arm.wait_for_arm_ready(Duration::from_secs(60)).unwrap(),
         ArmWait::Ready { dry_run: true },
@@ -364,12 +362,9 @@ fn a_dry_run_sends_the_peer_no_goal_and_no_state_command() {
     );
     std::thread::sleep(Duration::from_millis(300));
     arm_proc.stop();
-    peer.signal(libc::SIGTERM);
-    assert!(peer.stop().is_some_and(|s| s.success()));
-    let counts: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let arms = peer_counts(peer, &report);
     for psm in ["PSM1", "PSM2"] {
-        let c = &counts["arms"][psm];
+        let c = &arms[psm];
         eprintln!("{psm} in the dry run: {c}");
         assert_eq!(
             (c["goals"].as_u64(), c["jaw_goals"].as_u64()),
@@ -379,5 +374,4 @@ fn a_dry_run_sends_the_peer_no_goal_and_no_state_command() {
         assert_eq!(c["state_commands"], serde_json::json!([]), "{c}");
         assert_eq!(c["state"], "DISABLED", "{c}");
     }
-    let _ = std::fs::remove_file(&path);
 }

@@ -10,31 +10,12 @@ use arm_proc::primitives::PrimitivePlanner;
 use arm_proc::rt::{LoopCore, LoopShared};
 use arm_proc::trajectory::DualPose;
 use bus::messages::{ArmAction, ArmCommand, ArmStatus, PrimitiveKind};
+
+use crate::common::action;
 use dvrk::kinematics::{JAW_VELOCITY_LIMIT, VELOCITY_LIMITS};
 use stack_config::StackConfig;
 
 const TICK_NS: u64 = 1_000_000;
-
-fn action(
-    x: f64,
-    y: f64,
-    theta_deg: f64,
-    dx: f64,
-    dy: f64,
-    dtheta_deg: f64,
-    grasp: u32,
-) -> ArmAction {
-    ArmAction {
-        active: 1,
-        x_m: x,
-        y_m: y,
-        theta_rad: theta_deg.to_radians(),
-        dx_m: dx,
-        dy_m: dy,
-        dtheta_rad: dtheta_deg.to_radians(),
-        grasp,
-    }
-}
 
 /// One command per primitive, with actions like the planner's (Sec. IV-B, V-B).
 fn commands() -> Vec<ArmCommand> {

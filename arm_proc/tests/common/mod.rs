@@ -39,36 +39,53 @@ pub fn node_deletion(command_id: u64, y: f64, theta: f64, dx: f64) -> ArmCommand
     }
 }
 
-/// arm_proc on `config`, stopped when the test ends however it ends (a panicking test must not
-/// leave a process streaming to the robot): SIGTERM first, so it removes its iceoryx2 files as
-/// a service stop would, SIGKILL after 3 s.
-pub fn start_arm(config: &Path) -> ChildGuard {
+/// One side's action of a command, angles in degrees (`grasp` 1: the jaw closes on the cable).
+#[allow(clippy::too_many_arguments)]
+pub fn action(
+    x: f64,
+    y: f64,
+    theta_deg: f64,
+    dx: f64,
+    dy: f64,
+    dtheta_deg: f64,
+    grasp: u32,
+) -> ArmAction {
+    ArmAction {
+        active: 1,
+        x_m: x,
+        y_m: y,
+        theta_rad: theta_deg.to_radians(),
+        dx_m: dx,
+        dy_m: dy,
+        dtheta_rad: dtheta_deg.to_radians(),
+        grasp,
+    }
+}
+
+/// arm_proc on `config`, its log to `stderr`, stopped when the test ends however it ends (a
+/// panicking test must not leave a process streaming to the robot): SIGTERM first, so it
+/// removes its iceoryx2 files as a service stop would, SIGKILL after 3 s.
+fn spawn_arm(config: &Path, stderr: Stdio) -> ChildGuard {
     ChildGuard::terminated(
         Command::new(env!("CARGO_BIN_EXE_arm_proc"))
             .arg("--config")
             .arg(config)
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(stderr)
             .spawn()
             .expect("start arm_proc"),
         Duration::from_secs(3),
     )
 }
 
+/// arm_proc on `config`, its log discarded.
+pub fn start_arm(config: &Path) -> ChildGuard {
+    spawn_arm(config, Stdio::null())
+}
+
 /// arm_proc on `config`, and its log's lines as they come.
-pub fn start_arm_reading_its_log(
-    config: &std::path::Path,
-) -> (ChildGuard, std::sync::mpsc::Receiver<String>) {
-    let mut arm_proc = ChildGuard::terminated(
-        Command::new(env!("CARGO_BIN_EXE_arm_proc"))
-            .arg("--config")
-            .arg(config)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start arm_proc"),
-        Duration::from_secs(3),
-    );
+pub fn start_arm_reading_its_log(config: &Path) -> (ChildGuard, std::sync::mpsc::Receiver<String>) {
+    let mut arm_proc = spawn_arm(config, Stdio::piped());
     let stderr = arm_proc.child().stderr.take().unwrap();
     let (tx, lines) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
