@@ -19,7 +19,9 @@
 //! - every setpoint moves at most one tick's worth of each joint's velocity limit;
 //! - a motion pauses while the newest measurement is older than [`PAUSE_AFTER_NS`]: the
 //!   controller does not run ahead of a robot that stopped answering, whose socket would
-//!   otherwise queue goals it then applies all at once when it comes back.
+//!   otherwise queue goals it then applies all at once when it comes back;
+//! - after a pause, and for an arm the robot heard no goal for a while (`Measurement::unheard`),
+//!   the setpoint restarts from the measured pose; the link sends such an arm nothing else.
 
 use core::fmt::Write;
 
@@ -110,6 +112,9 @@ pub struct Controller {
     last_tick_ns: u64,
     /// The last tick found the measurement older than [`PAUSE_AFTER_NS`]: no goal went out.
     paused: bool,
+    /// Each arm's `Measurement::received_ns` when its setpoint last restarted from the
+    /// measured pose (what the link checks the first goal after a gap against).
+    restarted_from_ns: [u64; 2],
     /// Largest change per tick of each coordinate (joints of both arms, then jaws).
     #[cfg_attr(feature = "broken-step-clamp", allow(dead_code))]
     step_limit: DualPose,
@@ -153,6 +158,7 @@ impl Controller {
             last_stamp_ns: 0,
             last_tick_ns: 0,
             paused: false,
+            restarted_from_ns: [0; 2],
             step_limit,
             retired: None,
             pending_reset: None,
@@ -176,6 +182,11 @@ impl Controller {
 
     pub fn report(&self) -> &Report {
         &self.report
+    }
+
+    /// The stamps of the measurements each arm's setpoint last restarted from.
+    pub fn restarted_from_ns(&self) -> [u64; 2] {
+        self.restarted_from_ns
     }
 
     /// A plan the loop no longer needs (to be dropped by the caller, outside the hot path).
@@ -308,7 +319,7 @@ impl Controller {
     /// Ends a fault: start again from where the arms are, not from the held setpoint.
     fn clear_fault(&mut self, id: u64, measured: &Measurement) {
         self.pending_reset = None;
-        self.setpoint = measured.pose;
+        self.restart_from(measured);
         self.mode = Mode::Idle;
         self.report.status = ArmStatus::Done;
         self.report.command_id = id;
@@ -363,7 +374,7 @@ impl Controller {
             if oldest == 0 || now_ns.saturating_sub(oldest) > self.measurement_timeout_ns {
                 return None;
             }
-            self.setpoint = measured.pose;
+            self.restart_from(measured);
             self.mode = Mode::Idle;
             self.answer_a_reset_sent_before_the_start();
         }
@@ -410,6 +421,9 @@ impl Controller {
             self.resume_from_the_measured_pose(measured);
         }
         self.paused = stale;
+        if !stale {
+            self.restart_unheard_arms(measured);
+        }
         let since_last_tick = now_ns.saturating_sub(self.last_tick_ns);
         self.last_tick_ns = now_ns;
         let target = match &mut self.mode {
@@ -453,7 +467,7 @@ impl Controller {
         }
         self.report.commanding = true;
         if self.dry_run {
-            self.setpoint = measured.pose;
+            self.restart_from(measured);
             self.report.setpoint = self.setpoint;
             return None;
         }
@@ -491,8 +505,31 @@ impl Controller {
     /// campaign). A faulted arm holds and restarts from the measured pose on its reset.
     fn resume_from_the_measured_pose(&mut self, measured: &Measurement) {
         if matches!(self.mode, Mode::Idle | Mode::Executing { .. }) {
-            self.setpoint = measured.pose;
+            self.restart_from(measured);
         }
+    }
+
+    /// An arm the robot heard no goal for over a while (`Measurement::unheard`: arm_proc or its
+    /// link's thread was stalled by the host while the robot ran on) starts again where it
+    /// settled, as after a pause: the link sends it nothing until then. The motion goes on from
+    /// there within the step limit; a jaw closed on the cable closes again onto it.
+    fn restart_unheard_arms(&mut self, measured: &Measurement) {
+        if !matches!(self.mode, Mode::Idle | Mode::Executing { .. }) {
+            return;
+        }
+        for a in 0..2 {
+            if measured.unheard[a] {
+                self.setpoint.joints[a] = measured.pose.joints[a];
+                self.setpoint.jaws[a] = measured.pose.jaws[a];
+                self.restarted_from_ns[a] = measured.received_ns[a];
+            }
+        }
+    }
+
+    /// The setpoint of both arms is the measured pose.
+    fn restart_from(&mut self, measured: &Measurement) {
+        self.setpoint = measured.pose;
+        self.restarted_from_ns = measured.received_ns;
     }
 }
 
@@ -773,6 +810,41 @@ mod tests {
             first.joints[0][0] - settled
         );
         assert_eq!(c.report().status, ArmStatus::Busy, "the motion goes on");
+    }
+
+    /// arm_proc's link thread was stalled by its host while the robot ran on: the robot
+    /// settled on its last goal, PSM1's jaw stopped on the cable short of its goal. The loop
+    /// restarts that arm from the measurement, and says from which one; the other arm, heard
+    /// all along, goes on.
+    #[test]
+    fn an_unheard_arm_restarts_where_the_robot_settled() {
+        let mut c = executing(0.5, 0.1);
+        for t in 2..=40 {
+            let robot = c.report().setpoint;
+            c.tick(t * MS, &measured_pose_at(robot, t * MS));
+        }
+        let before = c.report().setpoint;
+        let mut settled = before;
+        settled.joints[0][0] -= 0.02; // behind the setpoint: the goals it never heard
+        settled.jaws[0] = 0.3; // a strand between the blades
+        settled.jaws[1] = 0.25;
+        let mut m = measured_pose_at(settled, 41 * MS);
+        m.unheard = [true, false];
+        let first = c.tick(41 * MS, &m).expect("streams");
+        let (step, jaw_step) = (c.step_limit.joints[0][0], c.step_limit.jaws[0]);
+        assert!(
+            first.joints[0][0] > settled.joints[0][0]
+                && first.joints[0][0] - settled.joints[0][0] <= step + 1e-12,
+            "PSM1 goes on one step from where it settled, not from the setpoint"
+        );
+        assert!((first.jaws[0] - settled.jaws[0]).abs() <= jaw_step + 1e-12);
+        assert_eq!(c.restarted_from_ns(), [41 * MS, MS]);
+        assert_eq!(first.jaws[1], before.jaws[1], "PSM2 was heard: it goes on");
+        assert_eq!(c.report().status, ArmStatus::Busy, "the motion goes on");
+        // Heard again: the motion follows its plan from there.
+        let next = c.tick(42 * MS, &measured_pose_at(first, 42 * MS)).unwrap();
+        assert_eq!(c.restarted_from_ns(), [41 * MS, MS]);
+        assert!(next.joints[0][0] > first.joints[0][0]);
     }
 
     #[test]

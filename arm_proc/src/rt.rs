@@ -152,7 +152,10 @@ impl<B: ArmBackend> LoopCore<B> {
             self.controller.apply(input, now_ns, &measured);
         }
         match self.controller.tick(now_ns, &measured) {
-            Some(setpoint) => self.backend.command(&setpoint, now_ns),
+            Some(setpoint) => {
+                let restarted_from_ns = self.controller.restarted_from_ns();
+                self.backend.command(&setpoint, restarted_from_ns, now_ns)
+            }
             None => self.backend.withhold(),
         }
         if let Some(resync) = self.controller.take_resync() {

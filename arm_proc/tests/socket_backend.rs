@@ -27,6 +27,8 @@ use dvrk::protocol::{self, Command, Datagram};
 use dvrk::psm_model::PsmModel;
 use platform::clock::monotonic_ns;
 use stack_config::StackConfig;
+use test_support::config::TestConfig;
+use world::SafetyMonitor;
 
 /// One received datagram: arrival time, arm, decoded command.
 type Log = Arc<Mutex<Vec<(u64, usize, Command)>>>;
@@ -37,6 +39,10 @@ struct Peer {
     jaw_silent: Arc<AtomicBool>,
     /// A jaw angle (f64 bits) the robot's jaw is put at by hand, taken once; NaN = none.
     move_jaw: Arc<AtomicU64>,
+    /// The jaw closes no further than this (f64 bits): a strand between the blades.
+    jaw_stop: Arc<AtomicU64>,
+    /// The simulated dVRK's safety monitor, judging every goal the peer reads.
+    monitor: Arc<Mutex<SafetyMonitor>>,
     /// Added to PSM1's joint 2 in every measurement sent (f32 bits): a lying robot.
     offset: Arc<AtomicU32>,
     /// The peer's own sockets (clones), to send from its addresses.
@@ -85,6 +91,8 @@ impl Peer {
         let last_sent_ns = Arc::new(AtomicU64::new(0));
         let jaw_silent = Arc::new(AtomicBool::new(jaw_silent));
         let move_jaw = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
+        let jaw_stop = Arc::new(AtomicU64::new(f64::NEG_INFINITY.to_bits()));
+        let monitor = Arc::new(Mutex::new(SafetyMonitor::default()));
         let thread = {
             let (silent, stop, log, last_sent, offset) = (
                 silent.clone(),
@@ -94,14 +102,25 @@ impl Peer {
                 offset.clone(),
             );
             let (jaw_silent, move_jaw) = (jaw_silent.clone(), move_jaw.clone());
+            let (jaw_stop, monitor) = (jaw_stop.clone(), monitor.clone());
             std::thread::spawn(move || {
                 let mut models = start.map(|q| PsmModel::new(q, jaw, 0.005));
                 // The streamer's clock, from its start (a restarted one starts again at 0).
                 let started = Instant::now();
                 let mut buf = [0u8; 4096];
                 let mut out = Datagram::new();
+                let mut last_read_ns = monotonic_ns();
                 while !stop.load(Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(2));
+                    // As the simulated dVRK judges: one read time for a batch, and the peer's
+                    // own stalls are not the arm's silence.
+                    let read_ns = monotonic_ns();
+                    let gap = read_ns.saturating_sub(last_read_ns);
+                    last_read_ns = read_ns;
+                    let mut monitor = monitor.lock().unwrap();
+                    if gap > 4_000_000 {
+                        monitor.robot_stalled(gap - 2_000_000);
+                    }
                     let moved =
                         f64::from_bits(move_jaw.swap(f64::NAN.to_bits(), Ordering::Relaxed));
                     if !moved.is_nan() {
@@ -113,12 +132,23 @@ impl Peer {
                         while let Ok((n, _)) = s.recv_from(&mut buf) {
                             let c = protocol::decode_command(&buf[..n])
                                 .expect("the arm sends well-formed commands");
-                            if let Command::ServoJp(goal) = c {
-                                models[side].servo(&goal);
+                            let m = &mut models[side];
+                            match c {
+                                Command::ServoJp(goal) => {
+                                    monitor.check_goal(side, &goal, read_ns, &m.position);
+                                    m.servo(&goal);
+                                }
+                                Command::JawServoJp(jaw) => {
+                                    monitor.check_jaw(side, jaw, read_ns, m.jaw);
+                                    m.servo_jaw(jaw);
+                                }
+                                _ => {}
                             }
                             log.lock().unwrap().push((monotonic_ns(), side, c));
                         }
                         models[side].step(0.002);
+                        let stop_at = f64::from_bits(jaw_stop.load(Ordering::Relaxed));
+                        models[side].jaw = models[side].jaw.max(stop_at);
                         if !silent.load(Ordering::Relaxed) {
                             let m = &models[side];
                             let mut position = m.position;
@@ -144,6 +174,8 @@ impl Peer {
             silent,
             jaw_silent,
             move_jaw,
+            jaw_stop,
+            monitor,
             offset,
             sockets: clones,
             addrs,
@@ -871,4 +903,83 @@ fn a_robot_restarted_elsewhere_within_the_timeout_gets_no_goal_until_a_reset() {
         );
     }
     stop_loop(&shared, thread);
+}
+
+/// The host stops all of arm_proc (SIGSTOP: a starved 2-core machine did it for over 100 ms in
+/// the suite's campaign) while both jaws are closed on a strand that stops them short of their
+/// goal. The robot runs on and settles. When arm_proc runs again, whichever of its threads
+/// wakes first, the robot's first goal is where it settled: the safety monitor counts no jump
+/// after the silence (the link's thread had sent the held setpoint, a squeeze 0.45 rad past
+/// the measured jaw). Then the jaws close onto the strand again, and the primitive ends.
+#[test]
+fn an_arm_proc_stopped_by_its_host_resumes_where_the_robot_settled() {
+    let _cleanup = bus::ipc::NamespaceCleanup("t_arm_stopped".into());
+    let path = TestConfig::new("t_arm_stopped")
+        .ports([48193, 48194])
+        .set("arm.node_deletion_s", 8.0)
+        .written();
+    let config = StackConfig::load(&path).unwrap();
+    let listen = [config.arm.left_listen, config.arm.right_listen];
+    let home = home_joints();
+    let jaw_open = config.arm.jaw_open_deg.to_radians();
+    let strand: f64 = 0.1; // where the strand stops the blades, rad: 0.45 short of jaw_closed_deg
+    let peer = Peer::start_with(
+        ["127.0.0.1:0".parse().unwrap(); 2],
+        listen,
+        home,
+        jaw_open,
+        false,
+    );
+    peer.jaw_stop.store(strand.to_bits(), Ordering::Relaxed);
+    let node = bus::ipc::IpcNode::new(
+        "arm_stopped_probe",
+        bus::ipc::StreamSettings::from_config(&config.ipc),
+    )
+    .unwrap();
+    let mut arm = planner_proc::ArmLink::open(&node, 11).unwrap();
+    let mut arm_proc = common::start_arm(path.path());
+    assert!(arm.wait_for_arm(Duration::from_secs(10)).unwrap());
+    let actions = common::node_deletion_actions(0.01, 0.3, -0.04);
+    let id = arm
+        .send(bus::messages::PrimitiveKind::NodeDeletion, actions, 0)
+        .unwrap();
+
+    let squeezing = |side| {
+        peer.jaw_goals_to(side)
+            .last()
+            .is_some_and(|&jaw| jaw < strand - 0.3)
+    };
+    let mut stops = 0;
+    for _ in 0..4 {
+        assert!(
+            wait_until(Duration::from_secs(8), || squeezing(0) && squeezing(1)),
+            "the jaws never closed on the strand again (last PSM2 jaw goal {:?})",
+            peer.jaw_goals_to(1).last()
+        );
+        let gap_start = monotonic_ns();
+        arm_proc.signal(libc::SIGSTOP);
+        std::thread::sleep(Duration::from_millis(150));
+        arm_proc.signal(libc::SIGCONT);
+        stops += 1;
+        // The robot heard nothing for 100 ms or more: what the monitor calls a silence.
+        let heard_during = peer
+            .log
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|(t, _, _)| *t > gap_start + 20_000_000 && *t < gap_start + 140_000_000)
+            .count();
+        assert_eq!(heard_during, 0, "a stopped arm_proc sent goals");
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    let outcome = arm.await_outcome(id, Duration::from_secs(15)).unwrap();
+    let counts = peer.monitor.lock().unwrap().counts();
+    assert_eq!(
+        counts.total_violations(),
+        0,
+        "after {stops} stops: {}",
+        counts.summary_line()
+    );
+    assert_eq!(outcome, planner_proc::Outcome::Done);
+    drop(arm_proc);
 }

@@ -34,6 +34,9 @@ pub struct ArmSetpoint {
     pub joints: Joints,
     pub jaw: f64,
     pub valid: bool,
+    /// The stamp ([`measured_when`]) of the measurement the loop last restarted this setpoint
+    /// from: where the robot was, not where the motion had got to.
+    pub restarted_from_ns: u64,
 }
 
 #[derive(Default)]
@@ -48,11 +51,15 @@ pub struct Counters {
     pub send_errors: AtomicU64,
 }
 
-#[derive(Default)]
 pub struct ArmChannel {
     pub measured: AtomicCell<ArmMeasured>,
     pub setpoint: AtomicCell<ArmSetpoint>,
     pub counters: Counters,
+    /// When the link's thread last sent this arm a goal (0: never).
+    pub goal_sent_ns: AtomicU64,
+    /// A longer gap in the goals than this ([`UNHEARD_AFTER_PERIODS`] stream periods) leaves
+    /// the robot unheard: see [`ArmChannel::unheard`].
+    pub unheard_after_ns: u64,
     /// Set by the loop after a ResetFault: forget the plausibility reference.
     pub forget_reference: AtomicBool,
     /// Likewise, after a silence faulted the arm: release the pinned peer (the streamer's
@@ -60,11 +67,66 @@ pub struct ArmChannel {
     pub release_peer: AtomicBool,
 }
 
+/// Stream periods without a goal after which the robot counts as unheard. One period late is
+/// a busy host; the safety monitor of the simulated dVRK calls 100 ms a silence, ten periods
+/// of the default stream.
+pub const UNHEARD_AFTER_PERIODS: u64 = 2;
+
+impl ArmChannel {
+    /// The channel of a link that sends a goal every `stream_period_ns`.
+    pub fn new(stream_period_ns: u64) -> Self {
+        Self {
+            measured: AtomicCell::default(),
+            setpoint: AtomicCell::default(),
+            counters: Counters::default(),
+            goal_sent_ns: AtomicU64::new(0),
+            unheard_after_ns: UNHEARD_AFTER_PERIODS.saturating_mul(stream_period_ns),
+            forget_reference: AtomicBool::new(false),
+            release_peer: AtomicBool::new(false),
+        }
+    }
+
+    /// The robot has heard no goal of this arm for longer than [`Self::unheard_after_ns`]
+    /// since one last went out: the link's thread, or all of arm_proc, was stalled by its host,
+    /// or nothing could be sent. The robot settled on the last goal it heard, and the jaw of a
+    /// grasp stopped on the cable short of its goal, so the motion's setpoint is no longer
+    /// where the robot is. Never true before the first goal (the first setpoint is the
+    /// measured pose).
+    pub fn unheard(&self, now_ns: u64) -> bool {
+        let sent = self.goal_sent_ns.load(Ordering::Relaxed);
+        sent != 0 && now_ns.saturating_sub(sent) > self.unheard_after_ns
+    }
+
+    /// The link's thread sent the arm a goal at `now_ns`.
+    pub fn goal_sent(&self, now_ns: u64) {
+        self.goal_sent_ns.store(now_ns, Ordering::Relaxed);
+    }
+
+    /// A goal may go out now: the loop commands, the newest measurement was taken (not
+    /// refused) and is fresh, and the setpoint starts where the robot is if it heard nothing
+    /// for a while ([`resumes_where_the_robot_is`]).
+    pub fn may_send(&self, setpoint: &ArmSetpoint, measured: &ArmMeasured, now_ns: u64) -> bool {
+        setpoint.valid
+            && !refusing(measured)
+            && !stale(measured, now_ns)
+            && resumes_where_the_robot_is(
+                setpoint,
+                self.goal_sent_ns.load(Ordering::Relaxed),
+                self.unheard(now_ns),
+            )
+    }
+}
+
 /// Both arms' channels, left then right.
 pub type Arms = [Arc<ArmChannel>; 2];
 
-/// The loop's read: both arms' newest measurements.
-pub fn measurement(arms: &Arms) -> Measurement {
+/// Both arms' channels for a link that sends every `stream_period_ns`.
+pub fn arms(stream_period_ns: u64) -> Arms {
+    [0, 1].map(|_| Arc::new(ArmChannel::new(stream_period_ns)))
+}
+
+/// The loop's read at `now_ns`: both arms' newest measurements, and which arms went unheard.
+pub fn measurement(arms: &Arms, now_ns: u64) -> Measurement {
     let mut m = Measurement::default();
     for (i, arm) in arms.iter().enumerate() {
         let a = arm.measured.load();
@@ -72,17 +134,19 @@ pub fn measurement(arms: &Arms) -> Measurement {
         m.pose.jaws[i] = a.jaw;
         m.received_ns[i] = measured_when(&a);
         m.implausible_streak[i] = a.joints_refused.max(a.jaw_refused);
+        m.unheard[i] = arm.unheard(now_ns);
     }
     m
 }
 
-/// The loop's write: the setpoints to send.
-pub fn command(arms: &Arms, setpoint: &DualPose) {
+/// The loop's write: the setpoints to send, and the measurements they last restarted from.
+pub fn command(arms: &Arms, setpoint: &DualPose, restarted_from_ns: [u64; 2]) {
     for (i, arm) in arms.iter().enumerate() {
         arm.setpoint.store(ArmSetpoint {
             joints: setpoint.joints[i],
             jaw: setpoint.jaws[i],
             valid: true,
+            restarted_from_ns: restarted_from_ns[i],
         });
     }
 }
@@ -171,10 +235,18 @@ pub fn take(channel: &ArmChannel, plausibility: &mut Plausibility, measured: Mea
     channel.measured.store(m);
 }
 
-/// A goal may go out now: the loop commands, the newest measurement was taken (not refused),
-/// and it is fresh.
-pub fn may_send(setpoint: &ArmSetpoint, measured: &ArmMeasured, now_ns: u64) -> bool {
-    setpoint.valid && !refusing(measured) && !stale(measured, now_ns)
+/// The first goal after the robot went unheard is one the loop restarted from a measurement
+/// taken since the last goal went out: where the robot settled. The held setpoint would be
+/// the robot's last goal plus the motion's progress, or, for a jaw closed on the cable, a
+/// squeeze beyond where the jaw stopped (a starved arm_proc's link thread, woken, took a
+/// fresh measurement and sent it before the loop had ticked: 0.21 rad from the measured jaw
+/// in the suite's fault campaign).
+pub fn resumes_where_the_robot_is(
+    setpoint: &ArmSetpoint,
+    goal_sent_ns: u64,
+    unheard: bool,
+) -> bool {
+    !unheard || setpoint.restarted_from_ns > goal_sent_ns
 }
 
 /// When an arm's measurement was last renewed whole: the older of its joints' and its jaw's
@@ -201,4 +273,63 @@ pub fn refusing(m: &ArmMeasured) -> bool {
 /// world restarted within the silence timeout got the held setpoint as its first goal).
 pub fn stale(m: &ArmMeasured, now_ns: u64) -> bool {
     now_ns.saturating_sub(measured_when(m)) > PAUSE_AFTER_NS
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn fresh_at(ns: u64) -> ArmMeasured {
+        ArmMeasured {
+            joints_ns: ns,
+            jaw_ns: ns,
+            ..Default::default()
+        }
+    }
+
+    fn restarted_from(ns: u64) -> ArmSetpoint {
+        ArmSetpoint {
+            valid: true,
+            restarted_from_ns: ns,
+            ..Default::default()
+        }
+    }
+
+    /// Goals every 10 ms; then the link's thread is stalled 25 ms: the setpoint the loop held
+    /// does not go out until the loop restarted it from a measurement taken since the last goal.
+    #[test]
+    fn after_a_gap_only_a_setpoint_restarted_since_the_last_goal_goes_out() {
+        let arm = ArmChannel::new(10 * MS);
+        let held = restarted_from(MS);
+        assert!(arm.may_send(&held, &fresh_at(MS), 2 * MS), "the first goal");
+        assert!(!arm.unheard(2 * MS), "nothing sent yet: nothing to resume");
+        arm.goal_sent(100 * MS);
+        assert!(
+            arm.may_send(&held, &fresh_at(109 * MS), 110 * MS),
+            "one period on"
+        );
+        assert!(!arm.unheard(120 * MS), "two periods: a late goal");
+        assert!(arm.unheard(126 * MS));
+        assert!(
+            !arm.may_send(&held, &fresh_at(125 * MS), 126 * MS),
+            "the held setpoint after the gap"
+        );
+        assert!(
+            !arm.may_send(&restarted_from(99 * MS), &fresh_at(125 * MS), 126 * MS),
+            "restarted before the last goal"
+        );
+        assert!(arm.may_send(&restarted_from(125 * MS), &fresh_at(125 * MS), 126 * MS));
+    }
+
+    #[test]
+    fn the_loop_reads_which_arms_went_unheard() {
+        let arms = arms(10 * MS);
+        arms[1].goal_sent(100 * MS);
+        arms[0].goal_sent(118 * MS);
+        assert_eq!(measurement(&arms, 125 * MS).unheard, [false, true]);
+        command(&arms, &DualPose::default(), [3, 4]);
+        assert_eq!(arms[1].setpoint.load().restarted_from_ns, 4);
+    }
 }

@@ -179,10 +179,7 @@ impl CrtkBackend {
             ControllerArm::open(&dp, &names[0])?,
             ControllerArm::open(&dp, &names[1])?,
         ];
-        let arms: Arms = [
-            Arc::new(ArmChannel::default()),
-            Arc::new(ArmChannel::default()),
-        ];
+        let arms = channel::arms(stream_period.as_nanos() as u64);
         let stop = Arc::new(AtomicBool::new(false));
         let (channels, stopping) = (arms.clone(), stop.clone());
         let thread = std::thread::Builder::new()
@@ -221,12 +218,12 @@ impl Drop for CrtkBackend {
 }
 
 impl ArmBackend for CrtkBackend {
-    fn measured(&mut self, _now_ns: u64) -> Measurement {
-        channel::measurement(&self.arms)
+    fn measured(&mut self, now_ns: u64) -> Measurement {
+        channel::measurement(&self.arms, now_ns)
     }
 
-    fn command(&mut self, setpoint: &DualPose, _now_ns: u64) {
-        channel::command(&self.arms, setpoint);
+    fn command(&mut self, setpoint: &DualPose, restarted_from_ns: [u64; 2], _now_ns: u64) {
+        channel::command(&self.arms, setpoint, restarted_from_ns);
     }
 
     fn withhold(&mut self) {
@@ -406,14 +403,15 @@ pub fn decode(js: &JointState, jaw: bool) -> Option<Measured> {
     }
 }
 
-/// The loop's setpoint to the arm, when a goal may go (`channel::may_send`).
+/// The loop's setpoint to the arm, when a goal may go (`ArmChannel::may_send`).
 fn send_goal(arm: &mut Arm, channel: &ArmChannel, now: u64) {
     let setpoint = channel.setpoint.load();
-    if !channel::may_send(&setpoint, &channel.measured.load(), now) {
+    if !channel.may_send(&setpoint, &channel.measured.load(), now) {
         return;
     }
     let c = &channel.counters;
     let stamp = now as f64 * 1e-9;
+    let mut delivered = false;
     for sent in [
         arm.end
             .servo_jp
@@ -422,10 +420,14 @@ fn send_goal(arm: &mut Arm, channel: &ArmChannel, now: u64) {
             .jaw_servo_jp
             .write(JointState::goal(&[setpoint.jaw], stamp)),
     ] {
+        delivered |= sent.is_ok();
         match sent {
             Ok(()) => c.sent.fetch_add(1, Ordering::Relaxed),
             Err(_) => c.send_errors.fetch_add(1, Ordering::Relaxed),
         };
+    }
+    if delivered {
+        channel.goal_sent(now);
     }
 }
 

@@ -17,6 +17,10 @@ pub struct Measurement {
     pub received_ns: [u64; 2],
     /// Measurements of each arm refused in a row as implausible (0 after one is taken).
     pub implausible_streak: [u32; 2],
+    /// The robot has heard no goal of this arm for a while since the last one (the link's
+    /// thread, or arm_proc, was stalled): the loop restarts its setpoint from the measurement,
+    /// and the link sends nothing until it has.
+    pub unheard: [bool; 2],
 }
 
 impl Measurement {
@@ -32,8 +36,9 @@ pub type BackendHealth = bus::messages::LinkCounters;
 pub trait ArmBackend: Send {
     /// The newest measurement; `received_ns` says how fresh it is.
     fn measured(&mut self, now_ns: u64) -> Measurement;
-    /// Hands over the setpoints to stream.
-    fn command(&mut self, setpoint: &DualPose, now_ns: u64);
+    /// Hands over the setpoints to stream, with the stamps of the measurements each arm's
+    /// setpoint last restarted from (`Measurement::received_ns`).
+    fn command(&mut self, setpoint: &DualPose, restarted_from_ns: [u64; 2], now_ns: u64);
     /// Stops streaming: the loop has nothing it may command (no measurement yet, or none to
     /// trust). The robot holds its last goal.
     fn withhold(&mut self);

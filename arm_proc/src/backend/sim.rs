@@ -35,7 +35,8 @@ impl ArmBackend for SimBackend {
         m
     }
 
-    fn command(&mut self, setpoint: &DualPose, now_ns: u64) {
+    /// In process, every setpoint reaches the models at once: nothing goes unheard.
+    fn command(&mut self, setpoint: &DualPose, _restarted_from_ns: [u64; 2], now_ns: u64) {
         let dt = self
             .last_ns
             .map_or(0.0, |last| now_ns.saturating_sub(last) as f64 * 1e-9);

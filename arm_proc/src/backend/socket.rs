@@ -38,10 +38,7 @@ impl SocketBackend {
         stream_period: Duration,
     ) -> std::io::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
-        let arms = [
-            Arc::new(ArmChannel::default()),
-            Arc::new(ArmChannel::default()),
-        ];
+        let arms = channel::arms(stream_period.as_nanos() as u64);
         let mut threads = Vec::new();
         for (side, addr) in listen.into_iter().enumerate() {
             let socket = UdpSocket::bind(addr).map_err(|e| {
@@ -81,12 +78,12 @@ impl Drop for SocketBackend {
 }
 
 impl ArmBackend for SocketBackend {
-    fn measured(&mut self, _now_ns: u64) -> Measurement {
-        channel::measurement(&self.arms)
+    fn measured(&mut self, now_ns: u64) -> Measurement {
+        channel::measurement(&self.arms, now_ns)
     }
 
-    fn command(&mut self, setpoint: &DualPose, _now_ns: u64) {
-        channel::command(&self.arms, setpoint);
+    fn command(&mut self, setpoint: &DualPose, restarted_from_ns: [u64; 2], _now_ns: u64) {
+        channel::command(&self.arms, setpoint, restarted_from_ns);
     }
 
     /// The socket threads send nothing until the next `command`.
@@ -141,10 +138,11 @@ fn serve(
         let measured = channel.measured.load();
         let Some(peer) = pin
             .peer()
-            .filter(|_| channel::may_send(&setpoint, &measured, now))
+            .filter(|_| channel.may_send(&setpoint, &measured, now))
         else {
             continue;
         };
+        let mut delivered = false;
         for encoded in [
             protocol::encode_servo_jp(&setpoint.joints, &mut out).map(|_| out.clone()),
             protocol::encode_jaw_servo_jp(setpoint.jaw, &mut out).map(|_| out.clone()),
@@ -152,10 +150,14 @@ fn serve(
             let sent = encoded
                 .ok()
                 .and_then(|d| socket.send_to(d.as_bytes(), peer).ok());
+            delivered |= sent.is_some();
             match sent {
                 Some(_) => c.sent.fetch_add(1, Ordering::Relaxed),
                 None => c.send_errors.fetch_add(1, Ordering::Relaxed),
             };
+        }
+        if delivered {
+            channel.goal_sent(now);
         }
     }
 }
