@@ -39,6 +39,7 @@ fn planning_and_tick(c: &mut Criterion) {
         dy_m: 0.0,
         dtheta_rad: 0.0,
         grasp: 1,
+        z_m: 0.0,
     };
     let command = ArmCommand {
         command_id: 1,

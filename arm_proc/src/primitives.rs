@@ -134,7 +134,10 @@ impl PrimitivePlanner {
             PrimitiveKind::WedgedRecoveryRelease | PrimitiveKind::WedgedRecoveryRetreat => {
                 d.wedged_recovery_s / 2.0
             }
-            PrimitiveKind::Home | PrimitiveKind::Hold | PrimitiveKind::ResetFault => d.home_s,
+            PrimitiveKind::Home
+            | PrimitiveKind::Hold
+            | PrimitiveKind::ResetFault
+            | PrimitiveKind::ShowMarker => d.home_s,
         }
     }
 
@@ -167,6 +170,10 @@ impl PrimitivePlanner {
                     self.home_tips(),
                     "home",
                 );
+                return Ok(plan);
+            }
+            PrimitiveKind::ShowMarker => {
+                self.push_marker_shown(&mut plan, command, start, total)?;
                 return Ok(plan);
             }
             _ => {}
@@ -216,6 +223,57 @@ impl PrimitivePlanner {
             }
         }
         Ok(plan)
+    }
+
+    /// ShowMarker: each active arm's tool drawn back, swung at home's insertion, then inserted
+    /// to its pose at (x, y, z), where the plan ends and the arm holds; an arm not active goes
+    /// (or stays) home.
+    fn push_marker_shown(
+        &self,
+        plan: &mut Plan,
+        command: &ArmCommand,
+        start: &DualPose,
+        duration_s: f64,
+    ) -> Result<(), PlanError> {
+        let mut current = *start;
+        self.push_withdrawal(plan, &mut current);
+        let mut shown = current;
+        let mut tips = self.home_tips();
+        for (side, a) in command.actions.iter().enumerate() {
+            let pose = if a.active == 1 {
+                self.workcell
+                    .tool_pose(side, a.x_m, a.y_m, a.z_m, a.theta_rad)
+            } else {
+                self.workcell.home_poses[side]
+            };
+            shown.joints[side] = self
+                .workcell
+                .solve(side, &pose, &current.joints[side])
+                .map_err(|error| PlanError::Unreachable {
+                    command_id: command.command_id,
+                    side: if side == 0 {
+                        ArmSide::Left
+                    } else {
+                        ArmSide::Right
+                    },
+                    waypoint: "marker shown",
+                    error,
+                })?;
+            shown.jaws[side] = self.jaw_open;
+            let t = pose.translation.vector;
+            tips[side] = [t.x, t.y, t.z];
+        }
+        let mut aimed = shown;
+        aimed.jaws = current.jaws;
+        aimed.joints = aimed.joints.map(|q| self.withdrawn(&q));
+        self.push_joint_segment(plan, &mut current, aimed, "aimed");
+        self.push(
+            plan,
+            Segment::new(current, shown, duration_s),
+            tips,
+            "marker shown",
+        );
+        Ok(())
     }
 
     /// `q` with the tool drawn back along its shaft to home's insertion (never pushed in). A
@@ -369,6 +427,7 @@ mod tests {
             dy_m: dy,
             dtheta_rad: 0.0,
             grasp: 1,
+            z_m: 0.0,
         }
     }
 
@@ -386,6 +445,46 @@ mod tests {
             }
         }
         lowest
+    }
+
+    /// ShowMarker takes PSM1's tool from anywhere to its pose over (x, y), jaws open, and ends
+    /// there; PSM2, not active, goes home; no tip passes below the pose's height on the way.
+    #[test]
+    fn show_marker_ends_with_the_tool_over_its_point_and_the_other_arm_home() {
+        let config = StackConfig::defaults().unwrap();
+        let planner = PrimitivePlanner::new(&config.arm, config.workspace.table).unwrap();
+        let mut start = planner.home();
+        let mut previous = None;
+        for (x, y, z, theta) in [(0.03, 0.02, 0.03, 0.0), (-0.02, -0.03, 0.05, 40.0)] {
+            let command = ArmCommand {
+                command_id: 1,
+                primitive: PrimitiveKind::ShowMarker.code(),
+                actions: [
+                    ArmAction {
+                        grasp: 0,
+                        z_m: z,
+                        ..action(x, y, theta, 0.0, 0.0)
+                    },
+                    ArmAction::default(),
+                ],
+                ..Default::default()
+            };
+            let plan = planner.plan(&command, &start).unwrap();
+            let (end, _) = plan.at(plan.duration_s()).unwrap();
+            let tip = planner.workcell.mounts[0].forward(&end.joints[0]);
+            let want = Vector3::new(x, y, z);
+            assert!(
+                (tip.translation.vector - want).norm() < 1e-6,
+                "{x}, {y}: the tip at {}",
+                tip.translation.vector
+            );
+            assert_eq!(end.jaws[0], planner.jaw_open);
+            assert_eq!(end.joints[1], planner.workcell.home_joints[1]);
+            assert_ne!(Some(end.joints[0]), previous, "each pose its own joints");
+            assert!(lowest_tip(&planner, &plan) > 0.03 - 1e-3);
+            previous = Some(end.joints[0]);
+            start = end;
+        }
     }
 
     /// A speed scale of one half makes every segment of a primitive twice as long, through

@@ -47,6 +47,7 @@ fn arm_proc_refuses_unsafe_commands_and_never_claims_a_move() {
         dy_m: 0.0,
         dtheta_rad: 0.0,
         grasp: 1,
+        z_m: 0.0,
     };
     let cases: [(&str, RejectionKind, [ArmAction; 2], u32); 4] = [
         (

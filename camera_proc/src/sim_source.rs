@@ -8,6 +8,8 @@ use bus::messages::{CableState, FRAME_BYTES, FrameOrigin, GripperPose};
 use bus::services;
 use calibration::sim_camera::camera_from_calibration;
 use platform::clock::monotonic_ns;
+use sim::camera::CameraPose;
+use sim::marker::MarkerPose;
 use sim::{Appearance, CameraModel, GripperView, Point, Scene};
 use stack_config::StackConfig;
 
@@ -29,6 +31,8 @@ pub struct SimSource {
     _node: IpcNode,
     cable: Subscriber<CableState>,
     camera: CameraModel,
+    /// The registration marker drawn on PSM1's tool (`camera.sim_marker`).
+    marker: bool,
     latest: Option<Latest>,
     appearance: Option<Appearance>,
     frame_index: u64,
@@ -38,7 +42,12 @@ pub struct SimSource {
 
 impl SimSource {
     pub fn new(config: &StackConfig) -> Result<Self, String> {
-        let camera = camera_from_calibration(&config.calibration).map_err(|e| e.to_string())?;
+        let mut camera = camera_from_calibration(&config.calibration).map_err(|e| e.to_string())?;
+        // The truth a registration finds: the pairs' camera, moved.
+        camera.pose = CameraPose {
+            offset_m: config.camera.sim_offset_m,
+            tilt_rad: config.camera.sim_tilt_deg.map(f64::to_radians),
+        };
         let node = IpcNode::new("camera_proc_sim", StreamSettings::from_config(&config.ipc))
             .map_err(|e| e.to_string())?;
         let cable = node
@@ -48,6 +57,7 @@ impl SimSource {
             _node: node,
             cable,
             camera,
+            marker: config.camera.sim_marker,
             latest: None,
             appearance: None,
             frame_index: 0,
@@ -126,6 +136,11 @@ impl FrameSource for SimSource {
         sim::render(&scene, appearance, &self.camera, self.frame_index, pixels).map_err(|e| {
             SourceError::Skipped(format!("cable state {} not rendered: {e}", state.seq))
         })?;
+        if self.marker
+            && let Some(marker) = state.grippers[0].as_ref().and_then(MarkerPose::on_tool)
+        {
+            sim::marker::draw(&marker, &self.camera, pixels);
+        }
         self.frame_index += 1;
         Ok(capture)
     }

@@ -35,6 +35,7 @@ pub fn node_deletion_command(points: &[Point], radius: f64, command_id: u64) -> 
         dy_m: d[1],
         dtheta_rad: 0.0,
         grasp: 1,
+        z_m: 0.0,
     };
     Some(ArmCommand {
         command_id,

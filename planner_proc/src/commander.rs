@@ -30,7 +30,7 @@ pub struct Commander {
 
 impl Commander {
     pub fn new(config: &StackConfig) -> Self {
-        let calibration = config.calibration.clone();
+        let calibration = config.table_map.clone();
         let gripper_px = [0, 1].map(|i| {
             let h = config.arm.home_m[i];
             calibration
@@ -117,6 +117,7 @@ impl Commander {
             dy_m: ey - y,
             dtheta_rad: dtheta,
             grasp: a.grasp as u32,
+            z_m: 0.0,
         })
     }
 

@@ -78,6 +78,7 @@ fn grasp(x: f64, y: f64, theta_deg: f64, dx: f64, dy: f64) -> ArmAction {
         dy_m: dy,
         dtheta_rad: 0.0,
         grasp: 1,
+        z_m: 0.0,
     }
 }
 

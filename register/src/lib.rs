@@ -15,6 +15,37 @@ use opencv::prelude::*;
 /// The marker the registration looks for (as `sim::marker` prints it on the simulated tool).
 pub const MARKER_ID: i32 = 0;
 
+/// Where PSM1 shows its marker (`PrimitiveKind::ShowMarker`), table frame: the tip at
+/// (x, y, z), metres (z above the table), with the jaws along theta, radians. Spread over the
+/// camera's view (right of its centre: the marker stands out up the shaft, which leans towards
+/// PSM1's side, the left), at two heights and turned both ways. The tool leans only as for a
+/// grasp, so its rotations differ little; the heights tell the camera's turn from its shift
+/// (at one height the fit was 2.3-2.5 mm and 0.25 degrees off, along the image's x and about
+/// its y; at two, 0.7 mm and 0.05 degrees).
+pub const TARGETS: [[f64; 4]; 18] = {
+    const T: f64 = 70.0 * std::f64::consts::PI / 180.0;
+    [
+        [0.0, -0.04, 0.05, -T],
+        [0.0, -0.04, 0.05, 0.0],
+        [0.0, -0.04, 0.05, T],
+        [0.0, 0.04, 0.02, -T],
+        [0.0, 0.04, 0.02, 0.0],
+        [0.0, 0.04, 0.02, T],
+        [0.03, -0.04, 0.02, -T],
+        [0.03, -0.04, 0.02, 0.0],
+        [0.03, -0.04, 0.02, T],
+        [0.03, 0.04, 0.05, -T],
+        [0.03, 0.04, 0.05, 0.0],
+        [0.03, 0.04, 0.05, T],
+        [0.06, -0.04, 0.05, -T],
+        [0.06, -0.04, 0.05, 0.0],
+        [0.06, -0.04, 0.05, T],
+        [0.06, 0.04, 0.02, -T],
+        [0.06, 0.04, 0.02, 0.0],
+        [0.06, 0.04, 0.02, T],
+    ]
+};
+
 #[derive(Debug, thiserror::Error)]
 pub enum RegisterError {
     #[error("the image is {got} bytes, not {width}x{height} RGB")]

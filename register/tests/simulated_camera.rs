@@ -174,3 +174,66 @@ fn an_image_without_the_marker_says_so() {
         Err(register::RegisterError::ImageSize { .. })
     ));
 }
+
+/// The registration `register` runs, with the arm's own poses: PSM1's tool at each of
+/// [`register::TARGETS`] as the workcell's kinematics puts it (forward kinematics of the joints
+/// the inverse gives, as arm_proc reports them), seen by the stack's simulated camera moved
+/// 1 cm and turned 2 degrees. The poses lean only as a grasp does, so this is the harder set.
+#[test]
+fn the_arms_registration_poses_recover_the_moved_camera() {
+    let config = stack_config::StackConfig::defaults().unwrap();
+    let cell = dvrk::kinematics::Workcell::new(&dvrk::kinematics::WorkcellGeometry {
+        rcm_m: config.arm.rcm_m,
+        base_yaw_deg: config.arm.base_yaw_deg,
+        home_m: config.arm.home_m,
+        approach_tilt_deg: config.arm.approach_tilt_deg,
+    })
+    .unwrap();
+    let mut camera = calibration::sim_camera::camera_from_calibration(&config.calibration).unwrap();
+    camera.pose = moved_camera().pose;
+    let intrinsics = Intrinsics {
+        focal_px: config.calibration_points.focal_px,
+        principal: config.calibration_points.principal_px,
+        width: 640,
+        height: 480,
+    };
+    let mut observations = vec![];
+    let mut seed = cell.home_joints[0];
+    for [x, y, z, theta] in register::TARGETS {
+        let target = cell.tool_pose(0, x, y, z, theta);
+        seed = cell.solve(0, &target, &seed).unwrap();
+        let pose = cell.mounts[0].forward(&seed);
+        let rgb = image(&camera, &pose);
+        let corners = detect_marker(&rgb, &intrinsics)
+            .unwrap_or_else(|e| panic!("{e} at ({x}, {y}, {z}, {theta})"));
+        observations.push(register::Observation {
+            gripper_in_base: pose,
+            corners,
+        });
+    }
+    let fit = register::register(&observations, MARKER_SIDE_M, &intrinsics).unwrap();
+    let r = camera.rotation_in_table();
+    let truth = Isometry3::from_parts(
+        Translation3::from(Vector3::from(camera.centre())),
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_fn(
+            |i, j| r[i][j],
+        ))),
+    );
+    let moved_mm = (fit.camera_in_base.translation.vector - truth.translation.vector).norm() * 1e3;
+    let turned_deg = fit
+        .camera_in_base
+        .rotation
+        .angle_to(&truth.rotation)
+        .to_degrees();
+    eprintln!(
+        "{} poses: {:.3} px RMS, recovered within {moved_mm:.2} mm and {turned_deg:.3} deg (off by {:?}; focal {} principal {:?})",
+        fit.poses,
+        fit.rms_px,
+        (fit.camera_in_base.translation.vector - truth.translation.vector) * 1e3,
+        camera.focal_px,
+        camera.principal
+    );
+    assert!(fit.rms_px <= 1.0);
+    assert!(moved_mm <= 2.0, "{moved_mm} mm");
+    assert!(turned_deg <= 0.5, "{turned_deg} deg");
+}

@@ -21,6 +21,7 @@ pub fn node_deletion_actions(y: f64, theta: f64, dx: f64) -> [ArmAction; 2] {
         dy_m: 0.0,
         dtheta_rad: 0.0,
         grasp: 1,
+        z_m: 0.0,
     };
     let hold = ArmAction {
         x_m: 0.02,
@@ -59,6 +60,7 @@ pub fn action(
         dy_m: dy,
         dtheta_rad: dtheta_deg.to_radians(),
         grasp,
+        z_m: 0.0,
     }
 }
 

@@ -72,6 +72,8 @@ fn arm_action() -> impl Strategy<Value = ArmAction> {
             dy_m: if hold { 0.0 } else { v[4] },
             dtheta_rad: v[5],
             grasp,
+            // A ShowMarker's height: as wild as the rest.
+            z_m: v[3],
         })
 }
 
@@ -132,6 +134,10 @@ fn check_arm_command(c: &ArmCommand, bounds: &TableBounds) {
                 assert!(a.active <= 1 && a.grasp <= 1);
                 if a.active == 1 {
                     assert!(a.is_finite());
+                    if kind == PrimitiveKind::ShowMarker {
+                        let (low, high) = bus::messages::SHOW_MARKER_HEIGHT_M;
+                        assert!((low..=high).contains(&a.z_m));
+                    }
                     assert!(bounds.contains(a.x_m, a.y_m));
                     assert!(bounds.contains(a.x_m + a.dx_m, a.y_m + a.dy_m));
                 }
@@ -162,6 +168,19 @@ fn check_arm_command(c: &ArmCommand, bounds: &TableBounds) {
         }) => {
             assert_eq!(command_id, c.command_id);
             assert!(!bounds.contains(x, y));
+        }
+        Err(CommandRejection::BadHeight {
+            command_id,
+            side,
+            z_m,
+        }) => {
+            assert_eq!(command_id, c.command_id);
+            assert_eq!(c.primitive, PrimitiveKind::ShowMarker.code());
+            assert_eq!(z_m.to_bits(), side_of(side).z_m.to_bits());
+            assert!(
+                !(bus::messages::SHOW_MARKER_HEIGHT_M.0..=bus::messages::SHOW_MARKER_HEIGHT_M.1)
+                    .contains(&z_m)
+            );
         }
     }
 }

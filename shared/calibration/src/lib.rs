@@ -29,6 +29,34 @@ pub enum CalibrationError {
     Degenerate,
     #[error("the pixel {0:?} maps to infinity under this calibration")]
     AtInfinity([f64; 2]),
+    #[error("the table point {0:?} lies behind the registered camera")]
+    BehindCamera([f64; 2]),
+}
+
+/// A registered camera (what `register` found): a pinhole with its intrinsics, its centre and
+/// its axes (x along image u, y along v, z its optical axis) in the table frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pinhole {
+    pub focal_px: f64,
+    pub principal: [f64; 2],
+    pub centre: [f64; 3],
+    /// The camera's axes in the table frame, as a rotation vector (axis times angle, rad).
+    pub rotation: [f64; 3],
+}
+
+impl Pinhole {
+    /// The pixel of table point `p`; None behind the camera.
+    pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
+        let r = nalgebra::Rotation3::new(Vector3::from(self.rotation));
+        let q = r.inverse() * (Vector3::from(p) - Vector3::from(self.centre));
+        if q.z <= 1e-9 {
+            return None;
+        }
+        Some([
+            self.principal[0] + self.focal_px * q.x / q.z,
+            self.principal[1] + self.focal_px * q.y / q.z,
+        ])
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -115,6 +143,26 @@ impl Calibration {
     }
 }
 
+impl Calibration {
+    /// The pixel <-> table map of a registered camera at the table plane: a plane seen through
+    /// a pinhole is a homography, fitted exactly from the camera's pixels of `table` points.
+    pub fn from_pinhole(
+        camera: &Pinhole,
+        table: &[[f64; 2]],
+        table_height_m: f64,
+    ) -> Result<Self, CalibrationError> {
+        let pixels = table
+            .iter()
+            .map(|t| {
+                camera
+                    .project([t[0], t[1], table_height_m])
+                    .ok_or(CalibrationError::BehindCamera(*t))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::fit(&pixels, table, table_height_m)
+    }
+}
+
 fn apply(h: &Matrix3<f64>, a: f64, b: f64) -> Option<[f64; 2]> {
     let p = h * Vector3::new(a, b, 1.0);
     if p.z.abs() < 1e-12 || !p.z.is_finite() {
@@ -178,6 +226,48 @@ fn dlt(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>, CalibrationEr
 
 #[cfg(test)]
 mod tests {
+    /// The simulated camera's default pose (0.6 m over the table centre, looking down, image u
+    /// along +x, v along -y) gives the default calibration's map; the camera moved 1 cm along
+    /// x moves every table point's pixel by 1 cm's worth.
+    #[test]
+    fn a_registered_pinhole_maps_the_table_as_its_camera_sees_it() {
+        let table = [
+            [-0.1, 0.08],
+            [0.1, 0.08],
+            [0.1, -0.08],
+            [-0.1, -0.08],
+            [0.0, 0.0],
+        ];
+        let down = Pinhole {
+            focal_px: 1600.0,
+            principal: [320.0, 240.0],
+            centre: [0.0, 0.0, 0.6],
+            rotation: [std::f64::consts::PI, 0.0, 0.0],
+        };
+        let map = Calibration::from_pinhole(&down, &table, 0.0).unwrap();
+        assert!(map.rms_error_px < 1e-6);
+        let p = map.pixel_to_table(0.0, 0.0).unwrap();
+        assert!(
+            (p.x + 0.12).abs() < 1e-9 && (p.y - 0.09).abs() < 1e-9,
+            "{p:?}"
+        );
+        let moved = Pinhole {
+            centre: [0.01, 0.0, 0.6],
+            ..down
+        };
+        let map = Calibration::from_pinhole(&moved, &table, 0.0).unwrap();
+        let p = map.pixel_to_table(320.0, 240.0).unwrap();
+        assert!((p.x - 0.01).abs() < 1e-9 && p.y.abs() < 1e-9, "{p:?}");
+        let up = Pinhole {
+            rotation: [0.0; 3],
+            ..down
+        };
+        assert_eq!(
+            Calibration::from_pinhole(&up, &table, 0.0),
+            Err(CalibrationError::BehindCamera(table[0]))
+        );
+    }
+
     use super::*;
 
     /// A camera looking down with a slight tilt: a true perspective homography.

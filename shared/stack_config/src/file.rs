@@ -89,6 +89,9 @@ pub struct Camera {
     pub replay_topic: String,
     pub replay_loop: bool,
     pub device_index: Int,
+    pub sim_offset_m: Vec<Num>,
+    pub sim_tilt_deg: Vec<Num>,
+    pub sim_marker: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -227,4 +230,19 @@ pub struct Calibration {
     pub max_rms_error_px: Num,
     pub pixel_points: Vec<Vec<Num>>,
     pub table_points: Vec<Vec<Num>>,
+    pub file: String,
+    pub focal_px: Num,
+    pub principal_px: Vec<Num>,
+}
+
+/// The `[registration]` table of the file `calibration.file` names (written by `register`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Registration {
+    pub poses: Int,
+    pub rms_px: Num,
+    pub focal_px: Num,
+    pub principal_px: Vec<Num>,
+    pub camera_in_table_m: Vec<Num>,
+    pub camera_rotation_rad: Vec<Num>,
 }

@@ -16,6 +16,7 @@ pub mod cli;
 mod file;
 mod reach;
 mod read;
+pub mod registration;
 mod rules;
 
 pub use bus::ipc::IpcConfig;
@@ -176,6 +177,14 @@ pub struct CameraConfig {
     pub replay_topic: String,
     pub replay_loop: bool,
     pub device_index: u32,
+    /// Simulation only: where the simulated camera stands against the one `calibration`'s
+    /// pairs describe (metres, table frame) and how it is turned (a rotation vector in the
+    /// camera's own frame, degrees): the truth a registration must find. The stack's map stays the pairs' unless a
+    /// registration is included.
+    pub sim_offset_m: [f64; 3],
+    pub sim_tilt_deg: [f64; 3],
+    /// Simulation only: the registration marker drawn on PSM1's tool.
+    pub sim_marker: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -316,6 +325,20 @@ pub struct CalibrationConfig {
     pub max_rms_error_px: f64,
     pub pixel_points: Vec<[f64; 2]>,
     pub table_points: Vec<[f64; 2]>,
+    /// The registration `register` wrote, included (a path from the working directory, as
+    /// `perception.models_dir`); empty: none, the pairs give the map.
+    pub file: String,
+    /// The camera's intrinsics (its own calibration): what `register` takes as known.
+    pub focal_px: f64,
+    pub principal_px: [f64; 2],
+}
+
+/// A camera registration as `register` wrote it (`calibration.file`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Registration {
+    pub poses: u32,
+    pub rms_px: f64,
+    pub camera: calibration::Pinhole,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -331,8 +354,13 @@ pub struct StackConfig {
     pub record: RecordConfig,
     pub workspace: WorkspaceConfig,
     pub calibration_points: CalibrationConfig,
-    /// Fitted from `calibration_points` during validation.
+    /// Fitted from `calibration_points` during validation: the simulated camera's model, and
+    /// the stack's map when no registration is included.
     pub calibration: Calibration,
+    /// The registration `calibration.file` names, when it names one.
+    pub registration: Option<Registration>,
+    /// The pixel <-> table map the stack plans with: the registration's, else `calibration`.
+    pub table_map: Calibration,
     /// `planner.dry_run` (or `--dry-run`): the stack perceives and plans on the live camera and
     /// the robot's measurements, journals every command it would send, and arm_proc answers
     /// each without streaming a goal. Kept out of [`PlannerConfig`]: it moves no simulated
@@ -409,6 +437,9 @@ impl StackConfig {
             replay_topic: f.replay_topic,
             replay_loop: f.replay_loop,
             device_index: check!(s.int(f.device_index, 0, 63)),
+            sim_offset_m: check!(s.coords(f.sim_offset_m, 0.2)),
+            sim_tilt_deg: check!(s.coords(f.sim_tilt_deg, 30.0)),
+            sim_marker: f.sim_marker,
         };
 
         let f: file::Perception = doc.section("perception")?;
@@ -635,6 +666,9 @@ impl StackConfig {
             max_rms_error_px: check!(s.float(f.max_rms_error_px, 0.0, 100.0)),
             pixel_points: check!(s.points(f.pixel_points)),
             table_points: check!(s.points(f.table_points)),
+            file: f.file,
+            focal_px: check!(s.float(f.focal_px, 1.0, 1e6)),
+            principal_px: check!(s.coords(f.principal_px, 1e5)),
         };
         let c = &calibration_points;
         let calibration = Calibration::fit(&c.pixel_points, &c.table_points, c.table_height_m)
@@ -657,6 +691,30 @@ impl StackConfig {
         }
         doc.finish()?;
 
+        let registration = match calibration_points.file.as_str() {
+            "" => None,
+            path => Some(registration::load(
+                path,
+                calibration_points.max_rms_error_px,
+            )?),
+        };
+        let table_map = match &registration {
+            None => calibration.clone(),
+            Some(r) => Calibration::from_pinhole(
+                &r.camera,
+                &calibration_points.table_points,
+                calibration_points.table_height_m,
+            )
+            .map_err(|e| {
+                ConfigError::new(
+                    ConfigErrorKind::Inconsistent,
+                    "calibration.file",
+                    &calibration_points.file,
+                    e,
+                )
+            })?,
+        };
+
         // The box must lie in the camera's view: the planner sees the whole cable only then.
         let corners = [
             ("workspace.table_x_min_m", t.x_min, t.y_min),
@@ -665,7 +723,7 @@ impl StackConfig {
             ("workspace.table_x_max_m", t.x_max, t.y_max),
         ];
         for (key, x, y) in corners {
-            let in_view = calibration.table_to_pixel(x, y).is_some_and(|[u, v]| {
+            let in_view = table_map.table_to_pixel(x, y).is_some_and(|[u, v]| {
                 (0.0..=FRAME_WIDTH as f64).contains(&u) && (0.0..=FRAME_HEIGHT as f64).contains(&v)
             });
             if !in_view {
@@ -692,7 +750,7 @@ impl StackConfig {
             ("workspace.w_c_px", workspace.w_c),
             ("workspace.w_r_px", workspace.w_r),
         ] {
-            let on_table = calibration
+            let on_table = table_map
                 .pixel_to_table(p.x as f64, p.y as f64)
                 .map_err(|e| {
                     ConfigError::new(ConfigErrorKind::Inconsistent, key, fmt_point(p), e)
@@ -723,6 +781,8 @@ impl StackConfig {
             workspace,
             calibration_points,
             calibration,
+            registration,
+            table_map,
             dry_run,
             crtk,
         })

@@ -22,6 +22,10 @@ wire_enum! {
         WedgedRecoveryRetreat = 7,
         /// Clears a latched fault; the arm starts again from its measured joints.
         ResetFault = 8,
+        /// Camera registration: each active arm's tool tip to (x, y) at z above the table,
+        /// leaning as for a grasp there with the jaws open along theta, and held there so the
+        /// camera sees the marker on it (dx, dy, dtheta and grasp unused).
+        ShowMarker = 9,
     }
 }
 
@@ -48,7 +52,14 @@ pub struct ArmAction {
     pub dy_m: f64,
     pub dtheta_rad: f64,
     pub grasp: u32,
+    /// ShowMarker only: the tip's height above the table, metres, within
+    /// [`SHOW_MARKER_HEIGHT_M`] (the other primitives grasp at `arm.grasp_height_m`).
+    pub z_m: f64,
 }
+
+/// The heights a ShowMarker may hold a tool at, metres above the table: clear of the cable,
+/// within the camera's view.
+pub const SHOW_MARKER_HEIGHT_M: (f64, f64) = (0.01, 0.08);
 
 impl ArmAction {
     pub fn is_finite(&self) -> bool {
@@ -59,6 +70,7 @@ impl ArmAction {
             self.dx_m,
             self.dy_m,
             self.dtheta_rad,
+            self.z_m,
         ]
         .iter()
         .all(|v| v.is_finite())
@@ -124,6 +136,16 @@ pub enum CommandRejection {
         x: f64,
         y: f64,
     },
+    #[error(
+        "command {command_id}: {side:?} ShowMarker height {z_m:.4} m is outside [{}, {}] m",
+        SHOW_MARKER_HEIGHT_M.0,
+        SHOW_MARKER_HEIGHT_M.1
+    )]
+    BadHeight {
+        command_id: u64,
+        side: ArmSide,
+        z_m: f64,
+    },
 }
 
 impl ArmCommand {
@@ -158,6 +180,15 @@ impl ArmCommand {
                 return Err(CommandRejection::NotFinite {
                     command_id,
                     side: *side,
+                });
+            }
+            if kind == PrimitiveKind::ShowMarker
+                && !(SHOW_MARKER_HEIGHT_M.0..=SHOW_MARKER_HEIGHT_M.1).contains(&a.z_m)
+            {
+                return Err(CommandRejection::BadHeight {
+                    command_id,
+                    side: *side,
+                    z_m: a.z_m,
                 });
             }
             let points = [
@@ -221,7 +252,8 @@ wire_enum! {
         NoRejection = 0,
         /// The command itself is invalid: an unknown primitive, a NaN, a bad flag.
         Invalid = 1,
-        /// A grasp or release point outside the table workspace.
+        /// A grasp or release point outside the table workspace (or a ShowMarker's height
+        /// outside its range).
         OutsideWorkspace = 2,
         /// Issued too long ago.
         Stale = 3,
@@ -242,7 +274,9 @@ impl CommandRejection {
     /// The kind of refusal this is.
     pub fn kind(&self) -> RejectionKind {
         match self {
-            CommandRejection::OutsideWorkspace { .. } => RejectionKind::OutsideWorkspace,
+            CommandRejection::OutsideWorkspace { .. } | CommandRejection::BadHeight { .. } => {
+                RejectionKind::OutsideWorkspace
+            }
             CommandRejection::UnknownPrimitive { .. }
             | CommandRejection::NotFinite { .. }
             | CommandRejection::BadFlag { .. } => RejectionKind::Invalid,
@@ -382,6 +416,7 @@ mod tests {
             dy_m: 0.0,
             dtheta_rad: 0.0,
             grasp: 1,
+            z_m: 0.0,
         };
         let hold = ArmAction {
             x_m: 0.02,
