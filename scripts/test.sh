@@ -164,6 +164,7 @@ dependency_cuts() {
   refuse_dependency arm_proc world
   refuse_dependency opencv planner_proc
   refuse_dependency sim camera_proc --no-default-features
+  refuse_dependency sim register --no-default-features
   # The robot build's unit tests (clippy-driver lints it too). It compiles camera_proc and some
   # of its dependencies again, with other features.
   cargo test -p camera_proc --no-default-features --lib
@@ -180,7 +181,7 @@ step "a recorded episode: record_proc SIGKILLed mid-episode and restarted, the s
 recorded_episode
 step "the live view: a Foxglove WebSocket client subscribes to the frames and decodes one"
 live_view
-step "dependency direction (the world never uses the controller, the planner no OpenCV, a robot camera no simulator)"
+step "dependency direction (the world never uses the controller, the planner no OpenCV, a robot camera or registration no simulator)"
 dependency_cuts
 step "no iceoryx2 file of a test namespace left behind"
 LEFT="$(test_namespace_files)"

@@ -7,4 +7,5 @@ mod common;
 mod launcher;
 mod no_cable;
 mod planner_kill;
+mod register;
 mod systemd_units;

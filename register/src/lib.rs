@@ -8,6 +8,8 @@
 //! The intrinsics (focal length, principal point) are the camera's own calibration and are
 //! taken as known; this finds the extrinsics.
 
+pub mod session;
+
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use opencv::core::{Mat, Point2f, Point3f, Vector};
 use opencv::prelude::*;
@@ -424,6 +426,28 @@ pub fn register(
         rms_px: (r.norm_squared() / (r.len() / 2) as f64).sqrt(),
         poses: observations.len(),
     })
+}
+
+/// How far a registration lies from the simulated camera it registered (the pairs' camera,
+/// moved by `camera.sim_offset_m` and `camera.sim_tilt_deg`, as camera_proc renders it):
+/// millimetres between the centres, degrees between the rotations.
+#[cfg(feature = "sim")]
+pub fn off_the_simulated_camera(
+    config: &stack_config::StackConfig,
+    registration: &stack_config::Registration,
+) -> Result<(f64, f64), calibration::sim_camera::SimCameraError> {
+    let mut camera = calibration::sim_camera::camera_from_calibration(&config.calibration)?;
+    camera.pose = sim::camera::CameraPose {
+        offset_m: config.camera.sim_offset_m,
+        tilt_rad: config.camera.sim_tilt_deg.map(f64::to_radians),
+    };
+    let r = camera.rotation_in_table();
+    let truth = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_fn(|i, j| r[i][j]),
+    ));
+    let found = UnitQuaternion::from_scaled_axis(Vector3::from(registration.camera.rotation));
+    let moved = Vector3::from(registration.camera.centre) - Vector3::from(camera.centre());
+    Ok((moved.norm() * 1e3, found.angle_to(&truth).to_degrees()))
 }
 
 #[cfg(test)]

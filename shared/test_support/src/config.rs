@@ -52,6 +52,12 @@ impl TestConfig {
         self
     }
 
+    /// Sets `key` to an array of numbers (a coordinate, say).
+    pub fn set_numbers(self, key: &str, numbers: &[f64]) -> Self {
+        let array: toml_edit::Array = numbers.iter().copied().collect();
+        self.set(key, array)
+    }
+
     /// The PSMs' streamer ports on loopback (`arm.left_listen`, `arm.right_listen`): each test
     /// that runs a robot link has its own.
     pub fn ports(self, ports: [u16; 2]) -> Self {
