@@ -5,6 +5,12 @@
 #   - with --training: a Python virtual environment in .deps/venv with the pinned training
 #     packages of training/requirements.txt (PyTorch, ONNX, ONNX Runtime), from PyPI
 # Nothing is downloaded from anywhere but the package registries.
+#
+# .deps/ is shared by every clone of this machine's user: in a clone without one it is a link to
+# $UNTANGLE_DEPS (default ~/.cache/untangle/deps), so a fresh clone (CI's, say) finds PyTorch
+# installed rather than downloading and unpacking 5.6 GB again, as cargo finds its registry in
+# ~/.cargo. What is there is checked as before (the ONNX Runtime version, the requirements'
+# digest) and installed again when it differs. A clone whose .deps is a folder of its own keeps it.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -13,6 +19,23 @@ DEPS="$ROOT/.deps"
 ORT_DIR="$DEPS/onnxruntime"
 
 log() { echo "[setup] $*"; }
+
+link_shared_deps() {
+  local shared="${UNTANGLE_DEPS:-${XDG_CACHE_HOME:-$HOME/.cache}/untangle/deps}"
+  if [ -L "$DEPS" ]; then
+    mkdir -p "$(readlink "$DEPS")"
+  elif [ ! -e "$DEPS" ]; then
+    mkdir -p "$shared"
+    ln -s "$shared" "$DEPS"
+    log ".deps -> $shared (shared by this machine's clones)"
+  fi
+}
+
+# One setup at a time installs into the shared folder (two clones set up side by side).
+lock_deps() {
+  exec 9> "$(readlink -f "$DEPS")/.setup.lock"
+  flock 9
+}
 
 as_root() {
   if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi
@@ -76,7 +99,9 @@ warn_if_short_of_disk() {
 }
 
 install_training_python() {
-  local venv="$DEPS/venv"
+  # By its real path: a venv records where it was made, and the link's clone may go.
+  local venv
+  venv="$(readlink -f "$DEPS")/venv"
   local req="$ROOT/training/requirements.txt"
   local stamp="$venv/.requirements.sha256"
   local want
@@ -103,6 +128,8 @@ for arg in "$@"; do
 done
 
 install_apt_packages
+link_shared_deps
+lock_deps
 install_onnxruntime
 if [ "$TRAINING" -eq 1 ]; then install_training_python; fi
 log "done (ORT_DYLIB_PATH=$ORT_DIR/libonnxruntime.so)"

@@ -4,8 +4,8 @@
 //! ground-truth "untangled" check after the Reidemeister move and two Node Deletions (on
 //! generator 4 the Reidemeister move alone unties seed 2).
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
 
 use std::path::Path;
 
@@ -33,12 +33,43 @@ fn oracle_tier_1_seed_103(config: &StackConfig, run_dir: &Path) -> TrialResult {
     .unwrap()
 }
 
-#[test]
-fn oracle_tier_1_seed_103_ends_untangled_and_the_simulator_agrees() {
+/// The trial and its journal.
+type Journaled = (TrialResult, Vec<Record>);
+
+/// The trial in a scratch run folder, and its journal read back.
+fn journaled_trial(name: &str) -> Journaled {
     let config = StackConfig::defaults().unwrap();
-    let scratch = test_support::temp_dir("oracle_trial");
+    let scratch = test_support::temp_dir(name);
     let run_dir = scratch.path().join("run");
     let r = oracle_tier_1_seed_103(&config, &run_dir);
+    (r, read(&run_dir.join("journal.jsonl")).unwrap())
+}
+
+/// The trial on an unloaded machine, run once for the two tests that look at it (21 s at
+/// opt-level 0; the starved-machine test ran it a second time).
+fn trial_alone() -> &'static Journaled {
+    static ALONE: OnceLock<Journaled> = OnceLock::new();
+    ALONE.get_or_init(|| journaled_trial("oracle_alone"))
+}
+
+/// What the trial sent, without the issue times (the machine's; what was sent is the trial's).
+fn sent(records: &[Record]) -> Vec<String> {
+    records
+        .iter()
+        .filter_map(|record| match record {
+            Record::Sent { command, .. } => {
+                let mut command = command.clone();
+                command.issued_ns = 0;
+                Some(format!("{command:?}"))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn oracle_tier_1_seed_103_ends_untangled_and_the_simulator_agrees() {
+    let (r, records) = trial_alone();
     assert_eq!(r.ending, Ending::Untangled, "{r:?}");
     assert!(r.success, "the simulator disagrees: {r:?}");
     assert!(r.clean_success, "{r:?}");
@@ -47,7 +78,6 @@ fn oracle_tier_1_seed_103_ends_untangled_and_the_simulator_agrees() {
 
     // The planner journaled it as it journals a learned policy's episode: the Reidemeister move
     // first, planned from the oracle's endpoints, and the end.
-    let records = read(&run_dir.join("journal.jsonl")).unwrap();
     match &records[1] {
         Record::Sent { command, .. } => assert_eq!(command.primitive, "Reidemeister"),
         other => panic!("{other:?}"),
@@ -71,26 +101,8 @@ fn a_learned_policy_without_models_is_refused() {
 /// same way (a wall-clock budget once ended such trials "no outcome from the arm in time").
 #[test]
 fn a_trial_on_a_starved_machine_takes_the_same_steps() {
-    let config = StackConfig::defaults().unwrap();
-    let trial = |name: &str| {
-        let scratch = test_support::temp_dir(name);
-        let run_dir = scratch.path().join("run");
-        let r = oracle_tier_1_seed_103(&config, &run_dir);
-        let sent: Vec<String> = read(&run_dir.join("journal.jsonl"))
-            .unwrap()
-            .into_iter()
-            .filter_map(|record| match record {
-                // When it was sent is the machine's; what was sent is the trial's.
-                Record::Sent { mut command, .. } => {
-                    command.issued_ns = 0;
-                    Some(format!("{command:?}"))
-                }
-                _ => None,
-            })
-            .collect();
-        (r, sent)
-    };
-    let (alone, alone_sent) = trial("oracle_alone");
+    let (alone, alone_records) = trial_alone();
+    let alone_sent = sent(alone_records);
 
     let stop = Arc::new(AtomicBool::new(false));
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
@@ -105,7 +117,8 @@ fn a_trial_on_a_starved_machine_takes_the_same_steps() {
             })
         })
         .collect();
-    let (starved, starved_sent) = trial("oracle_starved");
+    let (starved, starved_records) = journaled_trial("oracle_starved");
+    let starved_sent = sent(&starved_records);
     stop.store(true, Ordering::Relaxed);
     for h in hogs {
         h.join().unwrap();
