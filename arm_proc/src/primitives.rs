@@ -187,19 +187,8 @@ impl PrimitivePlanner {
             let mut tips = [[0.0; 3]; 2];
             for (side, side_phases) in phases.iter().enumerate() {
                 let target = side_phases[k];
-                next.joints[side] = self
-                    .workcell
-                    .solve(side, &target.pose, &current.joints[side])
-                    .map_err(|error| PlanError::Unreachable {
-                        command_id: command.command_id,
-                        side: if side == 0 {
-                            ArmSide::Left
-                        } else {
-                            ArmSide::Right
-                        },
-                        waypoint: PHASE_NAMES[k],
-                        error,
-                    })?;
+                next.joints[side] =
+                    self.solve(command, side, &target.pose, &current, PHASE_NAMES[k])?;
                 next.jaws[side] = target.jaw;
                 let t = target.pose.translation.vector;
                 tips[side] = [t.x, t.y, t.z];
@@ -225,6 +214,30 @@ impl PrimitivePlanner {
         Ok(plan)
     }
 
+    /// Joints of arm `side` for `pose`, from `current`; a pose out of reach refuses `command`,
+    /// naming the waypoint.
+    fn solve(
+        &self,
+        command: &ArmCommand,
+        side: usize,
+        pose: &Isometry3<f64>,
+        current: &DualPose,
+        waypoint: &'static str,
+    ) -> Result<dvrk::kinematics::Joints, PlanError> {
+        self.workcell
+            .solve(side, pose, &current.joints[side])
+            .map_err(|error| PlanError::Unreachable {
+                command_id: command.command_id,
+                side: if side == 0 {
+                    ArmSide::Left
+                } else {
+                    ArmSide::Right
+                },
+                waypoint,
+                error,
+            })
+    }
+
     /// ShowMarker: each active arm's tool drawn back, swung at home's insertion, then inserted
     /// to its pose at (x, y, z), where the plan ends and the arm holds; an arm not active goes
     /// (or stays) home.
@@ -246,19 +259,7 @@ impl PrimitivePlanner {
             } else {
                 self.workcell.home_poses[side]
             };
-            shown.joints[side] = self
-                .workcell
-                .solve(side, &pose, &current.joints[side])
-                .map_err(|error| PlanError::Unreachable {
-                    command_id: command.command_id,
-                    side: if side == 0 {
-                        ArmSide::Left
-                    } else {
-                        ArmSide::Right
-                    },
-                    waypoint: "marker shown",
-                    error,
-                })?;
+            shown.joints[side] = self.solve(command, side, &pose, &current, "marker shown")?;
             shown.jaws[side] = self.jaw_open;
             let t = pose.translation.vector;
             tips[side] = [t.x, t.y, t.z];

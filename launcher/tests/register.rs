@@ -40,14 +40,28 @@ fn stack_for_registration(
     (launcher, config, file)
 }
 
-fn register(config: &std::path::Path, out: &std::path::Path) -> std::process::Output {
-    Command::new(built_binaries(&BINARIES).join("register"))
+/// `register` run on the stack of `config`, writing into a scratch folder: its exit status,
+/// what it said, and where it was to write (the folder lives as long as the returned guard).
+fn register(
+    namespace: &str,
+    config: &std::path::Path,
+) -> (
+    std::process::ExitStatus,
+    String,
+    std::path::PathBuf,
+    test_support::TempDir,
+) {
+    let dir = test_support::temp_dir(namespace);
+    let out = dir.path().join("registration.toml");
+    let run = Command::new(built_binaries(&BINARIES).join("register"))
         .arg("--config")
         .arg(config)
         .arg("--out")
-        .arg(out)
+        .arg(&out)
         .output()
-        .expect("run register")
+        .expect("run register");
+    let said = String::from_utf8_lossy(&run.stderr).into_owned();
+    (run.status, said, out, dir)
 }
 
 /// Its own command (`scripts/register_sim.sh` runs the same registration, and the main job on
@@ -59,11 +73,8 @@ fn register_finds_the_moved_simulated_camera() {
     let namespace = "t_register";
     let _cleanup = bus::ipc::NamespaceCleanup(namespace.into());
     let (_stack, config, file) = stack_for_registration(namespace, [48281, 48282], true);
-    let dir = test_support::temp_dir(namespace);
-    let out = dir.path().join("registration.toml");
-    let run = register(file.path(), &out);
-    let said = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "register: {:?}\n{said}", run.status);
+    let (status, said, out, _dir) = register(namespace, file.path());
+    assert!(status.success(), "register: {status:?}\n{said}");
     assert!(
         said.contains("registered over 18 poses (0 without the marker)"),
         "{said}"
@@ -100,11 +111,8 @@ fn without_the_marker_register_says_so_and_writes_nothing() {
     let namespace = "t_register_no_marker";
     let _cleanup = bus::ipc::NamespaceCleanup(namespace.into());
     let (_stack, _config, file) = stack_for_registration(namespace, [48283, 48284], false);
-    let dir = test_support::temp_dir(namespace);
-    let out = dir.path().join("registration.toml");
-    let run = register(file.path(), &out);
-    let said = String::from_utf8_lossy(&run.stderr);
-    assert_eq!(run.status.code(), Some(1), "{said}");
+    let (status, said, out, _dir) = register(namespace, file.path());
+    assert_eq!(status.code(), Some(1), "{said}");
     assert!(
         said.contains("the marker was found at 0 of 3 poses"),
         "{said}"
