@@ -57,8 +57,8 @@ pub struct ArmChannel {
     pub counters: Counters,
     /// When the link's thread last sent this arm a goal (0: never).
     pub goal_sent_ns: AtomicU64,
-    /// A longer gap in the goals than this ([`UNHEARD_AFTER_PERIODS`] stream periods) leaves
-    /// the robot unheard: see [`ArmChannel::unheard`].
+    /// A longer gap in the goals than this ([`UNHEARD_AFTER_PERIODS`] stream periods, at least
+    /// twice [`PAUSE_AFTER_NS`]) leaves the robot unheard: see [`ArmChannel::unheard`].
     pub unheard_after_ns: u64,
     /// Set by the loop after a ResetFault: forget the plausibility reference.
     pub forget_reference: AtomicBool,
@@ -80,7 +80,11 @@ impl ArmChannel {
             setpoint: AtomicCell::default(),
             counters: Counters::default(),
             goal_sent_ns: AtomicU64::new(0),
-            unheard_after_ns: UNHEARD_AFTER_PERIODS.saturating_mul(stream_period_ns),
+            // Never under two pause thresholds: a measurement fresh enough to restart from is
+            // then always newer than the last goal, and a fast stream's jitter restarts nothing.
+            unheard_after_ns: UNHEARD_AFTER_PERIODS
+                .saturating_mul(stream_period_ns)
+                .max(2 * PAUSE_AFTER_NS),
             forget_reference: AtomicBool::new(false),
             release_peer: AtomicBool::new(false),
         }
@@ -321,6 +325,12 @@ mod tests {
             "restarted before the last goal"
         );
         assert!(arm.may_send(&restarted_from(125 * MS), &fresh_at(125 * MS), 126 * MS));
+    }
+
+    #[test]
+    fn a_fast_stream_counts_a_gap_from_twice_the_pause_threshold() {
+        assert_eq!(ArmChannel::new(MS / 2).unheard_after_ns, 2 * PAUSE_AFTER_NS);
+        assert_eq!(ArmChannel::new(30 * MS).unheard_after_ns, 60 * MS);
     }
 
     #[test]
