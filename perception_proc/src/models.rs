@@ -12,6 +12,7 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::value::{TensorElementType, TensorRef, ValueType};
 
 use bus::messages::{FRAME_HEIGHT, FRAME_WIDTH};
+use stack_config::Device;
 
 /// Side of a LOKI crop, frame pixels (the paper's 60 x 60, fed to the network unscaled).
 pub const CROP_PX: usize = 60;
@@ -61,6 +62,28 @@ pub enum ModelError {
     Mismatch { path: PathBuf, detail: String },
     #[error("{model} failed to run: {detail}")]
     Run { model: &'static str, detail: String },
+    /// The execution provider asked for would not take the session (no GPU, no CUDA libraries).
+    #[error("model file {path}: the CUDA execution provider refused it: {detail}")]
+    Device { path: PathBuf, detail: String },
+}
+
+/// Whether this ONNX Runtime library can run CUDA at all; Err says why not, as the one line
+/// perception logs before it runs on the CPU.
+fn cuda_available() -> Result<(), String> {
+    use ort::ep::ExecutionProvider;
+    match ort::ep::CUDA::is_available() {
+        Ok(true) => Ok(()),
+        Ok(false) => Err(
+            "perception.device = \"cuda\": this ONNX Runtime library has no CUDA \
+             execution provider (the PyPI `onnxruntime` wheel's is the CPU build; a GPU host needs \
+             `onnxruntime-gpu`'s, with CUDA and cuDNN): running on the CPU"
+                .into(),
+        ),
+        Err(e) => Err(format!(
+            "perception.device = \"cuda\": ONNX Runtime cannot tell its execution providers \
+             ({e}): running on the CPU"
+        )),
+    }
 }
 
 /// Where the ONNX Runtime library is: ORT_DYLIB_PATH, else beside the executable, else the
@@ -98,17 +121,56 @@ pub struct Models {
     loki: Session,
     spiderman: Session,
     pub threads: usize,
+    /// Where the sessions run.
+    pub device: Device,
+    /// Why they run on the CPU though `perception.device` asked for CUDA (one line, for the
+    /// log); None when they run where asked.
+    pub fallback: Option<String>,
 }
 
 impl Models {
-    /// Loads and checks the three models in `dir`, each with `threads` intra-op threads.
+    /// Loads and checks the three models in `dir` on the CPU, with `threads` intra-op threads.
     pub fn load(dir: &Path, threads: usize) -> Result<Self, ModelError> {
+        Self::load_on(dir, threads, Device::Cpu)
+    }
+
+    /// Loads and checks the three models in `dir` on `device`: CUDA where this ONNX Runtime
+    /// library has its execution provider and a GPU takes every session, else the CPU, saying
+    /// why in `fallback`.
+    pub fn load_on(dir: &Path, threads: usize, device: Device) -> Result<Self, ModelError> {
         let env = runtime(threads)?;
+        let (mut device, mut fallback) = (device, None);
+        if device == Device::Cuda
+            && let Err(why) = cuda_available()
+        {
+            (device, fallback) = (Device::Cpu, Some(why));
+        }
+        let open_all = |device| -> Result<[Session; 3], ModelError> {
+            Ok([
+                open(env, dir, &HULK, device)?,
+                open(env, dir, &LOKI, device)?,
+                open(env, dir, &SPIDERMAN, device)?,
+            ])
+        };
+        let sessions = match open_all(device) {
+            Err(ModelError::Device { path, detail }) => {
+                device = Device::Cpu;
+                fallback = Some(format!(
+                    "perception.device = \"cuda\": CUDA refused {}: {detail}; running on the CPU",
+                    path.display()
+                ));
+                open_all(device)?
+            }
+            other => other?,
+        };
+        let [hulk, loki, spiderman] = sessions;
         let mut models = Self {
-            hulk: open(env, dir, &HULK)?,
-            loki: open(env, dir, &LOKI)?,
-            spiderman: open(env, dir, &SPIDERMAN)?,
+            hulk,
+            loki,
+            spiderman,
             threads,
+            device,
+            fallback,
         };
         // One run each on a blank input: a file that parses but cannot execute fails here.
         let frame = vec![0.0f32; (3 * H * W) as usize];
@@ -184,7 +246,12 @@ pub fn runtime(threads: usize) -> Result<&'static Environment, ModelError> {
     })
 }
 
-fn open(env: &Environment, dir: &Path, interface: &Interface) -> Result<Session, ModelError> {
+fn open(
+    env: &Environment,
+    dir: &Path,
+    interface: &Interface,
+    device: Device,
+) -> Result<Session, ModelError> {
     let path = dir.join(interface.file);
     if !path.is_file() {
         return Err(ModelError::Missing { path });
@@ -193,11 +260,24 @@ fn open(env: &Environment, dir: &Path, interface: &Interface) -> Result<Session,
         path: path.clone(),
         detail: e.to_string(),
     };
-    let session = Session::builder(env)
+    let mut builder = Session::builder(env)
         .and_then(|b| Ok(b.with_optimization_level(GraphOptimizationLevel::All)?))
-        .map_err(|e| corrupt(&e))?
-        .commit_from_file(&path)
         .map_err(|e| corrupt(&e))?;
+    if device == Device::Cuda {
+        builder = builder
+            .with_execution_providers([ort::ep::CUDA::default().build().error_on_failure()])
+            .map_err(|e| ModelError::Device {
+                path: path.clone(),
+                detail: e.to_string(),
+            })?;
+    }
+    let session = builder.commit_from_file(&path).map_err(|e| match device {
+        Device::Cuda => ModelError::Device {
+            path: path.clone(),
+            detail: e.to_string(),
+        },
+        Device::Cpu => corrupt(&e),
+    })?;
     check_interface(&session, interface).map_err(|detail| ModelError::Mismatch {
         path: path.clone(),
         detail,

@@ -189,7 +189,10 @@ impl Perception {
     pub fn start(config: &StackConfig) -> Result<Self, StartError> {
         let p = &config.perception;
         let dir = Path::new(&p.models_dir);
-        let mut models = Models::load(dir, p.threads)?;
+        let mut models = Models::load_on(dir, p.threads, p.device)?;
+        if let Some(why) = &models.fallback {
+            tracing::warn!("{why}");
+        }
         let normaliser = Normaliser::new();
         let mut frame_input = vec![0.0f32; 3 * W * H];
         let ref_path = dir.join(REFERENCE_IMAGE);

@@ -166,3 +166,34 @@ onnx.save(m, sys.argv[1])
         response.error.as_str()
     );
 }
+
+/// `perception.device = "cuda"` with this machine's ONNX Runtime (the CPU build of the PyPI
+/// wheel, no GPU): the models load on the CPU, the reason is one line naming the setting, and
+/// perception answers as it does on the CPU.
+#[test]
+fn cuda_without_its_execution_provider_runs_on_the_cpu_saying_why() {
+    let dir = common::root().join("models");
+    let cuda = perception_proc::models::Models::load_on(&dir, 1, stack_config::Device::Cuda)
+        .expect("loads on the CPU");
+    assert_eq!(cuda.device, stack_config::Device::Cpu);
+    let why = cuda.fallback.clone().expect("a reason");
+    assert!(
+        why.starts_with("perception.device = \"cuda\": ") && why.ends_with("running on the CPU"),
+        "{why}"
+    );
+    assert!(!why.contains('\n'), "one line: {why}");
+    let cpu = perception_proc::models::Models::load(&dir, 1).unwrap();
+    assert_eq!(
+        (cpu.device, cpu.fallback),
+        (stack_config::Device::Cpu, None)
+    );
+
+    let mut config = common::config("t_startup_cuda");
+    config.perception.device = stack_config::Device::Cuda;
+    let started = Perception::start(&config);
+    assert!(
+        started.is_ok(),
+        "{:?}",
+        started.err().map(|e| e.to_string())
+    );
+}

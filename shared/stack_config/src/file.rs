@@ -99,6 +99,7 @@ pub struct Camera {
 pub struct Perception {
     pub models_dir: String,
     pub threads: Int,
+    pub device: crate::Device,
     pub budget_hulk_ms: Num,
     pub budget_loki_ms: Num,
     pub budget_density_ms: Num,

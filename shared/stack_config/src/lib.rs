@@ -75,6 +75,16 @@ pub enum Mode {
     Robot,
 }
 
+/// Where perception runs its models: the CPU, or ONNX Runtime's CUDA execution provider (on a
+/// GPU host; without a GPU, or with the CPU build of the library, perception says so once and
+/// runs on the CPU).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Device {
+    Cpu,
+    Cuda,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CameraBackend {
@@ -191,6 +201,7 @@ pub struct CameraConfig {
 pub struct PerceptionConfig {
     pub models_dir: String,
     pub threads: usize,
+    pub device: Device,
     pub budget_hulk_ms: f64,
     pub budget_loki_ms: f64,
     pub budget_density_ms: f64,
@@ -447,6 +458,7 @@ impl StackConfig {
         let perception = PerceptionConfig {
             models_dir: f.models_dir,
             threads: check!(s.int(f.threads, 1, 64)),
+            device: f.device,
             budget_hulk_ms: check!(s.float(f.budget_hulk_ms, 0.01, 60_000.0)),
             budget_loki_ms: check!(s.float(f.budget_loki_ms, 0.01, 60_000.0)),
             budget_density_ms: check!(s.float(f.budget_density_ms, 0.01, 60_000.0)),
