@@ -48,7 +48,9 @@ target/release/register --config "$RUN_DIR/register.toml" --out "$RUN_DIR/regist
 echo "[register] $(( $(date +%s) - start )) s"
 kill -INT $STACK; wait $STACK || true
 trap - EXIT
-[[ -f "$RUN_DIR/registration.toml" ]] || { echo "[register] no registration written"; exit 1; }
+if (( rc != 0 )) || [[ ! -f "$RUN_DIR/registration.toml" ]]; then
+  echo "[register] register failed (exit $rc): $RUN_DIR/register.log"; exit 1
+fi
 target/release/register --config "$RUN_DIR/register.toml" --compare-with-sim "$RUN_DIR/registration.toml" \
   | tee "$RUN_DIR/truth.txt"
 

@@ -74,6 +74,19 @@ pub struct Registered {
     pub missed: Vec<(usize, String)>,
 }
 
+/// A fit whose reprojection error exceeds `max_px` (`calibration.max_rms_error_px`) is not
+/// written: the stack would refuse the file at start anyway. A NaN error is refused too.
+fn refuse_a_poor_fit(rms_px: f64, max_px: f64) -> Result<(), SessionError> {
+    if rms_px <= max_px {
+        Ok(())
+    } else {
+        Err(SessionError::PoorFit {
+            rms_px,
+            max: max_px,
+        })
+    }
+}
+
 /// The tool's pose in the table frame, as arm_proc reports it for PSM1.
 fn tool_in_table(state: &ArmState) -> Isometry3<f64> {
     let psm = &state.arms[0];
@@ -198,12 +211,7 @@ pub fn run(
     }
     let fit =
         crate::register(&observations, MARKER_SIDE_M, &intrinsics).map_err(SessionError::Fit)?;
-    if fit.rms_px > c.max_rms_error_px {
-        return Err(SessionError::PoorFit {
-            rms_px: fit.rms_px,
-            max: c.max_rms_error_px,
-        });
-    }
+    refuse_a_poor_fit(fit.rms_px, c.max_rms_error_px)?;
     let x = fit.camera_in_base;
     let t = x.translation.vector;
     let w = x.rotation.scaled_axis();
@@ -237,4 +245,19 @@ pub fn run(
         registration,
         missed,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fit_over_the_limit_or_nan_is_not_written() {
+        assert!(refuse_a_poor_fit(0.2, 2.0).is_ok());
+        assert!(refuse_a_poor_fit(2.0, 2.0).is_ok());
+        let e = refuse_a_poor_fit(2.5, 2.0).unwrap_err();
+        assert!(matches!(e, SessionError::PoorFit { .. }));
+        assert!(e.to_string().contains("nothing written"), "{e}");
+        assert!(refuse_a_poor_fit(f64::NAN, 2.0).is_err());
+    }
 }
