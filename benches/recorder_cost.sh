@@ -15,7 +15,7 @@ PAIRS="${1:-3}"
 
 bash scripts/setup.sh
 source scripts/env.sh
-cargo build --release --quiet --workspace --bins
+cargo build --release --quiet --workspace --exclude net_gateway --bins
 
 WORK="$(mktemp -d)"
 KEEP=0 # an episode whose lines are not all there keeps the folder for a look

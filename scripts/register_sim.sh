@@ -15,7 +15,7 @@ EPISODE=1
 bash scripts/setup.sh
 source scripts/env.sh
 echo "[register] building (release)"
-cargo build --release --quiet --workspace --bins
+cargo build --release --quiet --workspace --exclude net_gateway --bins
 
 RUN_DIR="runs/register-$(date -u +%Y%m%dT%H%M%SZ)"
 mkdir -p "$RUN_DIR"

@@ -17,7 +17,7 @@ cd "$ROOT"
 bash scripts/setup.sh
 source scripts/env.sh
 echo "[main] building (release)"
-cargo build --release --quiet --workspace --bins
+cargo build --release --quiet --workspace --exclude net_gateway --bins
 
 RUN_DIR="$ROOT/runs/main-$(date -u +%Y%m%dT%H%M%SZ)"
 mkdir -p "$RUN_DIR"

@@ -43,7 +43,8 @@ as_root() {
 
 install_apt_packages() {
   # libopencv-contrib-dev: OpenCV's aruco module (the camera registration's marker).
-  local wanted=(libopencv-dev libopencv-contrib-dev clang libclang-dev pkg-config systemd)
+  # iproute2: the two-host runs' network namespaces and netem (scripts/two_hosts.sh).
+  local wanted=(libopencv-dev libopencv-contrib-dev clang libclang-dev pkg-config systemd iproute2)
   local missing=()
   for p in "${wanted[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -54,9 +54,15 @@ if probe linted || ! probe clean; then
   echo "[test] clippy-driver with CLIPPY_ARGS no longer denies clippy's warnings: run cargo clippy -- -D warnings instead" >&2
   exit 1
 fi
+# The workspace but the two-host gateways (net_gateway): Zenoh is a hundred crates, two minutes
+# of this machine's build, and its checks need network namespaces: scripts/test_two_hosts.sh
+# lints, tests and runs it. What crosses between the hosts (gateway_wire) is tested here. The
+# launcher's tests build with the same selection (launcher/tests/common), so nothing is
+# compiled twice.
+WORKSPACE=(--workspace --exclude net_gateway)
 # One build for everything below: the tests, the smoke retrain's binaries, the campaign and
 # the recorded episode all run what this builds (features unified as in the tests).
-cargo build --workspace --all-targets --quiet
+cargo build "${WORKSPACE[@]}" --all-targets --quiet
 # The broken arm (built without its step clamp, for the safety monitor's check at the end) is
 # compiled now, while no test runs: the build replaces target/debug/arm_proc, which the tests and
 # the campaigns run. The real one is put back by copy, not rebuilt (--remove-destination: cargo
@@ -68,7 +74,7 @@ cp target/debug/arm_proc "$BROKEN/arm_proc.real"
 # selected crates, and `-p arm_proc` alone gave some thirty dependencies (syn, proc-macro2, libc,
 # the rustdds stack) other features than the build above, compiled again (~100 s); selected
 # with the workspace, only arm_proc and the crossbeam crates it links are compiled again.
-cargo build --quiet --workspace --bin arm_proc --features arm_proc/broken-step-clamp
+cargo build --quiet "${WORKSPACE[@]}" --bin arm_proc --features arm_proc/broken-step-clamp
 cp target/debug/arm_proc "$BROKEN/arm_proc"
 cp --remove-destination "$BROKEN/arm_proc.real" target/debug/arm_proc
 for b in world camera_proc perception_proc planner_proc launcher; do ln -sf "$ROOT/target/debug/$b" "$BROKEN/$b"; done
@@ -87,7 +93,7 @@ step "cargo test"
 # Test namespaces are named t_*: what an earlier, interrupted run left is not this run's.
 test_namespace_files() { find /dev/shm /tmp/iceoryx2 -name 't_*' 2>/dev/null || true; }
 test_namespace_files | xargs -r rm -f
-cargo test --workspace --all-targets
+cargo test "${WORKSPACE[@]}" --all-targets
 # The whole-stack checks, one after another. Side by side (two stacks on the two cores) they took
 # half the time, but the starved arm_proc then broke the safety monitor's rule for the first goal
 # after a silence (docs/TESTING.md): the suite checks the stack, not the machine's load.
@@ -96,8 +102,9 @@ cargo test --workspace --all-targets
 CHAOS=(target/debug/chaos --seed 7 --episode-timeout-s 150 --no-restart-goal --max-actions 4
   --duplicate-pct 0 --reorder-pct 0 --bitflip-pct 0 --silence-s 0)
 campaign_short() {
-  "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --link-always --drop-pct 1 \
-    --min-delay-s 0.5 --max-delay-s 3 --forger-runs 1 --base-port 43000 --work "$SMOKE_DIR/chaos"
+  "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 1 --power-cuts 1 --link-always \
+    --drop-pct 1 --min-delay-s 0.5 --max-delay-s 3 --forger-runs 1 --base-port 43000 \
+    --work "$SMOKE_DIR/chaos"
 }
 campaign_recovery_kill() {
   "${CHAOS[@]}" --bin-dir target/debug --kills-per-target 0 --recovery-kill-runs 1 --drop-pct 0 \
@@ -169,7 +176,7 @@ dependency_cuts() {
   # of its dependencies again, with other features.
   cargo test -p camera_proc --no-default-features --lib
 }
-step "fault campaign, short: each process killed once at a seeded random time, 1% datagram loss; a forger run"
+step "fault campaign, short: each process killed once at a seeded random time, a power cut of the robot PC, 1% datagram loss; a forger run"
 campaign_short
 step "fault campaign: the planner SIGKILLed during a recovery command (the link's silence faults the arm first)"
 campaign_recovery_kill

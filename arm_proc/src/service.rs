@@ -332,12 +332,9 @@ fn handle(
             *in_flight = None;
             Input::Reset(id)
         }
-        _ if !report.commanding => {
-            return Err(Refused::new(
-                RejectionKind::NoMeasurement,
-                format!("command {id}: no measurement from the robot yet"),
-            ));
-        }
+        // A latched fault first: one that keeps the loop from commanding (measurements it
+        // refused, a gap in them) is cleared by a reset, not by waiting for a measurement, and
+        // the planner recovers from a refusal that says so.
         _ if report.status == ArmStatus::Fault => {
             return Err(Refused::new(
                 RejectionKind::Faulted,
@@ -345,6 +342,12 @@ fn handle(
                     "command {id}: the arm is faulted ({}); send ResetFault first",
                     report.fault.as_str()
                 ),
+            ));
+        }
+        _ if !report.commanding => {
+            return Err(Refused::new(
+                RejectionKind::NoMeasurement,
+                format!("command {id}: no measurement from the robot yet"),
             ));
         }
         PrimitiveKind::Hold => {

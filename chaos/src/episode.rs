@@ -7,7 +7,7 @@ use std::collections::{HashMap, VecDeque};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::sync::mpsc::{RecvTimeoutError, Sender, channel};
 use std::time::{Duration, Instant};
 
 use journal::{EndKind, OutcomeKind, Record};
@@ -24,6 +24,9 @@ const STOP_BEYOND_WATCHDOG: Duration = Duration::from_millis(700);
 
 /// The prefix of arm_proc's line for each command it hands to its loop.
 pub const EXECUTING_PREFIX: &str = "arm_proc: executing command ";
+
+/// The prefix of the planner's line for a command in flight it resumed from the journal.
+const PLANNER_RESUMED_PREFIX: &str = "planner: resumed; ";
 
 /// The prefix of the simulated robot's safety monitor summary (as `world` writes it).
 const MONITOR_PREFIX: &str = "safety monitor: ";
@@ -91,8 +94,27 @@ pub struct FaultRecord {
     /// The episode ended before a new instance did, with the process still stopped or not yet
     /// restarted: nothing left to restart into.
     pub ended_first: bool,
-    /// From the fault to the new instance's READY=1, seconds.
+    /// From the fault to the new instance's READY=1, seconds (a power cut: to the last
+    /// process of the new stack's).
     pub ready_after_s: Option<f64>,
+    /// What a power cut hit and left (None for the other kinds).
+    pub cut: Option<CutAccount>,
+}
+
+/// A power cut's account.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CutAccount {
+    /// The primitive in flight (a `PrimitiveKind` name) and its command id.
+    pub primitive: String,
+    pub command_id: u64,
+    /// Seconds from the command's issue to the cut.
+    pub into_primitive_s: f64,
+    /// Processes SIGKILLed with the launcher.
+    pub processes_killed: usize,
+    /// iceoryx2 files of the namespace left behind by the cut (the next start removes them).
+    pub shm_files_left: usize,
+    /// The world started after the cut resumed the cable saved before it (None: not known yet).
+    pub world_resumed: Option<bool>,
 }
 
 /// What one episode came to.
@@ -149,6 +171,8 @@ pub struct EpisodeResult {
     /// Planner kills (scheduled or triggered) done while its journal showed a recovery command
     /// sent and not answered.
     pub planner_kills_in_recovery: u64,
+    /// Planners that resumed a command in flight from the journal ("planner: resumed; ...").
+    pub planner_resumed: u64,
 }
 
 impl EpisodeResult {
@@ -343,6 +367,8 @@ enum Phase {
     Stopped { until: Instant, record: usize },
     /// The faulted process's replacement.
     Restarting { record: usize, since: Instant },
+    /// A power cut is due now: the loop cuts the host and starts the launcher again.
+    CutPower { record: usize },
 }
 
 fn send_signal(pid: i32, signal: i32) {
@@ -371,29 +397,11 @@ pub fn run_episode(
         ),
         None => None,
     };
-    let launcher = setup.bin_dir.join("launcher");
     let run_dir = setup.run_dir();
-    let mut child = Command::new(&launcher)
-        .arg("--config")
-        .arg(&config_path)
-        .arg("--bin-dir")
-        .arg(&setup.bin_dir)
-        .arg("--")
-        .arg("--run-dir")
-        .arg(&run_dir)
-        .env("UNTANGLE_GROUND_TRUTH", run_dir.join("ground_truth.txt"))
-        .env("UNTANGLE_WORLD_STARTS", run_dir.join("world_starts.txt"))
-        .env("UNTANGLE_WORLD_STATE", run_dir.join("world_state.txt"))
-        .env("UNTANGLE_SAFETY_MONITOR_DIR", setup.monitor_dir())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|source| EpisodeError::Launcher {
-            path: launcher.clone(),
-            source,
-        })?;
-    let lines = read_lines(&mut child);
+    let mut child = start_launcher(setup, &config_path)?;
+    // Every launcher of the episode (one more after each power cut) writes into this channel.
+    let (line_tx, lines) = channel();
+    read_lines(&mut child, &line_tx);
     let output_path = dir.join("output.log");
     let mut output = std::fs::File::create(&output_path).map_err(io_at(&output_path))?;
 
@@ -489,6 +497,16 @@ pub fn run_episode(
             &run_dir,
             say,
         );
+        if let Phase::CutPower { record } = phase {
+            cut_power_and_boot(setup, &mut child, &mut result.faults[record], say)?;
+            child = start_launcher(setup, &config_path)?;
+            read_lines(&mut child, &line_tx);
+            procs = Processes::default();
+            phase = Phase::Restarting {
+                record,
+                since: Instant::now(),
+            };
+        }
     };
     // What is still in the pipes after the exit.
     while let Ok((at, line)) = lines.recv_timeout(Duration::from_millis(200)) {
@@ -502,7 +520,9 @@ pub fn run_episode(
     // A fault under way when the episode ended is given back only if it was never done.
     match phase {
         Phase::Scheduled { fault, .. } => faults.push_front(fault),
-        Phase::Stopped { record, .. } | Phase::Restarting { record, .. } => {
+        Phase::Stopped { record, .. }
+        | Phase::Restarting { record, .. }
+        | Phase::CutPower { record } => {
             result.faults[record].ended_first = true;
         }
         Phase::WaitingUp => {}
@@ -558,6 +578,7 @@ fn kill_planner_if_in_recovery(
         restarted: false,
         ended_first: false,
         ready_after_s: None,
+        cut: None,
     });
     Phase::Restarting {
         record: result.faults.len() - 1,
@@ -585,6 +606,9 @@ fn step(
                 None => Phase::WaitingUp,
             }
         }
+        Phase::Scheduled { at, fault } if now >= at && fault.kind == FaultKind::PowerCut => {
+            cut_once_a_primitive_is_in_flight(fault, result, (start, now), run_dir)
+        }
         Phase::Scheduled { at, fault } if now >= at => {
             let Some(&pid) = procs.pid.get(&fault.target) else {
                 faults.push_front(fault);
@@ -594,7 +618,8 @@ fn step(
                 result.planner_kills_in_recovery += recovery_in_flight(run_dir) as u64;
             }
             let signal = match fault.kind {
-                FaultKind::Kill => libc::SIGKILL,
+                // (A power cut is the arm above's.)
+                FaultKind::Kill | FaultKind::PowerCut => libc::SIGKILL,
                 FaultKind::Stop => libc::SIGSTOP,
             };
             send_signal(pid, signal);
@@ -615,10 +640,11 @@ fn step(
                 restarted: false,
                 ended_first: false,
                 ready_after_s: None,
+                cut: None,
             });
             let record = result.faults.len() - 1;
             match fault.kind {
-                FaultKind::Kill => Phase::Restarting { record, since: now },
+                FaultKind::Kill | FaultKind::PowerCut => Phase::Restarting { record, since: now },
                 FaultKind::Stop => Phase::Stopped {
                     until: now + watchdog_of(fault.target) + STOP_BEYOND_WATCHDOG,
                     record,
@@ -631,6 +657,31 @@ fn step(
             r.stopped_s = Some(now.duration_since(start).as_secs_f64() - r.at_s);
             let since = start + Duration::from_secs_f64(r.at_s);
             Phase::Restarting { record, since }
+        }
+        Phase::Restarting { record, since }
+            if result.faults[record].kind == FaultKind::PowerCut =>
+        {
+            let r = &mut result.faults[record];
+            if procs.all_up() {
+                let last_ready = procs.ready.values().map(|&(_, at)| at).max();
+                r.restarted = true;
+                r.ready_after_s =
+                    last_ready.map(|at| at.saturating_duration_since(since).as_secs_f64());
+                if let Some(cut) = &mut r.cut {
+                    cut.world_resumed = Some(last_world_start_resumed(run_dir));
+                }
+                Phase::WaitingUp
+            } else if now.duration_since(since) > RESTART_WAIT {
+                say(&format!(
+                    "episode {}: the stack not up again {:.0} s after the power cut (not ready: {})",
+                    r.episode,
+                    RESTART_WAIT.as_secs_f64(),
+                    procs.not_ready().join(", ")
+                ));
+                Phase::WaitingUp
+            } else {
+                Phase::Restarting { record, since }
+            }
         }
         Phase::Restarting { record, since } => {
             let r = &mut result.faults[record];
@@ -657,6 +708,148 @@ fn step(
     }
 }
 
+/// A due power cut waits for a primitive in flight (the journal's last record its Sent) for
+/// the fault's time into it, then is recorded and handed to the loop, which holds the launcher.
+fn cut_once_a_primitive_is_in_flight(
+    fault: Fault,
+    result: &mut EpisodeResult,
+    (start, now): (Instant, Instant),
+    run_dir: &Path,
+) -> Phase {
+    let (records, _, _) = read_journal(&run_dir.join("journal.jsonl"));
+    let Some(Record::Sent { command, .. }) = records.last() else {
+        return Phase::Scheduled { at: now, fault };
+    };
+    let in_flight_s = monotonic_ns().saturating_sub(command.issued_ns) as f64 * 1e-9;
+    if in_flight_s < fault.into_primitive_s {
+        return Phase::Scheduled { at: now, fault };
+    }
+    result.faults.push(FaultRecord {
+        episode: result.index,
+        target: fault.target,
+        kind: fault.kind,
+        at_s: now.duration_since(start).as_secs_f64(),
+        pid: 0,
+        stopped_s: None,
+        restarted: false,
+        ended_first: false,
+        ready_after_s: None,
+        cut: Some(CutAccount {
+            primitive: command.primitive.clone(),
+            command_id: command.command_id,
+            into_primitive_s: in_flight_s,
+            processes_killed: 0,
+            shm_files_left: 0,
+            world_resumed: None,
+        }),
+    });
+    Phase::CutPower {
+        record: result.faults.len() - 1,
+    }
+}
+
+/// CLOCK_MONOTONIC, ns: the clock of the journal's `issued_ns`.
+fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// The robot PC loses power: its launcher and every process under it SIGKILLed at once, the
+/// launcher reaped, and what the cut left in shared memory counted. The caller boots the
+/// host again (a new launcher on the same configuration and run folder).
+fn cut_power_and_boot(
+    setup: &EpisodeSetup,
+    launcher: &mut Child,
+    record: &mut FaultRecord,
+    say: &dyn Fn(&str),
+) -> Result<(), EpisodeError> {
+    let pid = launcher.id() as i32;
+    let killed = kill_host(pid);
+    let _ = launcher.wait();
+    let left = shm_leftovers(&setup.namespace()).len();
+    record.pid = pid;
+    if let Some(cut) = &mut record.cut {
+        cut.processes_killed = killed;
+        cut.shm_files_left = left;
+        say(&format!(
+            "episode {}: power cut at {:.1} s, {:.2} s into {} (command {}): launcher (pid {pid}) and {killed} processes SIGKILLed, {left} iceoryx2 files left; booting",
+            record.episode, record.at_s, cut.into_primitive_s, cut.primitive, cut.command_id
+        ));
+    }
+    Ok(())
+}
+
+/// SIGKILLs the launcher `root` and every process under it, as near at once as signals allow:
+/// the launcher stopped first, so that it starts nothing while its children die. Returns how
+/// many processes under it were killed.
+fn kill_host(root: i32) -> usize {
+    send_signal(root, libc::SIGSTOP);
+    let under = descendants(root, &parents());
+    for &pid in &under {
+        send_signal(pid, libc::SIGKILL);
+    }
+    send_signal(root, libc::SIGKILL);
+    under.len()
+}
+
+/// Every process's parent, from /proc/<pid>/stat.
+fn parents() -> HashMap<i32, i32> {
+    let mut map = HashMap::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return map;
+    };
+    for e in entries.flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<i32>().ok()) else {
+            continue;
+        };
+        if let Some(ppid) = std::fs::read_to_string(e.path().join("stat"))
+            .ok()
+            .and_then(|stat| parent_in_stat(&stat))
+        {
+            map.insert(pid, ppid);
+        }
+    }
+    map
+}
+
+/// The parent pid in a /proc/<pid>/stat line: `pid (comm) state ppid ...`, where comm may hold
+/// spaces and parentheses (hence the last ')').
+fn parent_in_stat(stat: &str) -> Option<i32> {
+    let (_, rest) = stat.rsplit_once(')')?;
+    rest.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// The processes under `root` (children, theirs, ...), by the parent map.
+fn descendants(root: i32, parents: &HashMap<i32, i32>) -> Vec<i32> {
+    let mut found = vec![];
+    let mut frontier = vec![root];
+    while let Some(p) = frontier.pop() {
+        for (&child, _) in parents.iter().filter(|&(_, &pp)| pp == p) {
+            found.push(child);
+            frontier.push(child);
+        }
+    }
+    found.sort_unstable();
+    found
+}
+
+/// The world's start log's last line says it resumed the cable saved before it.
+fn last_world_start_resumed(run_dir: &Path) -> bool {
+    std::fs::read_to_string(run_dir.join("world_starts.txt"))
+        .unwrap_or_default()
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .is_some_and(|l| l.contains(": resumed "))
+}
+
 /// Takes the first fault of the queue whose target can take it within the start limit
 /// (`process_graph::RESTART`: 5 starts in 60 s, the first included): a fifth failure of one
 /// process within 60 s makes the launcher give up and stop the stack, as systemd leaves the
@@ -680,9 +873,34 @@ fn take_next_within_start_limit(
     faults.remove(index)
 }
 
-/// The launcher's stdout and stderr, line by line with the time each was read.
-fn read_lines(child: &mut Child) -> Receiver<(Instant, String)> {
-    let (tx, rx) = channel();
+/// The episode's launcher on its configuration and run folder (the same after a power cut).
+fn start_launcher(setup: &EpisodeSetup, config_path: &Path) -> Result<Child, EpisodeError> {
+    let launcher = setup.bin_dir.join("launcher");
+    let run_dir = setup.run_dir();
+    Command::new(&launcher)
+        .arg("--config")
+        .arg(config_path)
+        .arg("--bin-dir")
+        .arg(&setup.bin_dir)
+        .arg("--")
+        .arg("--run-dir")
+        .arg(&run_dir)
+        .env("UNTANGLE_GROUND_TRUTH", run_dir.join("ground_truth.txt"))
+        .env("UNTANGLE_WORLD_STARTS", run_dir.join("world_starts.txt"))
+        .env("UNTANGLE_WORLD_STATE", run_dir.join("world_state.txt"))
+        .env("UNTANGLE_SAFETY_MONITOR_DIR", setup.monitor_dir())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| EpisodeError::Launcher {
+            path: launcher,
+            source,
+        })
+}
+
+/// The launcher's stdout and stderr, line by line with the time each was read, into `tx`.
+fn read_lines(child: &mut Child, tx: &Sender<(Instant, String)>) {
     let out = child
         .stdout
         .take()
@@ -702,7 +920,6 @@ fn read_lines(child: &mut Child) -> Receiver<(Instant, String)> {
             }
         });
     }
-    rx
 }
 
 fn wait_or_kill(child: &mut Child, grace: Duration) -> Option<std::process::ExitStatus> {
@@ -805,6 +1022,10 @@ fn measure(setup: &EpisodeSetup, lines: &[String], r: &mut EpisodeResult) {
         *executed.entry(id).or_default() += 1;
     }
     r.commands_executed = executed.len() as u64;
+    r.planner_resumed = lines
+        .iter()
+        .filter(|l| l.starts_with(PLANNER_RESUMED_PREFIX))
+        .count() as u64;
     r.executed_twice = executed.values().filter(|&&n| n > 1).count() as u64;
     r.lost_records = executed.keys().filter(|id| !journaled.contains(id)).count() as u64;
 
@@ -1049,6 +1270,7 @@ mod tests {
             target,
             kind: FaultKind::Kill,
             delay_s: 1.0,
+            into_primitive_s: 0.0,
         };
         let done = |at_s| FaultRecord {
             episode: 0,
@@ -1060,6 +1282,7 @@ mod tests {
             restarted: true,
             ended_first: false,
             ready_after_s: Some(0.2),
+            cut: None,
         };
         let start = Instant::now();
         let now = start + Duration::from_secs(50);
@@ -1108,6 +1331,60 @@ mod tests {
             Some(12)
         );
         assert_eq!(executed_id("arm_proc: command 12 refused"), None);
+    }
+
+    #[test]
+    fn the_parent_is_read_past_a_command_name_with_spaces_and_parentheses() {
+        assert_eq!(
+            parent_in_stat("4242 (a b) (c)) S 17 4242 4242 0 -1"),
+            Some(17)
+        );
+        assert_eq!(parent_in_stat("4242 (x"), None);
+        let parents: HashMap<i32, i32> = [(2, 1), (3, 2), (4, 3), (5, 1), (6, 2)].into();
+        assert_eq!(descendants(2, &parents), [3, 4, 6]);
+        assert_eq!(descendants(4, &parents), Vec::<i32>::new());
+    }
+
+    /// Whether a process is gone: no /proc entry, or a zombie no one reaped.
+    fn dead(pid: i32) -> bool {
+        std::fs::read_to_string(format!("/proc/{pid}/stat")).map_or(true, |stat| {
+            stat.rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().next().map(|s| s == "Z"))
+                .unwrap_or(true)
+        })
+    }
+
+    #[test]
+    fn a_power_cut_kills_the_host_and_every_process_under_it() {
+        // A "launcher" whose children have children of their own, in process groups of their
+        // own as the launcher's are: a process-group kill would miss them.
+        let mut host = Command::new("sh")
+            .arg("-c")
+            .arg("setsid sh -c 'sleep 60 & exec sleep 61' & setsid sleep 60 & wait")
+            .spawn()
+            .expect("sh");
+        let root = host.id() as i32;
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let mut under = vec![];
+        while Instant::now() < deadline {
+            under = descendants(root, &parents());
+            // The two setsid children and the sleep under the first: sleeps all (the inner sh
+            // execs its sleep), none of which ends when another is killed.
+            if under.len() >= 3 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert_eq!(under.len(), 3, "{under:?}");
+        assert_eq!(kill_host(root), 3);
+        let status = host.wait().expect("reaped");
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(status.signal(), Some(libc::SIGKILL));
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !under.iter().all(|&p| dead(p)) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(under.iter().all(|&p| dead(p)), "{under:?} outlived the cut");
     }
 
     #[test]

@@ -32,6 +32,10 @@ struct Args {
     /// SIGSTOPs per target (each longer than the target's watchdog, then SIGCONT)
     #[arg(long, default_value_t = 0)]
     stops_per_target: u32,
+    /// Power cuts of the robot host: the launcher and every process SIGKILLed at once while a
+    /// primitive is in flight, then the launcher started again on the same run folder
+    #[arg(long, default_value_t = 0)]
+    power_cuts: u32,
     /// Episodes with the robot link through the faulty proxy and no process fault
     #[arg(long, default_value_t = 0)]
     udp_runs: u32,
@@ -159,6 +163,7 @@ fn main() -> ExitCode {
         targets,
         kills_per_target: args.kills_per_target,
         stops_per_target: args.stops_per_target,
+        power_cuts: args.power_cuts,
         udp_runs: args.udp_runs,
         link,
         delay_s: (args.min_delay_s, args.max_delay_s.max(args.min_delay_s)),
@@ -271,7 +276,11 @@ fn main() -> ExitCode {
         )));
     }
     let minutes = started.elapsed().as_secs_f64() / 60.0;
-    let table = report::table(&rows, &totals);
+    let table = format!(
+        "{}\n{}",
+        report::table(&rows, &totals),
+        report::cut_lines(&episodes)
+    );
     println!("\n{table}");
     if let Some(out) = &args.out
         && let Err(e) = write_results(out, &args, minutes, &table, &episodes, &failures)

@@ -15,6 +15,9 @@ pub enum Target {
     Camera,
     Perception,
     Planner,
+    /// The robot PC as a whole: the launcher and every process it started, at once (a power
+    /// cut). Not one of the processes of [`Target::ALL`].
+    RobotHost,
 }
 
 impl Target {
@@ -26,7 +29,7 @@ impl Target {
         Target::Planner,
     ];
 
-    /// The binary, as the launcher names it in its lines.
+    /// The binary, as the launcher names it in its lines (the robot host: its launcher).
     pub fn binary(self) -> &'static str {
         match self {
             Target::World => "world",
@@ -34,6 +37,15 @@ impl Target {
             Target::Camera => "camera_proc",
             Target::Perception => "perception_proc",
             Target::Planner => "planner_proc",
+            Target::RobotHost => "launcher",
+        }
+    }
+
+    /// The name in the campaign's table and lines.
+    pub fn name(self) -> &'static str {
+        match self {
+            Target::RobotHost => "robot host (launcher and all)",
+            process => process.binary(),
         }
     }
 
@@ -49,6 +61,10 @@ pub enum FaultKind {
     Kill,
     /// SIGSTOP for longer than the process's watchdog, then SIGCONT.
     Stop,
+    /// SIGKILL to the launcher and every process of the host at once, while a primitive is in
+    /// flight; then the launcher started again on the same run folder, as systemd does when the
+    /// robot PC boots again.
+    PowerCut,
 }
 
 impl FaultKind {
@@ -56,6 +72,7 @@ impl FaultKind {
         match self {
             FaultKind::Kill => "SIGKILL",
             FaultKind::Stop => "SIGSTOP",
+            FaultKind::PowerCut => "power cut",
         }
     }
 }
@@ -67,6 +84,9 @@ pub struct Fault {
     pub target: Target,
     pub kind: FaultKind,
     pub delay_s: f64,
+    /// A power cut: at least this long into the primitive in flight once the pause is over
+    /// (a primitive that ends sooner is let be, and the next one taken). 0 for the others.
+    pub into_primitive_s: f64,
 }
 
 /// What the datagram proxy does to the robot link, per datagram and direction.
@@ -105,6 +125,10 @@ impl LinkFaults {
     }
 }
 
+/// A power cut comes this far into a primitive, seconds, drawn uniformly: from the command's
+/// first goals to well inside a motion (the simulated primitives take 6-13 s).
+pub const INTO_PRIMITIVE_S: (f64, f64) = (0.1, 6.0);
+
 /// What the options ask for.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanOptions {
@@ -112,6 +136,8 @@ pub struct PlanOptions {
     pub targets: Vec<Target>,
     pub kills_per_target: u32,
     pub stops_per_target: u32,
+    /// Power cuts of the robot host, shuffled among the process faults.
+    pub power_cuts: u32,
     /// Episodes whose link goes through the proxy, with `link` and no process fault.
     pub udp_runs: u32,
     pub link: LinkFaults,
@@ -144,9 +170,18 @@ pub fn draw(options: &PlanOptions) -> Plan {
                     target,
                     kind,
                     delay_s: 0.0,
+                    into_primitive_s: 0.0,
                 });
             }
         }
+    }
+    for _ in 0..options.power_cuts {
+        faults.push(Fault {
+            target: Target::RobotHost,
+            kind: FaultKind::PowerCut,
+            delay_s: 0.0,
+            into_primitive_s: 0.0,
+        });
     }
     faults.shuffle(&mut rng);
     let (lo, hi) = options.delay_s;
@@ -156,6 +191,9 @@ pub fn draw(options: &PlanOptions) -> Plan {
         } else {
             lo
         };
+        if f.kind == FaultKind::PowerCut {
+            f.into_primitive_s = rng.random_range(INTO_PRIMITIVE_S.0..INTO_PRIMITIVE_S.1);
+        }
     }
     let udp_runs = (0..options.udp_runs)
         .map(|_| {
@@ -179,6 +217,7 @@ mod tests {
             targets: Target::ALL.to_vec(),
             kills_per_target: 3,
             stops_per_target: 1,
+            power_cuts: 2,
             udp_runs: 2,
             link: LinkFaults {
                 drop: 0.01,
@@ -193,7 +232,18 @@ mod tests {
     #[test]
     fn the_schedule_holds_every_fault_asked_for_in_a_seeded_order() {
         let plan = draw(&options(7));
-        assert_eq!(plan.faults.len(), 20);
+        assert_eq!(plan.faults.len(), 22);
+        let cuts = plan.faults.iter().filter(|f| f.kind == FaultKind::PowerCut);
+        assert_eq!(cuts.clone().count(), 2);
+        assert!(cuts.clone().all(|f| f.target == Target::RobotHost));
+        let (lo, hi) = INTO_PRIMITIVE_S;
+        assert!(cuts.clone().all(|f| (lo..hi).contains(&f.into_primitive_s)));
+        assert!(
+            plan.faults
+                .iter()
+                .filter(|f| f.kind != FaultKind::PowerCut)
+                .all(|f| f.into_primitive_s == 0.0)
+        );
         for t in Target::ALL {
             let of = |k| {
                 plan.faults
@@ -216,6 +266,10 @@ mod tests {
         for t in Target::ALL {
             assert_eq!(Target::from_binary(t.binary()), Some(t));
         }
-        assert_eq!(Target::from_binary("launcher"), None);
+        assert_eq!(
+            Target::from_binary("launcher"),
+            None,
+            "the host is not a process of the set"
+        );
     }
 }

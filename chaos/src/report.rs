@@ -76,6 +76,10 @@ pub struct Totals {
     /// Episodes that ended at the action cap with their last primitive refused by the arm.
     pub action_cap_after_refusals: usize,
     pub planner_kills_in_recovery: u64,
+    pub planner_resumed: u64,
+    pub power_cuts: usize,
+    /// Power cuts after which the stack came up and its world did not resume the saved cable.
+    pub cuts_without_resumed_cable: usize,
 }
 
 pub fn totals(episodes: &[EpisodeResult]) -> Totals {
@@ -105,6 +109,11 @@ pub fn totals(episodes: &[EpisodeResult]) -> Totals {
         t.refused_commands += e.refused_commands;
         t.action_cap_after_refusals += (e.ended_at_action_cap && e.last_primitive_refused) as usize;
         t.planner_kills_in_recovery += e.planner_kills_in_recovery;
+        t.planner_resumed += e.planner_resumed;
+        for cut in e.faults.iter().filter_map(|f| f.cut.as_ref()) {
+            t.power_cuts += 1;
+            t.cuts_without_resumed_cable += (cut.world_resumed == Some(false)) as usize;
+        }
         if let Some(forger) = e.forger {
             t.forger_runs += 1;
             t.forged += forger.forged;
@@ -148,6 +157,13 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
         format!(
             "{} recovery commands got no answer from the arm",
             t.recovery_timeouts
+        ),
+    );
+    need(
+        t.cuts_without_resumed_cable == 0,
+        format!(
+            "{} of {} power cuts after which the world did not resume the saved cable",
+            t.cuts_without_resumed_cable, t.power_cuts
         ),
     );
     need(
@@ -202,7 +218,7 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
                 r.injected - r.restarted - r.ended_first,
                 r.injected,
                 r.kind.name(),
-                r.target.binary()
+                r.target.name()
             ),
         );
         if let Some(goal) = restart_goal_s.filter(|_| r.kind == FaultKind::Kill) {
@@ -210,7 +226,7 @@ pub fn check(rows: &[FaultRow], t: &Totals, restart_goal_s: Option<f64>) -> Vec<
                 r.ready_p50_s.is_some_and(|p| p < goal),
                 format!(
                     "{} restart p50 {} (goal under {goal} s)",
-                    r.target.binary(),
+                    r.target.name(),
                     seconds(r.ready_p50_s)
                 ),
             );
@@ -236,7 +252,7 @@ pub fn table(rows: &[FaultRow], t: &Totals) -> String {
             md,
             "| {} | {} | {} | {} | {} | {} | {} |",
             r.kind.name(),
-            r.target.binary(),
+            r.target.name(),
             r.injected,
             r.restarted,
             r.ended_first,
@@ -271,6 +287,18 @@ pub fn table(rows: &[FaultRow], t: &Totals) -> String {
         (
             "planner kills during a recovery command",
             t.planner_kills_in_recovery.to_string(),
+        ),
+        (
+            "power cuts of the robot host (the world then resumed the saved cable: must be all)",
+            format!(
+                "{} ({})",
+                t.power_cuts,
+                t.power_cuts - t.cuts_without_resumed_cable
+            ),
+        ),
+        (
+            "planners that resumed a command in flight from the journal",
+            t.planner_resumed.to_string(),
         ),
         (
             "journal records lost (executed, not journaled)",
@@ -334,7 +362,7 @@ pub fn episode_lines(episodes: &[EpisodeResult]) -> String {
         let faults: Vec<String> = e
             .faults
             .iter()
-            .map(|f| format!("{} {} @{:.1}s", f.kind.name(), f.target.binary(), f.at_s))
+            .map(|f| format!("{} {} @{:.1}s", f.kind.name(), f.target.name(), f.at_s))
             .collect();
         let _ = writeln!(
             md,
@@ -357,6 +385,45 @@ pub fn episode_lines(episodes: &[EpisodeResult]) -> String {
     md
 }
 
+/// One line per power cut: what it hit, what it left, how the stack came back. Empty without
+/// power cuts.
+pub fn cut_lines(episodes: &[EpisodeResult]) -> String {
+    let mut md = String::new();
+    let cuts: Vec<_> = episodes
+        .iter()
+        .flat_map(|e| &e.faults)
+        .filter_map(|f| f.cut.as_ref().map(|c| (f, c)))
+        .collect();
+    if cuts.is_empty() {
+        return md;
+    }
+    let _ = writeln!(
+        md,
+        "| episode | at | primitive in flight (command) | s into it | processes killed | iceoryx2 files left | stack up after | world resumed the cable |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for (f, c) in cuts {
+        let _ = writeln!(
+            md,
+            "| {} | {:.1} s | {} ({}) | {:.2} | {} | {} | {} | {} |",
+            f.episode,
+            f.at_s,
+            c.primitive,
+            c.command_id,
+            c.into_primitive_s,
+            c.processes_killed,
+            c.shm_files_left,
+            seconds(f.ready_after_s),
+            match c.world_resumed {
+                Some(true) => "yes",
+                Some(false) => "NO",
+                None => "-",
+            }
+        );
+    }
+    md
+}
+
 /// Every fault, one CSV row.
 pub fn csv(episodes: &[EpisodeResult]) -> String {
     let mut out = String::from(
@@ -369,7 +436,7 @@ pub fn csv(episodes: &[EpisodeResult]) -> String {
             "{},{},{},{:.3},{},{},{},{},{}",
             f.episode,
             f.kind.name(),
-            f.target.binary(),
+            f.target.name(),
             f.at_s,
             f.pid,
             opt(f.stopped_s),
@@ -396,6 +463,7 @@ mod tests {
             restarted: ready.is_some(),
             ended_first: false,
             ready_after_s: ready,
+            cut: None,
         }
     }
 

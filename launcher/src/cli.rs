@@ -55,6 +55,11 @@ pub struct Options {
     /// perceives and plans, and journals each command; arm_proc sends no goal to the robot
     #[arg(long)]
     pub dry_run: bool,
+    /// Which PC's share of the stack to start when it spans two (hosts.mode = "two"): the
+    /// robot's (the arm, the camera, the planner, its gateway) or the perception PC's
+    /// (perception_proc and its gateway)
+    #[arg(long, value_name = "HOST", value_parser = parse_host, default_value = "robot")]
+    pub host: process_graph::Host,
     /// Where the binaries are (default: the launcher's own directory)
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
@@ -83,6 +88,7 @@ impl Default for Options {
             only: None,
             record: false,
             dry_run: false,
+            host: process_graph::Host::Robot,
             bin_dir: None,
             ready_timeout: DEFAULT_READY_TIMEOUT,
             watchdog: true,
@@ -126,6 +132,17 @@ fn parse_only(list: &str) -> Result<ProcessList, OnlyError> {
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0:?} is not a host of the stack (robot, perception)")]
+pub struct HostError(String);
+
+fn parse_host(raw: &str) -> Result<process_graph::Host, HostError> {
+    [process_graph::Host::Robot, process_graph::Host::Perception]
+        .into_iter()
+        .find(|h| h.name() == raw.trim())
+        .ok_or_else(|| HostError(raw.to_string()))
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0:?} is not a number of seconds >= 0")]
 pub struct SecondsError(String);
 
@@ -154,6 +171,12 @@ fn about() -> String {
                 format!("{} (only with camera.backend = \"sim\")", p.binary)
             } else if p.on_demand {
                 format!("{} (only with record.enabled or --record)", p.binary)
+            } else if p.two_hosts_only {
+                format!(
+                    "{} (only with hosts.mode = \"two\", on the {} PC)",
+                    p.binary,
+                    p.host.name()
+                )
             } else {
                 p.binary.to_string()
             }
@@ -299,7 +322,7 @@ mod tests {
     }
 
     #[test]
-    fn the_list_and_seconds_parsers() {
+    fn the_list_seconds_and_host_parsers() {
         assert_eq!(parse_only(" , "), Err(OnlyError::Empty));
         assert!(matches!(
             parse_only("camera_proc,planner"),
@@ -307,6 +330,11 @@ mod tests {
         ));
         assert_eq!(parse_seconds("1.5"), Ok(Duration::from_millis(1500)));
         assert_eq!(parse_seconds("NaN"), Err(SecondsError("NaN".into())));
+        assert_eq!(
+            parse_host("perception"),
+            Ok(process_graph::Host::Perception)
+        );
+        assert_eq!(parse_host("gpu"), Err(HostError("gpu".into())));
     }
 
     #[test]
@@ -315,7 +343,9 @@ mod tests {
         assert!(
             text.starts_with(
                 "Starts world (only with camera.backend = \"sim\"), record_proc (only with \
-                 record.enabled or --record), arm_proc, camera_proc, perception_proc and \
+                 record.enabled or --record), arm_proc, camera_proc, perception_proc, \
+                 perception_gateway (only with hosts.mode = \"two\", on the perception PC), \
+                 robot_gateway (only with hosts.mode = \"two\", on the robot PC) and \
                  planner_proc one after another"
             ),
             "{text}"

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use process_graph::{PROCESSES, Process};
-use stack_config::{CameraBackend, StackConfig};
+use process_graph::{Host, Layout, PROCESSES, Process};
+use stack_config::{CameraBackend, HostsMode, StackConfig};
 
 use crate::cli::Options;
 
@@ -30,21 +30,38 @@ pub enum SetError {
         program.display()
     )]
     NotExecutable { program: PathBuf },
+    #[error(
+        "--host perception starts the perception PC's share of a stack on two PCs, and \
+         hosts.mode is \"one\" (everything runs on this PC)"
+    )]
+    NotTwoHosts,
 }
 
-/// The processes to start, in start order. A simulation-only process (the world: the simulated
-/// robot and cable) is in the default set only when the camera renders it
-/// (`camera.backend = "sim"`), and the recorder only when asked for (`record.enabled` or
-/// `--record`); `--only` picks from all of them, in start order whatever order it lists them.
+/// The launcher's PC in the stack: all of it, or its share of two.
+pub fn layout(options: &Options, config: &StackConfig) -> Result<Layout, SetError> {
+    match (config.hosts.mode, options.host) {
+        (HostsMode::One, Host::Robot) => Ok(Layout::OneHost),
+        (HostsMode::One, Host::Perception) => Err(SetError::NotTwoHosts),
+        (HostsMode::Two, host) => Ok(Layout::TwoHosts(host)),
+    }
+}
+
+/// The processes to start, in start order: this PC's share (`layout`). A simulation-only
+/// process (the world: the simulated robot and cable) is in the default set only when the
+/// camera renders it (`camera.backend = "sim"`), and the recorder only when asked for
+/// (`record.enabled` or `--record`); `--only` picks from all of them, in start order whatever
+/// order it lists them.
 pub fn process_set(
     options: &Options,
     config: &StackConfig,
     bin_dir: &Path,
 ) -> Result<Vec<ChildSpec>, SetError> {
+    let layout = layout(options, config)?;
     let wanted = PROCESSES.iter().copied().filter(|p| match &options.only {
         Some(only) => only.contains(p),
         None => {
-            (!p.sim_only || config.camera.backend == CameraBackend::Sim)
+            p.runs_in(layout)
+                && (!p.sim_only || config.camera.backend == CameraBackend::Sim)
                 && (!p.on_demand || options.record || config.record.enabled)
         }
     });
@@ -152,7 +169,11 @@ mod tests {
             record: true,
             ..Options::default()
         };
-        let everything = process_graph::binaries().collect::<Vec<_>>();
+        let everything: Vec<_> = PROCESSES
+            .iter()
+            .filter(|p| p.runs_in(Layout::OneHost))
+            .map(|p| p.binary)
+            .collect();
         assert_eq!(
             names(&process_set(&flag, &config, &dir).unwrap()),
             everything
@@ -202,6 +223,42 @@ mod tests {
                 .unwrap()
                 .iter()
                 .all(|c| c.watchdog.is_none())
+        );
+    }
+
+    #[test]
+    fn each_pc_of_two_starts_its_share_with_its_gateway() {
+        let (_guard, dir) = bin_dir("hosts");
+        let two =
+            StackConfig::from_toml_str(&DEFAULT_TOML.replace("mode = \"one\"", "mode = \"two\""))
+                .unwrap();
+        let robot = process_set(&Options::default(), &two, &dir).unwrap();
+        assert_eq!(
+            names(&robot),
+            [
+                "world",
+                "arm_proc",
+                "camera_proc",
+                "robot_gateway",
+                "planner_proc"
+            ]
+        );
+        let on_perception = Options {
+            host: Host::Perception,
+            ..Options::default()
+        };
+        let perception = process_set(&on_perception, &two, &dir).unwrap();
+        assert_eq!(
+            names(&perception),
+            ["perception_proc", "perception_gateway"]
+        );
+        // One PC: no gateway, and no perception PC to start the share of.
+        let one = StackConfig::defaults().unwrap();
+        let all = process_set(&Options::default(), &one, &dir).unwrap();
+        assert!(!names(&all).iter().any(|n| n.ends_with("_gateway")));
+        assert_eq!(
+            process_set(&on_perception, &one, &dir).unwrap_err(),
+            SetError::NotTwoHosts
         );
     }
 

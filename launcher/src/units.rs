@@ -221,7 +221,7 @@ pub fn service(p: &Process) -> String {
         }
         None => line(&mut out, "DevicePolicy", "closed"),
     }
-    if p.sim_only || p.on_demand {
+    if p.sim_only || p.on_demand || p.two_hosts_only {
         // Not wanted by the target: it joins only where it is enabled.
         out.push_str("\n[Install]\n");
         line(&mut out, "WantedBy", TARGET.unit);
@@ -229,11 +229,11 @@ pub fn service(p: &Process) -> String {
     out
 }
 
-/// untangle.target: wants every process but the simulation-only and on-demand ones.
+/// untangle.target: wants every process but the simulation-only, on-demand and two-host ones.
 pub fn target() -> String {
     let wanted: Vec<&str> = PROCESSES
         .iter()
-        .filter(|p| !p.sim_only && !p.on_demand)
+        .filter(|p| !p.sim_only && !p.on_demand && !p.two_hosts_only)
         .map(|p| p.unit)
         .collect();
     let mut out = String::new();

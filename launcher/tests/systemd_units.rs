@@ -19,10 +19,12 @@ use common::{built_binaries, repo_root};
 
 const SYSTEMD_ANALYZE: &str = "/usr/bin/systemd-analyze";
 
-/// Every binary the units run: the processes and what runs after them.
+/// Every binary the units run that the suite builds: the processes and what runs after them,
+/// but the two-host gateways (their crate is scripts/test_two_hosts.sh's, see scripts/test.sh).
 fn unit_binaries() -> Vec<&'static str> {
     PROCESSES
         .iter()
+        .filter(|p| !p.two_hosts_only)
         .map(|p| p.binary)
         .chain(
             PROCESSES
@@ -87,9 +89,27 @@ fn systemd_analyze_verify_accepts_the_units() {
         Path::new(SYSTEMD_ANALYZE).exists(),
         "{SYSTEMD_ANALYZE} is missing: install the `systemd` package (scripts/setup.sh does)"
     );
-    let bin_dir = built_binaries(&unit_binaries());
+    let built = built_binaries(&unit_binaries());
     let scratch = test_support::temp_dir("untangle_units");
     let dir = scratch.path();
+    // The units' binaries: the built ones, and a stand-in executable for each gateway this
+    // build left out (what is verified is the unit, and its ExecStart must name an executable).
+    let bin_dir = dir.join("bin");
+    std::fs::create_dir_all(&bin_dir).unwrap();
+    for p in PROCESSES {
+        let binaries = std::iter::once(p.binary).chain(p.after_stop.as_ref().map(|s| s.binary));
+        for b in binaries {
+            let target = bin_dir.join(b);
+            if built.join(b).exists() {
+                std::os::unix::fs::symlink(built.join(b), &target).unwrap();
+            } else {
+                assert!(p.two_hosts_only, "{b} was not built");
+                std::fs::write(&target, "#!/bin/sh\n").unwrap();
+                use std::os::unix::fs::PermissionsExt;
+                std::fs::set_permissions(&target, std::fs::Permissions::from_mode(0o755)).unwrap();
+            }
+        }
+    }
     let mut files = vec![];
     for name in PROCESSES
         .iter()
@@ -241,7 +261,10 @@ fn the_units_keep_what_the_stack_relies_on() {
     );
 
     let target = keys(&read_unit("untangle.target"));
-    for p in PROCESSES.iter().filter(|p| !p.sim_only && !p.on_demand) {
+    for p in PROCESSES
+        .iter()
+        .filter(|p| !p.sim_only && !p.on_demand && !p.two_hosts_only)
+    {
         assert!(
             target["Wants"].contains(p.unit),
             "untangle.target wants {}",
@@ -254,6 +277,14 @@ fn the_units_keep_what_the_stack_relies_on() {
         keys(&read_unit("untangle-world.service"))["WantedBy"],
         "untangle.target"
     );
+    // So do the gateways of a stack on two PCs, each on its own PC.
+    for unit in [
+        "untangle-robot-gateway.service",
+        "untangle-perception-gateway.service",
+    ] {
+        assert!(!target["Wants"].contains(unit));
+        assert_eq!(keys(&read_unit(unit))["WantedBy"], "untangle.target");
+    }
     // So does the recorder, which writes into the state folder.
     assert!(!target["Wants"].contains("untangle-record.service"));
     let record = keys(&read_unit("untangle-record.service"));

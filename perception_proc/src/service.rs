@@ -2,13 +2,15 @@
 //! answers the planner's queries about it, waits a bounded time when a query asks for a frame
 //! newer than any it has, and reports its health.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use bus::fixed::FixedStr;
-use bus::ipc::{Exit, Flow, IpcError, IpcNode, Publisher, StreamSettings, Subscriber, Wake};
+use bus::ipc::{
+    Exit, Flow, FrameWait, IpcError, IpcNode, Publisher, StreamSettings, Subscriber, Wake,
+    await_admitted,
+};
 use bus::messages::{
-    Frame, FrameSelectorKind, PerceptionAnswer, PerceptionRequest, PerceptionResponse,
-    PerceptionStatus, Stage,
+    Frame, PerceptionAnswer, PerceptionRequest, PerceptionResponse, PerceptionStatus, Stage,
 };
 use bus::services;
 use platform::clock::monotonic_ns;
@@ -27,15 +29,6 @@ pub fn resident_mib() -> Option<f64> {
     let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib / 1024.0)
-}
-
-/// Does `frame` satisfy the query's frame selector? Err: the selector is malformed.
-fn matches(request: &PerceptionRequest, frame: &Frame) -> Result<bool, String> {
-    match FrameSelectorKind::try_from(request.frame.kind) {
-        Ok(FrameSelectorKind::NewestAfterTime) => Ok(frame.capture_time_ns > request.frame.value),
-        Ok(FrameSelectorKind::NewestAfterSeq) => Ok(frame.seq > request.frame.value),
-        Err(e) => Err(e.to_string()),
-    }
 }
 
 fn refuse(response: &mut PerceptionResponse, request_id: u64, status: PerceptionStatus, why: &str) {
@@ -156,19 +149,12 @@ fn answer_query<F: std::ops::Deref<Target = Frame>>(
 ) {
     let id = request.request_id;
     let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
-    let end = Instant::now() + wait;
-    loop {
-        let fits = match latest.as_deref() {
-            Some(frame) => matches(request, frame),
-            None => Ok(false),
-        };
-        match fits {
-            Err(why) => return refuse(response, id, PerceptionStatus::BadRequest, &why),
-            Ok(true) => break,
-            Ok(false) => {}
+    match await_admitted(&request.frame, wait, latest, frames, take_frames) {
+        FrameWait::Admitted => {}
+        FrameWait::BadSelector(why) => {
+            return refuse(response, id, PerceptionStatus::BadRequest, &why);
         }
-        let left = end.saturating_duration_since(Instant::now());
-        if left.is_zero() {
+        FrameWait::TimedOut => {
             let why = format!(
                 "no frame matching the selector (kind {}, value {}) within {} ms",
                 request.frame.kind,
@@ -177,11 +163,6 @@ fn answer_query<F: std::ops::Deref<Target = Frame>>(
             );
             return refuse(response, id, PerceptionStatus::NoFrame, &why);
         }
-        // Sleeps on the frame stream's event; an error here means the stream is gone.
-        if frames.wait_events(left).is_err() {
-            std::thread::sleep(left.min(Duration::from_millis(5)));
-        }
-        take_frames(latest);
     }
     let Some(frame) = latest.as_deref() else {
         return refuse(response, id, PerceptionStatus::InternalError, "frame lost");

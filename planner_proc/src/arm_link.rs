@@ -40,6 +40,11 @@ pub enum ArmWait {
     /// Both arms measured and commanded: primitives may go. `dry_run`: arm_proc answers
     /// each without motion (`ArmState::dry_run`).
     Ready { dry_run: bool },
+    /// arm_proc is up and hears both PSMs, but holds a latched fault that keeps it from
+    /// commanding (`kind`: a `FaultKind` code): measurements it refused, or a gap in them.
+    /// Waiting would never end; the episode goes on, and the arm refuses its first command as
+    /// faulted, which the planner recovers from (ResetFault, Home) as from any fault.
+    Faulted { dry_run: bool, kind: u32 },
     /// arm_proc is up (its state arrives) but commands nothing yet; `silent[i]`: it has heard
     /// nothing from PSM i+1 since it started (the robot is not streaming to it).
     Up { silent: [bool; 2] },
@@ -50,9 +55,15 @@ pub enum ArmWait {
 impl ArmWait {
     /// What one published state says.
     pub fn of(state: &ArmState) -> Self {
+        let dry_run = state.dry_run == 1;
         if state.arms.iter().all(|a| a.valid == 1) {
-            ArmWait::Ready {
-                dry_run: state.dry_run == 1,
+            ArmWait::Ready { dry_run }
+        } else if state.status == ArmStatus::Fault.code()
+            && state.arms.iter().all(|a| a.measured_ns != 0)
+        {
+            ArmWait::Faulted {
+                dry_run,
+                kind: state.fault_kind,
             }
         } else {
             ArmWait::Up {
@@ -65,6 +76,11 @@ impl ArmWait {
     pub fn describe(&self) -> Option<String> {
         match self {
             ArmWait::Ready { .. } => None,
+            ArmWait::Faulted { kind, .. } => Some(format!(
+                "arm_proc hears both PSMs and holds a fault ({}): the episode goes on, its \
+                 recovery (ResetFault, Home) first",
+                FaultKind::try_from(*kind).map_or_else(|_| format!("code {kind}"), |k| format!("{k:?}"))
+            )),
             ArmWait::Unheard => Some("no arm_proc heard from (is it running on this namespace?)".into()),
             ArmWait::Up { silent } if silent.contains(&true) => {
                 let names: Vec<&str> = ["PSM1", "PSM2"]
@@ -155,7 +171,7 @@ impl ArmLink {
         loop {
             while let Some(s) = self.states.receive()? {
                 verdict = ArmWait::of(&s);
-                if matches!(verdict, ArmWait::Ready { .. }) {
+                if matches!(verdict, ArmWait::Ready { .. } | ArmWait::Faulted { .. }) {
                     return Ok(verdict);
                 }
             }
@@ -303,6 +319,20 @@ mod tests {
             refusing.contains("hears both PSMs but commands nothing"),
             "{refusing}"
         );
+        // Refusals that latched a fault: no waiting them out, a reset clears them.
+        state.status = ArmStatus::Fault.code();
+        state.fault_kind = FaultKind::ImplausibleMeasurement.code();
+        let faulted = ArmWait::of(&state);
+        assert_eq!(
+            faulted,
+            ArmWait::Faulted {
+                dry_run: false,
+                kind: FaultKind::ImplausibleMeasurement.code()
+            }
+        );
+        let line = faulted.describe().unwrap();
+        assert!(line.contains("ImplausibleMeasurement"), "{line}");
+        state.status = ArmStatus::Idle.code();
         for a in &mut state.arms {
             a.valid = 1;
         }

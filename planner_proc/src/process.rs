@@ -107,8 +107,16 @@ fn wait_until_the_arm_is_ready(node: &IpcNode, arm: &ArmLink) -> Result<bool, St
         let wait = arm
             .wait_for_arm_ready(Duration::from_secs(1))
             .map_err(|e| e.to_string())?;
-        if let ArmWait::Ready { dry_run } = wait {
-            return Ok(dry_run);
+        match wait {
+            ArmWait::Ready { dry_run } => return Ok(dry_run),
+            ArmWait::Faulted { dry_run, .. } => {
+                if let Some(line) = wait.describe() {
+                    tracing::warn!("{line}");
+                    let _ = platform::sd_notify::status(&line);
+                }
+                return Ok(dry_run);
+            }
+            _ => {}
         }
         if node.termination_requested() {
             return Err("termination requested before the arm was ready".into());

@@ -24,7 +24,8 @@ pub fn built_binaries(binaries: &[&str]) -> PathBuf {
     build(binaries)
 }
 
-/// Builds the workspace as the test command does (`cargo build --workspace --all-targets`, in
+/// Builds the workspace as the test command does (`cargo build --workspace --exclude
+/// net_gateway --all-targets`, in
 /// the profile this test was built with), a no-op when it is fresh, and returns the directory
 /// where `binaries` must then be. A narrower build (`--bins -p ...`) would
 /// resolve other features than the suite's build and compile a dozen crates again, replacing
@@ -37,13 +38,17 @@ fn build(binaries: &[&str]) -> PathBuf {
         Some(other) => other.to_string(),
         None => panic!("cannot tell the profile from {}", dir.display()),
     };
-    let command = format!("cargo build --workspace --all-targets --profile {profile}");
+    let command =
+        format!("cargo build --workspace --exclude net_gateway --all-targets --profile {profile}");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut build = Command::new(&cargo);
     build.current_dir(repo_root()).args([
         "build",
         "--quiet",
         "--workspace",
+        // As scripts/test.sh: the two-host gateways are their own command's.
+        "--exclude",
+        "net_gateway",
         "--all-targets",
         "--profile",
         &profile,

@@ -63,6 +63,78 @@ fn err(what: &'static str, service: &str, detail: impl Debug) -> IpcError {
 /// writing the whole (up to megabytes) value.
 pub unsafe trait PlainData: ZeroCopySend + Debug + 'static {}
 
+/// The bytes of a message, as iceoryx2 hands them between processes: for a gateway that
+/// carries the message beyond this host.
+pub fn plain_bytes<T: PlainData>(value: &T) -> &[u8] {
+    // SAFETY: T is PlainData: plain integers, floats and arrays of them in a #[repr(C)]
+    // layout, which iceoryx2 moves between processes as these very bytes.
+    unsafe { std::slice::from_raw_parts((value as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+/// A message from its bytes (as [`plain_bytes`] gave them); None when the length is not the
+/// message's. Every bit pattern is a value of a PlainData type; what the values mean is for the
+/// reader to check, as for a message read off the bus.
+pub fn plain_from_bytes<T: PlainData + Default>(bytes: &[u8]) -> Option<T> {
+    if bytes.len() != size_of::<T>() {
+        return None;
+    }
+    let mut value = T::default();
+    // SAFETY: as above; the lengths are equal, and the destination is a whole T.
+    unsafe {
+        std::ptr::copy_nonoverlapping(
+            bytes.as_ptr(),
+            (&mut value as *mut T).cast::<u8>(),
+            size_of::<T>(),
+        );
+    }
+    Some(value)
+}
+
+/// What [`await_admitted`] came to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FrameWait {
+    /// `latest` holds a frame the selector admits.
+    Admitted,
+    /// None came within the wait.
+    TimedOut,
+    /// The selector's kind is no selector's.
+    BadSelector(String),
+}
+
+/// Waits up to `wait` for `latest` to hold a frame `selector` admits, sleeping on the frame
+/// stream's event and taking what arrives with `take` (which keeps the newest valid frame in
+/// `latest`): how a query about "the newest frame after ..." finds its frame, in perception_proc
+/// and in the robot PC's gateway alike.
+pub fn await_admitted<F: std::ops::Deref<Target = crate::messages::Frame>>(
+    selector: &crate::messages::FrameSelector,
+    wait: Duration,
+    latest: &mut Option<F>,
+    frames: &Subscriber<crate::messages::Frame>,
+    take: &mut impl FnMut(&mut Option<F>),
+) -> FrameWait {
+    let end = std::time::Instant::now() + wait;
+    loop {
+        let fits = match latest.as_deref() {
+            Some(frame) => selector.admits(frame),
+            None => Ok(false),
+        };
+        match fits {
+            Err(why) => return FrameWait::BadSelector(why),
+            Ok(true) => return FrameWait::Admitted,
+            Ok(false) => {}
+        }
+        let left = end.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return FrameWait::TimedOut;
+        }
+        // Sleeps on the frame stream's event; an error here means the stream is gone.
+        if frames.wait_events(left).is_err() {
+            std::thread::sleep(left.min(Duration::from_millis(5)));
+        }
+        take(latest);
+    }
+}
+
 /// The `[ipc]` section of the stack's configuration (validated there).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IpcConfig {

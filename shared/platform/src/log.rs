@@ -96,6 +96,9 @@ pub fn init(process: &'static str) {
     let layer = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .log_internal_errors(false)
+        // Plain lines for the journal and the launcher's pipes, whichever crate asks for colour
+        // (the gateways' Zenoh turns tracing-subscriber's ANSI feature on).
+        .with_ansi(false)
         .event_format(CompactLine::new(process));
     if tracing_subscriber::registry()
         .with(layer.with_filter(filter))

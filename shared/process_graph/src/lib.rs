@@ -24,6 +24,8 @@ pub enum Id {
     Arm,
     Camera,
     Perception,
+    PerceptionGateway,
+    RobotGateway,
     Planner,
 }
 
@@ -35,6 +37,8 @@ impl Id {
             Id::Arm => &ARM,
             Id::Camera => &CAMERA,
             Id::Perception => &PERCEPTION,
+            Id::PerceptionGateway => &PERCEPTION_GATEWAY,
+            Id::RobotGateway => &ROBOT_GATEWAY,
             Id::Planner => &PLANNER,
         }
     }
@@ -60,6 +64,12 @@ pub struct Process {
     /// Started only when asked for (`record.enabled`, or `launcher --record`); untangle.target
     /// does not want it either, its unit joins the target only where it is enabled.
     pub on_demand: bool,
+    /// The PC it runs on when the stack spans two (`hosts.mode = "two"`); on one PC every
+    /// process but the gateways runs there.
+    pub host: Host,
+    /// A gateway between the two PCs: started only when the stack spans two. Its unit joins
+    /// untangle.target only where it is enabled.
+    pub two_hosts_only: bool,
     /// Its exit with status 0 ends the episode: the launcher then stops the stack (systemd
     /// leaves the others running). The launcher's arguments after `--` go to it.
     pub ends_episode: bool,
@@ -82,6 +92,44 @@ pub struct Process {
     pub realtime: Option<Realtime>,
     pub sandbox: Sandbox,
 }
+
+/// A PC of a stack that spans two: the robot's, which keeps the arm loop, and the one beside
+/// it that runs the networks (a GPU PC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Host {
+    Robot,
+    Perception,
+}
+
+impl Host {
+    pub fn name(self) -> &'static str {
+        match self {
+            Host::Robot => "robot",
+            Host::Perception => "perception",
+        }
+    }
+}
+
+/// Where the launcher runs: the whole stack on one PC, or one PC's share of two.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    OneHost,
+    TwoHosts(Host),
+}
+
+impl Process {
+    /// It runs on this layout's PC.
+    pub fn runs_in(&self, layout: Layout) -> bool {
+        match layout {
+            Layout::OneHost => !self.two_hosts_only,
+            Layout::TwoHosts(host) => self.host == host,
+        }
+    }
+}
+
+/// A service the gateways do not carry between the hosts: perception's copies of its answers
+/// for the recorder, which on the robot PC hears none when perception runs beside it.
+pub const NOT_CARRIED: &[&str] = &[PERCEPTION_ANSWERS];
 
 /// How a process tells it is ready. Every process is `Type=notify`, `NotifyAccess=main`.
 #[derive(Debug, PartialEq)]
@@ -243,7 +291,16 @@ pub static TARGET: Target = Target {
 
 /// Every process, in start order: producers before their consumers, the planner, which drives
 /// an episode, last.
-pub static PROCESSES: [&Process; 6] = [&WORLD, &RECORDER, &ARM, &CAMERA, &PERCEPTION, &PLANNER];
+pub static PROCESSES: [&Process; 8] = [
+    &WORLD,
+    &RECORDER,
+    &ARM,
+    &CAMERA,
+    &PERCEPTION,
+    &PERCEPTION_GATEWAY,
+    &ROBOT_GATEWAY,
+    &PLANNER,
+];
 
 /// The process whose binary is `name`.
 pub fn by_binary(name: &str) -> Option<&'static Process> {
@@ -271,6 +328,8 @@ pub static WORLD: Process = Process {
         this unit; on a simulation machine: `systemctl enable untangle-world.service` (it joins \
         untangle.target).",
     description: "simulated world (simulation only)",
+    host: Host::Robot,
+    two_hosts_only: false,
     sim_only: true,
     on_demand: false,
     ends_episode: false,
@@ -316,6 +375,8 @@ pub static RECORDER: Process = Process {
         Optional: `systemctl enable untangle-record.service` (it joins untangle.target) records \
         every start of the stack into /var/lib/untangle/recordings.",
     description: "recorder (MCAP, Foxglove live view)",
+    host: Host::Robot,
+    two_hosts_only: false,
     sim_only: false,
     on_demand: true,
     ends_episode: false,
@@ -372,6 +433,8 @@ pub static ARM: Process = Process {
     about: "arm_proc: the 1 kHz loop streaming servo_jp to the dVRK (or the simulated one) over \
         UDP.",
     description: "arm (1 kHz loop, dVRK over UDP)",
+    host: Host::Robot,
+    two_hosts_only: false,
     sim_only: false,
     on_demand: false,
     ends_episode: false,
@@ -431,6 +494,8 @@ pub static CAMERA: Process = Process {
     about: "camera_proc: frames written in place into iceoryx2 samples (sim, replay, opencv or \
         pattern).",
     description: "camera",
+    host: Host::Robot,
+    two_hosts_only: false,
     sim_only: false,
     on_demand: false,
     ends_episode: false,
@@ -485,6 +550,8 @@ pub static PERCEPTION: Process = Process {
     about: "perception_proc: HULK, LOKI, SPiDERMan (ONNX Runtime) and the contour analysis; the \
         planner's query service.",
     description: "perception",
+    host: Host::Perception,
+    two_hosts_only: false,
     sim_only: false,
     on_demand: false,
     ends_episode: false,
@@ -531,6 +598,112 @@ pub static PERCEPTION: Process = Process {
     },
 };
 
+/// The sandbox of the gateways: Zenoh over TCP, iceoryx2's event sockets.
+const ZENOH_TCP: &[AddressFamily] = &[
+    AddressFamily::Unix,
+    AddressFamily::Inet,
+    AddressFamily::Inet6,
+];
+
+pub static PERCEPTION_GATEWAY: Process = Process {
+    id: Id::PerceptionGateway,
+    binary: "perception_gateway",
+    unit: "untangle-perception-gateway.service",
+    about: "TWO HOSTS ONLY (hosts.mode = \"two\"), on the perception PC: answers the robot PC's \
+        gateway over Zenoh. Each query arrives with the frame it names, which it publishes on \
+        this PC's frame stream before it asks perception_proc; an answer is sent once per \
+        query, and a query sent again is answered from the answers kept.",
+    description: "perception PC's gateway (two hosts only)",
+    host: Host::Perception,
+    two_hosts_only: true,
+    sim_only: false,
+    on_demand: false,
+    ends_episode: false,
+    readiness: Readiness::Notify {
+        once: "its Zenoh queryable is declared and the query client and frame stream are open",
+    },
+    watchdog: Watchdog {
+        interval: Duration::from_secs(15),
+        fed_from: "its query loop, which one query holds for up to perception's answer (its \
+            frame wait plus the model runs): 15 s, as perception's",
+    },
+    restart: RESTART,
+    stop_timeout: STOP_TIMEOUT,
+    bus: BusUse {
+        publishes: &[CAMERA_FRAMES],
+        subscribes: &[],
+        serves: &[],
+        queries: &[PERCEPTION_QUERY],
+    },
+    order: Order {
+        wants: &[],
+        after: &[Id::Perception],
+        before: &[],
+        why: Some("It asks perception_proc, so it comes up after it (ordering only)."),
+    },
+    unit_args: &[],
+    after_stop: None,
+    unit_environment: &[],
+    realtime: None,
+    sandbox: Sandbox {
+        address_families: ZENOH_TCP,
+        address_families_why: "Zenoh over TCP to the robot PC, iceoryx2's event sockets",
+        write_execute: WriteExecute::Denied { why: None },
+        devices: None,
+    },
+};
+
+pub static ROBOT_GATEWAY: Process = Process {
+    id: Id::RobotGateway,
+    binary: "robot_gateway",
+    unit: "untangle-robot-gateway.service",
+    about: "TWO HOSTS ONLY (hosts.mode = \"two\"), on the robot PC: serves the planner's \
+        perception queries in perception_proc's place and carries each over Zenoh to the \
+        perception PC with the one frame it names (never the 30 Hz stream). A query the link \
+        cannot carry in time is refused with the reason, and the planner asks again.",
+    description: "robot PC's gateway (two hosts only)",
+    host: Host::Robot,
+    two_hosts_only: true,
+    sim_only: false,
+    on_demand: false,
+    ends_episode: false,
+    readiness: Readiness::Notify {
+        once: "its query service and frame subscription are open and its Zenoh session is up",
+    },
+    watchdog: Watchdog {
+        interval: Duration::from_secs(15),
+        fed_from: "its service loop, which one query holds for up to its frame wait plus the \
+            answer's round trip: 15 s, as perception's",
+    },
+    restart: RESTART,
+    stop_timeout: STOP_TIMEOUT,
+    bus: BusUse {
+        publishes: &[],
+        subscribes: &[CAMERA_FRAMES],
+        serves: &[PERCEPTION_QUERY],
+        queries: &[],
+    },
+    order: Order {
+        wants: &[],
+        after: &[Id::Camera],
+        before: &[Id::Planner],
+        why: Some(
+            "Before the planner, which queries it; not wanted by it (a robot PC with perception \
+            beside the arm has no gateway to start).",
+        ),
+    },
+    unit_args: &[],
+    after_stop: None,
+    unit_environment: &[],
+    realtime: None,
+    sandbox: Sandbox {
+        address_families: ZENOH_TCP,
+        address_families_why: "Zenoh over TCP to the perception PC, iceoryx2's event sockets",
+        write_execute: WriteExecute::Denied { why: None },
+        devices: None,
+    },
+};
+
 pub static PLANNER: Process = Process {
     id: Id::Planner,
     binary: "planner_proc",
@@ -540,6 +713,8 @@ pub static PLANNER: Process = Process {
         untangle-planner.service` runs the next one. A non-zero exit is a failure and is \
         restarted.",
     description: "planner (one episode)",
+    host: Host::Robot,
+    two_hosts_only: false,
     sim_only: false,
     on_demand: false,
     ends_episode: true,
@@ -590,10 +765,10 @@ pub static PLANNER: Process = Process {
 mod tests {
     use super::*;
 
-    fn roles(service: &str) -> (Vec<&'static str>, Vec<&'static str>) {
+    fn roles(service: &str, layout: Layout) -> (Vec<&'static str>, Vec<&'static str>) {
         let mut providers = vec![];
         let mut users = vec![];
-        for p in PROCESSES {
+        for p in PROCESSES.iter().filter(|p| p.runs_in(layout)) {
             let b = &p.bus;
             if b.publishes.contains(&service) || b.serves.contains(&service) {
                 providers.push(p.binary);
@@ -608,7 +783,7 @@ mod tests {
     #[test]
     fn every_service_has_one_provider_and_a_user() {
         for service in bus::services::ALL {
-            let (providers, users) = roles(service);
+            let (providers, users) = roles(service, Layout::OneHost);
             assert_eq!(
                 providers.len(),
                 1,
@@ -620,6 +795,40 @@ mod tests {
                 "{service}: a process talks to itself"
             );
         }
+    }
+
+    #[test]
+    fn on_each_of_two_hosts_what_a_process_uses_has_its_one_provider_there() {
+        for host in [Host::Robot, Host::Perception] {
+            let layout = Layout::TwoHosts(host);
+            for service in bus::services::ALL {
+                let (providers, users) = roles(service, layout);
+                assert!(
+                    providers.len() <= 1,
+                    "{service} on the {} PC: {providers:?}",
+                    host.name()
+                );
+                if !users.is_empty() && !NOT_CARRIED.contains(&service) {
+                    assert_eq!(
+                        providers.len(),
+                        1,
+                        "{service} on the {} PC: {users:?} use it, nobody provides it",
+                        host.name()
+                    );
+                }
+            }
+        }
+        // The gateways only where the stack spans two PCs; the arm loop stays with the robot.
+        assert!(!ROBOT_GATEWAY.runs_in(Layout::OneHost));
+        assert!(ARM.runs_in(Layout::TwoHosts(Host::Robot)));
+        assert!(!ARM.runs_in(Layout::TwoHosts(Host::Perception)));
+        assert!(PERCEPTION.runs_in(Layout::OneHost));
+        let perception_pc: Vec<_> = PROCESSES
+            .iter()
+            .filter(|p| p.runs_in(Layout::TwoHosts(Host::Perception)))
+            .map(|p| p.binary)
+            .collect();
+        assert_eq!(perception_pc, ["perception_proc", "perception_gateway"]);
     }
 
     #[test]

@@ -10,7 +10,9 @@ use std::fmt;
 use serde::Deserialize;
 use serde::de::{self, Deserializer, Visitor};
 
-use crate::{ArmBackend, CameraBackend, LokiTakes, Mode, PngLevel, Policy, PullFrom};
+use crate::{
+    ArmBackend, CameraBackend, FrameCoding, HostsMode, LokiTakes, Mode, PngLevel, Policy, PullFrom,
+};
 
 /// An integer key. Its own visitor so a wrong type reads "expected an integer".
 #[derive(Debug, Clone, Copy)]
@@ -179,6 +181,15 @@ pub struct Crtk {
 pub struct World {
     pub tier: Int,
     pub seed: Int,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Hosts {
+    pub mode: HostsMode,
+    pub perception_listen: String,
+    pub perception_address: String,
+    pub frames: FrameCoding,
 }
 
 #[derive(Debug, Deserialize)]

@@ -94,6 +94,36 @@ pub enum CameraBackend {
     Pattern,
 }
 
+/// Where the processes run (`[hosts]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HostsMode {
+    /// Every process on this PC.
+    One,
+    /// perception_proc on a second PC, through a net_gateway on each (Zenoh).
+    Two,
+}
+
+/// How a queried frame crosses between the hosts: LZ4 (lossless, a dark table compresses well)
+/// or the raw pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FrameCoding {
+    Lz4,
+    Raw,
+}
+
+/// The hosts the stack spans and the link between them (`[hosts]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostsConfig {
+    pub mode: HostsMode,
+    /// The perception PC's gateway listens here.
+    pub perception_listen: std::net::SocketAddr,
+    /// The robot PC's gateway connects here.
+    pub perception_address: std::net::SocketAddr,
+    pub frames: FrameCoding,
+}
+
 /// PNG compression of the recorded frames: fast costs the recorder least CPU, best the
 /// fewest bytes. Lossless either way, so a replay feeds perception the frames it saw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -378,6 +408,7 @@ pub struct StackConfig {
     /// cable, and the kept cable states' stamp digests that struct whole.
     pub dry_run: bool,
     pub crtk: CrtkConfig,
+    pub hosts: HostsConfig,
 }
 
 /// `check!(s.rule(f.key, args..))` is `s.rule("key", f.key, args..)?`: a rule of the table `s`
@@ -589,6 +620,23 @@ impl StackConfig {
             arms: check!(s.ros_names(f.arms)),
         };
 
+        let f: file::Hosts = doc.section("hosts")?;
+        let s = doc.rules("hosts");
+        let hosts = HostsConfig {
+            mode: f.mode,
+            perception_listen: check!(s.socket_addr(f.perception_listen)),
+            perception_address: check!(s.socket_addr(f.perception_address)),
+            frames: f.frames,
+        };
+        if hosts.perception_address.ip().is_unspecified() {
+            return Err(s.inconsistent(
+                "perception_address",
+                hosts.perception_address,
+                "the robot PC's gateway connects here: the perception PC's address, not a \
+                 wildcard",
+            ));
+        }
+
         let f: file::Record = doc.section("record")?;
         let s = doc.rules("record");
         let record = RecordConfig {
@@ -797,6 +845,7 @@ impl StackConfig {
             table_map,
             dry_run,
             crtk,
+            hosts,
         })
     }
 }
@@ -1007,6 +1056,34 @@ mod tests {
         assert_eq!(
             (e.kind, e.key.as_str()),
             (ConfigErrorKind::OutOfRange, "perception.budget_loki_ms")
+        );
+    }
+
+    #[test]
+    fn the_hosts_keys_are_checked_like_the_others() {
+        let c = StackConfig::defaults().unwrap();
+        assert_eq!(c.hosts.mode, HostsMode::One);
+        assert_eq!(c.hosts.frames, FrameCoding::Lz4);
+        assert_eq!(c.hosts.perception_listen.port(), 7447);
+        let e = error_of(&edit("mode = \"one\"", Some("mode = \"three\"")));
+        assert_eq!(e.key, "hosts.mode", "{e}");
+        let e = error_of(&edit("frames", Some("frames = \"jpeg\"")));
+        assert_eq!(e.key, "hosts.frames", "{e}");
+        let e = error_of(&edit(
+            "perception_address",
+            Some("perception_address = \"0.0.0.0:7447\""),
+        ));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::Inconsistent, "hosts.perception_address")
+        );
+        let e = error_of(&edit(
+            "perception_listen",
+            Some("perception_listen = \"gpu-pc\""),
+        ));
+        assert_eq!(
+            (e.kind, e.key.as_str()),
+            (ConfigErrorKind::OutOfRange, "hosts.perception_listen")
         );
     }
 

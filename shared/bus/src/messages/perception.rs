@@ -71,6 +71,9 @@ wire_enum! {
         /// cannot read as a cable on a dark table, or no endpoint HULK is confident of. The
         /// answer still carries the keypoints and the contour, for the journal.
         NoCable = 8,
+        /// The stack spans two PCs and the perception PC did not answer in time: the link
+        /// between them, or its gateway or perception_proc, is down. Asking again is right.
+        Unreachable = 9,
     }
 }
 
@@ -80,6 +83,17 @@ pub struct FrameSelector {
     /// A [`FrameSelectorKind`] code.
     pub kind: u32,
     pub value: u64,
+}
+
+impl FrameSelector {
+    /// Whether `frame` is one the selector asks for; Err: its kind is no selector's.
+    pub fn admits(&self, frame: &crate::messages::Frame) -> Result<bool, String> {
+        match FrameSelectorKind::try_from(self.kind) {
+            Ok(FrameSelectorKind::NewestAfterTime) => Ok(frame.capture_time_ns > self.value),
+            Ok(FrameSelectorKind::NewestAfterSeq) => Ok(frame.seq > self.value),
+            Err(e) => Err(e.to_string()),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]

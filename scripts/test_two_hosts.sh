@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The two-host mode's own test command (needs root: network namespaces and tc). The
+# workspace's test command leaves the gateways out (scripts/test.sh: Zenoh's build); this lints
+# and tests them, then runs the stack on two PCs in two network namespaces
+# (scripts/two_hosts.sh): the main job at 0.2 ms and at 2 ms of added delay each way, a 5 s link
+# cut mid-episode, and the perception PC's processes all SIGKILLed mid-episode (its launcher
+# started again, as its systemd would). Each run prints its figures and checks; docs/TESTING.md
+# keeps them.
+#   bash scripts/test_two_hosts.sh
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+bash scripts/setup.sh
+source scripts/env.sh
+echo "[test-two-hosts] clippy -D warnings and the tests of net_gateway"
+cargo clippy --quiet -p net_gateway --all-targets -- -D warnings
+cargo test --quiet -p net_gateway
+failed=0
+run() {
+  echo "[test-two-hosts] two_hosts.sh $*"
+  bash scripts/two_hosts.sh "$@" || failed=$((failed + 1))
+}
+run --delay-ms 0.2 --name delay0.2
+run --delay-ms 2 --name delay2
+run --delay-ms 0.2 --cut-at 3 --cut-for 5 --name link-cut
+run --delay-ms 0.2 --power-cut-perception-at 3 --name perception-pc-killed
+if [ "$failed" -ne 0 ]; then
+  echo "[test-two-hosts] FAILED: $failed of 4 runs"
+  exit 1
+fi
+echo "[test-two-hosts] every run held"
