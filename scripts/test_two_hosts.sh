@@ -22,8 +22,10 @@ run() {
 }
 run --delay-ms 0.2 --name delay0.2
 run --delay-ms 2 --name delay2
-run --delay-ms 0.2 --cut-at 3 --cut-for 5 --name link-cut
-run --delay-ms 0.2 --power-cut-perception-at 3 --name perception-pc-killed
+# Both faults come shortly before the first primitive ends (11-13 s), so the planner's next
+# query meets them.
+run --delay-ms 0.2 --cut-at 9 --cut-for 5 --name link-cut
+run --delay-ms 0.2 --power-cut-perception-at 10.5 --name perception-pc-killed
 if [ "$failed" -ne 0 ]; then
   echo "[test-two-hosts] FAILED: $failed of 4 runs"
   exit 1

@@ -14,12 +14,13 @@
 #                             [--frames lz4|raw] [--rate MBIT] [--seed N] [--name NAME]
 #
 #   --delay-ms D      D ms added on each direction of the link (0: none)
-#   --cut-at S        S seconds after the planner's first command, the link goes down (the veth
-#                     set down on both ends: every packet lost)
+#   --cut-at S        S seconds after the planner's first command began, the link goes down (the
+#                     veth set down on both ends: every packet lost)
 #   --cut-for S       ... for S seconds (default 5), then carries again
 #   --power-cut-perception-at S
-#                     S seconds after the first command, every process of the perception PC
-#                     (its launcher included) SIGKILLed; its launcher started again 1 s later
+#                     S seconds after the first command began, every process of the perception
+#                     PC (its launcher included) SIGKILLed; its launcher started again 1 s later,
+#                     as its systemd would
 #   --frames          hosts.frames (how a queried frame crosses)
 #   --rate MBIT       tbf limits each direction to this rate (0: none), e.g. 1000 for 1 Gb/s
 #   --one-host        the baseline: the same stack and knot on one PC (no namespaces, no gateway)
@@ -148,11 +149,13 @@ else
 fi
 ROBOT_PID=$!
 
-# The faults, timed from the planner's first command.
+# The faults, timed from the start of the planner's first command (the first primitive takes
+# 11-13 s here): a fault from 9 s into it for 5 s spans the primitive's end, and so the query
+# the planner then sends for its next step.
 first_command_at() {
   while ! grep -q 'arm_proc: executing command' "$RUN_DIR/robot_pc.log" 2>/dev/null; do
     kill -0 "$ROBOT_PID" 2>/dev/null || return 1
-    sleep 0.2
+    sleep 0.02
   done
 }
 now() { python3 -c 'import time; print(f"{time.monotonic():.3f}")'; }
@@ -238,7 +241,8 @@ waits = [l.split(" ", 1)[1] for l in robot if "planner: perception" in l]
 print(f"[two-hosts] outcome: {end['reason'] if end else 'no end record'}; {truth}")
 if m:
     print(f"[two-hosts] decision latency over {m.group(1)} commands: p50 {m.group(2)} ms, p99 {m.group(3)} ms (max {m.group(4)} ms)")
-print(f"[two-hosts] {gw}")
+if gw != "-":
+    print(f"[two-hosts] {gw}")
 if pg:
     print(f"[two-hosts] {pg[-1]}")
 for w in waits[:3]:

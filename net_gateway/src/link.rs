@@ -44,7 +44,6 @@ pub fn config(side: Side, hosts: &HostsConfig) -> Result<zenoh::Config, LinkErro
     };
     set("mode", "\"peer\"".into())?;
     set("scouting/multicast/enabled", "false".into())?;
-    set("scouting/gossip/enabled", "false".into())?;
     match side {
         Side::Perception => {
             set("listen/endpoints", endpoint(hosts.perception_listen))?;
@@ -53,9 +52,11 @@ pub fn config(side: Side, hosts: &HostsConfig) -> Result<zenoh::Config, LinkErro
         Side::Robot => {
             set("listen/endpoints", "[]".into())?;
             set("connect/endpoints", endpoint(hosts.perception_address))?;
-            // Up without the perception PC: the session keeps trying in the background, and
-            // a query meanwhile is refused with the reason.
-            set("connect/timeout_ms", "0".into())?;
+            // Up without the perception PC: the session connects in the background, and again
+            // after the link is lost, every 0.25-1 s; a query meanwhile is refused with the
+            // reason. (A timeout of 0 would mean one try only, and no connection ever after a
+            // failed first one.)
+            set("connect/timeout_ms", "-1".into())?;
             set("connect/exit_on_failure", "false".into())?;
             set(
                 "connect/retry",
@@ -95,6 +96,9 @@ mod tests {
             format!("[\"tcp/{}\"]", hosts.perception_address)
         );
         assert_eq!(robot.get_json("listen/endpoints").unwrap(), "[]");
+        // Connects in the background and after a loss, never once only.
+        assert_eq!(robot.get_json("connect/timeout_ms").unwrap(), "-1");
+        assert_eq!(robot.get_json("connect/exit_on_failure").unwrap(), "false");
         let perception = config(Side::Perception, &hosts).unwrap();
         assert_eq!(
             perception.get_json("listen/endpoints").unwrap(),

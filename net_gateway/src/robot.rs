@@ -226,9 +226,11 @@ fn ask(
                     return decode_answer(&sample.payload().to_bytes())
                         .map_err(|e| format!("its answer does not decode: {e}"));
                 }
+                // Zenoh's own error reply (its query timeout: "Timeout"), or the perception
+                // gateway's refusal with its reason.
                 Err(e) => {
                     why = format!(
-                        "its gateway refused the query: {}",
+                        "an error reply: {}",
                         e.payload().try_to_string().unwrap_or_default()
                     )
                 }

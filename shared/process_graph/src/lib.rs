@@ -808,7 +808,7 @@ mod tests {
                     "{service} on the {} PC: {providers:?}",
                     host.name()
                 );
-                if !users.is_empty() && !NOT_CARRIED.contains(&service) {
+                if !users.is_empty() && !NOT_CARRIED.contains(service) {
                     assert_eq!(
                         providers.len(),
                         1,
