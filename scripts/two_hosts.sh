@@ -2,10 +2,11 @@
 # The stack on two PCs, on this machine: a "robot PC" and a "perception PC", each a network
 # namespace with a mount namespace of its own (its own /dev/shm and /tmp/iceoryx2, so nothing
 # of iceoryx2 is shared between them), joined by a veth pair whose addresses exist only inside
-# the two namespaces. The kernel here has no netem (no sch_netem, no modules): the added delay
+# the two namespaces. The link's delay, jitter, loss and rate are netem's where the kernel has it;
+# the development machine's kernel has no netem (no sch_netem, no modules), and there the delay
 # is scripts/delay_link.py, a TCP relay in the robot PC's namespace on the way to the perception
-# PC (see there for what it does not model), the link cut is the veth set down on both ends, and
-# the rate limit is tbf. The same configuration on both, hosts.mode = "two": the robot PC's
+# PC (see there for what it does not model), and the rate tbf. The link cut is the veth set down
+# on both ends either way. The same configuration on both, hosts.mode = "two": the robot PC's
 # launcher starts the world, arm_proc, camera_proc, robot_gateway and planner_proc; the
 # perception PC's starts perception_proc and perception_gateway. The planner's queries and the
 # frames they name cross on Zenoh.
@@ -14,6 +15,9 @@
 #                             [--frames lz4|raw] [--rate MBIT] [--seed N] [--name NAME]
 #
 #   --delay-ms D      D ms added on each direction of the link (0: none)
+#   --jitter-ms J, --loss-pct P
+#                     netem's jitter on that delay and its random loss (only where the kernel
+#                     has netem)
 #   --cut-at S        S seconds after the planner's first command began, the link goes down (the
 #                     veth set down on both ends: every packet lost)
 #   --cut-for S       ... for S seconds (default 5), then carries again
@@ -21,7 +25,7 @@
 #                     S seconds after the first command began, every process of the perception
 #                     PC (its launcher included) SIGKILLed; its launcher started again 1 s later,
 #                     as its systemd would
-#   --frames          hosts.frames (how a queried frame crosses)
+#   --frames          hosts.frames, how a queried frame crosses (default: the shipped config's)
 #   --rate MBIT       tbf limits each direction to this rate (0: none), e.g. 1000 for 1 Gb/s
 #   --one-host        the baseline: the same stack and knot on one PC (no namespaces, no gateway)
 #
@@ -32,10 +36,12 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-DELAY_MS=0 CUT_AT="" CUT_FOR=5 KILL_AT="" FRAMES=lz4 RATE=0 SEED="" NAME="" ONE_HOST=0
+DELAY_MS=0 JITTER_MS=0 LOSS_PCT=0 CUT_AT="" CUT_FOR=5 KILL_AT="" FRAMES="" RATE=0 SEED="" NAME="" ONE_HOST=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --delay-ms) DELAY_MS="$2"; shift 2 ;;
+    --jitter-ms) JITTER_MS="$2"; shift 2 ;;
+    --loss-pct) LOSS_PCT="$2"; shift 2 ;;
     --cut-at) CUT_AT="$2"; shift 2 ;;
     --cut-for) CUT_FOR="$2"; shift 2 ;;
     --power-cut-perception-at) KILL_AT="$2"; shift 2 ;;
@@ -62,8 +68,17 @@ NS_R="utr$TAG" NS_P="utp$TAG"
 VETH_R="utr$TAG" VETH_P="utp$TAG"
 # An address pair of the 10/8 private range, only inside the two namespaces.
 ADDR_R="10.231.$((TAG % 250)).1" ADDR_P="10.231.$((TAG % 250)).2"
+# netem, if this kernel has it (a namespace of its own to ask in).
+NETEM=0
+ip netns add "utq$TAG"
+if ip netns exec "utq$TAG" tc qdisc add dev lo root netem delay 1ms 2>/dev/null; then NETEM=1; fi
+ip netns del "utq$TAG"
+if [ "$NETEM" != 1 ] && { [ "$JITTER_MS" != 0 ] || [ "$LOSS_PCT" != 0 ]; }; then
+  echo "two_hosts: --jitter-ms and --loss-pct need netem, which this kernel does not have (no sch_netem)" >&2
+  exit 2
+fi
 # The robot PC's gateway reaches the perception PC straight, or through the delay relay.
-if [ "$DELAY_MS" != 0 ]; then ROBOT_SIDE="127.0.0.1:7448"; else ROBOT_SIDE="$ADDR_P:7447"; fi
+if [ "$NETEM" != 1 ] && [ "$DELAY_MS" != 0 ]; then ROBOT_SIDE="127.0.0.1:7448"; else ROBOT_SIDE="$ADDR_P:7447"; fi
 RUN_DIR="$ROOT/runs/two-hosts-${NAME:-run}-$(date -u +%Y%m%dT%H%M%SZ)"
 mkdir -p "$RUN_DIR"
 CONFIG="$RUN_DIR/stack.toml"
@@ -72,9 +87,9 @@ TWO="two"; [ "$ONE_HOST" = 1 ] && TWO="one"
 sed -e "s/^mode = \"one\"/mode = \"$TWO\"/" \
     -e "s/^perception_listen = .*/perception_listen = \"$ADDR_P:7447\"/" \
     -e "s/^perception_address = .*/perception_address = \"$ROBOT_SIDE\"/" \
-    -e "s/^frames = .*/frames = \"$FRAMES\"/" \
     -e "s/^namespace = .*/namespace = \"two_hosts_$TAG\"/" \
     config/stack.toml > "$CONFIG"
+if [ -n "$FRAMES" ]; then sed -i "s/^frames = .*/frames = \"$FRAMES\"/" "$CONFIG"; fi
 if [ -n "$SEED" ]; then sed -i "/^\[world\]/,/^\[/ s/^seed = .*/seed = $SEED/" "$CONFIG"; fi
 
 cleanup() {
@@ -100,12 +115,23 @@ if [ "$ONE_HOST" != 1 ]; then
   for ns in "$NS_R" "$NS_P"; do ip -n "$ns" link set lo up; done
   ip -n "$NS_R" link set "$VETH_R" up
   ip -n "$NS_P" link set "$VETH_P" up
-  # The link as configured: a rate limit on each direction, a delay relay on the robot PC's side.
-  if [ "$RATE" != 0 ]; then
+  # The link as configured: netem where the kernel has it; else a rate limit (tbf) on each
+  # direction and the delay relay on the robot PC's side.
+  if [ "$NETEM" != 1 ] && [ "$RATE" != 0 ]; then
     ip netns exec "$NS_R" tc qdisc replace dev "$VETH_R" root tbf rate "${RATE}mbit" burst 256kb latency 50ms
     ip netns exec "$NS_P" tc qdisc replace dev "$VETH_P" root tbf rate "${RATE}mbit" burst 256kb latency 50ms
   fi
-  if [ "$DELAY_MS" != 0 ]; then
+  if [ "$NETEM" = 1 ]; then
+    # netem: delay (and --jitter-ms, --loss-pct) on each end's egress, the rate limit under it.
+    for end in "$NS_R $VETH_R" "$NS_P $VETH_P"; do
+      set -- $end
+      args=(delay "${DELAY_MS}ms")
+      [ "$JITTER_MS" != 0 ] && args+=("${JITTER_MS}ms")
+      [ "$LOSS_PCT" != 0 ] && args+=(loss "${LOSS_PCT}%")
+      [ "$RATE" != 0 ] && args+=(rate "${RATE}mbit")
+      ip netns exec "$1" tc qdisc replace dev "$2" root netem "${args[@]}"
+    done
+  elif [ "$DELAY_MS" != 0 ]; then
     ip netns exec "$NS_R" python3 -u "$ROOT/scripts/delay_link.py" "$ROBOT_SIDE" "$ADDR_P:7447" "$DELAY_MS" \
       2>> "$RUN_DIR/delay_link.log" &
     disown
@@ -142,7 +168,7 @@ if [ "$ONE_HOST" = 1 ]; then
   "$BIN/launcher" --config "$CONFIG" --bin-dir "$BIN" -- --run-dir "$RUN_DIR" \
     > >(stamp >> "$RUN_DIR/robot_pc.log") 2>&1 &
 else
-  echo "[two-hosts] robot PC $ADDR_R ($NS_R), perception PC $ADDR_P ($NS_P); ${DELAY_MS} ms added each way, rate ${RATE} Mbit/s (0: none), frames $FRAMES"
+  echo "[two-hosts] robot PC $ADDR_R ($NS_R), perception PC $ADDR_P ($NS_P); ${DELAY_MS} ms added each way ($([ "$NETEM" = 1 ] && echo netem || echo 'relay, no netem here')), rate ${RATE} Mbit/s (0: none), frames $(sed -n 's/^frames = "\([a-z0-9]*\)".*/\1/p' "$CONFIG")"
   start_perception_pc
   on_pc "$NS_R" "$BIN/launcher" --config "$CONFIG" --bin-dir "$BIN" --host robot -- --run-dir "$RUN_DIR" \
     > >(stamp >> "$RUN_DIR/robot_pc.log") 2>&1 &

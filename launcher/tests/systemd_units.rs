@@ -201,7 +201,8 @@ fn the_units_keep_what_the_stack_relies_on() {
             assert_eq!(get("NotifyAccess"), "main", "{unit}");
             let want = match binary {
                 "arm_proc" => "2",
-                "perception_proc" => "15",
+                // The gateways: one query can hold their loop as it holds perception's.
+                "perception_proc" | "robot_gateway" | "perception_gateway" => "15",
                 "planner_proc" => "10",
                 _ => "5",
             };

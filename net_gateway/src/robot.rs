@@ -41,7 +41,9 @@ pub struct Counts {
     pub no_frame: u64,
     /// Sends of a query after the first (the link down, or no answer yet).
     pub resent: u64,
-    pub bytes_sent: u64,
+    /// Query bytes handed to Zenoh, resends included (with no route to the perception PC,
+    /// Zenoh drops them there).
+    pub bytes_offered: u64,
 }
 
 /// The link to the perception PC.
@@ -111,13 +113,13 @@ pub fn run(config: &StackConfig) -> Result<(), GatewayError> {
 
 fn say(c: &Counts) {
     tracing::info!(
-        "queries {} (answered {}, refused: perception PC unreachable {}, no frame {}; sent again {}); {:.1} MB sent",
+        "queries {} (answered {}, refused: perception PC unreachable {}, no frame {}; sent again {}); {:.1} MB handed to Zenoh",
         c.queries,
         c.answered,
         c.unreachable,
         c.no_frame,
         c.resent,
-        c.bytes_sent as f64 / 1e6
+        c.bytes_offered as f64 / 1e6
     );
 }
 
@@ -209,7 +211,7 @@ fn ask(
         if sends > 1 {
             counts.resent += 1;
         }
-        counts.bytes_sent += payload.len() as u64;
+        counts.bytes_offered += payload.len() as u64;
         let replies = link
             .session
             .get(&link.key)

@@ -1063,7 +1063,7 @@ mod tests {
     fn the_hosts_keys_are_checked_like_the_others() {
         let c = StackConfig::defaults().unwrap();
         assert_eq!(c.hosts.mode, HostsMode::One);
-        assert_eq!(c.hosts.frames, FrameCoding::Lz4);
+        assert_eq!(c.hosts.frames, FrameCoding::Raw);
         assert_eq!(c.hosts.perception_listen.port(), 7447);
         let e = error_of(&edit("mode = \"one\"", Some("mode = \"three\"")));
         assert_eq!(e.key, "hosts.mode", "{e}");
