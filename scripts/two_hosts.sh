@@ -28,15 +28,21 @@
 #   --frames          hosts.frames, how a queried frame crosses (default: the shipped config's)
 #   --rate MBIT       tbf limits each direction to this rate (0: none), e.g. 1000 for 1 Gb/s
 #   --one-host        the baseline: the same stack and knot on one PC (no namespaces, no gateway)
+#   --require-untangled
+#                     fail unless the simulator's ground truth is untangled (without it the
+#                     outcome is said, not judged: it is the policy's and perception's, and the
+#                     checks are the link's)
 #
 # Needs root (namespaces, tc). The run folder is runs/two-hosts-<name>-<time>/ (the robot
 # PC's journal, report, both PCs' lines with CLOCK_MONOTONIC stamps); the last lines printed
-# are its figures, and the exit status says whether every check held.
+# are its figures, and the exit status says whether every check held: the launcher's exit, an
+# End record, every query answered or refused with its reason, none put to perception twice, and
+# for a fault, no command begun during it and one after it.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-DELAY_MS=0 JITTER_MS=0 LOSS_PCT=0 CUT_AT="" CUT_FOR=5 KILL_AT="" FRAMES="" RATE=0 SEED="" NAME="" ONE_HOST=0
+DELAY_MS=0 JITTER_MS=0 LOSS_PCT=0 CUT_AT="" CUT_FOR=5 KILL_AT="" FRAMES="" RATE=0 SEED="" NAME="" ONE_HOST=0 REQUIRE_UNTANGLED=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --delay-ms) DELAY_MS="$2"; shift 2 ;;
@@ -50,6 +56,7 @@ while [ $# -gt 0 ]; do
     --seed) SEED="$2"; shift 2 ;;
     --name) NAME="$2"; shift 2 ;;
     --one-host) ONE_HOST=1; shift ;;
+    --require-untangled) REQUIRE_UNTANGLED=1; shift ;;
     *) echo "two_hosts: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -220,9 +227,9 @@ ip netns pids "$NS_P" 2>/dev/null | xargs -r kill -TERM 2>/dev/null || true
 sleep 2
 "$BIN/report" "$RUN_DIR" > /dev/null || echo "[two-hosts] report not written"
 
-python3 - "$RUN_DIR" "$rc" <<'EOF'
+python3 - "$RUN_DIR" "$rc" "$REQUIRE_UNTANGLED" <<'EOF'
 import json, re, sys, pathlib
-run, rc = pathlib.Path(sys.argv[1]), int(sys.argv[2])
+run, rc, require_untangled = pathlib.Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3] == "1"
 robot = (run / "robot_pc.log").read_text(errors="replace").splitlines()
 perc = (run / "perception_pc.log").read_text(errors="replace").splitlines() if (run / "perception_pc.log").exists() else []
 faults = {}
@@ -245,7 +252,11 @@ def check(ok, what):
     checks.append((ok, what))
 check(rc == 0, f"the robot PC's launcher exited with status {rc}")
 check(end is not None, "the journal has an End record" if end else "the journal has NO End record")
-check(", untangled" in truth, f"ground truth: {truth or 'none'}")
+# Whether the knot came undone is the policy's and perception's, not the link's: judged only when
+# asked for (--require-untangled), always said.
+untangled = ", untangled" in truth
+if require_untangled:
+    check(untangled, f"ground truth: {truth or 'none'}")
 gw = last(robot, "robot_gateway: queries")
 mg = re.search(r"queries (\d+) \(answered (\d+), refused: perception PC unreachable (\d+), no frame (\d+)", gw)
 if mg:
@@ -265,6 +276,7 @@ if "perception_pc_killed" in faults:
     check(any(t > k + 1 for t, _ in executing), "the episode carried on after the perception PC's processes were killed")
 waits = [l.split(" ", 1)[1] for l in robot if "planner: perception" in l]
 print(f"[two-hosts] outcome: {end['reason'] if end else 'no end record'}; {truth}")
+print(f"[two-hosts] untangled: {'yes' if untangled else 'no'}")
 if m:
     print(f"[two-hosts] decision latency over {m.group(1)} commands: p50 {m.group(2)} ms, p99 {m.group(3)} ms (max {m.group(4)} ms)")
 if gw != "-":
