@@ -23,3 +23,34 @@ pub enum GatewayError {
     #[error("{0}")]
     Link(#[from] link::LinkError),
 }
+
+/// A gateway's `main`: the log, the command line (`--config`, as every process), the
+/// configuration, then `run`; the exit status says how it ended.
+pub fn main_of(
+    name: &'static str,
+    run: fn(&stack_config::StackConfig) -> Result<(), GatewayError>,
+) -> std::process::ExitCode {
+    /// A gateway of the stack on two PCs (hosts.mode = "two"): robot_gateway on the robot PC,
+    /// perception_gateway on the perception PC, each started by its PC's launcher or unit.
+    #[derive(clap::Parser)]
+    struct Args {
+        #[command(flatten)]
+        config: stack_config::cli::ConfigArgs,
+    }
+    platform::log::init(name);
+    let args: Args = match stack_config::cli::parse_or_exit(name) {
+        Ok(a) => a,
+        Err(code) => return code,
+    };
+    let config = match args.config.load_or_exit() {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    match run(&config) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,32 +1,5 @@
 //! perception_gateway: the perception PC's gateway of a stack on two PCs (see the crate's documentation).
 
-use std::process::ExitCode;
-
-use clap::Parser;
-use stack_config::cli::ConfigArgs;
-
-#[derive(Parser)]
-#[command(name = "perception_gateway")]
-struct Args {
-    #[command(flatten)]
-    config: ConfigArgs,
-}
-
-fn main() -> ExitCode {
-    platform::log::init("perception_gateway");
-    let args: Args = match stack_config::cli::parse_or_exit("perception_gateway") {
-        Ok(a) => a,
-        Err(code) => return code,
-    };
-    let config = match args.config.load_or_exit() {
-        Ok(c) => c,
-        Err(code) => return code,
-    };
-    match net_gateway::perception::run(&config) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e}");
-            ExitCode::FAILURE
-        }
-    }
+fn main() -> std::process::ExitCode {
+    net_gateway::main_of("perception_gateway", net_gateway::perception::run)
 }
