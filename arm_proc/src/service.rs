@@ -15,7 +15,7 @@ use crate::backend::ArmBackend;
 use crate::backend::crtk::CrtkBackend;
 use crate::backend::sim::SimBackend;
 use crate::backend::socket::SocketBackend;
-use crate::controller::{Controller, Input, Reason};
+use crate::controller::{Controller, Input, Reason, Report};
 use crate::intake::{CommandIntake, Decision};
 use crate::primitives::{PlanError, PrimitivePlanner};
 use crate::rt::{self, LoopCore, LoopShared};
@@ -300,6 +300,29 @@ impl Refused {
     }
 }
 
+/// Any command but ResetFault, refused untried when the arm cannot take it: a latched fault
+/// first, then no measurement yet. A fault that keeps the loop from commanding (measurements it
+/// refused, a gap in them) is cleared by a reset, not by waiting for a measurement, and the
+/// planner recovers from a refusal that says the arm is faulted; "no measurement yet" it waits
+/// out. A planner resumed after a power cut met an arm faulted before it ever commanded.
+fn refuse_what_the_arm_cannot_take(report: &Report, id: u64) -> Option<Refused> {
+    if report.status == ArmStatus::Fault {
+        return Some(Refused::new(
+            RejectionKind::Faulted,
+            format!(
+                "command {id}: the arm is faulted ({}); send ResetFault first",
+                report.fault.as_str()
+            ),
+        ));
+    }
+    (!report.commanding).then(|| {
+        Refused::new(
+            RejectionKind::NoMeasurement,
+            format!("command {id}: no measurement from the robot yet"),
+        )
+    })
+}
+
 /// Reviews one command and hands it to the loop; the error is why it was refused.
 fn handle(
     command: &ArmCommand,
@@ -327,28 +350,15 @@ fn handle(
         ));
     }
     let report = shared.report.load();
+    if kind != PrimitiveKind::ResetFault
+        && let Some(refused) = refuse_what_the_arm_cannot_take(&report, id)
+    {
+        return Err(refused);
+    }
     let input = match kind {
         PrimitiveKind::ResetFault => {
             *in_flight = None;
             Input::Reset(id)
-        }
-        // A latched fault first: one that keeps the loop from commanding (measurements it
-        // refused, a gap in them) is cleared by a reset, not by waiting for a measurement, and
-        // the planner recovers from a refusal that says so.
-        _ if report.status == ArmStatus::Fault => {
-            return Err(Refused::new(
-                RejectionKind::Faulted,
-                format!(
-                    "command {id}: the arm is faulted ({}); send ResetFault first",
-                    report.fault.as_str()
-                ),
-            ));
-        }
-        _ if !report.commanding => {
-            return Err(Refused::new(
-                RejectionKind::NoMeasurement,
-                format!("command {id}: no measurement from the robot yet"),
-            ));
         }
         PrimitiveKind::Hold => {
             // A hold ends whatever motion is under way.
@@ -429,4 +439,30 @@ fn arm_state(
         }
     }
     state
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_faulted_arm_refuses_as_faulted_even_before_it_ever_commanded() {
+        let mut report = *Controller::new(1e-3, 0.030).report();
+        assert!(!report.commanding, "a loop that has not commanded yet");
+        let refused = refuse_what_the_arm_cannot_take(&report, 7).expect("refused");
+        assert_eq!(refused.kind, RejectionKind::NoMeasurement);
+        // Refused measurements latched a fault before the loop ever commanded: a reset clears
+        // it, and the refusal must say so (the planner recovers from "faulted" only).
+        report.status = ArmStatus::Fault;
+        let refused = refuse_what_the_arm_cannot_take(&report, 7).expect("refused");
+        assert_eq!(refused.kind, RejectionKind::Faulted);
+        assert!(
+            refused.reason.contains("send ResetFault first"),
+            "{}",
+            refused.reason
+        );
+        report.status = ArmStatus::Idle;
+        report.commanding = true;
+        assert!(refuse_what_the_arm_cannot_take(&report, 7).is_none());
+    }
 }
