@@ -6,7 +6,6 @@
 use std::collections::HashSet;
 use std::time::{Duration, Instant};
 
-use bus::fixed::FixedStr;
 use bus::ipc::{IpcNode, Publisher, QueryClient, StreamSettings};
 use bus::messages::{Frame, PerceptionRequest, PerceptionResponse, PerceptionStatus};
 use bus::services;
@@ -151,15 +150,14 @@ fn answer(
         Ok(None) => {
             counts.perception_silent += 1;
             // Not kept: asked again, it is put to perception again.
-            return Ok(encode_answer(&PerceptionResponse {
-                request_id: request.request_id,
-                status: PerceptionStatus::Unreachable.code(),
-                error: FixedStr::truncated(&format!(
+            return Ok(encode_answer(&PerceptionResponse::refusal(
+                request.request_id,
+                PerceptionStatus::Unreachable,
+                &format!(
                     "perception_proc on the perception PC did not answer within {} ms (restarting?)",
                     wait.as_millis()
-                )),
-                ..Default::default()
-            }));
+                ),
+            )));
         }
         Err(e) => return Err(e.to_string()),
     };

@@ -7,8 +7,7 @@
 use std::ops::Deref;
 use std::time::{Duration, Instant};
 
-use bus::fixed::FixedStr;
-use bus::ipc::{Exit, Flow, FrameWait, IpcNode, StreamSettings, Subscriber, Wake, await_admitted};
+use bus::ipc::{Exit, Flow, IpcNode, StreamSettings, Subscriber, Wake, await_frame_for};
 use bus::messages::{Frame, PerceptionRequest, PerceptionResponse, PerceptionStatus};
 use bus::services;
 use platform::clock::monotonic_ns;
@@ -20,8 +19,6 @@ use crate::GatewayError;
 use crate::link::{self, Side};
 use gateway_wire::envelope::{decode_answer, encode_query};
 
-/// The longest a query waits for its frame, as perception_proc's.
-const MAX_FRAME_WAIT: Duration = Duration::from_secs(5);
 /// The planner waits its frame wait plus this for an answer (`LivePerceiver`); the gateway
 /// answers a little before, so that its refusal, not the planner's timeout, says why.
 const PLANNER_MARGIN: Duration = Duration::from_secs(3);
@@ -124,12 +121,7 @@ fn say(c: &Counts) {
 }
 
 fn refuse(response: &mut PerceptionResponse, request_id: u64, status: PerceptionStatus, why: &str) {
-    *response = PerceptionResponse {
-        request_id,
-        status: status.code(),
-        error: FixedStr::truncated(why),
-        ..Default::default()
-    };
+    *response = PerceptionResponse::refusal(request_id, status, why);
 }
 
 /// One query: its frame found, carried with it, the answer written into `response`.
@@ -147,22 +139,11 @@ fn relay<F: Deref<Target = Frame>>(
     let started = Instant::now();
     let id = request.request_id;
     counts.queries += 1;
-    let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
-    match await_admitted(&request.frame, wait, latest, frames, take) {
-        FrameWait::Admitted => {}
-        FrameWait::BadSelector(why) => {
-            return refuse(response, id, PerceptionStatus::BadRequest, &why);
-        }
-        FrameWait::TimedOut => {
-            counts.no_frame += 1;
-            let why = format!(
-                "no frame matching the selector (kind {}, value {}) from the robot PC's camera within {} ms",
-                request.frame.kind,
-                request.frame.value,
-                wait.as_millis()
-            );
-            return refuse(response, id, PerceptionStatus::NoFrame, &why);
-        }
+    if let Err((status, why)) =
+        await_frame_for(request, latest, frames, take, " from the robot PC's camera")
+    {
+        counts.no_frame += u64::from(status == PerceptionStatus::NoFrame);
+        return refuse(response, id, status, &why);
     }
     let Some(frame) = latest.as_deref() else {
         return refuse(response, id, PerceptionStatus::InternalError, "frame lost");

@@ -4,10 +4,8 @@
 
 use std::time::Duration;
 
-use bus::fixed::FixedStr;
 use bus::ipc::{
-    Exit, Flow, FrameWait, IpcError, IpcNode, Publisher, StreamSettings, Subscriber, Wake,
-    await_admitted,
+    Exit, Flow, IpcError, IpcNode, Publisher, StreamSettings, Subscriber, Wake, await_frame_for,
 };
 use bus::messages::{
     Frame, PerceptionAnswer, PerceptionRequest, PerceptionResponse, PerceptionStatus, Stage,
@@ -20,9 +18,6 @@ use stack_config::StackConfig;
 use crate::intake::FrameIntake;
 use crate::pipeline::Perception;
 
-/// Longest a query may make the process wait for its frame, whatever it asks.
-const MAX_FRAME_WAIT: Duration = Duration::from_secs(5);
-
 /// Resident set size of this process in MiB, from /proc (None where there is no /proc).
 pub fn resident_mib() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -32,12 +27,7 @@ pub fn resident_mib() -> Option<f64> {
 }
 
 fn refuse(response: &mut PerceptionResponse, request_id: u64, status: PerceptionStatus, why: &str) {
-    *response = PerceptionResponse {
-        request_id,
-        status: status.code(),
-        error: FixedStr::truncated(why),
-        ..Default::default()
-    };
+    *response = PerceptionResponse::refusal(request_id, status, why);
 }
 
 /// Serves queries until SIGINT/SIGTERM.
@@ -148,21 +138,8 @@ fn answer_query<F: std::ops::Deref<Target = Frame>>(
     budgets: &[f64; 4],
 ) {
     let id = request.request_id;
-    let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
-    match await_admitted(&request.frame, wait, latest, frames, take_frames) {
-        FrameWait::Admitted => {}
-        FrameWait::BadSelector(why) => {
-            return refuse(response, id, PerceptionStatus::BadRequest, &why);
-        }
-        FrameWait::TimedOut => {
-            let why = format!(
-                "no frame matching the selector (kind {}, value {}) within {} ms",
-                request.frame.kind,
-                request.frame.value,
-                wait.as_millis()
-            );
-            return refuse(response, id, PerceptionStatus::NoFrame, &why);
-        }
+    if let Err((status, why)) = await_frame_for(request, latest, frames, take_frames, "") {
+        return refuse(response, id, status, &why);
     }
     let Some(frame) = latest.as_deref() else {
         return refuse(response, id, PerceptionStatus::InternalError, "frame lost");

@@ -90,42 +90,46 @@ pub fn plain_from_bytes<T: PlainData + Default>(bytes: &[u8]) -> Option<T> {
     Some(value)
 }
 
-/// What [`await_admitted`] came to.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum FrameWait {
-    /// `latest` holds a frame the selector admits.
-    Admitted,
-    /// None came within the wait.
-    TimedOut,
-    /// The selector's kind is no selector's.
-    BadSelector(String),
-}
+/// The longest a query may make its server wait for its frame, whatever it asks.
+pub const MAX_FRAME_WAIT: Duration = Duration::from_secs(5);
 
-/// Waits up to `wait` for `latest` to hold a frame `selector` admits, sleeping on the frame
-/// stream's event and taking what arrives with `take` (which keeps the newest valid frame in
-/// `latest`): how a query about "the newest frame after ..." finds its frame, in perception_proc
-/// and in the robot PC's gateway alike.
-pub fn await_admitted<F: std::ops::Deref<Target = crate::messages::Frame>>(
-    selector: &crate::messages::FrameSelector,
-    wait: Duration,
+/// Waits until `latest` holds a frame the query's selector admits, up to its frame wait
+/// ([`MAX_FRAME_WAIT`] at most), sleeping on the frame stream's event and taking what arrives
+/// with `take` (which keeps the newest valid frame in `latest`): how a query about "the newest
+/// frame after ..." finds its frame, in perception_proc and in the robot PC's gateway alike.
+/// Err: the status and reason to refuse the query with (a selector of no known kind; no such
+/// frame in time, `from` saying whose camera).
+pub fn await_frame_for<F: std::ops::Deref<Target = crate::messages::Frame>>(
+    request: &crate::messages::PerceptionRequest,
     latest: &mut Option<F>,
     frames: &Subscriber<crate::messages::Frame>,
     take: &mut impl FnMut(&mut Option<F>),
-) -> FrameWait {
+    from: &str,
+) -> Result<(), (crate::messages::PerceptionStatus, String)> {
+    use crate::messages::PerceptionStatus;
+    let wait = Duration::from_millis(request.frame_wait_ms as u64).min(MAX_FRAME_WAIT);
     let end = std::time::Instant::now() + wait;
     loop {
         let fits = match latest.as_deref() {
-            Some(frame) => selector.admits(frame),
+            Some(frame) => request.frame.admits(frame),
             None => Ok(false),
         };
         match fits {
-            Err(why) => return FrameWait::BadSelector(why),
-            Ok(true) => return FrameWait::Admitted,
+            Err(why) => {
+                return Err((PerceptionStatus::BadRequest, why));
+            }
+            Ok(true) => return Ok(()),
             Ok(false) => {}
         }
         let left = end.saturating_duration_since(std::time::Instant::now());
         if left.is_zero() {
-            return FrameWait::TimedOut;
+            let why = format!(
+                "no frame matching the selector (kind {}, value {}){from} within {} ms",
+                request.frame.kind,
+                request.frame.value,
+                wait.as_millis()
+            );
+            return Err((PerceptionStatus::NoFrame, why));
         }
         // Sleeps on the frame stream's event; an error here means the stream is gone.
         if frames.wait_events(left).is_err() {

@@ -292,6 +292,18 @@ pub struct PerceptionResponse {
     pub timings: StageTimings,
 }
 
+impl PerceptionResponse {
+    /// The answer that refuses query `request_id`, with the reason for a person.
+    pub fn refusal(request_id: u64, status: PerceptionStatus, why: &str) -> Self {
+        Self {
+            request_id,
+            status: status.code(),
+            error: FixedStr::truncated(why),
+            ..Default::default()
+        }
+    }
+}
+
 /// A query perception answered, as it tells the recorder: what was asked and what it said.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
