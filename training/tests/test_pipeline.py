@@ -11,8 +11,8 @@ from PIL import Image
 from untangle_train import fixtures, train_all
 from untangle_train.common import (angle_error_deg, decode_angle, decode_heatmaps, preprocess,
                                    read_json)
-from untangle_train.data import hulk_frame, hulk_items, selection_dir
-from untangle_train.hulk import hulk_loss
+from untangle_train.data import hulk_frame, hulk_items, load_hulk_pooled, pooled_mean, selection_dir
+from untangle_train.hulk import flip_vertically, hulk_loss
 
 SPECS = {
     "hulk": ({"image": ["N", 3, 480, 640]}, {"heatmaps": ["N", 4, 480, 640]}),
@@ -122,3 +122,52 @@ def test_nan_keypoints_masked():
     keep = [0, 1, 3]
     alone = hulk_loss(lambda x: logits[:, keep], torch.zeros(1, 3, 240, 320), kp[:, keep], augment=False)
     assert loss.item() == pytest.approx(alone.item(), rel=1e-6)
+
+
+def test_pooled_mean_is_the_rounded_average_pool():
+    rgb = np.random.default_rng(3).integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    pooled = torch.nn.functional.avg_pool2d(torch.from_numpy(rgb).permute(2, 0, 1).double(), 2)
+    got = pooled_mean(rgb, 2)
+    assert got.dtype == np.uint8 and got.shape == (3, 240, 320)
+    assert np.abs(got.astype(np.float64) - pooled.numpy()).max() <= 0.5
+
+
+def test_loading_in_worker_processes_gives_the_same_arrays(tmp_path):
+    (tmp_path / "images").mkdir()
+    (tmp_path / "keypoints").mkdir()
+    rng = np.random.default_rng(5)
+    for n in range(5):
+        Image.fromarray(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)).save(tmp_path / "images" / f"{n:05d}.png")
+        np.save(tmp_path / "keypoints" / f"{n:05d}.npy", rng.uniform(0, 400, (4, 2)).astype(np.float32))
+    items, _ = hulk_items(tmp_path)
+    items = items + _
+    one, kp_one = load_hulk_pooled(items, [0, 1, 2, 3], workers=1)
+    two, kp_two = load_hulk_pooled(items, [0, 1, 2, 3], workers=2)
+    assert len(one) == 5
+    np.testing.assert_array_equal(one, two)
+    np.testing.assert_array_equal(kp_one, kp_two)
+
+
+def test_a_vertical_flip_moves_the_keypoints_with_the_image():
+    """A marker drawn at each keypoint is still under it after the flip; absent keypoints stay
+    absent; an unflipped example is left as it was."""
+    torch.manual_seed(0)
+    n = 32
+    kp = torch.tensor([[100.5, 61.0], [500.0, 301.0], [float("nan")] * 2, [320.0, 401.0]]).repeat(n, 1, 1)
+    x = torch.zeros(n, 3, 240, 320)
+    for j in (0, 1, 3):
+        px, py = (kp[0, j] / 2).long()
+        x[:, :, py, px] = 1.0
+    fx, fkp = flip_vertically(x, kp)
+    flipped = [k for k in range(n) if not torch.equal(fx[k], x[k])]
+    assert 0 < len(flipped) < n
+    for k in range(n):
+        for j in (0, 1, 3):
+            px, py = (fkp[k, j] / 2).long()
+            assert fx[k, 0, py, px] == 1.0
+        assert torch.isnan(fkp[k, 2]).all()
+        if k not in flipped:
+            np.testing.assert_array_equal(fkp[k].numpy(), kp[k].numpy())
+        else:
+            assert torch.equal(fx[k], x[k].flip(-2))
+            assert fkp[k, 0, 1] == 480 - 61.0 and fkp[k, 0, 0] == 100.5

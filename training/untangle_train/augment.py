@@ -1,7 +1,8 @@
 """Photometric augmentation of the paper (colour jitter, Gaussian noise, slight blur), batched
-on the training device. Nothing geometric: every label here depends on the image geometry
+on the training device. Nothing geometric here: every label depends on the image geometry
 (left/right ends, the oracle's pull/hold, grasp angles), and the generator already renders
-rotated and mirrored views with labels that stay right.
+rotated and mirrored views with labels that stay right. The one geometric transform that keeps
+HULK's labels right, a top-to-bottom mirror, is HULK's own (`hulk.flip_vertically`).
 """
 
 import math

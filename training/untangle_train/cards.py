@@ -54,6 +54,8 @@ def render(m):
             f"- {tr['epochs_run']} epochs run ({tr['steps']} steps, stopped by {tr['stopped_by']}), "
             f"training {tr['wall_s'] / 60:.1f} min, whole run {m['total_wall_s'] / 60:.1f} min",
             f"- last epoch: " + ", ".join(f"{k} {_fmt(v)}" for k, v in last.items() if k.endswith("loss"))]
+    if tr.get("augmentation"):
+        out.append(f"- augmentation: {tr['augmentation']}")
     if tr.get("best_epoch") is not None:
         kept = next((h for h in tr["history"] if h["epoch"] == tr["best_epoch"]), {})
         on = tr.get("selected_on", "val")

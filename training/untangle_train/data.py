@@ -105,14 +105,37 @@ def hulk_frame(item, order):
     return rgb, kp
 
 
-def load_hulk_pooled(items, order):
-    """All frames of a split as 2 x 2 pooled sums int16 [N, 3, 240, 320] and keypoints
-    float32 [N, 4, 2]: a quarter of the memory of the frames, and the first layer of HULK."""
-    pooled = np.zeros((len(items), 3, FRAME_H // 2, FRAME_W // 2), dtype=np.int16)
+def pooled_mean(rgb, k):
+    """Mean of each k x k block per channel, rounded: uint8 [H, W, 3] -> uint8 [3, H/k, W/k].
+    HULK's training cache: AvgPool2d(k) of the frame within half a grey level, at half the
+    memory of the exact sums (40,000 frames at 2 x 2 fit in 9.2 GB, not 18.4)."""
+    s = pooled_sum(rgb, k).astype(np.int32)
+    n = k * k
+    return ((s + n // 2) // n).astype(np.uint8)
+
+
+def _hulk_pooled_one(args):
+    item, order = args
+    rgb, kp = hulk_frame(item, order)
+    return pooled_mean(rgb, 2), kp
+
+
+def load_hulk_pooled(items, order, workers=1):
+    """All frames of a split as 2 x 2 pooled means uint8 [N, 3, 240, 320] and keypoints
+    float32 [N, 4, 2]: an eighth of the memory of the frames, and the first layer of HULK.
+    `workers` > 1 decodes the image files in that many processes (PNG decoding is what
+    loading costs: 12 of the 60 minutes of a full HULK run in one process)."""
+    pooled = np.zeros((len(items), 3, FRAME_H // 2, FRAME_W // 2), dtype=np.uint8)
     kps = np.zeros((len(items), 4, 2), dtype=np.float32)
-    for n, item in enumerate(items):
-        rgb, kps[n] = hulk_frame(item, order)
-        pooled[n] = pooled_sum(rgb, 2)
+    jobs = ((item, order) for item in items)
+    if workers > 1 and len(items) > 1:
+        import multiprocessing
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            for n, (x, kp) in enumerate(pool.imap(_hulk_pooled_one, jobs, chunksize=64)):
+                pooled[n], kps[n] = x, kp
+    else:
+        for n, (x, kp) in enumerate(map(_hulk_pooled_one, jobs)):
+            pooled[n], kps[n] = x, kp
     return pooled, kps
 
 

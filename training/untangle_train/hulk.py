@@ -27,6 +27,9 @@ from .export import (OutputDiff, compare_heatmap_decodes, export_onnx, new_decod
 from .layers import Residual, conv_bn, up2
 
 KEYPOINTS = ("left_end", "right_end", "pull", "hold")
+# What the card says of the training frames' augmentation (hulk_loss).
+AUGMENTATION = ("photometric (colour, contrast, blur, noise: `augment.photometric`) and half of "
+                "each batch mirrored top to bottom with its keypoints (`hulk.flip_vertically`)")
 SIGMA_LOW = 2.0  # the paper's 8 px Gaussian, at 1/4 resolution
 # The sizes of the network (`--size`): encoder channels per stride and the dilations of the
 # residual blocks at the coarsest level, where pull and hold, global properties of the knot,
@@ -95,11 +98,27 @@ class Hulk(nn.Module):
         return F.interpolate(self.body(self.pool(image)), scale_factor=4, mode="bilinear", align_corners=False)
 
 
-def hulk_loss(body, pooled_sum, keypoints, augment):
+def flip_vertically(x, keypoints):
+    """Half of the batch mirrored top to bottom, its keypoints with it: the one geometric
+    augmentation that keeps every label right. The left end stays the one with the smaller
+    image x, over and under stay (the camera looks down the table's normal), and the pull and
+    hold, traced from the same end, land on the mirrored points. A horizontal mirror or a
+    rotation could swap which end is the left one, and with it the whole trace."""
+    flip = torch.rand(x.shape[0], device=x.device) < 0.5
+    if not flip.any():
+        return x, keypoints
+    x, keypoints = x.clone(), keypoints.clone()
+    x[flip] = x[flip].flip(-2)
+    keypoints[flip, :, 1] = FRAME_H - keypoints[flip, :, 1]
+    return x, keypoints
+
+
+def hulk_loss(body, pooled, keypoints, augment):
     """Cross-entropy of the 120 x 160 logits against Gaussians at the keypoints / 4; NaN rows
-    (keypoint absent) are masked out."""
-    x = pooled_sum.float() / (4 * 255.0)
+    (keypoint absent) are masked out. `pooled`: the 2 x 2 pooled means, uint8."""
+    x = pooled.float() / 255.0
     if augment:
+        x, keypoints = flip_vertically(x, keypoints)
         x = photometric(x)
     logits = body(normalise(x))
     h, w = logits.shape[-2:]
@@ -108,11 +127,11 @@ def hulk_loss(body, pooled_sum, keypoints, augment):
     return heatmap_cross_entropy(logits, target, valid)
 
 
-def pull_hold_hits(body, pooled_sum, keypoints):
+def pull_hold_hits(body, pooled, keypoints):
     """Pull and hold peaks of the 120 x 160 logits within 10 px of the labels: (hits, labelled),
     each [2] for pull and hold. What the model is selected by (the decode's sub-pixel refinement
     moves a peak by under a cell, 4 px)."""
-    logits = body(normalise(pooled_sum.float() / (4 * 255.0)))[:, 2:4].float()
+    logits = body(normalise(pooled.float() / 255.0))[:, 2:4].float()
     n, c, h, w = logits.shape
     idx = logits.reshape(n, c, h * w).argmax(dim=-1)
     peak = torch.stack(((idx % w).float() + 0.5, (idx // w).float() + 0.5), dim=-1) * 4.0
@@ -188,9 +207,9 @@ def main(argv=None):
     sel_items = hulk_split_items(sel_dir, args.limit) if selected_on == "select" else val_items
     if not train_items or not val_items or not sel_items:
         raise SystemExit(f"HULK: no train, val or select frames under {args.data}")
-    tr_x, tr_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(train_items, order))
+    tr_x, tr_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(train_items, order, threads))
     # The epoch is chosen on these; the held-out val frames are read only after training.
-    va_x, va_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(sel_items, order))
+    va_x, va_kp = (torch.from_numpy(a).to(device) for a in load_hulk_pooled(sel_items, order, threads))
     trainer.log(f"HULK: {len(train_items)} train, {len(sel_items)} {selected_on} (selection), "
                 f"{len(val_items)} val frames on {device}")
 
@@ -215,7 +234,8 @@ def main(argv=None):
                 "val_hold_10px": float(rates[1]), "select": float(rates.mean())}
 
     train = trainer.fit(model, len(tr_x), loss_fn, val_fn, args)
-    train.update(device=str(device), seed=args.seed, threads=threads, selected_on=selected_on)
+    train.update(device=str(device), seed=args.seed, threads=threads, selected_on=selected_on,
+                 augmentation=AUGMENTATION)
     trainer.save_checkpoint(out / "hulk.pt", model, args, train)
 
     model_cpu = model.cpu().eval()
