@@ -9,8 +9,8 @@ import torch
 from PIL import Image
 
 from untangle_train import fixtures, train_all
-from untangle_train.common import (angle_error_deg, decode_angle, decode_heatmaps, preprocess,
-                                   read_json)
+from untangle_train.common import (angle_error_deg, decode_angle, decode_heatmaps, keep_freed_memory,
+                                   preprocess, read_json)
 from untangle_train.data import hulk_frame, hulk_items, load_hulk_pooled, pooled_mean, selection_dir
 from untangle_train.hulk import flip_vertically, hulk_loss
 
@@ -171,3 +171,11 @@ def test_a_vertical_flip_moves_the_keypoints_with_the_image():
         else:
             assert torch.equal(fx[k], x[k].flip(-2))
             assert fkp[k, 0, 1] == 480 - 61.0 and fkp[k, 0, 0] == 100.5
+
+
+def test_the_allocator_keeps_freed_memory_on_glibc():
+    """Both mallopt settings are taken (a wrong parameter code makes glibc refuse and this fail)."""
+    import platform
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("not glibc")
+    assert keep_freed_memory()

@@ -126,6 +126,29 @@ def setup_threads(n=None):
     return n
 
 
+# glibc's mallopt parameters (malloc.h).
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+# Freed memory kept, and blocks served from the heap rather than mmap, up to this size.
+KEEP_FREED_BYTES = 1 << 30
+
+
+def keep_freed_memory():
+    """Ask glibc's allocator to keep the memory a training step frees for the next step, and to
+    serve the step's large tensors (tens of MB each) from its heap: by default each one is an
+    mmap whose pages are faulted in and zeroed afresh every step, and the heap's top is trimmed
+    back to the system between steps. On this project's 2-core VM that kernel work took half
+    the CPU time of a HULK run. Returns whether the allocator took both settings (False where
+    the C library is not glibc: nothing is changed there)."""
+    import ctypes
+    import ctypes.util
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(_M_TRIM_THRESHOLD, KEEP_FREED_BYTES)) and bool(mallopt(_M_MMAP_THRESHOLD, KEEP_FREED_BYTES))
+
+
 def pick_device():
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .common import Timer, pick_device, seed_all, setup_threads
+from .common import Timer, keep_freed_memory, pick_device, seed_all, setup_threads
 
 
 def parser(description, epochs, batch_size, lr):
@@ -69,6 +69,7 @@ def start(args):
         # A fine-tuned model starts near a minimum: the full rate would first undo it.
         args.lr = args.base_lr / 4 if args.init else args.base_lr
     threads = setup_threads(args.threads)
+    keep_freed_memory()
     seed_all(args.seed)
     device = pick_device()
     out = Path(args.out)
