@@ -26,12 +26,12 @@ const ENDPOINT_P90_PX: f64 = 10.0;
 /// against regressions, below the 85 % target, which the shipped models miss.
 const PULL_WITHIN_10PX: f64 = PULL_REACHED - MARGIN;
 const HOLD_WITHIN_10PX: f64 = HOLD_REACHED - MARGIN;
-/// What the shipped models reached on these frames (models/README.md: 77.8 % and 73.5 % of
+/// What the shipped models reached on these frames (models/README.md: 84.7 % and 78.3 % of
 /// 189; the target is 85 %), and the slack a retrain may lose before this test calls it
 /// a regression. The models before step 3 reached 43.4 % and 43.4 % (endpoints p90 13.5 px),
-/// and fail here; those of f6d7f60, which these were fine-tuned from, 77.2 % and 72.5 %.
-const PULL_REACHED: f64 = 0.778;
-const HOLD_REACHED: f64 = 0.735;
+/// and fail here; so do those of 09d4c6d, which these were fine-tuned from (77.8 % and 73.5 %).
+const PULL_REACHED: f64 = 0.847;
+const HOLD_REACHED: f64 = 0.783;
 const MARGIN: f64 = 0.05;
 
 fn within_10(errors: &[f64]) -> f64 {
