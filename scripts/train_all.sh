@@ -16,10 +16,11 @@
 #   bash scripts/train_all.sh --dagger-seeds 1-30 --hulk-minutes 90   # a larger one
 #   bash scripts/train_all.sh --smoke --bin-dir target/debug   # with the binaries built already
 #
-# The defaults fit in 2 hours on a 2-core machine (models/README.md has the times of the run that
-# made the shipped models: 103.8 min): the DAgger round on seeds 1-8 (about 9 min for models
-# whose round is not kept yet), datagen rendering every kept training state (7,370 in
-# data/states: seeds 1-73), and each model fine-tuned from its checkpoint in the models folder
+# The defaults fit in 2 hours on a 2-core machine (models/README.md has the times of the last
+# whole run: 103.8 min with 7,370 states; with the 9,953 of seeds 1-100 rendering takes 15.6 min
+# and loading HULK's frames 10, about 110 min in all, not yet run end to end): the DAgger round
+# on seeds 1-8 (about 9 min for models whose round is not kept yet), datagen rendering every
+# kept training state (data/states), and each model fine-tuned from its checkpoint in the models folder
 # for 48, 8 and 8 minutes (a DAgger round builds on the policy that visited its
 # states; --from-scratch trains afresh).
 # --seeds picks the training knot seeds of both the DAgger round and datagen;
