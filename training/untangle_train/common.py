@@ -136,9 +136,10 @@ def keep_freed_memory():
     """Ask glibc's allocator to keep the memory a training step frees for the next step, and to
     serve the step's large tensors (tens of MB each) from its heap: by default each one is an
     mmap whose pages are faulted in and zeroed afresh every step, and the heap's top is trimmed
-    back to the system between steps. On this project's 2-core VM a HULK step ran 1.7 times as
-    fast with it (0.40 against 0.68 steps a second, one thread, measured beside another
-    training run, 2026-12-25). Returns whether the allocator took both settings (False where
+    back to the system between steps. On this project's 2-core VM a HULK step (batch 16, random
+    frames) ran at 0.68 steps a second with it against 0.40 without, one thread beside a
+    training run; alone, at 2 threads, 6.2-6.7 against 4.6-6.7: no clear difference
+    (2026-12-25). Returns whether the allocator took both settings (False where
     the C library is not glibc: nothing is changed there)."""
     import ctypes
     import ctypes.util
