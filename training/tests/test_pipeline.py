@@ -139,8 +139,8 @@ def test_loading_in_worker_processes_gives_the_same_arrays(tmp_path):
     for n in range(5):
         Image.fromarray(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)).save(tmp_path / "images" / f"{n:05d}.png")
         np.save(tmp_path / "keypoints" / f"{n:05d}.npy", rng.uniform(0, 400, (4, 2)).astype(np.float32))
-    items, _ = hulk_items(tmp_path)
-    items = items + _
+    train, held_out = hulk_items(tmp_path)
+    items = train + held_out
     one, kp_one = load_hulk_pooled(items, [0, 1, 2, 3], workers=1)
     two, kp_two = load_hulk_pooled(items, [0, 1, 2, 3], workers=2)
     assert len(one) == 5

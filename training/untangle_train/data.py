@@ -122,7 +122,7 @@ def _hulk_pooled_one(args):
 
 def load_hulk_pooled(items, order, workers=1):
     """All frames of a split as 2 x 2 pooled means uint8 [N, 3, 240, 320] and keypoints
-    float32 [N, 4, 2]: an eighth of the memory of the frames, and the first layer of HULK.
+    float32 [N, 4, 2]: a quarter of the memory of the frames, and the first layer of HULK.
     `workers` > 1 decodes the image files in that many processes (PNG decoding is what
     loading costs: 12 of the 60 minutes of a full HULK run in one process)."""
     pooled = np.zeros((len(items), 3, FRAME_H // 2, FRAME_W // 2), dtype=np.uint8)
@@ -130,6 +130,7 @@ def load_hulk_pooled(items, order, workers=1):
     jobs = ((item, order) for item in items)
     if workers > 1 and len(items) > 1:
         import multiprocessing
+        # fork: the workers inherit the item list and touch only numpy and PIL, never torch.
         with multiprocessing.get_context("fork").Pool(workers) as pool:
             for n, (x, kp) in enumerate(pool.imap(_hulk_pooled_one, jobs, chunksize=64)):
                 pooled[n], kps[n] = x, kp
